@@ -21,15 +21,18 @@ lint: install
 
 bench: install
 	$(BIN)/python scripts/bench_roll.py
+	$(BIN)/python scripts/bench_plan.py
 
 # Every table and figure of the paper, from nothing: the generated data and results are removed and
 # made again (collect, train, calibrate, every experiment, REPORT.md). EXECUTOR=serial to compare.
 EXECUTOR ?= process
 DOUGH := $(BIN)/dough
+# The two collects are independent and run side by side (one per core); the palpations share
+# data/calibration/stiffness.json, so they run one after another.
 figures: install
 	rm -rf data/sim data/models data/calibration results
-	$(DOUGH) collect --dough A --session A-paper
-	$(DOUGH) collect --dough C --session C-paper
+	$(DOUGH) collect --dough A --session A-paper & a=$$!; \
+	$(DOUGH) collect --dough C --session C-paper; c=$$?; wait $$a && test $$c -eq 0
 	$(DOUGH) train --dough A
 	$(DOUGH) train --dough C
 	$(DOUGH) calibrate-stiffness --force-model

@@ -1,7 +1,7 @@
 # The embedded simulator backend (backend.kind = sim). Every field is documented in docs/simulator.md.
 kind: sim
 band:
-  stiffness_n_per_m: 150.0
+  stiffness_n_per_m: 232.5
   rest_length: 0.030
   width: 0.020
   friction: 1.2

@@ -12,10 +12,12 @@ scales, so a reader can evaluate the model without this code. No pickle is ever 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
 import math
+import operator
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -34,6 +36,16 @@ class Predictor(Protocol):
     """Anything a planner can roll forward: next states (N, 3) from states (N, 3) and actions (N, 2)."""
 
     def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray: ...
+
+
+def predict_one(model: Predictor, state, action) -> tuple[float, float, float]:
+    """One next (l, w, h) in Python floats: the model's own `predict_one` where it has one, else
+    `predict` on 1-row arrays."""
+    fast = getattr(model, "predict_one", None)
+    if fast is not None:
+        return fast(state, action)
+    nxt = model.predict(np.array([state], dtype=float), np.array([action], dtype=float))[0]
+    return float(nxt[0]), float(nxt[1]), float(nxt[2])
 
 
 @runtime_checkable
@@ -67,14 +79,21 @@ def _monomial_name(index: tuple[int, ...], names: tuple[str, ...]) -> str:
     return " ".join(parts)
 
 
+@functools.cache
+def _monomial_index(n_columns: int, degree: int) -> np.ndarray:
+    """(M, degree) column indices of the degree-`degree` monomials, in scikit-learn's order."""
+    index = np.array(list(itertools.combinations_with_replacement(range(n_columns), degree)))
+    index.setflags(write=False)  # shared by every call: nobody may change it
+    return index
+
+
 def polynomial_features(z: np.ndarray, degree: int) -> np.ndarray:
     """Shape (N, F): every monomial of the columns of `z` (N, D) up to `degree`, without the bias column,
     in the column order of scikit-learn's `PolynomialFeatures(degree, include_bias=False)`."""
     z = np.asarray(z, dtype=float)
     blocks = [z]
     for d in range(2, degree + 1):
-        index = np.array(list(itertools.combinations_with_replacement(range(z.shape[1]), d)))
-        blocks.append(z[:, index].prod(axis=2))
+        blocks.append(z[:, _monomial_index(z.shape[1], d)].prod(axis=2))
     return np.concatenate(blocks, axis=1)
 
 
@@ -141,6 +160,7 @@ class PolynomialDynamics:
         if not 1 <= int(degree) <= 4:
             raise ConfigError(f"dynamics degree: {degree} is not supported; use 1 to 4 (the paper uses 2)")
         self.degree = int(degree)
+        self._scalar: tuple | None = None  # predict_one's coefficients as Python floats, built on first use
 
     # -- fitting -----------------------------------------------------------------------------------
     def fit(self, states, actions, next_states, sample_weight=None) -> PolynomialDynamics:
@@ -173,6 +193,7 @@ class PolynomialDynamics:
         self.feature_names_ = names
         self.data_hash_ = training_data_hash(s, a, s1, w)
         self.n_samples_ = int(s.shape[0])
+        self._scalar = None
         return self
 
     # -- prediction --------------------------------------------------------------------------------
@@ -194,6 +215,34 @@ class PolynomialDynamics:
         batches thousands of times per step, so it builds the features with numpy, not scikit-learn."""
         s = np.asarray(states, dtype=float)
         return s + self.predict_delta(s, actions)
+
+    def predict_one(self, state, action) -> tuple[float, float, float]:
+        """predict() for one state (l, w, h) and one action (ell, delta), in Python floats (m).
+
+        Powell evaluates one sequence at a time, and on 1-row arrays numpy spends most of its time
+        in per-call overhead; this is about 3x faster there. Same arithmetic as predict() except
+        the order of the final sums, so the two agree to rounding (tests/test_dynamics.py)."""
+        if self._scalar is None:
+            self._require_fitted()
+            monomials = [
+                tuple(int(i) for i in row)
+                for d in range(2, self.degree + 1)
+                for row in _monomial_index(len(INPUT_NAMES), d)
+            ]
+            self._scalar = (
+                self.input_mean_.tolist(), self.input_scale_.tolist(), monomials,
+                self.coef_.tolist(), self.intercept_.tolist(),
+            )  # fmt: skip
+        mean, scale, monomials, coef, intercept = self._scalar
+        x = (*state, *action)
+        z = [(v - m) / k for v, m, k in zip(x, mean, scale, strict=True)]
+        if self.degree == 2:
+            feats = z + [z[i] * z[j] for i, j in monomials]
+        else:
+            feats = z + [math.prod([z[i] for i in index]) for index in monomials]
+        l, w, h = state
+        dl, dw, dh = (b + sum(map(operator.mul, row, feats)) for row, b in zip(coef, intercept, strict=True))
+        return l + dl, w + dw, h + dh
 
     # -- persistence -------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -344,3 +393,9 @@ class BlendedDynamics:
         return (1.0 - self.beta) * self.hydrated.predict(states, actions) + self.beta * self.dry.predict(
             states, actions
         )
+
+    def predict_one(self, state, action) -> tuple[float, float, float]:
+        """predict() for one state and action, in Python floats (see PolynomialDynamics.predict_one)."""
+        a = predict_one(self.hydrated, state, action)
+        b = predict_one(self.dry, state, action)
+        return tuple((1.0 - self.beta) * u + self.beta * v for u, v in zip(a, b, strict=True))

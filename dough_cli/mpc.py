@@ -114,7 +114,7 @@ def run_episode(
         if len(steps) >= cfg.max_steps:
             reason = "step_cap"
             break
-        if not action_box(state, bounds.ell_max, bounds.delta_min).feasible:
+        if not action_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance).feasible:
             reason = "no_action"  # w > ell_max: the dough became a slab
             break
         t0 = time.perf_counter()

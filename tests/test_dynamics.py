@@ -224,6 +224,27 @@ class ConstantChange:
         return np.asarray(states, dtype=float) + self.change
 
 
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_predict_one_matches_the_vectorised_predict(data, degree):
+    s, a, s1 = data
+    model = PolynomialDynamics(degree).fit(s, a, s1)
+    many = model.predict(s[:50], a[:50])
+    one = np.array([model.predict_one(tuple(x), tuple(u)) for x, u in zip(s[:50], a[:50], strict=True)])
+    np.testing.assert_allclose(one, many, rtol=0, atol=1e-15)
+    # a refit must not keep the previous coefficients' cache
+    model.fit(s, a, s1 + 0.01)
+    assert model.predict_one(tuple(s[0]), tuple(a[0]))[0] == pytest.approx(model.predict(s[:1], a[:1])[0, 0])
+
+
+def test_blended_predict_one_matches_predict(data):
+    s, a, s1 = data
+    f1 = PolynomialDynamics().fit(s, a, s1)
+    f2 = PolynomialDynamics().fit(s, a, s + 0.5 * (s1 - s))
+    blend = BlendedDynamics(f1, f2, 0.3)
+    one = np.array([blend.predict_one(tuple(x), tuple(u)) for x, u in zip(s[:20], a[:20], strict=True)])
+    np.testing.assert_allclose(one, blend.predict(s[:20], a[:20]), rtol=0, atol=1e-15)
+
+
 def test_blend_is_the_convex_combination_of_the_two_models():
     hydrated, dry = ConstantChange([0.010, -0.002, -0.003]), ConstantChange([0.002, -0.001, -0.001])
     s, a = sample_inputs(np.random.default_rng(0), 8)

@@ -94,7 +94,8 @@ def test_episode_is_deterministic_and_ends_for_a_stated_reason(dough_a):
     for s in a.steps:
         t = s.transition
         assert t.state.w - 1e-9 <= t.action.ell <= ActionBounds().ell_max + 1e-9
-        assert ActionBounds().delta_min - 1e-9 <= t.action.delta <= t.state.h + 1e-9
+        bounds = ActionBounds()
+        assert bounds.delta_min - 1e-9 <= t.action.delta <= t.state.h - bounds.tip_clearance + 1e-9
 
 
 def test_a_goal_shorter_than_the_ball_ends_as_overshot_without_rolling(dough_a):

@@ -34,7 +34,12 @@ from dough_cli.planning import (
     overshot,
     rollout,
 )
-from dough_cli.planning.base import predicted_bounds, project_states
+from dough_cli.planning.base import (
+    discounted_objective_one,
+    predicted_bounds,
+    project_states,
+    rollout_one,
+)
 from dough_cli.types import DoughState, RollAction
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,10 +74,12 @@ GOAL = goal_state(0.15, np.pi / 4 * 0.04**3)
 
 
 def test_action_box_is_the_backend_check():
-    bounds = ActionBounds(ell_max=ELL_MAX, delta_min=DELTA_MIN)
-    assert action_box(STATE, ELL_MAX, DELTA_MIN) == state_bounds(STATE, bounds)
-    box = action_box(STATE, ELL_MAX, DELTA_MIN)
+    bounds = ActionBounds(ell_max=ELL_MAX, delta_min=DELTA_MIN, tip_clearance=0.004)
+    assert action_box(STATE, ELL_MAX, DELTA_MIN, 0.004) == state_bounds(STATE, bounds)
+    box = action_box(STATE, ELL_MAX, DELTA_MIN)  # the paper's delta <= h
     assert (box.ell_lo, box.ell_hi, box.delta_lo, box.delta_hi) == (0.035, 0.08, 0.005, 0.03)
+    box = state_bounds(STATE, bounds)  # the fingertips stay 4 mm above the table
+    assert box.delta_hi == pytest.approx(0.026)
 
 
 def test_predicted_boxes_collapse_onto_the_feasible_edge():
@@ -103,6 +110,21 @@ def test_normalised_rollout_maps_onto_each_predicted_box():
     np.testing.assert_allclose(actions[0], [[0.035, 0.03], [0.045, 0.02], [0.055, 0.01]])
     np.testing.assert_allclose(actions[1], [[0.08, 0.005]] * 3)
     np.testing.assert_allclose(actions[2, 0], [(0.035 + 0.08) / 2, (0.005 + 0.03) / 2])
+
+
+@pytest.mark.parametrize("model", [Drift([0.0, 0.01, -0.01]), Lengthening()], ids=["drift", "lengthening"])
+def test_one_sequence_rollout_matches_the_vectorised_one(model):
+    """Powell's Python-float rollout and objective agree with rollout() to rounding, bounds included
+    (the drift sequence swaps l and w and runs h into the clearance)."""
+    rng = np.random.default_rng(3)
+    unit = rng.uniform(-0.2, 1.2, (5, 6, 2))  # outside [0, 1] too: both clip
+    _, states = rollout(model, STATE.lwh, unit, ELL_MAX, DELTA_MIN, normalised=True, tip_clearance=0.004)
+    for k in range(unit.shape[0]):
+        one = rollout_one(model, STATE.lwh, unit[k].ravel().tolist(), ELL_MAX, DELTA_MIN, 0.004)
+        np.testing.assert_allclose(np.array(one), states[k], rtol=0, atol=1e-15)
+        assert discounted_objective_one(one, GOAL.lwh, 0.9) == pytest.approx(
+            discounted_objective(states[k : k + 1], GOAL.lwh, 0.9)[0], abs=1e-14
+        )
 
 
 def test_discounted_objective_scores_the_state_after_each_action():
@@ -152,8 +174,18 @@ def test_random_sampler_is_uniform_over_the_box():
 
 def test_cem_follows_the_papers_update_equations():
     model, k, horizon, n_elites, beta, gamma = Lengthening(), 50, 4, 7, 0.5, 0.9
-    p = CEMPlanner(ELL_MAX, DELTA_MIN, horizon, gamma, n_samples=k, n_iterations=2, n_elites=n_elites,
-                   smoothing=beta, init_std=0.5, warm_start=False)
+    p = CEMPlanner(
+        ELL_MAX,
+        DELTA_MIN,
+        horizon,
+        gamma,
+        n_samples=k,
+        n_iterations=2,
+        n_elites=n_elites,
+        smoothing=beta,
+        init_std=0.5,
+        warm_start=False,
+    )
     plan = p.plan(STATE, GOAL, model, np.random.default_rng(9))
 
     rng = np.random.default_rng(9)
@@ -162,8 +194,9 @@ def test_cem_follows_the_papers_update_equations():
     mu = np.tile((lo + hi) / 2, (horizon, 1))
     var = np.tile((0.5 * (hi - lo) / 2) ** 2, (horizon, 1))
     for _ in range(2):
-        acts, states = rollout(model, STATE.lwh, mu + np.sqrt(var) * rng.standard_normal((k, horizon, 2)),
-                               ELL_MAX, DELTA_MIN)
+        acts, states = rollout(
+            model, STATE.lwh, mu + np.sqrt(var) * rng.standard_normal((k, horizon, 2)), ELL_MAX, DELTA_MIN
+        )
         elites = acts[np.argsort(-discounted_objective(states, GOAL.lwh, gamma))[:n_elites]]
         mu = beta * elites.mean(axis=0) + (1 - beta) * mu
         var = beta * elites.var(axis=0) + (1 - beta) * var
@@ -175,8 +208,18 @@ def test_cem_warm_start_centres_on_the_shifted_previous_plan():
     model = Lengthening()
     previous = [RollAction(0.07, 0.02), RollAction(0.06, 0.015), RollAction(0.05, 0.01)]
     # a vanishing spread leaves the mean where it started, so the plan shows the start
-    p = CEMPlanner(ELL_MAX, DELTA_MIN, 3, 0.9, n_samples=20, n_iterations=1, n_elites=5, smoothing=1.0,
-                   init_std=1e-12, warm_start=True)
+    p = CEMPlanner(
+        ELL_MAX,
+        DELTA_MIN,
+        3,
+        0.9,
+        n_samples=20,
+        n_iterations=1,
+        n_elites=5,
+        smoothing=1.0,
+        init_std=1e-12,
+        warm_start=True,
+    )
     result = p.solve(STATE, GOAL, model, np.random.default_rng(0), previous)
     planned = [a.as_array() for a in result.actions]
     np.testing.assert_allclose(planned, [[0.06, 0.015], [0.05, 0.01], [0.05, 0.01]], atol=1e-9)

@@ -5,7 +5,7 @@ planner:
   kind: powell          # random | heuristic | cem | powell (paper: Powell did best, Sec. VI-A)
   start: heuristic      # start without a previous plan: heuristic | centre
   warm_start: true      # start from the previous plan shifted by one step
-  xtol: 0.001           # scipy Powell xtol, in fractions of each step's action range
+  xtol: 0.01            # scipy Powell xtol, in fractions of each step's action range (~0.5 mm of ell)
   ftol: 0.0001          # scipy Powell ftol, relative change of the objective
   maxiter: null         # scipy Powell maxiter; null = scipy's default (1000 x number of variables)
 # Other planners and their fields (defaults shown):

@@ -36,13 +36,13 @@ class Backend(Protocol):
 
 
 def state_bounds(state: DoughState, bounds: ActionBounds) -> ActionBoundsBox:
-    """The action box the paper allows in `state`: ell in [w, ell_max], delta in [delta_min, h]."""
-    return action_box(state, bounds.ell_max, bounds.delta_min)
+    """The action box `state` allows: ell in [w, ell_max], delta in [delta_min, h - tip_clearance]."""
+    return action_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance)
 
 
 def check_action(action: RollAction, state: DoughState, bounds: ActionBounds) -> None:
     """Raise ActionError (before anything moves) unless `action` lies in the state's bounds."""
-    box = feasible_box(state, bounds.ell_max, bounds.delta_min)
+    box = feasible_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance)
     if not box.contains(action):
         raise ActionError(
             f"action ell = {action.ell * 1e3:.2f} mm, delta = {action.delta * 1e3:.2f} mm is outside the "

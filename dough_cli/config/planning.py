@@ -62,7 +62,9 @@ class PowellPlannerConfig(Frozen):
         "heuristic", description="starting point without a previous plan (not in the paper)"
     )
     warm_start: bool = Field(True, description="start from the previous plan shifted by one step")
-    xtol: float = Field(1e-3, gt=0, description="scipy Powell xtol, in box fractions (1e-3 of the range)")
+    xtol: float = Field(
+        1e-2, gt=0, description="scipy Powell xtol, in box fractions (1e-2: about one gripper count of ell)"
+    )
     ftol: float = Field(1e-4, gt=0, description="scipy Powell ftol, relative change of the objective")
     maxiter: int | None = Field(None, ge=1, description="scipy Powell maxiter; null = scipy's default")
 

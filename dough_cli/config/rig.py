@@ -34,9 +34,17 @@ class ActionBounds(Frozen):
 
     ell_max: float = Field(0.08, gt=0, description="maximum band length = gripper throw (m)")
     delta_min: float = Field(0.005, gt=0, description="minimum press depth, guarantees contact (m)")
+    tip_clearance: float = Field(
+        0.005,
+        ge=0,
+        description="the fingertips stay this far above the table: delta <= h - tip_clearance (m); "
+        "0 is the paper's delta <= h",
+    )
 
     @model_validator(mode="after")
     def _order(self) -> ActionBounds:
         if self.delta_min >= self.ell_max:
             raise ValueError("delta_min must be far below ell_max")
+        if self.tip_clearance >= self.ell_max:
+            raise ValueError("tip_clearance must be far below ell_max")
         return self

@@ -16,6 +16,13 @@ class MaterialConfig(Frozen):
 
     yield_strain: float = Field(0.03, gt=0, lt=0.5, description="sigma_y / E: the springback share")
     contact_factor: float = Field(2.0, gt=0, description="c_p: mean contact pressure / yield stress")
+    palpation_factor: float = Field(
+        0.645,
+        gt=0,
+        le=1,
+        description="kappa: the stiffness simulated palpation reads over the squeeze-between-flats "
+        "estimate c_p sigma_y pi R0 (measured; docs/simulator.md)",
+    )
     static_fraction: float = Field(0.3, gt=0, le=1, description="s0 / sigma_y, the rate-independent part")
     flow_index: float = Field(0.3, gt=0, le=1, description="m in s0 + (sigma_y - s0)(rate/rate_ref)^m")
     rate_ref: float = Field(0.1, gt=0, description="strain rate of the stiffness test (1/s)")
@@ -28,7 +35,9 @@ class MaterialConfig(Frozen):
 class BandConfig(Frozen):
     """The elastic band between the fingertips."""
 
-    stiffness_n_per_m: float = Field(150.0, gt=0, description="axial stiffness k_b of the band (N/m)")
+    # 150 N/m (the prototype's guess) / palpation_factor: Table I sets the force scale of band and
+    # dough together, and rolling depends only on their ratio (docs/simulator.md, "Force scale").
+    stiffness_n_per_m: float = Field(232.5, gt=0, description="axial stiffness k_b of the band (N/m)")
     rest_length: float = Field(0.030, gt=0, description="unstretched band length (m)")
     width: float = Field(0.020, gt=0, description="band width along the log axis (m)")
     friction: float = Field(1.2, ge=0, description="rubber-dough friction coefficient")

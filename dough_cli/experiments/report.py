@@ -71,8 +71,9 @@ def plot_force(data_root: Path, out_dir: Path) -> Path:
     ax.set_xlabel("indentation depth delta (mm)")
     ax.set_ylabel("force F (N)")
     ax.set_title(
-        f"band on the rigid 30 mm hemisphere (simulated): dots measured, lines F = h(ell, delta)\n"
-        f"fit RMSE {model.rmse_:.2f} N over {model.n_samples_} presses",
+        "band on the rigid 30 mm hemisphere (simulated)\n"
+        f"dots measured, lines F = h(ell, delta): fit RMSE {model.rmse_:.2f} N "
+        f"over {model.n_samples_} presses",
         fontsize=9,
     )
     ax.legend(fontsize=8)
@@ -240,11 +241,22 @@ def write_report(results: Path, data_root: Path, configs: Path) -> Path:
         "",
         "## Where the simulator departs from the real rig",
         "",
-        'See docs/simulator.md ("Known departures from real dough"). In short: a reduced-order slice '
-        "model, not a continuum; the yield stress is derived from the paper's stiffness by a "
-        "squeeze-between-flats formula, and simulated palpation reads it back low (Table I above); the "
-        "table grip that makes progress die off was set once against the paper's observed stall; the "
-        "camera's 15 degree tilt hides the far end of a log (perception reads l about 2 mm short).",
+        'See docs/simulator.md ("Known departures from real dough") and docs/method.md. In short:',
+        "",
+        "- The dough is a reduced-order slice model, not a continuum.",
+        "- Its force scale (yield stress and band stiffness together) is set so that simulated "
+        "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
+        "No planner's result was used to set it.",
+        "- The table grip that makes progress die off was set once, against the stall the paper "
+        "observed in its random exploration.",
+        "- The camera's 15 degree tilt hides the far end of a log, so perception reads l about 2 mm "
+        "short.",
+        "- The action space departs from the paper's in one bound: the fingertips stay 5 mm above "
+        "the table (delta <= h - 5 mm, not delta <= h). With the paper's bound, Powell pressed the "
+        "ball flat into a disc that the band cannot roll (docs/method.md).",
+        "- Random exploration under that bound stalls early on the stiff dough C, short of its 4 in "
+        "goal (docs/simulator.md, \"With the camera and perception in the loop\"), so the model of "
+        "C extrapolates near that goal, and the rows for dough C are the least certain.",
         "",
         "Figures: " + ", ".join(f"`{p.relative_to(results)}`" for p in sorted(results.glob("*/*.png"))),
         "",

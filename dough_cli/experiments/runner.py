@@ -152,6 +152,18 @@ class ExperimentRun:
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
+# Rough cost of one planning step relative to a random or heuristic one (one simulated roll, about
+# 20 ms): CEM adds about 5 ms per plan, Powell 50-100 ms at H = 10 (docs/method.md).
+_PLAN_COST = {"random": 1.0, "heuristic": 1.0, "cem": 1.3, "powell": 4.0}
+
+
+def expected_cost(spec: TrialSpec) -> float:
+    """A guess at a trial's run time, for scheduling only: plan cost x horizon share x step cap."""
+    kind = spec.roll.planner.kind
+    per_step = _PLAN_COST.get(kind, 1.0) * (spec.roll.horizon / 10.0 if kind == "powell" else 1.0)
+    return per_step * spec.roll.max_steps * (1.0 + spec.goal_in / 10.0)
+
+
 def run_experiment(
     cfg: CompareExperiment,
     *,
@@ -183,6 +195,10 @@ def run_experiment(
     fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
     store = ResultStore.open(directory, fp, manifest, sort_key_for(conditions), code=code_digest())
     todo = [s for s in specs if not store.done(s.key)]
+    if executor != "serial":
+        # Workers take trials in submission order: the long ones first, so none is left running
+        # alone at the end. trials.csv is written in plan order whatever the completion order.
+        todo.sort(key=expected_cost, reverse=True)
     done = len(specs) - len(todo)
     if progress is not None:
         progress(done, len(specs), None)

@@ -33,6 +33,10 @@ def world_from_camera(cfg: CameraConfig) -> np.ndarray:
     up_in_image = up - (up @ z_axis) * z_axis
     y_axis = -up_in_image / np.linalg.norm(up_in_image)
     x_axis = np.cross(y_axis, z_axis)
+    # Near a vertical view up_in_image is tiny and y_axis carries its rounding; rebuilding y from
+    # the unit x and z keeps the frame orthonormal to machine precision.
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
     pose = np.eye(4)
     pose[:3, 0] = x_axis
     pose[:3, 1] = y_axis

@@ -37,7 +37,7 @@ from .random_sampler import RandomPlanner
 def make_planner(cfg: RollConfig, bounds: ActionBounds) -> BasePlanner:
     """The planner `cfg.planner` names, with the loop's horizon H and discount gamma and the rig's bounds."""
     p = cfg.planner
-    common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min}
+    common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
     if isinstance(p, RandomPlannerConfig):
         return RandomPlanner(**common)
     if isinstance(p, HeuristicPlannerConfig):
@@ -46,14 +46,27 @@ def make_planner(cfg: RollConfig, bounds: ActionBounds) -> BasePlanner:
         )
     if isinstance(p, CEMPlannerConfig):
         return CEMPlanner(
-            **common, horizon=cfg.horizon, gamma=cfg.gamma, n_samples=p.n_samples,
-            n_iterations=p.n_iterations, n_elites=p.n_elites, smoothing=p.smoothing, init_std=p.init_std,
-            execute=p.execute, warm_start=p.warm_start,
+            **common,
+            horizon=cfg.horizon,
+            gamma=cfg.gamma,
+            n_samples=p.n_samples,
+            n_iterations=p.n_iterations,
+            n_elites=p.n_elites,
+            smoothing=p.smoothing,
+            init_std=p.init_std,
+            execute=p.execute,
+            warm_start=p.warm_start,
         )
     if isinstance(p, PowellPlannerConfig):
         return PowellPlanner(
-            **common, horizon=cfg.horizon, gamma=cfg.gamma, start=p.start, warm_start=p.warm_start,
-            xtol=p.xtol, ftol=p.ftol, maxiter=p.maxiter,
+            **common,
+            horizon=cfg.horizon,
+            gamma=cfg.gamma,
+            start=p.start,
+            warm_start=p.warm_start,
+            xtol=p.xtol,
+            ftol=p.ftol,
+            maxiter=p.maxiter,
         )
     kind = getattr(p, "kind", p)
     raise ConfigError(f"planner.kind: unknown kind {kind!r}; use random, heuristic, cem or powell")

@@ -9,13 +9,14 @@ action matters at all (r(s_t) is the same for every plan).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..dynamics import Predictor
+from ..dynamics import Predictor, predict_one
 from ..errors import ActionError, ConfigError
 from ..types import ActionBoundsBox, DoughState, RollAction
 
@@ -24,27 +25,40 @@ from ..types import ActionBoundsBox, DoughState, RollAction
 MIN_DIMENSION = 1e-4
 
 
-def action_box(state: DoughState, ell_max: float, delta_min: float) -> ActionBoundsBox:
-    """The action box the paper allows in `state`: ell in [w, ell_max], delta in [delta_min, h] (m).
+def action_box(
+    state: DoughState, ell_max: float, delta_min: float, tip_clearance: float = 0.0
+) -> ActionBoundsBox:
+    """The action box `state` allows: ell in [w, ell_max], delta in [delta_min, h - tip_clearance] (m).
 
-    Pure, so backends (which check executed actions) and planners (which choose them) share it."""
-    return ActionBoundsBox(ell_lo=state.w, ell_hi=ell_max, delta_lo=delta_min, delta_hi=state.h)
+    tip_clearance = 0 is the paper's delta <= h, which lets the fingertips reach the table; the
+    configured rig keeps them `ActionBounds.tip_clearance` above it (docs/method.md). Pure, so
+    backends (which check executed actions) and planners (which choose them) share it."""
+    return ActionBoundsBox(
+        ell_lo=state.w, ell_hi=ell_max, delta_lo=delta_min, delta_hi=state.h - tip_clearance
+    )
 
 
-def feasible_box(state: DoughState, ell_max: float, delta_min: float) -> ActionBoundsBox:
-    """`action_box`, or ActionError when the state allows no roll (w > ell_max or h < delta_min)."""
-    box = action_box(state, ell_max, delta_min)
+def feasible_box(
+    state: DoughState, ell_max: float, delta_min: float, tip_clearance: float = 0.0
+) -> ActionBoundsBox:
+    """`action_box`, or ActionError when the state allows no roll (w > ell_max or h - tip_clearance
+    < delta_min)."""
+    box = action_box(state, ell_max, delta_min, tip_clearance)
     if not box.feasible:
+        top = "h" if tip_clearance == 0 else f"h - {tip_clearance * 1e3:.1f} mm"
         raise ActionError(
             f"no roll is allowed in this state: w = {state.w * 1e3:.1f} mm, h = {state.h * 1e3:.1f} mm, but "
-            f"ell must lie in [w, {ell_max * 1e3:.1f} mm] and delta in [{delta_min * 1e3:.1f} mm, h]; "
+            f"ell must lie in [w, {ell_max * 1e3:.1f} mm] and delta in [{delta_min * 1e3:.1f} mm, {top}]; "
             "restart the dough"
         )
     return box
 
 
-def predicted_bounds(states: np.ndarray, ell_max: float, delta_min: float) -> tuple[np.ndarray, np.ndarray]:
-    """lo, hi of shape (K, 2) for predicted states (K, 3): ell in [w, ell_max], delta in [delta_min, h].
+def predicted_bounds(
+    states: np.ndarray, ell_max: float, delta_min: float, tip_clearance: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """lo, hi of shape (K, 2) for predicted states (K, 3): ell in [w, ell_max], delta in
+    [delta_min, h - tip_clearance].
 
     A predicted state can fall outside what the real dough allows (w > ell_max, h < delta_min); there
     the box collapses onto the nearest feasible edge instead of failing, because the prediction is a
@@ -54,7 +68,7 @@ def predicted_bounds(states: np.ndarray, ell_max: float, delta_min: float) -> tu
     lo[:, 0] = np.minimum(states[:, 1], ell_max)
     hi[:, 0] = ell_max
     lo[:, 1] = delta_min
-    hi[:, 1] = np.maximum(states[:, 2], delta_min)
+    hi[:, 1] = np.maximum(states[:, 2] - tip_clearance, delta_min)
     return lo, hi
 
 
@@ -62,9 +76,9 @@ def project_states(states: np.ndarray) -> np.ndarray:
     """Keep predicted states physical: sizes >= MIN_DIMENSION and l >= w, as perception reports them
     (l and w are the long and short side of the bounding rectangle). Shape (K, 3) -> (K, 3)."""
     s = np.maximum(states, MIN_DIMENSION)
-    lw = np.sort(s[:, :2], axis=1)
-    s[:, 0] = lw[:, 1]
-    s[:, 1] = lw[:, 0]
+    longer = np.maximum(s[:, 0], s[:, 1])
+    s[:, 1] = np.minimum(s[:, 0], s[:, 1])
+    s[:, 0] = longer
     return s
 
 
@@ -75,6 +89,7 @@ def rollout(
     ell_max: float,
     delta_min: float,
     normalised: bool = False,
+    tip_clearance: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roll K candidate sequences of H actions through the model from one state, vectorised over K.
 
@@ -89,7 +104,7 @@ def rollout(
     actions = np.empty((k, horizon, 2))
     states = np.empty((k, horizon, 3))
     for n in range(horizon):
-        lo, hi = predicted_bounds(s, ell_max, delta_min)
+        lo, hi = predicted_bounds(s, ell_max, delta_min, tip_clearance)
         if normalised:
             a = lo + np.clip(raw[:, n], 0.0, 1.0) * (hi - lo)
         else:
@@ -98,6 +113,43 @@ def rollout(
         actions[:, n] = a
         states[:, n] = s
     return actions, states
+
+
+def rollout_one(
+    model: Predictor,
+    state,
+    u,
+    ell_max: float,
+    delta_min: float,
+    tip_clearance: float = 0.0,
+) -> list[tuple[float, float, float]]:
+    """`rollout(..., normalised=True)` for one sequence, in Python floats, for an optimiser that
+    evaluates one sequence at a time (Powell). state: (l, w, h) in metres; u: 2H numbers in [0, 1],
+    (ell, delta) of each step in turn. Returns the H predicted states. Same bounds, clipping and
+    projection as `rollout`; agrees with it to rounding (tests/test_planning.py)."""
+    l, w, h = (float(v) for v in state)
+    states = []
+    for n in range(0, len(u), 2):
+        ell_lo = min(w, ell_max)
+        delta_hi = max(h - tip_clearance, delta_min)
+        ell = ell_lo + min(max(u[n], 0.0), 1.0) * (ell_max - ell_lo)
+        delta = delta_min + min(max(u[n + 1], 0.0), 1.0) * (delta_hi - delta_min)
+        l, w, h = predict_one(model, (l, w, h), (ell, delta))
+        l, w, h = max(l, MIN_DIMENSION), max(w, MIN_DIMENSION), max(h, MIN_DIMENSION)
+        if w > l:
+            l, w = w, l
+        states.append((l, w, h))
+    return states
+
+
+def discounted_objective_one(states, goal, gamma: float) -> float:
+    """`discounted_objective` of one rollout_one result; goal: (l, w, h) in metres."""
+    gl, gw, gh = (float(v) for v in goal[:3])
+    total, weight = 0.0, 1.0
+    for l, w, h in states:
+        total -= weight * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
+        weight *= gamma
+    return total
 
 
 def goal_distance(states: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -174,9 +226,18 @@ class BasePlanner(ABC):
     name = "base"
     needs_model = True
 
-    def __init__(self, ell_max: float, delta_min: float, horizon: int = 1, gamma: float = 1.0):
+    def __init__(
+        self,
+        ell_max: float,
+        delta_min: float,
+        horizon: int = 1,
+        gamma: float = 1.0,
+        tip_clearance: float = 0.0,
+    ):
         if not (ell_max > 0 and 0 < delta_min < ell_max):
             raise ConfigError(f"action bounds: need 0 < delta_min < ell_max, got {delta_min}, {ell_max}")
+        if not 0.0 <= tip_clearance < ell_max:
+            raise ConfigError(f"action bounds: tip_clearance = {tip_clearance} must lie in [0, ell_max)")
         if horizon < 1:
             raise ConfigError(f"planning horizon H = {horizon} must be at least 1")
         if not 0.0 <= gamma <= 1.0:
@@ -185,6 +246,7 @@ class BasePlanner(ABC):
         self.delta_min = float(delta_min)
         self.horizon = int(horizon)
         self.gamma = float(gamma)
+        self.tip_clearance = float(tip_clearance)
 
     def plan(self, state, goal, model, rng, previous=None) -> list[RollAction]:
         return list(self.solve(state, goal, model, rng, previous).actions)
@@ -198,8 +260,19 @@ class BasePlanner(ABC):
             raise ConfigError(f"planner {self.name} needs a dynamics model; pass one (--model FILE.json)")
         return model
 
+    def _box(self, state: DoughState) -> ActionBoundsBox:
+        """The state's action box, or ActionError when it allows no roll."""
+        return feasible_box(state, self.ell_max, self.delta_min, self.tip_clearance)
+
+    def _bounds(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """lo, hi (K, 2) of predicted states (K, 3)."""
+        return predicted_bounds(states, self.ell_max, self.delta_min, self.tip_clearance)
+
     def _rollout(self, model, state: DoughState, raw: np.ndarray, normalised: bool = False):
-        return rollout(model, state.lwh, raw, self.ell_max, self.delta_min, normalised=normalised)
+        return rollout(
+            model, state.lwh, raw, self.ell_max, self.delta_min, normalised=normalised,
+            tip_clearance=self.tip_clearance,
+        )  # fmt: skip
 
     def _objective(self, states: np.ndarray, goal: DoughState) -> np.ndarray:
         return discounted_objective(states, goal.lwh, self.gamma)

@@ -24,7 +24,7 @@ from typing import Literal
 import numpy as np
 
 from ..errors import ConfigError
-from .base import BasePlanner, PlanResult, feasible_box, shift_plan, to_actions
+from .base import BasePlanner, PlanResult, shift_plan, to_actions
 
 
 class CEMPlanner(BasePlanner):
@@ -43,8 +43,9 @@ class CEMPlanner(BasePlanner):
         init_std: float = 0.5,
         execute: Literal["mean", "best"] = "mean",
         warm_start: bool = True,
+        tip_clearance: float = 0.0,
     ):
-        super().__init__(ell_max, delta_min, horizon, gamma)
+        super().__init__(ell_max, delta_min, horizon, gamma, tip_clearance)
         if not 2 <= n_elites <= n_samples:
             raise ConfigError(f"cem: need 2 <= n_elites <= n_samples, got n_elites={n_elites}, K={n_samples}")
         if n_iterations < 1:
@@ -65,7 +66,7 @@ class CEMPlanner(BasePlanner):
 
     def solve(self, state, goal, model, rng: np.random.Generator, previous=None) -> PlanResult:
         model = self._require_model(model)
-        box = feasible_box(state, self.ell_max, self.delta_min)
+        box = self._box(state)
         lo = np.array([box.ell_lo, box.delta_lo])
         hi = np.array([box.ell_hi, box.delta_hi])
         mean = np.tile((lo + hi) / 2.0, (self.horizon, 1))
@@ -103,7 +104,9 @@ class CEMPlanner(BasePlanner):
             "start": "warm" if self.warm_start and previous else "centre",
         }
         if self.execute == "best" and best_objective > objective:
-            return PlanResult(to_actions(best_actions), best_states, best_objective, initial_objective,
-                              evaluations, info)
-        return PlanResult(to_actions(plan_actions[0]), plan_states[0], objective, initial_objective,
-                          evaluations, info)
+            return PlanResult(
+                to_actions(best_actions), best_states, best_objective, initial_objective, evaluations, info
+            )
+        return PlanResult(
+            to_actions(plan_actions[0]), plan_states[0], objective, initial_objective, evaluations, info
+        )

@@ -22,9 +22,9 @@ from ..types import RollAction
 from .base import (
     BasePlanner,
     PlanResult,
-    feasible_box,
-    predicted_bounds,
+    discounted_objective_one,
     project_states,
+    rollout_one,
     shift_plan,
     to_actions,
 )
@@ -42,11 +42,12 @@ class PowellPlanner(BasePlanner):
         gamma: float = 0.9,
         start: Literal["heuristic", "centre"] = "heuristic",
         warm_start: bool = True,
-        xtol: float = 1e-3,
+        xtol: float = 1e-2,
         ftol: float = 1e-4,
         maxiter: int | None = None,
+        tip_clearance: float = 0.0,
     ):
-        super().__init__(ell_max, delta_min, horizon, gamma)
+        super().__init__(ell_max, delta_min, horizon, gamma, tip_clearance)
         if start not in ("heuristic", "centre"):
             raise ConfigError(f"powell: start = {start!r}; use heuristic or centre")
         if xtol <= 0 or ftol <= 0:
@@ -64,7 +65,7 @@ class PowellPlanner(BasePlanner):
         s = state.lwh.reshape(1, 3)
         u = np.empty_like(sequence)
         for n in range(sequence.shape[0]):
-            lo, hi = predicted_bounds(s, self.ell_max, self.delta_min)
+            lo, hi = self._bounds(s)
             a = np.clip(sequence[n], lo[0], hi[0])
             width = hi[0] - lo[0]
             # a collapsed box (width 0) has one action; any u maps onto it, so take the middle.
@@ -76,7 +77,9 @@ class PowellPlanner(BasePlanner):
         s = state.lwh.reshape(1, 3)
         seq = np.empty((self.horizon, 2))
         for n in range(self.horizon):
-            seq[n] = heuristic_actions(s, goal.h, self.ell_max, self.delta_min)[0]
+            seq[n] = heuristic_actions(
+                s, goal.h, self.ell_max, self.delta_min, tip_clearance=self.tip_clearance
+            )[0]
             s = project_states(model.predict(s, seq[n].reshape(1, 2)))
         return seq
 
@@ -90,16 +93,20 @@ class PowellPlanner(BasePlanner):
 
     def solve(self, state, goal, model, rng, previous=None) -> PlanResult:
         model = self._require_model(model)
-        feasible_box(state, self.ell_max, self.delta_min)
+        self._box(state)
         x0, start = self.initial_point(state, goal, model, previous)
         shape = (1, self.horizon, 2)
         evaluations = 0
 
+        start_lwh, goal_lwh = tuple(state.lwh.tolist()), tuple(goal.lwh.tolist())
+
         def cost(x: np.ndarray) -> float:
             nonlocal evaluations
             evaluations += 1
-            _, states = self._rollout(model, state, x.reshape(shape), normalised=True)
-            return float(-self._objective(states, goal)[0])
+            states = rollout_one(
+                model, start_lwh, x.tolist(), self.ell_max, self.delta_min, self.tip_clearance
+            )
+            return -discounted_objective_one(states, goal_lwh, self.gamma)
 
         initial_objective = -cost(x0.ravel())
         options = {"xtol": self.xtol, "ftol": self.ftol}

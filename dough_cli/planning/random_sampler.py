@@ -8,18 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import BasePlanner, PlanResult, feasible_box
+from .base import BasePlanner, PlanResult
 
 
 class RandomPlanner(BasePlanner):
     name = "random"
     needs_model = False
 
-    def __init__(self, ell_max: float, delta_min: float):
-        super().__init__(ell_max, delta_min, horizon=1, gamma=1.0)
+    def __init__(self, ell_max: float, delta_min: float, tip_clearance: float = 0.0):
+        super().__init__(ell_max, delta_min, horizon=1, gamma=1.0, tip_clearance=tip_clearance)
 
     def solve(self, state, goal, model, rng: np.random.Generator, previous=None) -> PlanResult:
-        box = feasible_box(state, self.ell_max, self.delta_min)
+        box = self._box(state)
         u = rng.random(2)
         lo = np.array([box.ell_lo, box.delta_lo])
         hi = np.array([box.ell_hi, box.delta_hi])

@@ -110,6 +110,9 @@ OUT_OF_BOUNDS = {
         ell=(s.w + BOUNDS.ell_max) / 2, delta=0.5 * BOUNDS.delta_min
     ),
     "delta above h": lambda s: RollAction(ell=(s.w + BOUNDS.ell_max) / 2, delta=s.h + 0.005),
+    "fingertips within the tip clearance": lambda s: RollAction(
+        ell=(s.w + BOUNDS.ell_max) / 2, delta=s.h - 0.5 * BOUNDS.tip_clearance
+    ),
 }
 
 

@@ -32,7 +32,7 @@ from dough_cli.planning import (
 )
 from dough_cli.types import DoughState, RollAction
 
-BOUNDS = ActionBounds(ell_max=0.08, delta_min=0.005)
+BOUNDS = ActionBounds(ell_max=0.08, delta_min=0.005, tip_clearance=0.005)
 EPSILON = 0.005
 
 
@@ -77,8 +77,12 @@ def planner(kind: str, horizon: int = 10, **roll):
     return make_planner(RollConfig(planner=PLANNER_CONFIGS[kind], horizon=horizon, **roll), BOUNDS)
 
 
+def box_of(state: DoughState):
+    return action_box(state, BOUNDS.ell_max, BOUNDS.delta_min, BOUNDS.tip_clearance)
+
+
 def state_bounds_ok(state: DoughState, action: RollAction) -> bool:
-    return action_box(state, BOUNDS.ell_max, BOUNDS.delta_min).contains(action, tol=1e-12)
+    return box_of(state).contains(action, tol=1e-12)
 
 
 @pytest.mark.parametrize("kind", list(PLANNER_CONFIGS))
@@ -93,7 +97,7 @@ def test_planner_follows_the_protocol(kind):
 states = st.builds(
     lambda w, h, extra: DoughState(l=w + extra, w=w, h=h, x_h=0.45, y_h=0.0),
     w=st.floats(0.006, 0.08),
-    h=st.floats(0.0055, 0.05),
+    h=st.floats(0.0105, 0.05),  # above delta_min + tip_clearance: some roll is allowed
     extra=st.floats(0.0, 0.2),
 )
 
@@ -108,7 +112,7 @@ def test_every_action_lies_inside_the_bounds_of_the_state_it_is_taken_from(kind,
     # later actions of the plan respect the bounds of the state the model predicts before them
     before = [state] + [DoughState(*s, x_h=0.0, y_h=0.0) for s in result.predicted[:-1]]
     for s, a in zip(before, result.actions, strict=True):
-        if action_box(s, BOUNDS.ell_max, BOUNDS.delta_min).feasible:
+        if box_of(s).feasible:
             assert state_bounds_ok(s, a), (s, a)
 
 
@@ -118,6 +122,7 @@ def test_every_action_lies_inside_the_bounds_of_the_state_it_is_taken_from(kind,
     [
         DoughState(l=0.09, w=0.085, h=0.02, x_h=0.0, y_h=0.0),  # wider than the band can stretch
         DoughState(l=0.20, w=0.015, h=0.004, x_h=0.0, y_h=0.0),  # flatter than the minimum press
+        DoughState(l=0.20, w=0.015, h=0.009, x_h=0.0, y_h=0.0),  # the press would reach the tip clearance
     ],
 )
 def test_a_state_that_allows_no_roll_raises_action_error(kind, state):
