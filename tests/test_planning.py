@@ -40,6 +40,7 @@ from dough_cli.planning.base import (
     project_states,
     rollout_one,
 )
+from dough_cli.planning.powell import SequenceCost
 from dough_cli.types import DoughState, RollAction
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -244,6 +245,35 @@ def test_powell_warm_start_and_determinism():
     np.testing.assert_allclose(acts[0], [a.as_array() for a in shifted], atol=1e-12)
     again = p.solve(STATE, GOAL, model, np.random.default_rng(999))
     assert again.actions == first.actions
+
+
+def test_powell_sequence_cost_matches_a_full_rollout_after_any_edit():
+    """Edit one coordinate at a time (as a line search does), several, or none: the cached cost is
+    always the objective of a full vectorised rollout of the current vector."""
+    p = PowellPlanner(ELL_MAX, DELTA_MIN, horizon=5, gamma=0.9, tip_clearance=0.004)
+    cost = SequenceCost(Lengthening(), STATE, GOAL, p)
+    rng = np.random.default_rng(11)
+    x = rng.uniform(0, 1, 10)
+    for _ in range(200):
+        kind = rng.integers(3)
+        if kind == 0:
+            x[rng.integers(10)] = rng.uniform(0, 1)
+        elif kind == 1:
+            x = rng.uniform(0, 1, 10)
+        _, states = rollout(Lengthening(), STATE.lwh, x.reshape(1, 5, 2), ELL_MAX, DELTA_MIN, True, 0.004)
+        assert cost(x) == pytest.approx(-discounted_objective(states, GOAL.lwh, 0.9)[0], abs=1e-14)
+    assert cost.evaluations == 200
+
+
+@pytest.mark.parametrize("horizon", [1, 3, 10])
+def test_powell_cost_reuses_unchanged_steps_without_changing_the_objective(horizon):
+    """The cost function rolls on from the first changed step; at Powell's answer it must equal the
+    objective of a full vectorised rollout of the same sequence."""
+    p = PowellPlanner(ELL_MAX, DELTA_MIN, horizon=horizon, gamma=0.9, tip_clearance=0.004)
+    for state in (STATE, DoughState(l=0.04, w=0.04, h=0.04, x_h=0.0, y_h=0.0)):
+        result = p.solve(state, GOAL, Lengthening(), np.random.default_rng(0))
+        assert result.info["optimiser_objective"] == pytest.approx(result.objective, abs=1e-12)
+        assert result.objective >= result.initial_objective
 
 
 def test_powell_starts_from_the_heuristic_or_the_centre():

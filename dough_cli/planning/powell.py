@@ -31,6 +31,34 @@ from .base import (
 from .heuristic import heuristic_actions
 
 
+class SequenceCost:
+    """-J of a normalised 2H-vector (Powell minimises), rolled out in Python floats.
+
+    A line search along one step's coordinates leaves every earlier step as it was, so each call
+    rolls on from the first step whose (ell, delta) changed since the previous call. The arithmetic
+    is the same as a full rollout, so the numbers are too (tests/test_planning.py)."""
+
+    def __init__(self, model, state, goal, planner: BasePlanner):
+        self.model, self.planner = model, planner
+        self.start = tuple(state.lwh.tolist())
+        self.goal = tuple(goal.lwh.tolist())
+        self.evaluations = 0
+        self._u: list[float] = []
+        self._states: list[tuple[float, float, float]] = []
+
+    def __call__(self, x: np.ndarray) -> float:
+        self.evaluations += 1
+        u = np.asarray(x, dtype=float).tolist()
+        n = 0
+        while n < len(self._states) and u[2 * n : 2 * n + 2] == self._u[2 * n : 2 * n + 2]:
+            n += 1
+        p = self.planner
+        start = self._states[n - 1] if n else self.start
+        tail = rollout_one(self.model, start, u[2 * n :], p.ell_max, p.delta_min, p.tip_clearance)
+        self._u, self._states = u, self._states[:n] + tail
+        return -discounted_objective_one(self._states, self.goal, p.gamma)
+
+
 class PowellPlanner(BasePlanner):
     name = "powell"
 
@@ -96,17 +124,7 @@ class PowellPlanner(BasePlanner):
         self._box(state)
         x0, start = self.initial_point(state, goal, model, previous)
         shape = (1, self.horizon, 2)
-        evaluations = 0
-
-        start_lwh, goal_lwh = tuple(state.lwh.tolist()), tuple(goal.lwh.tolist())
-
-        def cost(x: np.ndarray) -> float:
-            nonlocal evaluations
-            evaluations += 1
-            states = rollout_one(
-                model, start_lwh, x.tolist(), self.ell_max, self.delta_min, self.tip_clearance
-            )
-            return -discounted_objective_one(states, goal_lwh, self.gamma)
+        cost = SequenceCost(model, state, goal, self)
 
         initial_objective = -cost(x0.ravel())
         options = {"xtol": self.xtol, "ftol": self.ftol}
@@ -119,5 +137,9 @@ class PowellPlanner(BasePlanner):
             x = x0.ravel()
         actions, states = self._rollout(model, state, x.reshape(shape), normalised=True)
         objective = float(self._objective(states, goal)[0])
-        info = {"start": start, "iterations": int(res.nit), "message": str(res.message)}
+        evaluations = cost.evaluations
+        info = {
+            "start": start, "iterations": int(res.nit), "message": str(res.message),
+            "optimiser_objective": -float(res.fun),  # what the cost function said at res.x
+        }  # fmt: skip
         return PlanResult(to_actions(actions[0]), states[0], objective, initial_objective, evaluations, info)
