@@ -24,7 +24,8 @@ bench: install
 	$(BIN)/python scripts/bench_plan.py
 
 # Every table and figure of the paper, from nothing: the generated data and results are removed and
-# made again (collect, train, calibrate, every experiment, REPORT.md). EXECUTOR=serial to compare.
+# made again (collect, train, calibrate, every experiment, REPORT.md). EXECUTOR=serial JOBS=1 runs
+# everything in one process at a time, to compare.
 # The steps below `figures` form a graph, run JOBS at a time: while dough A's experiment runs, dough C
 # is trained and the stiffnesses palpated. Each experiment spreads its trials over the cores itself;
 # the palpations share data/calibration/stiffness.json, so they run one after another.

@@ -152,9 +152,9 @@ class ExperimentRun:
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
-# Rough cost of one planning step relative to a random or heuristic one (one simulated roll, about
-# 20 ms): CEM adds about 5 ms per plan, Powell 50-100 ms at H = 10 (docs/method.md).
-_PLAN_COST = {"random": 1.0, "heuristic": 1.0, "cem": 1.3, "powell": 4.0}
+# Rough cost of one step relative to a random or heuristic one (one simulated roll, about 17 ms):
+# a CEM plan adds about 2 ms, a Powell plan about 35 ms at H = 10 (`make bench`).
+_PLAN_COST = {"random": 1.0, "heuristic": 1.0, "cem": 1.1, "powell": 3.0}
 
 
 def expected_cost(spec: TrialSpec) -> float:
