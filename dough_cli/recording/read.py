@@ -1,0 +1,222 @@
+"""Reading sessions back: every row checked, the first bad one named by row and column."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..errors import DataError
+from ..types import DepthFrame
+from .frames import frame_path, load_frame
+from .schema import (
+    COLUMNS,
+    EPISODE_COLUMNS,
+    EPISODES_FILE,
+    FLOAT_COLUMNS,
+    FORMAT,
+    FRAMES_DIR,
+    INT_COLUMNS,
+    META_FILE,
+    NAME_PATTERN,
+    POSITIVE_COLUMNS,
+    TEXT_COLUMNS,
+    TRANSITIONS_FILE,
+)
+
+
+def _read_lines(path: Path, header: tuple[str, ...]) -> tuple[list[str], str | None]:
+    """(complete data lines, cut-off last line or None), after checking the header exactly."""
+    if not path.is_file():
+        raise DataError(f"{path}: file not found; is this a session folder written by `dough collect`?")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged") from None
+    lines = text.split("\n")
+    partial = lines.pop() or None  # text after the last newline: a row the writer did not finish
+    if not lines:
+        raise DataError(f"{path}: no complete header line; expected: {','.join(header)}")
+    got = lines[0].split(",")
+    if tuple(got) != header:
+        for i, want in enumerate(header):
+            if i >= len(got) or got[i] != want:
+                found = repr(got[i]) if i < len(got) else "nothing"
+                raise DataError(
+                    f"{path}: header column {i + 1} is {found}, expected {want!r}; "
+                    f"the header must be exactly: {','.join(header)}"
+                )
+        raise DataError(f"{path}: header has {len(got)} columns, expected {len(header)}: {','.join(header)}")
+    return lines[1:], partial
+
+
+def _bad(path: Path, row: int, column: str, problem: str) -> DataError:
+    return DataError(f"{path}: row {row} (line {row + 1}), column {column}: {problem}")
+
+
+def _parse_row(path: Path, row: int, line: str) -> dict[str, Any]:
+    fields = line.split(",")
+    if len(fields) != len(COLUMNS):
+        raise DataError(
+            f"{path}: row {row} (line {row + 1}) has {len(fields)} fields, expected {len(COLUMNS)}"
+        )
+    values: list[Any] = []
+    for column, text in zip(COLUMNS, fields, strict=True):
+        if column in TEXT_COLUMNS:
+            if not NAME_PATTERN.match(text):
+                raise _bad(path, row, column, f"{text!r} is not a plain name")
+            values.append(text)
+        elif column in INT_COLUMNS:
+            try:
+                value = int(text)
+            except ValueError:
+                raise _bad(path, row, column, f"{text!r} is not an integer") from None
+            if column == "alpha" and value not in (-1, 1):
+                raise _bad(path, row, column, f"{value} must be -1 or 1")
+            if column != "alpha" and value < 0:
+                raise _bad(path, row, column, f"{value} must not be negative")
+            values.append(value)
+        else:
+            try:
+                value = float(text)
+            except ValueError:
+                raise _bad(path, row, column, f"{text!r} is not a number") from None
+            if not math.isfinite(value):
+                raise _bad(path, row, column, f"{text} is not finite")
+            if column in POSITIVE_COLUMNS and value <= 0:
+                raise _bad(path, row, column, f"{text} must be positive (metres)")
+            values.append(value)
+    return dict(zip(COLUMNS, values, strict=True))
+
+
+def _check_follows(path: Path, n: int, cur: dict[str, Any], prev: dict[str, Any] | None) -> None:
+    """Row `n` after row `n - 1`: episodes in order, steps 0, 1, 2, ... within each, one seed per
+    episode, one session, dough and backend per file."""
+    if cur["t_end"] < cur["t_start"]:
+        raise _bad(path, n, "t_end", f"{cur['t_end']} is before t_start {cur['t_start']}")
+    if prev is None:
+        if cur["step"] != 0:
+            raise _bad(path, n, "step", f"the first row must be step 0, found {cur['step']}")
+        return
+    for c in TEXT_COLUMNS:
+        if cur[c] != prev[c]:
+            raise _bad(path, n, c, f"{cur[c]!r} differs from the rows above ({prev[c]!r})")
+    episode, step = cur["episode"], cur["step"]
+    if episode < prev["episode"]:
+        raise _bad(path, n, "episode", f"{episode} comes after episode {prev['episode']}")
+    if episode > prev["episode"] and step != 0:
+        raise _bad(path, n, "step", f"episode {episode} must start at step 0, found {step}")
+    if episode == prev["episode"] and step != prev["step"] + 1:
+        raise _bad(path, n, "step", f"{step} does not follow step {prev['step']} of episode {episode}")
+    if episode == prev["episode"] and cur["seed"] != prev["seed"]:
+        raise _bad(path, n, "seed", f"changes within episode {episode}")
+
+
+def read_transitions(path: Path | str, *, allow_partial: bool = False) -> pd.DataFrame:
+    """Read and validate a transitions.csv: exact header, types, finite values, positive sizes,
+    alpha in {-1, 1}, ordered episodes and steps. Raises DataError naming the file, the first bad
+    row (1-based, header excluded) and column. A cut-off last row (the writer was killed mid-row) is
+    an error unless `allow_partial`, which drops it.
+
+    Returns one row per roll: text columns as str, episode/step/seed/alpha as int64, the rest float64
+    in metres and seconds."""
+    path = Path(path)
+    lines, partial = _read_lines(path, COLUMNS)
+    if partial is not None and not allow_partial:
+        raise DataError(
+            f"{path}: row {len(lines) + 1} is cut off (the writer stopped mid-row); `dough collect --resume "
+            f"{path.parent.name}` repairs the session, or read it with allow_partial=True"
+        )
+    rows: list[dict[str, Any]] = []
+    for n, line in enumerate(lines, start=1):
+        rows.append(_parse_row(path, n, line))
+        _check_follows(path, n, rows[-1], rows[-2] if n > 1 else None)
+    frame = pd.DataFrame(rows, columns=list(COLUMNS))
+    dtypes = {c: "int64" for c in INT_COLUMNS} | {c: "float64" for c in FLOAT_COLUMNS}
+    dtypes |= {c: "str" for c in TEXT_COLUMNS}
+    return frame.astype(dtypes)
+
+
+def read_episodes(path: Path | str) -> pd.DataFrame:
+    """Read episodes.csv (cut-off last line dropped: the writer may have been killed). Columns
+    `EPISODE_COLUMNS`; l_start / l_end are NaN where empty."""
+    path = Path(path)
+    lines, _ = _read_lines(path, EPISODE_COLUMNS)
+    rows = []
+    for n, line in enumerate(lines, start=1):
+        fields = line.split(",")
+        if len(fields) != len(EPISODE_COLUMNS):
+            raise DataError(f"{path}: row {n} has {len(fields)} fields, expected {len(EPISODE_COLUMNS)}")
+        try:
+            episode, seed, rolls = (int(v) for v in fields[:3])
+            l_start, l_end = (float(v) if v else math.nan for v in fields[4:])
+        except ValueError:
+            raise DataError(
+                f"{path}: row {n}: {line!r} does not read as {','.join(EPISODE_COLUMNS)}"
+            ) from None
+        if episode != n - 1:
+            raise DataError(
+                f"{path}: row {n}, column episode: {episode}, expected {n - 1} (episodes in order)"
+            )
+        rows.append((episode, seed, rolls, fields[3], l_start, l_end))
+    return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS)).astype(
+        {
+            "episode": "int64",
+            "seed": "int64",
+            "rolls": "int64",
+            "reason": "str",
+            "l_start": "float64",
+            "l_end": "float64",
+        }
+    )
+
+
+def read_meta(directory: Path | str) -> dict[str, Any]:
+    path = Path(directory) / META_FILE
+    if not path.is_file():
+        raise DataError(f"{path}: not found; {Path(directory)} is not a session folder")
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc}); the file is damaged") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise DataError(f"{path}: not a {FORMAT} session (format {meta.get('format')!r})")
+    return meta
+
+
+class SessionReader:
+    """Read access to one session folder."""
+
+    def __init__(self, directory: Path | str):
+        self.directory = Path(directory)
+        self.meta = read_meta(self.directory)
+
+    def transitions(self, *, allow_partial: bool = False) -> pd.DataFrame:
+        return read_transitions(self.directory / TRANSITIONS_FILE, allow_partial=allow_partial)
+
+    def episodes(self) -> pd.DataFrame:
+        return read_episodes(self.directory / EPISODES_FILE)
+
+    def frame_paths(self) -> list[Path]:
+        return sorted((self.directory / FRAMES_DIR).glob("e*_s*.npz"))
+
+    def frame(self, episode: int, step: int) -> DepthFrame:
+        return load_frame(frame_path(self.directory, episode, step))
+
+
+def load_sessions(
+    root: Path | str, dough: str, *, backend: str | None = None, allow_partial: bool = False
+) -> pd.DataFrame:
+    """Every session of `dough` under `<root>/<backend or any>/<dough>/`, concatenated in sorted
+    folder order (so the result is deterministic). Raises DataError when there is none."""
+    pattern = f"{backend or '*'}/{dough}/*/{TRANSITIONS_FILE}"
+    paths = sorted(Path(root).glob(pattern))
+    if not paths:
+        raise DataError(
+            f"no sessions for dough {dough!r} under {Path(root)}/{pattern.rsplit('/', 1)[0]}; "
+            f"collect some first: dough collect --dough {dough}"
+        )
+    return pd.concat([read_transitions(p, allow_partial=allow_partial) for p in paths], ignore_index=True)

@@ -1,0 +1,146 @@
+"""Names, paths, columns and row records of the session format (see the package docstring)."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..errors import ConfigError, DataError
+from ..types import DoughState, RollAction, Transition
+
+FORMAT = "dough-session/1"
+FRAME_FORMAT = "dough-frame/1"
+
+COLUMNS = (
+    "session", "episode", "step", "dough", "backend", "seed",
+    "l", "w", "h", "x_h", "y_h", "ell", "delta", "alpha",
+    "l_next", "w_next", "h_next", "x_h_next", "y_h_next", "t_start", "t_end",
+)  # fmt: skip
+TEXT_COLUMNS = ("session", "dough", "backend")
+INT_COLUMNS = ("episode", "step", "seed", "alpha")
+FLOAT_COLUMNS = tuple(c for c in COLUMNS if c not in TEXT_COLUMNS + INT_COLUMNS)
+POSITIVE_COLUMNS = ("l", "w", "h", "ell", "delta", "l_next", "w_next", "h_next")
+
+EPISODE_COLUMNS = ("episode", "seed", "rolls", "reason", "l_start", "l_end")
+
+TRANSITIONS_FILE = "transitions.csv"
+EPISODES_FILE = "episodes.csv"
+META_FILE = "meta.json"
+CONFIG_FILE = "config.yaml"
+FRAMES_DIR = "frames"
+
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+
+
+def check_name(what: str, name: str) -> str:
+    """Names become folder names and CSV fields: letters, digits, '.', '_', '-' only."""
+    if not NAME_PATTERN.match(name):
+        raise ConfigError(
+            f"{what} {name!r} cannot name a folder: use 1-100 letters, digits, '.', '_' or '-', "
+            "starting with a letter or digit"
+        )
+    return name
+
+
+def session_path(data_root: Path | str, backend: str, dough: str, session: str) -> Path:
+    """`<data_root>/<backend>/<dough>/<session>`, every part checked to be a plain name."""
+    return (
+        Path(data_root)
+        / check_name("backend", backend)
+        / check_name("dough", dough)
+        / check_name("session", session)
+    )
+
+
+def find_session(data_root: Path | str, ref: str) -> Path:
+    """A session folder from a path to it, or from its name under `<data_root>/*/*/`."""
+    as_path = Path(ref)
+    if (as_path / META_FILE).is_file():
+        return as_path
+    matches = (
+        sorted(p.parent for p in Path(data_root).glob(f"*/*/{ref}/{META_FILE}"))
+        if NAME_PATTERN.match(ref)
+        else []
+    )
+    if not matches:
+        raise DataError(
+            f"no session {ref!r}: neither {as_path / META_FILE} nor {Path(data_root)}/*/*/{ref}/{META_FILE} "
+            "exists; give the session's folder or its name (see --data)"
+        )
+    if len(matches) > 1:
+        raise DataError(
+            f"session name {ref!r} is ambiguous ({', '.join(map(str, matches))}); give the folder"
+        )
+    return matches[0]
+
+
+# ---------------------------------------------------------------------------------------------- rows
+
+
+def format_float(x: float) -> str:
+    """Deterministic, lossless text for a double (Python's shortest round-trip repr)."""
+    return repr(float(x))
+
+
+@dataclass(frozen=True)
+class TransitionRecord:
+    """One row of transitions.csv: a `Transition` and where it belongs."""
+
+    session: str
+    episode: int
+    step: int
+    dough: str
+    backend: str
+    seed: int
+    transition: Transition
+
+    def to_line(self) -> str:
+        """The CSV line without its newline."""
+        t = self.transition
+        s, n, a = t.state, t.next_state, t.action
+        floats = (s.l, s.w, s.h, s.x_h, s.y_h, a.ell, a.delta)
+        floats_next = (n.l, n.w, n.h, n.x_h, n.y_h, t.t_start, t.t_end)
+        fields = [self.session, str(self.episode), str(self.step), self.dough, self.backend, str(self.seed)]
+        fields += (
+            [format_float(v) for v in floats] + [str(int(t.alpha))] + [format_float(v) for v in floats_next]
+        )
+        return ",".join(fields)
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """One row of episodes.csv. `reason` says why the initialisation ended (see `collect`);
+    l_start / l_end are the perceived lengths before the first and after the last roll (m; NaN when
+    the fresh ball could not be perceived)."""
+
+    episode: int
+    seed: int
+    rolls: int
+    reason: str
+    l_start: float
+    l_end: float
+
+    def to_line(self) -> str:
+        def f(x: float) -> str:
+            return "" if math.isnan(x) else format_float(x)
+
+        return ",".join(
+            [str(self.episode), str(self.seed), str(self.rolls), self.reason, f(self.l_start), f(self.l_end)]
+        )
+
+
+def transition_from_row(row: pd.Series | dict[str, Any]) -> Transition:
+    """Rebuild the `Transition` of one row of `read_transitions`."""
+    return Transition(
+        state=DoughState(*(float(row[c]) for c in ("l", "w", "h", "x_h", "y_h"))),
+        action=RollAction(float(row["ell"]), float(row["delta"])),
+        alpha=int(row["alpha"]),
+        next_state=DoughState(*(float(row[f"{c}_next"]) for c in ("l", "w", "h", "x_h", "y_h"))),
+        t_start=float(row["t_start"]),
+        t_end=float(row["t_end"]),
+    )
