@@ -1,17 +1,19 @@
 """Random exploration (paper Sec. IV-C, V-D): roll fresh balls with random actions and record every
 transition, for the dynamics model to learn from.
 
-Per roll: ell ~ U[w, ell_max], delta ~ U[delta_min, h], alpha = +-1 with equal odds, all from one
-generator per initialisation; the hand rolls at the highest point (`roll_motion`).
+Per roll: ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance] (the paper: h), alpha = +-1
+with equal odds, all from one generator per initialisation; the hand rolls at the highest point
+(`roll_motion`).
 
 A session holds `initialisations * rolls_per_init` transitions. An initialisation ends (`REASONS`)
 when it used its `rolls_per_init`, when the total is reached, or early: when the length grew by less
 than `restart.min_gain` over the last `restart.window` rolls (the paper's "progress diminishes"),
 when the log is longer than `restart.max_length`, when no action is allowed (w > ell_max or
-h < delta_min), when the highest point left the workspace, when perception lost the dough, or when
-the backend refused the motion. Further initialisations make up the total. Initialisation i gets
-`SeedSequence(seed, spawn_key=(i,))`: its reset seed and action generator do not depend on how many
-initialisations came before, so the same seed gives the same session byte for byte.
+h - tip_clearance < delta_min), when the highest point left the workspace, when perception lost the
+dough, or when the backend refused the motion. Further initialisations make up the total.
+Initialisation i gets `SeedSequence(seed, spawn_key=(i,))`: its reset seed and action generator do
+not depend on how many initialisations came before, so the same seed gives the same session byte for
+byte.
 
 Resume: completed rows stay. On the simulator the unfinished initialisation is re-run from its seed
 and every recorded row is checked against the re-run (the result equals an uninterrupted session);
@@ -54,7 +56,7 @@ REASONS = {
     "total_reached": "the session reached its total",
     "stalled": "l grew by less than restart.min_gain over the last restart.window rolls",
     "too_long": "l exceeded restart.max_length",
-    "no_action": "no action allowed: w > ell_max or h < delta_min",
+    "no_action": "no action allowed: w > ell_max or h - tip_clearance < delta_min",
     "left_workspace": "the highest point left the workspace",
     "lost": "perception found no dough in the frame",
     "unsafe": "the backend refused the motion (nothing moved)",
@@ -112,7 +114,8 @@ def episode_seeds(session_seed: int, episode: int) -> tuple[int, np.random.Gener
 def sample_action(
     state: DoughState, bounds: ActionBounds, rng: np.random.Generator
 ) -> tuple[RollAction, int]:
-    """The paper's random action: ell ~ U[w, ell_max], delta ~ U[delta_min, h], alpha = +-1."""
+    """The paper's random action: ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance],
+    alpha = +-1."""
     box = state_bounds(state, bounds)
     ell = float(rng.uniform(box.ell_lo, box.ell_hi))
     delta = float(rng.uniform(box.delta_lo, box.delta_hi))

@@ -14,7 +14,7 @@ from .base import Frozen
 
 
 class RandomPlannerConfig(Frozen):
-    """Paper Sec. IV-C: ell ~ U[w, ell_max], delta ~ U[delta_min, h]; needs no model."""
+    """Paper Sec. IV-C: ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance]; needs no model."""
 
     kind: Literal["random"] = "random"
 

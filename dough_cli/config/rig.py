@@ -30,7 +30,7 @@ class WorkspaceConfig(Frozen):
 
 
 class ActionBounds(Frozen):
-    """Global action limits; the state narrows them further (ell >= w, delta <= h)."""
+    """Global action limits; the state narrows them further (ell >= w, delta <= h - tip_clearance)."""
 
     ell_max: float = Field(0.08, gt=0, description="maximum band length = gripper throw (m)")
     delta_min: float = Field(0.005, gt=0, description="minimum press depth, guarantees contact (m)")

@@ -21,7 +21,7 @@ from ..errors import ActionError, ConfigError
 from ..types import ActionBoundsBox, DoughState, RollAction
 
 # Predicted sizes are clipped to at least this (m): a model extrapolating past its data can predict a
-# negative width, and the bounds ell >= w, delta <= h would then mean nothing.
+# negative width, and the bounds ell >= w, delta <= h - tip_clearance would then mean nothing.
 MIN_DIMENSION = 1e-4
 
 

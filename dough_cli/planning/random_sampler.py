@@ -1,4 +1,4 @@
-"""The paper's random sampler (Sec. IV-C): ell ~ U[w, ell_max], delta ~ U[delta_min, h].
+"""The paper's random sampler (Sec. IV-C): ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance].
 
 Used for exploration (data collection, where no model exists yet) and as the baseline policy. It
 plans one action; when a model is given it is used only to report the predicted next state.
