@@ -1,12 +1,14 @@
-"""Time planning: Powell's one-sequence objective against the vectorised rollout it replaced, and
-whole plans of CEM and Powell.
+"""Time planning: Powell's objective and whole optimisation against the vectorised rollout they
+replaced, and whole plans of CEM and Powell.
 
     .venv/bin/python scripts/bench_plan.py [--model data/models/A.json] [--states 20] [--seed 0]
 
 States are drawn from the model's own training sessions (data/sim/<dough>), goals are the paper's
 2-10 in. The objective is timed both ways on the same sequences in the same run: `rollout_one`
 (Python floats, what Powell calls) against `rollout(..., normalised=True)` on a 1-row batch (numpy,
-the baseline), and the two results are checked to agree. Not a test: timings depend on the machine.
+the baseline), and the two results are checked to agree. Then whole scipy Powell optimisations from
+the planner's start, with its cost (`SequenceCost`: Python floats, rolling on from the first changed
+step) against the vectorised objective. Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import minimize
 
 from dough_cli.config import ActionBounds, DoughConfig, load_config
 from dough_cli.dynamics import PolynomialDynamics
@@ -24,6 +27,7 @@ from dough_cli.errors import DoughError
 from dough_cli.geometry import goal_state
 from dough_cli.planning import CEMPlanner, PowellPlanner, discounted_objective, rollout
 from dough_cli.planning.base import discounted_objective_one, rollout_one
+from dough_cli.planning.powell import SequenceCost
 from dough_cli.training import load_training_set
 from dough_cli.types import DoughState
 from dough_cli.units import parse_length
@@ -77,7 +81,26 @@ def main(argv: list[str] | None = None) -> int:
         fast.append(_median_us(one, 50))
         base.append(_median_us(batch, 50))
 
+    # Whole Powell optimisations from the planner's own start: its cost (SequenceCost) against the
+    # vectorised objective it replaced, same options, same start.
     common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
+    powell = PowellPlanner(**common, horizon=args.horizon, gamma=0.9)
+    options = {"xtol": powell.xtol, "ftol": powell.ftol}
+    opt_new, opt_base = [], []
+    for k, i in enumerate(rows):
+        state = DoughState(*data.states[i], x_h=0.0, y_h=0.0)
+        goal = goals[k % len(goals)]
+        x0 = powell.initial_point(state, goal, model, None)[0].ravel()
+
+        def baseline(x, state=state, goal=goal, shape=(1, args.horizon, 2)):
+            _, states = rollout(model, state.lwh, x.reshape(shape), *box, True, bounds.tip_clearance)
+            return -discounted_objective(states, goal.lwh, 0.9)[0]
+
+        for cost, times in ((SequenceCost(model, state, goal, powell), opt_new), (baseline, opt_base)):
+            t0 = time.perf_counter()
+            minimize(cost, x0, method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
+            times.append((time.perf_counter() - t0) * 1e3)
+
     planners = {
         "powell": PowellPlanner(**common, horizon=args.horizon, gamma=0.9),
         "cem": CEMPlanner(**common, horizon=args.horizon, gamma=0.9),
@@ -95,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"objective of one sequence: rollout_one {np.median(fast):.1f} us, vectorised rollout (baseline) "
         f"{np.median(base):.1f} us -> {np.median(base) / np.median(fast):.2f}x faster (median)"
+    )
+    print(
+        f"Powell optimisation: SequenceCost {np.median(opt_new):.1f} ms, vectorised objective (baseline) "
+        f"{np.median(opt_base):.1f} ms -> {np.median(opt_base) / np.median(opt_new):.2f}x faster (median)"
     )
     for name, times in plan_ms.items():
         print(f"{name:>7} plan: median {np.median(times):.1f} ms, p90 {np.percentile(times, 90):.1f} ms")
