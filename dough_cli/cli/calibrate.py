@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ..backends import make_backend
 from ..config import DoughConfig
@@ -22,7 +21,7 @@ from ..stiffness import (
     palpate_dough,
     save_estimate,
 )
-from .common import ConfigsOption, DataOption, SetOption, err_console, handles_errors
+from .common import ConfigsOption, DataOption, SetOption, handles_errors, progress_bar
 
 HELP = (
     "Stiffness by palpation (paper Sec. IV-G).\n\n"
@@ -33,12 +32,6 @@ HELP = (
     "deflect; stiffness = h(ell, delta - deflection) / deflection. Prints the mean and spread in N/mm "
     "and stores them in DATA/calibration/stiffness.json (read by `dough roll --init stiffness`)."
 )
-
-
-def _progress(label: str) -> Progress:
-    return Progress(
-        TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console
-    )
 
 
 @handles_errors
@@ -70,9 +63,9 @@ def command(
         grid = cfg.force
         with (
             make_backend(cfg.backend, dough_cfg, cfg.bounds, cfg.workspace) as backend,
-            _progress("indenter") as bar,
+            progress_bar() as bar,
         ):
-            task = bar.add_task("", total=len(grid.ells) * len(grid.deltas) * grid.repeats)
+            task = bar.add_task("indenter", total=len(grid.ells) * len(grid.deltas) * grid.repeats)
             model, data_path, model_path = calibrate_force_model(
                 backend, grid.ells, grid.deltas, grid.repeats, out_dir,
                 progress=lambda done, total: bar.update(task, completed=done),
@@ -89,8 +82,8 @@ def command(
             typer.echo(f"  ell {ell * 1e3:4.0f} mm: {row}")
         return
     model = ForceModel.load(out_dir / "force_model.json")
-    with _progress(f"palpating {dough}") as bar:
-        task = bar.add_task("", total=cfg.palpation.repeats)
+    with progress_bar() as bar:
+        task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
         estimate = palpate_dough(
             cfg,
             dough_cfg,

@@ -8,20 +8,19 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from ..collect import CollectProgress, collect, default_session_name, resume_target
 from ..config.collect import load_collect_config
 from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
-from .common import ConfigsOption, DataOption, SeedOption, SetOption, err_console, handles_errors
+from .common import (
+    ConfigsOption,
+    DataOption,
+    SeedOption,
+    SetOption,
+    handles_errors,
+    progress_bar,
+)
 
 HELP = (
     "Roll fresh dough balls with random actions and record every transition (paper Sec. V-D).\n\n"
@@ -96,15 +95,7 @@ def command(
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + list(overrides or []))
         data_root, name = data, session or default_session_name(cfg)
 
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=not err_console.is_terminal,
-    ) as bar:
+    with progress_bar() as bar:
         task = bar.add_task(f"{name}", total=cfg.protocol.total)
 
         def show(p: CollectProgress) -> None:

@@ -9,6 +9,14 @@ from typing import Annotated, TypeVar
 
 import typer
 from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from ..errors import DoughError
 
@@ -16,6 +24,20 @@ F = TypeVar("F", bound=Callable[..., object])
 
 # Progress and diagnostics go to stderr so stdout carries only results (summary lines, tables).
 err_console = Console(stderr=True)
+
+
+def progress_bar() -> Progress:
+    """The one progress bar every long command shows on stderr: label, bar, n/N, elapsed, remaining.
+    Hidden when stderr is not a terminal (logs, CI, `make figures`), so output stays one line a result."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        disable=not err_console.is_terminal,
+    )
 
 ConfigsOption = Annotated[
     Path,

@@ -7,21 +7,13 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import typer
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from ..config.experiments import ActionsExperiment, load_experiment
 from ..config.project import resolve_config
 from ..errors import ConfigError
 from ..experiments.runner import TrialResult, run_experiment, write_outputs
 from ..experiments.tables import FAILED_TRIALS_RULE
-from .common import err_console, handles_errors
+from .common import handles_errors, progress_bar
 
 HELP = (
     "Run an experiment of the paper (Sec. VI): every condition x goal x trial of an experiment file "
@@ -145,15 +137,7 @@ def command(
         typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
         return
 
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        disable=not err_console.is_terminal,
-    ) as bar:
+    with progress_bar() as bar:
         task = bar.add_task(f"{cfg.name}", total=None)
 
         def show(done: int, total: int, last: TrialResult | None) -> None:
