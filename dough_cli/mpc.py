@@ -9,12 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .backends.base import Backend, roll_motion
+from .backends.base import Backend, roll_motion, state_bounds
 from .config import ActionBounds, WorkspaceConfig
 from .config.planning import RollConfig
 from .dynamics import Predictor
 from .errors import PerceptionError
-from .planning import BasePlanner, action_box, goal_distance, goal_reached, overshot
+from .planning import BasePlanner, goal_distance, goal_reached, overshot
 from .training import TrainingSet, fit_model
 from .types import DepthFrame, DoughState, EpisodeResult, RollAction, Transition
 
@@ -89,8 +89,8 @@ def run_episode(
     """Roll one fresh dough towards `goal` and return every step and the outcome.
 
     The episode ends with `result.reason` one of REASONS: reached (distance < epsilon), or failed:
-    overshot (past the goal length; rolling only lengthens), no_action (w > ell_max), lost_from_view
-    (perception found no dough), step_cap (max_steps).
+    overshot (past the goal length; rolling only lengthens), no_action (`state_bounds` allows no roll),
+    lost_from_view (perception found no dough), step_cap (max_steps).
     """
     backend_seed, plan_seed = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(plan_seed)
@@ -114,8 +114,8 @@ def run_episode(
         if len(steps) >= cfg.max_steps:
             reason = "step_cap"
             break
-        if not action_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance).feasible:
-            reason = "no_action"  # w > ell_max: the dough became a slab
+        if not state_bounds(state, bounds).feasible:
+            reason = "no_action"  # w > ell_max or too thin to press: the dough became a slab
             break
         t0 = time.perf_counter()
         plan = planner.plan(state, goal, current, rng, previous)
