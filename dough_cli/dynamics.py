@@ -18,6 +18,7 @@ import itertools
 import json
 import math
 import operator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -38,14 +39,18 @@ class Predictor(Protocol):
     def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray: ...
 
 
-def predict_one(model: Predictor, state, action) -> tuple[float, float, float]:
-    """One next (l, w, h) in Python floats: the model's own `predict_one` where it has one, else
-    `predict` on 1-row arrays."""
+def one_step(model: Predictor) -> Callable[[Any, Any], tuple[float, float, float]]:
+    """(state, action) -> next (l, w, h) in Python floats: the model's own `predict_one` where it
+    has one, else `predict` on 1-row arrays. Look it up once, outside a loop of steps."""
     fast = getattr(model, "predict_one", None)
     if fast is not None:
-        return fast(state, action)
-    nxt = model.predict(np.array([state], dtype=float), np.array([action], dtype=float))[0]
-    return float(nxt[0]), float(nxt[1]), float(nxt[2])
+        return fast
+
+    def slow(state, action) -> tuple[float, float, float]:
+        nxt = model.predict(np.array([state], dtype=float), np.array([action], dtype=float))[0]
+        return float(nxt[0]), float(nxt[1]), float(nxt[2])
+
+    return slow
 
 
 @runtime_checkable
@@ -396,6 +401,6 @@ class BlendedDynamics:
 
     def predict_one(self, state, action) -> tuple[float, float, float]:
         """predict() for one state and action, in Python floats (see PolynomialDynamics.predict_one)."""
-        a = predict_one(self.hydrated, state, action)
-        b = predict_one(self.dry, state, action)
+        a = one_step(self.hydrated)(state, action)
+        b = one_step(self.dry)(state, action)
         return tuple((1.0 - self.beta) * u + self.beta * v for u, v in zip(a, b, strict=True))

@@ -16,7 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..dynamics import Predictor, predict_one
+from ..dynamics import Predictor, one_step
 from ..errors import ActionError, ConfigError
 from ..types import ActionBoundsBox, DoughState, RollAction
 
@@ -128,13 +128,14 @@ def rollout_one(
     (ell, delta) of each step in turn. Returns the H predicted states. Same bounds, clipping and
     projection as `rollout`; agrees with it to rounding (tests/test_planning.py)."""
     l, w, h = (float(v) for v in state)
+    step = one_step(model)
     states = []
     for n in range(0, len(u), 2):
         ell_lo = min(w, ell_max)
         delta_hi = max(h - tip_clearance, delta_min)
         ell = ell_lo + min(max(u[n], 0.0), 1.0) * (ell_max - ell_lo)
         delta = delta_min + min(max(u[n + 1], 0.0), 1.0) * (delta_hi - delta_min)
-        l, w, h = predict_one(model, (l, w, h), (ell, delta))
+        l, w, h = step((l, w, h), (ell, delta))
         l, w, h = max(l, MIN_DIMENSION), max(w, MIN_DIMENSION), max(h, MIN_DIMENSION)
         if w > l:
             l, w = w, l
