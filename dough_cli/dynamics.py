@@ -17,7 +17,6 @@ import hashlib
 import itertools
 import json
 import math
-import operator
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -40,8 +39,12 @@ class Predictor(Protocol):
 
 
 def one_step(model: Predictor) -> Callable[[Any, Any], tuple[float, float, float]]:
-    """(state, action) -> next (l, w, h) in Python floats: the model's own `predict_one` where it
-    has one, else `predict` on 1-row arrays. Look it up once, outside a loop of steps."""
+    """(state, action) -> next (l, w, h) in Python floats: the model's `scalar_predictor()` or
+    `predict_one` where it has one, else `predict` on 1-row arrays. Look it up once, outside a loop
+    of steps."""
+    compiled = getattr(model, "scalar_predictor", None)
+    if compiled is not None:
+        return compiled()
     fast = getattr(model, "predict_one", None)
     if fast is not None:
         return fast
@@ -152,6 +155,37 @@ def _check_training_arrays(
     return s, a, s1, w
 
 
+def _compile_scalar_predictor(
+    mean: list[float],
+    scale: list[float],
+    monomials: list[tuple[int, ...]],
+    coef: list[list[float]],
+    intercept: list[float],
+) -> Callable[[Any, Any], tuple[float, float, float]]:
+    """A Python function (state, action) -> next (l, w, h) with the model's numbers written in as
+    literals. Powell calls it hundreds of thousands of times per experiment, and straight-line
+    arithmetic on locals and constants is 3x faster than looping over lists of coefficients. It is
+    the same arithmetic, in the same order, as summing products left to right (feature 0 first), so
+    it gives the same floats bit for bit (tests/test_dynamics.py). Floats are written with repr,
+    which round-trips exactly."""
+    names = ("l", "w", "h", "ell", "delta")
+    lines = ["def predict_one(state, action):", "    l, w, h = state", "    ell, delta = action"]
+    lines += [
+        f"    z{i} = ({v} - {m!r}) / {k!r}"
+        for i, (v, m, k) in enumerate(zip(names, mean, scale, strict=True))
+    ]
+    lines += [f"    f{n} = " + " * ".join(f"z{i}" for i in index) for n, index in enumerate(monomials)]
+    feats = [f"z{i}" for i in range(len(names))] + [f"f{n}" for n in range(len(monomials))]
+    outputs = [
+        f"{v} + ({b!r} + (" + " + ".join(f"{c!r} * {f}" for c, f in zip(row, feats, strict=True)) + "))"
+        for v, row, b in zip(names[:3], coef, intercept, strict=True)
+    ]
+    lines.append(f"    return ({', '.join(outputs)})")
+    namespace: dict[str, Any] = {}
+    exec(compile("\n".join(lines), "<PolynomialDynamics.predict_one>", "exec"), namespace)  # noqa: S102
+    return namespace["predict_one"]
+
+
 class PolynomialDynamics:
     """Paper model: next - state = intercept + coef @ features(z), z = (x - input_mean) / input_scale,
     x = (l, w, h, ell, delta) in metres, features = all monomials of z up to `degree` (no bias).
@@ -165,7 +199,7 @@ class PolynomialDynamics:
         if not 1 <= int(degree) <= 4:
             raise ConfigError(f"dynamics degree: {degree} is not supported; use 1 to 4 (the paper uses 2)")
         self.degree = int(degree)
-        self._scalar: tuple | None = None  # predict_one's coefficients as Python floats, built on first use
+        self._scalar: Callable | None = None  # scalar_predictor(), built on first use
 
     # -- fitting -----------------------------------------------------------------------------------
     def fit(self, states, actions, next_states, sample_weight=None) -> PolynomialDynamics:
@@ -225,8 +259,13 @@ class PolynomialDynamics:
         """predict() for one state (l, w, h) and one action (ell, delta), in Python floats (m).
 
         Powell evaluates one sequence at a time, and on 1-row arrays numpy spends most of its time
-        in per-call overhead; this is about 3x faster there. Same arithmetic as predict() except
-        the order of the final sums, so the two agree to rounding (tests/test_dynamics.py)."""
+        in per-call overhead. Same arithmetic as predict() except the order of the final sums, so the
+        two agree to rounding (tests/test_dynamics.py)."""
+        return self.scalar_predictor()(state, action)
+
+    def scalar_predictor(self) -> Callable[[Any, Any], tuple[float, float, float]]:
+        """predict_one as a plain function of (state, action), built once per fit: see
+        `_compile_scalar_predictor`."""
         if self._scalar is None:
             self._require_fitted()
             monomials = [
@@ -234,20 +273,11 @@ class PolynomialDynamics:
                 for d in range(2, self.degree + 1)
                 for row in _monomial_index(len(INPUT_NAMES), d)
             ]
-            self._scalar = (
+            self._scalar = _compile_scalar_predictor(
                 self.input_mean_.tolist(), self.input_scale_.tolist(), monomials,
                 self.coef_.tolist(), self.intercept_.tolist(),
             )  # fmt: skip
-        mean, scale, monomials, coef, intercept = self._scalar
-        x = (*state, *action)
-        z = [(v - m) / k for v, m, k in zip(x, mean, scale, strict=True)]
-        if self.degree == 2:
-            feats = z + [z[i] * z[j] for i, j in monomials]
-        else:
-            feats = z + [math.prod([z[i] for i in index]) for index in monomials]
-        l, w, h = state
-        dl, dw, dh = (b + sum(map(operator.mul, row, feats)) for row, b in zip(coef, intercept, strict=True))
-        return l + dl, w + dw, h + dh
+        return self._scalar
 
     # -- persistence -------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -401,6 +431,16 @@ class BlendedDynamics:
 
     def predict_one(self, state, action) -> tuple[float, float, float]:
         """predict() for one state and action, in Python floats (see PolynomialDynamics.predict_one)."""
-        a = one_step(self.hydrated)(state, action)
-        b = one_step(self.dry)(state, action)
-        return tuple((1.0 - self.beta) * u + self.beta * v for u, v in zip(a, b, strict=True))
+        return self.scalar_predictor()(state, action)
+
+    def scalar_predictor(self) -> Callable[[Any, Any], tuple[float, float, float]]:
+        """predict_one as a plain function, over the components' own fast paths."""
+        hydrated, dry = one_step(self.hydrated), one_step(self.dry)
+        keep, beta = 1.0 - self.beta, self.beta
+
+        def predict_one(state, action) -> tuple[float, float, float]:
+            al, aw, ah = hydrated(state, action)
+            bl, bw, bh = dry(state, action)
+            return keep * al + beta * bl, keep * aw + beta * bw, keep * ah + beta * bh
+
+        return predict_one

@@ -20,7 +20,6 @@ from .geometry import goal_state
 from .mpc import Episode, StepRecord, run_episode
 from .perception.features import extract_state
 from .planning import make_planner
-from .plots import plot_episode
 from .recording import EpisodeRecord, SessionWriter, TransitionRecord, check_name, session_path
 from .runs import build_manifest
 from .stiffness import estimated_stiffness
@@ -137,6 +136,8 @@ def roll(
 ) -> RollOutcome:
     """Run the episode, write `<results>/<backend>/<dough>/<session>/` (meta.json, transitions.csv,
     episodes.csv, frames/, episode.png) and return what happened."""
+    from .plots import plot_episode  # here, not at the top: `dough compare` workers never draw
+
     planner = make_planner(job.roll, job.bounds)
     if planner.needs_model and initial.model is None:
         raise ConfigError(f"planner {planner.name} needs a model: pass --model NAME (e.g. --model A)")

@@ -236,6 +236,33 @@ def test_predict_one_matches_the_vectorised_predict(data, degree):
     assert model.predict_one(tuple(s[0]), tuple(a[0]))[0] == pytest.approx(model.predict(s[:1], a[:1])[0, 0])
 
 
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_predict_one_is_bit_for_bit_the_left_to_right_sum(data, degree):
+    """The compiled predictor must give exactly the floats of the plain formula (the committed
+    results were made with it): features in scikit-learn's order, products summed from feature 0."""
+    import itertools
+    import math
+    import operator
+
+    s, a, s1 = data
+    model = PolynomialDynamics(degree).fit(s, a, s1)
+    mean, scale = model.input_mean_.tolist(), model.input_scale_.tolist()
+    coef, intercept = model.coef_.tolist(), model.intercept_.tolist()
+    monomials = [m for d in range(2, degree + 1) for m in itertools.combinations_with_replacement(range(5), d)]
+
+    def reference(state, action):
+        z = [(v - m) / k for v, m, k in zip((*state, *action), mean, scale, strict=True)]
+        feats = z + [math.prod([z[i] for i in m]) for m in monomials]
+        return tuple(
+            x + (b + sum(map(operator.mul, row, feats)))
+            for x, row, b in zip(state, coef, intercept, strict=True)
+        )
+
+    for x, u in zip(s[:200], a[:200], strict=True):
+        state, action = tuple(x.tolist()), tuple(u.tolist())
+        assert model.predict_one(state, action) == reference(state, action)
+
+
 def test_blended_predict_one_matches_predict(data):
     s, a, s1 = data
     f1 = PolynomialDynamics().fit(s, a, s1)

@@ -4,21 +4,65 @@ executor and resumed after a crash, their tables, and figures drawn like the pap
 Layer 6: uses the workflows (mpc, rolling, stiffness) and everything below; only the CLI uses it.
 """
 
-from .actions import ActionsResult, action_trends, run_actions
-from .executors import EXECUTORS, execute
-from .plan import ModelSpec, TrialSpec, plan_trials, resolve_conditions, trial_seed
-from .runner import ExperimentRun, TrialResult, run_experiment, run_trial, write_outputs
-from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
-from .tables import (
-    FAILED_TRIALS_RULE,
-    PercentComparison,
-    add_counted_steps,
-    percent_fewer_steps,
-    read_steps,
-    read_trials,
-    summarise,
-    t_half_width,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# Imported on first use (PEP 562): a `dough compare` worker process needs only the runner, not the
+# tables' scipy.stats and pandas or the figures' matplotlib, and it starts once per core.
+_SOURCES = {
+    "ActionsResult": "actions",
+    "action_trends": "actions",
+    "run_actions": "actions",
+    "EXECUTORS": "executors",
+    "execute": "executors",
+    "ModelSpec": "plan",
+    "TrialSpec": "plan",
+    "plan_trials": "plan",
+    "resolve_conditions": "plan",
+    "trial_seed": "plan",
+    "ExperimentRun": "runner",
+    "TrialResult": "runner",
+    "run_experiment": "runner",
+    "run_trial": "runner",
+    "write_outputs": "runner",
+    "STEP_COLUMNS": "store",
+    "TIMING_COLUMNS": "store",
+    "TRIAL_COLUMNS": "store",
+    "FAILED_TRIALS_RULE": "tables",
+    "PercentComparison": "tables",
+    "add_counted_steps": "tables",
+    "percent_fewer_steps": "tables",
+    "read_steps": "tables",
+    "read_trials": "tables",
+    "summarise": "tables",
+    "t_half_width": "tables",
+}
+
+if TYPE_CHECKING:
+    from .actions import ActionsResult, action_trends, run_actions
+    from .executors import EXECUTORS, execute
+    from .plan import ModelSpec, TrialSpec, plan_trials, resolve_conditions, trial_seed
+    from .runner import ExperimentRun, TrialResult, run_experiment, run_trial, write_outputs
+    from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
+    from .tables import (
+        FAILED_TRIALS_RULE,
+        PercentComparison,
+        add_counted_steps,
+        percent_fewer_steps,
+        read_steps,
+        read_trials,
+        summarise,
+        t_half_width,
+    )
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _SOURCES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_SOURCES[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "EXECUTORS",

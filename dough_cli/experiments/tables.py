@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from ..errors import DataError
 from ..runs import write_atomic
@@ -56,6 +55,8 @@ def t_half_width(values: Sequence[float] | np.ndarray, confidence: float = 0.95)
     if x.size < 2:
         return math.nan
     sem = float(np.std(x, ddof=1)) / math.sqrt(x.size)
+    from scipy import stats  # slow to import; only the tables need it
+
     return float(stats.t.ppf(0.5 + confidence / 2, x.size - 1)) * sem
 
 
