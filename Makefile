@@ -26,14 +26,17 @@ bench: install
 # Every table and figure of the paper, from nothing: the generated data and results are removed and
 # made again (collect, train, calibrate, every experiment, REPORT.md). EXECUTOR=serial JOBS=1 runs
 # everything in one process at a time, to compare.
-# The steps below `figures` form a graph, run JOBS at a time: while dough A's experiment runs, dough C
-# is trained and the stiffnesses palpated. Each experiment spreads its trials over the cores itself;
-# the palpations share data/calibration/stiffness.json, so they run one after another.
+# The steps below `figures` form a graph, run JOBS at a time: the stiffnesses are palpated while the
+# two doughs are collected. Then one `dough compare` runs the trials of all three experiments in one
+# pool of processes (one per core, longest trials first), so no core idles between experiments and
+# none is shared by two pools. The palpations share data/calibration/stiffness.json, so they run one
+# after another.
 EXECUTOR ?= process
-JOBS ?= 2
+JOBS ?= 3
 DOUGH := $(BIN)/dough
+EXPERIMENTS := fig2_planners fig3a_fixed_vs_iterative fig3b_stiffness_init fig4_actions
 FIGURE_STEPS := fig-collect-A fig-collect-C fig-train-A fig-train-C fig-force fig-palpate \
-	fig2 fig3a fig3b fig4 fig-report
+	fig-trials fig-report
 .PHONY: $(FIGURE_STEPS)
 
 figures: install
@@ -52,15 +55,9 @@ fig-force:
 	$(DOUGH) calibrate-stiffness --force-model
 fig-palpate: fig-force
 	for d in C W2 B W4 A; do $(DOUGH) calibrate-stiffness --dough $$d || exit 1; done
-fig2: fig-train-A
-	$(DOUGH) compare fig2_planners --executor $(EXECUTOR)
-fig3a: fig-train-A fig-train-C
-	$(DOUGH) compare fig3a_fixed_vs_iterative --executor $(EXECUTOR)
-fig3b: fig-train-A fig-train-C fig-palpate
-	$(DOUGH) compare fig3b_stiffness_init --executor $(EXECUTOR)
-fig4: fig3a fig3b
-	$(DOUGH) compare fig4_actions
-fig-report: fig2 fig4 fig-palpate
+fig-trials: fig-palpate fig-train-A fig-train-C
+	$(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
+fig-report: fig-trials
 	$(BIN)/python -m dough_cli.experiments.report
 
 clean:

@@ -248,7 +248,8 @@ def test_predict_one_is_bit_for_bit_the_left_to_right_sum(data, degree):
     model = PolynomialDynamics(degree).fit(s, a, s1)
     mean, scale = model.input_mean_.tolist(), model.input_scale_.tolist()
     coef, intercept = model.coef_.tolist(), model.intercept_.tolist()
-    monomials = [m for d in range(2, degree + 1) for m in itertools.combinations_with_replacement(range(5), d)]
+    pairs = itertools.combinations_with_replacement
+    monomials = [m for d in range(2, degree + 1) for m in pairs(range(5), d)]
 
     def reference(state, action):
         z = [(v - m) / k for v, m, k in zip((*state, *action), mean, scale, strict=True)]

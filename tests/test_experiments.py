@@ -29,6 +29,7 @@ from dough_cli.experiments import (
     read_trials,
     run_actions,
     run_experiment,
+    run_experiments,
     summarise,
     trial_seed,
     write_outputs,
@@ -115,6 +116,23 @@ def test_the_process_executor_writes_the_same_files_as_serial(serial_run, data_r
         assert deterministic_text(out.directory / name) == deterministic_text(first.directory / name), name
     # Only the wall-clock columns may differ; endings.csv has none and is byte-identical.
     assert (out.directory / "endings.csv").read_bytes() == (first.directory / "endings.csv").read_bytes()
+
+
+def test_experiments_sharing_one_pool_write_what_each_writes_alone(serial_run, data_root, tmp_path):
+    path, first = serial_run
+    other = write_yaml(tmp_path / "tiny2.yaml", {**TINY, "name": "tiny2", "seed": 12, "trials": 1})
+    alone = run(other, tmp_path / "alone", data_root)
+    together = [(load_experiment(p, configs_dir=CONFIGS), str(p)) for p in (path, other)]
+    runs = run_experiments(
+        together, configs_dir=CONFIGS, data_root=data_root, results_root=tmp_path / "shared",
+        executor="process", workers=2,
+    )  # fmt: skip
+    assert [(r.directory.name, r.executed, r.total) for r in runs] == [("tiny", 4, 4), ("tiny2", 2, 2)]
+    for run_, reference in zip(runs, (first, alone), strict=True):
+        for name in FILES:
+            assert deterministic_text(run_.directory / name) == deterministic_text(reference.directory / name)
+    with pytest.raises(ConfigError, match="each may be named once"):
+        run_experiments(together[:1] * 2, configs_dir=CONFIGS, data_root=data_root, results_root=tmp_path)
 
 
 def test_the_ray_executor_writes_the_same_files_as_serial(serial_run, data_root, tmp_path):
@@ -323,3 +341,8 @@ def test_cli_help_and_a_run(serial_run, tmp_path, data_root):
     )
     refused = runner.invoke(app, [str(actions), "--executor", "process", "--results", str(tmp_path)])
     assert refused.exit_code == 2 and "runs no trials" in refused.output
+    # Several files in one command: the trials first (one pool), then the actions drawn from them.
+    elsewhere = ["--data", str(data_root), "--results", str(tmp_path / "both"), "--configs", str(CONFIGS)]
+    both = runner.invoke(app, [str(actions), str(path), *elsewhere, "--trials", "1", "-x", "process"])
+    assert both.exit_code == 0, both.output
+    assert both.output.index("tiny: 2 trials run") < both.output.index("acts:")

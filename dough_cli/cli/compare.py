@@ -11,7 +11,7 @@ import typer
 from ..config.experiments import ActionsExperiment, load_experiment
 from ..config.project import resolve_config
 from ..errors import ConfigError
-from ..experiments.runner import TrialResult, run_experiment, write_outputs
+from ..experiments.runner import TrialResult, run_experiments, write_outputs
 from ..experiments.tables import FAILED_TRIALS_RULE
 from .common import handles_errors, progress_bar
 
@@ -19,7 +19,9 @@ HELP = (
     "Run an experiment of the paper (Sec. VI): every condition x goal x trial of an experiment file "
     "(a name in CONFIGS/experiments/, e.g. fig2_planners, or a path), each trial an MPC episode on a "
     "fresh ball with its own seed, derived from the experiment's seed and its (condition, goal, "
-    "trial) index.\n\n"
+    "trial) index. Several files run their trials together on one executor (`dough compare "
+    "fig2_planners fig3a_fixed_vs_iterative -x process`), which keeps every core busy to the end; "
+    "each still gets its own folder and the same files as when run alone.\n\n"
     "Writes RESULTS/<experiment>/: trials.csv (one row per trial), steps.csv (every step), "
     "endings.csv (why each trial ended), summary.csv (mean steps with a 95 % CI and success rate per "
     "condition and goal), README.md, experiment.json and <experiment>.png. "
@@ -65,10 +67,11 @@ def _print_summary(summary) -> None:
 @handles_errors
 def command(
     config: Annotated[
-        str,
+        list[str],
         typer.Argument(
             metavar="CONFIG",
-            help="Experiment: a name in CONFIGS/experiments/ (fig2_planners) or a YAML path.",
+            help="Experiments: names in CONFIGS/experiments/ (fig2_planners) or YAML paths. Actions "
+            "experiments (fig4_actions) run after the others.",
         ),
     ],
     executor: Annotated[
@@ -123,51 +126,62 @@ def command(
         Path, typer.Option("--results", metavar="DIR", help="Results go to DIR/<experiment>/.")
     ] = Path("results"),
 ) -> None:
-    path = resolve_config("experiments", config, configs)
-    cfg = load_experiment(path, configs_dir=configs, overrides=overrides or [])
-    if isinstance(cfg, ActionsExperiment):
+    loaded = []
+    for name in config:
+        path = resolve_config("experiments", name, configs)
+        loaded.append((path, load_experiment(path, configs_dir=configs, overrides=overrides or [])))
+    runs = [(cfg, str(path)) for path, cfg in loaded if not isinstance(cfg, ActionsExperiment)]
+    drawings = [(path, cfg) for path, cfg in loaded if isinstance(cfg, ActionsExperiment)]
+    if not runs:
         given = {"--executor": executor != "serial", "--workers": workers, "--address": address,
                  "--trials": trials}  # fmt: skip
         used = [flag for flag, value in given.items() if value]
         if used:
-            raise ConfigError(f"{path}: an actions experiment runs no trials; drop {', '.join(used)}")
+            paths = ", ".join(str(path) for path, _ in drawings)
+            raise ConfigError(f"{paths}: an actions experiment runs no trials; drop {', '.join(used)}")
+    if runs:
+        _run_trials(runs, configs, data, results, executor, workers, address, trials)
+    for _, cfg in drawings:
         from ..experiments.actions import run_actions
 
         out = run_actions(cfg, results)
         typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
-        return
 
+
+def _run_trials(runs, configs, data, results, executor, workers, address, trials) -> None:
+    names = ", ".join(cfg.name for cfg, _ in runs)
     with progress_bar() as bar:
-        task = bar.add_task(f"{cfg.name}", total=None)
+        task = bar.add_task(names, total=None)
 
         def show(done: int, total: int, last: TrialResult | None) -> None:
-            what = cfg.name
+            what = names
             if last is not None:
                 t = last.trial
-                what += f" {t['condition']}/{t['dough']} {t['goal_in']:g} in #{t['trial']}"
+                what = f"{t['experiment']} {t['condition']}/{t['dough']} {t['goal_in']:g} in #{t['trial']}"
             bar.update(task, completed=done, total=total, description=what)
 
         try:
-            run = run_experiment(
-                cfg, source=str(path), configs_dir=configs, data_root=data, results_root=results,
-                executor=executor, workers=workers, address=address, trials=trials, progress=show,
-                argv=sys.argv,
+            finished = run_experiments(
+                runs, configs_dir=configs, data_root=data, results_root=results, executor=executor,
+                workers=workers, address=address, trials=trials, progress=show, argv=sys.argv,
             )  # fmt: skip
         except KeyboardInterrupt:
+            folders = ", ".join(str(results / cfg.name) for cfg, _ in runs)
             typer.echo(
-                f"interrupted; every finished trial is in {results / cfg.name}/trials.csv: rerun the same "
+                f"interrupted; every finished trial is in trials.csv of {folders}: rerun the same "
                 "command to continue",
                 err=True,
             )
             raise typer.Exit(code=130) from None
 
-    for warning in run.warnings:
-        typer.echo(f"warning: {warning}", err=True)
-    summary_path, summary, figure = write_outputs(cfg, run.directory)
-    dropped = f", {run.dropped} cut-off trials of a killed run redone" if run.dropped else ""
-    typer.echo(
-        f"{cfg.name}: {run.executed} trials run, {run.skipped} already done{dropped} ({executor}) -> "
-        f"{run.directory}"
-    )
-    _print_summary(summary)
-    typer.echo(f"summary: {summary_path}" + (f"  figure: {figure}" if figure else ""))
+    for (cfg, _), run in zip(runs, finished, strict=True):
+        for warning in run.warnings:
+            typer.echo(f"warning: {warning}", err=True)
+        summary_path, summary, figure = write_outputs(cfg, run.directory)
+        dropped = f", {run.dropped} cut-off trials of a killed run redone" if run.dropped else ""
+        typer.echo(
+            f"{cfg.name}: {run.executed} trials run, {run.skipped} already done{dropped} ({executor}) -> "
+            f"{run.directory}"
+        )
+        _print_summary(summary)
+        typer.echo(f"summary: {summary_path}" + (f"  figure: {figure}" if figure else ""))

@@ -23,6 +23,7 @@ _SOURCES = {
     "ExperimentRun": "runner",
     "TrialResult": "runner",
     "run_experiment": "runner",
+    "run_experiments": "runner",
     "run_trial": "runner",
     "write_outputs": "runner",
     "STEP_COLUMNS": "store",
@@ -42,7 +43,14 @@ if TYPE_CHECKING:
     from .actions import ActionsResult, action_trends, run_actions
     from .executors import EXECUTORS, execute
     from .plan import ModelSpec, TrialSpec, plan_trials, resolve_conditions, trial_seed
-    from .runner import ExperimentRun, TrialResult, run_experiment, run_trial, write_outputs
+    from .runner import (
+        ExperimentRun,
+        TrialResult,
+        run_experiment,
+        run_experiments,
+        run_trial,
+        write_outputs,
+    )
     from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
     from .tables import (
         FAILED_TRIALS_RULE,
@@ -86,6 +94,7 @@ __all__ = [
     "resolve_conditions",
     "run_actions",
     "run_experiment",
+    "run_experiments",
     "run_trial",
     "summarise",
     "t_half_width",

@@ -1,8 +1,9 @@
 """`dough compare`: run every trial of an experiment not yet on disk, on any executor.
 
 `run_trial` is the pure function each executor calls: one spec in, one finished trial's rows out.
-`run_experiment` plans the trials (plan.py), skips those the results folder already holds
-(store.py), runs the rest and puts every row on disk as its trial finishes.
+`run_experiments` plans the trials of one or more experiments (plan.py), skips those their results
+folders already hold (store.py), runs the rest on one executor and puts every row on disk as its
+trial finishes.
 """
 
 from __future__ import annotations
@@ -164,10 +165,29 @@ def expected_cost(spec: TrialSpec) -> float:
     return per_step * spec.roll.max_steps * (1.0 + spec.goal_in / 10.0)
 
 
-def run_experiment(
-    cfg: CompareExperiment,
+@dataclass
+class _Pending:
+    """One experiment of a run: its plan, its open results folder, and the trials still to do."""
+
+    cfg: CompareExperiment
+    conditions: list[ResolvedCondition]
+    total: int
+    store: ResultStore
+    todo: list[TrialSpec]
+
+
+def _prepare(cfg, source, configs_dir, data_root, executor, n_trials) -> tuple[list, list[TrialSpec]]:
+    if cfg.backend.kind == "hardware" and executor != "serial":
+        raise ConfigError(
+            f"{source}: backend hardware: one rig runs one trial at a time; use --executor serial"
+        )
+    conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
+    return conditions, plan_trials(cfg, conditions, data_root, n_trials)
+
+
+def run_experiments(
+    experiments: list[tuple[CompareExperiment, str]],
     *,
-    source: str,
     configs_dir: Path | str = "configs",
     data_root: Path | str = "data",
     results_root: Path | str = "results",
@@ -177,50 +197,76 @@ def run_experiment(
     trials: int | None = None,
     progress: Callable[[int, int, TrialResult | None], None] | None = None,
     argv: list[str] | None = None,
-) -> ExperimentRun:
-    """Run every trial not yet in RESULTS/<name>/trials.csv; `progress(done, total, last)` after each.
-    Tables and figures are made by the caller (`tables.write_summary`, `figures`)."""
-    n_trials = cfg.trials if trials is None else trials
-    if n_trials < 1:
-        raise ConfigError(f"--trials {n_trials}: must be at least 1")
+) -> list[ExperimentRun]:
+    """Run every trial not yet in RESULTS/<name>/trials.csv of each (experiment, source file), all on
+    one executor: the trials of every experiment share one pool, so no core waits for the last trial
+    of one experiment while another's are still to do. `progress(done, total, last)` counts over all
+    of them. Every plan is made, and every config checked, before the first trial runs. Tables and
+    figures are made by the caller (`write_outputs`)."""
+    names = [cfg.name for cfg, _ in experiments]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"experiments {', '.join(names)}: each may be named once")
     check_executor(executor, workers, address)
-    if cfg.backend.kind == "hardware" and executor != "serial":
-        raise ConfigError(
-            f"{source}: backend hardware: one rig runs one trial at a time; use --executor serial"
+    plans = []
+    for cfg, source in experiments:
+        n_trials = cfg.trials if trials is None else trials
+        if n_trials < 1:
+            raise ConfigError(f"--trials {n_trials}: must be at least 1")
+        plans.append((cfg, n_trials, *_prepare(cfg, source, configs_dir, data_root, executor, n_trials)))
+    pending: dict[str, _Pending] = {}
+    for cfg, n_trials, conditions, specs in plans:
+        manifest = {**build_manifest(cfg.seed, argv), "executor": executor, "trials": n_trials}
+        fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
+        store = ResultStore.open(
+            Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions), code=code_digest()
         )
-    conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
-    specs = plan_trials(cfg, conditions, data_root, n_trials)
-    directory = Path(results_root) / cfg.name
-    manifest = {**build_manifest(cfg.seed, argv), "executor": executor, "trials": n_trials}
-    fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
-    store = ResultStore.open(directory, fp, manifest, sort_key_for(conditions), code=code_digest())
-    todo = [s for s in specs if not store.done(s.key)]
+        todo = [s for s in specs if not store.done(s.key)]
+        pending[cfg.name] = _Pending(cfg, conditions, len(specs), store, todo)
+    todo = [spec for p in pending.values() for spec in p.todo]
     if executor != "serial":
         # Workers take trials in submission order: the long ones first, so none is left running
         # alone at the end. trials.csv is written in plan order whatever the completion order.
         todo.sort(key=expected_cost, reverse=True)
-    done = len(specs) - len(todo)
+    total = sum(p.total for p in pending.values())
+    done = total - len(todo)
     if progress is not None:
-        progress(done, len(specs), None)
-    executed = 0
+        progress(done, total, None)
     try:
         for result in execute(todo, run_trial, executor=executor, workers=workers, address=address):
-            store.append(result.trial, list(result.steps), result.ending)
-            executed += 1
+            pending[result.trial["experiment"]].store.append(result.trial, list(result.steps), result.ending)
+            done += 1
             if progress is not None:
-                progress(done + executed, len(specs), result)
+                progress(done, total, result)
     finally:
-        store.rewrite()
-    warnings = list(store.warnings)
-    beyond = len(set(store.trials) - {s.key for s in specs})
-    if beyond > 0:
-        warnings.append(
-            f"{directory} also holds {beyond} trials beyond the {n_trials} per goal asked for; the "
-            "tables and figures use every trial in it"
+        for p in pending.values():
+            p.store.rewrite()
+    runs = []
+    for (_, n_trials, _, specs), p in zip(plans, pending.values(), strict=True):
+        warnings = list(p.store.warnings)
+        beyond = len(set(p.store.trials) - {s.key for s in specs})
+        if beyond > 0:
+            warnings.append(
+                f"{p.store.directory} also holds {beyond} trials beyond the {n_trials} per goal asked "
+                "for; the tables and figures use every trial in it"
+            )
+        executed = sum(1 for s in p.todo if p.store.done(s.key))
+        runs.append(
+            ExperimentRun(
+                directory=p.store.directory,
+                total=p.total,
+                executed=executed,
+                skipped=p.total - len(p.todo),
+                dropped=p.store.dropped,
+                conditions=tuple(p.conditions),
+                warnings=tuple(warnings),
+            )
         )
-    return ExperimentRun(
-        directory, len(specs), executed, done, store.dropped, tuple(conditions), tuple(warnings)
-    )
+    return runs
+
+
+def run_experiment(cfg: CompareExperiment, *, source: str, **options) -> ExperimentRun:
+    """`run_experiments` for one experiment file; the same keyword options."""
+    return run_experiments([(cfg, source)], **options)[0]
 
 
 def write_outputs(cfg: CompareExperiment, directory: Path | str):

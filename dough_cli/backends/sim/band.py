@@ -44,6 +44,51 @@ def arc_drop(tt: np.ndarray, radius: float) -> np.ndarray:
     return radius - np.sqrt(r2 - t2) + np.maximum(np.abs(tt) - radius, 0.0) * 1e3
 
 
+class BandSpans:
+    """The band stretched over one press's dough cut to the arc: everything that does not depend on
+    the apex height is computed once here, then `__call__(apex)` solves the spans for each candidate.
+
+    arc: (m, K) arc depth below the apex at each boundary point (m). tt, zz: (m, K) boundary points
+    relative to the band centre (t, m) and their heights as the band sees them (m). z_f: fingertip
+    height (m), ell: fingertip distance (m). Tension is linear in the stretch beyond the rest length;
+    a slack band pulls nothing.
+    """
+
+    def __init__(
+        self,
+        arc: np.ndarray,
+        tt: np.ndarray,
+        zz: np.ndarray,
+        z_f: float,
+        ell: float,
+        stiffness: float,
+        rest_length: float,
+    ) -> None:
+        half = ell / 2.0
+        self._zz = zz.reshape(-1)
+        self._arc = arc.reshape(-1)
+        self._t = tt.reshape(-1)
+        self._run_r = np.maximum(half - self._t, MIN_SPAN)
+        self._run_l = np.maximum(half + self._t, MIN_SPAN)
+        self._z_f, self._stiffness, self._rest_length = z_f, stiffness, rest_length
+
+    def __call__(self, apex: np.ndarray) -> BandState:
+        """The band for each apex height, apex: (c,) (m)."""
+        rise = np.minimum(self._zz, apex[:, None] - self._arc)  # the dough's top under the band
+        rise -= self._z_f
+        grad_r, grad_l = rise / self._run_r, rise / self._run_l
+        jr, jl = grad_r.argmax(axis=1), grad_l.argmax(axis=1)
+        rows = np.arange(len(apex))
+        slope_r = np.maximum(grad_r[rows, jr], 0.0)
+        slope_l = np.maximum(grad_l[rows, jl], 0.0)
+        t_r, t_l = self._t[jr], self._t[jl]
+        secant_r, secant_l = np.sqrt(1.0 + slope_r**2), np.sqrt(1.0 + slope_l**2)
+        length = self._run_r[jr] * secant_r + self._run_l[jl] * secant_l + np.maximum(t_r - t_l, 0.0)
+        tension = self._stiffness * np.maximum(length - self._rest_length, 0.0)
+        theta = 0.5 * (np.arctan(slope_r) + np.arctan(slope_l))
+        return BandState(tension * (slope_r / secant_r + slope_l / secant_l), tension, theta, length)
+
+
 def band_over(
     apex: np.ndarray,
     arc: np.ndarray,
@@ -54,36 +99,9 @@ def band_over(
     stiffness: float,
     rest_length: float,
 ) -> BandState:
-    """The band stretched over the dough cut to the arc, for each apex height.
-
-    apex: (c,) arc apex heights (m). arc: (m, K) arc depth below the apex at each boundary point (m).
-    tt, zz: (m, K) boundary points relative to the band centre (t, m) and their heights as the band
-    sees them (m). z_f: fingertip height (m), ell: fingertip distance (m). Tension is linear in the
-    stretch beyond the rest length; a slack band pulls nothing.
-    """
-    half = ell / 2.0
-    c = len(apex)
-    cut = np.minimum(zz[None], apex[:, None, None] - arc[None])  # the dough's top under the band
-    rise = (cut - z_f).reshape(c, -1)
-    t_flat = tt.reshape(-1)
-    run_r = np.maximum(half - t_flat, MIN_SPAN)
-    run_l = np.maximum(half + t_flat, MIN_SPAN)
-    grad_r, grad_l = rise / run_r, rise / run_l
-    jr, jl = grad_r.argmax(axis=1), grad_l.argmax(axis=1)
-    rows = np.arange(c)
-    slope_r = np.maximum(grad_r[rows, jr], 0.0)
-    slope_l = np.maximum(grad_l[rows, jl], 0.0)
-    t_r, t_l = t_flat[jr], t_flat[jl]
-    length = (
-        run_r[jr] * np.sqrt(1.0 + slope_r**2)
-        + run_l[jl] * np.sqrt(1.0 + slope_l**2)
-        + np.maximum(t_r - t_l, 0.0)
-    )
-    tension = stiffness * np.maximum(length - rest_length, 0.0)
-    sin_r = slope_r / np.sqrt(1.0 + slope_r**2)
-    sin_l = slope_l / np.sqrt(1.0 + slope_l**2)
-    theta = 0.5 * (np.arctan(slope_r) + np.arctan(slope_l))
-    return BandState(tension * (sin_r + sin_l), tension, theta, length)
+    """The band stretched over the dough cut to the arc, for each apex height apex: (c,) (m); the
+    other arguments as for `BandSpans`, which solves many apex heights of one press faster."""
+    return BandSpans(arc, tt, zz, z_f, ell, stiffness, rest_length)(apex)
 
 
 def membrane_radius(tension: float, width: float, pressure: float, cap: float) -> float | None:

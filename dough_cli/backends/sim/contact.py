@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .band import arc_drop, band_over, membrane_radius
+from .band import BandSpans, arc_drop, membrane_radius
 
 if TYPE_CHECKING:
     from .physics import DoughLog
@@ -69,22 +69,37 @@ class Contact:
     settled: bool = field(default=False)
 
 
-def _loads(log: DoughLog, apex, arc, tt, zz, edge, height, e_y, ds, dt):
-    """Dough resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m)."""
-    mat, band = log.dough.material, log.band
-    pen = zz[None] + arc[None] - apex[:, None, None]
-    inside = pen > 0.0
-    e = np.maximum(pen.max(axis=2), 0.0)
-    t_hi = np.where(inside, tt[None], -np.inf).max(axis=2)
-    t_lo = np.where(inside, tt[None], np.inf).min(axis=2)
-    chord = np.where(e > 0.0, t_hi - t_lo, 0.0)
-    rate = np.maximum(e - e_y, 0.0) / (height * dt)
-    pressure = mat.contact_factor * log.flow_stress(rate)
-    mu = 0.5 * (mat.table_friction + band.friction)
-    squeezed = np.maximum(apex[:, None] - edge[None], MIN_SQUEEZE * height[None])
-    pressure = pressure * (1.0 + mu * np.minimum(chord, band.width) / (2.0 * squeezed))
-    q = pressure * chord * np.minimum(1.0, e / e_y)
-    return q @ ds, e, chord, squeezed, pressure
+class _Resistance:
+    """The dough's push-back F_dough(a) of one press, for any vector of apex heights a.
+
+    The boundary is held transposed, (K, m), because numpy reduces over a short last axis several
+    times slower than over the first; max and min are exact, so the layout changes no number."""
+
+    def __init__(self, log: DoughLog, arc, tt, zz, edge, height, e_y, ds, dt) -> None:
+        mat, band = log.dough.material, log.band
+        self._top = np.ascontiguousarray((zz + arc).T)  # (K, m): where the arc at apex 0 cuts
+        self._t = np.ascontiguousarray(tt.T)[:, None, :]
+        self._edge, self._height, self._e_y, self._ds = edge, height, e_y, ds
+        self._height_dt = height * dt
+        self._floor = MIN_SQUEEZE * height
+        self._log, self._contact_factor = log, mat.contact_factor
+        self._mu = 0.5 * (mat.table_friction + band.friction)
+        self._band_width = band.width
+
+    def __call__(self, apex: np.ndarray):
+        """Resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m)."""
+        pen = self._top[:, None, :] - apex[None, :, None]  # (K, c, m)
+        inside = pen > 0.0
+        e = np.maximum(pen.max(axis=0), 0.0)
+        t_hi = np.where(inside, self._t, -np.inf).max(axis=0)
+        t_lo = np.where(inside, self._t, np.inf).min(axis=0)
+        chord = np.where(e > 0.0, t_hi - t_lo, 0.0)
+        rate = np.maximum(e - self._e_y, 0.0) / self._height_dt
+        pressure = self._contact_factor * self._log.flow_stress(rate)
+        squeezed = np.maximum(apex[:, None] - self._edge[None], self._floor[None])
+        pressure = pressure * (1.0 + self._mu * np.minimum(chord, self._band_width) / (2.0 * squeezed))
+        q = pressure * chord * np.minimum(1.0, e / self._e_y)
+        return q @ self._ds, e, chord, squeezed, pressure
 
 
 def solve_contact(
@@ -120,9 +135,12 @@ def solve_contact(
     # curvature (its pressure T / (b r) is below yield there): it cannot carve the flanks.
     arc = np.minimum(arc_drop(tt, radius), zz.max(axis=1, keepdims=True) - zz)
 
+    spans = BandSpans(arc, tt, zz, z_f, ell, band.stiffness_n_per_m, band.rest_length)
+    resistance = _Resistance(log, arc, tt, zz, edge, height, e_y, ds, dt)
+
     def balance(apex: np.ndarray):
-        state = band_over(apex, arc, tt, zz, z_f, ell, band.stiffness_n_per_m, band.rest_length)
-        loads = _loads(log, apex, arc, tt, zz, edge, height, e_y, ds, dt)
+        state = spans(apex)
+        loads = resistance(apex)
         return state.force - loads[0], state, loads
 
     apexes = lo + (z_top - lo) * np.linspace(0.0, 1.0, N_CANDIDATES)
