@@ -290,6 +290,27 @@ def test_summary_matches_a_hand_computation():
     assert list(summary["condition"]) == ["X", "Y", "X", "Y"]
 
 
+def test_the_bootstrap_is_exactly_the_plain_rng_choice_resampling():
+    """The committed report's intervals were made by resampling each cell with rng.choice; the faster
+    loop must draw the same trials and give the same bounds, bit for bit."""
+    trials = add_counted_steps(_hand_trials(), caps=30)
+    result = percent_fewer_steps(trials, better="X", baseline="Y", by=["goal_in"], n_boot=300, seed=4)
+    def cell(condition, goal):
+        rows = trials[(trials.condition == condition) & (trials.goal_in == goal)]
+        return rows["steps_counted"].to_numpy(float)
+
+    cells = [(cell("X", goal), cell("Y", goal)) for goal in (2.0, 4.0)]
+    rng = np.random.default_rng(4)
+    boot = []
+    for _ in range(300):
+        shares = []
+        for x, y in cells:
+            x_star, y_star = rng.choice(x, x.size), rng.choice(y, y.size)
+            shares.append(100.0 * (y_star.mean() - x_star.mean()) / y_star.mean())
+        boot.append(np.mean(shares))
+    assert (result.ci_low, result.ci_high) == tuple(np.percentile(boot, [2.5, 97.5]))
+
+
 def test_percent_fewer_steps_matches_a_hand_computation():
     trials = add_counted_steps(_hand_trials(), caps=30)
     result = percent_fewer_steps(trials, better="X", baseline="Y", by=["goal_in"], n_boot=500)

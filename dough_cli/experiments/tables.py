@@ -226,13 +226,16 @@ def percent_fewer_steps(
     per_group = pd.DataFrame(groups)
     rng = np.random.default_rng(seed)
     boot = np.empty(n_boot)
+    cells = [(x_cells[k], x_cells[k].size, y_cells[k], y_cells[k].size) for k in keys]
+    mean = np.add.reduce  # x.mean() is add.reduce(x) / n; the report runs this loop 10^5 times
     for b in range(n_boot):
-        boot[b] = np.mean(
-            [
-                pct(rng.choice(x_cells[k], x_cells[k].size), rng.choice(y_cells[k], y_cells[k].size))
-                for k in keys
-            ]
-        )
+        # Resample each cell with replacement: x[integers(0, n, n)] is what rng.choice(x, n) draws.
+        shares = []
+        for x, nx, y, ny in cells:
+            x_mean = mean(x[rng.integers(0, nx, nx)]) / nx
+            y_mean = mean(y[rng.integers(0, ny, ny)]) / ny
+            shares.append(100.0 * (y_mean - x_mean) / y_mean)
+        boot[b] = np.mean(shares)
     lo, hi = np.percentile(boot, [2.5, 97.5])
     values = per_group["percent"].to_numpy(float)
     return PercentComparison(
