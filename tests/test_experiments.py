@@ -290,10 +290,13 @@ def test_summary_matches_a_hand_computation():
     assert list(summary["condition"]) == ["X", "Y", "X", "Y"]
 
 
-def test_the_bootstrap_is_exactly_the_plain_rng_choice_resampling():
+@pytest.mark.parametrize("cells", ["same size", "sizes differ"])
+def test_the_bootstrap_is_exactly_the_plain_rng_choice_resampling(cells):
     """The committed report's intervals were made by resampling each cell with rng.choice; the faster
-    loop must draw the same trials and give the same bounds, bit for bit."""
+    code must draw the same trials and give the same bounds, bit for bit."""
     trials = add_counted_steps(_hand_trials(), caps=30)
+    if cells == "sizes differ":
+        trials = trials.drop(index=trials.index[-1])
     result = percent_fewer_steps(trials, better="X", baseline="Y", by=["goal_in"], n_boot=300, seed=4)
     def cell(condition, goal):
         rows = trials[(trials.condition == condition) & (trials.goal_in == goal)]

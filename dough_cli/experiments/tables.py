@@ -178,6 +178,32 @@ class PercentComparison:
         )
 
 
+def _bootstrap(cells: list[tuple[np.ndarray, np.ndarray]], n_boot: int, rng: np.random.Generator):
+    """Shape (n_boot,): the mean over cells of 100 (mean y* - mean x*) / mean y*, each x*, y* resampled
+    with replacement as rng.choice(x, x.size) would, in the order (replicate, cell, x then y).
+
+    Where every cell holds the same number of trials (the paper's designs), all draws come from one
+    rng.integers call: with one bound, one call of many draws yields the same numbers as many calls
+    of few, and numpy's sums over the last axis are the sums of 1-D arrays, so the result is the
+    loop's, bit for bit (tests/test_experiments.py), 100x faster."""
+    sizes = {a.size for pair in cells for a in pair}
+    if len(sizes) == 1:
+        n = sizes.pop()
+        draws = rng.integers(0, n, size=(n_boot, len(cells), 2, n))
+        cell = np.arange(len(cells))[None, :, None]
+        x_mean = np.add.reduce(np.stack([x for x, _ in cells])[cell, draws[:, :, 0]], axis=-1) / n
+        y_mean = np.add.reduce(np.stack([y for _, y in cells])[cell, draws[:, :, 1]], axis=-1) / n
+        return np.mean(100.0 * (y_mean - x_mean) / y_mean, axis=1)
+    boot = np.empty(n_boot)
+    for b in range(n_boot):
+        shares = []
+        for x, y in cells:
+            x_star, y_star = x[rng.integers(0, x.size, x.size)], y[rng.integers(0, y.size, y.size)]
+            shares.append(100.0 * (y_star.mean() - x_star.mean()) / y_star.mean())
+        boot[b] = np.mean(shares)
+    return boot
+
+
 def percent_fewer_steps(
     trials: pd.DataFrame,
     better: str,
@@ -225,17 +251,7 @@ def percent_fewer_steps(
         )
     per_group = pd.DataFrame(groups)
     rng = np.random.default_rng(seed)
-    boot = np.empty(n_boot)
-    cells = [(x_cells[k], x_cells[k].size, y_cells[k], y_cells[k].size) for k in keys]
-    mean = np.add.reduce  # x.mean() is add.reduce(x) / n; the report runs this loop 10^5 times
-    for b in range(n_boot):
-        # Resample each cell with replacement: x[integers(0, n, n)] is what rng.choice(x, n) draws.
-        shares = []
-        for x, nx, y, ny in cells:
-            x_mean = mean(x[rng.integers(0, nx, nx)]) / nx
-            y_mean = mean(y[rng.integers(0, ny, ny)]) / ny
-            shares.append(100.0 * (y_mean - x_mean) / y_mean)
-        boot[b] = np.mean(shares)
+    boot = _bootstrap([(x_cells[k], y_cells[k]) for k in keys], n_boot, rng)
     lo, hi = np.percentile(boot, [2.5, 97.5])
     values = per_group["percent"].to_numpy(float)
     return PercentComparison(

@@ -235,8 +235,9 @@ def fit_plane(
         inliers = scaled < params.plane_inlier_k * noise
         if inliers.sum() < 3:
             break
-        centre = points[inliers].mean(axis=0)
-        spread = points[inliers] - centre
+        chosen = points[inliers]
+        centre = chosen.mean(axis=0)
+        spread = chosen - centre
         _, vectors = np.linalg.eigh(spread.T @ spread)  # least-squares normal: smallest eigenvector
         normal = vectors[:, 0]
         offset = float(normal @ centre)

@@ -122,21 +122,19 @@ class DepthRenderer:
         """One depth frame of the table with `field` on it (None: the bare table). Same rng state,
         same frame, byte for byte."""
         cam = self.camera
-        depth = self._table_depth.copy()
-        std = self._table_std.copy()
+        hits = self._cast(field) if field is not None else None
+        levels = rng.integers(0, _NOISE_LEVELS, size=self._table_depth.size, dtype=np.uint16)
+        # depth = true depth + N(0, 1) quantile x std, built in the noise buffer: the table first,
+        # then the pixels that see dough, each with the same float32 operations as the table's.
+        depth = np.take(self._quantiles, levels).reshape(self._table_depth.shape)
+        depth *= self._table_std
+        depth += self._table_depth
         steep = None
-        if field is not None:
-            hits = self._cast(field)
-            if hits is not None:
-                pix, hit_depth, steep = hits
-                depth.flat[pix] = hit_depth
-                std.flat[pix] = self._noise_coef * hit_depth * hit_depth
-                steep = pix[steep]
-        height, width = depth.shape
-        levels = rng.integers(0, _NOISE_LEVELS, size=depth.size, dtype=np.uint16)
-        noise = np.take(self._quantiles, levels).reshape(depth.shape)
-        noise *= std
-        depth += noise
+        if hits is not None:
+            pix, hit_depth, steep = hits
+            noise = self._quantiles[levels[pix]] * (self._noise_coef * hit_depth * hit_depth)
+            depth.flat[pix] = noise + hit_depth
+            steep = pix[steep]
         bad = ~(depth >= cam.min_range) | (depth > cam.max_range)
         depth *= np.float32(1.0 / cam.depth_scale)
         depth += np.float32(0.5)  # round to the nearest depth unit when truncating below
