@@ -130,13 +130,23 @@ def rollout_one(
     l, w, h = (float(v) for v in state)
     step = one_step(model)
     states = []
+    # Comparisons, not min()/max() calls: Powell runs this loop millions of times an experiment; the values
+    # are the same (ties keep the same number, NaN passes through as before).
     for n in range(0, len(u), 2):
-        ell_lo = min(w, ell_max)
-        delta_hi = max(h - tip_clearance, delta_min)
-        ell = ell_lo + min(max(u[n], 0.0), 1.0) * (ell_max - ell_lo)
-        delta = delta_min + min(max(u[n + 1], 0.0), 1.0) * (delta_hi - delta_min)
-        l, w, h = step((l, w, h), (ell, delta))
-        l, w, h = max(l, MIN_DIMENSION), max(w, MIN_DIMENSION), max(h, MIN_DIMENSION)
+        ell_lo = w if w < ell_max else ell_max
+        delta_hi = h - tip_clearance
+        if delta_hi < delta_min:
+            delta_hi = delta_min
+        a, b = u[n], u[n + 1]
+        a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
+        b = 0.0 if b < 0.0 else (1.0 if b > 1.0 else b)
+        l, w, h = step((l, w, h), (ell_lo + a * (ell_max - ell_lo), delta_min + b * (delta_hi - delta_min)))
+        if l < MIN_DIMENSION:
+            l = MIN_DIMENSION
+        if w < MIN_DIMENSION:
+            w = MIN_DIMENSION
+        if h < MIN_DIMENSION:
+            h = MIN_DIMENSION
         if w > l:
             l, w = w, l
         states.append((l, w, h))
