@@ -7,10 +7,15 @@ STAMP  := $(VENV)/.installed
 
 install: $(STAMP)
 
+# pip byte-compiles what it installs on one core; compileall does the same work on every core (and
+# also compiles dough_cli, which an editable install leaves as source). Like pip, it skips a file it
+# cannot compile rather than fail the install.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
+	-$(BIN)/python -m compileall -qq -j 0 dough_cli \
+		"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	touch $(STAMP)
 
 test: install
@@ -54,7 +59,7 @@ fig-train-C: fig-collect-C
 fig-force:
 	$(DOUGH) calibrate-stiffness --force-model
 fig-palpate: fig-force
-	for d in C W2 B W4 A; do $(DOUGH) calibrate-stiffness --dough $$d || exit 1; done
+	$(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A
 fig-trials: fig-palpate fig-train-A fig-train-C
 	$(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
 fig-report: fig-trials

@@ -137,3 +137,28 @@ def test_blended_dynamics_is_the_weighted_mean():
     blend = BlendedDynamics(one, two, 0.25)
     np.testing.assert_allclose(blend.predict(s, a), 0.75 * one.predict(s, a) + 0.25 * two.predict(s, a))
     np.testing.assert_allclose(BlendedDynamics(one, two, 0.0).predict(s, a), one.predict(s, a))
+
+
+def test_calibrate_cli_palpates_several_doughs_in_one_command(tmp_path):
+    """`--dough` repeats: each dough is palpated as alone (same seed, same reading) into one file;
+    an unknown name fails before the first palpation, with exit code 2 and no traceback."""
+    from typer.testing import CliRunner
+
+    from dough_cli.cli.app import app
+
+    runner = CliRunner()
+    common = ["--data", str(tmp_path), "--set", "palpation.repeats=1"]
+    fitted = runner.invoke(app, ["calibrate-stiffness", "--force-model", *common, "--set", "force.repeats=1"])
+    assert fitted.exit_code == 0, fitted.output
+    estimates = tmp_path / "calibration" / "stiffness.json"
+    unknown = runner.invoke(app, ["calibrate-stiffness", "--dough", "A", "--dough", "Q", *common])
+    assert unknown.exit_code == 2 and "Q" in unknown.output and "Traceback" not in unknown.output
+    assert not estimates.exists()
+    alone = runner.invoke(app, ["calibrate-stiffness", "--dough", "A", *common])
+    assert alone.exit_code == 0, alone.output
+    first = json.loads(estimates.read_text())["doughs"]["A"]
+    both = runner.invoke(app, ["calibrate-stiffness", "--dough", "C", "--dough", "A", *common])
+    assert both.exit_code == 0, both.output
+    doughs = json.loads(estimates.read_text())["doughs"]
+    assert set(doughs) == {"A", "C"} and doughs["A"] == first
+    assert both.output.index("dough C:") < both.output.index("dough A:")

@@ -40,8 +40,13 @@ def command(
         bool, typer.Option("--force-model", help="Measure the indenter grid and fit F = h(ell, delta).")
     ] = False,
     dough: Annotated[
-        str | None,
-        typer.Option("--dough", "-d", metavar="NAME", help="Palpate this dough (CONFIGS/doughs/)."),
+        list[str] | None,
+        typer.Option(
+            "--dough",
+            "-d",
+            metavar="NAME",
+            help="Palpate this dough (CONFIGS/doughs/); repeat to palpate several in turn.",
+        ),
     ] = None,
     config: Annotated[
         Path | None,
@@ -53,13 +58,13 @@ def command(
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),
 ) -> None:
-    if force_model == (dough is not None):
+    if force_model == bool(dough):
         raise ConfigError("give exactly one of --force-model (fit the force model) or --dough NAME (palpate)")
     cfg = load_calibration_config(configs, config, overrides)
     out_dir = data / "calibration"
-    name = dough or "A"  # the indenter needs no dough, but a sim world is built around one
-    dough_cfg = validate(DoughConfig, read_yaml(resolve_config("doughs", name, configs)), f"dough {name}")
     if force_model:
+        # The indenter needs no dough, but a sim world is built around one.
+        dough_cfg = validate(DoughConfig, read_yaml(resolve_config("doughs", "A", configs)), "dough A")
         grid = cfg.force
         with (
             make_backend(cfg.backend, dough_cfg, cfg.bounds, cfg.workspace) as backend,
@@ -81,7 +86,16 @@ def command(
             )
             typer.echo(f"  ell {ell * 1e3:4.0f} mm: {row}")
         return
+    doughs = [
+        (name, validate(DoughConfig, read_yaml(resolve_config("doughs", name, configs)), f"dough {name}"))
+        for name in dough
+    ]  # every name checked before the first palpation
     model = ForceModel.load(out_dir / "force_model.json")
+    for name, dough_cfg in doughs:
+        _palpate(cfg, name, dough_cfg, model, out_dir)
+
+
+def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path) -> None:
     with progress_bar() as bar:
         task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
         estimate = palpate_dough(
