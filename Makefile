@@ -7,14 +7,14 @@ STAMP  := $(VENV)/.installed
 
 install: $(STAMP)
 
-# pip byte-compiles what it installs on one core; compileall does the same work on every core (and
-# also compiles dough_cli, which an editable install leaves as source). Like pip, it skips a file it
-# cannot compile rather than fail the install.
+# pip byte-compiles all it installs on one core; compileall does it on every core, leaves out the
+# packages' own test suites (a third of the files) and also compiles dough_cli, which an editable
+# install leaves as source. Like pip, it skips a file it cannot compile rather than fail the install.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
-	-$(BIN)/python -m compileall -qq -j 0 dough_cli \
+	-$(BIN)/python -m compileall -qq -j 0 -x '/tests?/' dough_cli \
 		"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	touch $(STAMP)
 

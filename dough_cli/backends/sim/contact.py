@@ -72,12 +72,18 @@ class Contact:
 class _Resistance:
     """The dough's push-back F_dough(a) of one press, for any vector of apex heights a.
 
-    The boundary is held transposed, (K, m), because numpy reduces over a short last axis several
-    times slower than over the first; max and min are exact, so the layout changes no number."""
+    The arc at apex a cuts the boundary points whose top = z + arc lies above a, by top - a. Since
+    x - a is monotone in x and x - a > 0 exactly when x > a, the indentation is max(top) - a and the
+    cut points are those with top > a: the same numbers as subtracting first, with two fewer passes
+    over every point. The boundary is held transposed, (K, m), because numpy reduces over a short
+    last axis several times slower than over the first; max and min are exact, so the layout changes
+    no number either."""
 
     def __init__(self, log: DoughLog, arc, tt, zz, edge, height, e_y, ds, dt) -> None:
         mat, band = log.dough.material, log.band
-        self._top = np.ascontiguousarray((zz + arc).T)  # (K, m): where the arc at apex 0 cuts
+        top = zz + arc
+        self._top_max = top.max(axis=1)
+        self._top = np.ascontiguousarray(top.T)  # (K, m)
         self._t = np.ascontiguousarray(tt.T)[:, None, :]
         self._edge, self._height, self._e_y, self._ds = edge, height, e_y, ds
         self._height_dt = height * dt
@@ -88,9 +94,8 @@ class _Resistance:
 
     def __call__(self, apex: np.ndarray):
         """Resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m)."""
-        pen = self._top[:, None, :] - apex[None, :, None]  # (K, c, m)
-        inside = pen > 0.0
-        e = np.maximum(pen.max(axis=0), 0.0)
+        inside = self._top[:, None, :] > apex[None, :, None]  # (K, c, m)
+        e = np.maximum(self._top_max[None, :] - apex[:, None], 0.0)
         t_hi = np.where(inside, self._t, -np.inf).max(axis=0)
         t_lo = np.where(inside, self._t, np.inf).min(axis=0)
         chord = np.where(e > 0.0, t_hi - t_lo, 0.0)
