@@ -261,7 +261,11 @@ def test_powell_sequence_cost_matches_a_full_rollout_after_any_edit():
         elif kind == 1:
             x = rng.uniform(0, 1, 10)
         _, states = rollout(Lengthening(), STATE.lwh, x.reshape(1, 5, 2), ELL_MAX, DELTA_MIN, True, 0.004)
-        assert cost(x) == pytest.approx(-discounted_objective(states, GOAL.lwh, 0.9)[0], abs=1e-14)
+        value = cost(x)
+        assert value == pytest.approx(-discounted_objective(states, GOAL.lwh, 0.9)[0], abs=1e-14)
+        # and bit for bit the plain Python rollout and sum it caches parts of
+        one = rollout_one(Lengthening(), STATE.lwh, x.tolist(), ELL_MAX, DELTA_MIN, 0.004)
+        assert value == -discounted_objective_one(one, GOAL.lwh, 0.9)
     assert cost.evaluations == 200
 
 

@@ -153,8 +153,9 @@ class ExperimentRun:
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
-# Rough cost of one step relative to a random or heuristic one (one simulated roll, about 17 ms):
-# a CEM plan adds about 2 ms, a Powell plan about 35 ms at H = 10 (`make bench`).
+# Rough cost of one step relative to a random or heuristic one, for ordering the trials only
+# (`make bench`: a simulated roll with its frame about 16 ms, a CEM plan about 2 ms, a Powell plan
+# about 14 ms at H = 10). The weights are not fitted: they only have to put the long trials first.
 _PLAN_COST = {"random": 1.0, "heuristic": 1.0, "cem": 1.1, "powell": 3.0}
 
 

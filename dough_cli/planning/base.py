@@ -128,7 +128,15 @@ def rollout_one(
     (ell, delta) of each step in turn. Returns the H predicted states. Same bounds, clipping and
     projection as `rollout`; agrees with it to rounding (tests/test_planning.py)."""
     l, w, h = (float(v) for v in state)
-    step = one_step(model)
+    return roll_on(one_step(model), (l, w, h), u, ell_max, delta_min, tip_clearance)
+
+
+def roll_on(
+    step, state: tuple[float, float, float], u, ell_max: float, delta_min: float, tip_clearance: float = 0.0
+) -> list[tuple[float, float, float]]:
+    """The loop of `rollout_one`, for a caller that holds the model's step function (`one_step`)
+    and a state of Python floats already, and rolls on from it many times (Powell's cost)."""
+    l, w, h = state
     states = []
     # Comparisons, not min()/max() calls: Powell runs this loop millions of times an experiment; the values
     # are the same (ties keep the same number, NaN passes through as before).

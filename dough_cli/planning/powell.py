@@ -12,19 +12,20 @@ rolled forward through the model) or, with start="centre", the middle of every b
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
 from scipy.optimize import minimize
 
+from ..dynamics import one_step
 from ..errors import ConfigError
 from ..types import RollAction
 from .base import (
     BasePlanner,
     PlanResult,
-    discounted_objective_one,
     project_states,
-    rollout_one,
+    roll_on,
     shift_plan,
     to_actions,
 )
@@ -35,28 +36,43 @@ class SequenceCost:
     """-J of a normalised 2H-vector (Powell minimises), rolled out in Python floats.
 
     A line search along one step's coordinates leaves every earlier step as it was, so each call
-    rolls on from the first step whose (ell, delta) changed since the previous call. The arithmetic
-    is the same as a full rollout, so the numbers are too (tests/test_planning.py)."""
+    rolls on from the first step whose (ell, delta) changed since the previous call, and the
+    discounted sum goes on from its value after the last unchanged step. The operations and their
+    order are those of a full rollout and `discounted_objective_one`, so the numbers are too, bit
+    for bit (tests/test_planning.py)."""
 
     def __init__(self, model, state, goal, planner: BasePlanner):
         self.model, self.planner = model, planner
         self.start = tuple(state.lwh.tolist())
         self.goal = tuple(goal.lwh.tolist())
         self.evaluations = 0
+        self._step = one_step(model)
+        self._weights = [1.0]  # gamma^n, multiplied up as discounted_objective_one does
+        for _ in range(planner.horizon - 1):
+            self._weights.append(self._weights[-1] * planner.gamma)
         self._u: list[float] = []
         self._states: list[tuple[float, float, float]] = []
+        self._sums: list[float] = []  # the discounted sum after each step
 
     def __call__(self, x: np.ndarray) -> float:
         self.evaluations += 1
         u = np.asarray(x, dtype=float).tolist()
-        n = 0
-        while n < len(self._states) and u[2 * n : 2 * n + 2] == self._u[2 * n : 2 * n + 2]:
+        old, n, known = self._u, 0, len(self._states)
+        while n < known and u[2 * n] == old[2 * n] and u[2 * n + 1] == old[2 * n + 1]:
             n += 1
         p = self.planner
         start = self._states[n - 1] if n else self.start
-        tail = rollout_one(self.model, start, u[2 * n :], p.ell_max, p.delta_min, p.tip_clearance)
-        self._u, self._states = u, self._states[:n] + tail
-        return -discounted_objective_one(self._states, self.goal, p.gamma)
+        tail = roll_on(self._step, start, u[2 * n :], p.ell_max, p.delta_min, p.tip_clearance)
+        states = self._states[:n] + tail
+        sums = self._sums[:n]
+        total = sums[-1] if n else 0.0
+        gl, gw, gh = self.goal
+        for i in range(n, len(states)):
+            l, w, h = states[i]
+            total -= self._weights[i] * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
+            sums.append(total)
+        self._u, self._states, self._sums = u, states, sums
+        return -total
 
 
 class PowellPlanner(BasePlanner):
