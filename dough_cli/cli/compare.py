@@ -39,9 +39,9 @@ SetOption = Annotated[
     typer.Option(
         "--set",
         metavar="KEY.PATH=VALUE",
-        help="Override one field of the experiment file, e.g. --set roll.overrides.max_steps=30 or "
-        "--set seed=5; the value is read as YAML. Repeat for more fields. Results made with other "
-        "settings are refused: use another --results.",
+        help="Override one field of every experiment file given, e.g. --set "
+        "roll.overrides.max_steps=30 or --set seed=5; the value is read as YAML. Repeat for more "
+        "fields. Results made with other settings are refused: use another --results.",
     ),
 ]
 ConfigsOption = Annotated[
@@ -141,9 +141,9 @@ def command(
             raise ConfigError(f"{paths}: an actions experiment runs no trials; drop {', '.join(used)}")
     if runs:
         _run_trials(runs, configs, data, results, executor, workers, address, trials)
-    for _, cfg in drawings:
+    if drawings:
         from ..experiments.actions import run_actions
-
+    for _, cfg in drawings:
         out = run_actions(cfg, results)
         typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
 

@@ -168,9 +168,8 @@ def expected_cost(spec: TrialSpec) -> float:
 
 @dataclass
 class _Pending:
-    """One experiment of a run: its plan, its open results folder, and the trials still to do."""
+    """One experiment of a run: its conditions, its open results folder, and the trials still to do."""
 
-    cfg: CompareExperiment
     conditions: list[ResolvedCondition]
     total: int
     store: ResultStore
@@ -222,7 +221,7 @@ def run_experiments(
             Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions), code=code_digest()
         )
         todo = [s for s in specs if not store.done(s.key)]
-        pending[cfg.name] = _Pending(cfg, conditions, len(specs), store, todo)
+        pending[cfg.name] = _Pending(conditions, len(specs), store, todo)
     todo = [spec for p in pending.values() for spec in p.todo]
     if executor != "serial":
         # Workers take trials in submission order: the long ones first, so none is left running
