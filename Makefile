@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
-	-$(BIN)/python -m compileall -qq -j 0 -x '/tests?/' dough_cli \
+	-$(BIN)/python -m compileall -qq -j 0 -x 'site-packages/.*/tests?/' dough_cli \
 		"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	touch $(STAMP)
 
