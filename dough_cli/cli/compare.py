@@ -142,10 +142,11 @@ def command(
     if runs:
         _run_trials(runs, configs, data, results, executor, workers, address, trials)
     if drawings:
-        from ..experiments.actions import run_actions
-    for _, cfg in drawings:
-        out = run_actions(cfg, results)
-        typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
+        from ..experiments.actions import run_actions  # pandas tables: only where they are drawn
+
+        for _, cfg in drawings:
+            out = run_actions(cfg, results)
+            typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
 
 
 def _run_trials(runs, configs, data, results, executor, workers, address, trials) -> None:

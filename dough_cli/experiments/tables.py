@@ -178,6 +178,11 @@ class PercentComparison:
         )
 
 
+def _percent_fewer(x_mean, y_mean):
+    """100 (mean_Y - mean_X) / mean_Y: how many % fewer steps X took (floats or arrays)."""
+    return 100.0 * (y_mean - x_mean) / y_mean
+
+
 def _bootstrap(cells: list[tuple[np.ndarray, np.ndarray]], n_boot: int, rng: np.random.Generator):
     """Shape (n_boot,): the mean over cells of 100 (mean y* - mean x*) / mean y*, each x*, y* resampled
     with replacement as rng.choice(x, x.size) would, in the order (replicate, cell, x then y).
@@ -193,13 +198,13 @@ def _bootstrap(cells: list[tuple[np.ndarray, np.ndarray]], n_boot: int, rng: np.
         cell = np.arange(len(cells))[None, :, None]
         x_mean = np.add.reduce(np.stack([x for x, _ in cells])[cell, draws[:, :, 0]], axis=-1) / n
         y_mean = np.add.reduce(np.stack([y for _, y in cells])[cell, draws[:, :, 1]], axis=-1) / n
-        return np.mean(100.0 * (y_mean - x_mean) / y_mean, axis=1)
+        return np.mean(_percent_fewer(x_mean, y_mean), axis=1)
     boot = np.empty(n_boot)
     for b in range(n_boot):
         shares = []
         for x, y in cells:
             x_star, y_star = x[rng.integers(0, x.size, x.size)], y[rng.integers(0, y.size, y.size)]
-            shares.append(100.0 * (y_star.mean() - x_star.mean()) / y_star.mean())
+            shares.append(_percent_fewer(x_star.mean(), y_star.mean()))
         boot[b] = np.mean(shares)
     return boot
 
@@ -236,9 +241,6 @@ def percent_fewer_steps(
     if not keys:
         raise DataError(f"{better} and {baseline} share no {'/'.join(by)}: nothing to pair")
 
-    def pct(x: np.ndarray, y: np.ndarray) -> float:
-        return 100.0 * (y.mean() - x.mean()) / y.mean()
-
     for k in keys:
         kk = k if isinstance(k, tuple) else (k,)
         groups.append(
@@ -246,7 +248,7 @@ def percent_fewer_steps(
                 **dict(zip(by, kk, strict=True)),
                 "steps_better": x_cells[k].mean(),
                 "steps_baseline": y_cells[k].mean(),
-                "percent": pct(x_cells[k], y_cells[k]),
+                "percent": _percent_fewer(x_cells[k].mean(), y_cells[k].mean()),
             }
         )
     per_group = pd.DataFrame(groups)

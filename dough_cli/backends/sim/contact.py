@@ -85,7 +85,7 @@ class _Resistance:
         self._top_max = top.max(axis=1)
         self._top = np.ascontiguousarray(top.T)  # (K, m)
         self._t = np.ascontiguousarray(tt.T)[:, None, :]
-        self._edge, self._height, self._e_y, self._ds = edge, height, e_y, ds
+        self._edge, self._e_y, self._ds = edge, e_y, ds
         self._height_dt = height * dt
         self._floor = MIN_SQUEEZE * height
         self._log, self._contact_factor = log, mat.contact_factor
