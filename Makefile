@@ -7,15 +7,21 @@ STAMP  := $(VENV)/.installed
 
 install: $(STAMP)
 
-# pip byte-compiles all it installs on one core; compileall does it on every core, leaves out the
-# packages' own test suites (a third of the files) and also compiles dough_cli, which an editable
-# install leaves as source. Like pip, it skips a file it cannot compile rather than fail the install.
+# The venv gets its pip from the host's pip when there is one (`--python`, pip >= 22.3): ensurepip
+# would install an old pip and setuptools only to replace them. The build backend (pyproject's
+# setuptools>=77) is installed here once, so pip builds the editable wheel without creating an
+# isolated build environment of its own. pip byte-compiles all it installs on one core; compileall
+# does it on every core, leaves out the packages' test suites (a third of the files) and pip and
+# setuptools (never imported at run time), and also compiles dough_cli, which an editable install
+# leaves as source. Like pip, it skips a file it cannot compile rather than fail the install.
+BOOTSTRAP := --quiet --upgrade pip 'setuptools>=77'
 $(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
-	-$(BIN)/python -m compileall -qq -j 0 -x 'site-packages/.*/tests?/' dough_cli \
-		"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
+	$(PYTHON) -m venv --without-pip $(VENV)
+	$(PYTHON) -m pip --python $(BIN)/python install $(BOOTSTRAP) 2>/dev/null \
+		|| { $(BIN)/python -m ensurepip --default-pip && $(BIN)/python -m pip install $(BOOTSTRAP); }
+	$(BIN)/python -m pip install --quiet --no-compile --no-build-isolation -e '.[dev]'
+	-$(BIN)/python -m compileall -qq -j 0 -x 'site-packages/(.*/tests?|pip|setuptools|pkg_resources)/' \
+		dough_cli "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	touch $(STAMP)
 
 test: install

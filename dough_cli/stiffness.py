@@ -21,7 +21,6 @@ from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import nnls
 
 from .backends import make_backend
 from .config.calibration import CalibrationConfig
@@ -132,6 +131,8 @@ class ForceModel:
             raise DataError(
                 f"force data: {basis.shape[0]} points cannot fit {len(FORCE_TERMS)} terms; measure more"
             )
+        from scipy.optimize import nnls  # slow to import; only fitting the force model needs it
+
         self.coef_, _ = nnls(basis, force)
         err = basis @ self.coef_ - force
         self.rmse_ = float(np.sqrt(np.mean(err**2)))

@@ -440,6 +440,50 @@ def discretisation(w: World, args) -> None:
         + ["ms/roll"],
         rows,
     )
+    substep_convergence(w, args)
+
+
+SUBSTEP_DEGREES = (7.5, 15.0, 30.0, 45.0)  # the first is the reference
+CONVERGENCE_ROLLS = (5, 10, 20, 40)
+
+
+def substep_convergence(w: World, args) -> None:
+    """Random exploration from the same balls with the same generators at each sub-step size: the
+    trajectories part (actions are drawn from the state), so the medians over balls are compared."""
+    print("\n## Sub-step convergence: gain of l (mm) in random exploration, median over balls\n")
+    balls = max(args.seeds, 2)
+    rows = []
+    for name in ("A", "C"):
+        dough = w.dough(name)
+        gains = {}
+        for deg in SUBSTEP_DEGREES:
+            ww = World(w.with_(numerics={"max_rotation_per_substep_deg": deg}), w.bounds)
+            per_ball = []
+            for seed in range(balls):
+                lengths = random_exploration(
+                    ww.ball(dough, seed), ww, CONVERGENCE_ROLLS[-1], np.random.default_rng(100 + seed)
+                )
+                per_ball.append([lengths[min(n, len(lengths) - 1)] - lengths[0] for n in CONVERGENCE_ROLLS])
+            gains[deg] = np.array(per_ball)  # (balls, len(CONVERGENCE_ROLLS)) m
+        ref = gains[SUBSTEP_DEGREES[0]]
+        for deg in SUBSTEP_DEGREES:
+            cells = []
+            for j in range(len(CONVERGENCE_ROLLS)):
+                g = gains[deg][:, j]
+                if deg == SUBSTEP_DEGREES[0]:
+                    cells.append(mm(float(np.median(g))))
+                else:
+                    rel = (g / ref[:, j] - 1.0) * 100.0
+                    cells.append(f"{mm(float(np.median(g)))} ({np.median(rel):+.0f} %)")
+            rows.append([name, f"{deg:g}", *cells])
+    table(
+        ["dough", "deg per sub-step", *(f"after {n} rolls" for n in CONVERGENCE_ROLLS)],
+        rows,
+    )
+    print(
+        f"\n({balls} balls per dough; in brackets the median over balls of the gain relative to the "
+        f"same ball at {SUBSTEP_DEGREES[0]:g} deg)"
+    )
 
 
 def timing(w: World, args) -> None:

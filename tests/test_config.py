@@ -32,6 +32,13 @@ def test_the_paper_protocols_hold_600_transitions(dough, inits, rolls):
     )
 
 
+def test_the_written_out_sim_config_is_the_code_default():
+    # The physics study and tests read configs/sim.yaml, every command the code's defaults: if the
+    # two drifted apart, the documented numbers would describe a simulator nobody runs.
+    written = SimBackendConfig.model_validate(yaml.safe_load((CONFIGS / "sim.yaml").read_text()))
+    assert written == SimBackendConfig()
+
+
 def test_names_resolve_under_the_configs_folder(configs_dir):
     assert resolve_config("doughs", "C", configs_dir) == configs_dir / "doughs" / "C.yaml"
     assert resolve_config("top", "actions", configs_dir) == configs_dir / "actions.yaml"

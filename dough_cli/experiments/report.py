@@ -244,6 +244,10 @@ def write_report(results: Path, data_root: Path, configs: Path) -> Path:
         'See docs/simulator.md ("Known departures from real dough") and docs/method.md. In short:',
         "",
         "- The dough is a reduced-order slice model, not a continuum.",
+        "- A roll is integrated in sub-steps of at most 30 degrees of log rotation, and the "
+        "lengthening is not converged there: over 5-40 random rolls the log gains about a quarter (A) "
+        "and a third (C) less than with 7.5 degree sub-steps. The sub-step is thus part of the "
+        "simulated dough, the same for every planner and trial (docs/simulator.md, \"Discretisation\").",
         "- Its force scale (yield stress and band stiffness together) is set so that simulated "
         "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
         "No planner's result was used to set it.",

@@ -16,7 +16,6 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..dynamics import one_step
 from ..errors import ConfigError
@@ -146,6 +145,8 @@ class PowellPlanner(BasePlanner):
         options = {"xtol": self.xtol, "ftol": self.ftol}
         if self.maxiter is not None:
             options["maxiter"] = self.maxiter
+        from scipy.optimize import minimize  # slow to import; every other command can do without
+
         res = minimize(cost, x0.ravel(), method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
         x = np.clip(res.x, 0.0, 1.0)
         # Powell returns its best point; keep the start if rounding ever made it worse.
