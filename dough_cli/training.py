@@ -85,8 +85,8 @@ class TrainReport:
     n_trajectories: int
     kfold: int
     one_step_rmse: dict[str, float]
-    one_step_r2: dict[str, float]
-    multi_step_mae: dict[int, dict[str, float]] = field(default_factory=dict)
+    one_step_r2: dict[str, float | None]  # None: the output never changed, R^2 is undefined
+    multi_step_mae: dict[int, dict[str, float | None]] = field(default_factory=dict)  # None: diverged
     model_path: str = ""
 
     def to_dict(self) -> dict:
@@ -122,8 +122,13 @@ def kfold_one_step(data: TrainingSet, k: int, degree: int, seed: int) -> tuple[d
     r2 = 1.0 - np.mean(err**2, axis=0) / np.where(var > 0, var, np.nan)
     return (
         {name: float(v) for name, v in zip(OUTPUT_NAMES, rmse, strict=True)},
-        {name: float(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)},
+        {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)},
     )
+
+
+def _finite_or_none(value: float) -> float | None:
+    """The value, or None where it is NaN or infinite: the report is JSON, which has neither."""
+    return float(value) if np.isfinite(value) else None
 
 
 def held_out_multi_step(data: TrainingSet, degree: int, horizons=HORIZONS) -> dict[int, dict[str, float]]:
@@ -145,15 +150,19 @@ def held_out_multi_step(data: TrainingSet, degree: int, horizons=HORIZONS) -> di
                 continue
             starts = np.arange(n - h + 1)
             pred = states[starts].copy()
-            for j in range(h):
-                # Chain exactly as the planners do, projecting onto physical sizes each step.
-                pred = project_states(model.predict(pred, actions[starts + j]))
-            errors[h].append(np.abs(pred - nxt[starts + h - 1]))
+            # A model fitted on little data can run away when chained, up to overflow: that is a
+            # result (it diverged), reported as such, not a numerical accident to warn about.
+            with np.errstate(over="ignore", invalid="ignore"):
+                for j in range(h):
+                    # Chain exactly as the planners do, projecting onto physical sizes each step.
+                    pred = project_states(model.predict(pred, actions[starts + j]))
+                errors[h].append(np.abs(pred - nxt[starts + h - 1]))
     out = {}
     for h, errs in errors.items():
         if errs:
-            mae = np.concatenate(errs).mean(axis=0)
-            out[h] = {name: float(v) for name, v in zip(OUTPUT_NAMES, mae, strict=True)}
+            with np.errstate(over="ignore", invalid="ignore"):
+                mae = np.concatenate(errs).mean(axis=0)
+            out[h] = {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, mae, strict=True)}
     return out
 
 

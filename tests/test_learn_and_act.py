@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -64,6 +65,22 @@ def test_train_cli_prints_errors_per_output(data_root):
     assert result.exit_code == 0, result.output
     for name in ("dl:", "dw:", "dh:", "after  1 steps"):
         assert name in result.output
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_model_that_runs_away_when_chained_is_reported_as_such(data_root):
+    # 40 transitions are too few for a degree-2 model on 5 inputs: chained along a held-out
+    # trajectory its predictions run away (past overflow). That is a result to report, in strict
+    # JSON and in words, not a numpy warning and an "Infinity" no JSON reader accepts.
+    result = runner.invoke(app, ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3"])
+    assert result.exit_code == 0, result.output
+    saved = (data_root / "models" / "A.report.json").read_text()
+    report = json.loads(saved, parse_constant=lambda name: pytest.fail(f"{name} in the report"))
+    errors = [v for per_output in report["multi_step_mae_m"].values() for v in per_output.values()]
+    assert all(v is None or math.isfinite(v) for v in errors)
+    if any(v is None or v > 1.0 for v in errors):
+        assert "ran away" in result.output
+    assert report["multi_step_mae_m"]["1"]["dl"] < 0.05  # one step is still a sane prediction
 
 
 def test_train_without_data_is_a_data_error(tmp_path):

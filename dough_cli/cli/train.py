@@ -12,6 +12,8 @@ from ..runs import build_manifest
 from ..training import train
 from .common import DataOption, err_console, handles_errors
 
+DIVERGED_M = 1.0  # a mean error over a metre, on a table a third of that, means the chain ran away
+
 HELP = (
     "Fit the dynamics model (paper Sec. IV-E: degree-2 polynomial features + linear regression on the "
     "change of (l, w, h) given (l, w, h, ell, delta)) on every session of a dough under DATA, and save it "
@@ -48,9 +50,23 @@ def command(
     )
     typer.echo(f"{report.kfold}-fold one-step error (change of state):")
     for name, rmse in report.one_step_rmse.items():
-        typer.echo(f"  {name}: RMSE {rmse * 1e3:6.2f} mm   R^2 {report.one_step_r2[name]:5.2f}")
+        r2 = report.one_step_r2[name]
+        typer.echo(f"  {name}: RMSE {rmse * 1e3:6.2f} mm   R^2 {'undefined' if r2 is None else f'{r2:5.2f}'}")
     if report.multi_step_mae:
         typer.echo("held-out multi-step error (mean absolute, chaining predictions along recorded actions):")
         for horizon, errs in report.multi_step_mae.items():
-            parts = "  ".join(f"{k[1:]} {v * 1e3:6.2f} mm" for k, v in errs.items())
+            parts = "  ".join(f"{k[1:]} {_millimetres(v)}" for k, v in errs.items())
             typer.echo(f"  after {horizon:2d} steps: {parts}")
+        if any(v is None or v > DIVERGED_M for errs in report.multi_step_mae.values() for v in errs.values()):
+            typer.echo(
+                "  (chained predictions ran away from the data: too few transitions, or too little "
+                "variety, for this model; collect more)"
+            )
+
+
+def _millimetres(error: float | None) -> str:
+    if error is None:
+        return "diverged"
+    if error > DIVERGED_M:
+        return f"{error * 1e3:.1e} mm"
+    return f"{error * 1e3:6.2f} mm"
