@@ -131,9 +131,12 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
-def held_out_multi_step(data: TrainingSet, degree: int, horizons=HORIZONS) -> dict[int, dict[str, float]]:
+def held_out_multi_step(
+    data: TrainingSet, degree: int, horizons=HORIZONS
+) -> dict[int, dict[str, float | None]]:
     """Mean absolute error (m) after h chained predictions along recorded actions, leaving each
-    trajectory out of the fit in turn. Windows start at every step of the held-out trajectory."""
+    trajectory out of the fit in turn. Windows start at every step of the held-out trajectory.
+    None where the chained predictions ran away past overflow."""
     groups = list(dict.fromkeys(data.groups.tolist()))
     if len(groups) < 2:
         return {}
