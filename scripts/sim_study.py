@@ -452,11 +452,12 @@ def substep_convergence(w: World, args) -> None:
     trajectories part (actions are drawn from the state), so the medians over balls are compared."""
     print("\n## Sub-step convergence: gain of l (mm) in random exploration, median over balls\n")
     balls = max(args.seeds, 2)
-    rows = []
+    rows, cpu = [], {}
     for name in ("A", "C"):
         dough = w.dough(name)
         gains = {}
         for deg in SUBSTEP_DEGREES:
+            t0 = time.process_time()
             ww = World(w.with_(numerics={"max_rotation_per_substep_deg": deg}), w.bounds)
             per_ball = []
             for seed in range(balls):
@@ -465,6 +466,7 @@ def substep_convergence(w: World, args) -> None:
                 )
                 per_ball.append([lengths[min(n, len(lengths) - 1)] - lengths[0] for n in CONVERGENCE_ROLLS])
             gains[deg] = np.array(per_ball)  # (balls, len(CONVERGENCE_ROLLS)) m
+            cpu[(name, deg)] = time.process_time() - t0
         ref = gains[SUBSTEP_DEGREES[0]]
         for deg in SUBSTEP_DEGREES:
             cells = []
@@ -484,6 +486,14 @@ def substep_convergence(w: World, args) -> None:
         f"\n({balls} balls per dough; in brackets the median over balls of the gain relative to the "
         f"same ball at {SUBSTEP_DEGREES[0]:g} deg)"
     )
+    default = SimBackendConfig().numerics.max_rotation_per_substep_deg
+    ratios = ", ".join(
+        f"{name} {deg:g} deg {cpu[(name, deg)] / cpu[(name, default)]:.1f}x"
+        for name in ("A", "C")
+        for deg in SUBSTEP_DEGREES
+        if deg != default
+    )
+    print(f"\nCPU time against the default {default:g} deg, same balls and rolls: {ratios}")
 
 
 def timing(w: World, args) -> None:
