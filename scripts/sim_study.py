@@ -458,12 +458,11 @@ def substep_convergence(w: World, args) -> None:
         gains = {}
         for deg in SUBSTEP_DEGREES:
             t0 = time.process_time()
-            ww = World(w.with_(numerics={"max_rotation_per_substep_deg": deg}), w.bounds)
             per_ball = []
             for seed in range(balls):
-                lengths = random_exploration(
-                    ww.ball(dough, seed), ww, CONVERGENCE_ROLLS[-1], np.random.default_rng(100 + seed)
-                )
+                # The log carries its numerics; the rolls only need the world's speeds and bounds.
+                log = w.ball(dough, seed, numerics={"max_rotation_per_substep_deg": deg})
+                lengths = random_exploration(log, w, CONVERGENCE_ROLLS[-1], np.random.default_rng(100 + seed))
                 per_ball.append([lengths[min(n, len(lengths) - 1)] - lengths[0] for n in CONVERGENCE_ROLLS])
             gains[deg] = np.array(per_ball)  # (balls, len(CONVERGENCE_ROLLS)) m
             cpu[(name, deg)] = time.process_time() - t0
@@ -486,7 +485,7 @@ def substep_convergence(w: World, args) -> None:
         f"\n({balls} balls per dough; in brackets the median over balls of the gain relative to the "
         f"same ball at {SUBSTEP_DEGREES[0]:g} deg)"
     )
-    default = SimBackendConfig().numerics.max_rotation_per_substep_deg
+    default = w.sim.numerics.max_rotation_per_substep_deg  # the study's config, configs/sim.yaml
     ratios = ", ".join(
         f"{name} {deg:g} deg {cpu[(name, deg)] / cpu[(name, default)]:.1f}x"
         for name in ("A", "C")

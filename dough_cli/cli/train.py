@@ -57,16 +57,20 @@ def command(
         for horizon, errs in report.multi_step_mae.items():
             parts = "  ".join(f"{k[1:]} {_millimetres(v)}" for k, v in errs.items())
             typer.echo(f"  after {horizon:2d} steps: {parts}")
-        if any(v is None or v > DIVERGED_M for errs in report.multi_step_mae.values() for v in errs.values()):
+        if any(_ran_away(v) for errs in report.multi_step_mae.values() for v in errs.values()):
             typer.echo(
                 "  (chained predictions ran away from the data: too few transitions, or too little "
                 "variety, for this model; collect more)"
             )
 
 
+def _ran_away(error: float | None) -> bool:
+    return error is None or error > DIVERGED_M
+
+
 def _millimetres(error: float | None) -> str:
     if error is None:
         return "diverged"
-    if error > DIVERGED_M:
+    if _ran_away(error):
         return f"{error * 1e3:.1e} mm"
     return f"{error * 1e3:6.2f} mm"
