@@ -22,6 +22,7 @@ on other backends the world cannot be rewound, so it ends as "interrupted" and t
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import Counter
@@ -38,7 +39,7 @@ from .config.base import format_validation_error
 from .config.collect import CollectConfig, FramePolicy
 from .config.rig import ActionBounds
 from .errors import ConfigError, DataError, PerceptionError, SafetyError
-from .perception.features import extract_features
+from .perception.features import Perceiver, extract_features
 from .recording import (
     EpisodeRecord,
     SessionReader,
@@ -138,9 +139,10 @@ def restart_reason(state: DoughState, lengths: list[float], cfg: CollectConfig) 
     return None
 
 
-def perceive_frame(frame: DepthFrame) -> Perceived:
-    """Perception's state, and the pixel box of the dough pixels it found (for cropping frames)."""
-    features = extract_features(frame)
+def perceive_frame(frame: DepthFrame, perceiver: Perceiver | None = None) -> Perceived:
+    """Perception's state, and the pixel box of the dough pixels it found (for cropping frames).
+    `perceiver` carries the table plane over from the initialisation's earlier frames."""
+    features = extract_features(frame) if perceiver is None else perceiver.features(frame)
     rows, cols = features.pixels[:, 0], features.pixels[:, 1]
     box = (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1)
     return Perceived(features.state, box)
@@ -204,7 +206,7 @@ class _Collector:
         cfg: CollectConfig,
         writer: SessionWriter,
         backend: Backend,
-        perceive: Perceive,
+        perceive: Perceive | None,
         progress: Callable[[CollectProgress], None] | None,
         session: str,
     ):
@@ -262,8 +264,10 @@ class _Collector:
         cfg = self.cfg
         seed, rng = episode_seeds(cfg.seed, episode)
         frame = self.backend.reset(seed)
+        # One Perceiver per initialisation: a resumed session re-perceives each one from its start.
+        perceive = self.perceive or functools.partial(perceive_frame, perceiver=Perceiver())
         try:
-            seen = self.perceive(frame)
+            seen = perceive(frame)
         except PerceptionError:
             return EpisodeRecord(episode, seed, 0, "lost", math.nan, math.nan)
         self._keep_frame(episode, 0, frame, seen)
@@ -286,7 +290,7 @@ class _Collector:
                 reason = "unsafe"
                 break
             try:
-                seen = self.perceive(after)
+                seen = perceive(after)
             except PerceptionError:
                 reason = "lost"
                 break
@@ -342,7 +346,8 @@ def collect(
 ) -> CollectResult:
     """Run (or, with `resume`, continue) the session `session` (default `<dough>-s<seed>`) under
     `<data_root>/<backend kind>/<dough>/`. `backend` defaults to `make_backend(cfg.backend, ...)`
-    (closed at the end; a given backend is left open); `perceive` to `perceive_frame`.
+    (closed at the end; a given backend is left open); `perceive` to `perceive_frame` with one
+    `Perceiver` per initialisation.
     A new session refuses an existing folder; a resume refuses a config that differs from the
     recorded one."""
     started = time.perf_counter()
@@ -354,7 +359,7 @@ def collect(
     )
     try:
         with _open_session(cfg, directory, name, resume, build_manifest(cfg.seed, argv)) as writer:
-            collector = _Collector(cfg, writer, world, perceive or perceive_frame, progress, name)
+            collector = _Collector(cfg, writer, world, perceive, progress, name)
             try:
                 first, replay = collector.pending_rows() if resume else (0, [])
                 collector.run(first, replay)

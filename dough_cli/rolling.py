@@ -18,7 +18,7 @@ from .dynamics import BlendedDynamics, PolynomialDynamics, Predictor, beta_from_
 from .errors import ConfigError, DataError
 from .geometry import goal_state
 from .mpc import Episode, StepRecord, run_episode
-from .perception.features import extract_state
+from .perception.features import Perceiver
 from .planning import make_planner
 from .recording import EpisodeRecord, SessionWriter, TransitionRecord, check_name, session_path
 from .runs import build_manifest
@@ -178,7 +178,7 @@ def roll(
     with writer, backend:
         episode = run_episode(
             backend, planner, initial.model, goal, job.roll, job.bounds, job.workspace,
-            seed=job.seed, perceive=extract_state, offline=initial.offline,
+            seed=job.seed, perceive=Perceiver(), offline=initial.offline,
             offline_weight=initial.offline_weight, on_step=record,
         )  # fmt: skip
         result = episode.result

@@ -11,7 +11,7 @@ from dough_cli.collect import collect
 from dough_cli.config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig, load_config
 from dough_cli.config.collect import load_collect_config
 from dough_cli.errors import DataError, ReplayDivergenceError
-from dough_cli.perception.features import extract_state
+from dough_cli.perception.features import Perceiver, extract_state
 from dough_cli.recording import read_transitions
 from dough_cli.types import RollAction
 
@@ -33,18 +33,18 @@ def _record(root: Path, every: int, crop: bool = True) -> Path:
 
 
 def test_exact_replay_reproduces_the_recorded_states(tmp_path):
-    # Whole frames: perception is a pure function of the frame, so the states match to the bit.
-    # (Cropped frames fit the table plane on fewer pixels and agree to a few micrometres.)
+    # Whole frames, perceived as collect did (one Perceiver for the initialisation): perception is a
+    # pure function of the frames, so the states match to the bit. (Cropped frames fit the table
+    # plane on fewer pixels and agree to a few micrometres.)
     session = _record(tmp_path, every=1, crop=False)
     rows = read_transitions(session / "transitions.csv")
+    perceive = Perceiver()
     with make_backend(ReplayBackendConfig(session=session), DOUGH, BOUNDS, WS) as replay:
-        state = extract_state(replay.reset(0))
+        state = perceive(replay.reset(0))
         for _, row in rows[rows["episode"] == 0].iterrows():
             assert state.l == row["l"] and state.h == row["h"]
             ell, delta, alpha = replay.recorded_action()
-            state = extract_state(
-                replay.execute(roll_motion(state, RollAction(ell, delta), alpha, BOUNDS, WS))
-            )
+            state = perceive(replay.execute(roll_motion(state, RollAction(ell, delta), alpha, BOUNDS, WS)))
             assert state.l == row["l_next"] and state.w == row["w_next"]
         with pytest.raises(ReplayDivergenceError, match="past the end"):
             replay.execute(roll_motion(state, RollAction(state.w, BOUNDS.delta_min), 1, BOUNDS, WS))

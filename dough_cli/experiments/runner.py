@@ -23,7 +23,7 @@ from ..config.experiments import NO_MODEL, CompareExperiment
 from ..errors import ConfigError
 from ..geometry import goal_state
 from ..mpc import run_episode
-from ..perception.features import extract_state
+from ..perception.features import Perceiver
 from ..planning import make_planner
 from ..rolling import InitialModel, blended_initial_model, load_initial_model, model_path
 from ..runs import build_manifest
@@ -93,7 +93,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     with _one_blas_thread(), make_backend(spec.backend, spec.dough, spec.bounds, spec.workspace) as backend:
         episode = run_episode(
             backend, planner, initial.model, goal, spec.roll, spec.bounds, spec.workspace,
-            seed=spec.seed, perceive=extract_state, offline=initial.offline,
+            seed=spec.seed, perceive=Perceiver(), offline=initial.offline,
             offline_weight=initial.offline_weight,
         )  # fmt: skip
     r = episode.result

@@ -1,16 +1,14 @@
-"""Depth frame -> dough state, the paper's featurisation (Sec. IV-A), as pure functions.
+"""Depth frame -> dough state, the paper's featurisation (Sec. IV-A), as pure functions (and a
+`Perceiver`, which only carries the table plane from one frame of an episode to the next).
 
 depth image -> points (intrinsics, depth scale) -> world frame (extrinsics) -> table plane fitted and
 removed -> highest point (x_h, y_h) and its height h above the plane -> l, w from the minimum-area
 rectangle of the dough points projected into the table plane.
 
 Choices, and why:
-- The table is fitted, never taken from a config: least-median-of-squares over random 3-point
-  planes on a strided pixel subsample (robust to the dough, which is well under half of the view),
-  then two least-squares (SVD) refits on the inliers. Residuals are divided by (depth / 0.5 m)^2
-  first, because structured-light depth error grows with the square of the distance; their median
-  gives `noise_ref`, the measured noise at 0.5 m. A "table" that leaves more than `max_noise` of
-  scatter, or explains less than `plane_min_inliers` of the view, is no table.
+- The table is fitted, never taken from a config (table.py): to every frame by `extract_features`,
+  or once per episode by a `Perceiver`, which carries the plane over to the next frame while it
+  still fits (a bolted camera sees the same table; the check costs a tenth of a fit).
 - A pixel is dough when it stands more than max(margin_floor, margin_k * noise(depth)) above the
   plane. With margin_k = 4 about 10 table pixels in 300 000 pass by chance; they are isolated, and
   connected pixel groups smaller than `min_cluster_px` are dropped, so they never widen l or w.
@@ -31,7 +29,6 @@ Choices, and why:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from scipy import ndimage
@@ -42,55 +39,18 @@ from ..errors import PerceptionError
 from ..geometry import min_area_rectangle
 from ..types import DepthFrame, DoughState
 from .camera import deproject_pixels, transform
+from .params import DEFAULT_PARAMS, PerceptionParams
+from .table import TablePlane, fit_frame_plane, plane_still_fits
 
-_NOISE_REF_DEPTH = 0.5  # m: noise_ref is the depth noise at this distance
-_MAD_TO_STD = 1.4826  # median absolute deviation -> standard deviation for Gaussian noise
-
-
-@dataclass(frozen=True)
-class PerceptionParams:
-    """Tuning of the featurisation; the defaults suit an SR305 at 0.4-0.8 m (lengths in m)."""
-
-    plane_stride: int = 8  # pixel stride of the subsample the table plane is fitted on
-    plane_hypotheses: int = 32  # random 3-point planes scored by their median residual
-    plane_score_points: int = 1000  # subsample points each hypothesis is scored on
-    plane_inlier_k: float = 3.0  # refit on points within k noise sigmas of the plane
-    plane_min_inliers: float = 0.3  # share of the subsample the table must explain
-    margin_k: float = 4.0  # dough: more than margin_k noise sigmas above the table
-    margin_floor: float = 0.0015  # ... and more than this (m)
-    min_noise: float = 0.00005  # lower bound on the measured noise (m at 0.5 m): quantisation
-    max_noise: float = 0.003  # a "table" scattering more than this (m at 0.5 m) is not one
-    min_cluster_px: int = 20  # smaller connected groups of dough pixels are noise
-    link_px: float = 5.0  # neighbouring pixels are connected within this many footprints in space,
-    link_height: float = 3.0  # ... or when both stand this many margins above the table
-    border_px: int = 2  # dough this close to the image edge is cut off
-    top_window_px: int = 5  # side of the pixel window heights are averaged over
-    top_band_k: float = 3.0  # plateau: window means within sqrt(2 ln n) + k sigmas of the highest
-    top_band_floor: float = 0.0003  # ... or within this (m)
-    # (x_h, y_h): "highest" is the paper's highest point (the highest window's centre; on a uniform
-    # log noise picks where along the ridge); "plateau_centre" the middle of the top plateau.
-    top_point: Literal["highest", "plateau_centre"] = "highest"
-
-
-DEFAULT_PARAMS = PerceptionParams()
-
-
-@dataclass(frozen=True, eq=False)
-class TablePlane:
-    """The fitted table: points p on it satisfy normal . p = offset (world frame, m).
-
-    normal: shape (3,), unit, pointing to the camera's side (up). noise_ref: robust std of the
-    depth noise scaled to 0.5 m (m). inlier_fraction: share of the fit subsample on the plane.
-    """
-
-    normal: np.ndarray
-    offset: float
-    noise_ref: float
-    inlier_fraction: float
-
-    def noise_at(self, depth: np.ndarray | float) -> np.ndarray | float:
-        """Noise std (m) at `depth` (m), from the measured noise and the depth-squared law."""
-        return self.noise_ref * (np.asarray(depth) / _NOISE_REF_DEPTH) ** 2
+__all__ = [
+    "DEFAULT_PARAMS",
+    "Features",
+    "PerceptionParams",
+    "Perceiver",
+    "TablePlane",
+    "extract_features",
+    "extract_state",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,6 +83,25 @@ def extract_state(
     return extract_features(frame, params, rng).state
 
 
+class Perceiver:
+    """Featurises the frames of one episode, in order, from a camera that stays where it is: the
+    table plane fitted to the first frame is carried over to each next one while it still fits
+    (a refit otherwise), so the state's h is measured from one table all episode. Make one per
+    episode: the same frames then always give the same states, however episodes are scheduled."""
+
+    def __init__(self, params: PerceptionParams = DEFAULT_PARAMS) -> None:
+        self.params = params
+        self.table: TablePlane | None = None
+
+    def features(self, frame: DepthFrame) -> Features:
+        found = extract_features(frame, self.params, table=self.table)
+        self.table = found.plane
+        return found
+
+    def __call__(self, frame: DepthFrame) -> DoughState:
+        return self.features(frame).state
+
+
 def _grow_rectangle(corners: np.ndarray, centre: np.ndarray, margin: float) -> np.ndarray:
     """Corners (4, 2) of a rectangle moved out by `margin` (m) along both of its sides."""
     e1 = corners[1] - corners[0]
@@ -134,11 +113,16 @@ def _grow_rectangle(corners: np.ndarray, centre: np.ndarray, margin: float) -> n
 
 
 def extract_features(
-    frame: DepthFrame, params: PerceptionParams = DEFAULT_PARAMS, rng: np.random.Generator | None = None
+    frame: DepthFrame,
+    params: PerceptionParams = DEFAULT_PARAMS,
+    rng: np.random.Generator | None = None,
+    table: TablePlane | None = None,
 ) -> Features:
-    """Featurise one depth frame. `rng` draws the plane hypotheses; None uses a fixed seed, so the
-    same frame always gives the same state. Raises PerceptionError when there is no table plane,
-    no dough on it, or dough cut off by the image border."""
+    """Featurise one depth frame. `table`: the plane of an earlier frame of this camera, used when it
+    still fits this frame (`plane_still_fits`) instead of a new fit; `rng` draws the hypotheses of a
+    fit, None a fixed seed, so the same frame (and table) always gives the same state. Raises
+    PerceptionError when there is no table plane, no dough on it, or dough cut off by the image
+    border."""
     intr = frame.intrinsics
     raw = np.asarray(frame.depth)
     if raw.shape != (intr.height, intr.width):
@@ -148,14 +132,12 @@ def extract_features(
         )
     rng = np.random.default_rng(0) if rng is None else rng
     pose = np.asarray(frame.world_from_camera, dtype=float)
-    valid = raw > 0
-    depth = raw.astype(np.float32) * np.float32(frame.depth_scale)
-    ray_u = ((np.arange(intr.width) - intr.cx) / intr.fx).astype(np.float32)
-    ray_v = ((np.arange(intr.height) - intr.cy) / intr.fy).astype(np.float32)
-
-    plane = _fit_frame_plane(depth, valid, intr, pose, params, rng)
-    height = _height_image(depth, ray_u, ray_v, pose, plane)
-    rows, cols, points = _dough_points(height, depth, valid, intr, pose, plane, params)
+    scale = float(frame.depth_scale)
+    if table is not None and plane_still_fits(table, raw, scale, intr, pose, params):
+        plane = table
+    else:
+        plane = fit_frame_plane(raw, scale, intr, pose, params, rng)
+    rows, cols, depth, height, points = _dough_points(raw, scale, intr, pose, plane, params)
     if rows.size == 0:
         raise PerceptionError(
             "no dough above the table in this frame (empty scene): put the dough on the table inside "
@@ -167,8 +149,8 @@ def extract_features(
             "the dough touches the image border (part of it is out of view): move it towards the "
             "centre of the workspace or widen the camera's view"
         )
-    d = depth[rows, cols].astype(float)
-    heights = height[rows, cols].astype(float)
+    d = depth.astype(float)
+    heights = height.astype(float)
 
     axes = _plane_axes(plane.normal)
     origin = plane.offset * plane.normal
@@ -201,120 +183,44 @@ def extract_features(
     )
 
 
-def fit_plane(
-    points: np.ndarray,
-    depth: np.ndarray,
-    rng: np.random.Generator,
-    params: PerceptionParams = DEFAULT_PARAMS,
-) -> tuple[np.ndarray, float, float, np.ndarray]:
-    """Robust plane through `points` (N, 3), seen at `depth` (N,) m: least median of squares over
-    random 3-point planes, then least-squares refits on the inliers (the
-    smallest eigenvector of their scatter matrix, i.e. the SVD solution). Residuals are weighted by the noise
-    law (depth / 0.5 m)^2. Returns (unit normal (3,), offset, noise_ref, inlier mask (N,));
-    the normal's sign is arbitrary."""
-    n_pts = points.shape[0]
-    weight = 1.0 / (np.asarray(depth, dtype=float) / _NOISE_REF_DEPTH) ** 2
-    score_idx = np.linspace(0, n_pts - 1, min(params.plane_score_points, n_pts)).astype(np.intp)
-    triples = rng.integers(0, n_pts, size=(params.plane_hypotheses, 3))
-    p0, p1, p2 = points[triples[:, 0]], points[triples[:, 1]], points[triples[:, 2]]
-    normals = np.cross(p1 - p0, p2 - p0)
-    norms = np.linalg.norm(normals, axis=1)
-    ok = norms > 1e-12
-    if not ok.any():
-        raise PerceptionError("no table plane found: the valid depth points are all on one line")
-    normals = normals[ok] / norms[ok, None]
-    offsets = np.einsum("ij,ij->i", normals, p0[ok])
-    residuals = np.abs(points[score_idx] @ normals.T - offsets) * weight[score_idx, None]
-    half = score_idx.size // 2
-    medians = np.partition(residuals, half, axis=0)[half]
-    best = int(np.argmin(medians))
-    normal, offset = normals[best], float(offsets[best])
-    for _ in range(2):
-        scaled = np.abs(points @ normal - offset) * weight
-        noise = max(_MAD_TO_STD * float(np.median(scaled)), params.min_noise)
-        inliers = scaled < params.plane_inlier_k * noise
-        if inliers.sum() < 3:
-            break
-        chosen = points[inliers]
-        centre = chosen.mean(axis=0)
-        spread = chosen - centre
-        _, vectors = np.linalg.eigh(spread.T @ spread)  # least-squares normal: smallest eigenvector
-        normal = vectors[:, 0]
-        offset = float(normal @ centre)
-    scaled = np.abs(points @ normal - offset) * weight
-    noise = max(_MAD_TO_STD * float(np.median(scaled)), params.min_noise)
-    return normal, offset, noise, scaled < params.plane_inlier_k * noise
+def _candidates(raw, scale, intr, pose, plane: TablePlane, params):
+    """Rows, columns, depth and height above the plane (float32, m) of the valid pixels standing more
+    than margin_floor above it. The plane's depth limit picks them out of the raw image in one
+    comparison; their heights are then computed as a height image would give them, bit for bit."""
+    limit = plane.depth_limit(intr, pose, scale, params.margin_floor)
+    flat = np.flatnonzero(raw < limit)
+    codes = raw.reshape(-1)[flat]
+    flat, codes = flat[codes > 0], codes[codes > 0]
+    rows, cols = np.divmod(flat, intr.width)
+    m, c = plane.height_coefficients(pose)
+    ray_u = ((cols - intr.cx) / intr.fx).astype(np.float32)
+    ray_v = ((rows - intr.cy) / intr.fy).astype(np.float32)
+    depth = codes.astype(np.float32) * np.float32(scale)
+    height = depth * (m[0] * ray_u + (m[1] * ray_v + m[2]))
+    height += c
+    above = height > np.float32(params.margin_floor)
+    return rows[above], cols[above], depth[above], height[above]
 
 
-def _fit_frame_plane(depth, valid, intr, pose, params, rng) -> TablePlane:
-    """The table plane from a strided subsample of the frame's valid pixels, normal to the camera."""
-    s = params.plane_stride
-    r, c = _nonzero(valid[::s, ::s])
-    n_needed = 50
-    if r.size < n_needed:
-        raise PerceptionError(
-            f"no table plane found: only {r.size} valid depth pixels in the fit subsample (need {n_needed}); "
-            "the camera sees nothing in range; check the camera pose and min_range/max_range"
-        )
-    rows, cols = r * s, c * s
-    d = depth[rows, cols].astype(float)
-    points = transform(pose, deproject_pixels(cols, rows, d, intr))
-    normal, offset, noise, inliers = fit_plane(points, d, rng, params)
-    fraction = float(inliers.mean())
-    if noise > params.max_noise:
-        raise PerceptionError(
-            f"no table plane found: the best plane leaves {noise * 1e3:.1f} mm of scatter at 0.5 m (a table "
-            f"leaves under {params.max_noise * 1e3:.1f} mm); the table must be flat and fill most of the view"
-        )
-    if fraction < params.plane_min_inliers:
-        raise PerceptionError(
-            f"no table plane found: the best plane explains {fraction:.0%} of the view (need "
-            f"{params.plane_min_inliers:.0%}); the table must fill most of the camera's view"
-        )
-    camera_centre = pose[:3, 3]
-    if normal @ camera_centre - offset < 0:
-        normal, offset = -normal, -offset
-    return TablePlane(normal=normal, offset=offset, noise_ref=noise, inlier_fraction=fraction)
-
-
-def _height_image(depth, ray_u, ray_v, pose, plane: TablePlane) -> np.ndarray:
-    """Shape (H, W) float32: height of every pixel's point above the plane (m); meaningless where
-    the depth is invalid. The point is depth * (u', v', 1) in the camera, so its height is
-    depth * (m . (u', v', 1)) + c with m = R^T n: separable in rows and columns, no point cloud."""
-    c = float(plane.normal @ pose[:3, 3] - plane.offset)
-    height = depth * _along_ray(ray_u[None, :], ray_v[:, None], pose, plane)
-    height += np.float32(c)
-    return height
-
-
-def _along_ray(ray_u, ray_v, pose, plane: TablePlane):
-    """m . (u', v', 1) with m = R^T n, the plane normal in the camera frame: the change of a
-    pixel's height above the plane per metre of depth (negative; broadcasts like its arguments)."""
-    m = (pose[:3, :3].T @ plane.normal).astype(np.float32)
-    return m[0] * ray_u + (m[1] * ray_v + m[2])
-
-
-def _dough_points(height, depth, valid, intr, pose, plane: TablePlane, params):
-    """Rows (N,), columns (N,) and world points (N, 3) of the dough: pixels above the table margin
-    that form groups of at least min_cluster_px.
+def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
+    """Rows (N,), columns (N,), depth (N,) and height above the plane (N,) (float32, m), and world
+    points (N, 3) of the dough: pixels above the table margin that form groups of at least
+    min_cluster_px.
 
     Two image neighbours are in one group when both stand clearly above the table (link_height
     margins), or when they are close in space (link_px pixel footprints at their depth). A table
     pixel that noise lifts just over the margin right behind the dough's far edge is the dough's
     neighbour in the image but several millimetres away, and must not widen l or w; the dough's
     own far flank, seen at grazing incidence, is as far from pixel to pixel but stands high."""
-    candidate = valid & (height > np.float32(params.margin_floor))
-    rows, cols = _nonzero(candidate)
-    margin = np.empty(0)
-    if rows.size:
-        margin = np.maximum(params.margin_k * plane.noise_at(depth[rows, cols]), params.margin_floor)
-        above = height[rows, cols] > margin
-        rows, cols, margin = rows[above], cols[above], margin[above]
+    rows, cols, depth, height = _candidates(raw, scale, intr, pose, plane, params)
+    margin = np.maximum(params.margin_k * plane.noise_at(depth), params.margin_floor)
+    above = height > margin
+    rows, cols, depth, height, margin = rows[above], cols[above], depth[above], height[above], margin[above]
     if rows.size == 0:
-        return rows, cols, np.empty((0, 3))
-    d = depth[rows, cols].astype(float)
+        return rows, cols, depth, height, np.empty((0, 3))
+    d = depth.astype(float)
     points = transform(pose, deproject_pixels(cols, rows, d, intr))
-    high = height[rows, cols] > params.link_height * margin
+    high = height > params.link_height * margin
     # Neighbours by binary search in the sorted flat pixel indices: no image-sized index array.
     flat = rows * intr.width + cols
     reach_sq = (params.link_px * d / intr.fx) ** 2
@@ -330,9 +236,11 @@ def _dough_points(height, depth, valid, intr, pose, plane: TablePlane, params):
         dst.append(j[close])
     src, dst = np.concatenate(src), np.concatenate(dst)
     graph = coo_matrix((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(rows.size, rows.size))
-    _, labels = connected_components(graph, directed=False)
+    # Weak components of the one-way links are the groups of the undirected graph, found 3x faster
+    # than with directed=False, which first adds the graph to its transpose.
+    _, labels = connected_components(graph, directed=True, connection="weak")
     keep = np.bincount(labels)[labels] >= params.min_cluster_px
-    return rows[keep], cols[keep], points[keep]
+    return rows[keep], cols[keep], depth[keep], height[keep], points[keep]
 
 
 def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[float, np.ndarray, int]:
@@ -372,8 +280,3 @@ def _plane_axes(normal: np.ndarray) -> np.ndarray:
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(normal, e1)
     return np.stack([e1, e2])
-
-
-def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """np.nonzero of a 2-D mask, (rows, cols) in row-major order; 10x faster through the flat index."""
-    return np.divmod(np.flatnonzero(mask), mask.shape[1])
