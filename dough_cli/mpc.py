@@ -13,12 +13,12 @@ from .backends.base import Backend, roll_motion, state_bounds
 from .config import ActionBounds, WorkspaceConfig
 from .config.planning import RollConfig
 from .dynamics import Predictor
-from .errors import PerceptionError
+from .errors import PerceptionError, SafetyError
 from .planning import BasePlanner, goal_distance, goal_reached, overshot
 from .training import TrainingSet, fit_model
 from .types import DepthFrame, DoughState, EpisodeResult, RollAction, Transition
 
-REASONS = ("reached", "overshot", "no_action", "lost_from_view", "step_cap")
+REASONS = ("reached", "overshot", "no_action", "left_workspace", "unsafe", "lost_from_view", "step_cap")
 
 # A degree-2 model of 5 inputs has 20 features and an intercept per output.
 MIN_REFIT_ROWS = 21
@@ -90,7 +90,9 @@ def run_episode(
 
     The episode ends with `result.reason` one of REASONS: reached (distance < epsilon), or failed:
     overshot (past the goal length; rolling only lengthens), no_action (`state_bounds` allows no roll),
-    lost_from_view (perception found no dough), step_cap (max_steps).
+    left_workspace (the highest point, where the hand must press, is out of its reach), unsafe (the
+    backend's safety check refused the roll; nothing moved), lost_from_view (perception found no
+    dough), step_cap (max_steps).
     """
     backend_seed, plan_seed = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(plan_seed)
@@ -117,6 +119,9 @@ def run_episode(
         if not state_bounds(state, bounds).feasible:
             reason = "no_action"  # w > ell_max or too thin to press: the dough became a slab
             break
+        if not workspace.contains(state.x_h, state.y_h):
+            reason = "left_workspace"  # a long log's highest point can lie past the arm's reach
+            break
         t0 = time.perf_counter()
         plan = planner.plan(state, goal, current, rng, previous)
         plan_times.append(time.perf_counter() - t0)
@@ -124,7 +129,11 @@ def run_episode(
         alpha = int(rng.choice((-1, 1)))
         motion = roll_motion(state, action, alpha, bounds, workspace)
         t_start = frame.timestamp
-        frame = backend.execute(motion)
+        try:
+            frame = backend.execute(motion)
+        except SafetyError:
+            reason = "unsafe"  # the roll's travel would leave the workspace: refused before moving
+            break
         try:
             next_state = perceive(frame)
         except PerceptionError:

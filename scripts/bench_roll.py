@@ -1,11 +1,13 @@
-"""Time one roll on the simulator: physics + render (backend.execute) and perception (extract_state).
+"""Time one roll on the simulator: physics + render (backend.execute) and perception (a Perceiver).
 
     .venv/bin/python scripts/bench_roll.py [--dough A] [--rolls 30] [--seed 0]
 
 Random actions as in `dough collect`, from a fresh ball; a new ball whenever the collect protocol
 would restart. Rendering is timed on its own with a second `observe()` of the same state, so physics
-is execute minus render. Prints the median and p90 per part, and the total against the 20 ms target.
-Not a test: timings depend on the machine.
+is execute minus render. Perception carries the table plane over each ball's frames, as collect and
+every MPC episode do; the same frames are also perceived with a plane fitted to each one alone (the
+baseline). Prints the median and p90 per part, the total against the 20 ms target, and the
+perception ratio against that baseline. Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from dough_cli.backends.base import make_backend, roll_motion
 from dough_cli.collect import episode_seeds, restart_reason, sample_action
 from dough_cli.config.collect import load_collect_config
 from dough_cli.errors import DoughError
-from dough_cli.perception.features import extract_state
+from dough_cli.perception.features import Perceiver, extract_state
 
 TARGET_MS = 20.0
 
@@ -36,13 +38,15 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = load_collect_config(args.configs / "collect" / f"{args.dough}.yaml", configs_dir=args.configs)
     times: dict[str, list[float]] = {"physics": [], "render": [], "perception": [], "total": []}
+    fit_each: list[float] = []  # the baseline: perception with a table fit of its own per frame
     with make_backend(cfg.backend, cfg.dough, cfg.bounds, cfg.workspace) as backend:
         episode, state, lengths, rng = -1, None, [], None
         while len(times["total"]) < args.rolls:
             if state is None or restart_reason(state, lengths, cfg):
                 episode += 1
                 seed, rng = episode_seeds(args.seed, episode)
-                state = extract_state(backend.reset(seed))
+                perceive = Perceiver()
+                state = perceive(backend.reset(seed))
                 lengths = [state.l]
             action, alpha = sample_action(state, cfg.bounds, rng)
             motion = roll_motion(state, action, alpha, cfg.bounds, cfg.workspace)
@@ -53,10 +57,12 @@ def main(argv: list[str] | None = None) -> int:
                 state = None
                 continue
             t1 = time.perf_counter()
-            state = extract_state(frame)
+            state = perceive(frame)
             t2 = time.perf_counter()
             backend.observe()
             t3 = time.perf_counter()
+            extract_state(frame)
+            fit_each.append(time.perf_counter() - t3)
             lengths.append(state.l)
             render = t3 - t2
             times["physics"].append(max(t1 - t0 - render, 0.0))
@@ -71,6 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{part:<11}{np.median(ms):9.2f}{np.percentile(ms, 90):9.2f}")
     median = float(np.median(np.asarray(times["total"]) * 1e3))
     print(f"baseline: median total {median:.1f} ms / target {TARGET_MS:.0f} ms = {median / TARGET_MS:.2f}x")
+    carried, fitted = np.median(times["perception"]) * 1e3, np.median(fit_each) * 1e3
+    print(
+        f"perception: {carried:.2f} ms with the plane carried over / {fitted:.2f} ms fitting a plane to "
+        f"each frame = {carried / fitted:.2f}x"
+    )
     return 0
 
 

@@ -90,12 +90,14 @@ def test_train_without_data_is_a_data_error(tmp_path):
     assert "Traceback" not in result.output
 
 
-def _episode(dough, roll_cfg, goal_in, seed, model=None, offline=None):
-    bounds, ws = ActionBounds(), WorkspaceConfig()
+def _episode(dough, roll_cfg, goal_in, seed, model=None, offline=None, workspace=None, reach=None):
+    """One episode in `workspace` (default: the default one), where the ball is placed and every
+    motion is checked; the MPC loop takes the hand's reach to be `reach` (default: the same)."""
+    bounds, workspace = ActionBounds(), workspace or WorkspaceConfig()
     goal = goal_state(goal_in * 0.0254, dough.volume_m3)
-    with make_backend(SimBackendConfig(), dough, bounds, ws) as backend:
+    with make_backend(SimBackendConfig(), dough, bounds, workspace) as backend:
         return run_episode(
-            backend, make_planner(roll_cfg, bounds), model, goal, roll_cfg, bounds, ws,
+            backend, make_planner(roll_cfg, bounds), model, goal, roll_cfg, bounds, reach or workspace,
             seed=seed, perceive=extract_state, offline=offline,
         )  # fmt: skip
 
@@ -118,6 +120,18 @@ def test_episode_is_deterministic_and_ends_for_a_stated_reason(dough_a):
 def test_a_goal_shorter_than_the_ball_ends_as_overshot_without_rolling(dough_a):
     episode = _episode(dough_a, RollConfig(planner=HeuristicPlannerConfig()), 1.0, seed=0)
     assert episode.result.reason == "overshot" and episode.result.steps == 0 and not episode.result.reached
+
+
+def test_a_dough_out_of_reach_ends_the_episode_as_failed_not_the_experiment(dough_a):
+    cfg = RollConfig(planner=HeuristicPlannerConfig(), max_steps=6)
+    # The ball lies at x = 0.45 m; a reach that ends at 0.40 m cannot press its highest point.
+    away = _episode(dough_a, cfg, 5, seed=3, reach=WorkspaceConfig(center=(0.25, 0.0)))
+    assert away.result.reason == "left_workspace" and away.result.steps == 0 and not away.result.reached
+    # A workspace of x in [0.40, 0.50] m holds this ball's highest point (x_h = 0.483 m) but not the
+    # heuristic's roll, which travels ell / 2 = 32 mm to either side of it: the backend's safety
+    # check refuses the motion, nothing moves, and the episode ends there.
+    narrow = _episode(dough_a, cfg, 5, seed=3, workspace=WorkspaceConfig(size=(0.10, 0.3048)))
+    assert narrow.result.reason == "unsafe" and narrow.result.steps == 0
 
 
 def test_refit_weights_on_policy_rows(data_root):

@@ -36,8 +36,9 @@ README_FILE = "README.md"
 CELL = ("condition", "dough", "goal_in")  # one bar: a method on a dough at a goal
 
 FAILED_TRIALS_RULE = (
-    "A trial that did not reach the goal (step cap, overshoot, no feasible action, dough lost from "
-    "view) enters mean_steps, ci95_steps and every percentage with its condition's step cap "
+    "A trial that did not reach the goal (step cap, overshoot, no feasible action, out of the "
+    "workspace, dough lost from view) enters mean_steps, ci95_steps and every percentage with its "
+    "condition's step cap "
     "(max_steps), not with the step it stopped at; success_rate counts such trials and "
     "mean_steps_reached averages the reached trials alone."
 )
@@ -280,8 +281,8 @@ Written by `dough compare`; rerunning it skips the trials already here.
   seconds (wall clock, the only column that differs between two runs of the same config); `seed`
   reproduces the trial alone (`dough roll --seed`, with the same dough, model and roll settings).
 - `steps.csv`: every executed step of those trials, SI units (m, s); `alpha` is the roll direction.
-- `endings.csv`: why each trial ended (reached, overshot, no_action, lost_from_view, step_cap) and how
-  often its model was refitted.
+- `endings.csv`: why each trial ended (reached, overshot, no_action, left_workspace, unsafe,
+  lost_from_view, step_cap) and how often its model was refitted.
 - `summary.csv`: one row per condition, dough and goal: n, reached, success_rate, mean_steps with the
   half-width of its 95 % Student-t confidence interval (ci95_steps), mean_steps_reached,
   mean_final_distance (m), mean_plan_time_s.

@@ -1,0 +1,101 @@
+"""How much of each claim is the data set: the paper's claims again on other random explorations.
+
+    .venv/bin/python scripts/realisations.py [--seeds 1 2 3] [--work build/realisations]
+                                             [--executor process]
+
+`make figures` draws one random exploration per dough (`dough collect` seed 0), trains one model on
+each, and every model-based trial inherits those two data sets. Here each seed collects doughs A
+and C again with `dough collect --seed SEED` (everything else as `make figures`: 600 rolls, the same
+restart rule), trains both models, reuses the committed palpations (data/calibration), and runs
+fig2_planners, fig3a_fixed_vs_iterative and fig3b_stiffness_init with their own trial seeds, so
+that only the data differ. Column 0 is the committed results/. Prints one markdown table: every
+claim of results/REPORT.md, overall and per dough, per seed. About 3 minutes per seed on 2 cores;
+a seed whose results are complete is read back, not run again. Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from dough_cli.experiments.report import CLAIMS
+from dough_cli.experiments.tables import percent_fewer_steps, read_trials
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
+DOUGH_CLI = Path(sys.executable).parent / "dough"
+
+
+def _dough(*args: str) -> None:
+    subprocess.run([str(DOUGH_CLI), *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+
+
+def realise(seed: int, work: Path, executor: str) -> Path:
+    """Collect, train and run every experiment for one collect seed; the results folder."""
+    data, results = work / f"seed{seed}" / "data", work / f"seed{seed}" / "results"
+    if not (data / "calibration").is_dir():
+        shutil.copytree(ROOT / "data" / "calibration", data / "calibration")
+    for dough in ("A", "C"):
+        if not (data / "models" / f"{dough}.json").is_file():
+            session = data / "sim" / dough / f"{dough}-paper"
+            if session.exists():  # an interrupted collect: start the session again
+                shutil.rmtree(session)
+            _dough(
+                "collect",
+                "--dough",
+                dough,
+                "--seed",
+                str(seed),
+                "--session",
+                f"{dough}-paper",
+                "--data",
+                str(data),
+            )
+            _dough("train", "--dough", dough, "--data", str(data))
+    _dough("compare", *EXPERIMENTS, "--executor", executor, "--data", str(data), "--results", str(results))
+    return results
+
+
+def claim_rows(results: Path) -> dict[str, str]:
+    """Each claim's percentage (fewer steps, positive = the paper's direction for every claim)."""
+    rows = {}
+    for claim in CLAIMS:
+        trials = read_trials(results / claim.experiment)
+        rows[claim.text] = (
+            f"{percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by).percent:+.1f} %"
+        )
+        doughs = list(dict.fromkeys(trials.dough))
+        for dough in doughs if len(doughs) > 1 else ():
+            sub = trials[trials.dough == dough]
+            c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
+            rows[f"{claim.text}, dough {dough}"] = f"{c.percent:+.1f} %"
+    fig2 = read_trials(results / "fig2_planners")
+    means = fig2.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
+    rows["Powell better than CEM (goals)"] = f"{int((means['Powell'] < means['CEM']).sum())} of {len(means)}"
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--work", type=Path, default=ROOT / "build" / "realisations")
+    parser.add_argument("--executor", default="process", choices=("serial", "process"))
+    args = parser.parse_args(argv)
+    if 0 in args.seeds:
+        parser.error("seed 0 is the committed data set (column 0); pick other seeds")
+    columns = {0: claim_rows(ROOT / "results")}
+    for seed in args.seeds:
+        print(f"seed {seed}: collecting, training, running the experiments ...", file=sys.stderr, flush=True)
+        columns[seed] = claim_rows(realise(seed, args.work, args.executor))
+    seeds = list(columns)
+    print("| claim (collect seed) | " + " | ".join(str(s) for s in seeds) + " |")
+    print("|---|" + "---|" * len(seeds))
+    for name in columns[0]:
+        print(f"| {name} | " + " | ".join(columns[s].get(name, "") for s in seeds) + " |")
+
+
+if __name__ == "__main__":
+    main()
