@@ -261,6 +261,9 @@ def write_report(results: Path, data_root: Path, configs: Path) -> Path:
         "- Random exploration under that bound stalls early on the stiff dough C, short of its 4 in "
         "goal (docs/simulator.md, \"With the camera and perception in the loop\"), so the model of "
         "C extrapolates near that goal, and the rows for dough C are the least certain.",
+        "- Every model-based row rests on one random exploration per dough (`dough collect` seed 0). "
+        "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
+        "(\"Other data sets\") gives how far each claim moves.",
         "",
         "Figures: " + ", ".join(f"`{p.relative_to(results)}`" for p in sorted(results.glob("*/*.png"))),
         "",

@@ -181,11 +181,11 @@ def _subsample(raw: np.ndarray, depth_scale: float, params: PerceptionParams):
     the strided grid the plane is fitted on, in row-major order."""
     s = params.plane_stride
     grid = raw[::s, ::s]
-    r, c = nonzero_pixels(grid > 0)
+    r, c = _nonzero(grid > 0)
     depth = (grid[r, c].astype(np.float32) * np.float32(depth_scale)).astype(float)
     return r * s, c * s, depth
 
 
-def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """np.nonzero of a 2-D mask, (rows, cols) in row-major order; 10x faster through the flat index."""
     return np.divmod(np.flatnonzero(mask), mask.shape[1])
