@@ -103,7 +103,7 @@ def run_episode(
     on_policy: list[Transition] = []
     plan_times: list[float] = []
     previous: list[RollAction] | None = None
-    refits, reason = 0, ""
+    refits, reason, detail = 0, "", ""
     current = model
     while True:
         distance = float(goal_distance(state.lwh, goal.lwh))
@@ -121,6 +121,11 @@ def run_episode(
             break
         if not workspace.contains(state.x_h, state.y_h):
             reason = "left_workspace"  # a long log's highest point can lie past the arm's reach
+            (x_lo, x_hi), (y_lo, y_hi) = workspace.x_range, workspace.y_range
+            detail = (
+                f"the highest point ({state.x_h:.3f}, {state.y_h:.3f}) m is outside the workspace x in "
+                f"[{x_lo:.3f}, {x_hi:.3f}], y in [{y_lo:.3f}, {y_hi:.3f}]; re-centre the dough"
+            )
             break
         t0 = time.perf_counter()
         plan = planner.plan(state, goal, current, rng, previous)
@@ -131,8 +136,8 @@ def run_episode(
         t_start = frame.timestamp
         try:
             frame = backend.execute(motion)
-        except SafetyError:
-            reason = "unsafe"  # the roll's travel would leave the workspace: refused before moving
+        except SafetyError as refused:
+            reason, detail = "unsafe", str(refused)  # e.g. the roll's travel leaves the workspace
             break
         try:
             next_state = perceive(frame)
@@ -167,5 +172,6 @@ def run_episode(
         final_distance=float(goal_distance(state.lwh, goal.lwh)),
         plan_times_s=tuple(plan_times),
         reason=reason,
+        detail=detail,
     )
     return Episode(steps, result, first, frame, current, refits)

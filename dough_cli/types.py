@@ -165,3 +165,4 @@ class EpisodeResult:
     final_distance: float
     plan_times_s: tuple[float, ...] = field(default_factory=tuple)
     reason: str = ""
+    detail: str = ""  # for left_workspace and unsafe: where, and what the safety check said

@@ -127,11 +127,13 @@ def test_a_dough_out_of_reach_ends_the_episode_as_failed_not_the_experiment(doug
     # The ball lies at x = 0.45 m; a reach that ends at 0.40 m cannot press its highest point.
     away = _episode(dough_a, cfg, 5, seed=3, reach=WorkspaceConfig(center=(0.25, 0.0)))
     assert away.result.reason == "left_workspace" and away.result.steps == 0 and not away.result.reached
+    assert "outside the workspace x in [0.098, 0.402]" in away.result.detail
     # A workspace of x in [0.40, 0.50] m holds this ball's highest point (x_h = 0.483 m) but not the
     # heuristic's roll, which travels ell / 2 = 32 mm to either side of it: the backend's safety
     # check refuses the motion, nothing moves, and the episode ends there.
     narrow = _episode(dough_a, cfg, 5, seed=3, workspace=WorkspaceConfig(size=(0.10, 0.3048)))
     assert narrow.result.reason == "unsafe" and narrow.result.steps == 0
+    assert "leaves the workspace x in [0.400, 0.500]" in narrow.result.detail
 
 
 def test_refit_weights_on_policy_rows(data_root):

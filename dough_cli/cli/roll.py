@@ -195,7 +195,8 @@ def command(
     r = outcome.episode.result
     fs, g = r.final_state, r.goal
     typer.echo(
-        f"{'reached' if r.reached else 'NOT reached'} ({r.reason}) after {r.steps} steps; final "
+        f"{'reached' if r.reached else 'NOT reached'} ({r.reason}{': ' + r.detail if r.detail else ''}) "
+        f"after {r.steps} steps; final "
         f"l {to_inches(fs.l):.2f} w {to_inches(fs.w):.2f} h {to_inches(fs.h):.2f} in vs goal "
         f"l {to_inches(g.l):.2f} w {to_inches(g.w):.2f} h {to_inches(g.h):.2f} in, distance "
         f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(roll_cfg.epsilon):.2f} in)"
