@@ -9,7 +9,7 @@ and C again with `dough collect --seed SEED` (everything else as `make figures`:
 restart rule), trains both models, reuses the committed palpations (data/calibration), and runs
 fig2_planners, fig3a_fixed_vs_iterative and fig3b_stiffness_init with their own trial seeds, so
 that only the data differ. Column 0 is the committed results/. Prints one markdown table: every
-claim of results/REPORT.md, overall and per dough, per seed. About 3 minutes per seed on 2 cores;
+claim of results/REPORT.md, overall and per dough, per seed. About 4 minutes per seed on 2 cores;
 a seed whose results are complete is read back, not run again. Not a test.
 """
 
