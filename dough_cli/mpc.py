@@ -121,10 +121,9 @@ def run_episode(
             break
         if not workspace.contains(state.x_h, state.y_h):
             reason = "left_workspace"  # a long log's highest point can lie past the arm's reach
-            (x_lo, x_hi), (y_lo, y_hi) = workspace.x_range, workspace.y_range
             detail = (
-                f"the highest point ({state.x_h:.3f}, {state.y_h:.3f}) m is outside the workspace x in "
-                f"[{x_lo:.3f}, {x_hi:.3f}], y in [{y_lo:.3f}, {y_hi:.3f}]; re-centre the dough"
+                f"the highest point ({state.x_h:.3f}, {state.y_h:.3f}) m is outside the workspace "
+                f"{workspace.describe()}; re-centre the dough"
             )
             break
         t0 = time.perf_counter()

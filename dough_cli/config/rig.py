@@ -28,6 +28,11 @@ class WorkspaceConfig(Frozen):
         (x_lo, x_hi), (y_lo, y_hi) = self.x_range, self.y_range
         return x_lo <= x <= x_hi and y_lo <= y <= y_hi
 
+    def describe(self) -> str:
+        """The reachable area for messages: "x in [x_lo, x_hi], y in [y_lo, y_hi]" (m)."""
+        (x_lo, x_hi), (y_lo, y_hi) = self.x_range, self.y_range
+        return f"x in [{x_lo:.3f}, {x_hi:.3f}], y in [{y_lo:.3f}, {y_hi:.3f}]"
+
 
 class ActionBounds(Frozen):
     """Global action limits; the state narrows them further (ell >= w, delta <= h - tip_clearance)."""

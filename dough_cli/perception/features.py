@@ -192,12 +192,9 @@ def _candidates(raw, scale, intr, pose, plane: TablePlane, params):
     codes = raw.reshape(-1)[flat]
     flat, codes = flat[codes > 0], codes[codes > 0]
     rows, cols = np.divmod(flat, intr.width)
-    m, c = plane.height_coefficients(pose)
-    ray_u = ((cols - intr.cx) / intr.fx).astype(np.float32)
-    ray_v = ((rows - intr.cy) / intr.fy).astype(np.float32)
     depth = codes.astype(np.float32) * np.float32(scale)
-    height = depth * (m[0] * ray_u + (m[1] * ray_v + m[2]))
-    height += c
+    height = depth * plane.rise_per_depth(pose, intr, rows, cols)
+    height += plane.height_coefficients(pose)[1]
     above = height > np.float32(params.margin_floor)
     return rows[above], cols[above], depth[above], height[above]
 

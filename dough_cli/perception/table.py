@@ -59,6 +59,16 @@ class TablePlane:
         m = (pose[:3, :3].T @ self.normal).astype(np.float32)
         return m, np.float32(float(self.normal @ pose[:3, 3] - self.offset))
 
+    def rise_per_depth(self, pose: np.ndarray, intr: CameraIntrinsics, rows, cols) -> np.ndarray:
+        """m . (u', v', 1), float32, for pixels (rows, cols) (integer arrays, broadcast together):
+        the change of a pixel's height above the plane per metre of depth (negative where the ray
+        sinks towards the table). One expression for the depth limit and for the heights it lets
+        through, so that the two agree bit for bit."""
+        m, _ = self.height_coefficients(pose)
+        ray_u = ((cols - intr.cx) / intr.fx).astype(np.float32)
+        ray_v = ((rows - intr.cy) / intr.fy).astype(np.float32)
+        return m[0] * ray_u + (m[1] * ray_v + m[2])
+
     def depth_limit(
         self, intr: CameraIntrinsics, pose: np.ndarray, depth_scale: float, floor: float
     ) -> np.ndarray:
@@ -70,10 +80,10 @@ class TablePlane:
         if key not in self._limits:
             if len(self._limits) >= _MAX_CAMERAS:  # cropped frames each have their own intrinsics
                 self._limits.clear()
-            m, c = self.height_coefficients(pose)
-            ray_u = ((np.arange(intr.width) - intr.cx) / intr.fx).astype(np.float32)
-            ray_v = ((np.arange(intr.height) - intr.cy) / intr.fy).astype(np.float32)
-            along = m[0] * ray_u[None, :] + (m[1] * ray_v[:, None] + m[2])  # height per metre of depth
+            _, c = self.height_coefficients(pose)
+            along = self.rise_per_depth(
+                pose, intr, np.arange(intr.height)[:, None], np.arange(intr.width)[None, :]
+            )
             # height = depth * along + c > floor  <=>  depth < (floor - c) / along  where along < 0.
             with np.errstate(divide="ignore", invalid="ignore"):
                 codes = np.float32((floor - float(c)) / depth_scale) / along

@@ -203,12 +203,11 @@ class SimBackend:
 
     def _check_envelope(self, motion: RollMotion) -> None:
         ws = self.workspace
-        (x_lo, x_hi), (y_lo, y_hi) = ws.x_range, ws.y_range
         for x, y, z in motion.waypoints():
             if not ws.contains(x, y):
                 raise SafetyError(
-                    f"roll waypoint ({x:.3f}, {y:.3f}) m leaves the workspace x in [{x_lo:.3f}, {x_hi:.3f}], "
-                    f"y in [{y_lo:.3f}, {y_hi:.3f}]; re-centre the dough"
+                    f"roll waypoint ({x:.3f}, {y:.3f}) m leaves the workspace {ws.describe()}; "
+                    "re-centre the dough"
                 )
             if z < ws.table_z - 1e-9 or z > ws.table_z + ws.z_clearance:
                 raise SafetyError(
