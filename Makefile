@@ -45,6 +45,9 @@ bench: install
 EXECUTOR ?= process
 JOBS ?= 3
 DOUGH := $(BIN)/dough
+# Each step's wall and CPU time goes to results/timings.csv (scripts/timed.py), the one place the
+# timings of the last run are kept.
+TIMED = $(BIN)/python scripts/timed.py $(subst fig-,,$@) --
 EXPERIMENTS := fig2_planners fig3a_fixed_vs_iterative fig3b_stiffness_init fig4_actions
 FIGURE_STEPS := fig-collect-A fig-collect-C fig-train-A fig-train-C fig-force fig-palpate \
 	fig-trials fig-report
@@ -52,24 +55,24 @@ FIGURE_STEPS := fig-collect-A fig-collect-C fig-train-A fig-train-C fig-force fi
 
 figures: install
 	rm -rf data/sim data/models data/calibration results
-	$(MAKE) --no-print-directory -j$(JOBS) --output-sync=line fig-report
+	$(BIN)/python scripts/timed.py all -- $(MAKE) --no-print-directory -j$(JOBS) --output-sync=line fig-report
 
 fig-collect-A:
-	$(DOUGH) collect --dough A --session A-paper
+	$(TIMED) $(DOUGH) collect --dough A --session A-paper
 fig-collect-C:
-	$(DOUGH) collect --dough C --session C-paper
+	$(TIMED) $(DOUGH) collect --dough C --session C-paper
 fig-train-A: fig-collect-A
-	$(DOUGH) train --dough A
+	$(TIMED) $(DOUGH) train --dough A
 fig-train-C: fig-collect-C
-	$(DOUGH) train --dough C
+	$(TIMED) $(DOUGH) train --dough C
 fig-force:
-	$(DOUGH) calibrate-stiffness --force-model
+	$(TIMED) $(DOUGH) calibrate-stiffness --force-model
 fig-palpate: fig-force
-	$(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A
+	$(TIMED) $(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A
 fig-trials: fig-palpate fig-train-A fig-train-C
-	$(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
+	$(TIMED) $(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
 fig-report: fig-trials
-	$(BIN)/python -m dough_cli.experiments.report
+	$(TIMED) $(DOUGH) report
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -5,8 +5,12 @@ Per roll: ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance] (the pape
 with equal odds, all from one generator per initialisation; the hand rolls at the highest point
 (`roll_motion`).
 
-A session holds `initialisations * rolls_per_init` transitions. An initialisation ends (`REASONS`)
-when it used its `rolls_per_init`, when the total is reached, or early: when the length grew by less
+It is the episode loop (`loop.run_episode`) with the random sampler as its policy, in an
+environment without a goal, recorded by a `SessionRecorder`.
+
+A session holds `initialisations * rolls_per_init` transitions. An initialisation ends
+(`COLLECT_ENDINGS`, explained in `env.ENDINGS`) at its step cap (`rolls_per_init`, or what the
+session's total still needs), or early: when the length grew by less
 than `restart.min_gain` over the last `restart.window` rolls (the paper's "progress diminishes"),
 when the log is longer than `restart.max_length`, when no action is allowed (w > ell_max or
 h - tip_clearance < delta_min), when the highest point left the workspace, when perception lost the
@@ -22,8 +26,6 @@ on other backends the world cannot be rewound, so it ends as "interrupted" and t
 
 from __future__ import annotations
 
-import functools
-import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -31,54 +33,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from pydantic import ValidationError
 
-from .backends.base import Backend, make_backend, roll_motion, state_bounds
+from .backends import Backend, make_backend
 from .config.base import format_validation_error
-from .config.collect import CollectConfig, FramePolicy
-from .config.rig import ActionBounds
-from .errors import ConfigError, DataError, PerceptionError, SafetyError
-from .perception.features import Perceiver, extract_features
-from .recording import (
-    EpisodeRecord,
-    SessionReader,
-    SessionWriter,
-    TransitionRecord,
-    crop_frame,
-    find_session,
-    session_path,
-)
+from .config.collect import CollectConfig
+from .env import ENDINGS, SessionRecorder, make_env
+from .errors import ConfigError, DataError
+from .loop import StepRecord, run_episode
+from .perception.features import Perceiver
+from .planning import RandomPlanner
+from .policies import PlannerPolicy
+from .recording import EpisodeRecord, SessionReader, SessionWriter, find_session, session_path
 from .runs import build_manifest, resolved_config_dump
-from .types import DepthFrame, DoughState, RollAction, Transition
-
-REASONS = {
-    "rolls_per_init": "used all protocol.rolls_per_init rolls",
-    "total_reached": "the session reached its total",
-    "stalled": "l grew by less than restart.min_gain over the last restart.window rolls",
-    "too_long": "l exceeded restart.max_length",
-    "no_action": "no action allowed: w > ell_max or h - tip_clearance < delta_min",
-    "left_workspace": "the highest point left the workspace",
-    "lost": "perception found no dough in the frame",
-    "unsafe": "the backend refused the motion (nothing moved)",
-    "interrupted": "the run was stopped and this backend cannot rewind to resume it",
-}
+from .types import DoughState
 
 # Backends whose world is a pure function of (reset seed, motions), so a killed initialisation can be
 # re-run to exactly where it stopped.
 REWINDABLE_BACKENDS = frozenset({"sim"})
 
-
-@dataclass(frozen=True)
-class Perceived:
-    """What collect needs from perception: the state, and where the dough is in the image as a pixel
-    box (u0, v0, u1, v1), end-exclusive; None keeps frames whole."""
-
-    state: DoughState
-    pixel_box: tuple[int, int, int, int] | None
-
-
-Perceive = Callable[[DepthFrame], Perceived]
+# The endings an initialisation can have (every one is a key of env.ENDINGS).
+COLLECT_ENDINGS = (
+    "step_cap", "stalled", "too_long", "no_action", "left_workspace", "unsafe", "lost_from_view",
+    "interrupted",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,64 +84,11 @@ def default_session_name(cfg: CollectConfig) -> str:
     return f"{cfg.dough.name}-s{cfg.seed}"
 
 
-def episode_seeds(session_seed: int, episode: int) -> tuple[int, np.random.Generator]:
-    """(backend reset seed, action generator) of initialisation `episode`."""
-    world, policy = np.random.SeedSequence(session_seed, spawn_key=(episode,)).spawn(2)
-    return int(world.generate_state(1)[0]), np.random.default_rng(policy)
-
-
-def sample_action(
-    state: DoughState, bounds: ActionBounds, rng: np.random.Generator
-) -> tuple[RollAction, int]:
-    """The paper's random action: ell ~ U[w, ell_max], delta ~ U[delta_min, h - tip_clearance],
-    alpha = +-1."""
-    box = state_bounds(state, bounds)
-    ell = float(rng.uniform(box.ell_lo, box.ell_hi))
-    delta = float(rng.uniform(box.delta_lo, box.delta_hi))
-    alpha = 2 * int(rng.integers(2)) - 1
-    return RollAction(ell=ell, delta=delta), alpha
-
-
-def restart_reason(state: DoughState, lengths: list[float], cfg: CollectConfig) -> str | None:
-    """Why this initialisation should end before the next roll (a `REASONS` key), or None.
-    `lengths`: perceived l after each roll so far, the fresh ball's first (m)."""
-    rule, ws = cfg.protocol.restart, cfg.workspace
-    if not state_bounds(state, cfg.bounds).feasible:
-        return "no_action"
-    if not ws.contains(state.x_h, state.y_h):
-        return "left_workspace"
-    if rule.max_length is not None and state.l > rule.max_length:
-        return "too_long"
-    if len(lengths) > rule.window and lengths[-1] - lengths[-1 - rule.window] < rule.min_gain:
-        return "stalled"
-    return None
-
-
-def perceive_frame(frame: DepthFrame, perceiver: Perceiver | None = None) -> Perceived:
-    """Perception's state, and the pixel box of the dough pixels it found (for cropping frames).
-    `perceiver` carries the table plane over from the initialisation's earlier frames."""
-    features = extract_features(frame) if perceiver is None else perceiver.features(frame)
-    rows, cols = features.pixels[:, 0], features.pixels[:, 1]
-    box = (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1)
-    return Perceived(features.state, box)
-
-
-def frame_to_keep(frame: DepthFrame, policy: FramePolicy, perceived: Perceived | None = None) -> DepthFrame:
-    """The frame as the policy stores it: whole, or cut to the dough's pixels plus `margin_px` on
-    every side (enough table for perception to fit its plane again). Pass `perceived` when the
-    frame was already perceived; otherwise it is perceived here (no dough found: kept whole)."""
-    if not policy.crop:
-        return frame
-    if perceived is None:
-        try:
-            perceived = perceive_frame(frame)
-        except PerceptionError:
-            return frame
-    if perceived.pixel_box is None:
-        return frame
-    u0, v0, u1, v1 = perceived.pixel_box
-    m = policy.margin_px
-    return crop_frame(frame, u0 - m, v0 - m, u1 + m, v1 + m)
+def exploration_policy(cfg: CollectConfig) -> PlannerPolicy:
+    """The paper's random sampler (Sec. IV-C): ell ~ U[w, ell_max], delta ~ U[delta_min,
+    h - tip_clearance]; the environment adds alpha = +-1 from the same generator."""
+    b = cfg.bounds
+    return PlannerPolicy(RandomPlanner(b.ell_max, b.delta_min, b.tip_clearance))
 
 
 def _first_difference(a: Any, b: Any, where: str = "") -> str | None:
@@ -201,39 +126,23 @@ def resume_target(data_root: Path | str, ref: str) -> tuple[CollectConfig, Path,
 
 
 class _Collector:
-    def __init__(
-        self,
-        cfg: CollectConfig,
-        writer: SessionWriter,
-        backend: Backend,
-        perceive: Perceive | None,
-        progress: Callable[[CollectProgress], None] | None,
-        session: str,
-    ):
-        self.cfg, self.writer, self.backend, self.perceive = cfg, writer, backend, perceive
-        self.progress, self.session = progress, session
+    def __init__(self, cfg: CollectConfig, recorder: SessionRecorder, progress, session: str):
+        self.cfg, self.recorder, self.progress, self.session = cfg, recorder, progress, session
+        self.writer = recorder.writer
+        self.policy = exploration_policy(cfg)
         self.total = cfg.protocol.total
         self.done = 0
-        self.added = 0
         self.episodes: list[EpisodeRecord] = []
 
     def _report(self, episode: int, state: DoughState | None) -> None:
         if self.progress is not None:
             self.progress(CollectProgress(self.done, self.total, episode, state))
 
-    def _keep_frame(self, episode: int, index: int, frame: DepthFrame, perceived: Perceived) -> None:
-        policy = self.cfg.frames
-        if policy.every and index % policy.every == 0:
-            self.writer.save_frame(episode, index, frame_to_keep(frame, policy, perceived))
-
-    def _end(self, record: EpisodeRecord) -> None:
-        self.writer.append_episode(record)
-        self.episodes.append(record)
-
     def pending_rows(self) -> tuple[int, list[str]]:
         """On resume: (first initialisation to run, recorded rows of it that a re-run must match)."""
         rows, lines = self.writer.recorded, self.writer.recorded_lines()
-        self.episodes = [EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)]
+        recorded = [EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)]
+        self.episodes = recorded
         per_episode = rows["episode"].value_counts()
         first = len(self.episodes)
         for record in self.episodes:
@@ -253,74 +162,18 @@ class _Collector:
                 unfinished["l"].iloc[0],
                 unfinished["l_next"].iloc[-1],
             )
-            self._end(
-                EpisodeRecord(first, seed, len(unfinished), "interrupted", float(l_start), float(l_end))
-            )
+            record = EpisodeRecord(first, seed, len(unfinished), "interrupted", float(l_start), float(l_end))
+            self.writer.append_episode(record)
+            self.episodes.append(record)
             self.done += len(unfinished)
             return first + 1, []
         return first, lines[self.done :]
-
-    def run_episode(self, episode: int, replay: list[str]) -> EpisodeRecord:
-        cfg = self.cfg
-        seed, rng = episode_seeds(cfg.seed, episode)
-        frame = self.backend.reset(seed)
-        # One Perceiver per initialisation: a resumed session re-perceives each one from its start.
-        perceive = self.perceive or functools.partial(perceive_frame, perceiver=Perceiver())
-        try:
-            seen = perceive(frame)
-        except PerceptionError:
-            return EpisodeRecord(episode, seed, 0, "lost", math.nan, math.nan)
-        self._keep_frame(episode, 0, frame, seen)
-        state = seen.state
-        lengths, step = [state.l], 0
-        while True:
-            if self.done >= self.total:
-                reason = "total_reached"
-            elif step >= cfg.protocol.rolls_per_init:
-                reason = "rolls_per_init"
-            else:
-                reason = restart_reason(state, lengths, cfg)
-            if reason:
-                break
-            action, alpha = sample_action(state, cfg.bounds, rng)
-            motion = roll_motion(state, action, alpha, cfg.bounds, cfg.workspace)
-            try:
-                after = self.backend.execute(motion)
-            except SafetyError:
-                reason = "unsafe"
-                break
-            try:
-                seen = perceive(after)
-            except PerceptionError:
-                reason = "lost"
-                break
-            record = TransitionRecord(
-                session=self.session, episode=episode, step=step, dough=cfg.dough.name,
-                backend=cfg.backend.kind, seed=seed,
-                transition=Transition(state, action, alpha, seen.state, frame.timestamp, after.timestamp),
-            )  # fmt: skip
-            self._keep_frame(episode, step + 1, after, seen)
-            if step < len(replay):
-                if record.to_line() != replay[step]:
-                    raise DataError(
-                        f"{self.writer.directory}: re-running initialisation {episode} for the resume gave "
-                        f"a different row {step} than the one recorded (the code or the simulator changed "
-                        "since); start a new session"
-                    )
-            else:
-                self.writer.append(record)
-                self.added += 1
-            self.done += 1
-            frame, state = after, seen.state
-            lengths.append(state.l)
-            step += 1
-            self._report(episode, state)
-        return EpisodeRecord(episode, seed, step, reason, lengths[0], lengths[-1])
 
     def run(self, first: int, replay: list[str]) -> None:
         self._report(first, None)
         episode = first
         limit = self.cfg.protocol.initialisation_limit
+        self.recorder.expect(replay)
         while self.done < self.total:
             if episode >= limit:
                 endings = Counter(r.reason for r in self.episodes)
@@ -329,8 +182,19 @@ class _Collector:
                     f"transitions (ended: {dict(endings)}); relax protocol.restart or raise "
                     "protocol.max_initialisations in a new session"
                 )
-            self._end(self.run_episode(episode, replay if episode == first else []))
+            self.run_episode(episode)
+            self.episodes.append(self.recorder.ended[-1])
             episode += 1
+
+    def run_episode(self, episode: int) -> None:
+        def count(step: StepRecord) -> None:
+            self.done += 1
+            self._report(episode, step.transition.next_state)
+
+        run_episode(
+            self.recorder, self.policy, seed=self.cfg.seed, episode=episode,
+            max_steps=min(self.cfg.protocol.rolls_per_init, self.total - self.done), on_step=count,
+        )  # fmt: skip
 
 
 def collect(
@@ -342,12 +206,12 @@ def collect(
     progress: Callable[[CollectProgress], None] | None = None,
     argv: list[str] | None = None,
     backend: Backend | None = None,
-    perceive: Perceive | None = None,
+    perceiver: Callable[[], Perceiver] = Perceiver,
 ) -> CollectResult:
     """Run (or, with `resume`, continue) the session `session` (default `<dough>-s<seed>`) under
-    `<data_root>/<backend kind>/<dough>/`. `backend` defaults to `make_backend(cfg.backend, ...)`
-    (closed at the end; a given backend is left open); `perceive` to `perceive_frame` with one
-    `Perceiver` per initialisation.
+    `<data_root>/<backend kind>/<dough>/`: the exploration policy in the environment, recorded as
+    it goes. `backend` defaults to `make_backend(cfg.backend, ...)` (closed at the end; a given
+    backend is left open); `perceiver` makes each initialisation's perceiver.
     A new session refuses an existing folder; a resume refuses a config that differs from the
     recorded one."""
     started = time.perf_counter()
@@ -357,9 +221,16 @@ def collect(
     world = (
         backend if backend is not None else make_backend(cfg.backend, cfg.dough, cfg.bounds, cfg.workspace)
     )
+    env = make_env(
+        world, cfg.dough, cfg.bounds, cfg.workspace, max_steps=cfg.protocol.rolls_per_init,
+        restart=cfg.protocol.restart, perceiver=perceiver,
+    )  # fmt: skip
     try:
         with _open_session(cfg, directory, name, resume, build_manifest(cfg.seed, argv)) as writer:
-            collector = _Collector(cfg, writer, world, perceive, progress, name)
+            recorder = SessionRecorder(
+                env, writer, session=name, dough=cfg.dough.name, backend=cfg.backend.kind, frames=cfg.frames
+            )
+            collector = _Collector(cfg, recorder, progress, name)
             try:
                 first, replay = collector.pending_rows() if resume else (0, [])
                 collector.run(first, replay)
@@ -374,7 +245,7 @@ def collect(
         if backend is None:
             world.close()
     return CollectResult(
-        directory=directory, session=name, transitions=collector.done, added=collector.added,
+        directory=directory, session=name, transitions=collector.done, added=recorder.added,
         episodes=tuple(collector.episodes), repaired=tuple(writer.repaired),
         elapsed_s=time.perf_counter() - started,
     )  # fmt: skip
@@ -388,7 +259,8 @@ def _open_session(
         meta = {
             "session": name, "dough": cfg.dough.name, "backend": cfg.backend.kind, "seed": cfg.seed,
             "status": "running", "transitions": 0, "manifest": manifest, "resumes": [],
-            "config": cfg.model_dump(mode="json"), "end_reasons": REASONS,
+            "config": cfg.model_dump(mode="json"),
+            "end_reasons": {k: ENDINGS[k] for k in COLLECT_ENDINGS},
         }  # fmt: skip
         return SessionWriter.create(directory, meta, resolved_config_dump(cfg))
     writer = SessionWriter.resume(directory)

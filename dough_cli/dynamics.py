@@ -3,11 +3,16 @@
 States are (l, w, h) in metres, actions (ell, delta) in metres. Models learn the change
 next_state - state, as the paper does, and `predict` returns the next state itself.
 
-`PolynomialDynamics` is the paper's model: degree-2 polynomial features and a linear regression.
-It fits on standardised inputs because squared metres (~1e-4) next to linear terms (~1e-2) make the
-least-squares problem badly conditioned; a full polynomial basis spans the same functions either way,
-so the standardisation changes the numerics, not the model. The saved JSON records the offsets and
-scales, so a reader can evaluate the model without this code. No pickle is ever written or read.
+`PolynomialDynamics` is the paper's model: degree-2 polynomial features and a linear regression,
+fitted with scikit-learn (`PolynomialFeatures`, `LinearRegression`). It fits on standardised inputs
+because squared metres (~1e-4) next to linear terms (~1e-2) make the least-squares problem badly
+conditioned; a full polynomial basis spans the same functions either way, so the standardisation
+changes the numerics, not the model. The saved JSON records the offsets and scales, so a reader can
+evaluate the model without this code. No pickle is ever written or read.
+
+Prediction does not go through scikit-learn: planners call it far too often for its per-call
+checks. `predict` (numpy, batches) and `scalar_predictor` (Python floats, one state: see `one_step`)
+evaluate the same polynomial and are tested equal to a scikit-learn pipeline's predict to 1e-12.
 """
 
 from __future__ import annotations
@@ -39,15 +44,11 @@ class Predictor(Protocol):
 
 
 def one_step(model: Predictor) -> Callable[[Any, Any], tuple[float, float, float]]:
-    """(state, action) -> next (l, w, h) in Python floats: the model's `scalar_predictor()` or
-    `predict_one` where it has one, else `predict` on 1-row arrays. Look it up once, outside a loop
-    of steps."""
+    """(state, action) -> next (l, w, h) in Python floats: the model's `scalar_predictor()` where it
+    has one, else `predict` on 1-row arrays. Look it up once, outside a loop of steps."""
     compiled = getattr(model, "scalar_predictor", None)
     if compiled is not None:
         return compiled()
-    fast = getattr(model, "predict_one", None)
-    if fast is not None:
-        return fast
 
     def slow(state, action) -> tuple[float, float, float]:
         nxt = model.predict(np.array([state], dtype=float), np.array([action], dtype=float))[0]
@@ -182,7 +183,7 @@ def _compile_scalar_predictor(
     ]
     lines.append(f"    return ({', '.join(outputs)})")
     namespace: dict[str, Any] = {}
-    exec(compile("\n".join(lines), "<PolynomialDynamics.predict_one>", "exec"), namespace)  # noqa: S102
+    exec(compile("\n".join(lines), "<PolynomialDynamics.scalar_predictor>", "exec"), namespace)  # noqa: S102
     return namespace["predict_one"]
 
 
@@ -210,6 +211,9 @@ class PolynomialDynamics:
 
         s, a, s1, w = _check_training_arrays(states, actions, next_states, sample_weight)
         x = np.concatenate([s, a], axis=1)
+        # The weighted mean and standard deviation by hand: StandardScaler(sample_weight=w) sums with a
+        # matrix product and a corrected two-pass variance, a few ulps off these, which moves the last
+        # bits of every coefficient and so the committed experiment results, which are chaotic in them.
         mean = np.average(x, axis=0, weights=w)
         scale = np.sqrt(np.average((x - mean) ** 2, axis=0, weights=w))
         # A column that never varied (one fixed action) would divide by zero; any scale spans the same space.
@@ -255,17 +259,13 @@ class PolynomialDynamics:
         s = np.asarray(states, dtype=float)
         return s + self.predict_delta(s, actions)
 
-    def predict_one(self, state, action) -> tuple[float, float, float]:
-        """predict() for one state (l, w, h) and one action (ell, delta), in Python floats (m).
+    def scalar_predictor(self) -> Callable[[Any, Any], tuple[float, float, float]]:
+        """predict() for one state (l, w, h) and one action (ell, delta), in Python floats (m), as a
+        plain function of (state, action) built once per fit (`_compile_scalar_predictor`).
 
         Powell evaluates one sequence at a time, and on 1-row arrays numpy spends most of its time
         in per-call overhead. Same arithmetic as predict() except the order of the final sums, so the
         two agree to rounding (tests/test_dynamics.py)."""
-        return self.scalar_predictor()(state, action)
-
-    def scalar_predictor(self) -> Callable[[Any, Any], tuple[float, float, float]]:
-        """predict_one as a plain function of (state, action), built once per fit: see
-        `_compile_scalar_predictor`."""
         if self._scalar is None:
             self._require_fitted()
             monomials = [
@@ -429,12 +429,9 @@ class BlendedDynamics:
             states, actions
         )
 
-    def predict_one(self, state, action) -> tuple[float, float, float]:
-        """predict() for one state and action, in Python floats (see PolynomialDynamics.predict_one)."""
-        return self.scalar_predictor()(state, action)
-
     def scalar_predictor(self) -> Callable[[Any, Any], tuple[float, float, float]]:
-        """predict_one as a plain function, over the components' own fast paths."""
+        """predict() for one state and action, in Python floats, over the components' own fast
+        paths (see PolynomialDynamics.scalar_predictor)."""
         hydrated, dry = one_step(self.hydrated), one_step(self.dry)
         keep, beta = 1.0 - self.beta, self.beta
 

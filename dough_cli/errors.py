@@ -49,6 +49,13 @@ class HardwareError(DoughError):
     exit_code = 7
 
 
+class OutOfOrderError(DoughError):
+    """A backend or environment was used out of order: closed, not reset yet, or stepped after its
+    episode ended. Nothing was moved."""
+
+    exit_code = 1
+
+
 class ReplayDivergenceError(DoughError):
     """A replayed session was asked for an action it did not record."""
 
@@ -64,6 +71,7 @@ EXIT_CODES: dict[str, int] = {
         PerceptionError,
         ActionError,
         SafetyError,
+        OutOfOrderError,
         HardwareError,
         ReplayDivergenceError,
     )

@@ -1,41 +1,32 @@
-"""`dough roll`: one MPC episode towards a goal length, recorded as a session and drawn as a PNG."""
+"""`dough roll`: one episode towards a goal length (MPC, or any planner), recorded as a session and
+drawn as a PNG; and the initial models episodes start from (`dough roll` and `dough compare`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+import yaml
 
 from . import __version__
-from .backends import make_backend
-from .collect import frame_to_keep
-from .config import ActionBounds, BackendConfig, DoughConfig, WorkspaceConfig
+from .config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig, WorkspaceConfig
 from .config.collect import FramePolicy
 from .config.planning import RollConfig
-from .dynamics import BlendedDynamics, PolynomialDynamics, Predictor, beta_from_stiffness
+from .config.project import load_named
+from .dynamics import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
+from .env import SessionRecorder, make_env
 from .errors import ConfigError, DataError
-from .geometry import goal_state
-from .mpc import Episode, StepRecord, run_episode
-from .perception.features import Perceiver
-from .planning import make_planner
-from .recording import EpisodeRecord, SessionWriter, TransitionRecord, check_name, session_path
+from .loop import Episode, StepRecord, run_episode
+from .perception.features import extract_state
+from .policies import NO_MODEL, InitialModel, make_policy, needs_model
+from .recording import SessionWriter, check_name, session_path
 from .runs import build_manifest
-from .stiffness import estimated_stiffness
-from .training import TrainingSet, load_training_set
+from .stiffness import ForceModel, estimated_stiffness, load_calibration_config, palpate_dough
+from .training import load_training_set
 from .units import to_inches
-
-
-@dataclass(frozen=True, eq=False)
-class InitialModel:
-    """The model an episode starts from, and the offline data (with per-row weights, None = 1) that
-    its refits add the episode's rows to."""
-
-    label: str
-    model: Predictor | None
-    offline: TrainingSet | None
-    offline_weight: np.ndarray | None = None
 
 
 def model_path(ref: str, data_root: Path | str) -> Path:
@@ -94,7 +85,11 @@ def stiffness_initial_model(
 
 @dataclass(frozen=True)
 class RollJob:
-    """Everything one `dough roll` depends on (lengths in metres)."""
+    """Everything one `dough roll` depends on (lengths in metres).
+
+    init: "model" starts from `model` (a name in DATA/models/ or a .json path; default: the dough's
+    own when the planner needs one); "stiffness" blends models A and C by the dough's stiffness,
+    `stiffness` (N/mm) or palpated first with CONFIGS/calibration.yaml."""
 
     dough: DoughConfig
     roll: RollConfig
@@ -105,13 +100,83 @@ class RollJob:
     seed: int = 0
     data_root: Path = Path("data")
     results_root: Path = Path("results/rolls")
+    configs_dir: Path = Path("configs")
     session: str | None = None
-    frames: FramePolicy = FramePolicy()
+    init: Literal["model", "stiffness"] = "model"
+    model: str | None = None
+    stiffness: float | None = None
+    frames: FramePolicy = field(default_factory=lambda: FramePolicy(every=0))
+
+    def resolved(self, model_label: str) -> str:
+        """The resolved config as YAML, for the session's config.yaml."""
+        return yaml.safe_dump(
+            {
+                "dough": self.dough.model_dump(mode="json"),
+                "bounds": self.bounds.model_dump(mode="json"),
+                "workspace": self.workspace.model_dump(mode="json"),
+                "backend": self.backend.model_dump(mode="json"),
+                "roll": self.roll.model_dump(mode="json"),
+                "goal_length_m": self.goal_length,
+                "model": model_label,
+                "seed": self.seed,
+            },
+            sort_keys=False,
+        )
+
+
+def load_roll_job(
+    *,
+    goal_length: float,
+    dough: str = "A",
+    roll: RollConfig,
+    backend: Path | None = None,
+    configs_dir: Path = Path("configs"),
+    **options,
+) -> RollJob:
+    """A RollJob from CONFIGS: the dough, the action bounds, the workspace and the backend (the
+    simulator's defaults unless `backend` names a YAML file); `options` are RollJob's other fields."""
+    return RollJob(
+        dough=load_named(DoughConfig, "doughs", dough, configs_dir),
+        roll=roll,
+        backend=SimBackendConfig()
+        if backend is None
+        else load_named(BackendConfig, "backends", backend, configs_dir),
+        bounds=load_named(ActionBounds, "top", "actions", configs_dir),
+        workspace=load_named(WorkspaceConfig, "top", "workspace", configs_dir),
+        goal_length=goal_length,
+        configs_dir=configs_dir,
+        **options,
+    )
+
+
+def choose_initial_model(job: RollJob, note: Callable[[str], None] = lambda _: None) -> InitialModel:
+    """The model the episode starts from (see RollJob.init); `note` hears what was palpated."""
+    if job.init == "stiffness":
+        if job.model is not None:
+            raise ConfigError("--init stiffness blends models A and C itself; drop --model")
+        sigma = job.stiffness
+        if sigma is None:
+            force = ForceModel.load(job.data_root / "calibration" / "force_model.json")
+            calibration = load_calibration_config(job.configs_dir)
+            est = palpate_dough(calibration, job.dough, force, extract_state)
+            sigma = est.mean
+            note(
+                f"palpated dough {job.dough.name}: {est.mean:.3f} +/- {est.std:.3f} N/mm "
+                f"({len(est.readings)} balls)"
+            )
+        initial, beta = stiffness_initial_model(sigma, job.data_root)
+        note(f"stiffness {sigma:.3f} N/mm -> beta = {beta:.2f} (0: model A, 1: model C)")
+        return initial
+    if needs_model(job.roll) or job.model is not None:
+        return load_initial_model(job.model or job.dough.name, job.data_root)
+    return NO_MODEL
 
 
 @dataclass(frozen=True)
 class RollOutcome:
     episode: Episode
+    initial: InitialModel
+    refits: int
     directory: Path
     figure: Path
     session: str
@@ -128,20 +193,22 @@ def _free_session_name(root: Path, base: str) -> str:
 
 def roll(
     job: RollJob,
-    initial: InitialModel,
+    initial: InitialModel | None = None,
     *,
     on_step: Callable[[StepRecord], None] | None = None,
+    note: Callable[[str], None] = lambda _: None,
+    on_start: Callable[[str], None] = lambda _: None,
     argv: list[str] | None = None,
-    config_yaml: str | None = None,
 ) -> RollOutcome:
-    """Run the episode, write `<results>/<backend>/<dough>/<session>/` (meta.json, transitions.csv,
-    episodes.csv, frames/, episode.png) and return what happened."""
+    """Run the episode (the initial model from `choose_initial_model` unless given), write
+    `<results>/<backend>/<dough>/<session>/` (meta.json, config.yaml, transitions.csv as it goes,
+    episodes.csv, first and last frames, episode.png) and return what happened. `on_start` hears
+    the initial model's label before the first roll."""
     from .plots import plot_episode  # here, not at the top: `dough compare` workers never draw
 
-    planner = make_planner(job.roll, job.bounds)
-    if planner.needs_model and initial.model is None:
-        raise ConfigError(f"planner {planner.name} needs a model: pass --model NAME (e.g. --model A)")
-    goal = goal_state(job.goal_length, job.dough.volume_m3)
+    if initial is None:
+        initial = choose_initial_model(job, note)
+    policy = make_policy(job.roll, job.bounds, initial)  # ConfigError first: a planner without its model
     backend_kind = job.backend.kind
     parent = session_path(job.results_root, backend_kind, job.dough.name, "x").parent
     if job.session is not None:
@@ -149,72 +216,49 @@ def roll(
     else:
         base = f"{job.dough.name}-{job.roll.planner.kind}-{job.goal_length * 1e3:.0f}mm-s{job.seed}"
         session = _free_session_name(parent, base)
-    directory = parent / session
+    env = make_env(
+        job.backend, job.dough, job.bounds, job.workspace, goal_length=job.goal_length, roll=job.roll
+    )
+    goal = env.goal
     meta = {
-        "kind": "roll",
-        "session": session,
-        "dough": job.dough.name,
-        "backend": backend_kind,
-        "seed": job.seed,
-        "goal_length_m": job.goal_length,
-        "goal": {"l": goal.l, "w": goal.w, "h": goal.h},
-        "model": initial.label,
-        "planner": job.roll.planner.kind,
-        "manifest": build_manifest(job.seed, argv),
-        "version": __version__,
-    }
-    writer = SessionWriter.create(directory, meta, config_yaml)
-    backend = make_backend(job.backend, job.dough, job.bounds, job.workspace)
-    states, actions = [], []
-
-    def record(step: StepRecord) -> None:
-        t = step.transition
-        writer.append(TransitionRecord(session, 0, step.step, job.dough.name, backend_kind, job.seed, t))
-        states.append(t.state)
-        actions.append((t.action.ell, t.action.delta))
-        if on_step is not None:
-            on_step(step)
-
-    with writer, backend:
-        episode = run_episode(
-            backend, planner, initial.model, goal, job.roll, job.bounds, job.workspace,
-            seed=job.seed, perceive=Perceiver(), offline=initial.offline,
-            offline_weight=initial.offline_weight, on_step=record,
+        "kind": "roll", "session": session, "dough": job.dough.name, "backend": backend_kind,
+        "seed": job.seed, "goal_length_m": job.goal_length, "goal": {"l": goal.l, "w": goal.w, "h": goal.h},
+        "model": initial.label, "planner": job.roll.planner.kind,
+        "manifest": build_manifest(job.seed, argv), "version": __version__,
+    }  # fmt: skip
+    directory = parent / session
+    on_start(initial.label)
+    with env, SessionWriter.create(directory, meta, job.resolved(initial.label)) as writer:
+        recorder = SessionRecorder(
+            env, writer, session=session, dough=job.dough.name, backend=backend_kind, frames=job.frames,
+            ends=True,
         )  # fmt: skip
+        episode = run_episode(recorder, policy, seed=job.seed, on_step=on_step)
         result = episode.result
-        first_state = episode.steps[0].transition.state if episode.steps else result.final_state
-        writer.save_frame(0, 0, frame_to_keep(episode.first_frame, job.frames))
-        writer.save_frame(0, result.steps, frame_to_keep(episode.last_frame, job.frames))
-        writer.append_episode(
-            EpisodeRecord(0, job.seed, result.steps, result.reason, first_state.l, result.final_state.l)
-        )
         writer.update_meta(
             status="complete",
             result={
-                "steps": result.steps,
-                "reached": result.reached,
-                "reason": result.reason,
+                "steps": result.steps, "reached": result.reached, "reason": result.reason,
                 "final_distance_m": result.final_distance,
                 "final_state": result.final_state.as_array().tolist(),
-                "refits": episode.refits,
-                "plan_time_mean_s": (
-                    sum(result.plan_times_s) / len(result.plan_times_s) if result.plan_times_s else 0.0
-                ),
+                "refits": policy.refits,
+                "plan_time_mean_s": float(np.mean(result.plan_times_s)) if result.plan_times_s else 0.0,
             },
-        )
-    states.append(result.final_state)
+        )  # fmt: skip
     figure = plot_episode(
         directory / "episode.png",
-        states,
-        actions,
+        episode.states,
+        [(s.transition.action.ell, s.transition.action.delta) for s in episode.steps],
         goal,
         job.roll.epsilon,
         episode.first_frame,
         episode.last_frame,
+        first_features=episode.first_features,
+        last_features=episode.last_features,
         title=(
             f"dough {job.dough.name}, model {initial.label}, {job.roll.planner.kind}, goal "
             f"{to_inches(job.goal_length):.1f} in: {'reached' if result.reached else 'not reached'} "
             f"after {result.steps} steps"
         ),
     )
-    return RollOutcome(episode=episode, directory=directory, figure=figure, session=session)
+    return RollOutcome(episode, initial, policy.refits, directory, figure, session)

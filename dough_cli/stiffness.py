@@ -17,15 +17,16 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .backends import make_backend
+from .backends import Backend, Palpates, PressesIndenter, make_backend, require
 from .config.calibration import CalibrationConfig
 from .config.dough import DoughConfig
 from .errors import DataError
+from .perception.features import extract_state
 from .runs import write_atomic, write_json_atomic
 from .types import DepthFrame, DoughState
 
@@ -37,29 +38,21 @@ FORCE_COLUMNS = ("ell", "delta", "force", "repeat")
 FORCE_TERMS = ((0, 1), (0, 2), (1, 1), (1, 2), (2, 1), (0, 3), (2, 2))
 
 
-class ForceBackend(Protocol):
-    def press_indenter(self, ell: float, delta: float) -> float: ...
-
-
-class PalpationBackend(Protocol):
-    def reset(self, seed: int) -> DepthFrame: ...
-
-    def palpate(self, x: float, y: float, z_tip: float, ell: float) -> DepthFrame: ...
-
-
 # ------------------------------------------------------------------------------------ force model
 def force_grid(ells: list[float], deltas: list[float]) -> list[tuple[float, float]]:
     return [(e, d) for e in ells for d in deltas]
 
 
 def measure_force_data(
-    backend: ForceBackend,
+    backend: PressesIndenter,
     ells: list[float],
     deltas: list[float],
     repeats: int = 1,
     progress: Callable[[int, int], None] | None = None,
 ) -> pd.DataFrame:
-    """Force (N) at every (ell, delta) of the grid (m), `repeats` times: columns FORCE_COLUMNS."""
+    """Force (N) at every (ell, delta) of the grid (m), `repeats` times: columns FORCE_COLUMNS.
+    ConfigError before the first press if the backend has no indenter."""
+    require(backend, PressesIndenter, "press the band onto the force sensor's indenter")
     rows = []
     grid = force_grid(ells, deltas)
     total = len(grid) * repeats
@@ -228,7 +221,7 @@ class StiffnessEstimate:
 
 
 def palpate_once(
-    backend: PalpationBackend,
+    backend: Backend,
     force_model: ForceModel,
     perceive: Callable[[DepthFrame], DoughState],
     seed: int,
@@ -261,7 +254,7 @@ def palpate_once(
 
 
 def estimate_stiffness(
-    backend: PalpationBackend,
+    backend: Backend,
     force_model: ForceModel,
     perceive: Callable[[DepthFrame], DoughState],
     seeds: list[int],
@@ -273,7 +266,9 @@ def estimate_stiffness(
     table_z: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> StiffnessEstimate:
-    """Palpate one fresh ball per seed and collect the readings."""
+    """Palpate one fresh ball per seed and collect the readings. ConfigError before the first ball
+    if the backend cannot palpate."""
+    require(backend, Palpates, "palpate the dough")
     readings = []
     for i, seed in enumerate(seeds):
         readings.append(
@@ -355,7 +350,7 @@ def seeds_for(seed: int, n: int) -> list[int]:
 
 
 def calibrate_force_model(
-    backend: ForceBackend,
+    backend: PressesIndenter,
     ells: list[float],
     deltas: list[float],
     repeats: int,
@@ -370,6 +365,36 @@ def calibrate_force_model(
     model = ForceModel().fit(df["ell"], df["delta"], df["force"])
     model_path = model.save(out_dir / "force_model.json", {"manifest": manifest or {}})
     return model, data_path, model_path
+
+
+def fit_force_model(
+    cfg: CalibrationConfig,
+    dough: DoughConfig,
+    out_dir: Path | str,
+    progress: Callable[[int, int], None] | None = None,
+    manifest: dict | None = None,
+) -> tuple[ForceModel, Path, Path]:
+    """`calibrate_force_model` on the calibration config's backend and grid (the indenter needs no
+    dough, but a world is built around one: `dough`)."""
+    grid = cfg.force
+    with make_backend(cfg.backend, dough, cfg.bounds, cfg.workspace) as backend:
+        return calibrate_force_model(
+            backend, grid.ells, grid.deltas, grid.repeats, out_dir, progress=progress, manifest=manifest
+        )
+
+
+def palpate_and_save(
+    cfg: CalibrationConfig,
+    dough: DoughConfig,
+    force_model: ForceModel,
+    out_dir: Path | str,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[StiffnessEstimate, Path]:
+    """Palpate `dough` (`palpate_dough`, perception fitting each frame) and merge the estimate into
+    OUT_DIR/stiffness.json; returns it and the file."""
+    estimate = palpate_dough(cfg, dough, force_model, extract_state, progress)
+    extra = {"configured_n_per_mm": dough.stiffness_n_per_mm}
+    return estimate, save_estimate(Path(out_dir) / "stiffness.json", dough.name, estimate, extra)
 
 
 def palpate_dough(

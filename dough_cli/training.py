@@ -1,7 +1,10 @@
 """`dough train`: fit the paper's dynamics model on collected sessions and say how good it is.
 
 Two errors are reported, because they answer different questions:
-- k-fold one-step error (rows shuffled, seeded): how well the model predicts one roll ahead;
+- k-fold one-step error, the folds grouped by initialisation (scikit-learn's `GroupKFold`, the
+  initialisations shuffled by the seed): how well the model predicts one roll of a ball it never saw.
+  Within one ball each roll starts where the last ended, so folds of shuffled rows would score the
+  model on the neighbours of rows it was fitted on;
 - multi-step error on held-out trajectories (leave one initialisation out): how far the model drifts
   when a planner chains its predictions over a horizon, which is how MPC uses it.
 """
@@ -26,7 +29,8 @@ HORIZONS = (1, 5, 10)
 @dataclass(frozen=True, eq=False)
 class TrainingSet:
     """Transitions as arrays (metres): states (N, 3) = (l, w, h), actions (N, 2) = (ell, delta),
-    next_states (N, 3); groups (N,) labels one trajectory (session/episode); steps (N,) its step."""
+    next_states (N, 3); groups (N,) labels one trajectory, i.e. one initialisation of the dough
+    ("session/episode"); steps (N,) its step."""
 
     states: np.ndarray
     actions: np.ndarray
@@ -78,7 +82,8 @@ def fit_model(
 
 @dataclass(frozen=True)
 class TrainReport:
-    """Errors in metres, per output (l, w, h)."""
+    """Errors in metres, per output (l, w, h). `kfold`: the folds of the one-step error, grouped by
+    initialisation (fewer than asked for when there are fewer initialisations)."""
 
     dough: str
     n_samples: int
@@ -95,6 +100,7 @@ class TrainReport:
             "n_samples": self.n_samples,
             "n_trajectories": self.n_trajectories,
             "kfold": self.kfold,
+            "kfold_groups": "initialisation",
             "one_step_rmse_m": self.one_step_rmse,
             "one_step_r2": self.one_step_r2,
             "multi_step_mae_m": {str(k): v for k, v in self.multi_step_mae.items()},
@@ -102,25 +108,32 @@ class TrainReport:
         }
 
 
-def kfold_one_step(data: TrainingSet, k: int, degree: int, seed: int) -> tuple[dict, dict]:
-    """RMSE (m) and R^2 of the predicted change of (l, w, h), k folds over shuffled rows."""
-    n = len(data)
-    if n < 2 * k:
-        raise DataError(f"training data: {n} transitions are too few for {k}-fold validation; collect more")
-    order = np.random.default_rng(seed).permutation(n)
-    folds = np.array_split(order, k)
+def kfold_one_step(data: TrainingSet, k: int, degree: int, seed: int) -> tuple[int, dict, dict]:
+    """The folds used, and RMSE (m) and R^2 of the predicted change of (l, w, h) out of fold: k folds
+    of whole initialisations (`GroupKFold`, shuffled by `seed`), or one per initialisation when
+    there are fewer than k."""
+    from sklearn.metrics import r2_score
+    from sklearn.model_selection import GroupKFold
+
+    n_groups = len(set(data.groups.tolist()))
+    if n_groups < 2:
+        raise DataError(
+            f"training data: {n_groups} initialisation; the k-fold error holds whole initialisations out, "
+            "so it needs at least 2: collect more (dough collect)"
+        )
+    folds = min(k, n_groups)
     truth = data.next_states - data.states
     pred = np.empty_like(truth)
-    for fold in folds:
-        train = np.ones(n, bool)
-        train[fold] = False
+    splitter = GroupKFold(n_splits=folds, shuffle=True, random_state=seed)
+    for train, test in splitter.split(data.states, groups=data.groups):
         model = fit_model(data.take(train), degree)
-        pred[fold] = model.predict_delta(data.states[fold], data.actions[fold])
-    err = pred - truth
-    rmse = np.sqrt(np.mean(err**2, axis=0))
-    var = np.var(truth, axis=0)
-    r2 = 1.0 - np.mean(err**2, axis=0) / np.where(var > 0, var, np.nan)
+        pred[test] = model.predict_delta(data.states[test], data.actions[test])
+    rmse = np.sqrt(np.mean((pred - truth) ** 2, axis=0))
+    # An output that never changed has no R^2: NaN or -inf (reported as None), not scikit-learn's 1 or 0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = r2_score(truth, pred, multioutput="raw_values", force_finite=False)
     return (
+        folds,
         {name: float(v) for name, v in zip(OUTPUT_NAMES, rmse, strict=True)},
         {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)},
     )
@@ -181,7 +194,7 @@ def train(
 ) -> TrainReport:
     """Fit on every session of `dough`, validate, save the model JSON and a report beside it."""
     data = load_training_set(data_root, dough)
-    rmse, r2 = kfold_one_step(data, kfold, degree, seed)
+    folds, rmse, r2 = kfold_one_step(data, kfold, degree, seed)
     multi = held_out_multi_step(data, degree)
     model = fit_model(data, degree)
     path = Path(model_path) if model_path is not None else Path(data_root) / "models" / f"{dough}.json"
@@ -190,7 +203,7 @@ def train(
         dough=dough,
         n_samples=len(data),
         n_trajectories=len(set(data.groups.tolist())),
-        kfold=kfold,
+        kfold=folds,
         one_step_rmse=rmse,
         one_step_r2=r2,
         multi_step_mae=multi,

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# The names of a state's and an action's numbers, in their order (the session format's columns).
 STATE_FIELDS = ("l", "w", "h", "x_h", "y_h")
 ACTION_FIELDS = ("ell", "delta")
 

@@ -4,10 +4,11 @@ replaced, and whole plans of CEM and Powell.
     .venv/bin/python scripts/bench_plan.py [--model data/models/A.json] [--states 20] [--seed 0]
 
 States are drawn from the model's own training sessions (data/sim/<dough>), goals are the paper's
-2-10 in. The objective is timed both ways on the same sequences in the same run: `rollout_one`
-(Python floats, what Powell calls) against `rollout(..., normalised=True)` on a 1-row batch (numpy,
-the baseline), and the two results are checked to agree. Then whole scipy Powell optimisations from
-the planner's start, with its cost (`SequenceCost`: Python floats, rolling on from the first changed
+2-10 in. The objective of one whole sequence is timed both ways on the same sequences in the same
+run: Powell's cost (`SequenceCost`, Python floats; a fresh one each time, so it rolls every step and
+caches nothing) against `rollout(..., normalised=True)` on a 1-row batch and `discounted_objective`
+(numpy, the baseline), and the two results are checked to agree. Then whole scipy Powell
+optimisations from the planner's start, with its cost (which also rolls on from the first changed
 step) against the vectorised objective. Not a test: timings depend on the machine.
 """
 
@@ -26,7 +27,6 @@ from dough_cli.dynamics import PolynomialDynamics
 from dough_cli.errors import DoughError
 from dough_cli.geometry import goal_state
 from dough_cli.planning import CEMPlanner, PowellPlanner, discounted_objective, rollout
-from dough_cli.planning.base import discounted_objective_one, rollout_one
 from dough_cli.planning.powell import SequenceCost
 from dough_cli.training import load_training_set
 from dough_cli.types import DoughState
@@ -60,17 +60,19 @@ def main(argv: list[str] | None = None) -> int:
     rows = rng.choice(len(data), size=min(args.states, len(data)), replace=False)
     goals = [goal_state(parse_length(f"{g}in"), dough.volume_m3) for g in (2, 4, 6, 8, 10)]
     box = (bounds.ell_max, bounds.delta_min)
+    common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
+    powell = PowellPlanner(**common, horizon=args.horizon, gamma=0.9)
 
     fast, base = [], []
     for i in rows:
         lwh = data.states[i]
+        state = DoughState(*lwh, x_h=0.0, y_h=0.0)
         goal = goals[int(i) % len(goals)]
         u = rng.uniform(0.0, 1.0, (1, args.horizon, 2))
-        flat = u.ravel().tolist()
+        flat = u.ravel()
 
-        def one(lwh=lwh, flat=flat, goal=goal):
-            states = rollout_one(model, lwh, flat, *box, bounds.tip_clearance)
-            return discounted_objective_one(states, goal.lwh, 0.9)
+        def one(state=state, flat=flat, goal=goal):
+            return -SequenceCost(model, state, goal, powell)(flat)
 
         def batch(lwh=lwh, u=u, goal=goal):
             _, states = rollout(model, lwh, u, *box, normalised=True, tip_clearance=bounds.tip_clearance)
@@ -83,8 +85,6 @@ def main(argv: list[str] | None = None) -> int:
 
     # Whole Powell optimisations from the planner's own start: its cost (SequenceCost) against the
     # vectorised objective it replaced, same options, same start.
-    common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
-    powell = PowellPlanner(**common, horizon=args.horizon, gamma=0.9)
     options = {"xtol": powell.xtol, "ftol": powell.ftol}
     opt_new, opt_base = [], []
     for k, i in enumerate(rows):
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"model {args.model}, {len(rows)} states from its training data, H = {args.horizon}")
     print(
-        f"objective of one sequence: rollout_one {np.median(fast):.1f} us, vectorised rollout (baseline) "
+        f"objective of one sequence: SequenceCost {np.median(fast):.1f} us, vectorised rollout (baseline) "
         f"{np.median(base):.1f} us -> {np.median(base) / np.median(fast):.2f}x faster (median)"
     )
     print(

@@ -19,9 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dough_cli.backends.base import make_backend, roll_motion
-from dough_cli.collect import episode_seeds, restart_reason, sample_action
+from dough_cli.backends import make_backend
+from dough_cli.backends.base import roll_motion
+from dough_cli.collect import exploration_policy
 from dough_cli.config.collect import load_collect_config
+from dough_cli.env.roll_env import EpisodeRules, episode_streams
 from dough_cli.errors import DoughError
 from dough_cli.perception.features import Perceiver, extract_state
 
@@ -39,16 +41,24 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_collect_config(args.configs / "collect" / f"{args.dough}.yaml", configs_dir=args.configs)
     times: dict[str, list[float]] = {"physics": [], "render": [], "perception": [], "total": []}
     fit_each: list[float] = []  # the baseline: perception with a table fit of its own per frame
+    # The environment's rules and seeding and the exploration policy, driven by hand so that
+    # physics, rendering and perception can be timed apart.
+    rules = EpisodeRules(
+        cfg.bounds, cfg.workspace, max_steps=cfg.protocol.rolls_per_init, restart=cfg.protocol.restart
+    )
+    policy = exploration_policy(cfg)
     with make_backend(cfg.backend, cfg.dough, cfg.bounds, cfg.workspace) as backend:
         episode, state, lengths, rng = -1, None, [], None
         while len(times["total"]) < args.rolls:
-            if state is None or restart_reason(state, lengths, cfg):
+            if state is None or rules.ending(state, len(lengths) - 1, lengths)[0]:
                 episode += 1
-                seed, rng = episode_seeds(args.seed, episode)
+                seed, rng = episode_streams(args.seed, episode)
+                policy.reset(None, rng)
                 perceive = Perceiver()
                 state = perceive(backend.reset(seed))
                 lengths = [state.l]
-            action, alpha = sample_action(state, cfg.bounds, rng)
+            action = policy.act(state)
+            alpha = int(rng.choice((-1, 1)))
             motion = roll_motion(state, action, alpha, cfg.bounds, cfg.workspace)
             t0 = time.perf_counter()
             try:

@@ -1,7 +1,8 @@
 """The collect protocol: sessions of the planned size, the restart rule, determinism, crash and resume.
 
-Mechanics run on a small scripted world (`ToyWorld`) whose perception is exact; one test runs the
-real simulator and perception end to end."""
+Mechanics run on a small scripted world (`ToyWorld`) whose perception is exact (its perceiver reads
+back the state a frame was rendered from); one test runs the real simulator and perception end to
+end."""
 
 from __future__ import annotations
 
@@ -12,20 +13,13 @@ import pytest
 from conftest import tiny_collect_config
 
 from dough_cli.backends.base import check_action
-from dough_cli.collect import (
-    REASONS,
-    Perceived,
-    collect,
-    episode_seeds,
-    frame_to_keep,
-    load_session_config,
-    restart_reason,
-    resume_target,
-    sample_action,
-)
+from dough_cli.collect import COLLECT_ENDINGS, collect, exploration_policy, load_session_config, resume_target
 from dough_cli.config.backend import HardwareBackendConfig
 from dough_cli.config.collect import CollectConfig, load_collect_config
+from dough_cli.env import ENDINGS, frame_to_keep
+from dough_cli.env.roll_env import EpisodeRules
 from dough_cli.errors import ConfigError, DataError, PerceptionError
+from dough_cli.perception.features import Features
 from dough_cli.recording import SessionReader, read_transitions
 from dough_cli.types import CameraIntrinsics, DepthFrame, DoughState, RollMotion
 
@@ -33,6 +27,18 @@ CAMERA_Z = 0.5
 INTRINSICS = CameraIntrinsics(160, 120, 150.0, 150.0, 79.5, 59.5)
 # A camera straight above the workspace centre: image x = world x, image y = world -y.
 POSE = np.array([[1, 0, 0, 0.45], [0, -1, 0, 0.0], [0, 0, -1, CAMERA_Z], [0, 0, 0, 1]], dtype=float)
+
+
+def exact(state: DoughState, pixels: np.ndarray) -> Features:
+    """What perception would report if it read `state` exactly off the `pixels` (N, 2) of the dough."""
+    nothing = np.empty((0, 3))
+    return Features(state, None, nothing, np.empty(0), pixels, None, None, 0.0, None)
+
+
+def episode_world_seed(session_seed: int, episode: int) -> int:
+    """The backend reset seed of initialisation `episode` (the environment's seeding)."""
+    world, _ = np.random.SeedSequence(session_seed, spawn_key=(episode,)).spawn(2)
+    return int(world.generate_state(1)[0])
 
 
 class ToyWorld:
@@ -45,7 +51,7 @@ class ToyWorld:
         self.l_stop, self.fail_at_roll, self.lost_at_reset = l_stop, fail_at_roll, lost_at_reset
         self.rolls = 0
         self.closed = False
-        self._truth: dict[int, tuple[DepthFrame, Perceived | None]] = {}
+        self._truth: dict[int, tuple[DepthFrame, Features | None]] = {}
 
     def _frame(self) -> DepthFrame:
         s = self.state
@@ -58,7 +64,7 @@ class ToyWorld:
             np.round(depth_m / 1.25e-4).astype(np.uint16), 1.25e-4, INTRINSICS, POSE, self.clock
         )
         rows, cols = np.flatnonzero(on.any(axis=1)), np.flatnonzero(on.any(axis=0))
-        seen = Perceived(s, (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1))
+        seen = exact(s, np.array([[rows[0], cols[0]], [rows[-1], cols[-1]]]))
         self._truth[id(frame)] = (frame, None if self.lost_at_reset and self.clock == 0 else seen)
         return frame
 
@@ -94,16 +100,19 @@ class ToyWorld:
     def __exit__(self, *exc):
         self.close()
 
-    def perceive(self, frame: DepthFrame) -> Perceived:
+    def features(self, frame: DepthFrame) -> Features:
         seen = self._truth[id(frame)][1]
         if seen is None:
             raise PerceptionError("no dough in the frame")
         return seen
 
+    def perceiver(self) -> ToyWorld:
+        return self  # exact perception has no state to carry from frame to frame
+
 
 def run(cfg: CollectConfig, root, world: ToyWorld | None = None, **kwargs):
     world = world or ToyWorld()
-    return collect(cfg, data_root=root, backend=world, perceive=world.perceive, **kwargs), world
+    return collect(cfg, data_root=root, backend=world, perceiver=world.perceiver, **kwargs), world
 
 
 def test_a_session_holds_initialisations_times_rolls(tmp_path, tiny_config):
@@ -113,7 +122,7 @@ def test_a_session_holds_initialisations_times_rolls(tmp_path, tiny_config):
     assert len(df) == 10 and set(df["episode"]) == {0, 1} and df["step"].tolist() == [0, 1, 2, 3, 4] * 2
     assert result.directory == tmp_path / "sim" / "A" / "A-s0"
     episodes = SessionReader(result.directory).episodes()
-    assert episodes["reason"].tolist() == ["rolls_per_init", "total_reached"]
+    assert episodes["reason"].tolist() == ["step_cap", "step_cap"]  # its rolls_per_init, the total
     meta = SessionReader(result.directory).meta
     assert meta["status"] == "complete" and meta["transitions"] == 10 and meta["seed"] == 0
     assert meta["manifest"]["version"] and "git_commit" in meta["manifest"]
@@ -162,7 +171,7 @@ def test_stalled_balls_are_replaced_until_the_total_is_reached(tmp_path):
     assert "stalled" in set(episodes["reason"]) and len(episodes) > 2
     assert episodes["rolls"].sum() == 80
     # an initialisation's seed does not depend on how many came before it
-    assert episodes["seed"].tolist() == [episode_seeds(0, i)[0] for i in range(len(episodes))]
+    assert episodes["seed"].tolist() == [episode_world_seed(0, i) for i in range(len(episodes))]
 
 
 def test_a_too_long_log_ends_its_initialisation(tmp_path):
@@ -181,38 +190,48 @@ def test_a_too_long_log_ends_its_initialisation(tmp_path):
 def test_the_protocol_gives_up_after_max_initialisations(tmp_path):
     cfg = tiny_collect_config("A", "protocol.max_initialisations=3")
     with pytest.raises(
-        ConfigError, match=r"protocol.max_initialisations: 3 initialisations gave 0 of 10.*lost"
+        ConfigError, match=r"protocol.max_initialisations: 3 initialisations gave 0 of 10.*lost_from_view"
     ):
         run(cfg, tmp_path, ToyWorld(lost_at_reset=True))
     assert SessionReader(tmp_path / "sim" / "A" / "A-s0").meta["status"] == "incomplete"
 
 
 def test_restart_reasons(tiny_config):
+    rules = EpisodeRules(
+        tiny_config.bounds, tiny_config.workspace, max_steps=5, restart=tiny_config.protocol.restart
+    )
+
+    def ending(state, lengths, steps=1):
+        return rules.ending(state, steps, lengths)[0]
+
     ball = DoughState(0.041, 0.041, 0.035, 0.45, 0.0)
-    assert restart_reason(ball, [0.041], tiny_config) is None
-    assert restart_reason(DoughState(0.2, 0.09, 0.01, 0.45, 0.0), [0.2], tiny_config) == "no_action"
-    assert restart_reason(DoughState(0.2, 0.03, 0.004, 0.45, 0.0), [0.2], tiny_config) == "no_action"
-    assert restart_reason(DoughState(0.1, 0.03, 0.02, 0.7, 0.0), [0.1], tiny_config) == "left_workspace"
-    assert restart_reason(DoughState(0.31, 0.02, 0.015, 0.45, 0.0), [0.31], tiny_config) == "too_long"
+    assert ending(ball, [0.041]) is None
+    assert ending(ball, [0.041], steps=5) == "step_cap"
+    assert ending(DoughState(0.2, 0.09, 0.01, 0.45, 0.0), [0.2]) == "no_action"
+    assert ending(DoughState(0.2, 0.03, 0.004, 0.45, 0.0), [0.2]) == "no_action"
+    assert ending(DoughState(0.1, 0.03, 0.02, 0.7, 0.0), [0.1]) == "left_workspace"
+    assert ending(DoughState(0.31, 0.02, 0.015, 0.45, 0.0), [0.31]) == "too_long"
     window = tiny_config.protocol.restart.window
     flat = [0.1] * window + [0.1 + 0.0019]
-    assert restart_reason(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat, tiny_config) == "stalled"
-    assert restart_reason(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat[1:], tiny_config) is None
+    assert ending(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat) == "stalled"
+    assert ending(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat[1:]) is None
     growing = [0.1] * window + [0.1 + 0.0021]
-    assert restart_reason(DoughState(0.1021, 0.03, 0.02, 0.45, 0.0), growing, tiny_config) is None
-    assert set(REASONS) >= {"stalled", "too_long", "no_action", "left_workspace", "lost", "interrupted"}
+    assert ending(DoughState(0.1021, 0.03, 0.02, 0.45, 0.0), growing) is None
+    assert set(COLLECT_ENDINGS) <= set(ENDINGS)
 
 
 def test_sampled_actions_are_uniform_over_the_state_box(tiny_config):
-    rng = np.random.default_rng(3)
+    policy = exploration_policy(tiny_config)
+    policy.reset(None, np.random.default_rng(3))
     state = DoughState(0.06, 0.03, 0.025, 0.45, 0.0)
-    draws = [sample_action(state, tiny_config.bounds, rng) for _ in range(4000)]
-    for action, _ in draws:
+    draws = [policy.act(state) for _ in range(4000)]
+    for action in draws:
         check_action(action, state, tiny_config.bounds)
-    ell = np.array([a.ell for a, _ in draws])
-    alphas = np.array([alpha for _, alpha in draws])
+    ell = np.array([a.ell for a in draws])
+    delta = np.array([a.delta for a in draws])
     assert abs(ell.mean() - (0.03 + 0.08) / 2) < 1e-3 and ell.min() < 0.031 and ell.max() > 0.079
-    assert set(alphas) == {-1, 1} and abs(alphas.mean()) < 0.05
+    top = 0.025 - tiny_config.bounds.tip_clearance
+    assert abs(delta.mean() - (0.005 + top) / 2) < 5e-4 and delta.min() < 0.0052 and delta.max() > top - 2e-4
 
 
 def test_an_existing_session_is_never_overwritten(tmp_path, tiny_config):
@@ -266,7 +285,7 @@ def test_a_resume_notices_a_world_that_changed(tmp_path, tiny_config):
 
 
 def test_a_backend_that_cannot_rewind_restarts_the_interrupted_initialisation(tmp_path):
-    cfg = tiny_collect_config("A", "backend={kind: hardware}")
+    cfg = tiny_collect_config("A", "backend={kind: hardware, rig: configs/rig.yaml}")
     assert isinstance(cfg.backend, HardwareBackendConfig)
     with pytest.raises(KeyboardInterrupt):
         run(cfg, tmp_path, ToyWorld(fail_at_roll=3))
@@ -291,7 +310,7 @@ def test_frames_are_kept_cropped_to_the_dough(tmp_path, tiny_config):
     frame = reader.frame(1, 5)
     assert frame.depth.shape[0] < INTRINSICS.height and frame.depth.shape[1] < INTRINSICS.width
     full = world.observe()  # same dough, same camera: every raised pixel must be inside the crop
-    cut = frame_to_keep(full, tiny_config.frames, world.perceive(full))
+    cut = frame_to_keep(full, tiny_config.frames, world.features(full))
     raised = lambda f: int((f.depth * f.depth_scale < CAMERA_Z - 0.01).sum())  # noqa: E731
     assert raised(cut) == raised(full) > 0
     margin = tiny_config.frames.margin_px
@@ -323,5 +342,5 @@ def test_real_sim_collect_is_byte_identical_and_perceivable(tmp_path):
     last = reader.frame(0, 10)
     assert last.depth.size < 640 * 480 / 2  # cropped
     state = extract_state(last)  # perception reads a cropped frame back to the recorded state
-    assert frame_to_keep(last, cfg.frames).depth.shape == last.depth.shape  # perceives it itself
+    assert frame_to_keep(last, cfg.frames, None).depth.shape == last.depth.shape  # no dough found: whole
     assert abs(state.l - df["l_next"].iloc[-1]) < 0.003 and abs(state.h - df["h_next"].iloc[-1]) < 0.002

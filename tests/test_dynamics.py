@@ -1,4 +1,5 @@
-"""PolynomialDynamics and BlendedDynamics: fit, weights, fast features, JSON persistence, blending."""
+"""PolynomialDynamics and BlendedDynamics: fit, weights, fast features and prediction paths against
+scikit-learn, JSON persistence, blending; and the training diagnostics' folds."""
 
 from __future__ import annotations
 
@@ -6,8 +7,11 @@ import json
 
 import numpy as np
 import pytest
-from sklearn.preprocessing import PolynomialFeatures
+from sklearn.linear_model import LinearRegression
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import PolynomialFeatures, StandardScaler
 
+from dough_cli import training
 from dough_cli.dynamics import (
     INPUT_NAMES,
     BlendedDynamics,
@@ -15,9 +19,11 @@ from dough_cli.dynamics import (
     PolynomialDynamics,
     Predictor,
     beta_from_stiffness,
+    one_step,
     polynomial_features,
 )
 from dough_cli.errors import ConfigError, DataError
+from dough_cli.training import TrainingSet
 
 
 def sample_inputs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -65,6 +71,29 @@ def test_fit_recovers_a_known_quadratic(data):
     assert model.feature_names_[:5] == list(INPUT_NAMES) and "ell delta" in model.feature_names_
     assert model.n_samples_ == 400 and model.data_hash_.startswith("sha256:")
     assert isinstance(model, DynamicsModel) and isinstance(model, Predictor)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3])
+@pytest.mark.parametrize("weighted", [False, True], ids=["unweighted", "weighted"])
+def test_the_fast_paths_predict_what_a_scikit_learn_pipeline_predicts(degree, weighted):
+    """predict (numpy, batches) and scalar_predictor (Python floats) are this code's own evaluation
+    of the model; scikit-learn's StandardScaler -> PolynomialFeatures -> LinearRegression, fitted on
+    the same rows and weights, predicts the same to 1e-12 m."""
+    rng = np.random.default_rng(8)
+    s, a = sample_inputs(rng, 300)
+    s1 = s + quadratic_delta(s, a) + rng.normal(scale=3e-4, size=(300, 3))
+    # the MPC refit's weights: offline rows split by a blend (0.3 / 0.7), this episode's rows 10
+    w = np.select([np.arange(300) < 140, np.arange(300) < 280], [0.3, 0.7], 10.0) if weighted else None
+    model = PolynomialDynamics(degree).fit(s, a, s1, sample_weight=w)
+    pipe = make_pipeline(StandardScaler(), PolynomialFeatures(degree, include_bias=False), LinearRegression())
+    pipe.fit(np.concatenate([s, a], axis=1), s1 - s, standardscaler__sample_weight=w,
+             linearregression__sample_weight=w)  # fmt: skip
+    s_new, a_new = sample_inputs(np.random.default_rng(99), 200)
+    expected = s_new + pipe.predict(np.concatenate([s_new, a_new], axis=1))
+    np.testing.assert_allclose(model.predict(s_new, a_new), expected, rtol=0, atol=1e-12)
+    step = model.scalar_predictor()
+    one = np.array([step(tuple(x), tuple(u)) for x, u in zip(s_new.tolist(), a_new.tolist(), strict=True)])
+    np.testing.assert_allclose(one, expected, rtol=0, atol=1e-12)
 
 
 def test_degree_one_cannot_fit_the_quadratic(data):
@@ -225,19 +254,26 @@ class ConstantChange:
 
 
 @pytest.mark.parametrize("degree", [1, 2, 3])
-def test_predict_one_matches_the_vectorised_predict(data, degree):
+def test_scalar_predictor_matches_the_vectorised_predict(data, degree):
     s, a, s1 = data
     model = PolynomialDynamics(degree).fit(s, a, s1)
     many = model.predict(s[:50], a[:50])
-    one = np.array([model.predict_one(tuple(x), tuple(u)) for x, u in zip(s[:50], a[:50], strict=True)])
+    step = one_step(model)
+    one = np.array([step(tuple(x), tuple(u)) for x, u in zip(s[:50], a[:50], strict=True)])
     np.testing.assert_allclose(one, many, rtol=0, atol=1e-15)
     # a refit must not keep the previous coefficients' cache
     model.fit(s, a, s1 + 0.01)
-    assert model.predict_one(tuple(s[0]), tuple(a[0]))[0] == pytest.approx(model.predict(s[:1], a[:1])[0, 0])
+    step = one_step(model)
+    assert step(tuple(s[0]), tuple(a[0]))[0] == pytest.approx(model.predict(s[:1], a[:1])[0, 0])
+
+
+def test_one_step_of_a_model_without_a_scalar_path_calls_predict():
+    model = ConstantChange([0.01, -0.002, -0.003])
+    assert one_step(model)((0.06, 0.03, 0.03), (0.05, 0.01)) == pytest.approx((0.07, 0.028, 0.027))
 
 
 @pytest.mark.parametrize("degree", [1, 2, 3])
-def test_predict_one_is_bit_for_bit_the_left_to_right_sum(data, degree):
+def test_scalar_predictor_is_bit_for_bit_the_left_to_right_sum(data, degree):
     """The compiled predictor must give exactly the floats of the plain formula (the committed
     results were made with it): features in scikit-learn's order, products summed from feature 0."""
     import itertools
@@ -259,17 +295,19 @@ def test_predict_one_is_bit_for_bit_the_left_to_right_sum(data, degree):
             for x, row, b in zip(state, coef, intercept, strict=True)
         )
 
+    step = model.scalar_predictor()
     for x, u in zip(s[:200], a[:200], strict=True):
         state, action = tuple(x.tolist()), tuple(u.tolist())
-        assert model.predict_one(state, action) == reference(state, action)
+        assert step(state, action) == reference(state, action)
 
 
-def test_blended_predict_one_matches_predict(data):
+def test_blended_scalar_predictor_matches_predict(data):
     s, a, s1 = data
     f1 = PolynomialDynamics().fit(s, a, s1)
     f2 = PolynomialDynamics().fit(s, a, s + 0.5 * (s1 - s))
     blend = BlendedDynamics(f1, f2, 0.3)
-    one = np.array([blend.predict_one(tuple(x), tuple(u)) for x, u in zip(s[:20], a[:20], strict=True)])
+    step = one_step(blend)
+    one = np.array([step(tuple(x), tuple(u)) for x, u in zip(s[:20], a[:20], strict=True)])
     np.testing.assert_allclose(one, blend.predict(s[:20], a[:20]), rtol=0, atol=1e-15)
 
 
@@ -297,3 +335,51 @@ def test_beta_from_stiffness_follows_the_paper():
         beta_from_stiffness(0.8, 0.9, 0.9)
     with pytest.raises(ConfigError):
         beta_from_stiffness(float("nan"), hydrated, dry)
+
+
+# -- training diagnostics -----------------------------------------------------------------------
+
+
+def initialisations(n: int, rows: int = 30, constant_h: bool = False) -> TrainingSet:
+    """`n` initialisations of `rows` noisy rolls of the known quadratic (m)."""
+    rng = np.random.default_rng(n)
+    s, a = sample_inputs(rng, n * rows)
+    s1 = s + quadratic_delta(s, a) + rng.normal(scale=1e-4, size=s.shape)
+    if constant_h:
+        s1[:, 2] = s[:, 2]
+    groups = np.repeat([f"A-s0/{g}" for g in range(n)], rows).astype(object)
+    return TrainingSet(s, a, s1, groups, np.tile(np.arange(rows), n))
+
+
+def test_kfold_holds_whole_initialisations_out(monkeypatch):
+    data = initialisations(6)
+    fitted: list[tuple[set, int]] = []
+    fit = training.fit_model
+
+    def spy(d, degree=2, sample_weight=None):
+        fitted.append((set(d.groups.tolist()), len(d)))
+        return fit(d, degree, sample_weight)
+
+    monkeypatch.setattr(training, "fit_model", spy)
+    folds, rmse, r2 = training.kfold_one_step(data, 5, 2, seed=0)
+    assert folds == len(fitted) == 5
+    everything = set(data.groups.tolist())
+    held_out = [everything - groups for groups, _ in fitted]
+    # every row of an initialisation is in the fit or none is; each initialisation is held out once
+    assert all(n_rows == 30 * len(groups) for groups, n_rows in fitted)
+    assert all(held_out) and sorted(g for out in held_out for g in out) == sorted(everything)
+    assert all(0 < v < 1e-3 for v in rmse.values()) and r2["dl"] > 0.9
+
+
+def test_kfold_uses_one_fold_per_initialisation_when_there_are_fewer():
+    folds, _, _ = training.kfold_one_step(initialisations(2), 5, 2, seed=0)
+    assert folds == 2
+    with pytest.raises(DataError, match="at least 2"):
+        training.kfold_one_step(initialisations(1), 5, 2, seed=0)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_kfold_r2_of_an_output_that_never_changed_is_undefined():
+    _, rmse, r2 = training.kfold_one_step(initialisations(4, constant_h=True), 3, 2, seed=0)
+    assert r2["dh"] is None and rmse["dh"] < 1e-12
+    assert r2["dl"] is not None and r2["dw"] is not None

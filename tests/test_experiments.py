@@ -327,14 +327,60 @@ def test_percent_fewer_steps_matches_a_hand_computation():
 
 
 def test_figures_and_the_actions_table_are_written(serial_run, tmp_path):
-    _, out = serial_run
+    import matplotlib.pyplot as plt
+    from matplotlib.container import BarContainer
+
+    from dough_cli.experiments.figures import actions_figure, ci_whiskers, compare_figure
+    from dough_cli.experiments.tables import read_steps
+
+    def _whiskers(ax):
+        """(bar x, whisker bottom, whisker top) of every bar drawn on `ax`, in drawing order."""
+        out = []
+        for bars in (c for c in ax.containers if isinstance(c, BarContainer)):
+            for segment in bars.errorbar.lines[2][0].get_segments():
+                out.append((segment[0, 0], segment[:, 1].min(), segment[:, 1].max()))
+        return np.array(out)
+
+    path, out = serial_run
     png = out.directory / "tiny.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The compare figure: one bar per condition, its height the mean, its 95 % whisker within [0, cap].
+    experiment = load_experiment(path, configs_dir=CONFIGS)
+    trials, steps = read_trials(out.directory), read_steps(out.directory)
+    summary = pd.read_csv(out.directory / "summary.csv")
+    fig = compare_figure(experiment, summary, trials, steps)
+    bars = fig.axes[0]
+    heights = [p.get_height() for c in bars.containers if isinstance(c, BarContainer) for p in c.patches]
+    np.testing.assert_allclose(heights, summary["mean_steps"])
+    drawn = _whiskers(bars)
+    below, above = ci_whiskers(summary)
+    np.testing.assert_allclose(drawn[:, 1], summary["mean_steps"] - below)
+    np.testing.assert_allclose(drawn[:, 2], summary["mean_steps"] + above)
+    assert (drawn[:, 1] >= 0).all() and (drawn[:, 2] <= summary["max_steps"]).all()
+    plt.close(fig)
+    # Two trials, one reached in 1 step and one failed (counted as the cap, 4): t(1) = 12.7 makes the
+    # interval 2.5 +- 19; drawn, it is cut to [0, 4].
+    split = trials.drop(columns=["max_steps", "steps_counted"])
+    split["reached"] = split["trial"] == 0
+    split["steps"] = np.where(split["reached"], 1, 4)
+    wide = summarise(add_counted_steps(split, 4))
+    assert (wide["mean_steps"] == 2.5).all() and (wide["ci95_steps"] > 19).all()
+    fig = compare_figure(experiment, wide, trials, steps)
+    np.testing.assert_allclose(_whiskers(fig.axes[0])[:, 1:], [[0.0, 4.0]] * len(wide))
+    plt.close(fig)
     results = out.directory.parent
     cfg = ActionsExperiment(kind="actions", name="acts", doughs=["A"], bins=4, include_failed=True,
                             series=[{"source": "tiny", "condition": "powell"}])  # fmt: skip
     made = run_actions(cfg, results)
-    assert made.figure.read_bytes()[:4] == b"\x89PNG" and made.figure.stat().st_size > 10_000
+    assert made.figure.read_bytes()[:4] == b"\x89PNG"
+    # The actions figure: the mean ell and delta per bin (mm) at the bins' centres.
+    fig = actions_figure(cfg, made.trends)
+    for ax, name in zip(fig.axes[:2], ("ell", "delta"), strict=True):
+        (line,) = [line for line in ax.get_lines() if line.get_label() == "tiny/powell"]
+        x, y = line.get_data()
+        np.testing.assert_allclose(x, (made.trends["progress_lo"] + made.trends["progress_hi"]) / 2)
+        np.testing.assert_allclose(y, made.trends[f"{name}_mean"] * 1e3)
+    plt.close(fig)
     trends = pd.read_csv(made.table)
     steps = pd.read_csv(out.directory / "steps.csv")
     powell = steps[steps.condition == "powell"]

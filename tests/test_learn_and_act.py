@@ -12,12 +12,11 @@ from typer.testing import CliRunner
 from dough_cli.backends import make_backend
 from dough_cli.cli.app import app
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
-from dough_cli.config.planning import HeuristicPlannerConfig, RollConfig
+from dough_cli.config.planning import CEMPlannerConfig, HeuristicPlannerConfig, RollConfig
 from dough_cli.dynamics import PolynomialDynamics
-from dough_cli.geometry import goal_state
-from dough_cli.mpc import REASONS, refit, run_episode
-from dough_cli.perception.features import extract_state
-from dough_cli.planning import make_planner
+from dough_cli.env import ENDINGS, make_env
+from dough_cli.loop import run_episode
+from dough_cli.policies import NO_MODEL, InitialModel, make_policy, refit
 from dough_cli.recording import read_transitions
 from dough_cli.training import load_training_set, train
 from dough_cli.types import DoughState, RollAction, Transition
@@ -78,8 +77,8 @@ def test_a_model_that_runs_away_when_chained_is_reported_as_such(data_root):
     report = json.loads(saved, parse_constant=lambda name: pytest.fail(f"{name} in the report"))
     errors = [v for per_output in report["multi_step_mae_m"].values() for v in per_output.values()]
     assert all(v is None or math.isfinite(v) for v in errors)
-    if any(v is None or v > 1.0 for v in errors):
-        assert "ran away" in result.output
+    ran_away = any(v is None or v > 1.0 for v in errors)
+    assert ("ran away" in result.output) == ran_away  # said exactly when it happened
     assert report["multi_step_mae_m"]["1"]["dl"] < 0.05  # one step is still a sane prediction
 
 
@@ -90,16 +89,21 @@ def test_train_without_data_is_a_data_error(tmp_path):
     assert "Traceback" not in result.output
 
 
-def _episode(dough, roll_cfg, goal_in, seed, model=None, offline=None, workspace=None, reach=None):
+def _run(dough, roll_cfg, goal_in, seed, initial=NO_MODEL, workspace=None, reach=None):
     """One episode in `workspace` (default: the default one), where the ball is placed and every
-    motion is checked; the MPC loop takes the hand's reach to be `reach` (default: the same)."""
+    motion is checked; the environment takes the hand's reach to be `reach` (default: the same).
+    Returns the episode and the policy that acted in it."""
     bounds, workspace = ActionBounds(), workspace or WorkspaceConfig()
-    goal = goal_state(goal_in * 0.0254, dough.volume_m3)
-    with make_backend(SimBackendConfig(), dough, bounds, workspace) as backend:
-        return run_episode(
-            backend, make_planner(roll_cfg, bounds), model, goal, roll_cfg, bounds, reach or workspace,
-            seed=seed, perceive=extract_state, offline=offline,
-        )  # fmt: skip
+    policy = make_policy(roll_cfg, bounds, initial)
+    backend = make_backend(SimBackendConfig(), dough, bounds, workspace)
+    with make_env(
+        backend, dough, bounds, reach or workspace, goal_length=goal_in * 0.0254, roll=roll_cfg
+    ) as env:
+        return run_episode(env, policy, seed=seed), policy
+
+
+def _episode(*args, **kwargs):
+    return _run(*args, **kwargs)[0]
 
 
 def test_episode_is_deterministic_and_ends_for_a_stated_reason(dough_a):
@@ -107,7 +111,7 @@ def test_episode_is_deterministic_and_ends_for_a_stated_reason(dough_a):
     a = _episode(dough_a, cfg, 5, seed=3)
     b = _episode(dough_a, cfg, 5, seed=3)
     assert [s.transition for s in a.steps] == [s.transition for s in b.steps]
-    assert a.result.reason in REASONS
+    assert a.result.reason in ENDINGS
     assert a.result.steps == len(a.steps) <= 6
     # Every executed action lay in the bounds of the state it was chosen in.
     for s in a.steps:
@@ -154,12 +158,19 @@ def test_refit_weights_on_policy_rows(data_root):
 def test_mpc_refits_every_t_steps_only_when_asked(dough_a, data_root):
     train("A", data_root, kfold=3)
     model = PolynomialDynamics.load(data_root / "models" / "A.json")
-    offline = load_training_set(data_root, "A")
-    base = dict(planner=HeuristicPlannerConfig(), max_steps=4, refit_every=2, stop_on_overshoot=False)
-    on = _episode(dough_a, RollConfig(**base, refit=True), 12, 1, model, offline)
-    off = _episode(dough_a, RollConfig(**base, refit=False), 12, 1, model, offline)
-    assert on.refits == on.result.steps // 2 and on.final_model is not model
-    assert off.refits == 0 and off.final_model is model
+    initial = InitialModel("A", model, load_training_set(data_root, "A"))
+    cem = CEMPlannerConfig(n_samples=20, n_iterations=1, n_elites=2)
+    base = dict(planner=cem, horizon=2, max_steps=4, refit_every=2, stop_on_overshoot=False)
+    on_run, on = _run(dough_a, RollConfig(**base, refit=True), 12, 1, initial)
+    off_run, off = _run(dough_a, RollConfig(**base, refit=False), 12, 1, initial)
+    assert on_run.result.steps == 4 and on.refits == 2 and on.model is not model
+    assert [s.refit_after for s in on_run.steps] == [False, True, False, True]
+    assert off.refits == 0 and off.model is model and not any(s.refit_after for s in off_run.steps)
+    # A planner that plans without a model never refits one, whatever the config says.
+    _, heuristic = _run(
+        dough_a, RollConfig(**{**base, "planner": HeuristicPlannerConfig()}, refit=True), 12, 1
+    )
+    assert heuristic.refits == 0 and heuristic.model is None
 
 
 def test_roll_cli_records_a_session_and_a_figure(tmp_path, data_root):

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from conftest import tiny_collect_config
 
-from dough_cli.backends.base import make_backend, roll_motion
-from dough_cli.collect import sample_action
+from dough_cli.backends import make_backend
+from dough_cli.backends.base import roll_motion
+from dough_cli.collect import exploration_policy
 from dough_cli.config import CameraConfig
 from dough_cli.perception import features as pf
 from dough_cli.perception.params import DEFAULT_PARAMS
@@ -23,11 +24,13 @@ def episode_frames():
     """The frames of one sim episode of dough A: a fresh ball, then five random rolls."""
     cfg = tiny_collect_config()
     rng = np.random.default_rng(3)
+    policy = exploration_policy(cfg)
+    policy.reset(None, rng)
     with make_backend(cfg.backend, cfg.dough, cfg.bounds, cfg.workspace) as sim:
         frames = [sim.reset(11)]
         for _ in range(5):
             state = pf.extract_state(frames[-1])
-            action, alpha = sample_action(state, cfg.bounds, rng)
+            action, alpha = policy.act(state), int(rng.choice((-1, 1)))
             frames.append(sim.execute(roll_motion(state, action, alpha, cfg.bounds, cfg.workspace)))
     return frames
 

@@ -3,6 +3,7 @@ heuristic and random rules, CEM's update equations, Powell's start, and the roll
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from dough_cli.config.planning import (
     RandomPlannerConfig,
     RollConfig,
 )
+from dough_cli.dynamics import one_step
 from dough_cli.errors import ConfigError
 from dough_cli.geometry import goal_state
 from dough_cli.planning import (
@@ -34,13 +36,8 @@ from dough_cli.planning import (
     overshot,
     rollout,
 )
-from dough_cli.planning.base import (
-    discounted_objective_one,
-    predicted_bounds,
-    project_states,
-    rollout_one,
-)
-from dough_cli.planning.powell import SequenceCost
+from dough_cli.planning.base import predicted_bounds, project_states
+from dough_cli.planning.powell import SequenceCost, roll_on
 from dough_cli.types import DoughState, RollAction
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,6 +110,21 @@ def test_normalised_rollout_maps_onto_each_predicted_box():
     np.testing.assert_allclose(actions[2, 0], [(0.035 + 0.08) / 2, (0.005 + 0.03) / 2])
 
 
+def python_rollout(model, x) -> list[tuple[float, float, float]]:
+    """Powell's Python-float rollout of the normalised vector x from STATE, tip clearance 4 mm."""
+    return roll_on(one_step(model), tuple(STATE.lwh.tolist()), list(x), ELL_MAX, DELTA_MIN, 0.004)
+
+
+def plain_cost(model, x, gamma: float = 0.9) -> float:
+    """-J of x summed in the plainest Python: no cache, discount weights multiplied up step by step."""
+    gl, gw, gh = GOAL.lwh.tolist()
+    total, weight = 0.0, 1.0
+    for l, w, h in python_rollout(model, x):
+        total -= weight * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
+        weight *= gamma
+    return -total
+
+
 @pytest.mark.parametrize("model", [Drift([0.0, 0.01, -0.01]), Lengthening()], ids=["drift", "lengthening"])
 def test_one_sequence_rollout_matches_the_vectorised_one(model):
     """Powell's Python-float rollout and objective agree with rollout() to rounding, bounds included
@@ -120,10 +132,11 @@ def test_one_sequence_rollout_matches_the_vectorised_one(model):
     rng = np.random.default_rng(3)
     unit = rng.uniform(-0.2, 1.2, (5, 6, 2))  # outside [0, 1] too: both clip
     _, states = rollout(model, STATE.lwh, unit, ELL_MAX, DELTA_MIN, normalised=True, tip_clearance=0.004)
+    p = PowellPlanner(ELL_MAX, DELTA_MIN, horizon=6, gamma=0.9, tip_clearance=0.004)
     for k in range(unit.shape[0]):
-        one = rollout_one(model, STATE.lwh, unit[k].ravel().tolist(), ELL_MAX, DELTA_MIN, 0.004)
+        one = python_rollout(model, unit[k].ravel().tolist())
         np.testing.assert_allclose(np.array(one), states[k], rtol=0, atol=1e-15)
-        assert discounted_objective_one(one, GOAL.lwh, 0.9) == pytest.approx(
+        assert -SequenceCost(model, STATE, GOAL, p)(unit[k].ravel()) == pytest.approx(
             discounted_objective(states[k : k + 1], GOAL.lwh, 0.9)[0], abs=1e-14
         )
 
@@ -264,8 +277,7 @@ def test_powell_sequence_cost_matches_a_full_rollout_after_any_edit():
         value = cost(x)
         assert value == pytest.approx(-discounted_objective(states, GOAL.lwh, 0.9)[0], abs=1e-14)
         # and bit for bit the plain Python rollout and sum it caches parts of
-        one = rollout_one(Lengthening(), STATE.lwh, x.tolist(), ELL_MAX, DELTA_MIN, 0.004)
-        assert value == -discounted_objective_one(one, GOAL.lwh, 0.9)
+        assert value == plain_cost(Lengthening(), x.tolist())
     assert cost.evaluations == 200
 
 

@@ -1,20 +1,26 @@
-"""The replay backend: exact mode re-plays a recorded session frame for frame, and refuses anything else."""
+"""The replay backend re-plays a recorded session frame for frame and refuses anything else; `dough
+replay` runs a session through the environment again as a perception check."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
 
-from dough_cli.backends.base import make_backend, roll_motion
+from dough_cli.backends import make_backend
+from dough_cli.backends.base import roll_motion
+from dough_cli.cli.app import app
 from dough_cli.collect import collect
 from dough_cli.config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig, load_config
 from dough_cli.config.collect import load_collect_config
 from dough_cli.errors import DataError, ReplayDivergenceError
 from dough_cli.perception.features import Perceiver, extract_state
-from dough_cli.recording import read_transitions
+from dough_cli.recording import frame_path, read_transitions
+from dough_cli.replaying import replay_session
 from dough_cli.types import RollAction
 
+runner = CliRunner()
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 BOUNDS, WS = ActionBounds(), WorkspaceConfig()
 DOUGH = load_config(DoughConfig, CONFIGS / "doughs" / "A.yaml")
@@ -77,4 +83,50 @@ def test_the_hardware_kind_says_it_is_not_there_yet():
     from dough_cli.errors import ConfigError
 
     with pytest.raises(ConfigError, match="no rig drivers yet"):
-        make_backend(HardwareBackendConfig(dry_run=True), DOUGH, BOUNDS, WS)
+        make_backend(HardwareBackendConfig(rig=Path("configs/rig.yaml")), DOUGH, BOUNDS, WS)
+
+
+def test_reset_finds_the_initialisation_recorded_with_that_seed(tmp_path):
+    cfg = load_collect_config(
+        CONFIGS / "collect" / "A.yaml",
+        configs_dir=CONFIGS,
+        overrides=["protocol.initialisations=3", "protocol.rolls_per_init=2", "frames.every=1"],
+    )
+    session = collect(cfg, data_root=tmp_path, session="rec", resume=False).directory
+    rows = read_transitions(session / "transitions.csv")
+    with make_backend(ReplayBackendConfig(session=session), DOUGH, BOUNDS, WS) as replay:
+        for episode in (2, 0, 1):
+            seed = int(rows.loc[rows["episode"] == episode, "seed"].iloc[0])
+            frame = replay.reset(seed)
+            assert frame.timestamp == 0.0
+            ell, _, _ = replay.recorded_action()
+            assert ell == rows.loc[(rows["episode"] == episode) & (rows["step"] == 0), "ell"].iloc[0]
+
+
+def test_replay_of_whole_frames_gives_back_every_recorded_state(tmp_path):
+    session = _record(tmp_path, every=1, crop=False)
+    report = replay_session(session)
+    assert report.frames == 5 and report.episodes == 1 and report.endings == ()
+    assert [d.value for d in report.deviations] == [0.0] * 5  # perception is a function of the frames
+
+
+def test_dough_replay_reports_deviations_and_fails_past_the_tolerance(tmp_path):
+    session = _record(tmp_path, every=1)  # cropped frames: the plane is fitted on fewer pixels
+    figure = tmp_path / "check.png"
+    ok = runner.invoke(app, ["replay", str(session), "--figure", str(figure)])
+    assert ok.exit_code == 0, ok.output
+    assert "5 frames of 1 episodes re-perceived" in ok.output
+    for name in ("l ", "w ", "h ", "x_h", "y_h"):
+        assert f"  {name}" in ok.output
+    assert figure.stat().st_size > 0
+    report = replay_session(session)
+    assert 0 < max(d.value for d in report.deviations[:3]) < 1e-3
+    strict = runner.invoke(app, ["replay", str(session), "--tolerance-mm", "0", "--figure", str(figure)])
+    assert strict.exit_code == 8 and "OVER" in strict.output and "Traceback" not in strict.output
+
+
+def test_dough_replay_names_a_missing_frame(tmp_path):
+    session = _record(tmp_path, every=1)
+    frame_path(session, 0, 3).unlink()
+    result = runner.invoke(app, ["replay", str(session)])
+    assert result.exit_code == 3 and "frames.every=1" in result.output

@@ -1,13 +1,65 @@
-"""The report's recount under a looser goal tolerance, and the Table I table."""
+"""The report: the recount under a looser goal tolerance, Table I from the dough configs, the
+epsilon each experiment ran with, the committed report read back, and `dough report`."""
 
 from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+import typer
+from conftest import CONFIGS, REPO_ROOT
+from typer.testing import CliRunner
 
-from dough_cli.experiments.report import recount, table1
+from dough_cli.errors import DataError
+from dough_cli.experiments.report import (
+    read_run_settings,
+    recount,
+    table1,
+    table1_doughs,
+    write_report,
+)
 from dough_cli.stiffness import PalpationReading, StiffnessEstimate, save_estimate
+
+RESULTS, DATA = REPO_ROOT / "results", REPO_ROOT / "data"
+COMMITTED = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
+
+
+def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
+    """The committed experiments' folders (and the committed figures, which the report lists)."""
+    out = tmp_path / "results"
+    for d in RESULTS.iterdir():
+        if d.is_dir() and (d.name in experiments or not (d / "trials.csv").is_file()):
+            shutil.copytree(d, out / d.name)
+    return out
+
+
+def _copy_data(tmp_path: Path) -> Path:
+    """data/calibration and the sessions' meta.json (the report reads their seeds), not the rest."""
+    out = tmp_path / "data"
+    shutil.copytree(DATA / "calibration", out / "calibration")
+    for meta in DATA.glob("sim/*/*/meta.json"):
+        target = out / meta.relative_to(DATA)
+        target.parent.mkdir(parents=True)
+        shutil.copy(meta, target)
+    return out
+
+
+def _set_epsilon(directory: Path, eps: float) -> None:
+    path = directory / "experiment.json"
+    meta = json.loads(path.read_text())
+    for c in meta["fingerprint"]["conditions"]:
+        c["roll"]["epsilon"] = eps
+    path.write_text(json.dumps(meta))
+
+
+def _header(report: Path) -> tuple[str, str]:
+    """The introduction and the sensitivity table's header row."""
+    lines = report.read_text().splitlines()
+    return lines[2], next(line for line in lines if line.startswith("| claim | epsilon"))
 
 
 def test_recount_moves_a_trial_to_its_first_step_within_the_looser_tolerance():
@@ -28,13 +80,104 @@ def test_recount_moves_a_trial_to_its_first_step_within_the_looser_tolerance():
     loose = recount(trials, steps, goals, 0.010)
     assert tight.steps_counted.tolist() == [10, 10]  # nothing within 5 mm: both keep the cap
     assert loose.steps_counted.tolist() == [2, 10]  # trial 0 was within 10 mm after its 2nd roll
+    # One tolerance per (condition, dough), as each condition ran:
+    assert recount(trials, steps, goals, {("x", "A"): 0.010}).steps_counted.tolist() == [2, 10]
 
 
-def test_table1_compares_the_palpated_stiffness_with_the_paper(tmp_path):
+def test_table1_takes_water_and_the_papers_stiffness_from_the_dough_configs(tmp_path, configs_dir):
     path = tmp_path / "calibration" / "stiffness.json"
     for dough, k in (("C", 1.2), ("W2", 1.0), ("B", 0.8), ("W4", 0.6), ("A", 0.5)):
         save_estimate(path, dough, StiffnessEstimate((PalpationReading(0.002, 0.001, k, k),)))
-    df = table1(tmp_path, tmp_path / "out")
+    df = table1(tmp_path, tmp_path / "out", table1_doughs(CONFIGS))
+    assert df.dough.tolist() == ["C", "W2", "B", "W4", "A"]  # by water, as in the paper's Table I
     assert df.water_g.tolist() == [1, 2, 3, 4, 5]
     assert df.loc[df.dough == "B", "error_percent"].item() == pytest.approx(100 * (0.8 - 0.85) / 0.85)
+    assert (tmp_path / "out" / "table1_stiffness.csv").read_text().splitlines()[1].startswith("C,1,1.2300,")
     assert (tmp_path / "out" / "table1_stiffness.png").stat().st_size > 5000
+    b = configs_dir / "doughs" / "B.yaml"
+    b.write_text(b.read_text().replace("stiffness_n_per_mm: 0.85", "stiffness_n_per_mm: 0.8"))
+    df = table1(tmp_path, tmp_path / "out", table1_doughs(configs_dir))
+    assert df.loc[df.dough == "B", "paper_n_per_mm"].item() == 0.8
+    shutil.rmtree(configs_dir / "doughs")
+    (configs_dir / "doughs").mkdir()
+    (configs_dir / "doughs" / "Z.yaml").write_text("name: Z\nwater_g: 2.5\nstiffness_n_per_mm: 1.0\n")
+    with pytest.raises(DataError, match="calibrate-stiffness --dough Z"):
+        table1(tmp_path, tmp_path / "out", table1_doughs(configs_dir))
+
+
+def test_write_report_reproduces_the_committed_report(tmp_path):
+    """Every number comes from the committed results/ and data/: the report made from copies of them
+    is the committed one (made before `dough report` replaced `python -m ...report`, or after)."""
+    results = _copy_results(tmp_path)
+    path = write_report(results, _copy_data(tmp_path), CONFIGS)
+    committed = (RESULTS / "REPORT.md").read_text()
+    assert path.read_text() == committed.replace("python -m dough_cli.experiments.report", "dough report")
+    assert (results / "table1_stiffness" / "table1_stiffness.csv").read_bytes() == (
+        RESULTS / "table1_stiffness" / "table1_stiffness.csv"
+    ).read_bytes()
+
+
+def test_the_report_uses_the_epsilon_each_experiment_ran_with(tmp_path):
+    results = _copy_results(tmp_path, ("fig2_planners",))
+    _set_epsilon(results / "fig2_planners", 0.01)
+    assert set(read_run_settings(results / "fig2_planners").epsilon.values()) == {0.01}
+    intro, columns = _header(write_report(results, _copy_data(tmp_path), CONFIGS))
+    assert intro.endswith("Goal tolerance epsilon = 10.0 mm (0.39 in) over (l, w, h).")
+    assert columns.startswith("| claim | epsilon x 1 (10.0 mm) | epsilon x 1.5 (15.0 mm) |")
+
+
+def test_experiments_with_different_epsilons_are_each_named(tmp_path):
+    results = _copy_results(tmp_path, ("fig2_planners", "fig3a_fixed_vs_iterative"))
+    _set_epsilon(results / "fig3a_fixed_vs_iterative", 0.0075)
+    intro, columns = _header(write_report(results, _copy_data(tmp_path), CONFIGS))
+    assert intro.endswith(
+        "Goal tolerance epsilon over (l, w, h), as each experiment ran: 5.0 mm (fig2_planners), "
+        "7.5 mm (fig3a_fixed_vs_iterative)."
+    )
+    assert columns == "| claim | epsilon x 1 | epsilon x 1.5 | epsilon x 2 |"
+
+
+def test_without_experiments_the_report_takes_the_configured_epsilon(tmp_path, configs_dir):
+    roll = configs_dir / "roll" / "default.yaml"
+    roll.write_text(roll.read_text().replace("epsilon: 0.005", "epsilon: 0.004"))
+    report = write_report(_copy_results(tmp_path, ()), _copy_data(tmp_path), configs_dir)
+    intro, columns = _header(report)
+    assert intro.endswith("Goal tolerance epsilon = 4.0 mm (0.16 in) over (l, w, h).")
+    assert columns.startswith("| claim | epsilon x 1 (4.0 mm) |")
+    text = report.read_text()
+    assert "| Powell vs heuristic | 63.1 +/- 18.3 % | not run (" in text
+    assert "| Table I stiffness, 3 g water (B) | 0.85 N/mm |" in text
+    assert "sub-steps of at most 30 degrees" in text and "fingertips stay 5 mm above" in text
+
+
+# ------------------------------------------------------------------------------------ dough report
+runner = CliRunner()
+
+
+def _app():
+    from dough_cli.cli.app import app
+
+    return app
+
+
+def test_report_help_explains_every_option():
+    app = _app()
+    command = typer.main.get_command(app).commands["report"]
+    assert {opt for p in command.params for opt in p.opts} == {"--results", "--data", "--configs"}
+    assert all(p.help for p in command.params), [p.name for p in command.params if not p.help]
+    shown = runner.invoke(app, ["report", "--help"])
+    assert shown.exit_code == 0 and "REPORT.md" in shown.stdout and "CONFIGS/doughs" in shown.stdout
+
+
+def test_dough_report_writes_the_report_and_fails_in_one_line(tmp_path):
+    app = _app()
+    results = _copy_results(tmp_path, ())
+    args = ["report", "--results", str(results), "--configs", str(CONFIGS)]
+    done = runner.invoke(app, [*args, "--data", str(_copy_data(tmp_path))])
+    assert done.exit_code == 0, done.output
+    assert done.stdout.strip() == f"report -> {results / 'REPORT.md'}"
+    assert (results / "fig5_force" / "fig5_force.png").is_file()
+    failed = runner.invoke(app, [*args, "--data", str(tmp_path / "empty")])
+    assert failed.exit_code == DataError.exit_code == 3
+    assert failed.stderr.count("\n") == 1 and failed.stderr.startswith("error: ")
+    assert "calibrate-stiffness --force-model" in failed.stderr and "Traceback" not in failed.output

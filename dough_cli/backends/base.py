@@ -1,7 +1,11 @@
-"""The one interface between the loop and a world (simulated, recorded, or real).
+"""The one interface between the loop and a world (simulated, recorded, or real), and the optional
+capabilities a world may have beyond it.
 
-A backend hands back depth frames, never states: perception runs on every path. Only the simulator
-can also report ground truth, and only tests and reports may look at it.
+A backend hands back depth frames, never states: perception runs on every path. Every backend
+rolls (`Backend`); palpating the dough (`Palpates`), pressing the band onto the force sensor's
+indenter (`PressesIndenter`) and reporting the true state (`RevealsTruth`, the simulator only: for
+tests and reports, never for planning) are capabilities a workflow checks with `require` before any
+work starts. `make_backend` lives in `factory.py`, above the backends that import this module.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from ..planning.base import action_box, feasible_box
 from ..types import ActionBoundsBox, DepthFrame, DoughState, RollAction, RollMotion
 
 if TYPE_CHECKING:
-    from ..config import ActionBounds, BackendConfig, DoughConfig, WorkspaceConfig
+    from ..config import ActionBounds, WorkspaceConfig
 
 
 @runtime_checkable
@@ -33,6 +37,38 @@ class Backend(Protocol):
     def __enter__(self) -> Backend: ...
 
     def __exit__(self, *exc) -> None: ...
+
+
+@runtime_checkable
+class Palpates(Protocol):
+    """Press the band straight down onto the dough and see it while pressed (paper Sec. IV-G)."""
+
+    def palpate(self, x: float, y: float, z_tip: float, ell: float) -> DepthFrame: ...
+
+
+@runtime_checkable
+class PressesIndenter(Protocol):
+    """Press the band `delta` (m) onto the rigid indenter on the force sensor; returns newtons."""
+
+    def press_indenter(self, ell: float, delta: float) -> float: ...
+
+
+@runtime_checkable
+class RevealsTruth(Protocol):
+    """Report the true state (the simulator): for tests and reports, never for planning."""
+
+    def ground_truth(self) -> DoughState: ...
+
+
+def require(backend: object, capability: type, purpose: str) -> None:
+    """ConfigError, before any work starts, unless `backend` has `capability` (one of the protocols
+    above); `purpose` says what the workflow wanted, e.g. "palpate the dough"."""
+    if not isinstance(backend, capability):
+        name = getattr(backend, "name", type(backend).__name__)
+        raise ConfigError(
+            f"backend.kind={name} cannot {purpose} (it has no {capability.__name__} capability); use a "
+            "backend that has, e.g. kind sim"
+        )
 
 
 def state_bounds(state: DoughState, bounds: ActionBounds) -> ActionBoundsBox:
@@ -62,37 +98,3 @@ def roll_motion(
     return RollMotion(
         action=action, state=state, x=state.x_h, y=state.y_h, z_tip=z_top - action.delta, alpha=alpha
     )
-
-
-def make_backend(
-    cfg: BackendConfig,
-    dough: DoughConfig,
-    bounds: ActionBounds,
-    workspace: WorkspaceConfig,
-) -> Backend:
-    """Build the configured backend. Imports are lazy: the hardware SDKs load only when asked for."""
-    if cfg.kind == "sim":
-        from .sim import SimBackend
-
-        return SimBackend(cfg, dough, bounds, workspace)
-    if cfg.kind == "replay":
-        from .replay import ReplayBackend
-
-        return ReplayBackend(cfg, dough, bounds, workspace)
-    if cfg.kind == "hardware":
-        import importlib.util
-
-        if importlib.util.find_spec(f"{__package__}.hardware") is None:
-            raise ConfigError(
-                "backend.kind=hardware: this version has no rig drivers yet (see shared/HARDWARE.md for "
-                "the planned ones); use kind sim or replay"
-            )
-        try:
-            from .hardware import HardwareBackend
-        except ImportError as exc:
-            raise ConfigError(
-                f"backend.kind=hardware: the rig drivers are not available ({exc}); install the extra: "
-                "pip install -e '.[hardware]'"
-            ) from None
-        return HardwareBackend(cfg, dough, bounds, workspace)
-    raise ConfigError(f"backend.kind: unknown kind {cfg.kind!r}; use sim, replay or hardware")

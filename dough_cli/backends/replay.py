@@ -1,24 +1,24 @@
-"""Replaying a recorded session as a world: for tests, debugging and re-running perception offline.
+"""Replaying a recorded session as a world: for tests, debugging and re-running perception offline
+(`dough replay`).
 
-Two modes:
-- exact: `reset(seed)` starts initialisation `seed % n` of the session and every `execute` must ask
-  for the action that was recorded at that step (to 1 um); it answers with the recorded frame. Asking
-  for anything else raises ReplayDivergenceError: the recording cannot say what would have happened.
-- nearest: `execute` answers with the frame that followed the recorded roll closest to the asked one
-  in (l, w, h, ell, delta), each scaled by its spread in the session. A crude world model, but one
-  made only of real observations.
-Both need the session's frames (collect with `frames.every: 1`).
+`reset(seed)` starts the initialisation recorded with that reset seed (the `seed` column; the
+environment derives the same seed the recording did), or initialisation `seed % n` when none was;
+every `execute` must ask for the action recorded at that step (to 1 um) and is answered with the
+recorded frame. Asking for anything else raises ReplayDivergenceError: a recording cannot say what
+another action would have done. It needs the session's frames (collect with `frames.every: 1`).
+
+There is no "nearest" mode any more: answering a new action with the frame after the closest
+recorded roll made a world of recorded states that a planner hopped between (two neighbouring
+states answered each other, and an MPC roll looped between them), which taught nothing about
+planning; the simulator is the world for actions nobody recorded.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from ..config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig
-from ..errors import ActionError, DataError, ReplayDivergenceError
+from ..errors import DataError, OutOfOrderError, ReplayDivergenceError
 from ..recording import frame_path, load_frame, read_transitions
 from ..types import DepthFrame, RollMotion
 from .base import check_action
@@ -45,6 +45,8 @@ class ReplayBackend:
             )
         self._rows = rows
         self._episodes = sorted(rows["episode"].unique().tolist())
+        firsts = rows.drop_duplicates("episode")
+        self._by_seed = dict(zip(firsts["seed"].astype(int), firsts["episode"].astype(int), strict=True))
         self._closed = False
         self._episode: int | None = None
         self._step = 0
@@ -52,7 +54,7 @@ class ReplayBackend:
     # ------------------------------------------------------------------ Backend protocol
     def reset(self, seed: int) -> DepthFrame:
         self._check_open()
-        self._episode = int(self._episodes[seed % len(self._episodes)])
+        self._episode = self._by_seed.get(int(seed), int(self._episodes[seed % len(self._episodes)]))
         self._step = 0
         return self._frame(self._episode, 0)
 
@@ -63,9 +65,6 @@ class ReplayBackend:
     def execute(self, motion: RollMotion) -> DepthFrame:
         episode = self._require_episode()
         check_action(motion.action, motion.state, self.bounds)
-        if self.cfg.mode == "nearest":
-            row = self._nearest(motion)
-            return self._frame(int(row["episode"]), int(row["step"]) + 1)
         rows = self._rows[self._rows["episode"] == episode]
         here = rows[rows["step"] == self._step]
         if here.empty:
@@ -79,8 +78,8 @@ class ReplayBackend:
             raise ReplayDivergenceError(
                 f"{self.directory}: step {self._step} of initialisation {episode} recorded ell = "
                 f"{rec['ell'] * 1e3:.3f} mm, delta = {rec['delta'] * 1e3:.3f} mm but was asked ell = "
-                f"{asked.ell * 1e3:.3f} mm, delta = {asked.delta * 1e3:.3f} mm; exact replay only "
-                "repeats the recorded actions (use mode: nearest to answer others)"
+                f"{asked.ell * 1e3:.3f} mm, delta = {asked.delta * 1e3:.3f} mm; a replay only repeats "
+                "the recorded actions (the simulator answers others)"
             )
         self._step += 1
         return self._frame(episode, self._step)
@@ -95,6 +94,11 @@ class ReplayBackend:
         self.close()
 
     # ------------------------------------------------------------------ replay only
+    def recorded_steps(self) -> int:
+        """How many rolls the current initialisation recorded."""
+        episode = self._require_episode()
+        return int((self._rows["episode"] == episode).sum())
+
     def recorded_action(self) -> tuple[float, float, int]:
         """(ell, delta, alpha) recorded at the current step, so a caller can follow the recording."""
         episode = self._require_episode()
@@ -105,16 +109,6 @@ class ReplayBackend:
         return float(row["ell"]), float(row["delta"]), int(row["alpha"])
 
     # ------------------------------------------------------------------ internals
-    def _nearest(self, motion: RollMotion) -> pd.Series:
-        cols = ["l", "w", "h", "ell", "delta"]
-        table = self._rows[cols].to_numpy(float)
-        scale = table.std(axis=0)
-        scale = np.where(scale > 0, scale, 1.0)
-        s, a = motion.state, motion.action
-        query = np.array([s.l, s.w, s.h, a.ell, a.delta])
-        best = int(np.argmin(np.sum(((table - query) / scale) ** 2, axis=1)))
-        return self._rows.iloc[best]
-
     def _frame(self, episode: int, step: int) -> DepthFrame:
         path = frame_path(self.directory, episode, step)
         if not path.is_file():
@@ -125,10 +119,10 @@ class ReplayBackend:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise ActionError("the replay backend is closed; create a new one")
+            raise OutOfOrderError("the replay backend is closed; create a new one")
 
     def _require_episode(self) -> int:
         self._check_open()
         if self._episode is None:
-            raise ActionError("the replay backend has not started: call reset(seed) first")
+            raise OutOfOrderError("the replay backend has not started: call reset(seed) first")
         return self._episode

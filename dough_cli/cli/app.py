@@ -10,7 +10,7 @@ import typer
 
 from .. import __version__
 from ..errors import EXIT_CODES
-from . import calibrate, collect, compare, roll, train
+from . import calibrate, collect, compare, replay, report, roll, train
 
 
 def _exit_codes() -> str:
@@ -58,6 +58,8 @@ def _register() -> None:
     app.command("roll", help=roll.HELP)(roll.command)
     app.command("calibrate-stiffness", help=calibrate.HELP)(calibrate.command)
     app.command("compare", help=compare.HELP)(compare.command)
+    app.command("replay", help=replay.HELP)(replay.command)
+    app.command("report", help=report.HELP)(report.command)
 
 
 _register()

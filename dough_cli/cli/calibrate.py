@@ -7,20 +7,11 @@ from typing import Annotated
 
 import typer
 
-from ..backends import make_backend
 from ..config import DoughConfig
-from ..config.base import read_yaml, validate
-from ..config.project import resolve_config
+from ..config.project import load_named
 from ..errors import ConfigError
-from ..perception.features import extract_state
 from ..runs import build_manifest
-from ..stiffness import (
-    ForceModel,
-    calibrate_force_model,
-    load_calibration_config,
-    palpate_dough,
-    save_estimate,
-)
+from ..stiffness import ForceModel, fit_force_model, load_calibration_config, palpate_and_save
 from .common import ConfigsOption, DataOption, SetOption, handles_errors, progress_bar
 
 HELP = (
@@ -64,16 +55,12 @@ def command(
     out_dir = data / "calibration"
     if force_model:
         # The indenter needs no dough, but a sim world is built around one.
-        dough_cfg = validate(DoughConfig, read_yaml(resolve_config("doughs", "A", configs)), "dough A")
+        dough_cfg = load_named(DoughConfig, "doughs", "A", configs)
         grid = cfg.force
-        with (
-            make_backend(cfg.backend, dough_cfg, cfg.bounds, cfg.workspace) as backend,
-            progress_bar() as bar,
-        ):
+        with progress_bar() as bar:
             task = bar.add_task("indenter", total=len(grid.ells) * len(grid.deltas) * grid.repeats)
-            model, data_path, model_path = calibrate_force_model(
-                backend, grid.ells, grid.deltas, grid.repeats, out_dir,
-                progress=lambda done, total: bar.update(task, completed=done),
+            model, data_path, model_path = fit_force_model(
+                cfg, dough_cfg, out_dir, progress=lambda done, total: bar.update(task, completed=done),
                 manifest=build_manifest(None),
             )  # fmt: skip
         typer.echo(
@@ -86,10 +73,7 @@ def command(
             )
             typer.echo(f"  ell {ell * 1e3:4.0f} mm: {row}")
         return
-    doughs = [
-        (name, validate(DoughConfig, read_yaml(resolve_config("doughs", name, configs)), f"dough {name}"))
-        for name in dough
-    ]  # every name checked before the first palpation
+    doughs = [(name, load_named(DoughConfig, "doughs", name, configs)) for name in dough]  # all checked first
     model = ForceModel.load(out_dir / "force_model.json")
     for name, dough_cfg in doughs:
         _palpate(cfg, name, dough_cfg, model, out_dir)
@@ -98,16 +82,9 @@ def command(
 def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path) -> None:
     with progress_bar() as bar:
         task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
-        estimate = palpate_dough(
-            cfg,
-            dough_cfg,
-            model,
-            extract_state,
-            progress=lambda done, total: bar.update(task, completed=done),
+        estimate, saved = palpate_and_save(
+            cfg, dough_cfg, model, out_dir, progress=lambda done, total: bar.update(task, completed=done)
         )
-    saved = save_estimate(
-        out_dir / "stiffness.json", dough, estimate, {"configured_n_per_mm": dough_cfg.stiffness_n_per_mm}
-    )
     typer.echo(
         f"dough {dough}: stiffness {estimate.mean:.3f} +/- {estimate.std:.3f} N/mm (mean +/- std of "
         f"{len(estimate.readings)} palpations; configured {dough_cfg.stiffness_n_per_mm:.2f} N/mm) -> {saved}"

@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
-from typing import Annotated, Literal, get_args
+from typing import Annotated, Literal
 
 import typer
-import yaml
 
-from ..config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig
-from ..config.backend import BackendConfig
-from ..config.base import apply_overrides, read_yaml, validate
-from ..config.planning import RollConfig
+from ..config.planning import load_roll_config
 from ..config.project import resolve_config
-from ..errors import ConfigError
-from ..mpc import StepRecord
-from ..perception.features import extract_state
-from ..rolling import InitialModel, RollJob, load_initial_model, roll, stiffness_initial_model
-from ..stiffness import ForceModel, load_calibration_config, palpate_dough
+from ..loop import StepRecord
+from ..rolling import load_roll_job, roll
 from ..units import parse_length, to_inches
 from .common import ConfigsOption, DataOption, SetOption, handles_errors
 
@@ -33,39 +27,6 @@ HELP = (
 
 PlannerKind = Literal["random", "heuristic", "cem", "powell"]
 InitKind = Literal["model", "stiffness"]
-
-
-def load_roll_config(
-    path: Path, planner: str | None, refit: bool | None, overrides: list[str] | None
-) -> RollConfig:
-    """The roll file, with --planner (a different kind starts from that planner's defaults), --no-refit
-    and --set applied in that order; errors name the file and field."""
-    data = read_yaml(path)
-    source = str(path)
-    if planner is not None:
-        current = data.get("planner") if isinstance(data.get("planner"), dict) else {}
-        if current.get("kind") != planner:
-            data["planner"] = {"kind": planner}
-        source += f" with --planner {planner}"
-    if refit is not None:
-        data["refit"] = refit
-    if overrides:
-        data = apply_overrides(data, overrides)
-        source += " after --set"
-    return validate(RollConfig, data, source)
-
-
-def load_backend_config(path: Path | None) -> BackendConfig:
-    if path is None:
-        return SimBackendConfig()
-    from pydantic import TypeAdapter, ValidationError
-
-    from ..config.base import format_validation_error
-
-    try:
-        return TypeAdapter(BackendConfig).validate_python(read_yaml(path))
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(str(path), exc, get_args(BackendConfig)[0])) from None
 
 
 def _print_step(step: StepRecord) -> None:
@@ -146,52 +107,20 @@ def command(
 ) -> None:
     goal_length = parse_length(goal, "--goal")
     roll_path = config if config is not None else resolve_config("roll", "default", configs)
-    roll_cfg = load_roll_config(roll_path, planner, refit, overrides)
-    dough_cfg = validate(DoughConfig, read_yaml(resolve_config("doughs", dough, configs)), f"dough {dough}")
-    bounds = validate(ActionBounds, read_yaml(resolve_config("top", "actions", configs)), "actions")
-    workspace = validate(WorkspaceConfig, read_yaml(resolve_config("top", "workspace", configs)), "workspace")
-    backend_cfg = load_backend_config(backend)
-    if init == "stiffness":
-        if model is not None:
-            raise ConfigError("--init stiffness blends models A and C itself; drop --model")
-        if stiffness is not None:
-            sigma = stiffness
-        else:
-            force = ForceModel.load(data / "calibration" / "force_model.json")
-            est = palpate_dough(load_calibration_config(configs), dough_cfg, force, extract_state)
-            sigma = est.mean
-            typer.echo(
-                f"palpated dough {dough}: {est.mean:.3f} +/- {est.std:.3f} N/mm ({len(est.readings)} balls)"
-            )
-        initial, beta = stiffness_initial_model(sigma, data)
-        typer.echo(f"stiffness {sigma:.3f} N/mm -> beta = {beta:.2f} (0: model A, 1: model C)")
-    elif roll_cfg.planner.kind in ("cem", "powell") or model is not None:
-        initial = load_initial_model(model or dough, data)
-    else:
-        initial = InitialModel(label="none", model=None, offline=None)
-    job = RollJob(
-        dough=dough_cfg, roll=roll_cfg, backend=backend_cfg, bounds=bounds, workspace=workspace,
-        goal_length=goal_length, seed=seed, data_root=data, results_root=results, session=session,
+    job = load_roll_job(
+        goal_length=goal_length, dough=dough, roll=load_roll_config(roll_path, planner, refit, overrides),
+        backend=backend, configs_dir=configs, seed=seed, data_root=data, results_root=results,
+        session=session, init=init, model=model, stiffness=stiffness,
     )  # fmt: skip
-    resolved = yaml.safe_dump(
-        {
-            "dough": dough_cfg.model_dump(mode="json"),
-            "bounds": bounds.model_dump(mode="json"),
-            "workspace": workspace.model_dump(mode="json"),
-            "backend": backend_cfg.model_dump(mode="json"),
-            "roll": roll_cfg.model_dump(mode="json"),
-            "goal_length_m": goal_length,
-            "model": initial.label,
-            "seed": seed,
-        },
-        sort_keys=False,
-    )
-    mode = f"refit every {roll_cfg.refit_every} steps" if roll_cfg.refit else "fixed model"
-    typer.echo(
-        f"rolling dough {dough} to {to_inches(goal_length):.2f} in with {roll_cfg.planner.kind}, "
-        f"model {initial.label}, {mode}"
-    )
-    outcome = roll(job, initial, on_step=_print_step, config_yaml=resolved)
+    r_cfg = job.roll
+    mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
+    outcome = roll(
+        job, on_step=_print_step, note=typer.echo, argv=sys.argv,
+        on_start=lambda label: typer.echo(
+            f"rolling dough {dough} to {to_inches(goal_length):.2f} in with {r_cfg.planner.kind}, "
+            f"model {label}, {mode}"
+        ),
+    )  # fmt: skip
     r = outcome.episode.result
     fs, g = r.final_state, r.goal
     typer.echo(
@@ -199,6 +128,6 @@ def command(
         f"after {r.steps} steps; final "
         f"l {to_inches(fs.l):.2f} w {to_inches(fs.w):.2f} h {to_inches(fs.h):.2f} in vs goal "
         f"l {to_inches(g.l):.2f} w {to_inches(g.w):.2f} h {to_inches(g.h):.2f} in, distance "
-        f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(roll_cfg.epsilon):.2f} in)"
+        f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(r_cfg.epsilon):.2f} in)"
     )
     typer.echo(f"session: {outcome.directory}  figure: {outcome.figure}")

@@ -18,8 +18,9 @@ HELP = (
     "Fit the dynamics model (paper Sec. IV-E: degree-2 polynomial features + linear regression on the "
     "change of (l, w, h) given (l, w, h, ell, delta)) on every session of a dough under DATA, and save it "
     "as JSON (DATA/models/<dough>.json, with a .report.json beside it).\n\n"
-    "Prints the k-fold one-step error per output and the multi-step error on held-out trajectories "
-    "(each initialisation left out in turn), in mm."
+    "Prints the one-step error per output over k folds of whole initialisations (fewer folds when "
+    "there are fewer initialisations) and the multi-step error on held-out trajectories (each "
+    "initialisation left out in turn), in mm."
 )
 
 
@@ -35,9 +36,13 @@ def command(
             "--output", "-o", metavar="PATH", help="Model file (default: DATA/models/<dough>.json)."
         ),
     ] = None,
-    kfold: Annotated[int, typer.Option("--kfold", min=2, help="Folds for the one-step error.")] = 5,
+    kfold: Annotated[
+        int, typer.Option("--kfold", min=2, help="Folds of whole initialisations for the one-step error.")
+    ] = 5,
     degree: Annotated[int, typer.Option("--degree", min=1, max=4, help="Polynomial degree (paper: 2).")] = 2,
-    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the fold shuffle.")] = 0,
+    seed: Annotated[
+        int, typer.Option("--seed", min=0, help="Seed of the shuffle of initialisations into folds.")
+    ] = 0,
 ) -> None:
     check_name("dough", dough)
     with err_console.status(f"fitting dough {dough} ..."):
@@ -48,7 +53,7 @@ def command(
         f"dough {dough}: {report.n_samples} transitions from {report.n_trajectories} trajectories -> "
         f"{report.model_path}"
     )
-    typer.echo(f"{report.kfold}-fold one-step error (change of state):")
+    typer.echo(f"{report.kfold}-fold one-step error by initialisation (change of state):")
     for name, rmse in report.one_step_rmse.items():
         r2 = report.one_step_r2[name]
         typer.echo(f"  {name}: RMSE {rmse * 1e3:6.2f} mm   R^2 {'undefined' if r2 is None else f'{r2:5.2f}'}")

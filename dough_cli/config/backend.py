@@ -28,14 +28,12 @@ class SimBackendConfig(Frozen):
 
 class ReplayBackendConfig(Frozen):
     kind: Literal["replay"] = "replay"
-    session: Path = Field(..., description="recorded session folder to replay")
-    mode: Literal["exact", "nearest"] = "exact"
+    session: Path = Field(..., description="recorded session folder to replay (every frame kept)")
 
 
 class HardwareBackendConfig(Frozen):
     kind: Literal["hardware"] = "hardware"
-    rig: Path = Field(Path("configs/rig.yaml"), description="rig description (hosts, calibration, envelope)")
-    dry_run: bool = Field(False, description="plan and check every motion, never connect")
+    rig: Path = Field(..., description="rig description (hosts, calibration, envelope)")
 
 
 BackendConfig = Annotated[

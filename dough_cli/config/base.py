@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 
 from ..errors import ConfigError
 
@@ -122,11 +122,16 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
     return f"{source}: {loc}: {msg}{shown}{more}"
 
 
-def validate(model: type[M], data: dict[str, Any], source: str) -> M:
+def validate(model: type[M] | Any, data: dict[str, Any], source: str) -> M:
+    """`data` as `model`: a pydantic model class, or a type such as a discriminated union of them
+    (`BackendConfig`). ConfigError names `source` and the first bad field."""
+    is_model = isinstance(model, type) and issubclass(model, BaseModel)
     try:
-        return model.model_validate(data)
+        return model.model_validate(data) if is_model else TypeAdapter(model).validate_python(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(source, exc, model)) from None
+        # An Annotated union (BackendConfig) lists its variants' fields by the union inside it.
+        shape = model if is_model else (get_args(model) or (model,))[0]
+        raise ConfigError(format_validation_error(source, exc, shape)) from None
 
 
 def load_config(model: type[M], path: Path | str, overrides: list[str] | tuple[str, ...] | None = None) -> M:

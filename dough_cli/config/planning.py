@@ -6,11 +6,12 @@ leaves open"); the paper's own values are marked "paper".
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from .base import Frozen
+from .base import Frozen, apply_overrides, read_yaml, validate
 
 
 class RandomPlannerConfig(Frozen):
@@ -91,3 +92,23 @@ class RollConfig(Frozen):
     stop_on_overshoot: bool = Field(
         True, description="end as failed once l > goal length + epsilon (rolling only lengthens)"
     )
+
+
+def load_roll_config(
+    path: Path, planner: str | None = None, refit: bool | None = None, overrides: list[str] | None = None
+) -> RollConfig:
+    """The roll file, with --planner (a different kind starts from that planner's defaults), --no-refit
+    and --set applied in that order; errors name the file and field."""
+    data = read_yaml(path)
+    source = str(path)
+    if planner is not None:
+        current = data.get("planner") if isinstance(data.get("planner"), dict) else {}
+        if current.get("kind") != planner:
+            data["planner"] = {"kind": planner}
+        source += f" with --planner {planner}"
+    if refit is not None:
+        data["refit"] = refit
+    if overrides:
+        data = apply_overrides(data, overrides)
+        source += " after --set"
+    return validate(RollConfig, data, source)

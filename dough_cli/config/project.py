@@ -26,6 +26,7 @@ REFERENCE_KINDS: dict[str, str] = {
     "collect": "collect",
     "roll": "roll",
     "experiments": "experiments",
+    "backends": "backends",
     "top": "",
 }
 
@@ -61,6 +62,20 @@ def resolve_config(
         offer = f"allowed: {', '.join(names)}" if names else f"{path.parent} holds none; check --configs"
         raise ConfigError(f"{prefix}no config named {ref!r} ({path} not found); {offer}")
     return path
+
+
+def load_named(
+    model: type[M] | Any,
+    kind: str,
+    ref: str | Path,
+    configs_dir: Path | str = DEFAULT_CONFIGS_DIR,
+    overrides: list[str] | tuple[str, ...] = (),
+) -> M:
+    """The config `ref` names (a name under `configs_dir`'s folder for `kind`, or a path; see
+    `resolve_config`) as `model`, after `--set` overrides. The one loader of a single named file."""
+    path = resolve_config(kind, str(ref), configs_dir)
+    data = apply_overrides(read_yaml(path), overrides)
+    return validate(model, data, f"{path} after --set" if overrides else str(path))
 
 
 def _split_overrides(

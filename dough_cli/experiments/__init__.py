@@ -1,7 +1,8 @@
 """Experiments: the paper's comparisons (conditions x goals x trials of MPC episodes) run on any
-executor and resumed after a crash, their tables, and figures drawn like the paper's.
+executor and resumed after a crash, their tables, figures drawn like the paper's, and the report
+(results/REPORT.md) of every claim.
 
-Layer 6: uses the workflows (mpc, rolling, stiffness) and everything below; only the CLI uses it.
+Layer 6: uses the workflows (loop, collect, rolling, stiffness) and everything below; only the CLI uses it.
 """
 
 import importlib
@@ -37,12 +38,14 @@ _SOURCES = {
     "read_trials": "tables",
     "summarise": "tables",
     "t_half_width": "tables",
+    "write_report": "report",
 }
 
 if TYPE_CHECKING:
     from .actions import ActionsResult, action_trends, run_actions
     from .executors import EXECUTORS, execute
     from .plan import ModelSpec, TrialSpec, plan_trials, resolve_conditions, trial_seed
+    from .report import write_report
     from .runner import (
         ExperimentRun,
         TrialResult,
@@ -100,4 +103,5 @@ __all__ = [
     "t_half_width",
     "trial_seed",
     "write_outputs",
+    "write_report",
 ]

@@ -1,10 +1,13 @@
 """The experiments' figures, drawn like the paper's (matplotlib, Agg backend only).
 
-- compare experiments: grouped bars of steps to the goal (mean, 95 % CI) per goal or dough and
-  method, with n reached / n over any bar that had failures, and optionally an example state
-  progression per method (paper Figs. 2 and 3);
+- compare experiments: grouped bars of steps to the goal (mean, 95 % CI cut to [0, the step cap])
+  per goal or dough and method, with n reached / n over any bar that had failures, and optionally
+  an example state progression per method (paper Figs. 2 and 3);
 - the actions experiment: mean ell and delta with a +-1 std band against percent of steps to the
   goal, one column per dough (paper Fig. 4).
+
+`compare_figure` and `actions_figure` return the matplotlib Figure (tests check what is drawn);
+`plot_compare` and `plot_actions` save it as a PNG.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from ..config.experiments import ActionsExperiment, CompareExperiment  # noqa: E402
@@ -39,6 +43,19 @@ def _group_label(dough: str, goal: float, one_dough: bool, one_goal_per_dough: b
     return f"{dough}, {goal:g} in"
 
 
+def ci_whiskers(summary: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(below, above), each (len(summary),): how far the 95 % whisker of each summary row reaches
+    below and above its mean_steps. The Student-t interval mean +- ci95_steps is cut to what a trial
+    can take, [0, max_steps] (a failed trial counts as the cap): with 2 trials t = 12.7 would
+    otherwise draw whiskers to 600 steps against a 100-step cap. No interval (nan, one trial): 0."""
+    mean = summary["mean_steps"].to_numpy(float)
+    half = np.nan_to_num(summary["ci95_steps"].to_numpy(float))
+    cap = summary["max_steps"].to_numpy(float)
+    low = np.clip(mean - half, 0.0, cap)
+    high = np.clip(mean + half, 0.0, cap)
+    return np.maximum(mean - low, 0.0), np.maximum(high - mean, 0.0)
+
+
 def _bars(ax, summary: pd.DataFrame, colours: dict[str, str]) -> None:
     groups = list(dict.fromkeys(zip(summary["dough"], summary["goal_in"], strict=True)))
     labels = list(dict.fromkeys(summary["condition"]))
@@ -51,11 +68,12 @@ def _bars(ax, summary: pd.DataFrame, colours: dict[str, str]) -> None:
         rows = summary[summary["condition"] == label].set_index(["dough", "goal_in"])
         present = [g for g in groups if g in rows.index]
         xs = np.array([x[groups.index(g)] for g in present]) + (j - (len(labels) - 1) / 2) * width
-        means = np.array([rows.loc[g, "mean_steps"] for g in present], dtype=float)
-        ci = np.nan_to_num(np.array([rows.loc[g, "ci95_steps"] for g in present], dtype=float))
-        ax.bar(xs, means, width * 0.95, yerr=ci, capsize=3, color=colours[label], label=label,
-               edgecolor="black", linewidth=0.5, error_kw={"elinewidth": 1})  # fmt: skip
-        for xi, g, m, c in zip(xs, present, means, ci, strict=True):
+        picked = rows.loc[present]
+        means = picked["mean_steps"].to_numpy(float)
+        below, above = ci_whiskers(picked)
+        ax.bar(xs, means, width * 0.95, yerr=np.stack([below, above]), capsize=3, color=colours[label],
+               label=label, edgecolor="black", linewidth=0.5, error_kw={"elinewidth": 1})  # fmt: skip
+        for xi, g, m, c in zip(xs, present, means, above, strict=True):
             n, reached = int(rows.loc[g, "n"]), int(rows.loc[g, "reached"])
             top = max(top, m + c)
             if reached < n:
@@ -68,7 +86,7 @@ def _bars(ax, summary: pd.DataFrame, colours: dict[str, str]) -> None:
     n_trials = summary["n"].max()
     caps = sorted(set(summary["max_steps"]))
     ax.set_title(
-        f"mean of {n_trials} trials per bar, 95 % CI (Student t)\n"
+        f"mean of {n_trials} trials per bar, 95 % CI (Student t, cut to [0, cap])\n"
         f"a failed trial counts as the cap ({', '.join(map(str, caps))} steps); n/N = reached",
         fontsize=8,
     )
@@ -105,8 +123,18 @@ def plot_compare(
     trials: pd.DataFrame,
     steps: pd.DataFrame,
 ) -> Path:
-    """The experiment's figure: bars (and the progression panel if the config asks for it)."""
-    path = Path(path)
+    """The experiment's figure as a PNG: see `compare_figure`."""
+    return _save(compare_figure(cfg, summary, trials, steps), path)
+
+
+def compare_figure(
+    cfg: CompareExperiment,
+    summary: pd.DataFrame,
+    trials: pd.DataFrame,
+    steps: pd.DataFrame,
+) -> Figure:
+    """The experiment's figure: bars (and the progression panel if the config asks for it), the bars
+    on the first axes."""
     labels = list(dict.fromkeys(summary["condition"]))
     colours = _colours(labels, cfg.figure.colors)
     goal = cfg.figure.progression_goal_in
@@ -121,10 +149,7 @@ def plot_compare(
     title = cfg.figure.title or cfg.description or cfg.name
     fig.suptitle(textwrap.fill(title, width=int(fig.get_figwidth() * 11)), fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def plot_actions(
@@ -133,9 +158,17 @@ def plot_actions(
     trends: pd.DataFrame,
     counts: dict[tuple[str, str], tuple[int, int]] | None = None,
 ) -> Path:
+    """The actions figure as a PNG: see `actions_figure`."""
+    return _save(actions_figure(cfg, trends, counts), path)
+
+
+def actions_figure(
+    cfg: ActionsExperiment,
+    trends: pd.DataFrame,
+    counts: dict[tuple[str, str], tuple[int, int]] | None = None,
+) -> Figure:
     """Rows ell and delta (mm), one column per dough, a line and a +-1 std band per series.
-    counts: (series, dough) -> (trials drawn, trials run), noted in each column's top panel."""
-    path = Path(path)
+    counts: (series, dough) -> (trials drawn, trials run), noted in each column's legend."""
     series = list(dict.fromkeys(s.label or f"{s.source}/{s.condition}" for s in cfg.series))
     colours = _colours(
         series, {s.label or f"{s.source}/{s.condition}": s.color for s in cfg.series if s.color}
@@ -176,6 +209,11 @@ def plot_actions(
     which = "all trials" if cfg.include_failed else "trials that reached the goal"
     fig.suptitle((cfg.title or cfg.description or cfg.name) + f"\nmean ± 1 std over {which}", fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def _save(fig: Figure, path: Path | str) -> Path:
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)

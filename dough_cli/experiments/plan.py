@@ -23,11 +23,10 @@ from ..config.experiments import NO_MODEL, STIFFNESS_INIT, AlternateInit, Compar
 from ..config.project import resolve_config
 from ..dynamics import beta_from_stiffness
 from ..errors import ConfigError, DataError
+from ..policies import needs_model
 from ..rolling import model_path
 from ..stiffness import estimated_stiffness
 from .store import TrialKey, format_value
-
-MODEL_PLANNERS = ("cem", "powell")
 
 
 # ------------------------------------------------------------------------------------------ specs
@@ -163,7 +162,7 @@ def resolve_conditions(
         roll = validate(RollConfig, data, f"{where}: roll ({roll_file} + roll.overrides + overrides)")
         files: dict[str, str] = {}
         models = _model_specs(cfg, cond, where, data_root, files)
-        if roll.planner.kind in MODEL_PLANNERS and models[0].kind == "none":
+        if needs_model(roll) and models[0].kind == "none":
             raise ConfigError(
                 f"{where}: planner {roll.planner.kind} plans with a model; set model_init (e.g. A, "
                 "stiffness, or {alternate: [A, C]})"

@@ -1,16 +1,31 @@
-"""results/REPORT.md and the calibration figures (paper Fig. 5, Table I), from what is on disk.
+"""results/REPORT.md and the calibration figures (paper Fig. 5, Table I), from what is on disk
+(`dough report`, `write_report`).
 
-    python -m dough_cli.experiments.report [--results results] [--data data] [--configs configs]
+Where every number of the report comes from:
 
-Every number in the report is computed here from results/<experiment>/trials.csv and steps.csv and
-data/calibration/; nothing is typed in except the paper's own numbers, which are labelled as such.
+- the paper's own numbers: CLAIMS below (each claim's percentage as the paper prints it), labelled
+  "paper" in the report, and Table I's water and proxy stiffness, the `water_g` and
+  `stiffness_n_per_mm` of every dough in CONFIGS/doughs/ (ordered by water);
+- the simulator's: RESULTS/<experiment>/trials.csv and steps.csv, DATA/calibration/ (force data and
+  model, stiffness.json), and the settings each experiment ran with, RESULTS/<experiment>/
+  experiment.json (goal tolerance epsilon, step caps, the doughs' volumes, the sub-step, the
+  fingertip clearance, the camera pose), with the collect seeds from DATA/sim/<dough>/<session>/
+  meta.json. Where no experiment has been run, the configured values stand in: epsilon from
+  CONFIGS/roll/default.yaml, the bounds from CONFIGS/actions.yaml, the simulator's settings that
+  every command runs with (written out in configs/sim.yaml).
+
+Two simulator measurements stay text, in the list of departures, quoted from docs/simulator.md where
+they are measured: how much less the default sub-step lengthens the log than a finer one, and how
+short perception reads l.
 """
 
 from __future__ import annotations
 
-import argparse
+import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, TypeVar
 
 import matplotlib
 
@@ -18,18 +33,28 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from pydantic import BaseModel, ValidationError  # noqa: E402
 
-from ..config import DoughConfig, load_config  # noqa: E402
+from ..config import DoughConfig  # noqa: E402
+from ..config.backend import SimBackendConfig  # noqa: E402
+from ..config.base import format_validation_error  # noqa: E402
 from ..config.planning import RollConfig  # noqa: E402
+from ..config.project import available_names, load_named  # noqa: E402
+from ..config.rig import ActionBounds  # noqa: E402
 from ..errors import DataError  # noqa: E402
 from ..geometry import goal_state  # noqa: E402
-from ..stiffness import ForceModel, read_estimates, read_force_data  # noqa: E402
+from ..recording import read_meta  # noqa: E402
+from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
-from .tables import FAILED_TRIALS_RULE, percent_fewer_steps, read_trials  # noqa: E402
+from .store import META_FILE, STEPS_FILE, TRIALS_FILE  # noqa: E402
+from .tables import FAILED_TRIALS_RULE, percent_fewer_steps, read_fingerprint, read_trials  # noqa: E402
+
+M = TypeVar("M", bound=BaseModel)
 
 INCH = METRES_PER["in"]
-TABLE1 = (("C", 1, 1.23), ("W2", 2, 0.97), ("B", 3, 0.85), ("W4", 4, 0.67), ("A", 5, 0.49))  # paper Table I
-EPSILON_FACTORS = (1.0, 1.5, 2.0)
+REPORT_FILE = "REPORT.md"
+EPSILON_FACTORS = (1.0, 1.5, 2.0)  # the looser tolerances the claims are recounted under
+TABLE1_TOLERANCE_PERCENT = 15.0  # a Table I row "matches" when the simulator is within this of the paper
 
 
 @dataclass(frozen=True)
@@ -43,6 +68,8 @@ class Claim:
     paper_percent: float | None
 
 
+# The paper's claims (Sec. VI) with its numbers as printed: the only results typed in here (the two
+# constants above are the report's own choices, not results).
 CLAIMS = (
     Claim("heuristic vs random (fewer steps)", "27.6 +/- 6.1 %", "fig2_planners", "heuristic", "random",
           ("dough", "goal_in"), 27.6),
@@ -57,11 +84,85 @@ CLAIMS = (
 )  # fmt: skip
 
 
+# ------------------------------------------------------------------------------------ what was run
+@dataclass(frozen=True)
+class RunSettings:
+    """What one experiment's trials ran with, read back from its experiment.json."""
+
+    epsilon: dict[tuple[str, str], float]  # (condition, dough) -> goal tolerance (m)
+    volume_m3: dict[str, float]  # dough -> volume, which sets the goal's shape
+    backend: SimBackendConfig | None  # None: not the simulator
+    bounds: ActionBounds
+
+
+def _from_file(model: type[M], data: Any, source: str) -> M:
+    """`data` of a results file as `model`; a mismatch is a DataError naming the file and field."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise DataError(format_validation_error(source, exc, model)) from None
+
+
+def read_run_settings(directory: Path | str) -> RunSettings:
+    """The epsilon, doughs, simulator and bounds an experiment ran with (its experiment.json)."""
+    path = Path(directory) / META_FILE
+    fingerprint = read_fingerprint(directory)
+    try:
+        conditions = list(fingerprint["conditions"])
+        backend, bounds = fingerprint["backend"], fingerprint["bounds"]
+    except (KeyError, TypeError):
+        raise DataError(f"{path}: has no fingerprint; is this a dough compare results folder?") from None
+    epsilon, volume = {}, {}
+    for i, c in enumerate(conditions):
+        where = f"{path}: fingerprint.conditions[{i}]"
+        if not isinstance(c, dict) or "label" not in c:
+            raise DataError(f"{where}: not a condition (no label)")
+        dough = _from_file(DoughConfig, c.get("dough"), f"{where}.dough")
+        roll = _from_file(RollConfig, c.get("roll"), f"{where}.roll")
+        epsilon[(str(c["label"]), dough.name)] = roll.epsilon
+        volume[dough.name] = dough.volume_m3
+    sim = (
+        _from_file(SimBackendConfig, backend, f"{path}: fingerprint.backend")
+        if isinstance(backend, dict) and backend.get("kind") == "sim"
+        else None
+    )
+    return RunSettings(epsilon, volume, sim, _from_file(ActionBounds, bounds, f"{path}: fingerprint.bounds"))
+
+
+def configured_epsilon(configs: Path) -> float:
+    """The goal tolerance of CONFIGS/roll/default.yaml, for a report with no experiment run."""
+    return load_named(RollConfig, "roll", "default", configs).epsilon
+
+
+def _configured_setup(configs: Path) -> tuple[SimBackendConfig, ActionBounds]:
+    """The simulator and bounds an experiment would run with: the simulator's settings every
+    command uses (configs/sim.yaml writes them out) and CONFIGS/actions.yaml."""
+    return SimBackendConfig(), load_named(ActionBounds, "top", "actions", configs)
+
+
+def camera_tilt_deg(sim: SimBackendConfig) -> float:
+    """Angle between the camera's line of sight and straight down."""
+    sight = np.subtract(sim.camera.look_at, sim.camera.position)
+    return math.degrees(math.atan2(math.hypot(sight[0], sight[1]), -sight[2]))
+
+
+def collect_seeds(data_root: Path) -> list[int]:
+    """The seeds of the simulator sessions under DATA/sim/ (what the models were trained on)."""
+    return sorted({int(read_meta(p.parent)["seed"]) for p in Path(data_root).glob("sim/*/*/meta.json")})
+
+
 # ------------------------------------------------------------------------------------ Fig. 5, Table I
-def plot_force(data_root: Path, out_dir: Path) -> Path:
-    """Force against indentation depth per stretch state: measurements and the fitted model."""
+def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
+    """Force against indentation depth per stretch state: measurements and the fitted model. The
+    indenter's size is the calibration config's (CONFIGS/calibration.yaml)."""
     df = read_force_data(data_root / "calibration" / "force_data.csv")
     model = ForceModel.load(data_root / "calibration" / "force_model.json")
+    backend = load_calibration_config(configs).backend
+    indenter = (
+        f"rigid {2e3 * backend.indenter_radius:g} mm hemisphere (simulated)"
+        if isinstance(backend, SimBackendConfig)
+        else "rigid hemisphere"
+    )
     fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
     for ell, group in df.groupby("ell"):
         means = group.groupby("delta")["force"].mean()
@@ -71,7 +172,7 @@ def plot_force(data_root: Path, out_dir: Path) -> Path:
     ax.set_xlabel("indentation depth delta (mm)")
     ax.set_ylabel("force F (N)")
     ax.set_title(
-        "band on the rigid 30 mm hemisphere (simulated)\n"
+        f"band on the {indenter}\n"
         f"dots measured, lines F = h(ell, delta): fit RMSE {model.rmse_:.2f} N "
         f"over {model.n_samples_} presses",
         fontsize=9,
@@ -85,18 +186,29 @@ def plot_force(data_root: Path, out_dir: Path) -> Path:
     return path
 
 
-def table1(data_root: Path, out_dir: Path) -> pd.DataFrame:
-    """Water vs palpated stiffness against the paper's Table I; CSV and PNG in out_dir."""
+def table1_doughs(configs: Path) -> list[DoughConfig]:
+    """The doughs of Table I: every file in CONFIGS/doughs/, from the least water to the most."""
+    doughs = [load_named(DoughConfig, "doughs", name, configs) for name in available_names("doughs", configs)]
+    return sorted(doughs, key=lambda d: (d.water_g, d.name))
+
+
+def table1(data_root: Path, out_dir: Path, doughs: Iterable[DoughConfig]) -> pd.DataFrame:
+    """Water vs palpated stiffness against the paper's Table I (the doughs' configured water and
+    stiffness); CSV and PNG in out_dir."""
+    doughs = list(doughs)
     estimates = read_estimates(data_root / "calibration" / "stiffness.json")
     rows = []
-    for dough, water, paper in TABLE1:
-        e = estimates.get(dough)
+    for dough in doughs:
+        e = estimates.get(dough.name)
         if e is None:
-            raise DataError(f"no palpation of dough {dough}; run dough calibrate-stiffness --dough {dough}")
+            raise DataError(
+                f"no palpation of dough {dough.name}; run dough calibrate-stiffness --dough {dough.name}"
+            )
+        paper = dough.stiffness_n_per_mm
         rows.append(
             {
-                "dough": dough,
-                "water_g": water,
+                "dough": dough.name,
+                "water_g": dough.water_g,
                 "paper_n_per_mm": paper,
                 "estimate_n_per_mm": e["mean_n_per_mm"],
                 "std_n_per_mm": e["std_n_per_mm"],
@@ -106,13 +218,16 @@ def table1(data_root: Path, out_dir: Path) -> pd.DataFrame:
         )
     df = pd.DataFrame(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out_dir / "table1_stiffness.csv", index=False, float_format="%.4f")
+    written = df.assign(water_g=[f"{w:g}" for w in df.water_g])  # 1, not 1.0000: grams as configured
+    written.to_csv(out_dir / "table1_stiffness.csv", index=False, float_format="%.4f")
+    masses = {d.mass_kg for d in doughs}
+    portion = f"{1e3 * masses.pop():g} g" if len(masses) == 1 else "the portion"
     fig, ax = plt.subplots(figsize=(5.5, 4), dpi=110)
     ax.plot(df.water_g, df.paper_n_per_mm, "s--", color="k", label="paper (real rig)")
     ax.errorbar(
         df.water_g, df.estimate_n_per_mm, yerr=df.std_n_per_mm, fmt="o-", capsize=3, label="simulator"
     )
-    ax.set_xlabel("water kneaded into 50 g (g)")
+    ax.set_xlabel(f"water kneaded into {portion} (g)")
     ax.set_ylabel("proxy stiffness (N/mm)")
     ax.set_title("Table I: palpated stiffness (mean +/- std)", fontsize=9)
     ax.legend(fontsize=8)
@@ -124,18 +239,23 @@ def table1(data_root: Path, out_dir: Path) -> pd.DataFrame:
 
 # ------------------------------------------------------------------------------------ epsilon
 def recount(
-    trials: pd.DataFrame, steps: pd.DataFrame, goals: dict[tuple[str, float], np.ndarray], eps: float
+    trials: pd.DataFrame,
+    steps: pd.DataFrame,
+    goals: dict[tuple[str, float], np.ndarray],
+    eps: float | Mapping[tuple[str, str], float],
 ):
-    """Counted steps had the goal tolerance been `eps` (>= the one run): a trial counts as reached at
-    the first recorded step whose state is within eps of its goal; otherwise it keeps the cap. Only
-    valid for eps at least the experiment's: a tighter one would have let trials run on."""
+    """Counted steps had the goal tolerance been `eps` (>= the one run; one value, or one per
+    (condition, dough)): a trial counts as reached at the first recorded step whose state is within
+    eps of its goal; otherwise it keeps the cap. Only valid for eps at least the experiment's: a
+    tighter one would have let trials run on."""
     out = trials.copy()
     key = ["condition", "dough", "goal_in", "trial"]
     first = {}
     for k, g in steps.groupby(key):
         goal = goals[(k[1], float(k[2]))]
+        tolerance = eps[(k[0], k[1])] if isinstance(eps, Mapping) else eps
         d = np.linalg.norm(g[["l_next", "w_next", "h_next"]].to_numpy(float) - goal, axis=1)
-        hit = np.flatnonzero(d < eps)
+        hit = np.flatnonzero(d < tolerance)
         first[k] = int(g["step"].to_numpy()[hit[0]]) + 1 if hit.size else None
     counted = []
     for row in out.itertuples():
@@ -146,11 +266,13 @@ def recount(
     return out
 
 
-def _goals(trials: pd.DataFrame, configs: Path) -> dict[tuple[str, float], np.ndarray]:
+def _goals(trials: pd.DataFrame, volume_m3: Mapping[str, float]) -> dict[tuple[str, float], np.ndarray]:
+    """The goal (l, w, h) of every (dough, goal) of the trials, for the doughs the experiment ran."""
     goals = {}
     for dough, goal_in in trials[["dough", "goal_in"]].drop_duplicates().itertuples(index=False):
-        cfg = load_config(DoughConfig, configs / "doughs" / f"{dough}.yaml")
-        goals[(dough, float(goal_in))] = goal_state(goal_in * INCH, cfg.volume_m3).lwh
+        if dough not in volume_m3:
+            raise DataError(f"trials of dough {dough}, which the experiment's experiment.json does not hold")
+        goals[(dough, float(goal_in))] = goal_state(goal_in * INCH, volume_m3[dough]).lwh
     return goals
 
 
@@ -159,35 +281,92 @@ def _fmt_pct(value: float, lo: float, hi: float) -> str:
     return f"{value:+.1f} % [{lo:+.1f}, {hi:+.1f}]"
 
 
-def write_report(results: Path, data_root: Path, configs: Path) -> Path:
-    eps = RollConfig().epsilon
-    lines = [
-        "# Reproducing Matl & Bajcsy on the simulator",
-        "",
-        "Generated by `make figures` (`python -m dough_cli.experiments.report`) from the files under "
-        "`results/` and `data/`. Positive percentages mean the first method needed fewer steps. "
-        f"{FAILED_TRIALS_RULE} Brackets: 95 % bootstrap interval over trials. Goal tolerance epsilon = "
-        f"{eps * 1e3:.1f} mm ({eps / INCH:.2f} in) over (l, w, h).",
-        "",
-        "## The paper's claims",
-        "",
-        "| claim | paper | simulator (95 % CI) | success rate (better / baseline) | direction matches |",
-        "|---|---|---|---|---|",
+def _mm(value: float) -> str:
+    return f"{value * 1e3:.1f} mm"
+
+
+def _either(values: Iterable[float], fmt) -> str:
+    """One setting as text; where experiments differ, each of their values."""
+    return " or ".join(fmt(v) for v in sorted(set(values)))
+
+
+def _epsilon_text(settings: Mapping[str, RunSettings], configs: Path) -> tuple[str, float | None]:
+    """The header's sentence on epsilon, and the one epsilon every experiment used (None if not)."""
+    used = {e for s in settings.values() for e in s.epsilon.values()}
+    if not used:
+        used = {configured_epsilon(configs)}
+    if len(used) == 1:
+        eps = next(iter(used))
+        return f"Goal tolerance epsilon = {eps * 1e3:.1f} mm ({eps / INCH:.2f} in) over (l, w, h).", eps
+    each = ", ".join(f"{_either(s.epsilon.values(), _mm)} ({name})" for name, s in settings.items())
+    return f"Goal tolerance epsilon over (l, w, h), as each experiment ran: {each}.", None
+
+
+def _epsilon_column(factor: float, eps: float | None) -> str:
+    return f"epsilon x {factor:g}" + ("" if eps is None else f" ({factor * eps * 1e3:.1f} mm)")
+
+
+def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: Path) -> list[str]:
+    setups = [(s.backend, s.bounds) for s in settings.values() if s.backend is not None]
+    if not setups:
+        setups = [_configured_setup(configs)]
+    substep = _either((sim.numerics.max_rotation_per_substep_deg for sim, _ in setups), lambda v: f"{v:g}")
+    tilt = _either((camera_tilt_deg(sim) for sim, _ in setups), lambda v: f"{v:.0f}")
+    clearance = _either((b.tip_clearance for _, b in setups), lambda v: f"{v * 1e3:g} mm")
+    seeds = collect_seeds(data_root)
+    seed = f" seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}" if seeds else ""
+    return [
+        "- The dough is a reduced-order slice model, not a continuum.",
+        f"- A roll is integrated in sub-steps of at most {substep} degrees of log rotation, and the "
+        "lengthening is not converged there: over 5-40 random rolls the log gains about a quarter (A) "
+        "and a third (C) less than with 7.5 degree sub-steps. The sub-step is thus part of the "
+        'simulated dough, the same for every planner and trial (docs/simulator.md, "Discretisation").',
+        "- Its force scale (yield stress and band stiffness together) is set so that simulated "
+        "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
+        "No planner's result was used to set it.",
+        "- The table grip that makes progress die off was set once, against the stall the paper "
+        "observed in its random exploration.",
+        f"- The camera's {tilt} degree tilt hides the far end of a log, so perception reads l about 2 mm "
+        "short.",
+        "- The action space departs from the paper's in one bound: the fingertips stay "
+        f"{clearance} above the table (delta <= h - {clearance}, not delta <= h). With the paper's "
+        "bound, Powell pressed the ball flat into a disc that the band cannot roll (docs/method.md).",
+        "- Random exploration under that bound stalls early on the stiff dough C, short of its 4 in "
+        'goal (docs/simulator.md, "With the camera and perception in the loop"), so the model of '
+        "C extrapolates near that goal, and the rows for dough C are the least certain.",
+        f"- Every model-based row rests on one random exploration per dough (`dough collect`{seed}). "
+        "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
+        '("Other data sets") gives how far each claim moves.',
     ]
-    per_dough, sens, loaded = [], [], {}
+
+
+def write_report(results: Path | str, data_root: Path | str, configs: Path | str) -> Path:
+    """Draw Fig. 5 and Table I and write RESULTS/REPORT.md: each claim of the paper against the
+    simulator's number, per dough, and recounted under looser goal tolerances. An experiment not yet
+    run is listed as such; missing force data is a DataError."""
+    results, data_root, configs = Path(results), Path(data_root), Path(configs)
+    plot_force(data_root, results / "fig5_force", configs)
+    experiments = [
+        name
+        for name in dict.fromkeys(c.experiment for c in CLAIMS)
+        if (results / name / TRIALS_FILE).is_file()
+    ]
+    settings = {name: read_run_settings(results / name) for name in experiments}
+    trials_of = {name: read_trials(results / name) for name in experiments}
+    rows, per_dough, sens = [], [], []
     for claim in CLAIMS:
         directory = results / claim.experiment
-        if not (directory / "trials.csv").is_file():
-            lines.append(f"| {claim.text} | {claim.paper} | not run ({directory} missing) | | |")
+        if claim.experiment not in trials_of:
+            rows.append(f"| {claim.text} | {claim.paper} | not run ({directory} missing) | | |")
             continue
-        trials = loaded.setdefault(claim.experiment, read_trials(directory))
+        trials, run = trials_of[claim.experiment], settings[claim.experiment]
         cmp = percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by)
         rate = {c: trials[trials.condition == c]["reached"].astype(str).str.lower().eq("true").mean()
                 for c in (claim.better, claim.baseline)}  # fmt: skip
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         match = ("yes" if clear else "yes, but the CI includes 0") if same_sign else "no"
-        lines.append(
+        rows.append(
             f"| {claim.text} | {claim.paper} | {_fmt_pct(cmp.percent, cmp.ci_low, cmp.ci_high)} | "
             f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%} | {match} |"
         )
@@ -196,46 +375,63 @@ def write_report(results: Path, data_root: Path, configs: Path) -> Path:
             if {claim.better, claim.baseline} <= set(sub.condition):
                 c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
                 per_dough.append(f"| {claim.text} | {dough} | {_fmt_pct(c.percent, c.ci_low, c.ci_high)} |")
-        steps = pd.read_csv(directory / "steps.csv")
-        goals = _goals(trials, configs)
+        steps = pd.read_csv(directory / STEPS_FILE)
+        goals = _goals(trials, run.volume_m3)
         row = [claim.text]
         for f in EPSILON_FACTORS:
+            looser = {k: f * e for k, e in run.epsilon.items()}
             c = percent_fewer_steps(
-                recount(trials, steps, goals, f * eps), claim.better, claim.baseline, by=claim.by
+                recount(trials, steps, goals, looser), claim.better, claim.baseline, by=claim.by
             )
             row.append(f"{c.percent:+.1f} %")
         sens.append("| " + " | ".join(row) + " |")
-    if "fig2_planners" in loaded:
-        t = loaded["fig2_planners"]
+    if "fig2_planners" in trials_of:
+        t = trials_of["fig2_planners"]
         means = t.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
         if {"Powell", "CEM"} <= set(means.columns):
             wins = (means["Powell"] < means["CEM"]).sum()
-            lines.append(
+            rows.append(
                 f"| Powell better than CEM on every goal | every goal | on {wins} of {len(means)} goals | | "
                 f"{'yes' if wins == len(means) else 'no'} |"
             )
     try:
-        tab = table1(data_root, results / "table1_stiffness")
+        tab = table1(data_root, results / "table1_stiffness", table1_doughs(configs))
         for r in tab.itertuples():
-            ok = abs(r.error_percent) <= 15
-            lines.append(
-                f"| Table I stiffness, {r.water_g} g water ({r.dough}) | {r.paper_n_per_mm:.2f} N/mm | "
+            ok = abs(r.error_percent) <= TABLE1_TOLERANCE_PERCENT
+            within = f"{TABLE1_TOLERANCE_PERCENT:g} %"
+            rows.append(
+                f"| Table I stiffness, {r.water_g:g} g water ({r.dough}) | {r.paper_n_per_mm:.2f} N/mm | "
                 f"{r.estimate_n_per_mm:.2f} +/- {r.std_n_per_mm:.2f} N/mm ({r.error_percent:+.0f} %) | | "
-                f"{'within 15 %' if ok else 'off by more than 15 %'} |"
+                f"{f'within {within}' if ok else f'off by more than {within}'} |"
             )
     except DataError as exc:
-        lines.append(f"| Table I | | not available: {exc} | | |")
-    lines += ["", "## Per dough", "", "| claim | dough | simulator (95 % CI) |", "|---|---|---|", *per_dough]
-    lines += [
+        rows.append(f"| Table I | | not available: {exc} | | |")
+    epsilon_sentence, eps = _epsilon_text(settings, configs)
+    lines = [
+        "# Reproducing Matl & Bajcsy on the simulator",
+        "",
+        "Generated by `make figures` (`dough report`) from the files under "
+        "`results/` and `data/`. Positive percentages mean the first method needed fewer steps. "
+        f"{FAILED_TRIALS_RULE} Brackets: 95 % bootstrap interval over trials. {epsilon_sentence}",
+        "",
+        "## The paper's claims",
+        "",
+        "| claim | paper | simulator (95 % CI) | success rate (better / baseline) | direction matches |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        "## Per dough",
+        "",
+        "| claim | dough | simulator (95 % CI) |",
+        "|---|---|---|",
+        *per_dough,
         "",
         "## Sensitivity to epsilon",
         "",
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "
         "looser tolerance (a tighter one cannot be recounted: those trials would have rolled on).",
         "",
-        "| claim | "
-        + " | ".join(f"epsilon x {f:g} ({f * eps * 1e3:.1f} mm)" for f in EPSILON_FACTORS)
-        + " |",
+        "| claim | " + " | ".join(_epsilon_column(f, eps) for f in EPSILON_FACTORS) + " |",
         "|---|" + "---|" * len(EPSILON_FACTORS),
         *sens,
         "",
@@ -243,45 +439,20 @@ def write_report(results: Path, data_root: Path, configs: Path) -> Path:
         "",
         'See docs/simulator.md ("Known departures from real dough") and docs/method.md. In short:',
         "",
-        "- The dough is a reduced-order slice model, not a continuum.",
-        "- A roll is integrated in sub-steps of at most 30 degrees of log rotation, and the "
-        "lengthening is not converged there: over 5-40 random rolls the log gains about a quarter (A) "
-        "and a third (C) less than with 7.5 degree sub-steps. The sub-step is thus part of the "
-        "simulated dough, the same for every planner and trial (docs/simulator.md, \"Discretisation\").",
-        "- Its force scale (yield stress and band stiffness together) is set so that simulated "
-        "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
-        "No planner's result was used to set it.",
-        "- The table grip that makes progress die off was set once, against the stall the paper "
-        "observed in its random exploration.",
-        "- The camera's 15 degree tilt hides the far end of a log, so perception reads l about 2 mm "
-        "short.",
-        "- The action space departs from the paper's in one bound: the fingertips stay 5 mm above "
-        "the table (delta <= h - 5 mm, not delta <= h). With the paper's bound, Powell pressed the "
-        "ball flat into a disc that the band cannot roll (docs/method.md).",
-        "- Random exploration under that bound stalls early on the stiff dough C, short of its 4 in "
-        "goal (docs/simulator.md, \"With the camera and perception in the loop\"), so the model of "
-        "C extrapolates near that goal, and the rows for dough C are the least certain.",
-        "- Every model-based row rests on one random exploration per dough (`dough collect` seed 0). "
-        "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
-        "(\"Other data sets\") gives how far each claim moves.",
+        *_departures(settings, data_root, configs),
         "",
-        "Figures: " + ", ".join(f"`{p.relative_to(results)}`" for p in sorted(results.glob("*/*.png"))),
+        "Figures: " + ", ".join(f"`{p.relative_to(results)}`" for p in _figures(results)),
         "",
     ]
-    path = results / "REPORT.md"
+    path = results / REPORT_FILE
     path.write_text("\n".join(lines))
     return path
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--results", type=Path, default=Path("results"))
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--configs", type=Path, default=Path("configs"))
-    args = parser.parse_args(argv)
-    plot_force(args.data, args.results / "fig5_force")
-    print(write_report(args.results, args.data, args.configs))
+# What else may sit under RESULTS, and is not the paper's: `dough roll` sessions, `dough replay` checks.
+NOT_REPORTED = frozenset({"rolls", "replay"})
 
 
-if __name__ == "__main__":
-    main()
+def _figures(results: Path) -> list[Path]:
+    """The report's figures: every experiment's and Table I's and Fig. 5's, in name order."""
+    return sorted(p for p in results.glob("*/*.png") if p.parent.name not in NOT_REPORTED)

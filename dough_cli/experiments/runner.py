@@ -18,14 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from ..backends import make_backend
-from ..config.experiments import NO_MODEL, CompareExperiment
+from ..config.experiments import CompareExperiment
+from ..env import make_env
 from ..errors import ConfigError
-from ..geometry import goal_state
-from ..mpc import run_episode
-from ..perception.features import Perceiver
-from ..planning import make_planner
-from ..rolling import InitialModel, blended_initial_model, load_initial_model, model_path
+from ..loop import run_episode
+from ..policies import NO_MODEL, InitialModel, make_policy
+from ..rolling import blended_initial_model, load_initial_model, model_path
 from ..runs import build_manifest
 from ..units import METRES_PER
 from .executors import check_executor, execute
@@ -64,7 +62,7 @@ def _cached_initial_model(spec: ModelSpec, data_root: str, stamp: tuple[int, ...
     `stamp` (the model files' mtimes) keys the cache so a retrained model is never served stale."""
     del stamp
     if spec.kind == "none":
-        return InitialModel(label=NO_MODEL, model=None, offline=None)
+        return NO_MODEL
     if spec.kind == "trained":
         return load_initial_model(spec.ref, data_root)
     return blended_initial_model(spec.beta, data_root, hydrated=spec.hydrated, dry=spec.dry)
@@ -85,17 +83,14 @@ def _one_blas_thread():
 
 def run_trial(spec: TrialSpec) -> TrialResult:
     """Roll one fresh ball to the goal and return its rows (lengths in metres, times in seconds)."""
-    initial = initial_model(spec.model, spec.data_root)
-    goal = goal_state(spec.goal_in * INCH, spec.dough.volume_m3)
-    planner = make_planner(spec.roll, spec.bounds)
+    policy = make_policy(spec.roll, spec.bounds, initial_model(spec.model, spec.data_root))
+    env = make_env(
+        spec.backend, spec.dough, spec.bounds, spec.workspace, goal_length=spec.goal_in * INCH, roll=spec.roll
+    )
     # One BLAS thread in every executor: N workers x N BLAS threads would oversubscribe the cores,
     # and one setting everywhere keeps the arithmetic, and so the results, the same on each executor.
-    with _one_blas_thread(), make_backend(spec.backend, spec.dough, spec.bounds, spec.workspace) as backend:
-        episode = run_episode(
-            backend, planner, initial.model, goal, spec.roll, spec.bounds, spec.workspace,
-            seed=spec.seed, perceive=Perceiver(), offline=initial.offline,
-            offline_weight=initial.offline_weight,
-        )  # fmt: skip
+    with _one_blas_thread(), env:
+        episode = run_episode(env, policy, seed=spec.seed)
     r = episode.result
     ids = {"experiment": spec.experiment, "condition": spec.condition, "dough": spec.dough.name}
     ids_goal = {**ids, "goal_in": float(spec.goal_in), "trial": spec.trial}
@@ -125,7 +120,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         for s in episode.steps
         for t in (s.transition,)
     )
-    ending = {**ids_goal, "reason": r.reason, "refits": episode.refits}
+    ending = {**ids_goal, "reason": r.reason, "refits": policy.refits}
     return TrialResult(trial, steps, ending)
 
 

@@ -72,17 +72,29 @@ def _read_csv(path: Path, columns: Sequence[str], what: str) -> pd.DataFrame:
     return df
 
 
-def read_caps(directory: Path | str) -> dict[str, int]:
-    """`<condition>/<dough>` -> max_steps, from the experiment.json the runner wrote."""
+def read_fingerprint(directory: Path | str) -> dict:
+    """The fingerprint (conditions, backend, bounds, caps, ...) the runner wrote to an experiment's
+    experiment.json; DataError naming the file when it is missing or holds none."""
     path = Path(directory) / META_FILE
     try:
-        caps = json.loads(path.read_text())["fingerprint"]["caps"]
+        fingerprint = json.loads(path.read_text())["fingerprint"]
     except FileNotFoundError:
         raise DataError(
             f"{path}: missing; run the experiment first: dough compare {path.parent.name}"
         ) from None
     except (json.JSONDecodeError, KeyError, TypeError):
-        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?") from None
+        raise DataError(f"{path}: has no fingerprint; is this a dough compare results folder?") from None
+    if not isinstance(fingerprint, dict):
+        raise DataError(f"{path}: has no fingerprint; is this a dough compare results folder?")
+    return fingerprint
+
+
+def read_caps(directory: Path | str) -> dict[str, int]:
+    """`<condition>/<dough>` -> max_steps, from the experiment.json the runner wrote."""
+    caps = read_fingerprint(directory).get("caps")
+    if not isinstance(caps, dict):
+        path = Path(directory) / META_FILE
+        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
     return {str(k): int(v) for k, v in caps.items()}
 
 

@@ -17,10 +17,12 @@ Choices, and why:
   keeps a noiseless or very flat table from letting sub-millimetre bumps count as dough.
 - The highest point is robust to noise: heights are averaged over a small pixel window first (one
   noisy pixel moves the window's mean by 1/25 of its error); h is the highest window mean, and
-  (x_h, y_h) is the centre of the minimum-area rectangle of the dough whose window means lie within
-  a noise band of h (the "plateau"). On a dome this is the apex; on a flat top or the ridge of a
-  uniform log, where "the highest point" is not unique, it is the plateau's or ridge's middle
-  rather than wherever the noise happened to peak (two hills of equal height: the point between).
+  (x_h, y_h) is, by default (`top_point: highest`, the paper's "highest point"), the centre of that
+  highest window. On a dome this is the apex; on a flat top or the ridge of a uniform log, where
+  the highest point is not unique, it is wherever along the ridge the noise happened to peak, and
+  a hair's change of the table plane can move it by centimetres (`dough replay` measures this).
+  `top_point: plateau_centre` takes instead the centre of the minimum-area rectangle of the dough
+  whose window means lie within a noise band of h (the "plateau"): the ridge's middle.
 - The dough may be in several pieces (a steep crease returns no depth); every piece counts. Dough
   pixels within `border_px` of the image edge mean part of it is cut off: l, w would be wrong, so
   that is an error rather than a state.

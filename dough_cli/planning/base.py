@@ -9,14 +9,13 @@ action matters at all (r(s_t) is the same for every plan).
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..dynamics import Predictor, one_step
+from ..dynamics import Predictor
 from ..errors import ActionError, ConfigError
 from ..types import ActionBoundsBox, DoughState, RollAction
 
@@ -115,62 +114,6 @@ def rollout(
     return actions, states
 
 
-def rollout_one(
-    model: Predictor,
-    state,
-    u,
-    ell_max: float,
-    delta_min: float,
-    tip_clearance: float = 0.0,
-) -> list[tuple[float, float, float]]:
-    """`rollout(..., normalised=True)` for one sequence, in Python floats, for an optimiser that
-    evaluates one sequence at a time (Powell). state: (l, w, h) in metres; u: 2H numbers in [0, 1],
-    (ell, delta) of each step in turn. Returns the H predicted states. Same bounds, clipping and
-    projection as `rollout`; agrees with it to rounding (tests/test_planning.py)."""
-    l, w, h = (float(v) for v in state)
-    return roll_on(one_step(model), (l, w, h), u, ell_max, delta_min, tip_clearance)
-
-
-def roll_on(
-    step, state: tuple[float, float, float], u, ell_max: float, delta_min: float, tip_clearance: float = 0.0
-) -> list[tuple[float, float, float]]:
-    """The loop of `rollout_one`, for a caller that holds the model's step function (`one_step`)
-    and a state of Python floats already, and rolls on from it many times (Powell's cost)."""
-    l, w, h = state
-    states = []
-    # Comparisons, not min()/max() calls: Powell runs this loop millions of times an experiment; the values
-    # are the same (ties keep the same number, NaN passes through as before).
-    for n in range(0, len(u), 2):
-        ell_lo = w if w < ell_max else ell_max
-        delta_hi = h - tip_clearance
-        if delta_hi < delta_min:
-            delta_hi = delta_min
-        a, b = u[n], u[n + 1]
-        a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
-        b = 0.0 if b < 0.0 else (1.0 if b > 1.0 else b)
-        l, w, h = step((l, w, h), (ell_lo + a * (ell_max - ell_lo), delta_min + b * (delta_hi - delta_min)))
-        if l < MIN_DIMENSION:
-            l = MIN_DIMENSION
-        if w < MIN_DIMENSION:
-            w = MIN_DIMENSION
-        if h < MIN_DIMENSION:
-            h = MIN_DIMENSION
-        if w > l:
-            l, w = w, l
-        states.append((l, w, h))
-    return states
-
-
-def discounted_objective_one(states, goal, gamma: float) -> float:
-    """`discounted_objective` of one rollout_one result; goal: (l, w, h) in metres."""
-    gl, gw, gh = (float(v) for v in goal[:3])
-    total, weight = 0.0, 1.0
-    for l, w, h in states:
-        total -= weight * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
-        weight *= gamma
-    return total
-
-
 def goal_distance(states: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Euclidean distance (m) over (l, w, h): states (..., 3) or (..., 5), goal (3,) -> shape (...)."""
     s = np.asarray(states, dtype=float)[..., :3]
@@ -200,9 +143,12 @@ class PlanResult:
     """A plan and what the planner knows about it.
 
     actions: the planned sequence (the first is executed). predicted: (len(actions), 3) states the
-    model predicts after each action (NaN without a model). objective: J of the plan; initial_objective:
-    J of the planner's starting point (CEM: the best of its first K samples; Powell: its start), so a
-    test can check the optimiser improved on it. evaluations: sequences rolled through the model.
+    model predicts after each action (NaN without a model). objective: J of the plan.
+    initial_objective: J where the planner started, so a test can check the optimiser improved on it:
+    CEM, the mean J of its first K samples (drawn around the box centre, or around the shifted
+    previous plan when warm-started); Powell, J of its start point (info["start"]: the shifted
+    previous plan, the heuristic sequence or the box centre); random and heuristic, their action's J.
+    evaluations: sequences rolled through the model. info: the planner's own diagnostics.
     """
 
     actions: tuple[RollAction, ...]

@@ -21,32 +21,64 @@ from ..dynamics import one_step
 from ..errors import ConfigError
 from ..types import RollAction
 from .base import (
+    MIN_DIMENSION,
     BasePlanner,
     PlanResult,
     project_states,
-    roll_on,
     shift_plan,
     to_actions,
 )
 from .heuristic import heuristic_actions
 
 
+def roll_on(
+    step, state: tuple[float, float, float], u, ell_max: float, delta_min: float, tip_clearance: float = 0.0
+) -> list[tuple[float, float, float]]:
+    """`rollout(..., normalised=True)` of one sequence in Python floats, for Powell, which evaluates
+    one sequence at a time: the H states after the actions u (2H numbers in [0, 1], (ell, delta) of
+    each step in turn) from `state` (l, w, h), through `step`, the model's `one_step`. Same bounds,
+    clipping and projection as `rollout`; agrees with it to rounding (tests/test_planning.py)."""
+    l, w, h = state
+    states = []
+    # Comparisons, not min()/max() calls: Powell runs this loop millions of times an experiment; the values
+    # are the same (ties keep the same number, NaN passes through as before).
+    for n in range(0, len(u), 2):
+        ell_lo = w if w < ell_max else ell_max
+        delta_hi = h - tip_clearance
+        if delta_hi < delta_min:
+            delta_hi = delta_min
+        a, b = u[n], u[n + 1]
+        a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
+        b = 0.0 if b < 0.0 else (1.0 if b > 1.0 else b)
+        l, w, h = step((l, w, h), (ell_lo + a * (ell_max - ell_lo), delta_min + b * (delta_hi - delta_min)))
+        if l < MIN_DIMENSION:
+            l = MIN_DIMENSION
+        if w < MIN_DIMENSION:
+            w = MIN_DIMENSION
+        if h < MIN_DIMENSION:
+            h = MIN_DIMENSION
+        if w > l:
+            l, w = w, l
+        states.append((l, w, h))
+    return states
+
+
 class SequenceCost:
-    """-J of a normalised 2H-vector (Powell minimises), rolled out in Python floats.
+    """-J of a normalised 2H-vector (Powell minimises), rolled out in Python floats (`roll_on`).
 
     A line search along one step's coordinates leaves every earlier step as it was, so each call
     rolls on from the first step whose (ell, delta) changed since the previous call, and the
     discounted sum goes on from its value after the last unchanged step. The operations and their
-    order are those of a full rollout and `discounted_objective_one`, so the numbers are too, bit
-    for bit (tests/test_planning.py)."""
+    order are those of rolling and summing the whole vector, so the numbers are too, bit for bit:
+    a call returns what a fresh SequenceCost returns for the same vector (tests/test_planning.py)."""
 
     def __init__(self, model, state, goal, planner: BasePlanner):
-        self.model, self.planner = model, planner
+        self.planner = planner
         self.start = tuple(state.lwh.tolist())
         self.goal = tuple(goal.lwh.tolist())
         self.evaluations = 0
         self._step = one_step(model)
-        self._weights = [1.0]  # gamma^n, multiplied up as discounted_objective_one does
+        self._weights = [1.0]  # gamma^n, multiplied up step by step
         for _ in range(planner.horizon - 1):
             self._weights.append(self._weights[-1] * planner.gamma)
         self._u: list[float] = []
@@ -105,16 +137,11 @@ class PowellPlanner(BasePlanner):
 
     def _to_unit(self, model, state, sequence: np.ndarray) -> np.ndarray:
         """(H, 2) metres -> (H, 2) in [0, 1] of each predicted state's box, rolling `sequence` forward."""
-        s = state.lwh.reshape(1, 3)
-        u = np.empty_like(sequence)
-        for n in range(sequence.shape[0]):
-            lo, hi = self._bounds(s)
-            a = np.clip(sequence[n], lo[0], hi[0])
-            width = hi[0] - lo[0]
-            # a collapsed box (width 0) has one action; any u maps onto it, so take the middle.
-            u[n] = np.where(width > 0, (a - lo[0]) / np.where(width > 0, width, 1.0), 0.5)
-            s = project_states(model.predict(s, a.reshape(1, 2)))
-        return u
+        actions, states = self._rollout(model, state, sequence[None])
+        lo, hi = self._bounds(np.concatenate([state.lwh.reshape(1, 3), states[0, :-1]]))
+        width = hi - lo
+        # a collapsed box (width 0) has one action; any u maps onto it, so take the middle.
+        return np.where(width > 0, (actions[0] - lo) / np.where(width > 0, width, 1.0), 0.5)
 
     def _heuristic_sequence(self, model, state, goal) -> np.ndarray:
         s = state.lwh.reshape(1, 3)

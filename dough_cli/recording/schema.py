@@ -11,15 +11,15 @@ from typing import Any
 import pandas as pd
 
 from ..errors import ConfigError, DataError
-from ..types import DoughState, RollAction, Transition
+from ..types import ACTION_FIELDS, STATE_FIELDS, DoughState, RollAction, Transition
 
 FORMAT = "dough-session/1"
 FRAME_FORMAT = "dough-frame/1"
 
 COLUMNS = (
-    "session", "episode", "step", "dough", "backend", "seed",
-    "l", "w", "h", "x_h", "y_h", "ell", "delta", "alpha",
-    "l_next", "w_next", "h_next", "x_h_next", "y_h_next", "t_start", "t_end",
+    ("session", "episode", "step", "dough", "backend", "seed")
+    + STATE_FIELDS + ACTION_FIELDS + ("alpha",)
+    + tuple(f"{name}_next" for name in STATE_FIELDS) + ("t_start", "t_end")
 )  # fmt: skip
 TEXT_COLUMNS = ("session", "dough", "backend")
 INT_COLUMNS = ("episode", "step", "seed", "alpha")
@@ -137,10 +137,10 @@ class EpisodeRecord:
 def transition_from_row(row: pd.Series | dict[str, Any]) -> Transition:
     """Rebuild the `Transition` of one row of `read_transitions`."""
     return Transition(
-        state=DoughState(*(float(row[c]) for c in ("l", "w", "h", "x_h", "y_h"))),
+        state=DoughState(*(float(row[c]) for c in STATE_FIELDS)),
         action=RollAction(float(row["ell"]), float(row["delta"])),
         alpha=int(row["alpha"]),
-        next_state=DoughState(*(float(row[f"{c}_next"]) for c in ("l", "w", "h", "x_h", "y_h"))),
+        next_state=DoughState(*(float(row[f"{c}_next"]) for c in STATE_FIELDS)),
         t_start=float(row["t_start"]),
         t_end=float(row["t_end"]),
     )

@@ -2,10 +2,12 @@
 hardware backend joins `make` when it exists):
 
 - reset(seed) is deterministic, and the seed matters;
-- execute returns a new frame, later on the backend's clock;
+- execute returns a new frame, later on the backend's clock, and observe() afterwards sees the
+  dough as execute left it;
 - an action outside the bounds of the motion's state raises ActionError before anything moves: the
   world, and what the camera sees next, are as if it had never been asked;
-- close is idempotent, the context manager closes, and a closed backend refuses work.
+- close is idempotent, the context manager closes, and a closed backend refuses work (an
+  OutOfOrderError, not an ActionError: no action was at fault).
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dough_cli.backends.base import Backend, make_backend, roll_motion
+from dough_cli.backends import Backend, make_backend
+from dough_cli.backends.base import roll_motion
+from dough_cli.backends.replay import ReplayBackend
 from dough_cli.collect import collect
 from dough_cli.config.backend import ReplayBackendConfig, SimBackendConfig
 from dough_cli.config.base import load_config
 from dough_cli.config.collect import load_collect_config
 from dough_cli.config.dough import DoughConfig
 from dough_cli.config.rig import ActionBounds, WorkspaceConfig
-from dough_cli.errors import ActionError, DoughError
+from dough_cli.errors import ActionError, OutOfOrderError
 from dough_cli.perception.features import extract_state
 from dough_cli.types import DepthFrame, RollAction, RollMotion
 
@@ -54,8 +58,7 @@ def recorded_session(tmp_path_factory) -> Path:
 def make(request, recorded_session) -> Callable[[], Backend]:
     if request.param == "sim":
         return sim
-    # nearest mode: the contract's own actions were never recorded, exact mode would refuse them.
-    cfg = ReplayBackendConfig(session=recorded_session, mode="nearest")
+    cfg = ReplayBackendConfig(session=recorded_session)
     return lambda: make_backend(cfg, DOUGH, BOUNDS, WORKSPACE)
 
 
@@ -86,8 +89,14 @@ def test_reset_with_a_seed_is_deterministic(make):
 
 
 def in_bounds(backend: Backend, frame: DepthFrame, alpha: int = 1) -> RollMotion:
+    """A roll the backend can answer: in the bounds of the state, and for a recording the one it
+    recorded (it can answer no other)."""
     state = extract_state(frame)
-    action = RollAction(ell=(state.w + BOUNDS.ell_max) / 2, delta=min(0.6 * state.h, state.h - 1e-4))
+    if isinstance(backend, ReplayBackend):
+        ell, delta, _ = backend.recorded_action()
+        action = RollAction(ell, delta)
+    else:
+        action = RollAction(ell=(state.w + BOUNDS.ell_max) / 2, delta=min(0.6 * state.h, state.h - 1e-4))
     return roll_motion(state, action, alpha, BOUNDS, WORKSPACE)
 
 
@@ -101,6 +110,20 @@ def test_execute_returns_a_new_frame(make):
         assert not np.array_equal(after.depth, before.depth)
         if truth is not None:  # the dough itself changed, not only the camera noise
             assert backend.ground_truth() != truth
+
+
+def test_observe_after_execute_sees_the_dough_as_execute_left_it(make):
+    with make() as backend:
+        before = backend.reset(3)
+        after = backend.execute(in_bounds(backend, before))
+        seen = backend.observe()
+        check_frame(seen)
+        assert seen.timestamp == after.timestamp  # no time passes by looking
+        rolled, looked = extract_state(after), extract_state(seen)
+        # The same dough, through camera noise at most (h, a maximum, is the noisiest: ~0.4 mm),
+        # while the roll itself moved it by several millimetres.
+        np.testing.assert_allclose(looked.lwh, rolled.lwh, atol=1e-3)
+        assert np.abs(rolled.lwh - extract_state(before).lwh).max() > 3e-3
 
 
 OUT_OF_BOUNDS = {
@@ -139,5 +162,13 @@ def test_close_is_idempotent_and_the_context_manager_closes(make):
     backend.close()
     with make() as inside:
         assert inside.reset(1) is not None
-    with pytest.raises(DoughError):
-        inside.observe()
+    for closed in (backend, inside):
+        with pytest.raises(OutOfOrderError):
+            closed.observe()
+        with pytest.raises(OutOfOrderError):
+            closed.reset(1)
+
+
+def test_a_backend_not_reset_yet_says_so(make):
+    with make() as fresh, pytest.raises(OutOfOrderError, match="reset"):
+        fresh.observe()

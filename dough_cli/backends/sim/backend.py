@@ -7,12 +7,12 @@ import math
 import numpy as np
 
 from ...config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig
-from ...errors import ActionError, SafetyError
+from ...errors import ActionError, OutOfOrderError, SafetyError
 from ...geometry import min_area_rectangle
 from ...types import DepthFrame, DoughState, RollMotion
 from ..base import check_action
 from .indenter import ForceSensor, indenter_force
-from .physics import DoughLog, RollReport
+from .physics import DoughLog
 from .render import DepthRenderer, HeightField
 
 # The paper rolls along world x, "approximately perpendicular to the length of the dough", so the
@@ -34,7 +34,6 @@ class SimBackend:
         self._log: DoughLog | None = None
         self._closed = False
         self.clock = 0.0
-        self.last_report: RollReport | None = None
         self._sensor: ForceSensor | None = None
 
     # ------------------------------------------------------------------ Backend protocol
@@ -50,7 +49,6 @@ class SimBackend:
         self._center = np.asarray(self.workspace.center, float) + self._rng.normal(0.0, var.initial_offset, 2)
         self._yaw = AXIS_YAW + self._rng.normal(0.0, math.radians(var.yaw_std_deg))
         self.clock = 0.0
-        self.last_report = None
         return self.observe()
 
     def observe(self) -> DepthFrame:
@@ -68,7 +66,7 @@ class SimBackend:
         log.flow_scale = float(math.exp(self._rng.normal(0.0, var.flow_stress_log_std)))
         t0 = self.clock
         height = log.local_state()[2]
-        self.last_report = log.roll(
+        log.roll(
             s_band, z_f, act.ell, motion.alpha, self.cfg.press_speed, self.cfg.roll_speed
         )
         press = max(height - z_f, 0.0) / self.cfg.press_speed
@@ -193,12 +191,12 @@ class SimBackend:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise ActionError("the sim backend is closed; create a new one")
+            raise OutOfOrderError("the sim backend is closed; create a new one")
 
     def _require_log(self) -> DoughLog:
         self._check_open()
         if self._log is None:
-            raise ActionError("the sim backend has no dough yet: call reset(seed) first")
+            raise OutOfOrderError("the sim backend has no dough yet: call reset(seed) first")
         return self._log
 
     def _check_envelope(self, motion: RollMotion) -> None:

@@ -1,0 +1,89 @@
+"""`dough replay`: re-perceive every frame of a recorded session (thin: parse, call `replaying`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..errors import ReplayDivergenceError
+from ..replaying import STATE_NAMES, replay_session
+from .common import DataOption, err_console, handles_errors
+
+HELP = (
+    "Check perception on a recorded session: run each of its episodes again on the replay backend "
+    "with the recorded actions, perceive every recorded frame again, and compare each state with the "
+    "one recorded beside it.\n\n"
+    "Prints the largest deviation per field (mm) and where it happened, and draws that frame (its "
+    "height map with both readings) to --figure. Exits with code 8 when l, w or h deviate by more "
+    "than --tolerance-mm, when x_h or y_h deviate by more than --position-tolerance-mm (if given), or "
+    "when an episode ends before its recorded rolls do. Needs every frame (collect with frames.every=1)."
+)
+
+
+@handles_errors
+def command(
+    session: Annotated[
+        str, typer.Argument(metavar="SESSION", help="A session folder, or its name under DATA.")
+    ],
+    tolerance_mm: Annotated[
+        float, typer.Option("--tolerance-mm", min=0.0, help="Largest deviation of l, w or h allowed (mm).")
+    ] = 1.0,
+    position_tolerance_mm: Annotated[
+        float | None,
+        typer.Option(
+            "--position-tolerance-mm",
+            min=0.0,
+            help="Largest deviation of the highest point x_h, y_h allowed (mm); unchecked by default, "
+            "since a flat-topped log's highest point is not unique along its ridge.",
+        ),
+    ] = None,
+    figure: Annotated[
+        Path | None,
+        typer.Option(
+            "--figure",
+            metavar="PATH",
+            help="Where to draw the frame of the largest deviation (default: results/replay/<session>.png).",
+        ),
+    ] = None,
+    data: DataOption = Path("data"),
+) -> None:
+    with err_console.status(f"replaying {session} ..."):
+        report = replay_session(session, data)
+    typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
+    limits = {n: tolerance_mm for n in STATE_NAMES[:3]}
+    if position_tolerance_mm is not None:
+        limits.update(x_h=position_tolerance_mm, y_h=position_tolerance_mm)
+    over = []
+    for d in report.deviations:
+        limit = limits.get(d.field)
+        flag = "" if limit is None else ("  OVER" if d.value * 1e3 > limit else "  ok")
+        if flag == "  OVER":
+            over.append(d.field)
+        typer.echo(
+            f"  {d.field:4s} largest deviation {d.value * 1e3:8.3f} mm  (initialisation {d.episode}, "
+            f"frame {d.frame}; limit {'none' if limit is None else f'{limit:g} mm'}){flag}"
+        )
+    for line in report.endings:
+        typer.echo(f"  {line}")
+    from ..plots import plot_frame_check  # matplotlib only when a figure is drawn
+
+    worst = report.largest
+    path = figure if figure is not None else Path("results") / "replay" / f"{report.directory.name}.png"
+    recorded = report.recorded_state(worst)
+    plot_frame_check(
+        path, report.frame_of(worst), recorded, worst.features,
+        title=f"{report.directory.name}: initialisation {worst.episode}, frame {worst.frame} "
+        f"(largest deviation, of {worst.field})",
+    )  # fmt: skip
+    typer.echo(f"figure: {path}")
+    if over or report.endings:
+        what = (
+            ", ".join(over)
+            + (" and " if over and report.endings else "")
+            + ("an early ending" if report.endings else "")
+        )
+        raise ReplayDivergenceError(
+            f"{report.directory}: re-perceived states differ from the recorded ones ({what}); see above"
+        )

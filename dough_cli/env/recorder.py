@@ -1,0 +1,141 @@
+"""Recording as a wrapper around the environment, as Gymnasium's own `RecordEpisodeStatistics`
+wraps one: every roll becomes a transitions.csv row the moment it is executed (flushed and
+fsynced), every ended episode an episodes.csv row, and the frames the policy keeps go to frames/.
+Whatever acts in the env, our policies or any Gymnasium agent, is recorded the same way.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+
+from ..config.collect import FramePolicy
+from ..errors import DataError, PerceptionError
+from ..perception.features import Features
+from ..recording import EpisodeRecord, SessionWriter, TransitionRecord, crop_frame
+from ..types import DepthFrame
+
+
+def frame_to_keep(frame: DepthFrame, policy: FramePolicy, features: Features | None) -> DepthFrame:
+    """The frame as the policy stores it: whole, or cut to the pixels where perception found the
+    dough (`features`, perceived from this frame) plus `margin_px` on every side, enough table for
+    perception to fit its plane again. Without features (no dough found) it is kept whole."""
+    if not policy.crop or features is None:
+        return frame
+    rows, cols = features.pixels[:, 0], features.pixels[:, 1]
+    m = policy.margin_px
+    return crop_frame(
+        frame, int(cols.min()) - m, int(rows.min()) - m, int(cols.max()) + 1 + m, int(rows.max()) + 1 + m
+    )
+
+
+class SessionRecorder(gym.Wrapper):
+    """Writes the episodes of the wrapped `DoughRollEnv` into an open session (`SessionWriter`).
+
+    Episode k of the session is the one reset with options {"episode": k} (else they are counted
+    from `first_episode`). frames: which frames to keep (`every`, `crop`, `margin_px`); with
+    `ends`, the first and last frame of each episode are kept too (what `dough roll` stores).
+    `expect(lines)` makes the next episode check its rows against lines already on disk instead of
+    writing them (a collect resume re-running an interrupted initialisation)."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        writer: SessionWriter,
+        *,
+        session: str,
+        dough: str,
+        backend: str,
+        frames: FramePolicy | None = None,
+        ends: bool = False,
+        first_episode: int = 0,
+    ) -> None:
+        super().__init__(env)
+        self.writer, self.session, self.dough, self.backend_kind = writer, session, dough, backend
+        self.frames, self.ends = frames or FramePolicy(), ends
+        self.added = 0  # rows written (not checked) by this recorder
+        self.ended: list[EpisodeRecord] = []  # the episodes.csv rows it wrote
+        self._next = first_episode
+        self._expected: list[str] = []
+        self._episode: int | None = None
+        self._step = 0
+        self._l_start = math.nan
+
+    def expect(self, lines: list[str]) -> None:
+        self._expected = list(lines)
+
+    def reset(self, *, seed=None, options=None):
+        options = options or {}
+        self._episode = int(options.get("episode", self._next))
+        self._next = self._episode + 1
+        self._step = 0
+        try:
+            obs, info = self.env.reset(seed=seed, options=options)
+        except PerceptionError:
+            seed_used = self.env.unwrapped.world_seed
+            self._append_episode(
+                EpisodeRecord(self._episode, seed_used, 0, "lost_from_view", math.nan, math.nan)
+            )
+            raise
+        self._l_start = info["state"].l
+        if self.ends or self._keeps(0):
+            self._save(0, self.env.unwrapped.frame, self.env.unwrapped.features)
+        if info["end_reason"] is not None:
+            self._end(info)
+        return obs, info
+
+    def step(self, action):
+        if self._episode is None:
+            return self.env.step(action)  # the env raises: not reset, or the episode has ended
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        transition = info["transition"]
+        if transition is not None:
+            record = TransitionRecord(
+                session=self.session, episode=self._episode, step=self._step, dough=self.dough,
+                backend=self.backend_kind, seed=info["world_seed"], transition=transition,
+            )  # fmt: skip
+            self._step += 1
+            if self._keeps(self._step):
+                self._save(self._step, self.env.unwrapped.frame, self.env.unwrapped.features)
+            self._write(record)
+        if terminated or truncated:
+            self._end(info)
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------ internals
+    def _keeps(self, index: int) -> bool:
+        every = self.frames.every
+        return bool(every) and index % every == 0
+
+    def _save(self, index: int, frame: DepthFrame, features: Features | None) -> None:
+        self.writer.save_frame(self._episode, index, frame_to_keep(frame, self.frames, features))
+
+    def _write(self, record: TransitionRecord) -> None:
+        if not self._expected:
+            self.writer.append(record)
+            self.added += 1
+            return
+        if record.to_line() != self._expected.pop(0):
+            raise DataError(
+                f"{self.writer.directory}: re-running initialisation {record.episode} for the resume gave "
+                f"a different row {record.step} than the one recorded (the code or the simulator changed "
+                "since); start a new session"
+            )
+
+    def _end(self, info) -> None:
+        reason = info["end_reason"]
+        if self.ends and self._step > 0:
+            lost = reason == "lost_from_view"  # the last frame holds no dough to crop to
+            base = self.env.unwrapped
+            self._save(self._step, base.frame, None if lost else base.features)
+        self._append_episode(
+            EpisodeRecord(
+                self._episode, info["world_seed"], self._step, reason, self._l_start, info["state"].l
+            )
+        )
+
+    def _append_episode(self, record: EpisodeRecord) -> None:
+        self.writer.append_episode(record)
+        self.ended.append(record)
+        self._episode = None

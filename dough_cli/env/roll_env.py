@@ -1,0 +1,277 @@
+"""The one episode loop's world: a Gymnasium environment over a backend, a perceiver, the workspace
+and (optionally) a goal.
+
+Observation: the perceived state [l, w, h, x_h, y_h] in metres. Action: (ell, delta) normalised to
+the current state's own action box, u in [0, 1]^2 with 0 the box's low edge (ell = w, delta =
+delta_min) and 1 its high edge (ell = ell_max, delta = h - tip_clearance), as the planners already
+normalise; a `RollAction` in metres is taken as it is, so a planner's exact metres reach the
+backend without a round trip through the normalisation. alpha (the roll's first direction, paper
+Sec. IV-B) is drawn by the environment, +1 or -1 with equal odds, from its `np_random` after the
+action arrives: a policy that plans with the same generator (ours do) sees one stream of numbers.
+Reward: the paper's objective, minus the distance of (l, w, h) to the goal cylinder (m); 0 without
+a goal (exploration).
+
+Seeding (`reset(seed=s, options={"episode": i})`): the episode's numbers come from
+`SeedSequence(s, spawn_key=(i,))` (or `SeedSequence(s)` without an episode), spawned into a world
+stream, whose first word is the backend's reset seed, and a policy stream, which becomes
+`np_random`. So episode i of a seeded run does not depend on the episodes before it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ..backends.base import Backend, roll_motion, state_bounds
+from ..config.collect import RestartRule
+from ..config.rig import ActionBounds, WorkspaceConfig
+from ..errors import OutOfOrderError, PerceptionError, SafetyError
+from ..perception.features import Features, Perceiver
+from ..planning.base import goal_distance
+from ..types import DoughState, RollAction, Transition
+
+# Every reason an episode can end with, in one place: the environment decides all but `interrupted`
+# (a collect resume on a backend that cannot rewind). Terminal ones end the episode because the
+# dough is done or can no longer be rolled; `step_cap` truncates it.
+ENDINGS: dict[str, str] = {
+    "reached": "||(l, w, h) - goal|| < epsilon",
+    "overshot": "l > goal length + epsilon: rolling only lengthens, the goal is out of reach",
+    "step_cap": "the episode used its step cap (roll: max_steps; collect: protocol.rolls_per_init, or "
+    "the session's total)",
+    "no_action": "no roll is allowed: w > ell_max or h - tip_clearance < delta_min",
+    "left_workspace": "the highest point, where the hand must press, left the workspace",
+    "unsafe": "the backend's safety check refused the roll; nothing moved",
+    "lost_from_view": "perception found no dough in the frame",
+    "stalled": "l grew by less than restart.min_gain over the last restart.window rolls (exploration)",
+    "too_long": "l exceeded restart.max_length (exploration)",
+    "interrupted": "the run was stopped and this backend cannot rewind to resume it",
+}
+TRUNCATING = frozenset({"step_cap"})
+
+UNBOUNDED = np.inf
+
+
+def episode_streams(seed: int, episode: int | None = None) -> tuple[int, np.random.Generator]:
+    """(backend reset seed, policy generator) of episode `episode` of a run seeded `seed` (or of the
+    one episode seeded `seed`): SeedSequence(seed, spawn_key=(episode,)) spawned into two streams."""
+    spawn_key = () if episode is None else (int(episode),)
+    world, policy = np.random.SeedSequence(seed, spawn_key=spawn_key).spawn(2)
+    return int(world.generate_state(1)[0]), np.random.default_rng(policy)
+
+
+@dataclass(frozen=True)
+class EpisodeRules:
+    """When an episode ends, checked in this order after every roll (and on the fresh ball):
+    reached, overshot (with `stop_on_overshoot`), step_cap, no_action, left_workspace, then the
+    exploration restarts too_long and stalled (with `restart`). See ENDINGS."""
+
+    bounds: ActionBounds
+    workspace: WorkspaceConfig
+    goal: DoughState | None = None
+    epsilon: float = 0.005
+    max_steps: int = 150
+    stop_on_overshoot: bool = True
+    restart: RestartRule | None = None
+
+    def ending(self, state: DoughState, steps: int, lengths: list[float]) -> tuple[str | None, str]:
+        """(ENDINGS key, detail) if the episode ends in `state` after `steps` rolls, else (None, "").
+        `lengths`: the perceived l of the fresh ball and after every roll so far (m)."""
+        goal, eps = self.goal, self.epsilon
+        if goal is not None and goal_distance(state.lwh, goal.lwh) < eps:
+            return "reached", ""
+        if goal is not None and self.stop_on_overshoot and state.l > goal.l + eps:
+            return "overshot", ""
+        if steps >= self.max_steps:
+            return "step_cap", ""
+        if not state_bounds(state, self.bounds).feasible:
+            return "no_action", ""  # w > ell_max or too thin to press: the dough became a slab
+        if not self.workspace.contains(state.x_h, state.y_h):
+            return "left_workspace", (  # a long log's highest point can lie past the arm's reach
+                f"the highest point ({state.x_h:.3f}, {state.y_h:.3f}) m is outside the workspace "
+                f"{self.workspace.describe()}; re-centre the dough"
+            )
+        rule = self.restart
+        if rule is not None:
+            if rule.max_length is not None and state.l > rule.max_length:
+                return "too_long", ""
+            if len(lengths) > rule.window and lengths[-1] - lengths[-1 - rule.window] < rule.min_gain:
+                return "stalled", ""
+        return None, ""
+
+
+class DoughRollEnv(gym.Env):
+    """Roll one fresh dough ball per episode; see the module docstring for the spaces and seeding.
+
+    backend: the world (sim, replay or hardware), owned by the env from here on (`close` closes it).
+    goal: the goal cylinder (`geometry.goal_state`), or None for exploration without a goal.
+    restart: exploration's early endings (stalled, too_long), or None.
+    perceiver: makes the perceiver of each episode (`Perceiver`, one per episode so the table plane
+    is carried over frame to frame; anything with its `features(frame)` will do).
+    true_state: put the simulator's ground truth in `info["sim_true_state"]` (sim only; for tests
+    and reports, never for planning).
+
+    `info` after reset and every step: "state" (DoughState), "action_box" (the box the next
+    action is normalised to), "end_reason" (an ENDINGS key, or None while the episode goes on),
+    "detail" (where and why, for left_workspace and unsafe), "world_seed", "steps"; after a step
+    also "transition" (the executed roll in metres, with alpha; None if nothing moved) and
+    "action_m" ((ell, delta), m). Values only, so equal seeds give equal infos; the last depth
+    frame and what perception found in it are the attributes `frame` and `features`.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        backend: Backend,
+        bounds: ActionBounds,
+        workspace: WorkspaceConfig,
+        *,
+        goal: DoughState | None = None,
+        epsilon: float = 0.005,
+        max_steps: int = 150,
+        stop_on_overshoot: bool = True,
+        restart: RestartRule | None = None,
+        true_state: bool = False,
+        perceiver: Callable[[], Perceiver] = Perceiver,
+    ) -> None:
+        if max_steps < 1:
+            raise ValueError(f"max_steps = {max_steps} must be at least 1")
+        self.backend, self.bounds, self.workspace = backend, bounds, workspace
+        self.goal, self.epsilon, self.max_steps = goal, float(epsilon), int(max_steps)
+        self.true_state, self._make_perceiver = true_state, perceiver
+        self._rules = EpisodeRules(
+            bounds, workspace, goal, self.epsilon, self.max_steps, stop_on_overshoot, restart
+        )
+        self.rules = self._rules  # this episode's (its step cap may be lower)
+        self.observation_space = gym.spaces.Box(
+            low=np.array([0.0, 0.0, 0.0, -UNBOUNDED, -UNBOUNDED]), high=UNBOUNDED, dtype=np.float64
+        )
+        self.action_space = gym.spaces.Box(low=0.0, high=1.0, shape=(2,), dtype=np.float64)
+        self._features: Features | None = None
+        self._frame = None
+        self._reason: str | None = None
+        self._detail = ""
+        self._steps = 0
+        self._lengths: list[float] = []
+        self._world_seed = 0
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """A fresh ball. options: "episode" (int, the episode's index in a seeded run; see the
+        module docstring), "max_steps" (this episode's step cap, at most the env's), "world_seed"
+        (reset the backend with exactly this seed, e.g. a recorded episode's, instead of deriving
+        it)."""
+        options = dict(options or {})
+        super().reset(seed=seed)
+        if seed is not None:
+            self._world_seed, self._np_random = episode_streams(seed, options.get("episode"))
+        else:  # carry on from the generator the last seeded reset left
+            self._world_seed = int(self.np_random.integers(2**32))
+        if options.get("world_seed") is not None:
+            self._world_seed = int(options["world_seed"])
+        self._steps, self._reason, self._detail = 0, None, ""
+        cap = min(int(options.get("max_steps", self.max_steps)), self.max_steps)
+        self.rules = replace(self._rules, max_steps=cap)
+        self._perceiver = self._make_perceiver()
+        self._features = None  # until this ball is seen: a lost ball leaves nothing to step from
+        self._frame = self.backend.reset(self._world_seed)
+        self._features = self._perceiver.features(self._frame)  # PerceptionError: nothing to roll
+        self._lengths = [self.state.l]
+        self._reason, self._detail = self.rules.ending(self.state, 0, self._lengths)
+        return self._obs(), self._info()
+
+    def step(self, action):
+        """Roll once: `action` is u in the action space (normalised, see the module docstring) or a
+        RollAction in metres. Returns (obs, reward, terminated, truncated, info)."""
+        if self._features is None:
+            raise OutOfOrderError("the environment has not started: call reset() first")
+        if self._reason is not None:
+            raise OutOfOrderError(f"the episode has ended ({self._reason}); call reset() for a new one")
+        state = self.state
+        metres = action if isinstance(action, RollAction) else self.to_metres(action)
+        alpha = int(self.np_random.choice((-1, 1)))
+        motion = roll_motion(state, metres, alpha, self.bounds, self.workspace)
+        t_start = self._frame.timestamp
+        transition = None
+        try:
+            after = self.backend.execute(motion)
+        except SafetyError as refused:  # e.g. the roll's travel leaves the workspace
+            self._reason, self._detail = "unsafe", str(refused)
+        else:
+            try:
+                features = self._perceiver.features(after)
+            except PerceptionError:
+                self._frame, self._reason = after, "lost_from_view"
+            else:
+                self._frame, self._features = after, features
+                transition = Transition(state, metres, alpha, features.state, t_start, after.timestamp)
+                self._steps += 1
+                self._lengths.append(features.state.l)
+                self._reason, self._detail = self.rules.ending(features.state, self._steps, self._lengths)
+        info = {**self._info(), "transition": transition, "action_m": (metres.ell, metres.delta)}
+        terminated = self._reason is not None and self._reason not in TRUNCATING
+        truncated = self._reason in TRUNCATING
+        return self._obs(), self.reward(self.state), terminated, truncated, info
+
+    def close(self) -> None:
+        self.backend.close()
+
+    # ------------------------------------------------------------------ the rules
+    @property
+    def state(self) -> DoughState:
+        if self._features is None:
+            raise OutOfOrderError("the environment has not started: call reset() first")
+        return self._features.state
+
+    @property
+    def frame(self):
+        """The last depth frame the backend returned (DepthFrame)."""
+        return self._frame
+
+    @property
+    def features(self) -> Features | None:
+        """What perception found in the last frame it could read (None before the first reset)."""
+        return self._features
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def end_reason(self) -> str | None:
+        return self._reason
+
+    @property
+    def world_seed(self) -> int:
+        """The backend reset seed of the current episode."""
+        return self._world_seed
+
+    def reward(self, state: DoughState) -> float:
+        """Minus the distance (m) of (l, w, h) to the goal; 0 without a goal."""
+        return 0.0 if self.goal is None else -float(goal_distance(state.lwh, self.goal.lwh))
+
+    def to_metres(self, u) -> RollAction:
+        """u in [0, 1]^2 (clipped) -> (ell, delta) in the current state's box, in metres."""
+        u = np.clip(np.asarray(u, dtype=float).reshape(2), 0.0, 1.0)
+        box = state_bounds(self.state, self.bounds)
+        return RollAction(
+            ell=float(box.ell_lo + (box.ell_hi - box.ell_lo) * u[0]),
+            delta=float(box.delta_lo + (box.delta_hi - box.delta_lo) * u[1]),
+        )
+
+    def _obs(self) -> np.ndarray:
+        return self.state.as_array()
+
+    def _info(self) -> dict[str, Any]:
+        info = {
+            "state": self.state, "action_box": state_bounds(self.state, self.bounds),
+            "end_reason": self._reason, "detail": self._detail, "world_seed": self._world_seed,
+            "steps": self._steps,
+        }  # fmt: skip
+        if self.true_state and hasattr(self.backend, "ground_truth"):
+            info["sim_true_state"] = self.backend.ground_truth()
+        return info

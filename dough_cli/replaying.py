@@ -1,0 +1,152 @@
+"""`dough replay`: a recorded session as a perception check. Every episode is run again through the
+environment on the replay backend, its recorded actions as the policy, so every recorded frame is
+perceived again; each re-perceived state is compared with the one recorded beside it.
+
+Frames are usually stored cropped to the dough (`frames.crop`), so the table plane is fitted on
+fewer pixels than when the session was recorded and the states agree to a fraction of a
+millimetre, not to the bit; the highest point (x_h, y_h) of a flat-topped log is not well defined
+along its ridge and may move much further (a few centimetres) when the plane tilts by a hair.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import pandas as pd
+
+from .config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig
+from .config.base import read_yaml, validate
+from .env import make_env
+from .errors import DataError
+from .loop import run_episode
+from .perception.features import Features
+from .recording import CONFIG_FILE, find_session, frame_path, load_frame, read_transitions
+from .types import STATE_FIELDS, DoughState, RollAction, Transition
+
+STATE_NAMES = STATE_FIELDS
+
+
+class _Perceptions(gym.Wrapper):
+    """Keeps what perception found in each frame of the current episode (frame k: `seen[k]`)."""
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        self.seen = [self.env.unwrapped.features]
+        return out
+
+    def step(self, action):
+        out = self.env.step(action)
+        if out[-1]["transition"] is not None:
+            self.seen.append(self.env.unwrapped.features)
+        return out
+
+
+class RecordedActions:
+    """The policy of a replay: the recorded (ell, delta) of one episode, in order."""
+
+    name = "recorded"
+
+    def __init__(self, rows: pd.DataFrame) -> None:
+        self.actions = [
+            RollAction(float(e), float(d)) for e, d in zip(rows["ell"], rows["delta"], strict=True)
+        ]
+        self._next = 0
+
+    def reset(self, goal, rng) -> None:
+        self._next = 0
+
+    def act(self, state: DoughState) -> RollAction:
+        action = self.actions[self._next]
+        self._next += 1
+        return action
+
+    def observe(self, transition: Transition) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """The largest |re-perceived - recorded| of one field (m), and where: (episode, frame index),
+    with what perception found in that frame."""
+
+    field: str
+    value: float
+    episode: int
+    frame: int
+    features: Features | None = None
+
+
+@dataclass(frozen=True)
+class ReplayReport:
+    directory: Path
+    frames: int  # frames re-perceived
+    episodes: int
+    deviations: tuple[Deviation, ...]  # one per STATE_NAMES field
+    endings: tuple[str, ...]  # an episode the replay ended before its recorded rolls ran out
+    recorded: dict[int, list[DoughState]]  # initialisation -> recorded state 0..N
+
+    @property
+    def largest(self) -> Deviation:
+        """The deviation of l, w or h that is largest (the frame a figure shows)."""
+        return max(self.deviations[:3], key=lambda d: d.value)
+
+    def frame_of(self, deviation: Deviation):
+        return load_frame(frame_path(self.directory, deviation.episode, deviation.frame))
+
+    def recorded_state(self, deviation: Deviation) -> DoughState:
+        return self.recorded[deviation.episode][deviation.frame]
+
+
+def recorded_states(rows: pd.DataFrame) -> list[DoughState]:
+    """State 0..N of one episode's rows (sorted by step): each row's state, then the last row's next."""
+    states = [DoughState(*(float(r[n]) for n in STATE_NAMES)) for _, r in rows.iterrows()]
+    last = rows.iloc[-1]
+    return states + [DoughState(*(float(last[f"{n}_next"]) for n in STATE_NAMES))]
+
+
+def replay_session(ref: str | Path, data_root: Path | str = "data") -> ReplayReport:
+    """Re-perceive every frame of the session `ref` (a folder, or a name under `data_root`)."""
+    directory = find_session(data_root, str(ref))
+    config_path = directory / CONFIG_FILE
+    if not config_path.is_file():
+        raise DataError(f"{config_path}: missing; the session's resolved config is needed to replay it")
+    config = read_yaml(config_path)
+    parts = {}
+    for field, model in (("dough", DoughConfig), ("bounds", ActionBounds), ("workspace", WorkspaceConfig)):
+        if not isinstance(config.get(field), dict):
+            raise DataError(f"{config_path}: no {field} section; the session cannot be replayed")
+        parts[field] = validate(model, config[field], f"{config_path}: {field}")
+    rows = read_transitions(directory / "transitions.csv")
+    if rows.empty:
+        raise DataError(f"{directory}: the session holds no transitions to replay")
+    backend = ReplayBackendConfig(session=directory)
+    worst = {n: Deviation(n, -1.0, 0, 0) for n in STATE_NAMES}
+    frames, endings, recorded = 0, [], {}
+    env = _Perceptions(
+        make_env(backend, parts["dough"], parts["bounds"], parts["workspace"], max_steps=len(rows) + 1)
+    )
+    with env:
+        for episode, group in rows.groupby("episode", sort=True):
+            group = group.sort_values("step")
+            truth = recorded[int(episode)] = recorded_states(group)
+            run = run_episode(
+                env, RecordedActions(group), seed=0, max_steps=len(group),
+                world_seed=int(group["seed"].iloc[0]),
+            )  # fmt: skip
+            if run.result.reason != "step_cap":
+                endings.append(
+                    f"initialisation {episode} ended after {run.result.steps} of {len(group)} rolls: "
+                    f"{run.result.reason}{' (' + run.result.detail + ')' if run.result.detail else ''}"
+                )
+            for k, (seen, then) in enumerate(zip(run.states, truth, strict=False)):
+                frames += 1
+                for n in STATE_NAMES:
+                    value = abs(getattr(seen, n) - getattr(then, n))
+                    if not math.isfinite(value) or value > worst[n].value:
+                        worst[n] = Deviation(n, value, int(episode), k, env.seen[k])
+    deviations = tuple(worst[n] for n in STATE_NAMES)
+    episodes = int(rows["episode"].nunique())
+    return ReplayReport(directory, frames, episodes, deviations, tuple(endings), recorded)
