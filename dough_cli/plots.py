@@ -286,7 +286,7 @@ def plot_episode(
     """
     fig = episode_figure(states, actions, goal, epsilon, first_frame, last_frame, title,
                          first_features=first_features, last_features=last_features)  # fmt: skip
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def frame_check_figure(
@@ -345,10 +345,11 @@ def plot_frame_check(
     and highest point (red), the recorded highest point (white x) and the recorded l x w drawn at
     the perceived centre and angle (white dashes; a state holds no angle), and a table of recorded
     against re-perceived numbers (mm). perceived_features: None perceives the frame here."""
-    return _save(frame_check_figure(frame, recorded_state, perceived_features, title), path)
+    return save_figure(frame_check_figure(frame, recorded_state, perceived_features, title), path)
 
 
-def _save(fig: Figure, path: Path | str) -> Path:
+def save_figure(fig: Figure, path: Path | str) -> Path:
+    """Write `fig` to `path` (folders made as needed) and free it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)

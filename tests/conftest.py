@@ -5,8 +5,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from dough_cli.backends.sim.render import HeightField
 from dough_cli.config.collect import CollectConfig, load_collect_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -31,3 +33,15 @@ def tiny_collect_config(dough: str = "A", *overrides: str) -> CollectConfig:
 @pytest.fixture
 def tiny_config() -> CollectConfig:
     return tiny_collect_config()
+
+
+def box_field(cx, cy, length, width, height, yaw=0.0, res=0.0007) -> HeightField:
+    """A rectangular block of `height` on the table, its length along `yaw`."""
+    c, s = np.cos(yaw), np.sin(yaw)
+
+    def z(x, y):
+        along, across = (x - cx) * c + (y - cy) * s, -(x - cx) * s + (y - cy) * c
+        return np.where((np.abs(along) <= length / 2) & (np.abs(across) <= width / 2), height, 0.0)
+
+    half = 0.5 * np.hypot(length, width) + 3 * res
+    return HeightField.from_function(z, (cx - half, cx + half), (cy - half, cy + half), res)

@@ -8,9 +8,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import box_field
 
 from dough_cli import plots
-from dough_cli.backends.sim.render import DepthRenderer, HeightField
+from dough_cli.backends.sim.render import DepthRenderer
 from dough_cli.config import CameraConfig
 from dough_cli.experiments.figures import ci_whiskers
 from dough_cli.perception.features import extract_features
@@ -20,15 +21,6 @@ MM = 0.001
 HEIGHT = 0.02  # the block's height (m)
 
 
-def block(cx, cy, yaw, length, width, height, res=0.0007) -> HeightField:
-    c, s = np.cos(yaw), np.sin(yaw)
-
-    def z(x, y):
-        along, across = (x - cx) * c + (y - cy) * s, -(x - cx) * s + (y - cy) * c
-        return np.where((np.abs(along) <= length / 2) & (np.abs(across) <= width / 2), height, 0.0)
-
-    half = 0.5 * np.hypot(length, width) + 3 * res
-    return HeightField.from_function(z, (cx - half, cx + half), (cy - half, cy + half), res)
 
 
 @pytest.fixture(scope="module")
@@ -39,8 +31,8 @@ def renderer():
 @pytest.fixture(scope="module")
 def frames(renderer):
     """A block 80 x 30 x 20 mm turned by 0.3 rad, and a longer, lower one: an episode's two ends."""
-    first = renderer.render(block(0.45, 0.02, 0.3, 0.08, 0.03, HEIGHT), np.random.default_rng(1))
-    last = renderer.render(block(0.44, 0.0, -0.2, 0.14, 0.025, 0.012), np.random.default_rng(2))
+    first = renderer.render(box_field(0.45, 0.02, 0.08, 0.03, HEIGHT, yaw=0.3), np.random.default_rng(1))
+    last = renderer.render(box_field(0.44, 0.0, 0.14, 0.025, 0.012, yaw=-0.2), np.random.default_rng(2))
     return first, last
 
 

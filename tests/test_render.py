@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import box_field
 
 from dough_cli.backends.sim.render import DepthRenderer, HeightField
 from dough_cli.config import CameraConfig
@@ -13,16 +14,6 @@ from dough_cli.perception.camera import deproject, invert_rigid, pixel_rays, pro
 EXACT = CameraConfig(noise_std=0.0, invalid_fraction=0.0)  # geometry only: quantisation is the one error
 
 
-def box_field(cx, cy, length, width, height, yaw=0.0, res=0.0007) -> HeightField:
-    """A rectangular block of `height` on the table, its length along `yaw`."""
-    c, s = np.cos(yaw), np.sin(yaw)
-
-    def z(x, y):
-        along, across = (x - cx) * c + (y - cy) * s, -(x - cx) * s + (y - cy) * c
-        return np.where((np.abs(along) <= length / 2) & (np.abs(across) <= width / 2), height, 0.0)
-
-    half = 0.5 * np.hypot(length, width) + 3 * res
-    return HeightField.from_function(z, (cx - half, cx + half), (cy - half, cy + half), res)
 
 
 def ball_field(cx, cy, radius, res=0.0007) -> HeightField:

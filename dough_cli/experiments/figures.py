@@ -25,6 +25,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from ..config.experiments import ActionsExperiment, CompareExperiment  # noqa: E402
+from ..plots import save_figure  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
 
 INCH = METRES_PER["in"]
@@ -124,7 +125,7 @@ def plot_compare(
     steps: pd.DataFrame,
 ) -> Path:
     """The experiment's figure as a PNG: see `compare_figure`."""
-    return _save(compare_figure(cfg, summary, trials, steps), path)
+    return save_figure(compare_figure(cfg, summary, trials, steps), path)
 
 
 def compare_figure(
@@ -159,7 +160,7 @@ def plot_actions(
     counts: dict[tuple[str, str], tuple[int, int]] | None = None,
 ) -> Path:
     """The actions figure as a PNG: see `actions_figure`."""
-    return _save(actions_figure(cfg, trends, counts), path)
+    return save_figure(actions_figure(cfg, trends, counts), path)
 
 
 def actions_figure(
@@ -211,10 +212,3 @@ def actions_figure(
     fig.tight_layout()
     return fig
 
-
-def _save(fig: Figure, path: Path | str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
