@@ -1,0 +1,64 @@
+"""Same config and seed, same bytes: on this machine run after run, and across the numpy and
+OpenBLAS kernels that differ between x86-64 CPUs (README, "Reproducible")."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+GOLDEN = Path(__file__).parent / "golden" / "A-golden-1x12.csv"
+COLLECT = [
+    "collect", "--dough", "A", "--session", "golden", "--set", "protocol.initialisations=1",
+    "--set", "protocol.rolls_per_init=12", "--set", "frames.every=0",
+]  # fmt: skip
+ABOVE_X86_V2 = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
+
+
+def _collect(tmp_path: Path, extra_env: dict[str, str] | None = None) -> bytes:
+    env = {**os.environ, **(extra_env or {})}
+    cmd = [str(Path(sys.executable).parent / "dough"), *COLLECT, "--data", str(tmp_path)]
+    subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=120, cwd=Path(__file__).parents[1])
+    return (tmp_path / "sim" / "A" / "golden" / "transitions.csv").read_bytes()
+
+
+def _has_avx2_fma() -> bool:
+    from dough_cli import _cpu_has
+
+    return _cpu_has("avx2", "fma")
+
+
+def test_importing_dough_pins_the_kernels_before_numpy_loads():
+    probe = (
+        "import json, dough_cli, numpy, threadpoolctl; "
+        "from numpy._core._multiarray_umath import __cpu_features__ as f; import os; "
+        "print(json.dumps({'npy': os.environ.get('NPY_DISABLE_CPU_FEATURES'), "
+        "'blas': os.environ.get('OPENBLAS_CORETYPE'), 'x86_v4': f.get('X86_V4'), "
+        "'arch': [i.get('architecture') for i in threadpoolctl.threadpool_info()]}))"
+    )
+    out = json.loads(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60,
+                                    check=True).stdout)  # fmt: skip
+    if "NPY_DISABLE_CPU_FEATURES" not in os.environ:
+        assert set(out["npy"].split()) == {"X86_V4", "AVX512_ICL", "AVX512_SPR"}
+    assert out["x86_v4"] is False  # numpy's AVX-512 kernels are off, on any CPU
+    preset = os.environ.get("OPENBLAS_CORETYPE")
+    if preset is not None:  # the machine's own setting wins
+        assert out["blas"] == preset
+    elif _has_avx2_fma():
+        assert out["blas"] == "Haswell" and set(out["arch"]) == {"Haswell"}
+    else:
+        assert out["blas"] is None  # forcing Haswell kernels here would crash
+
+
+@pytest.mark.skipif(not _has_avx2_fma(), reason="the golden bytes were made with AVX2 + FMA kernels")
+def test_a_collect_gives_the_golden_bytes_whatever_numpy_vector_kernels_the_cpu_has(tmp_path):
+    """The committed golden session was made on an x86-64 CPU with AVX2 (OpenBLAS Haswell kernels).
+    The same collect gives it byte for byte here, and with numpy restricted to its baseline
+    kernels (as on a CPU without AVX2)."""
+    assert _collect(tmp_path / "native") == GOLDEN.read_bytes()
+    older = _collect(tmp_path / "baseline", {"NPY_DISABLE_CPU_FEATURES": ABOVE_X86_V2})
+    assert older == GOLDEN.read_bytes()
