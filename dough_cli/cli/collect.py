@@ -13,6 +13,7 @@ from ..collect import CollectProgress, collect, default_session_name, resume_tar
 from ..config.collect import load_collect_config
 from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
+from ..recording.lock import report_to
 from .common import (
     ConfigsOption,
     DataOption,
@@ -28,7 +29,9 @@ HELP = (
     "config.yaml, transitions.csv (one row per roll), episodes.csv (why each initialisation ended) and "
     "frames/.\n\n"
     "Each row reaches the disk as it is written: a killed run keeps every completed roll, and "
-    "`dough collect --resume SESSION` continues it. The same seed gives a byte-identical transitions.csv."
+    "`dough collect --resume SESSION` continues it. The same seed gives a byte-identical transitions.csv.\n\n"
+    "One writer per session: while a collect (or resume) runs, another on the same session is refused "
+    "(exit 3) with the running one's process id."
 )
 
 
@@ -95,7 +98,7 @@ def command(
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + list(overrides or []))
         data_root, name = data, session or default_session_name(cfg)
 
-    with progress_bar() as bar:
+    with report_to(lambda line: typer.echo(line, err=True)), progress_bar() as bar:
         task = bar.add_task(f"{name}", total=cfg.protocol.total)
 
         def show(p: CollectProgress) -> None:

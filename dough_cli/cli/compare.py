@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -13,6 +15,7 @@ from ..config.project import resolve_config
 from ..errors import ConfigError
 from ..experiments.runner import TrialResult, run_experiments, write_outputs
 from ..experiments.tables import FAILED_TRIALS_RULE
+from ..recording.lock import acquire, report_to
 from .common import handles_errors, progress_bar
 
 HELP = (
@@ -139,14 +142,36 @@ def command(
         if used:
             paths = ", ".join(str(path) for path, _ in drawings)
             raise ConfigError(f"{paths}: an actions experiment runs no trials; drop {', '.join(used)}")
-    if runs:
-        _run_trials(runs, configs, data, results, executor, workers, address, trials)
-    if drawings:
-        from ..experiments.actions import run_actions  # pandas tables: only where they are drawn
+    # Every folder this command writes stays locked to the end, tables and figures included; a
+    # second writer is refused before anything runs.
+    folders = [results / cfg.name for _, cfg in loaded]
+    with report_to(lambda line: typer.echo(line, err=True)), _holding(folders):
+        if runs:
+            _run_trials(runs, configs, data, results, executor, workers, address, trials)
+        if drawings:
+            from ..experiments.actions import run_actions  # pandas tables: only where they are drawn
 
-        for _, cfg in drawings:
-            out = run_actions(cfg, results)
-            typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
+            for _, cfg in drawings:
+                out = run_actions(cfg, results)
+                typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
+
+
+@contextlib.contextmanager
+def _holding(folders: Iterable[Path]) -> Iterator[None]:
+    """Lock each folder (made if missing, removed again if it is still empty at the end) until the
+    block ends; the results store inside takes the same locks again (re-entrant in one process)."""
+    with contextlib.ExitStack() as stack:
+        for folder in folders:
+            if not folder.exists():
+                folder.mkdir(parents=True)
+                stack.callback(_remove_if_empty, folder)
+            stack.enter_context(acquire(folder))
+        yield
+
+
+def _remove_if_empty(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        folder.rmdir()
 
 
 def _run_trials(runs, configs, data, results, executor, workers, address, trials) -> None:

@@ -11,6 +11,8 @@ import typer
 from ..config.planning import load_roll_config
 from ..config.project import resolve_config
 from ..loop import StepRecord
+from ..recording import session_path
+from ..recording.lock import report_to
 from ..rolling import load_roll_job, roll
 from ..units import parse_length, to_inches
 from .common import ConfigsOption, DataOption, SetOption, handles_errors
@@ -22,7 +24,9 @@ HELP = (
     "Prints one line per step and a summary; writes the episode as a session under "
     "RESULTS/<backend>/<dough>/<session>/ (transitions.csv, meta.json, first/last frames) with "
     "episode.png beside it. Defaults: dough A, model A, the simulator, planner and settings from "
-    "CONFIGS/roll/default.yaml."
+    "CONFIGS/roll/default.yaml.\n\n"
+    "Ctrl-C stops the episode (exit 130) with every executed step in the session's transitions.csv; "
+    "a roll is not resumed: run it again."
 )
 
 PlannerKind = Literal["random", "heuristic", "cem", "powell"]
@@ -39,6 +43,13 @@ def _print_step(step: StepRecord) -> None:
         f"to goal {to_inches(step.distance_after):5.2f} in | plan {step.plan_time_s * 1e3:7.1f} ms"
         + ("  [refit]" if step.refit_after else "")
     )
+
+
+def _folders(parent: Path) -> set[Path]:
+    try:
+        return {p for p in parent.iterdir() if p.is_dir()}
+    except OSError:
+        return set()
 
 
 @handles_errors
@@ -114,13 +125,35 @@ def command(
     )  # fmt: skip
     r_cfg = job.roll
     mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
-    outcome = roll(
-        job, on_step=_print_step, note=typer.echo, argv=sys.argv,
-        on_start=lambda label: typer.echo(
-            f"rolling dough {dough} to {to_inches(goal_length):.2f} in with {r_cfg.planner.kind}, "
-            f"model {label}, {mode}"
-        ),
-    )  # fmt: skip
+    parent = session_path(job.results_root, job.backend.kind, job.dough.name, "x").parent
+    before = _folders(parent)
+    steps = []
+
+    def on_step(step: StepRecord) -> None:
+        steps.append(step)
+        _print_step(step)
+
+    try:
+        with report_to(lambda line: typer.echo(line, err=True)):
+            outcome = roll(
+                job, on_step=on_step, note=typer.echo, argv=sys.argv,
+                on_start=lambda label: typer.echo(
+                    f"rolling dough {dough} to {to_inches(goal_length):.2f} in with "
+                    f"{r_cfg.planner.kind}, model {label}, {mode}"
+                ),
+            )  # fmt: skip
+    except KeyboardInterrupt:
+        # The session this run made: the one new folder (a name is never reused); with several
+        # rolls starting at once in one place, their parent folder.
+        made = sorted(_folders(parent) - before)
+        where = made[0] / "transitions.csv" if len(made) == 1 else f"the new session under {parent}"
+        n = len(steps)
+        typer.echo(
+            f"interrupted after {n} step{'' if n == 1 else 's'}; every completed step is in {where} "
+            "(a roll is one episode and is not resumed: run it again)",
+            err=True,
+        )
+        raise typer.Exit(code=130) from None
     r = outcome.episode.result
     fs, g = r.final_state, r.goal
     typer.echo(

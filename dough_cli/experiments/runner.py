@@ -208,15 +208,26 @@ def run_experiments(
         if n_trials < 1:
             raise ConfigError(f"--trials {n_trials}: must be at least 1")
         plans.append((cfg, n_trials, *_prepare(cfg, source, configs_dir, data_root, executor, n_trials)))
-    pending: dict[str, _Pending] = {}
-    for cfg, n_trials, conditions, specs in plans:
-        manifest = {**build_manifest(cfg.seed, argv), "executor": executor, "trials": n_trials}
-        fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
-        store = ResultStore.open(
-            Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions), code=code_digest()
-        )
-        todo = [s for s in specs if not store.done(s.key)]
-        pending[cfg.name] = _Pending(conditions, len(specs), store, todo)
+    # Every store holds its folder's lock from here until the runs are counted, and lets go of it
+    # however this ends (a failed open of a later store included).
+    with contextlib.ExitStack() as stores:
+        pending: dict[str, _Pending] = {}
+        for cfg, n_trials, conditions, specs in plans:
+            manifest = {**build_manifest(cfg.seed, argv), "executor": executor, "trials": n_trials}
+            fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
+            store = stores.enter_context(
+                ResultStore.open(
+                    Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions), code=code_digest()
+                )
+            )
+            todo = [s for s in specs if not store.done(s.key)]
+            pending[cfg.name] = _Pending(conditions, len(specs), store, todo)
+        return _run_pending(plans, pending, executor, workers, address, progress)
+
+
+def _run_pending(plans, pending, executor, workers, address, progress) -> list[ExperimentRun]:
+    """Run every pending experiment's remaining trials in one pool, each row to its store as its
+    trial finishes, and count what each run did."""
     todo = [spec for p in pending.values() for spec in p.todo]
     if executor != "serial":
         # Workers take trials in submission order: the long ones first, so none is left running

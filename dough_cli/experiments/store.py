@@ -12,6 +12,10 @@ every trial whose detail rows do not match its trials.csv row (the trial in flig
 killed); what remains is rewritten atomically in the canonical order (condition, goal, trial).
 Finishing a run rewrites the files in that order again, so the bytes do not depend on the order in
 which trials completed, i.e. on the executor.
+
+One writer at a time: `ResultStore.open` locks the folder (`recording.lock`, an OS file lock released
+however the process ends) until `close`; a second `dough compare` into the same folder is refused
+with the first one's pid before it reads or writes anything.
 """
 
 from __future__ import annotations
@@ -20,11 +24,13 @@ import csv
 import io
 import json
 import os
+import weakref
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from ..errors import ConfigError, DataError
+from ..errors import ConfigError, DataError, OutOfOrderError
+from ..recording.lock import FolderLock, acquire
 from ..runs import write_atomic, write_json_atomic
 
 TRIAL_COLUMNS = (
@@ -106,7 +112,8 @@ def _read_rows(path: Path, columns: Sequence[str]) -> list[dict[str, str]]:
 
 
 class ResultStore:
-    """Appends finished trials to one experiment folder; see the module docstring for the rules."""
+    """Appends finished trials to one experiment folder; see the module docstring for the rules.
+    Holds the folder's lock from `open` to `close` (or until it is garbage-collected)."""
 
     def __init__(self, directory: Path, sort_key: SortKey):
         self.directory = Path(directory)
@@ -117,6 +124,8 @@ class ResultStore:
         self.dropped = 0
         self.warnings: list[str] = []
         self._handles: dict[str, TextIO] = {}
+        self.lock: FolderLock | None = None
+        self._unlock: weakref.finalize | None = None
 
     # ----------------------------------------------------------------------------------- opening
     @classmethod
@@ -133,7 +142,17 @@ class ResultStore:
         editing a comment must not throw away hours of trials, but the person should know."""
         store = cls(Path(directory), sort_key)
         store.directory.mkdir(parents=True, exist_ok=True)
-        meta_path = store.directory / META_FILE
+        store.lock = acquire(store.directory, argv=manifest.get("argv"))
+        store._unlock = weakref.finalize(store, store.lock.release)
+        try:
+            store._open(fingerprint, manifest, code)
+        except BaseException:
+            store.close()
+            raise
+        return store
+
+    def _open(self, fingerprint: dict[str, Any], manifest: dict[str, Any], code: str) -> None:
+        meta_path = self.directory / META_FILE
         meta: dict[str, Any] = {
             "format": META_FORMAT,
             "fingerprint": fingerprint,
@@ -150,26 +169,25 @@ class ResultStore:
             changed = first_difference(meta.get("fingerprint"), fingerprint)
             if changed:
                 raise ConfigError(
-                    f"{store.directory}: {changed} differs from what these results were made with; "
+                    f"{self.directory}: {changed} differs from what these results were made with; "
                     "run into another folder (--results DIR) or remove this one to start over"
                 )
-        elif any((store.directory / f).exists() for f in (TRIALS_FILE, STEPS_FILE, ENDINGS_FILE)):
+        elif any((self.directory / f).exists() for f in (TRIALS_FILE, STEPS_FILE, ENDINGS_FILE)):
             raise DataError(
-                f"{store.directory}: holds results but no {META_FILE}; move the folder away or use another "
+                f"{self.directory}: holds results but no {META_FILE}; move the folder away or use another "
                 "--results"
             )
         if meta.get("code_sha256") != code:
             first = (meta.get("runs") or [{}])[0]
-            store.warnings.append(
-                f"{store.directory}: the dough_cli source differs from the one its first trials ran "
+            self.warnings.append(
+                f"{self.directory}: the dough_cli source differs from the one its first trials ran "
                 f"with (git {first.get('git_commit', '?')}, dirty {first.get('git_dirty', '?')}); "
                 "trials from both versions will be mixed unless you start a fresh --results folder"
             )
         meta["runs"] = [*meta.get("runs", []), {**manifest, "code_sha256": code}]
         write_json_atomic(meta_path, meta)
-        store._load()
-        store.rewrite()
-        return store
+        self._load()
+        self.rewrite()
 
     def _load(self) -> None:
         trials = _read_rows(self.directory / TRIALS_FILE, TRIAL_COLUMNS)
@@ -198,7 +216,12 @@ class ResultStore:
     def done(self, key: TrialKey) -> bool:
         return key in self.trials
 
+    def _check_open(self) -> None:
+        if self.lock is not None and not self.lock.held:
+            raise OutOfOrderError(f"{self.directory}: the results store is closed; open it again to write")
+
     def _append(self, name: str, columns: Sequence[str], rows: list[dict[str, str]]) -> None:
+        self._check_open()
         f = self._handles.get(name)
         if f is None:
             f = self._handles[name] = open(self.directory / name, "a", encoding="utf-8", newline="")
@@ -219,7 +242,8 @@ class ResultStore:
 
     def rewrite(self) -> None:
         """Replace the three CSVs, atomically each, with every recorded trial in canonical order."""
-        self.close()
+        self._check_open()
+        self._close_handles()
         keys = sorted(self.trials, key=self.sort_key)
         files = (
             (TRIALS_FILE, TRIAL_COLUMNS, [self.trials[k] for k in keys]),
@@ -230,10 +254,22 @@ class ResultStore:
             text = csv_line(columns) + "".join(csv_line(r[c] for c in columns) for r in rows)
             write_atomic(self.directory / name, text)
 
-    def close(self) -> None:
+    def _close_handles(self) -> None:
         for f in self._handles.values():
             f.close()
         self._handles.clear()
+
+    def close(self) -> None:
+        """Close the files and release the folder's lock (idempotent); the store is read-only after."""
+        self._close_handles()
+        if self._unlock is not None:
+            self._unlock()
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def deterministic_text(path: Path | str) -> str:

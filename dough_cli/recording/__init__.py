@@ -15,6 +15,7 @@ numbers always give the same bytes.
 """
 
 from .frames import crop_frame, frame_path, load_frame, save_frame
+from .lock import LOCK_FILE, FolderLock
 from .read import SessionReader, load_sessions, read_episodes, read_meta, read_transitions
 from .schema import (
     COLUMNS,
@@ -50,11 +51,13 @@ __all__ = [
     "FRAME_FORMAT",
     "FRAMES_DIR",
     "INT_COLUMNS",
+    "LOCK_FILE",
     "META_FILE",
     "POSITIVE_COLUMNS",
     "TEXT_COLUMNS",
     "TRANSITIONS_FILE",
     "EpisodeRecord",
+    "FolderLock",
     "SessionReader",
     "SessionWriter",
     "TransitionRecord",

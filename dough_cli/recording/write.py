@@ -1,8 +1,10 @@
-"""Writing a session: every row flushed and fsynced, resume after a crash."""
+"""Writing a session: every row flushed and fsynced, resume after a crash; one writer at a time."""
 
 from __future__ import annotations
 
 import os
+import time
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +14,7 @@ from ..errors import DataError
 from ..runs import write_atomic, write_json_atomic
 from ..types import DepthFrame
 from .frames import frame_path, save_frame
+from .lock import FolderLock, acquire, describe, recorded_holder
 from .read import read_episodes, read_meta, read_transitions
 from .schema import (
     COLUMNS,
@@ -53,64 +56,107 @@ def _truncate_partial(path: Path) -> bool:
     return True
 
 
+def _exists_error(directory: Path) -> DataError:
+    """`create` found the folder there: a finished or killed session, or one being written now."""
+    holder = recorded_holder(directory)
+    deadline = time.monotonic() + 0.5
+    while holder is None and not (directory / META_FILE).exists() and time.monotonic() < deadline:
+        time.sleep(0.02)  # made by a `create` that is running this moment: it locks the folder first
+        holder = recorded_holder(directory)
+    if holder is not None:
+        return DataError(
+            f"{directory} already exists and {describe(holder)} is writing it now; wait for that run "
+            "to finish, or start another session with --session NAME or --seed N"
+        )
+    return DataError(
+        f"{directory} already exists; continue it with `dough collect --resume {directory.name}` "
+        "or start another with --session NAME or --seed N"
+    )
+
+
 class SessionWriter:
     """Appends rows, episodes and frames to one session folder; every row reaches the disk (flush +
-    fsync) before `append` returns. Build it with `create` (new folder) or `resume` (continue one)."""
+    fsync) before `append` returns. Build it with `create` (new folder) or `resume` (continue one).
 
-    def __init__(self, directory: Path, meta: dict[str, Any]):
+    It holds the folder's lock (`recording.lock`) from `create`/`resume` to `close`: a second writer
+    of the same session, in another process, is refused with the holder's pid."""
+
+    def __init__(self, directory: Path, meta: dict[str, Any], lock: FolderLock | None = None):
         self.directory = Path(directory)
         self.meta = meta
         self.repaired: list[str] = []  # files `resume` cut back to their last complete line
         self.recorded = pd.DataFrame(columns=list(COLUMNS))  # the validated rows `resume` found
+        self.lock = lock
+        # A writer that is dropped without `close` still unlocks when it is collected (or at exit).
+        self._unlock = weakref.finalize(self, lock.release) if lock is not None else None
         self._rows = open(self.directory / TRANSITIONS_FILE, "a", encoding="utf-8", newline="")
         self._episodes = open(self.directory / EPISODES_FILE, "a", encoding="utf-8", newline="")
 
     @classmethod
     def create(
-        cls, directory: Path | str, meta: dict[str, Any], config_yaml: str | None = None
+        cls,
+        directory: Path | str,
+        meta: dict[str, Any],
+        config_yaml: str | None = None,
+        *,
+        argv: list[str] | None = None,
     ) -> SessionWriter:
-        """Make the session folder; refuse if it exists (raw data is never overwritten)."""
+        """Make the session folder and lock it; refuse if it exists (raw data is never overwritten),
+        also when another process makes the same folder at the same moment. `argv` (default: this
+        process's command line) names this writer to a refused second one."""
         directory = Path(directory)
         if directory.exists():
-            raise DataError(
-                f"{directory} already exists; continue it with `dough collect --resume {directory.name}` "
-                "or start another with --session NAME or --seed N"
-            )
+            raise _exists_error(directory)
         directory.parent.mkdir(parents=True, exist_ok=True)
-        directory.mkdir()
-        (directory / FRAMES_DIR).mkdir()
-        for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
-            with open(directory / name, "x", encoding="utf-8", newline="") as f:
-                f.write(",".join(header) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-        if config_yaml is not None:
-            write_atomic(directory / CONFIG_FILE, config_yaml)
-        meta = {"format": FORMAT, **meta}
-        write_json_atomic(directory / META_FILE, meta)
-        _fsync_dir(directory)
-        _fsync_dir(directory.parent)
-        return cls(directory, meta)
+        try:
+            directory.mkdir()  # atomic: of two `create`s of one name exactly one gets here
+        except FileExistsError:
+            raise _exists_error(directory) from None
+        lock = acquire(directory, argv=argv)
+        try:
+            (directory / FRAMES_DIR).mkdir()
+            for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
+                with open(directory / name, "x", encoding="utf-8", newline="") as f:
+                    f.write(",".join(header) + "\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+            if config_yaml is not None:
+                write_atomic(directory / CONFIG_FILE, config_yaml)
+            meta = {"format": FORMAT, **meta}
+            write_json_atomic(directory / META_FILE, meta)
+            _fsync_dir(directory)
+            _fsync_dir(directory.parent)
+            return cls(directory, meta, lock)
+        except BaseException:
+            lock.release()
+            raise
 
     @classmethod
-    def resume(cls, directory: Path | str) -> SessionWriter:
-        """Reopen a session: cut off a half-written last line, validate what is left (kept as
-        `recorded`), append after it. `repaired` lists the files that were cut."""
+    def resume(cls, directory: Path | str, *, argv: list[str] | None = None) -> SessionWriter:
+        """Lock the session (DataError naming the holder's pid if another process writes it), then
+        cut off a half-written last line, validate what is left (kept as `recorded`), append after
+        it. `repaired` lists the files that were cut."""
         directory = Path(directory)
-        meta = read_meta(directory)
-        repaired = []
-        for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
-            path = directory / name
-            if not path.is_file():
-                raise DataError(f"{path}: missing; the session is damaged, start a new one")
-            if _truncate_partial(path):
-                repaired.append(name)
-            if path.stat().st_size == 0:  # killed while writing the header itself
-                path.write_text(",".join(header) + "\n", encoding="utf-8")
-        recorded = read_transitions(directory / TRANSITIONS_FILE)
-        read_episodes(directory / EPISODES_FILE)
-        (directory / FRAMES_DIR).mkdir(exist_ok=True)
-        writer = cls(directory, meta)
+        read_meta(directory)  # not a session folder: say so before making a lock file in it
+        lock = acquire(directory, argv=argv)
+        try:
+            meta = read_meta(directory)  # again: the last writer may have changed it before it let go
+            repaired = []
+            for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
+                path = directory / name
+                if not path.is_file():
+                    raise DataError(f"{path}: missing; the session is damaged, start a new one")
+                if _truncate_partial(path):
+                    repaired.append(name)
+                if path.stat().st_size == 0:  # killed while writing the header itself
+                    path.write_text(",".join(header) + "\n", encoding="utf-8")
+            recorded = read_transitions(directory / TRANSITIONS_FILE)
+            read_episodes(directory / EPISODES_FILE)
+            (directory / FRAMES_DIR).mkdir(exist_ok=True)
+            writer = cls(directory, meta, lock)
+        except BaseException:
+            lock.release()
+            raise
         writer.repaired, writer.recorded = repaired, recorded
         return writer
 
@@ -141,8 +187,11 @@ class SessionWriter:
         return save_frame(frame_path(self.directory, episode, step), frame)
 
     def close(self) -> None:
+        """Close the files and release the lock; the last thing a writer does (idempotent)."""
         self._rows.close()
         self._episodes.close()
+        if self._unlock is not None:
+            self._unlock()
 
     def __enter__(self) -> SessionWriter:
         return self
