@@ -3,7 +3,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test lint bench figures clean
+.PHONY: install install-hardware test lint bench figures clean
 
 install: $(STAMP)
 
@@ -24,7 +24,15 @@ $(STAMP): pyproject.toml
 		dough_cli "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	touch $(STAMP)
 
-test: install
+# The rig's SDKs (ur-rtde, pyrealsense2 2.54.x with the libusb it needs, pynetft): the hardware
+# tests drive them against fakes of the devices, so `make test` installs them too (about 50 MB).
+HW_STAMP := $(VENV)/.installed-hardware
+install-hardware: $(HW_STAMP)
+$(HW_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-compile --no-build-isolation -e '.[dev,hardware]'
+	touch $(HW_STAMP)
+
+test: install-hardware
 	$(BIN)/python -m pytest
 
 lint: install

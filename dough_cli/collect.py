@@ -176,10 +176,10 @@ class _Collector:
         self.recorder.expect(replay)
         while self.done < self.total:
             if episode >= limit:
-                endings = Counter(r.reason for r in self.episodes)
+                endings = ", ".join(f"{k} {v}" for k, v in Counter(r.reason for r in self.episodes).items())
                 raise ConfigError(
                     f"protocol.max_initialisations: {limit} initialisations gave {self.done} of {self.total} "
-                    f"transitions (ended: {dict(endings)}); relax protocol.restart or raise "
+                    f"transitions (ended: {endings}); relax protocol.restart or raise "
                     "protocol.max_initialisations in a new session"
                 )
             self.run_episode(episode)

@@ -29,11 +29,18 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .errors import ConfigError, DataError
+from .runs import write_atomic
+from .units import MAX_LENGTH_M, short_repr
 
 INPUT_NAMES = ("l", "w", "h", "ell", "delta")
 OUTPUT_NAMES = ("dl", "dw", "dh")
 MODEL_FORMAT = "dough-dynamics"
 MODEL_VERSION = 1
+MAX_MODEL_FILE_BYTES = 10 << 20  # a degree-4 model is about 20 KB of JSON
+# The physical range of a model's numbers, in metres: the means and scales of lengths on a table-top
+# rig, and the terms of a roll's change of (l, w, h). A larger coefficient is no measurement but a
+# damaged file or a fit the data did not determine, and it overflows a planner's arithmetic.
+MAX_MODEL_VALUE_M = MAX_LENGTH_M
 
 
 @runtime_checkable
@@ -306,11 +313,23 @@ class PolynomialDynamics:
         return json.dumps(self.to_dict(), indent=2)
 
     def save(self, path: Path | str) -> Path:
+        """Write the model as JSON, atomically (`runs.write_atomic`: a crash, a full disk or a
+        read-only folder never leaves half a model behind). A model that `load` would refuse (a
+        number out of its physical range: the data did not determine the fit) is a DataError, and
+        nothing is written."""
         path = Path(path)
+        text = self.to_json()
+        try:
+            type(self).from_dict(json.loads(text), source="the fitted model")
+        except DataError as exc:
+            raise DataError(
+                f"{path}: not written: {exc}".replace(
+                    "; re-train the model (dough train) or use another file",
+                    "; the training data do not determine the model: collect more, or more varied, rolls",
+                )
+            ) from None
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.to_json() + "\n")
-        tmp.replace(path)  # a crash mid-write never leaves half a model behind
+        write_atomic(path, text + "\n")
         return path
 
     @classmethod
@@ -323,11 +342,13 @@ class PolynomialDynamics:
         if not isinstance(data, dict):
             raise fail(f"expected a JSON object, found {type(data).__name__}")
         if data.get("format") != MODEL_FORMAT:
-            raise fail(f"not a dough dynamics model (format is {data.get('format')!r})")
+            raise fail(f"not a dough dynamics model (format is {short_repr(data.get('format'))})")
         if data.get("version") != MODEL_VERSION:
-            raise fail(f"model version {data.get('version')!r} is not supported (expected {MODEL_VERSION})")
+            raise fail(
+                f"model version {short_repr(data.get('version'))} is not supported (expected {MODEL_VERSION})"
+            )
         if data.get("kind") != "polynomial":
-            raise fail(f"kind {data.get('kind')!r} is not a polynomial model")
+            raise fail(f"kind {short_repr(data.get('kind'))} is not a polynomial model")
         required = ("degree", "inputs", "outputs", "input_mean", "input_scale", "feature_names", "coef",
                     "intercept", "n_samples", "data_hash")
         missing = [k for k in required if k not in data]
@@ -335,7 +356,7 @@ class PolynomialDynamics:
             raise fail(f"missing field(s) {', '.join(missing)}")
         degree = data["degree"]
         if not isinstance(degree, int) or isinstance(degree, bool) or not 1 <= degree <= 4:
-            raise fail(f"degree must be an integer 1..4, got {degree!r}")
+            raise fail(f"degree must be an integer 1..4, got {short_repr(degree)}")
         if data["inputs"] != list(INPUT_NAMES) or data["outputs"] != list(OUTPUT_NAMES):
             raise fail(f"inputs/outputs must be {list(INPUT_NAMES)} -> {list(OUTPUT_NAMES)}")
         expected_names = [_monomial_name(m, INPUT_NAMES) for m in _monomials(len(INPUT_NAMES), degree)]
@@ -353,13 +374,24 @@ class PolynomialDynamics:
                 raise fail(f"{key} has shape {arr.shape}, expected {shape}")
             if not np.isfinite(arr).all():
                 raise fail(f"{key} holds a non-finite number")
+            if (np.abs(arr) > MAX_MODEL_VALUE_M).any():
+                worst = float(np.abs(arr).max())
+                raise fail(
+                    f"{key} holds {worst:.3g} m, beyond the physical range (+-{MAX_MODEL_VALUE_M:g} m)"
+                )
             arrays[key] = arr
         if (arrays["input_scale"] <= 0).any():
             raise fail("input_scale must be positive")
+        if (arrays["input_mean"] <= 0).any():
+            raise fail("input_mean must be positive: the inputs are lengths")
         n = data["n_samples"]
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise fail(f"n_samples must be a positive integer, got {n!r}")
-        if not isinstance(data["data_hash"], str) or not data["data_hash"].startswith("sha256:"):
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 10**12:
+            raise fail(f"n_samples must be a positive integer, got {short_repr(n)}")
+        if (
+            not isinstance(data["data_hash"], str)
+            or not data["data_hash"].startswith("sha256:")
+            or len(data["data_hash"]) > 100
+        ):
             raise fail("data_hash must be a 'sha256:...' string")
 
         model = cls(degree=degree)
@@ -379,12 +411,23 @@ class PolynomialDynamics:
         if not path.is_file():
             raise DataError(f"{path}: model file not found; train one with dough train or check the path")
         try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError) as exc:
-            raise DataError(f"{path}: cannot read the model file ({exc})") from None
+            with open(path, "rb") as f:
+                raw = f.read(MAX_MODEL_FILE_BYTES + 1)
+        except OSError as exc:
+            raise DataError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
+        if len(raw) > MAX_MODEL_FILE_BYTES:
+            raise DataError(f"{path}: larger than {MAX_MODEL_FILE_BYTES >> 20} MiB; not a model file")
+        try:
+            data = json.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged") from None
         except json.JSONDecodeError as exc:
             raise DataError(
                 f"{path}: not valid JSON (line {exc.lineno}: {exc.msg}); re-train the model"
+            ) from None
+        except (ValueError, RecursionError) as exc:  # a 5000-digit number, nesting past the stack
+            raise DataError(
+                f"{path}: not a usable model file ({short_repr(str(exc))}); re-train the model"
             ) from None
         return cls.from_dict(data, source=str(path))
 

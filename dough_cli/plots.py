@@ -30,6 +30,7 @@ from .errors import PerceptionError  # noqa: E402
 from .perception.camera import deproject_pixels, transform  # noqa: E402
 from .perception.features import Features, extract_features  # noqa: E402
 from .perception.table import TablePlane  # noqa: E402
+from .runs import atomic_file  # noqa: E402
 from .types import STATE_FIELDS, DepthFrame, DoughState  # noqa: E402
 from .units import METRES_PER  # noqa: E402
 
@@ -349,9 +350,13 @@ def plot_frame_check(
 
 
 def save_figure(fig: Figure, path: Path | str) -> Path:
-    """Write `fig` to `path` (folders made as needed) and free it."""
+    """Write `fig` to `path` as PNG (folders made as needed; atomically, so a full disk leaves the
+    old file or none, never half a picture) and free it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        with atomic_file(path, binary=True) as f:
+            fig.savefig(f, format="png")
+    finally:
+        plt.close(fig)
     return path

@@ -12,12 +12,15 @@ import numpy as np
 import yaml
 
 from . import __version__
+from .backends.hardware.dry_run import load_backend
 from .config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig, WorkspaceConfig
+from .config.base import MAX_SEED
 from .config.collect import FramePolicy
 from .config.planning import RollConfig
 from .config.project import load_named
 from .dynamics import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
 from .env import SessionRecorder, make_env
+from .env.setup import check_goal_length, check_rig
 from .errors import ConfigError, DataError
 from .loop import Episode, StepRecord, run_episode
 from .perception.features import extract_state
@@ -26,7 +29,7 @@ from .recording import SessionWriter, check_name, session_path
 from .runs import build_manifest
 from .stiffness import ForceModel, estimated_stiffness, load_calibration_config, palpate_dough
 from .training import load_training_set
-from .units import to_inches
+from .units import short_repr, to_inches
 
 
 def model_path(ref: str, data_root: Path | str) -> Path:
@@ -130,19 +133,32 @@ def load_roll_job(
     dough: str = "A",
     roll: RollConfig,
     backend: Path | None = None,
+    dry_run: bool = False,
     configs_dir: Path = Path("configs"),
     **options,
 ) -> RollJob:
     """A RollJob from CONFIGS: the dough, the action bounds, the workspace and the backend (the
-    simulator's defaults unless `backend` names a YAML file); `options` are RollJob's other fields."""
+    simulator's defaults unless `backend` names a file: a name in CONFIGS/backends/ or a path; with
+    `dry_run` it must be a rig file, run as a dry run); `options` are RollJob's other fields.
+    ConfigError before any work when the goal cannot be rolled from a fresh ball in the workspace
+    (`env.setup.check_goal_length`), the action bounds do not fit the workspace or the ball, or the
+    seed does not fit the 64-bit seed column of the session."""
+    dough_cfg = load_named(DoughConfig, "doughs", dough, configs_dir)
+    bounds = load_named(ActionBounds, "top", "actions", configs_dir)
+    workspace = load_named(WorkspaceConfig, "top", "workspace", configs_dir)
+    check_rig(bounds, workspace, dough_cfg)
+    goal_length = check_goal_length(goal_length, dough_cfg, workspace)
+    seed = options.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"--seed {short_repr(seed)}: must be an integer from 0 to {MAX_SEED}")
+    if dry_run and backend is None:
+        raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
     return RollJob(
-        dough=load_named(DoughConfig, "doughs", dough, configs_dir),
+        dough=dough_cfg,
         roll=roll,
-        backend=SimBackendConfig()
-        if backend is None
-        else load_named(BackendConfig, "backends", backend, configs_dir),
-        bounds=load_named(ActionBounds, "top", "actions", configs_dir),
-        workspace=load_named(WorkspaceConfig, "top", "workspace", configs_dir),
+        backend=SimBackendConfig() if backend is None else load_backend(backend, configs_dir, dry_run),
+        bounds=bounds,
+        workspace=workspace,
         goal_length=goal_length,
         configs_dir=configs_dir,
         **options,

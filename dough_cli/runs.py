@@ -4,20 +4,24 @@ the code and settings that made it."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
 import socket
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
 from pydantic import BaseModel
 
 from . import __version__
+from .errors import DataError
 
 UNKNOWN = "unknown"
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -66,16 +70,37 @@ def resolved_config_dump(model: BaseModel) -> str:
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
 
 
+@contextmanager
+def atomic_file(path: Path | str, *, binary: bool = False) -> Iterator[IO[Any]]:
+    """A file to write that replaces `path` only once it is complete: the text (or bytes) goes to a
+    temporary file beside it (`.<name>.tmp`, the same folder, so the rename cannot cross file
+    systems), is fsynced, then renamed over `path`. A reader, or a crash, sees the old file or the
+    new one, never half of one; on any failure (full disk, read-only file system, Ctrl-C) the
+    temporary file is removed and the error goes on, carrying `path` when the OS did not name one.
+    A folder at `path` is a DataError: nothing is written."""
+    path = Path(path)
+    if path.is_dir():
+        raise DataError(f"{path}: is a folder; give the path of a file to write")
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "wb") if binary else open(tmp, "w", encoding="utf-8") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno is not None:  # name the file meant, not .<name>.tmp
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Replace `path` with `text` so that a reader (or a crash) sees the old file or the new one,
-    never half of one: write a temporary file beside it, fsync, rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    never half of one (`atomic_file`)."""
+    with atomic_file(path) as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:

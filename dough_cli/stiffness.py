@@ -29,6 +29,25 @@ from .errors import DataError
 from .perception.features import extract_state
 from .runs import write_atomic, write_json_atomic
 from .types import DepthFrame, DoughState
+from .units import MAX_LENGTH_M, short_repr
+
+MAX_JSON_BYTES = 10 << 20  # force_model.json and stiffness.json are a few KB
+MAX_FORCE_CSV_BYTES = 64 << 20  # force_data.csv: 100 x 100 grid points x 100 repeats is ~40 MB
+
+
+def _read_json(path: Path, what: str, fix: str) -> Any:
+    """A JSON file's value; DataError naming `path` when it is too large, not UTF-8 or not JSON."""
+    if path.stat().st_size > MAX_JSON_BYTES:
+        raise DataError(f"{path}: larger than {MAX_JSON_BYTES >> 20} MiB; not {what}")
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}){fix}") from None
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged{fix}") from None
+    except (ValueError, RecursionError) as exc:  # a 5000-digit number, nesting past the stack
+        raise DataError(f"{path}: not usable as {what} ({short_repr(str(exc))}){fix}") from None
+
 
 FORCE_FORMAT = "dough-force-model"
 FORCE_COLUMNS = ("ell", "delta", "force", "repeat")
@@ -39,6 +58,13 @@ FORCE_TERMS = ((0, 1), (0, 2), (1, 1), (1, 2), (2, 1), (0, 3), (2, 2))
 
 
 # ------------------------------------------------------------------------------------ force model
+def _number(value: Any) -> float:
+    """A JSON number as a float; booleans, strings and the like are a ValueError."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{short_repr(value)} is not a number")
+    return float(value)
+
+
 def force_grid(ells: list[float], deltas: list[float]) -> list[tuple[float, float]]:
     return [(e, d) for e in ells for d in deltas]
 
@@ -78,7 +104,12 @@ def read_force_data(path: Path | str) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no force data; measure it first: dough calibrate-stiffness --force-model")
-    text = path.read_text().splitlines()
+    if path.stat().st_size > MAX_FORCE_CSV_BYTES:
+        raise DataError(f"{path}: larger than {MAX_FORCE_CSV_BYTES >> 20} MiB; not force data")
+    try:
+        text = path.read_bytes().decode("utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged") from None
     if not text or text[0].strip() != ",".join(FORCE_COLUMNS):
         raise DataError(f"{path}: header must be {','.join(FORCE_COLUMNS)}")
     rows = []
@@ -91,9 +122,16 @@ def read_force_data(path: Path | str) -> pd.DataFrame:
             try:
                 v = float(raw)
             except ValueError:
-                raise DataError(f"{path}: row {n}, column {col}: {raw!r} is not a number") from None
+                raise DataError(f"{path}: row {n}, column {col}: {short_repr(raw)} is not a number") from None
             if not math.isfinite(v) or (col != "force" and v < 0):
-                raise DataError(f"{path}: row {n}, column {col}: {raw!r} must be finite and non-negative")
+                raise DataError(
+                    f"{path}: row {n}, column {col}: {short_repr(raw)} must be finite and non-negative"
+                )
+            if col in ("ell", "delta") and v > MAX_LENGTH_M:
+                raise DataError(
+                    f"{path}: row {n}, column {col}: {short_repr(raw)} m is beyond the physical range "
+                    f"(0 to {MAX_LENGTH_M:g} m)"
+                )
             values.append(v)
         rows.append(values)
     if not rows:
@@ -162,32 +200,42 @@ class ForceModel:
         path = Path(path)
         if not path.is_file():
             raise DataError(f"{path}: no force model; fit it first: dough calibrate-stiffness --force-model")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise DataError(
-                f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}); refit the force model"
-            ) from None
+        data = _read_json(path, "a force model", "; refit the force model")
         if not isinstance(data, dict) or data.get("format") != FORCE_FORMAT:
             raise DataError(f"{path}: not a force model (format must be {FORCE_FORMAT!r})")
-        if [tuple(t) for t in data.get("terms", [])] != list(FORCE_TERMS):
+        terms = data.get("terms", [])
+        if not isinstance(terms, list) or [tuple(t) if isinstance(t, list) else t for t in terms] != list(
+            FORCE_TERMS
+        ):
             raise DataError(
-                f"{path}: terms {data.get('terms')} differ from this version's; refit the force model"
+                f"{path}: terms {short_repr(terms)} differ from this version's; refit the force model"
             )
         coef = data.get("coef")
         if not isinstance(coef, list) or len(coef) != len(FORCE_TERMS):
             raise DataError(f"{path}: coef must be a list of {len(FORCE_TERMS)} numbers")
         try:
             arr = np.array(coef, float)
-            model = cls(ell_ref=float(data["ell_ref"]), delta_ref=float(data["delta_ref"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise DataError(f"{path}: malformed field ({exc}); refit the force model") from None
+            model = cls(ell_ref=_number(data["ell_ref"]), delta_ref=_number(data["delta_ref"]))
+            rmse = _number(data.get("rmse_n", math.nan))
+            max_abs = _number(data.get("max_abs_error_n", math.nan))
+            n_samples = data.get("n_samples", 0)
+            if isinstance(n_samples, bool) or not isinstance(n_samples, int) or not 0 <= n_samples <= 10**12:
+                raise ValueError(f"n_samples {short_repr(n_samples)} is not a count")
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise DataError(
+                f"{path}: malformed field ({short_repr(str(exc))}); refit the force model"
+            ) from None
         if not np.all(np.isfinite(arr)) or np.any(arr < 0):
             raise DataError(f"{path}: coef must be finite and non-negative (a monotone model)")
+        for name, ref in (("ell_ref", model.ell_ref), ("delta_ref", model.delta_ref)):
+            if not (math.isfinite(ref) and 0 < ref <= MAX_LENGTH_M):
+                raise DataError(
+                    f"{path}: {name} must be a length in (0, {MAX_LENGTH_M:g}] m; refit the force model"
+                )
         model.coef_ = arr
-        model.rmse_ = float(data.get("rmse_n", math.nan))
-        model.max_abs_error_ = float(data.get("max_abs_error_n", math.nan))
-        model.n_samples_ = int(data.get("n_samples", 0))
+        model.rmse_ = rmse
+        model.max_abs_error_ = max_abs
+        model.n_samples_ = n_samples
         return model
 
 
@@ -317,10 +365,7 @@ def read_estimates(path: Path | str) -> dict[str, dict]:
         raise DataError(
             f"{path}: no stiffness estimates yet; palpate first: dough calibrate-stiffness --dough A"
         )
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    data = _read_json(path, "a stiffness estimates file", "")
     if (
         not isinstance(data, dict)
         or data.get("format") != ESTIMATES_FORMAT
@@ -333,13 +378,24 @@ def read_estimates(path: Path | str) -> dict[str, dict]:
 def estimated_stiffness(path: Path | str, dough: str) -> float:
     """The palpated mean stiffness (N/mm) of `dough`; DataError naming the command that makes it."""
     entry = read_estimates(path).get(dough)
+    if entry is not None and not isinstance(entry, dict):
+        raise DataError(
+            f"{path}: dough {dough}: expected an object with mean_n_per_mm, got {short_repr(entry)}"
+        )
     if entry is None:
         raise DataError(
             f"{path}: dough {dough} was never palpated; run dough calibrate-stiffness --dough {dough}"
         )
     value = entry.get("mean_n_per_mm")
-    if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-        raise DataError(f"{path}: dough {dough}: mean_n_per_mm must be a positive number, got {value!r}")
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise DataError(
+            f"{path}: dough {dough}: mean_n_per_mm must be a positive number, got {short_repr(value)}"
+        )
     return float(value)
 
 

@@ -192,12 +192,18 @@ def train(
     seed: int = 0,
     manifest: dict | None = None,
 ) -> TrainReport:
-    """Fit on every session of `dough`, validate, save the model JSON and a report beside it."""
+    """Fit on every session of `dough`, validate, save the model JSON and a report beside it.
+    DataError before any fitting when the model or its report would have to replace a folder, and
+    before writing anything when the fitted model falls outside the physical range a model file
+    must keep (`PolynomialDynamics.save`)."""
+    path = Path(model_path) if model_path is not None else Path(data_root) / "models" / f"{dough}.json"
+    for target in (path, path.with_suffix(".report.json")):
+        if target.is_dir():
+            raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
     data = load_training_set(data_root, dough)
     folds, rmse, r2 = kfold_one_step(data, kfold, degree, seed)
     multi = held_out_multi_step(data, degree)
     model = fit_model(data, degree)
-    path = Path(model_path) if model_path is not None else Path(data_root) / "models" / f"{dough}.json"
     model.save(path)
     report = TrainReport(
         dough=dough,

@@ -10,12 +10,13 @@ import math
 
 import numpy as np
 import pytest
-from conftest import tiny_collect_config
+from conftest import CONFIGS, tiny_collect_config
 
 from dough_cli.backends.base import check_action
 from dough_cli.collect import COLLECT_ENDINGS, collect, exploration_policy, load_session_config, resume_target
-from dough_cli.config.backend import HardwareBackendConfig
+from dough_cli.config.backend import BackendConfig, HardwareBackendConfig
 from dough_cli.config.collect import CollectConfig, load_collect_config
+from dough_cli.config.project import load_named
 from dough_cli.env import ENDINGS, frame_to_keep
 from dough_cli.env.roll_env import EpisodeRules
 from dough_cli.errors import ConfigError, DataError, PerceptionError
@@ -285,7 +286,8 @@ def test_a_resume_notices_a_world_that_changed(tmp_path, tiny_config):
 
 
 def test_a_backend_that_cannot_rewind_restarts_the_interrupted_initialisation(tmp_path):
-    cfg = tiny_collect_config("A", "backend={kind: hardware, rig: configs/rig.yaml}")
+    rig = load_named(BackendConfig, "backends", "rig", CONFIGS)
+    cfg = tiny_collect_config("A").model_copy(update={"backend": rig})
     assert isinstance(cfg.backend, HardwareBackendConfig)
     with pytest.raises(KeyboardInterrupt):
         run(cfg, tmp_path, ToyWorld(fail_at_roll=3))

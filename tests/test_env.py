@@ -12,6 +12,7 @@ from conftest import CONFIGS
 from gymnasium.utils.env_checker import check_env
 
 import dough_cli.env  # noqa: F401  (registers dough/Roll-v0)
+from dough_cli.backends import make_backend
 from dough_cli.config import (
     ActionBounds,
     DoughConfig,
@@ -21,9 +22,10 @@ from dough_cli.config import (
     WorkspaceConfig,
     load_config,
 )
-from dough_cli.env import ENDINGS, ENV_ID, SessionRecorder, make_env, make_roll_env
+from dough_cli.env import ENDINGS, ENV_ID, DoughRollEnv, SessionRecorder, make_env, make_roll_env
 from dough_cli.env.roll_env import episode_streams
-from dough_cli.errors import OutOfOrderError, PerceptionError
+from dough_cli.errors import ConfigError, OutOfOrderError, PerceptionError
+from dough_cli.geometry import goal_state
 from dough_cli.recording import SessionWriter, read_episodes, read_transitions
 from dough_cli.types import RollAction
 
@@ -93,9 +95,16 @@ def test_alpha_comes_from_the_episode_generator_both_ways():
 
 
 def test_reaching_the_goal_terminates_and_the_step_cap_truncates():
-    with make_roll_env(dough="A", goal="1in", configs=CONFIGS) as short:
+    # gym.make refuses a goal shorter than the ball before any work (env.setup.check_goal_length) ...
+    with pytest.raises(ConfigError, match="not longer than a fresh ball"):
+        make_roll_env(dough="A", goal="1in", configs=CONFIGS)
+    # ... and an environment built around one all the same ends its episode at once: nothing to roll
+    dough = load_config(DoughConfig, CONFIGS / "doughs" / "A.yaml")
+    world = make_backend(SimBackendConfig(), dough, ActionBounds(), WorkspaceConfig())
+    goal = goal_state(0.0254, dough.volume_m3)
+    with DoughRollEnv(world, ActionBounds(), WorkspaceConfig(), goal=goal) as short:
         _, info = short.reset(seed=0)
-        assert info["end_reason"] == "overshot"  # a goal shorter than the ball: nothing to roll
+        assert info["end_reason"] == "overshot"
         with pytest.raises(OutOfOrderError, match="overshot"):
             short.step(np.array([0.5, 0.5]))
     with make_roll_env(dough="A", goal="10in", configs=CONFIGS) as env:

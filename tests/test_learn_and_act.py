@@ -14,7 +14,9 @@ from dough_cli.cli.app import app
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
 from dough_cli.config.planning import CEMPlannerConfig, HeuristicPlannerConfig, RollConfig
 from dough_cli.dynamics import PolynomialDynamics
-from dough_cli.env import ENDINGS, make_env
+from dough_cli.env import ENDINGS, DoughRollEnv, make_env
+from dough_cli.errors import ConfigError
+from dough_cli.geometry import goal_state
 from dough_cli.loop import run_episode
 from dough_cli.policies import NO_MODEL, InitialModel, make_policy, refit
 from dough_cli.recording import read_transitions
@@ -122,7 +124,16 @@ def test_episode_is_deterministic_and_ends_for_a_stated_reason(dough_a):
 
 
 def test_a_goal_shorter_than_the_ball_ends_as_overshot_without_rolling(dough_a):
-    episode = _episode(dough_a, RollConfig(planner=HeuristicPlannerConfig()), 1.0, seed=0)
+    heuristic = RollConfig(planner=HeuristicPlannerConfig())
+    # make_env refuses such a goal before any work (env.setup.check_goal_length) ...
+    with pytest.raises(ConfigError, match="not longer than a fresh ball"):
+        _episode(dough_a, heuristic, 1.0, seed=0)
+    # ... and an environment built around one all the same ends the episode at once
+    bounds, workspace = ActionBounds(), WorkspaceConfig()
+    backend = make_backend(SimBackendConfig(), dough_a, bounds, workspace)
+    goal = goal_state(1.0 * 0.0254, dough_a.volume_m3)
+    with DoughRollEnv(backend, bounds, workspace, goal=goal) as env:
+        episode = run_episode(env, make_policy(heuristic, bounds, NO_MODEL), seed=0)
     assert episode.result.reason == "overshot" and episode.result.steps == 0 and not episode.result.reached
 
 

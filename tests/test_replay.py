@@ -78,12 +78,14 @@ def test_replay_needs_the_frames_and_the_right_dough(tmp_path):
         make_backend(ReplayBackendConfig(session=session), dough_c, BOUNDS, WS)
 
 
-def test_the_hardware_kind_says_it_is_not_there_yet():
-    from dough_cli.config import HardwareBackendConfig
-    from dough_cli.errors import ConfigError
+def test_the_hardware_kind_builds_the_rig_backend_and_a_dry_run_connects_to_nothing():
+    from dough_cli.backends.hardware import HardwareBackend
+    from dough_cli.config.backend import BackendConfig
+    from dough_cli.config.project import load_named
 
-    with pytest.raises(ConfigError, match="no rig drivers yet"):
-        make_backend(HardwareBackendConfig(rig=Path("configs/rig.yaml")), DOUGH, BOUNDS, WS)
+    cfg = load_named(BackendConfig, "backends", "rig", CONFIGS, ("dry_run=true",))
+    with make_backend(cfg, DOUGH, BOUNDS, WS) as backend:
+        assert isinstance(backend, HardwareBackend) and backend.dry_run
 
 
 def test_reset_finds_the_initialisation_recorded_with_that_seed(tmp_path):

@@ -28,18 +28,9 @@ def make_backend(
 
         return ReplayBackend(cfg, dough, bounds, workspace)
     if cfg.kind == "hardware":
-        import importlib.util
+        # The SDKs load when a device is built (hardware/sdk.py); a missing one is a one-line
+        # ConfigError with the install command there. A dry run needs none of them.
+        from .hardware import HardwareBackend
 
-        if importlib.util.find_spec(f"{__package__}.hardware") is None:
-            raise ConfigError(
-                "backend.kind=hardware: this version has no rig drivers yet; use kind sim or replay"
-            )
-        try:
-            from .hardware import HardwareBackend
-        except ImportError as exc:
-            raise ConfigError(
-                f"backend.kind=hardware: the rig drivers are not available ({exc}); install the extra: "
-                "pip install -e '.[hardware]'"
-            ) from None
         return HardwareBackend(cfg, dough, bounds, workspace)
     raise ConfigError(f"backend.kind: unknown kind {cfg.kind!r}; use sim, replay or hardware")

@@ -10,7 +10,7 @@ import typer
 
 from .. import __version__
 from ..errors import EXIT_CODES
-from . import calibrate, collect, compare, replay, report, roll, train
+from . import calibrate, collect, compare, replay, report, rig, roll, train
 
 
 def _exit_codes() -> str:
@@ -60,6 +60,7 @@ def _register() -> None:
     app.command("compare", help=compare.HELP)(compare.command)
     app.command("replay", help=replay.HELP)(replay.command)
     app.command("report", help=report.HELP)(report.command)
+    app.add_typer(rig.app, name="rig", help=rig.HELP)
 
 
 _register()

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from ..backends.hardware.dry_run import DRY_RUN_FOLDER, load_backend
 from ..config import DoughConfig
 from ..config.project import load_named
 from ..errors import ConfigError
@@ -45,6 +46,23 @@ def command(
             "--config", "-c", metavar="PATH", help="Calibration config (default: CONFIGS/calibration.yaml)."
         ),
     ] = None,
+    backend: Annotated[
+        Path | None,
+        typer.Option(
+            "--backend",
+            metavar="NAME|PATH",
+            help="Backend file (a name in CONFIGS/backends/ or a path) in place of the calibration "
+            "config's: the rig presses the band onto the indenter on its Axia80.",
+        ),
+    ] = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="With a rig file as --backend: simulate, print the rig commands, connect to nothing; "
+            "results go to DATA/dry-run/calibration/.",
+        ),
+    ] = False,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),
@@ -52,7 +70,11 @@ def command(
     if force_model == bool(dough):
         raise ConfigError("give exactly one of --force-model (fit the force model) or --dough NAME (palpate)")
     cfg = load_calibration_config(configs, config, overrides)
-    out_dir = data / "calibration"
+    if backend is not None:
+        cfg = cfg.model_copy(update={"backend": load_backend(backend, configs, dry_run)})
+    elif dry_run:
+        raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
+    out_dir = (data / DRY_RUN_FOLDER if dry_run else data) / "calibration"
     if force_model:
         # The indenter needs no dough, but a sim world is built around one.
         dough_cfg = load_named(DoughConfig, "doughs", "A", configs)

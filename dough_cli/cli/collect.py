@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from ..backends.hardware.dry_run import DRY_RUN_FOLDER, load_backend
 from ..collect import CollectProgress, collect, default_session_name, resume_target
 from ..config.collect import load_collect_config
 from ..config.project import available_names, resolve_config
@@ -65,6 +66,22 @@ def command(
             "with; a cut-off last row is repaired first.",
         ),
     ] = None,
+    backend: Annotated[
+        Path | None,
+        typer.Option(
+            "--backend",
+            metavar="PATH",
+            help="Backend file (a name in CONFIGS/backends/ or a path) in place of the collect config's.",
+        ),
+    ] = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="With a rig file as --backend: simulate the frames and print the rig commands of every "
+            "roll after the same checks; connects to nothing. Sessions go to DATA/dry-run/.",
+        ),
+    ] = False,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),
@@ -76,6 +93,8 @@ def command(
             "--seed": seed,
             "--session": session,
             "--set": overrides,
+            "--backend": backend,
+            "--dry-run": dry_run or None,
         }
         given = [flag for flag, value in options.items() if value is not None and value != []]
         if given:
@@ -96,7 +115,12 @@ def command(
         )
         extra = ([f"dough={dough}"] if dough else []) + ([f"seed={seed}"] if seed is not None else [])
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + list(overrides or []))
-        data_root, name = data, session or default_session_name(cfg)
+        if backend is not None:
+            cfg = cfg.model_copy(update={"backend": load_backend(backend, configs, dry_run)})
+        elif dry_run:
+            raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
+        data_root = data / DRY_RUN_FOLDER if dry_run else data
+        name = session or default_session_name(cfg)
 
     with report_to(lambda line: typer.echo(line, err=True)), progress_bar() as bar:
         task = bar.add_task(f"{name}", total=cfg.protocol.total)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import functools
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, TypeVar
@@ -18,7 +20,8 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from ..errors import DoughError
+from ..errors import DataError, DoughError
+from ..units import short_text
 
 F = TypeVar("F", bound=Callable[..., object])
 
@@ -76,9 +79,40 @@ def fail(exc: DoughError) -> typer.Exit:
     return typer.Exit(code=exc.exit_code)
 
 
+# What to do about the file-system errors a run meets most (errno -> advice after the OS's reason).
+_OS_ADVICE = {
+    errno.ENOSPC: "free some space or write elsewhere (--data, --results, --output), and rerun",
+    errno.EDQUOT: "free some space or write elsewhere (--data, --results, --output), and rerun",
+    errno.EROFS: "write elsewhere (--data, --results, --output)",
+    errno.EACCES: "check the permissions of the file and its folder",
+    errno.EPERM: "check the permissions of the file and its folder",
+    errno.EISDIR: "a folder is in the way; give the path of a file",
+    errno.ENOTDIR: "a file is in the way where a folder is needed",
+    errno.ENAMETOOLONG: "use a shorter path",
+    errno.EIO: "the device reported an I/O error; check the disk",
+}
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for an error of the operating system: the path(s) it names, its reason, what to do.
+    E.g. "data/sim/A/A-s0: Read-only file system; write elsewhere (--data, --results, --output)"."""
+    paths = [short_text(os.fsdecode(p), 200) for p in (exc.filename, exc.filename2) if p is not None]
+    where = " -> ".join(paths)
+    reason = exc.strerror or short_text(str(exc) or type(exc).__name__, 200)
+    advice = _OS_ADVICE.get(exc.errno) if exc.errno is not None else None
+    return (f"{where}: " if where else "") + reason + (f"; {advice}" if advice else "")
+
+
+class FileSystemError(DataError):
+    """An OSError (permission, full disk, read-only file system, missing folder) as a DataError:
+    exit code 3, the path and the OS's reason, one line."""
+
+
 def handles_errors(command: F) -> F:
-    """Wrap a command so a DoughError ends it with one line and its exit code, no traceback.
-    Other exceptions are bugs and keep their traceback."""
+    """Wrap a command so that every error a user or the machine can cause ends it with one line on
+    stderr and an exit code from `errors.py`, no traceback: a DoughError with its own code, an
+    OSError (the file system's: permissions, full disk, read-only, ...) as data (3), running out of
+    memory as other (1). Other exceptions are bugs and keep their traceback."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
@@ -86,5 +120,9 @@ def handles_errors(command: F) -> F:
             return command(*args, **kwargs)
         except DoughError as exc:
             raise fail(exc) from None
+        except OSError as exc:
+            raise fail(FileSystemError(os_error_message(exc))) from None
+        except MemoryError:
+            raise fail(DoughError("out of memory; ask for less (fewer trials, rolls or frames)")) from None
 
     return wrapper  # type: ignore[return-value]

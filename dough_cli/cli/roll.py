@@ -8,9 +8,11 @@ from typing import Annotated, Literal
 
 import typer
 
+from ..backends.hardware.dry_run import DRY_RUN_FOLDER
 from ..config.planning import load_roll_config
 from ..config.project import resolve_config
 from ..loop import StepRecord
+from ..policies import needs_model
 from ..recording import session_path
 from ..recording.lock import report_to
 from ..rolling import load_roll_job, roll
@@ -101,9 +103,20 @@ def command(
     backend: Annotated[
         Path | None,
         typer.Option(
-            "--backend", metavar="PATH", help="Backend config YAML (default: the simulator's defaults)."
+            "--backend",
+            metavar="NAME|PATH",
+            help="Backend file: a name in CONFIGS/backends/ (sim, replay, rig) or a path (default: the "
+            "simulator's defaults).",
         ),
     ] = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="With a rig file as --backend: simulate the frames and print the rig commands of every "
+            "step after the same checks; connects to nothing. The session goes to RESULTS/dry-run/.",
+        ),
+    ] = False,
     seed: Annotated[int, typer.Option("--seed", min=0, help="The episode's one seed.")] = 0,
     session: Annotated[
         str | None,
@@ -120,11 +133,15 @@ def command(
     roll_path = config if config is not None else resolve_config("roll", "default", configs)
     job = load_roll_job(
         goal_length=goal_length, dough=dough, roll=load_roll_config(roll_path, planner, refit, overrides),
-        backend=backend, configs_dir=configs, seed=seed, data_root=data, results_root=results,
+        backend=backend, dry_run=dry_run, configs_dir=configs, seed=seed, data_root=data,
+        results_root=results / DRY_RUN_FOLDER if dry_run else results,
         session=session, init=init, model=model, stiffness=stiffness,
     )  # fmt: skip
     r_cfg = job.roll
-    mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
+    if not needs_model(r_cfg):
+        mode = "it plans without a model"
+    else:
+        mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
     parent = session_path(job.results_root, job.backend.kind, job.dough.name, "x").parent
     before = _folders(parent)
     steps = []

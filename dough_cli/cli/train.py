@@ -37,11 +37,17 @@ def command(
         ),
     ] = None,
     kfold: Annotated[
-        int, typer.Option("--kfold", min=2, help="Folds of whole initialisations for the one-step error.")
+        int,
+        typer.Option(
+            "--kfold", min=2, max=1000, help="Folds of whole initialisations for the one-step error."
+        ),
     ] = 5,
     degree: Annotated[int, typer.Option("--degree", min=1, max=4, help="Polynomial degree (paper: 2).")] = 2,
     seed: Annotated[
-        int, typer.Option("--seed", min=0, help="Seed of the shuffle of initialisations into folds.")
+        int,
+        typer.Option(
+            "--seed", min=0, max=2**32 - 1, help="Seed of the shuffle of initialisations into folds (< 2^32)."
+        ),
     ] = 0,
 ) -> None:
     check_name("dough", dough)

@@ -7,8 +7,18 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
+from ..units import MAX_LENGTH_M
 from .base import Frozen
 from .camera import CameraConfig
+from .rig_hardware import (
+    ArmConfig,
+    CameraCalibrationConfig,
+    EnvelopeConfig,
+    ForceSensorConfig,
+    GripperConfig,
+    OperatorConfig,
+    RealSenseConfig,
+)
 from .sim import BandConfig, SimNumerics, SimVariation
 
 
@@ -21,7 +31,7 @@ class SimBackendConfig(Frozen):
     press_speed: float = Field(0.010, gt=0, description="hand speed pressing down (m/s)")
     roll_speed: float = Field(0.030, gt=0, description="hand speed rolling (m/s)")
     indenter_radius: float = Field(
-        0.015, gt=0, description="the rigid hemispherical indenter (paper: 30 mm), m"
+        0.015, gt=0, le=MAX_LENGTH_M, description="the rigid hemispherical indenter (paper: 30 mm), m"
     )
     force_sensor_noise: float = Field(0.02, ge=0, description="force sensor noise std (Axia80-like), N")
 
@@ -32,8 +42,19 @@ class ReplayBackendConfig(Frozen):
 
 
 class HardwareBackendConfig(Frozen):
+    """The real rig (UR5, Robotiq 2F-85, SR305, Axia80): configs/backends/rig.yaml, docs/hardware.md.
+    `dry_run` drives `dry_run_sim` for the frames and prints the rig commands; it connects to nothing."""
+
     kind: Literal["hardware"] = "hardware"
-    rig: Path = Field(..., description="rig description (hosts, calibration, envelope)")
+    arm: ArmConfig
+    gripper: GripperConfig
+    camera: RealSenseConfig
+    force: ForceSensorConfig | None = Field(None, description="the Axia80 under the indenter (optional)")
+    envelope: EnvelopeConfig
+    camera_calibration: CameraCalibrationConfig = Field(default_factory=CameraCalibrationConfig)
+    operator: OperatorConfig = Field(default_factory=OperatorConfig)
+    dry_run: bool = Field(False, description="simulate the frames, print the commands, connect to nothing")
+    dry_run_sim: SimBackendConfig = Field(default_factory=SimBackendConfig)
 
 
 BackendConfig = Annotated[

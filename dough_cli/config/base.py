@@ -1,39 +1,198 @@
-"""Loading YAML into frozen pydantic models, with `--set key.path=value` overrides and one-line errors."""
+"""Loading YAML into frozen pydantic models, with `--set key.path=value` overrides and one-line errors.
+
+Config files are data from outside, so reading one is bounded: at most `MAX_CONFIG_BYTES` of UTF-8,
+at most `MAX_CONFIG_VALUES` values once YAML aliases are expanded (an alias bomb of a few hundred
+bytes can stand for billions), nested at most `MAX_CONFIG_DEPTH` deep, and no alias may contain
+itself. Every model refuses infinities, NaN and booleans given for numbers (`rolls_per_init: true`
+is not 1), and every message shows at most `units.SHOWN_CHARS` of a value.
+"""
 
 from __future__ import annotations
 
+import types
 from pathlib import Path
-from typing import Any, TypeVar, get_args
+from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError, model_validator
 
 from ..errors import ConfigError
+from ..units import SHOWN_CHARS as SHOWN
+from ..units import short_repr, short_text
 
 M = TypeVar("M", bound=BaseModel)
 
+MAX_CONFIG_BYTES = 1 << 20  # 1 MiB; the largest committed config is about 3 KB
+MAX_CONFIG_VALUES = 100_000  # scalars, lists and mappings, counting every expansion of an alias
+MAX_CONFIG_DEPTH = 32  # the deepest committed config nests 4 levels
+MAX_OVERRIDE_CHARS = 10_000  # one --set KEY.PATH=VALUE
+MAX_SEED = 2**63 - 1  # seeds are written to CSV columns that readers hold as signed 64-bit integers
+
+
+def _numeric_only(annotation: Any) -> bool:
+    """Whether a field of this type holds only numbers (int, float; optional; or a tuple or list of
+    them), so a boolean given for it is a mistake and not a value."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _numeric_only(get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        args = [a for a in get_args(annotation) if a is not type(None)]
+        return bool(args) and all(_numeric_only(a) for a in args)
+    if origin in (tuple, list):
+        args = [a for a in get_args(annotation) if a is not Ellipsis]
+        return bool(args) and all(_numeric_only(a) for a in args)
+    return annotation in (int, float)
+
+
+class _Boolean:
+    """Stands in for a boolean given for a number, so that the field's own validation fails at the
+    field's own location: "protocol.rolls_per_init: Input should be a valid integer (got true, a
+    boolean)". It has no __int__, __float__ or __index__ that pydantic could convert it with."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: bool):
+        self.value = value
+
+    def __repr__(self) -> str:
+        return f"{str(self.value).lower()}, a boolean"
+
+
+def _no_bool(value: Any) -> Any:
+    if isinstance(value, bool):
+        return _Boolean(value)
+    if isinstance(value, list | tuple) and any(isinstance(v, bool) for v in value):
+        return [_Boolean(v) if isinstance(v, bool) else v for v in value]
+    return value
+
 
 class Frozen(BaseModel):
-    """Base of every config model: immutable, and a typo in a field name is an error, not a default."""
+    """Base of every config model: immutable, and a typo in a field name is an error, not a default.
+    Numbers are finite (no .inf, .nan) and never booleans (pydantic would read true as 1)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_booleans_for_numbers(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        fields = cls.model_fields
+        out = None
+        for key, value in data.items():
+            field = fields.get(key) if isinstance(key, str) else None
+            if field is not None and _numeric_only(field.annotation):
+                checked = _no_bool(value)
+                if checked is not value:
+                    out = dict(data) if out is None else out
+                    out[key] = checked
+        return data if out is None else out
+
+
+class _TreeProblem(Exception):
+    pass
+
+
+def tree_problem(data: Any) -> str | None:
+    """Why `data` (parsed YAML) is too big to be a config, or None: more than MAX_CONFIG_VALUES values
+    with every alias expanded, nested deeper than MAX_CONFIG_DEPTH, or an alias inside itself. Takes
+    time in the number of distinct nodes (each alias is counted once, by its expanded size)."""
+    known: dict[int, tuple[int, int]] = {}  # id -> (expanded size, height) of a finished node
+    open_nodes: set[int] = set()
+
+    def size(node: Any, depth: int) -> tuple[int, int]:
+        if not isinstance(node, dict | list):
+            return 1, 0
+        key = id(node)
+        if key in open_nodes:
+            raise _TreeProblem(
+                "a YAML alias refers to a list or mapping that contains it; a config is a tree"
+            )
+        if key not in known:
+            if depth > MAX_CONFIG_DEPTH:
+                raise _TreeProblem(f"nested deeper than {MAX_CONFIG_DEPTH} levels")
+            open_nodes.add(key)
+            total, height = 1 + (len(node) if isinstance(node, dict) else 0), 0
+            for child in node.values() if isinstance(node, dict) else node:
+                n, h = size(child, depth + 1)
+                total, height = total + n, max(height, h + 1)
+                if total > MAX_CONFIG_VALUES:
+                    raise _TreeProblem(
+                        f"holds more than {MAX_CONFIG_VALUES} values once its YAML aliases are "
+                        "expanded; a config is small (is an alias repeated inside another?)"
+                    )
+            open_nodes.discard(key)
+            known[key] = (total, height)
+        total, height = known[key]
+        if depth + height > MAX_CONFIG_DEPTH:  # an alias can hang a deep node deeper still
+            raise _TreeProblem(f"nested deeper than {MAX_CONFIG_DEPTH} levels")
+        return total, height
+
+    try:
+        size(data, 0)
+    except _TreeProblem as exc:
+        return str(exc)
+    return None
+
+
+def _parse_yaml(text: str) -> Any:
+    """yaml.safe_load; its exceptions pass through (the callers word them)."""
+    return yaml.safe_load(text)
+
+
+def is_file(path: Path) -> bool:
+    """Path.is_file that says False, not raises, for a name the OS cannot even look up (too long,
+    a NUL byte in it)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
-    """Read a YAML mapping with `safe_load`; any problem becomes a ConfigError naming the file."""
+    """Read a YAML mapping with `safe_load`; any problem becomes a ConfigError naming the file:
+    missing, unreadable, larger than MAX_CONFIG_BYTES, not UTF-8, not YAML, too big once its aliases
+    are expanded (`tree_problem`), or not a mapping."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found; check the path (configs live under configs/)")
+    if not is_file(path):
+        raise ConfigError(
+            f"{short_text(str(path), 200)}: config file not found; check the path "
+            "(configs live under configs/)"
+        )
     try:
-        data = yaml.safe_load(path.read_text())
+        with open(path, "rb") as f:
+            raw = f.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the config file ({exc.strerror or exc})") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(
+            f"{path}: larger than {MAX_CONFIG_BYTES // 1024} KiB; a config file is a few KB of YAML"
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start : exc.start + 1]!r}); "
+            "save the file as UTF-8"
+        ) from None
+    try:
+        data = _parse_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(
-            f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)}); fix the syntax"
+            f"{path}{where}: not valid YAML ({short_text(getattr(exc, 'problem', None) or exc)}); "
+            "fix the syntax"
         ) from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not a usable config (nested too deeply for the YAML reader)") from None
+    except Exception as exc:  # noqa: BLE001 - e.g. a 5000-digit integer or the date 2001-13-45
+        raise ConfigError(f"{path}: not valid YAML ({short_text(exc)}); fix the value") from None
     if data is None:
         data = {}
+    problem = tree_problem(data)
+    if problem is not None:
+        raise ConfigError(f"{path}: {problem}")
     if not isinstance(data, dict):
         raise ConfigError(
             f"{path}: expected a mapping of fields at the top level, found {type(data).__name__}"
@@ -44,16 +203,22 @@ def read_yaml(path: Path) -> dict[str, Any]:
 def parse_override(text: str) -> tuple[list[str], Any]:
     """`"camera.noise_std=0.001"` -> (["camera", "noise_std"], 0.001). The value is parsed as YAML so
     numbers, booleans and lists keep their types."""
+    shown = short_repr(text)
+    if len(text) > MAX_OVERRIDE_CHARS:
+        raise ConfigError(f"--set {shown}: longer than {MAX_OVERRIDE_CHARS} characters")
     if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected key.path=value, e.g. --set protocol.rolls_per_init=50")
+        raise ConfigError(f"--set {shown}: expected key.path=value, e.g. --set protocol.rolls_per_init=50")
     key, _, raw = text.partition("=")
     parts = [p for p in key.strip().split(".") if p]
     if not parts:
-        raise ConfigError(f"--set {text!r}: the key before '=' is empty")
+        raise ConfigError(f"--set {shown}: the key before '=' is empty")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
+        value = _parse_yaml(raw) if raw.strip() else ""
+    except Exception:  # noqa: BLE001 - not YAML (or a value YAML cannot build): the text itself
         value = raw
+    problem = tree_problem(value)
+    if problem is not None:
+        raise ConfigError(f"--set {shown}: the value {problem}")
     return parts, value
 
 
@@ -70,7 +235,9 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]
             if child is None:
                 child = node[part] = {}
             if not isinstance(child, dict):
-                raise ConfigError(f"--set {text!r}: {part!r} is a value, not a group of fields")
+                raise ConfigError(
+                    f"--set {short_repr(text)}: {short_repr(part)} is a value, not a group of fields"
+                )
             node = child
         node[parts[-1]] = value
     return out
@@ -105,8 +272,11 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
     the fields allowed there), and how many more problems there are."""
     errors = exc.errors()
     first = errors[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    loc = ".".join(short_text(str(p), 40) for p in first["loc"])
     msg = first["msg"]
+    if first["type"] == "value_error" and msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]  # our validators' own words need no prefix
+    msg = short_text(msg, 3 * SHOWN)
     if first["type"] == "extra_forbidden":
         allowed = allowed_fields(model, tuple(first["loc"]))
         msg = "unknown field" + (f"; allowed: {', '.join(allowed)}" if allowed else " (check its spelling)")
@@ -116,10 +286,11 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
     shown = (
         ""
         if first["type"] in ("missing", "extra_forbidden") or isinstance(given, dict)
-        else f" (got {given!r})"
+        else f" (got {short_repr(given)})"
     )
     more = f" [+{len(errors) - 1} more]" if len(errors) > 1 else ""
-    return f"{source}: {loc}: {msg}{shown}{more}"
+    where = f"{loc}: " if loc else ""  # a check across fields (a model validator) has no field
+    return f"{source}: {where}{msg}{shown}{more}"
 
 
 def validate(model: type[M] | Any, data: dict[str, Any], source: str) -> M:

@@ -2,46 +2,79 @@
 
 from __future__ import annotations
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
+from ..units import MAX_LENGTH_M
 from .backend import BackendConfig, SimBackendConfig
-from .base import Frozen
-from .rig import ActionBounds, WorkspaceConfig
+from .base import MAX_SEED, Frozen
+from .rig import ActionBounds, WorkspaceConfig, rig_problem
+
+MAX_GRID_POINTS = 100  # band lengths or depths of the indenter grid
+MAX_REPEATS = 100  # presses per grid point, or balls palpated
+MAX_PRESSES = 10_000  # press steps of one palpation (max_depth / step)
 
 
 class ForceGrid(Frozen):
     """The hand presses the band onto the rigid 30 mm hemispherical indenter at every (ell, delta)."""
 
     ells: tuple[float, ...] = Field(
-        (0.04, 0.05, 0.06, 0.07, 0.08), min_length=2, description="band lengths (stretch states), m"
+        (0.04, 0.05, 0.06, 0.07, 0.08),
+        min_length=2,
+        max_length=MAX_GRID_POINTS,
+        description="band lengths (stretch states), m; each at most bounds.ell_max",
     )
     deltas: tuple[float, ...] = Field(
         (0.0025, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.025, 0.03, 0.035, 0.04),
         min_length=3,
+        max_length=MAX_GRID_POINTS,
         description="indentation depths past first contact, m",
     )
-    repeats: int = Field(2, ge=1, description="presses per grid point (the sensor is noisy)")
-    indenter_radius: float = Field(0.015, gt=0, description="indenter radius (paper: 30 mm diameter), m")
+    repeats: int = Field(2, ge=1, le=MAX_REPEATS, description="presses per grid point (the sensor is noisy)")
+    indenter_radius: float = Field(
+        0.015, gt=0, le=MAX_LENGTH_M, description="indenter radius (paper: 30 mm diameter), m"
+    )
 
     @field_validator("ells", "deltas")
     @classmethod
     def _positive_increasing(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if any(x <= 0 for x in v) or list(v) != sorted(set(v)):
             raise ValueError("must be positive and strictly increasing")
+        if v[-1] > MAX_LENGTH_M:
+            raise ValueError(f"must be at most {MAX_LENGTH_M:g} m")
         return v
 
 
 class PalpationProtocol(Frozen):
     """Press deeper by `step` until the camera sees the top deflect by `threshold` (paper Sec. IV-G)."""
 
-    ell: float = Field(0.06, gt=0, description="band length while palpating, m")
-    step: float = Field(0.0005, gt=0, description="press depth increment, m")
-    max_depth: float = Field(0.02, gt=0, description="give up past this press depth, m")
-    threshold: float = Field(
-        0.001, gt=0, description="deflection the camera must see, m (several times the noise of h)"
+    ell: float = Field(0.06, gt=0, le=MAX_LENGTH_M, description="band length while palpating, m")
+    step: float = Field(0.0005, gt=0, le=MAX_LENGTH_M, description="press depth increment, m")
+    max_depth: float = Field(
+        0.02,
+        gt=0,
+        le=MAX_LENGTH_M,
+        description=f"give up past this press depth, m (at most {MAX_PRESSES} steps: max_depth / step)",
     )
-    repeats: int = Field(5, ge=1, description="fresh balls palpated; the estimate is their mean")
-    seed: int = Field(0, ge=0, description="seed of the first ball; the others are its SeedSequence children")
+    threshold: float = Field(
+        0.001,
+        gt=0,
+        le=MAX_LENGTH_M,
+        description="deflection the camera must see, m (several times the noise of h)",
+    )
+    repeats: int = Field(
+        5, ge=1, le=MAX_REPEATS, description="fresh balls palpated; the estimate is their mean"
+    )
+    seed: int = Field(
+        0, ge=0, le=MAX_SEED, description="seed of the first ball; the others are its SeedSequence children"
+    )
+
+    @model_validator(mode="after")
+    def _presses_bounded(self) -> PalpationProtocol:
+        if self.max_depth / self.step > MAX_PRESSES:
+            raise ValueError(
+                f"max_depth / step = {self.max_depth / self.step:.3g} presses per ball; at most {MAX_PRESSES}"
+            )
+        return self
 
 
 class CalibrationConfig(Frozen):
@@ -50,3 +83,15 @@ class CalibrationConfig(Frozen):
     backend: BackendConfig = Field(default_factory=SimBackendConfig)
     bounds: ActionBounds = Field(default_factory=ActionBounds)
     workspace: WorkspaceConfig = Field(default_factory=WorkspaceConfig)
+
+    @model_validator(mode="after")
+    def _fits_the_hand(self) -> CalibrationConfig:
+        problem = rig_problem(self.bounds, self.workspace)
+        if problem is not None:
+            raise ValueError(problem)
+        ell_max = self.bounds.ell_max
+        if self.force.ells[-1] > ell_max:
+            raise ValueError(f"force.ells reach {self.force.ells[-1]} m, beyond bounds.ell_max ({ell_max} m)")
+        if self.palpation.ell > ell_max:
+            raise ValueError(f"palpation.ell ({self.palpation.ell} m) is beyond bounds.ell_max ({ell_max} m)")
+        return self

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
+from ..recording.schema import MAX_FRAME_SIDE_PX
+from ..units import MAX_LENGTH_M
 from .base import Frozen
 
 
@@ -21,8 +23,8 @@ class CameraConfig(Frozen):
     degrees) a round log reads 7 % narrower than it is, at 5 about 2 %.
     """
 
-    width: int = Field(640, gt=0)
-    height: int = Field(480, gt=0)
+    width: int = Field(640, gt=0, le=MAX_FRAME_SIDE_PX, description=f"pixels (at most {MAX_FRAME_SIDE_PX})")
+    height: int = Field(480, gt=0, le=MAX_FRAME_SIDE_PX, description=f"pixels (at most {MAX_FRAME_SIDE_PX})")
     fx: float = Field(474.3, gt=0, description="focal length in pixels (x)")
     fy: float = Field(471.0, gt=0, description="focal length in pixels (y)")
     cx: float = Field(319.5, description="principal point x (pixels)")
@@ -32,8 +34,8 @@ class CameraConfig(Frozen):
         (0.45, 0.0, 0.0), description="point on the optical axis, world m"
     )
     depth_scale: float = Field(0.000125, gt=0, description="metres per raw depth unit")
-    min_range: float = Field(0.2, gt=0, description="nearest valid depth (m)")
-    max_range: float = Field(1.5, gt=0, description="farthest valid depth (m)")
+    min_range: float = Field(0.2, gt=0, le=MAX_LENGTH_M, description="nearest valid depth (m)")
+    max_range: float = Field(1.5, gt=0, le=MAX_LENGTH_M, description="farthest valid depth (m)")
     noise_std: float = Field(0.0004, ge=0, description="depth noise at 0.5 m (m); grows with depth squared")
     invalid_fraction: float = Field(0.005, ge=0, le=0.5, description="share of pixels dropped at random")
     edge_invalid_slope: float = Field(
@@ -44,6 +46,9 @@ class CameraConfig(Frozen):
 
     @model_validator(mode="after")
     def _range_order(self) -> CameraConfig:
+        for name in ("position", "look_at"):
+            if any(abs(v) > MAX_LENGTH_M for v in getattr(self, name)):
+                raise ValueError(f"{name} must lie within +-{MAX_LENGTH_M:g} m of the robot base")
         if self.min_range >= self.max_range:
             raise ValueError("min_range must be below max_range")
         if self.position == self.look_at:

@@ -8,11 +8,19 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
+from ..recording.schema import MAX_FRAME_SIDE_PX
+from ..units import MAX_LENGTH_M
 from .backend import BackendConfig, SimBackendConfig
-from .base import Frozen
+from .base import MAX_SEED, Frozen
 from .dough import DoughConfig
 from .project import load_composed
-from .rig import ActionBounds, WorkspaceConfig
+from .rig import ActionBounds, WorkspaceConfig, rig_problem
+
+# Caps on what one session may ask for (a typo such as rolls_per_init=100000000 must not start a
+# collect that fills the disk with frames).
+MAX_INITIALISATIONS = 1000
+MAX_ROLLS_PER_INIT = 10_000
+MAX_TRANSITIONS = 100_000  # about 35 min of simulated rolls; the paper's sessions hold 600
 
 
 class RestartRule(Frozen):
@@ -20,12 +28,17 @@ class RestartRule(Frozen):
     substantially". Made concrete: after each roll, restart when the length grew by less than
     `min_gain` over the last `window` rolls, or once the log is longer than `max_length`."""
 
-    window: int = Field(10, ge=1, description="rolls over which the length gain is measured")
+    window: int = Field(
+        10, ge=1, le=MAX_ROLLS_PER_INIT, description="rolls over which the length gain is measured"
+    )
     min_gain: float = Field(
-        0.002, ge=0, description="restart when l grew by less than this over the last `window` rolls (m)"
+        0.002,
+        ge=0,
+        le=MAX_LENGTH_M,
+        description="restart when l grew by less than this over the last `window` rolls (m)",
     )
     max_length: float | None = Field(
-        0.3048, gt=0, description="restart once l exceeds this (m); null: no limit"
+        0.3048, gt=0, le=MAX_LENGTH_M, description="restart once l exceeds this (m); null: no limit"
     )
 
 
@@ -34,10 +47,24 @@ class ProtocolConfig(Frozen):
     ball) runs at most `rolls_per_init` rolls; when one ends early, further initialisations make up
     the total, up to `max_initialisations`."""
 
-    initialisations: int = Field(..., ge=1, description="planned number of fresh balls")
-    rolls_per_init: int = Field(..., ge=1, description="most rolls from one ball")
+    initialisations: int = Field(
+        ...,
+        ge=1,
+        le=MAX_INITIALISATIONS,
+        description=f"planned number of fresh balls (at most {MAX_INITIALISATIONS})",
+    )
+    rolls_per_init: int = Field(
+        ...,
+        ge=1,
+        le=MAX_ROLLS_PER_INIT,
+        description=f"most rolls from one ball (at most {MAX_ROLLS_PER_INIT}: a ball stalls within a few "
+        "hundred rolls; the paper rolled 150)",
+    )
     max_initialisations: int | None = Field(
-        None, ge=1, description="give up past this many balls; null: 10 x initialisations"
+        None,
+        ge=1,
+        le=10 * MAX_INITIALISATIONS,
+        description="give up past this many balls; null: 10 x initialisations",
     )
     restart: RestartRule = Field(default_factory=RestartRule)
 
@@ -54,6 +81,11 @@ class ProtocolConfig(Frozen):
     def _limit_covers_plan(self) -> ProtocolConfig:
         if self.max_initialisations is not None and self.max_initialisations < self.initialisations:
             raise ValueError("max_initialisations must be at least initialisations")
+        if self.total > MAX_TRANSITIONS:
+            raise ValueError(
+                f"initialisations x rolls_per_init = {self.total} transitions; at most {MAX_TRANSITIONS} "
+                "(the paper used 600; this many is half an hour of simulation and 2 GB of frames)"
+            )
         return self
 
 
@@ -61,9 +93,16 @@ class FramePolicy(Frozen):
     """Which depth frames a session keeps. Frame k of an initialisation is the one its k-th state was
     perceived from (k = 0: the fresh ball)."""
 
-    every: int = Field(1, ge=0, description="keep frames whose index is a multiple of this; 0 keeps none")
+    every: int = Field(
+        1,
+        ge=0,
+        le=MAX_ROLLS_PER_INIT,
+        description="keep frames whose index is a multiple of this; 0 keeps none",
+    )
     crop: bool = Field(True, description="cut each frame to the dough's pixels plus margin_px")
-    margin_px: int = Field(24, ge=0, description="pixels of table kept around the dough's pixels")
+    margin_px: int = Field(
+        24, ge=0, le=MAX_FRAME_SIDE_PX, description="pixels of table kept around the dough's pixels"
+    )
 
 
 class CollectConfig(Frozen):
@@ -73,9 +112,18 @@ class CollectConfig(Frozen):
     bounds: ActionBounds = Field(default_factory=ActionBounds)
     workspace: WorkspaceConfig = Field(default_factory=WorkspaceConfig)
     backend: BackendConfig = Field(default_factory=SimBackendConfig)
-    seed: int = Field(0, ge=0, description="the session seed; initialisations get SeedSequence children")
+    seed: int = Field(
+        0, ge=0, le=MAX_SEED, description="the session seed; initialisations get SeedSequence children"
+    )
     protocol: ProtocolConfig
     frames: FramePolicy = Field(default_factory=FramePolicy)
+
+    @model_validator(mode="after")
+    def _rig_fits(self) -> CollectConfig:
+        problem = rig_problem(self.bounds, self.workspace, self.dough.ball_diameter_m)
+        if problem is not None:
+            raise ValueError(f"{problem} (dough {self.dough.name})")
+        return self
 
 
 # Fields a collect file may give by name ("A" -> configs/doughs/A.yaml, "actions" -> configs/actions.yaml)

@@ -17,11 +17,19 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from ..errors import ConfigError
+from ..units import short_repr
 from .backend import BackendConfig, SimBackendConfig
-from .base import Frozen, apply_overrides, read_yaml, validate
+from .base import MAX_SEED, Frozen, apply_overrides, read_yaml, validate
 from .planning import PlannerConfig
 from .project import resolve_config
-from .rig import ActionBounds, WorkspaceConfig
+from .rig import ActionBounds, WorkspaceConfig, rig_problem
+
+# Caps on one experiment (a typo such as trials=1000000000 must be refused, not planned). Each trial
+# is an MPC episode of seconds to a minute; the paper ran 6 to 15 per goal.
+MAX_TRIALS = 1000  # per condition and goal
+MAX_CONDITIONS = 100
+MAX_GOALS = 20  # per condition
+MAX_PLANNED_TRIALS = 100_000  # conditions x goals x trials of one experiment
 
 # Labels and names end up in folder names and CSV fields: keep them plain.
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
@@ -45,13 +53,15 @@ class AlternateInit(Frozen):
     """Half the trials with each model, by trial parity (trial t uses alternate[t % len]); the paper's
     incorrect initialisation of dough B (5 rollouts with f_A, 5 with f_C)."""
 
-    alternate: list[str] = Field(..., min_length=2, description="model names, e.g. [A, C]")
+    alternate: list[str] = Field(
+        ..., min_length=2, max_length=MAX_CONDITIONS, description="model names, e.g. [A, C]"
+    )
 
     @model_validator(mode="after")
     def _plain_models(self) -> AlternateInit:
         for ref in self.alternate:
             if ref in (NO_MODEL, STIFFNESS_INIT):
-                raise ValueError(f"alternate lists trained models (e.g. [A, C]), not {ref!r}")
+                raise ValueError(f"alternate lists trained models (e.g. [A, C]), not {short_repr(ref)}")
         return self
 
 
@@ -72,14 +82,20 @@ class Condition(Frozen):
     overrides: dict[str, Any] = Field(
         default_factory=dict, description="RollConfig fields for this condition only (after the base's)"
     )
-    goals_in: list[float] = Field(..., min_length=1, description="goal log lengths in inches")
+    goals_in: list[float] = Field(
+        ...,
+        min_length=1,
+        max_length=MAX_GOALS,
+        description="goal log lengths in inches, each longer than a fresh ball of the dough and at most "
+        "the workspace's longest side (checked when the experiment is planned)",
+    )
 
     @model_validator(mode="after")
     def _goals(self) -> Condition:
         if any(not (g > 0) for g in self.goals_in):
-            raise ValueError(f"goals_in must be positive lengths in inches, got {self.goals_in}")
+            raise ValueError(f"goals_in must be positive lengths in inches, got {short_repr(self.goals_in)}")
         if len(set(self.goals_in)) != len(self.goals_in):
-            raise ValueError(f"goals_in lists a goal twice: {self.goals_in}")
+            raise ValueError(f"goals_in lists a goal twice: {short_repr(self.goals_in)}")
         return self
 
 
@@ -110,14 +126,19 @@ class CompareExperiment(Frozen):
     kind: Literal["compare"] = "compare"
     name: str = Field(..., pattern=NAME_PATTERN, description="results go to RESULTS/<name>/")
     description: str = ""
-    seed: int = Field(..., ge=0, description="the experiment's one seed")
-    trials: int = Field(..., ge=1, description="trials per condition and goal")
+    seed: int = Field(..., ge=0, le=MAX_SEED, description="the experiment's one seed")
+    trials: int = Field(
+        ...,
+        ge=1,
+        le=MAX_TRIALS,
+        description=f"trials per condition and goal (at most {MAX_TRIALS}; the paper ran 6 to 15)",
+    )
     roll: RollBase = Field(default_factory=RollBase)
     backend: BackendConfig = Field(default_factory=SimBackendConfig)
     bounds: ActionBounds = Field(default_factory=ActionBounds)
     workspace: WorkspaceConfig = Field(default_factory=WorkspaceConfig)
     stiffness: StiffnessInit = Field(default_factory=StiffnessInit)
-    conditions: list[Condition] = Field(..., min_length=1)
+    conditions: list[Condition] = Field(..., min_length=1, max_length=MAX_CONDITIONS)
     figure: CompareFigure = Field(default_factory=CompareFigure)
 
     @model_validator(mode="after")
@@ -128,6 +149,12 @@ class CompareExperiment(Frozen):
             if key in seen:
                 raise ValueError(f"two conditions are labelled {c.label!r} for dough {c.dough}")
             seen.add(key)
+        problem = rig_problem(self.bounds, self.workspace)
+        if problem is not None:
+            raise ValueError(problem)
+        planned = self.trials * sum(len(c.goals_in) for c in self.conditions)
+        if planned > MAX_PLANNED_TRIALS:
+            raise ValueError(f"conditions x goals x trials = {planned} trials; at most {MAX_PLANNED_TRIALS}")
         goal = self.figure.progression_goal_in
         if goal is not None and not any(goal in c.goals_in for c in self.conditions):
             raise ValueError(f"figure.progression_goal_in {goal} is not a goal of any condition")
@@ -149,8 +176,10 @@ class ActionsExperiment(Frozen):
     kind: Literal["actions"]
     name: str = Field(..., pattern=NAME_PATTERN)
     description: str = ""
-    doughs: list[str] = Field(..., min_length=1, description="one column of panels per dough")
-    series: list[ActionSeries] = Field(..., min_length=1)
+    doughs: list[str] = Field(
+        ..., min_length=1, max_length=MAX_CONDITIONS, description="one column of panels per dough"
+    )
+    series: list[ActionSeries] = Field(..., min_length=1, max_length=MAX_CONDITIONS)
     bins: int = Field(10, ge=2, le=100, description="bins of percent of steps to the goal")
     include_failed: bool = Field(
         False, description="also use trials that never reached the goal (progress then runs to the cap)"
@@ -177,7 +206,9 @@ def load_experiment(
     if kind == "actions":
         return validate(ActionsExperiment, data, source)
     if kind != "compare":
-        raise ConfigError(f"{source}: kind: unknown experiment kind {kind!r}; use compare or actions")
+        raise ConfigError(
+            f"{source}: kind: unknown experiment kind {short_repr(kind)}; use compare or actions"
+        )
     for field, (default, model) in _RIG_FILES.items():
         ref = data.get(field, default)
         if isinstance(ref, str):

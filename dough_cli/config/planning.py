@@ -11,7 +11,16 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
+from ..units import MAX_LENGTH_M
 from .base import Frozen, apply_overrides, read_yaml, validate
+
+# Caps on one episode's work: each is far past any setting that finishes (the paper: H = 10,
+# K = 100, M = 3, at most 150 steps), and keeps a typo from planning forever.
+MAX_HORIZON = 100  # Powell searches 2 H numbers per step
+MAX_STEPS = 10_000
+MAX_SAMPLES = 100_000  # CEM sequences per iteration
+MAX_ITERATIONS = 1000  # CEM refinements per step
+MAX_POWELL_ITER = 1_000_000
 
 
 class RandomPlannerConfig(Frozen):
@@ -34,8 +43,18 @@ class CEMPlannerConfig(Frozen):
     """Paper Sec. IV-F-1, cross-entropy method over H-step sequences."""
 
     kind: Literal["cem"] = "cem"
-    n_samples: int = Field(100, ge=2, description="K, sequences sampled per iteration (paper: 100)")
-    n_iterations: int = Field(3, ge=1, description="M, refinement iterations (paper: 3)")
+    n_samples: int = Field(
+        100,
+        ge=2,
+        le=MAX_SAMPLES,
+        description=f"K, sequences sampled per iteration (paper: 100; at most {MAX_SAMPLES})",
+    )
+    n_iterations: int = Field(
+        3,
+        ge=1,
+        le=MAX_ITERATIONS,
+        description=f"M, refinement iterations (paper: 3; at most {MAX_ITERATIONS})",
+    )
     n_elites: int = Field(10, ge=2, description="size of A_top (not in the paper; 10% of K)")
     smoothing: float = Field(0.5, gt=0, le=1, description="beta, smoothing of mean and variance (paper: 0.5)")
     init_std: float = Field(
@@ -67,7 +86,9 @@ class PowellPlannerConfig(Frozen):
         1e-2, gt=0, description="scipy Powell xtol, in box fractions (1e-2: about one gripper count of ell)"
     )
     ftol: float = Field(1e-4, gt=0, description="scipy Powell ftol, relative change of the objective")
-    maxiter: int | None = Field(None, ge=1, description="scipy Powell maxiter; null = scipy's default")
+    maxiter: int | None = Field(
+        None, ge=1, le=MAX_POWELL_ITER, description="scipy Powell maxiter; null = scipy's default"
+    )
 
 
 PlannerConfig = Annotated[
@@ -81,12 +102,27 @@ class RollConfig(Frozen):
 
     planner: PlannerConfig = Field(default_factory=PowellPlannerConfig)
     epsilon: float = Field(
-        0.005, gt=0, description="goal reached when ||(l, w, h) - goal|| < epsilon (m; not in the paper)"
+        0.005,
+        gt=0,
+        le=MAX_LENGTH_M,
+        description="goal reached when ||(l, w, h) - goal|| < epsilon (m; not in the paper)",
     )
-    horizon: int = Field(10, ge=1, description="H, planning horizon in steps (paper: 10, later 5)")
-    refit_every: int = Field(10, ge=1, description="T, steps between model refits (paper: T = H)")
+    horizon: int = Field(
+        10,
+        ge=1,
+        le=MAX_HORIZON,
+        description=f"H, planning horizon in steps (paper: 10, later 5; at most {MAX_HORIZON})",
+    )
+    refit_every: int = Field(
+        10, ge=1, le=MAX_STEPS, description="T, steps between model refits (paper: T = H)"
+    )
     gamma: float = Field(0.9, ge=0, le=1, description="discount of the objective (not in the paper)")
-    max_steps: int = Field(150, ge=1, description="step cap; an episode that hits it ends as failed")
+    max_steps: int = Field(
+        150,
+        ge=1,
+        le=MAX_STEPS,
+        description=f"step cap; an episode that hits it ends as failed (at most {MAX_STEPS})",
+    )
     on_policy_weight: float = Field(10.0, gt=0, description="weight of this episode's rolls (paper: 10)")
     refit: bool = Field(True, description="refit the model every T steps (false: the fixed-model runs)")
     stop_on_overshoot: bool = Field(

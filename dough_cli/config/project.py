@@ -14,7 +14,8 @@ from typing import Any, TypeVar
 from pydantic import BaseModel
 
 from ..errors import ConfigError
-from .base import apply_overrides, parse_override, read_yaml, validate
+from ..units import short_repr, short_text
+from .base import apply_overrides, is_file, parse_override, read_yaml, validate
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -53,14 +54,16 @@ def resolve_config(
     prefix = f"{where}: " if where else ""
     if looks_like_path(ref):
         path = Path(ref)
-        if not path.is_file():
-            raise ConfigError(f"{prefix}config file {path} not found; check the path")
+        if not is_file(path):
+            raise ConfigError(f"{prefix}config file {short_text(str(path), 200)} not found; check the path")
         return path
     path = Path(configs_dir) / REFERENCE_KINDS[kind] / f"{ref}.yaml"
-    if not path.is_file():
+    if not is_file(path):
         names = available_names(kind, configs_dir)
         offer = f"allowed: {', '.join(names)}" if names else f"{path.parent} holds none; check --configs"
-        raise ConfigError(f"{prefix}no config named {ref!r} ({path} not found); {offer}")
+        raise ConfigError(
+            f"{prefix}no config named {short_repr(ref)} ({short_text(str(path), 200)} not found); {offer}"
+        )
     return path
 
 
@@ -124,7 +127,7 @@ def load_composed(
             folder = Path(configs_dir) / REFERENCE_KINDS[kind]
             raise ConfigError(
                 f"{path}: {field}: expected a name of a file in {folder}, a path to a YAML file, or a "
-                f"mapping of fields; got {value!r}"
+                f"mapping of fields; got {short_repr(value)}"
             )
         if inside[field]:
             sub_data = apply_overrides(sub_data, inside[field])

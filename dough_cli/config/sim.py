@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
+from ..units import MAX_LENGTH_M
 from .base import Frozen
 
 
@@ -38,11 +39,14 @@ class BandConfig(Frozen):
     # 150 N/m (the prototype's guess) / palpation_factor: Table I sets the force scale of band and
     # dough together, and rolling depends only on their ratio (docs/simulator.md, "Force scale").
     stiffness_n_per_m: float = Field(232.5, gt=0, description="axial stiffness k_b of the band (N/m)")
-    rest_length: float = Field(0.030, gt=0, description="unstretched band length (m)")
-    width: float = Field(0.020, gt=0, description="band width along the log axis (m)")
+    rest_length: float = Field(0.030, gt=0, le=MAX_LENGTH_M, description="unstretched band length (m)")
+    width: float = Field(0.020, gt=0, le=MAX_LENGTH_M, description="band width along the log axis (m)")
     friction: float = Field(1.2, ge=0, description="rubber-dough friction coefficient")
     edge_radius: float = Field(
-        0.005, gt=0, description="radius with which the band's free edges curl away along the log (m)"
+        0.005,
+        gt=0,
+        le=MAX_LENGTH_M,
+        description="radius with which the band's free edges curl away along the log (m)",
     )
 
 
@@ -52,7 +56,12 @@ class SimNumerics(Frozen):
     n_slices: int = Field(96, ge=16, le=1024)
     n_angles: int = Field(48, ge=16, le=512)
     max_rotation_per_substep_deg: float = Field(30.0, gt=0, le=90)
-    heightmap_resolution: float = Field(0.0007, gt=0, description="render grid cell (m)")
+    heightmap_resolution: float = Field(
+        0.0007,
+        ge=0.0001,
+        le=0.01,
+        description="render grid cell (m; 0.1 to 10 mm: finer grids only cost memory)",
+    )
 
 
 class SimVariation(Frozen):
@@ -61,7 +70,9 @@ class SimVariation(Frozen):
     flow_stress_log_std: float = Field(
         0.05, ge=0, description="log-normal spread of the flow stress per roll"
     )
-    placement_std: float = Field(0.001, ge=0, description="hand placement error (m)")
-    yaw_std_deg: float = Field(2.0, ge=0, description="log axis wander per roll (deg)")
+    placement_std: float = Field(0.001, ge=0, le=MAX_LENGTH_M, description="hand placement error (m)")
+    yaw_std_deg: float = Field(2.0, ge=0, le=180, description="log axis wander per roll (deg)")
     initial_shape_std: float = Field(0.03, ge=0, description="relative radius noise of the hand-rolled ball")
-    initial_offset: float = Field(0.02, ge=0, description="ball placement spread around the centre (m)")
+    initial_offset: float = Field(
+        0.02, ge=0, le=MAX_LENGTH_M, description="ball placement spread around the centre (m)"
+    )

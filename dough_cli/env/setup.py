@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,10 +15,50 @@ from ..config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig,
 from ..config.collect import RestartRule
 from ..config.planning import RollConfig
 from ..config.project import load_named
+from ..config.rig import rig_problem
+from ..errors import ConfigError
 from ..geometry import goal_state
 from ..perception.features import Perceiver
-from ..units import parse_length
+from ..units import parse_length, short_repr, to_inches
 from .roll_env import DoughRollEnv
+
+
+def check_goal_length(
+    goal_length: float, dough: DoughConfig, workspace: WorkspaceConfig, what: str = "goal"
+) -> float:
+    """`goal_length` (m) if a log of that length can be rolled from a fresh ball of `dough` in
+    `workspace`, else a ConfigError saying why: the goal must be finite, longer than the ball's own
+    length (its diameter: rolling only lengthens, so a ball already that long has overshot), and no
+    longer than the workspace's longest side (the log must lie on the table). The one goal check:
+    `dough roll`, `dough compare` and `gym.make` all call it before any work."""
+    try:
+        goal = float(goal_length)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: {short_repr(goal_length)} is not a length in metres") from None
+    if not math.isfinite(goal) or goal <= 0:
+        raise ConfigError(f"{what}: {short_repr(goal_length)} m is not a positive, finite length")
+    ball, room = dough.ball_diameter_m, workspace.longest
+    if goal <= ball:
+        raise ConfigError(
+            f"{what}: {goal * 1e3:.4g} mm ({to_inches(goal):.4g} in) is not longer than a fresh ball of "
+            f"dough {dough.name} ({ball * 1e3:.1f} mm across): rolling only lengthens, so the ball "
+            "already exceeds it; ask for a longer log"
+        )
+    if goal > room:
+        raise ConfigError(
+            f"{what}: {goal * 1e3:.4g} mm ({to_inches(goal):.4g} in) is longer than the workspace "
+            f"({room * 1e3:.1f} mm, {to_inches(room):.1f} in, on its longest side): such a log cannot "
+            "lie on the table; ask for a shorter one"
+        )
+    return goal
+
+
+def check_rig(bounds: ActionBounds, workspace: WorkspaceConfig, dough: DoughConfig | None = None) -> None:
+    """ConfigError unless the action bounds fit the workspace and, given `dough`, a fresh ball of it
+    (`config.rig.rig_problem`)."""
+    problem = rig_problem(bounds, workspace, None if dough is None else dough.ball_diameter_m)
+    if problem is not None:
+        raise ConfigError(problem + ("" if dough is None else f" (dough {dough.name})"))
 
 
 def make_env(
@@ -38,6 +79,9 @@ def make_env(
     epsilon, step cap and overshoot rule, or, without a goal, exploration capped at `max_steps`
     with `restart`'s early endings."""
     roll = roll or RollConfig()
+    check_rig(bounds, workspace, dough)
+    if goal_length is not None:
+        goal_length = check_goal_length(goal_length, dough, workspace)
     world = backend if isinstance(backend, Backend) else make_backend(backend, dough, bounds, workspace)
     goal = None if goal_length is None else goal_state(goal_length, dough.volume_m3)
     return DoughRollEnv(
@@ -61,7 +105,7 @@ def make_roll_env(
     a YAML file of one), the action bounds and workspace of CONFIGS, the epsilon and step cap of
     CONFIGS/roll/ROLL.yaml. `info["sim_true_state"]` carries the simulator's ground truth."""
     configs = Path(configs)
-    goal_length = parse_length(goal, "goal") if isinstance(goal, str) else float(goal)
+    goal_length = parse_length(goal, "goal") if isinstance(goal, str) else goal
     if backend is None:
         backend_cfg: BackendConfig = SimBackendConfig()
     elif isinstance(backend, str | Path):

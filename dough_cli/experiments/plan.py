@@ -19,13 +19,23 @@ import numpy as np
 from ..config import ActionBounds, DoughConfig, RollConfig, WorkspaceConfig
 from ..config.backend import BackendConfig
 from ..config.base import read_yaml, validate
-from ..config.experiments import NO_MODEL, STIFFNESS_INIT, AlternateInit, CompareExperiment, Condition
+from ..config.experiments import (
+    MAX_PLANNED_TRIALS,
+    MAX_TRIALS,
+    NO_MODEL,
+    STIFFNESS_INIT,
+    AlternateInit,
+    CompareExperiment,
+    Condition,
+)
 from ..config.project import resolve_config
 from ..dynamics import beta_from_stiffness
+from ..env.setup import check_goal_length, check_rig
 from ..errors import ConfigError, DataError
 from ..policies import needs_model
 from ..rolling import model_path
 from ..stiffness import estimated_stiffness
+from ..units import METRES_PER, short_repr
 from .store import TrialKey, format_value
 
 
@@ -153,6 +163,11 @@ def resolve_conditions(
         where = f"{source}: conditions.{i} ({cond.label}, dough {cond.dough})"
         dough_file = resolve_config("doughs", cond.dough, configs_dir, where=f"{where}: dough")
         dough = validate(DoughConfig, read_yaml(dough_file), str(dough_file))
+        check_rig(cfg.bounds, cfg.workspace, dough)
+        for j, goal in enumerate(cond.goals_in):
+            check_goal_length(
+                goal * METRES_PER["in"], dough, cfg.workspace, f"{where}: goals_in.{j} ({goal:g} in)"
+            )
         data = dict(base)
         if cond.planner is not None:
             data["planner"] = cond.planner.model_dump(mode="json")
@@ -174,7 +189,17 @@ def resolve_conditions(
 def plan_trials(
     cfg: CompareExperiment, conditions: list[ResolvedCondition], data_root: Path | str, trials: int
 ) -> list[TrialSpec]:
-    """Every trial of the experiment in canonical order (condition, goal, trial)."""
+    """Every trial of the experiment in canonical order (condition, goal, trial). ConfigError when
+    `trials` (the file's, or --trials) exceeds MAX_TRIALS or the plan MAX_PLANNED_TRIALS."""
+    if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS:
+        raise ConfigError(
+            f"{cfg.name}: trials {short_repr(trials)}: must be an integer from 1 to {MAX_TRIALS}"
+        )
+    planned = trials * sum(len(c.condition.goals_in) for c in conditions)
+    if planned > MAX_PLANNED_TRIALS:
+        raise ConfigError(
+            f"{cfg.name}: conditions x goals x trials = {planned} trials; at most {MAX_PLANNED_TRIALS}"
+        )
     root = str(Path(data_root).resolve())
     return [
         TrialSpec(

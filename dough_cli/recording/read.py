@@ -1,9 +1,15 @@
-"""Reading sessions back: every row checked, the first bad one named by row and column."""
+"""Reading sessions back: every row checked, the first bad one named by row and column.
+
+A session is data from outside (copied, edited, damaged), so every number is read strictly: plain
+ASCII decimal text as the writer writes it, integers within a signed 64-bit column, floats finite,
+and lengths within the physical range `units.MAX_LENGTH_M` (sizes and action positive). Files are
+read whole, so each is capped in size first."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +17,7 @@ import pandas as pd
 
 from ..errors import DataError
 from ..types import DepthFrame
+from ..units import MAX_LENGTH_M, short_repr
 from .frames import frame_path, load_frame
 from .schema import (
     COLUMNS,
@@ -27,11 +34,38 @@ from .schema import (
     TRANSITIONS_FILE,
 )
 
+MAX_CSV_BYTES = 256 << 20  # a full session (collect's cap: 100,000 rolls) is about 40 MB
+MAX_META_BYTES = 10 << 20  # meta.json: a config and a manifest per resume, a few KB
+INT64_MAX = 2**63 - 1
+_INT = re.compile(r"-?[0-9]{1,19}", re.ASCII)
+_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]{1,4})?", re.ASCII)
+POSITION_COLUMNS = ("x_h", "y_h", "x_h_next", "y_h_next")
+
+
+def _int(text: str) -> int | None:
+    """`text` as an integer if it is plain decimal text that fits a signed 64-bit column, else None."""
+    if not _INT.fullmatch(text):
+        return None
+    value = int(text)
+    return value if -INT64_MAX - 1 <= value <= INT64_MAX else None
+
+
+def _float(text: str) -> float | None:
+    """`text` as a float if it is plain decimal text (what `format_float` writes), else None.
+    "inf" and "nan" come back as floats so the caller can say they are not finite."""
+    if _FLOAT.fullmatch(text) or text.lower() in ("inf", "-inf", "+inf", "nan", "-nan", "+nan"):
+        return float(text)
+    return None
+
 
 def _read_lines(path: Path, header: tuple[str, ...]) -> tuple[list[str], str | None]:
     """(complete data lines, cut-off last line or None), after checking the header exactly."""
     if not path.is_file():
         raise DataError(f"{path}: file not found; is this a session folder written by `dough collect`?")
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise DataError(
+            f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB; not a session file (or a damaged one)"
+        )
     try:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -44,7 +78,7 @@ def _read_lines(path: Path, header: tuple[str, ...]) -> tuple[list[str], str | N
     if tuple(got) != header:
         for i, want in enumerate(header):
             if i >= len(got) or got[i] != want:
-                found = repr(got[i]) if i < len(got) else "nothing"
+                found = short_repr(got[i]) if i < len(got) else "nothing"
                 raise DataError(
                     f"{path}: header column {i + 1} is {found}, expected {want!r}; "
                     f"the header must be exactly: {','.join(header)}"
@@ -66,28 +100,33 @@ def _parse_row(path: Path, row: int, line: str) -> dict[str, Any]:
     values: list[Any] = []
     for column, text in zip(COLUMNS, fields, strict=True):
         if column in TEXT_COLUMNS:
-            if not NAME_PATTERN.match(text):
-                raise _bad(path, row, column, f"{text!r} is not a plain name")
+            if not NAME_PATTERN.fullmatch(text):
+                raise _bad(path, row, column, f"{short_repr(text)} is not a plain name")
             values.append(text)
         elif column in INT_COLUMNS:
-            try:
-                value = int(text)
-            except ValueError:
-                raise _bad(path, row, column, f"{text!r} is not an integer") from None
+            value = _int(text)
+            if value is None:
+                raise _bad(path, row, column, f"{short_repr(text)} is not an integer (of at most 64 bits)")
             if column == "alpha" and value not in (-1, 1):
                 raise _bad(path, row, column, f"{value} must be -1 or 1")
             if column != "alpha" and value < 0:
                 raise _bad(path, row, column, f"{value} must not be negative")
             values.append(value)
         else:
-            try:
-                value = float(text)
-            except ValueError:
-                raise _bad(path, row, column, f"{text!r} is not a number") from None
+            value = _float(text)
+            if value is None:
+                raise _bad(path, row, column, f"{short_repr(text)} is not a number")
             if not math.isfinite(value):
-                raise _bad(path, row, column, f"{text} is not finite")
+                raise _bad(path, row, column, f"{short_repr(text)} is not finite")
             if column in POSITIVE_COLUMNS and value <= 0:
-                raise _bad(path, row, column, f"{text} must be positive (metres)")
+                raise _bad(path, row, column, f"{short_repr(text)} must be positive (metres)")
+            if column in POSITIVE_COLUMNS + POSITION_COLUMNS and abs(value) > MAX_LENGTH_M:
+                raise _bad(
+                    path,
+                    row,
+                    column,
+                    f"{short_repr(text)} m is beyond the physical range (+-{MAX_LENGTH_M:g} m)",
+                )
             values.append(value)
     return dict(zip(COLUMNS, values, strict=True))
 
@@ -150,13 +189,19 @@ def read_episodes(path: Path | str) -> pd.DataFrame:
         fields = line.split(",")
         if len(fields) != len(EPISODE_COLUMNS):
             raise DataError(f"{path}: row {n} has {len(fields)} fields, expected {len(EPISODE_COLUMNS)}")
-        try:
-            episode, seed, rolls = (int(v) for v in fields[:3])
-            l_start, l_end = (float(v) if v else math.nan for v in fields[4:])
-        except ValueError:
+        ints = [_int(v) for v in fields[:3]]
+        lengths = [_float(v) if v else math.nan for v in fields[4:]]
+        if (
+            any(v is None or v < 0 for v in ints)
+            or any(v is None or not (math.isnan(v) or 0 < v <= MAX_LENGTH_M) for v in lengths)
+            or not NAME_PATTERN.fullmatch(fields[3])
+        ):
             raise DataError(
-                f"{path}: row {n}: {line!r} does not read as {','.join(EPISODE_COLUMNS)}"
-            ) from None
+                f"{path}: row {n}: {short_repr(line)} does not read as {','.join(EPISODE_COLUMNS)} "
+                f"(non-negative integers, a reason, lengths in (0, {MAX_LENGTH_M:g}] m or empty)"
+            )
+        episode, seed, rolls = ints
+        l_start, l_end = lengths
         if episode != n - 1:
             raise DataError(
                 f"{path}: row {n}, column episode: {episode}, expected {n - 1} (episodes in order)"
@@ -178,12 +223,16 @@ def read_meta(directory: Path | str) -> dict[str, Any]:
     path = Path(directory) / META_FILE
     if not path.is_file():
         raise DataError(f"{path}: not found; {Path(directory)} is not a session folder")
+    if path.stat().st_size > MAX_META_BYTES:
+        raise DataError(f"{path}: larger than {MAX_META_BYTES >> 20} MiB; not a session's meta.json")
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not valid JSON ({exc}); the file is damaged") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise DataError(f"{path}: not a {FORMAT} session (format {meta.get('format')!r})")
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError, 5000 digits
+        raise DataError(f"{path}: not valid JSON ({short_repr(str(exc))}); the file is damaged") from None
+    if not isinstance(meta, dict):
+        raise DataError(f"{path}: not a {FORMAT} session (a JSON {type(meta).__name__}, not an object)")
+    if meta.get("format") != FORMAT:
+        raise DataError(f"{path}: not a {FORMAT} session (format {short_repr(meta.get('format'))})")
     return meta
 
 

@@ -34,6 +34,10 @@ META_FILE = "meta.json"
 CONFIG_FILE = "config.yaml"
 FRAMES_DIR = "frames"
 
+# Frames are data from outside: no side of a depth image may exceed this (the SR305 gives 640 x 480;
+# 4096 x 4096 uint16 is 32 MiB), checked before anything is decompressed.
+MAX_FRAME_SIDE_PX = 4096
+
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 
 

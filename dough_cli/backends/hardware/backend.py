@@ -1,0 +1,338 @@
+"""The real rig behind the Backend protocol: the UR5, the Robotiq 2F-85 with the band hand, the SR305
+and the Axia80 (`Palpates`, `PressesIndenter`), or, with `dry_run`, the simulator for the frames
+and the rig's commands printed instead of sent (no connection is opened, no SDK imported).
+
+Every step is planned (plan.py) and checked before anything is sent: the action against the
+state's bounds (ActionError), then every waypoint against the workspace, the envelope, the tip
+clearance and the UR5's reach (SafetyError), then, on the rig, the controller's own safety limits
+(SafetyError); only then the gripper moves and the arm runs. A fault on the way (a protective
+stop, a silent device, a gripper fault) is a one-line HardwareError naming the device; what was
+recorded before stays recorded.
+
+The roll runs across the dough's perceived axis: the backend perceives the frame it handed out
+last (the one the motion was chosen from) and rolls perpendicular to its min-area rectangle's
+length (plan.roll_direction), not along world x as the simulator does.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...config import ActionBounds, DoughConfig, WorkspaceConfig
+from ...config.backend import HardwareBackendConfig
+from ...config.rig_hardware import OperatorConfig
+from ...errors import ConfigError, HardwareError, OutOfOrderError, PerceptionError, SafetyError
+from ...perception.features import extract_features
+from ...perception.params import DEFAULT_PARAMS
+from ...perception.table import fit_frame_plane
+from ...types import DepthFrame, RollMotion
+from ..base import check_action
+from . import plan as rig_plan
+from .plan import RigPlan
+
+MAX_TABLE_TILT = np.radians(2.0)  # the camera's table must be this level in the base frame
+
+
+@dataclass
+class RigDevices:
+    """The connected devices; `force` is None without a force sensor."""
+
+    arm: object
+    gripper: object
+    camera: object
+    force: object | None = None
+
+    def close(self) -> None:
+        for device in (self.camera, self.gripper, self.force, self.arm):
+            if device is not None:
+                try:
+                    device.close()
+                except Exception:  # noqa: BLE001 - closing everything that was opened matters more
+                    pass
+
+
+def connect_rig(cfg: HardwareBackendConfig, *, control: bool = True) -> RigDevices:
+    """Connect every device of `cfg`, each within its deadline; on the first failure the ones
+    already connected are closed and its HardwareError (or ConfigError: a missing SDK) goes on."""
+    from .arm import UR5Arm
+    from .camera import RealSenseCamera
+    from .force import Axia80
+    from .gripper import RobotiqGripper
+
+    opened: list = []
+    try:
+        arm = UR5Arm(cfg.arm, control=control)
+        opened.append(arm)
+        gripper = RobotiqGripper(cfg.gripper)
+        opened.append(gripper)
+        if control and cfg.gripper.activate:
+            gripper.activate()
+        camera = RealSenseCamera(cfg.camera)
+        opened.append(camera)
+        force = Axia80(cfg.force) if cfg.force is not None else None
+        return RigDevices(arm=arm, gripper=gripper, camera=camera, force=force)
+    except BaseException:
+        RigDevices(*opened, *([None] * (4 - len(opened)))).close()
+        raise
+
+
+def terminal_operator(cfg: OperatorConfig) -> Callable[[str], None]:
+    """How a reset waits for the person at the rig: Enter on a terminal (`prompt`), or not at all.
+    ConfigError at once (before anything connects or moves) for `prompt` without a terminal."""
+    if cfg.reset == "none":
+        return lambda message: None
+    if not sys.stdin or not sys.stdin.isatty():
+        raise ConfigError(
+            "operator.reset = prompt needs a terminal to wait on; run from one, or set operator.reset: "
+            "none in the rig file to start without waiting"
+        )
+
+    def ask(message: str) -> None:
+        input(f"{message} [Enter] ")
+
+    return ask
+
+
+class HardwareBackend:
+    """The rig (or its dry run). Built by `make_backend` for `kind: hardware`; connecting happens
+    here, unless `devices` are given (tests give loopback fakes behind the real clients)."""
+
+    name = "hardware"
+
+    def __init__(
+        self,
+        cfg: HardwareBackendConfig,
+        dough: DoughConfig,
+        bounds: ActionBounds,
+        workspace: WorkspaceConfig,
+        *,
+        devices: RigDevices | None = None,
+        operator: Callable[[str], None] | None = None,
+        note: Callable[[str], None] | None = None,
+    ) -> None:
+        self.cfg, self.dough, self.bounds, self.workspace = cfg, dough, bounds, workspace
+        table = cfg.gripper.table
+        if table[-1][0] < bounds.ell_max - 1e-9:
+            raise ConfigError(
+                f"gripper.table reaches ell = {table[-1][0] * 1e3:.1f} mm, but bounds.ell_max = "
+                f"{bounds.ell_max * 1e3:.1f} mm; measure the table up to ell_max or lower ell_max"
+            )
+        self.dry_run = cfg.dry_run
+        self._note = note or (lambda line: print(line, flush=True))
+        self._operator = operator or (
+            (lambda message: self._note(f"dry run: would wait for the operator: {message}"))
+            if cfg.dry_run
+            else terminal_operator(cfg.operator)
+        )
+        self._sim = None
+        self._devices: RigDevices | None = None
+        if cfg.dry_run:
+            from ..sim import SimBackend
+
+            self._sim = SimBackend(cfg.dry_run_sim, dough, bounds, workspace)
+        else:
+            self._devices = devices if devices is not None else connect_rig(cfg)
+        self._closed = False
+        self._frame: DepthFrame | None = None
+        # the dry run's TCP: it starts parked, and every plan leaves it at its last waypoint
+        self._dry_pose = np.array([*cfg.arm.park, *rig_plan.tool_rotvec(0.0, cfg.arm.tool_orientation)])
+
+    # ------------------------------------------------------------------ Backend protocol
+    def reset(self, seed: int) -> DepthFrame:
+        """Park the arm out of view, have a fresh ball placed (the operator), look. The seed only
+        matters to the dry run's simulator: a real ball is what the operator puts down."""
+        self._check_open()
+        self._frame = None
+        self._go_park()
+        self._operator(
+            f"place a fresh ball of dough {self.dough.name} near the workspace centre "
+            f"({self.workspace.center[0]:.3f}, {self.workspace.center[1]:.3f}) m"
+        )
+        frame = self._sim.reset(seed) if self._sim is not None else self._devices.camera.capture()
+        self._check_table(frame)
+        self._frame = frame
+        return frame
+
+    def observe(self) -> DepthFrame:
+        self._require_reset()
+        self._frame = self._sim.observe() if self._sim is not None else self._devices.camera.capture()
+        return self._frame
+
+    def execute(self, motion: RollMotion) -> DepthFrame:
+        self._require_reset()
+        check_action(motion.action, motion.state, self.bounds)
+        direction = self._direction(motion)
+        plan = rig_plan.roll_plan(motion, direction, self.cfg.arm, self.cfg.gripper, self.workspace.table_z)
+        for w in plan.waypoints:
+            if w.label in ("down", "out", "back", "return") and not self.workspace.contains(*w.position[:2]):
+                raise SafetyError(
+                    f"roll waypoint {w.label} ({w.position[0]:.3f}, {w.position[1]:.3f}) m leaves the "
+                    f"workspace {self.workspace.describe()}; re-centre the dough"
+                )
+        self._send(plan)
+        if self._sim is not None:
+            frame = self._sim.execute(motion)
+        else:
+            frame = self._devices.camera.capture()
+        self._frame = frame
+        return frame
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._sim is not None:
+            self._sim.close()
+        if self._devices is not None:
+            self._devices.close()
+
+    def __enter__(self) -> HardwareBackend:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ capabilities
+    def palpate(self, x: float, y: float, z_tip: float, ell: float) -> DepthFrame:
+        """Press the band straight down at (x, y) to fingertip height z_tip (m, world) and return the
+        frame taken while pressed; then up and out of view."""
+        self._require_reset()
+        if not self.workspace.contains(x, y):
+            raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
+        top = self.workspace.table_z + self._perceived(self._frame).state.h
+        z_above = max(z_tip, top) + self.cfg.arm.safe_height
+        plan = rig_plan.press_plan(
+            "palpate", x, y, z_tip, z_above, ell, self.cfg.arm, self.cfg.gripper, park=True
+        )
+        if self._sim is not None:
+            self._send(plan)
+            return self._sim.palpate(x, y, z_tip, ell)
+        captured: list[DepthFrame] = []
+        self._send(plan, at={"down": lambda: captured.append(self._devices.camera.capture())})
+        return captured[0]
+
+    def press_indenter(self, ell: float, delta: float) -> float:
+        """Press the band `delta` (m) past the indenter's apex and read the force sensor (N): bias
+        with the band above it, press, average, lift."""
+        self._check_open()
+        force_cfg = self.cfg.force
+        if force_cfg is None:
+            raise ConfigError(
+                "the rig file has no force sensor (force:); the indenter press needs the Axia80"
+            )
+        if not 0.0 < ell <= self.bounds.ell_max:
+            raise SafetyError(f"indenter press: ell = {ell * 1e3:.1f} mm must lie in (0, ell_max]")
+        x, y, top = force_cfg.indenter_top
+        plan = rig_plan.press_plan(
+            "press", x, y, top - delta, top + self.cfg.arm.safe_height, ell, self.cfg.arm, self.cfg.gripper,
+            park=False,
+        )  # fmt: skip
+        if self._sim is not None:
+            self._send(plan)
+            return self._sim.press_indenter(ell, delta)
+        sensor = self._devices.force
+        readings: list[float] = []
+
+        def limit() -> None:
+            if sensor.press_force(samples=1) > force_cfg.max_force:
+                raise HardwareError(
+                    f"force sensor {force_cfg.host}: over {force_cfg.max_force:g} N while pressing; the arm "
+                    "was stopped. Check indenter_top and the band"
+                )
+
+        self._send(
+            plan,
+            at={"above": sensor.bias, "down": lambda: readings.append(sensor.press_force())},
+            guard=limit,
+        )
+        return readings[0]
+
+    # ------------------------------------------------------------------ the rig's commands
+    def _send(self, plan: RigPlan, at: dict | None = None, guard: Callable[[], None] | None = None) -> None:
+        """Check `plan` from where the arm is, then (rig) gripper and arm, or (dry run) print it."""
+        arm_cfg = self.cfg.arm
+        start = self._dry_pose if self._sim is not None else self._devices.arm.tcp_pose()
+        rig_plan.check_path(
+            start, plan, self.cfg.envelope, self.workspace.table_z, self.bounds.tip_clearance, arm_cfg.tcp
+        )
+        if self._sim is not None:
+            for line in plan.lines():
+                self._note(f"dry run: {line}")
+            self._note("dry run: (the controller's isPoseWithinSafetyLimits is asked on the rig only)")
+        else:
+            arm = self._devices.arm
+            arm.check_poses(plan.waypoints)
+            if plan.gripper_position >= 0:
+                self._devices.gripper.move(plan.gripper_position)
+            arm.run(plan.waypoints, at=at, guard=guard)
+        self._dry_pose = np.asarray(plan.waypoints[-1].pose, dtype=float)
+
+    def _go_park(self) -> None:
+        """Up (if below the park height) and to the park position, out of the camera's view."""
+        arm_cfg = self.cfg.arm
+        rot = rig_plan.tool_rotvec(0.0, arm_cfg.tool_orientation)
+        park = np.asarray(arm_cfg.park, dtype=float)
+        here = self._dry_pose if self._sim is not None else self._devices.arm.tcp_pose()
+        steps = []
+        if here[2] < park[2] - 1e-6:  # straight up first, the tool turned as it is: clear of the dough
+            lift = tuple(float(v) for v in (here[0], here[1], park[2], *here[3:]))
+            steps.append(
+                rig_plan.Waypoint("lift", lift, arm_cfg.approach_speed, arm_cfg.approach_acceleration)
+            )
+        steps.append(
+            rig_plan.Waypoint("park", (*park, *rot), arm_cfg.approach_speed, arm_cfg.approach_acceleration)
+        )
+        plan = RigPlan("park", ell=0.0, gripper_position=-1, direction=0.0, waypoints=tuple(steps))
+        self._send(plan)
+
+    # ------------------------------------------------------------------ perception on our frames
+    def _perceived(self, frame: DepthFrame | None):
+        if frame is None:
+            raise OutOfOrderError("the hardware backend has no frame yet: call reset(seed) first")
+        return extract_features(frame)
+
+    def _direction(self, motion: RollMotion) -> float:
+        """Across the perceived log axis of the last frame (rad from world x); world x for a ball
+        or a frame perception cannot read."""
+        try:
+            found = self._perceived(self._frame)
+        except PerceptionError:
+            return 0.0
+        state = found.state
+        return rig_plan.roll_direction(found.corners, state.l, state.w, self.cfg.arm.axis_min_aspect)
+
+    def _check_table(self, frame: DepthFrame) -> None:
+        """SafetyError unless the table the camera sees (through the calibrated extrinsics) is level
+        and at workspace.table_z: otherwise every height the rig presses to would be off."""
+        try:
+            plane = fit_frame_plane(
+                frame.depth, frame.depth_scale, frame.intrinsics, np.asarray(frame.world_from_camera),
+                DEFAULT_PARAMS, np.random.default_rng(0),
+            )  # fmt: skip
+        except PerceptionError as exc:
+            raise SafetyError(f"the camera sees no table ({exc}); nothing moved") from None
+        n = plane.normal
+        cx, cy = self.workspace.center
+        tilt = float(np.arccos(min(abs(n[2]), 1.0)))
+        z = (plane.offset - n[0] * cx - n[1] * cy) / n[2]
+        tol = self.cfg.envelope.table_tolerance
+        if tilt > MAX_TABLE_TILT or abs(z - self.workspace.table_z) > tol:
+            raise SafetyError(
+                f"the camera sees the table at z = {z:.4f} m, tilted {np.degrees(tilt):.2f} deg, but "
+                f"workspace.table_z = {self.workspace.table_z:.4f} m (tolerance {tol * 1e3:.1f} mm); "
+                "recalibrate the camera (dough rig calibrate-camera) or correct table_z"
+            )
+
+    # ------------------------------------------------------------------ internals
+    def _check_open(self) -> None:
+        if self._closed:
+            raise OutOfOrderError("the hardware backend is closed; create a new one")
+
+    def _require_reset(self) -> None:
+        self._check_open()
+        if self._frame is None:
+            raise OutOfOrderError("the hardware backend has no dough yet: call reset(seed) first")

@@ -1,0 +1,123 @@
+"""The ATI Axia80 through pynetft 2.1.3 (Net F/T RDT over UDP port 49152): bias before each press,
+averaged samples, and a deadline on the first sample and every one after it.
+
+Forces are in newtons (the client converts counts with the sensor's counts per unit, read from its
+netftapi2.xml or given in the config); `press_force` is the force along the configured axis with
+the sign that makes pressing positive.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...config.rig_hardware import ForceSensorConfig
+from ...errors import HardwareError
+from . import sdk
+
+BIAS_DISCARD = 10  # samples dropped after a bias: they may have left the sensor before it
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class Axia80:
+    """A streaming connection to the sensor; HardwareError (naming it and what to check) when it
+    cannot start, sends no sample within `cfg.timeout`, or faults."""
+
+    def __init__(self, cfg: ForceSensorConfig) -> None:
+        netft = sdk.netft()
+        self.cfg = cfg
+        self.where = f"force sensor {cfg.host}:{cfg.rdt_port}"
+        self._netft = netft
+        calibration = None
+        if cfg.counts_per_force is not None:
+            calibration = netft.Calibration(
+                cfg.counts_per_force,
+                cfg.counts_per_torque,
+                netft.ForceUnit.NEWTON,
+                netft.TorqueUnit.NEWTON_METER,
+            )
+        config = netft.Config(
+            sensor_host=cfg.host,
+            rdt_port=cfg.rdt_port,
+            http_port=cfg.http_port,
+            receive_timeout=min(cfg.timeout, 0.1),
+            configuration_connect_timeout=cfg.timeout,
+            configuration_timeout=cfg.timeout,
+            recovery_policy=netft.RecoveryPolicy.FAIL_STOP,
+            calibration_override=calibration,
+        )
+        try:
+            self._client = netft.Client(config)
+            self._client.start()
+        except netft.NetFTError as exc:
+            raise HardwareError(
+                f"{self.where}: cannot start streaming ({type(exc).__name__}: {exc}); check its address, "
+                f"power, and that its web page http://{cfg.host}:{cfg.http_port}/ answers"
+            ) from None
+        if not self._client.wait_for_first_sample(cfg.timeout):
+            health = self._client.health()
+            self._stop()
+            raise HardwareError(
+                f"{self.where}: no sample within {cfg.timeout:g} s ({health.state.value}"
+                f"{': ' + health.last_error if health.last_error else ''}); check its power and address, "
+                "and that RDT output is enabled on its web page"
+            )
+        self._samples = self._client.samples(cfg.timeout)
+
+    def _next(self):
+        try:
+            return next(self._samples)
+        except TimeoutError:
+            raise HardwareError(
+                f"{self.where}: no sample for {self.cfg.timeout:g} s; the sensor went silent (check its "
+                "cable and power)"
+            ) from None
+        except self._netft.NetFTError as exc:
+            raise HardwareError(f"{self.where}: {type(exc).__name__} ({exc}); check the sensor") from None
+        except StopIteration:
+            raise HardwareError(f"{self.where}: the stream stopped; reconnect the sensor") from None
+
+    def bias(self) -> None:
+        """Zero the sensor (software bias) with nothing touching the indenter."""
+        try:
+            self._client.bias()
+        except self._netft.NetFTError as exc:
+            raise HardwareError(f"{self.where}: bias failed ({exc}); check the sensor") from None
+        for _ in range(BIAS_DISCARD):
+            self._next()
+
+    def wrench(self, samples: int | None = None) -> np.ndarray:
+        """Shape (6,): Fx, Fy, Fz (N), Tx, Ty, Tz (N m), averaged over `samples` (default the
+        config's) consecutive samples."""
+        n = samples or self.cfg.samples
+        rows = []
+        for _ in range(n):
+            sample = self._next()
+            if sample.status != 0:
+                raise HardwareError(
+                    f"{self.where}: status 0x{sample.status:08X} (the sensor reports an error); see its "
+                    "web page's diagnostics"
+                )
+            rows.append(sample.wrench)
+        return np.mean(np.asarray(rows, dtype=float), axis=0)
+
+    def press_force(self, samples: int | None = None) -> float:
+        """The averaged force along the press axis (N), positive when pressed."""
+        return float(self.cfg.sign * self.wrench(samples)[AXES[self.cfg.axis]])
+
+    def describe(self) -> str:
+        health = self._client.health()
+        w = self.wrench(min(self.cfg.samples, 10))
+        return (
+            f"{health.state.value}, {health.receive_rate_hz:.0f} Hz, "
+            f"F ({w[0]:+.2f}, {w[1]:+.2f}, {w[2]:+.2f}) N, "
+            f"T ({w[3]:+.3f}, {w[4]:+.3f}, {w[5]:+.3f}) N m"
+        )
+
+    def _stop(self) -> None:
+        try:
+            self._client.stop()
+        except Exception:  # noqa: BLE001 - closing: nothing left to report to
+            pass
+
+    def close(self) -> None:
+        self._stop()

@@ -1,0 +1,192 @@
+"""The Robotiq 2F-85 through the URCap's socket (TCP port 63352): a small client with a deadline on
+every exchange and line framing.
+
+Protocol (ASCII, one line each way, `\\n`): `SET VAR n [VAR n ...]` -> `ack`; `GET VAR` -> `VAR n`.
+Variables (0-255): ACT activate (0 resets and clears a fault), GTO go, ATR auto-release, POS
+position request (GET: the encoder's actual position), PRE the echo of the request, SPE speed,
+FOR force, STA 0 reset / 1 activating / 3 active, OBJ 0 moving / 1 stopped opening on contact /
+2 stopped closing on contact / 3 at the requested position, FLT 0 no fault (else a fault code).
+Position 0 is open, 255 closed; the band length is mapped through the rig's table (plan.py).
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from dataclasses import dataclass
+
+from ...config.rig_hardware import GripperConfig
+from ...errors import HardwareError
+
+# Robotiq 2F gFLT codes (Robotiq 2F-85/140 manual, section 4.4).
+FAULTS = {
+    0x05: "action delayed: the activation must finish first",
+    0x07: "the activation bit must be set before an action",
+    0x08: "maximum operating temperature exceeded",
+    0x09: "no communication for at least 1 s",
+    0x0A: "under the minimum operating voltage",
+    0x0B: "automatic release in progress",
+    0x0C: "internal processor fault",
+    0x0D: "activation fault: check that nothing blocks the fingers",
+    0x0E: "overcurrent",
+    0x0F: "automatic release completed",
+}
+POLL = 0.02  # s between status reads while waiting
+
+
+@dataclass(frozen=True)
+class GripperStatus:
+    act: int
+    gto: int
+    sta: int
+    obj: int
+    flt: int
+    pos: int
+    pre: int
+
+    @property
+    def active(self) -> bool:
+        return self.act == 1 and self.sta == 3
+
+    def describe(self) -> str:
+        fault = "no fault" if self.flt == 0 else f"FAULT 0x{self.flt:02X} {FAULTS.get(self.flt, '')}".strip()
+        state = {0: "reset", 1: "activating", 3: "active"}.get(self.sta, f"STA {self.sta}")
+        return f"{state}, position {self.pos} (requested {self.pre}), OBJ {self.obj}, {fault}"
+
+
+class RobotiqGripper:
+    """One connection to the URCap socket. Every method raises HardwareError, naming the gripper
+    and what to check, on a refused connection, silence past `cfg.timeout`, or a fault."""
+
+    def __init__(self, cfg: GripperConfig) -> None:
+        self.cfg = cfg
+        self.where = f"gripper {cfg.host}:{cfg.port}"
+        self._buffer = b""
+        try:
+            self._sock = socket.create_connection((cfg.host, cfg.port), timeout=cfg.timeout)
+        except TimeoutError:
+            raise HardwareError(
+                f"{self.where}: no connection within {cfg.timeout:g} s; check the robot's address and "
+                "network cable"
+            ) from None
+        except OSError as exc:
+            raise HardwareError(
+                f"{self.where}: cannot connect ({exc.strerror or exc}); check that the robot is on and "
+                "the Robotiq Grippers URCap is installed (its socket listens on port 63352)"
+            ) from None
+
+    # ------------------------------------------------------------------ the exchange
+    def _line(self, deadline: float, asked: str) -> str:
+        while b"\n" not in self._buffer:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise self._silent(asked)
+            self._sock.settimeout(left)
+            try:
+                chunk = self._sock.recv(256)
+            except TimeoutError:
+                raise self._silent(asked) from None
+            except OSError as exc:
+                raise HardwareError(f"{self.where}: connection lost ({exc}); check the network") from None
+            if not chunk:
+                raise HardwareError(
+                    f"{self.where}: the URCap closed the connection after {asked!r}; restart it on the "
+                    "pendant"
+                )
+            self._buffer += chunk
+        line, _, self._buffer = self._buffer.partition(b"\n")
+        return line.decode("ascii", "replace").strip()
+
+    def _silent(self, asked: str) -> HardwareError:
+        return HardwareError(
+            f"{self.where}: no answer to {asked!r} within {self.cfg.timeout:g} s; check that the Robotiq "
+            "URCap runs (Installation > Gripper on the pendant)"
+        )
+
+    def exchange(self, command: str) -> str:
+        """Send one line, return the one line that answers it (within `cfg.timeout`)."""
+        deadline = time.monotonic() + self.cfg.timeout
+        try:
+            self._sock.settimeout(self.cfg.timeout)
+            self._sock.sendall(command.encode("ascii") + b"\n")
+        except OSError as exc:
+            raise HardwareError(f"{self.where}: cannot send {command!r} ({exc}); check the network") from None
+        return self._line(deadline, command)
+
+    def get(self, name: str) -> int:
+        reply = self.exchange(f"GET {name}")
+        parts = reply.split()
+        if len(parts) != 2 or parts[0] != name or not parts[1].lstrip("-").isdigit():
+            raise HardwareError(
+                f"{self.where}: asked GET {name}, got {reply!r}; is port {self.cfg.port} the URCap's?"
+            )
+        return int(parts[1])
+
+    def set(self, **values: int) -> None:
+        command = "SET " + " ".join(f"{k} {int(v)}" for k, v in values.items())
+        reply = self.exchange(command)
+        if reply != "ack":
+            raise HardwareError(f"{self.where}: {command!r} answered {reply!r} instead of 'ack'")
+
+    # ------------------------------------------------------------------ the gripper
+    def status(self) -> GripperStatus:
+        return GripperStatus(*(self.get(n) for n in ("ACT", "GTO", "STA", "OBJ", "FLT", "POS", "PRE")))
+
+    def _fault(self, status: GripperStatus, doing: str) -> HardwareError:
+        text = FAULTS.get(status.flt, "unknown fault")
+        return HardwareError(
+            f"{self.where}: fault 0x{status.flt:02X} while {doing} ({text}); clear it with a reactivation "
+            "(dough rig check shows the state)"
+        )
+
+    def _wait(self, done, timeout: float, doing: str) -> GripperStatus:
+        deadline = time.monotonic() + timeout
+        while True:
+            status = self.status()
+            # "action delayed" is expected while (re)activating, a fault while moving
+            if status.flt != 0 and not (status.flt == 0x05 and not doing.startswith("moving")):
+                raise self._fault(status, doing)
+            if done(status):
+                return status
+            if time.monotonic() > deadline:
+                raise HardwareError(
+                    f"{self.where}: still not done {doing} after {timeout:g} s ({status.describe()}); "
+                    "check the fingers move freely"
+                )
+            time.sleep(POLL)
+
+    def activate(self) -> GripperStatus:
+        """Activate unless active (the fingers close and open once while activating)."""
+        status = self.status()
+        if status.active and status.flt == 0:
+            return status
+        self.set(ACT=0)
+        self.set(ATR=0)
+        self._wait(lambda s: s.act == 0 and s.sta == 0, self.cfg.activation_timeout, "resetting")
+        self.set(ACT=1)
+        return self._wait(lambda s: s.sta == 3, self.cfg.activation_timeout, "activating")
+
+    def move(self, position: int) -> GripperStatus:
+        """Go to `position` (0-255) at the configured speed and force, one line; returns the status
+        once there. HardwareError if it stops more than `position_tolerance` short."""
+        if not 0 <= position <= 255:
+            raise HardwareError(f"{self.where}: position {position} is outside 0-255")
+        status = self.status()
+        if not status.active:
+            raise HardwareError(f"{self.where}: not active ({status.describe()}); run dough rig check")
+        self.set(POS=position, SPE=self.cfg.speed, FOR=self.cfg.force, GTO=1)
+        final = self._wait(
+            lambda s: s.pre == position and s.obj != 0, self.cfg.move_timeout, f"moving to {position}"
+        )
+        if abs(final.pos - position) > self.cfg.position_tolerance:
+            raise HardwareError(
+                f"{self.where}: stopped at position {final.pos} of {position} (OBJ {final.obj}: something "
+                "blocks the fingers); check the band and its sleeves"
+            )
+        return final
+
+    def close(self) -> None:
+        try:
+            self._sock.close()
+        except OSError:
+            pass

@@ -1,0 +1,117 @@
+"""`dough rig`: the real rig's own commands. `check` connects to each device and prints its state
+(moving nothing); `calibrate-camera` fits the camera's extrinsics from indenter touches."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..config.backend import BackendConfig, HardwareBackendConfig
+from ..config.project import load_named
+from ..errors import ConfigError
+from .common import ConfigsOption, SetOption, handles_errors
+
+HELP = "The real rig (UR5, Robotiq 2F-85, SR305, Axia80): check the devices, calibrate the camera."
+
+app = typer.Typer(name="rig", help=HELP, no_args_is_help=True, add_completion=False)
+
+BackendOption = Annotated[
+    Path,
+    typer.Option(
+        "--backend",
+        metavar="PATH",
+        help="The rig file (kind: hardware), e.g. configs/backends/rig.yaml; see docs/hardware.md.",
+    ),
+]
+
+
+def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
+    """The rig file as a HardwareBackendConfig; ConfigError for another kind."""
+    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides or ()))
+    if not isinstance(cfg, HardwareBackendConfig):
+        raise ConfigError(f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
+    return cfg
+
+
+CHECK_HELP = (
+    "Connect to each device of the rig, print its state, move nothing: the arm through RTDE (read "
+    "only), the gripper's status (not activated), one camera observation, the force sensor's "
+    "reading; then the offline checks of the park position. One line per device; exit 7 if any "
+    "device failed."
+)
+
+
+@app.command("check", help=CHECK_HELP)
+@handles_errors
+def check(
+    backend: BackendOption = Path("configs/backends/rig.yaml"),
+    overrides: SetOption = None,
+    configs: ConfigsOption = Path("configs"),
+) -> None:
+    from ..backends.hardware.check import check_rig
+
+    reports = check_rig(load_rig(backend, overrides, configs))
+    for report in reports:
+        typer.echo(report.line())
+    failed = [r for r in reports if not r.ok]
+    if failed:
+        typer.echo(
+            f"error: {len(failed)} of {len(reports)} checks failed ({', '.join(r.device for r in failed)})",
+            err=True,
+        )
+        raise typer.Exit(code=max(r.exit_code for r in failed))
+
+
+CALIBRATE_HELP = (
+    "Fit the camera's pose in the robot's base frame (camera.world_from_camera): place the 30 mm "
+    "indenter at camera_calibration.spots places, let the camera find its top, touch it with the "
+    "TCP in freedrive. Prints each spot's residual, the RMS (refused above camera_calibration."
+    "tolerance) and the lines to paste into the rig file; writes them to --out."
+)
+
+
+@app.command("calibrate-camera", help=CALIBRATE_HELP)
+@handles_errors
+def calibrate_camera(
+    backend: BackendOption = Path("configs/backends/rig.yaml"),
+    out: Annotated[
+        Path, typer.Option("--out", metavar="PATH", help="Where the fitted world_from_camera is written.")
+    ] = Path("data/calibration/world_from_camera.yaml"),
+    overrides: SetOption = None,
+    configs: ConfigsOption = Path("configs"),
+) -> None:
+    from ..backends.hardware.arm import UR5Arm
+    from ..backends.hardware.calibration import calibrate_camera as run
+    from ..backends.hardware.camera import RealSenseCamera
+    from ..runs import write_atomic
+
+    cfg = load_rig(backend, overrides, configs)
+    arm = UR5Arm(cfg.arm, control=False)
+    try:
+        camera = RealSenseCamera(cfg.camera)
+        try:
+            fit = run(
+                camera.capture,
+                lambda: arm.tcp_pose()[:3],
+                cfg.camera_calibration.spots,
+                cfg.camera_calibration.tolerance,
+                prompt=lambda message: input(f"{message} "),
+            )
+        finally:
+            camera.close()
+    finally:
+        arm.close()
+    for i, r in enumerate(fit.residuals):
+        typer.echo(f"spot {i + 1}: residual {r * 1e3:.2f} mm")
+    typer.echo(
+        f"world_from_camera fitted: RMS residual {fit.rms * 1e3:.2f} mm (tolerance "
+        f"{cfg.camera_calibration.tolerance * 1e3:.2f} mm); paste under camera: in {backend}:"
+    )
+    typer.echo(fit.yaml_block())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(
+        out, f"# dough rig calibrate-camera, RMS residual {fit.rms:.6f} m\ncamera:\n{fit.yaml_block()}\n"
+    )
+    typer.echo(f"-> {out}")

@@ -1,0 +1,265 @@
+"""The real rig's description (`configs/backends/rig.yaml`): where each device is, how fast the arm
+may move, the box it must stay in, the gripper's band-length table and the camera's extrinsics.
+
+World frame = the UR5's base frame, z up (metres, seconds, newtons, radians). Every device has a
+deadline: no exchange with the rig waits longer than its `*timeout` field. `docs/hardware.md`
+explains each field and how to measure it; `dough rig check` prints what the devices report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from .base import Frozen
+
+Vec3 = tuple[float, float, float]
+Pose6 = tuple[float, float, float, float, float, float]
+Range = tuple[float, float]
+
+# Caps that catch a typo (5 m/s for 0.05) before any command is sent; the robot's own safety
+# configuration applies on top. ur-rtde itself allows tool speeds up to 3 m/s.
+MAX_SPEED = 0.5  # m/s
+MAX_ACCELERATION = 3.0  # m/s^2
+MAX_TIMEOUT = 120.0  # s
+
+
+class ArmConfig(Frozen):
+    """The UR5 through ur-rtde 1.6.5 (RTDE on port 30004, the dashboard on 29999, fixed ports).
+
+    The TCP is the midpoint between the fingertips, where the band is held: `tcp` is its offset
+    from the tool flange. `tool_orientation` is the TCP's orientation with the fingers pointing
+    down and opening along world +x; a roll turns it about world z to open across the dough's axis.
+    """
+
+    host: str = Field(..., min_length=1, description="the controller's address (IPv4 or host name)")
+    connect_timeout: float = Field(
+        3.0, gt=0, le=MAX_TIMEOUT, description="deadline for each connection handshake (s)"
+    )
+    rtde_frequency: float = Field(
+        125.0, gt=0, le=500.0, description="RTDE rate (Hz): 125 on a CB3 UR5, up to 500 on e-Series"
+    )
+    tcp: Pose6 = Field(
+        (0.0, 0.0, 0.19, 0.0, 0.0, 0.0),
+        description="flange -> fingertip midpoint: x, y, z (m), axis-angle (rad); setTcp sends it",
+    )
+    payload_kg: float = Field(1.0, ge=0, le=5.0, description="gripper + band mass (kg; UR5: <= 5)")
+    payload_cog: Vec3 = Field((0.0, 0.0, 0.06), description="payload centre of gravity, flange frame (m)")
+    tool_orientation: Vec3 = Field(
+        (float(np.pi), 0.0, 0.0),
+        description="TCP axis-angle (rad) with the fingers down and opening along world +x",
+    )
+    approach_speed: float = Field(0.10, gt=0, le=MAX_SPEED, description="free moves above the dough (m/s)")
+    approach_acceleration: float = Field(0.5, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    press_speed: float = Field(0.01, gt=0, le=0.1, description="down into and up out of the dough (m/s)")
+    press_acceleration: float = Field(0.2, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    roll_speed: float = Field(0.03, gt=0, le=0.25, description="the roll itself, out and back (m/s)")
+    roll_acceleration: float = Field(0.3, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    stop_deceleration: float = Field(2.0, gt=0, le=10.0, description="stopL deceleration (m/s^2)")
+    safe_height: float = Field(
+        0.04, gt=0, le=0.3, description="approach and leave this far above the dough's top (m)"
+    )
+    park: Vec3 = Field(..., description="TCP position between rolls, out of the camera's view (m)")
+    move_timeout_margin: float = Field(
+        3.0, gt=0, le=MAX_TIMEOUT, description="a move may take this much longer than planned (s)"
+    )
+    position_tolerance: float = Field(
+        0.002, gt=0, le=0.02, description="a move that ends farther than this from its target failed (m)"
+    )
+    settle_time: float = Field(
+        0.3, ge=0, le=10.0, description="wait at a pressed pose before reading force or a frame (s)"
+    )
+    axis_min_aspect: float = Field(
+        1.3,
+        ge=1.0,
+        le=10.0,
+        description="roll across the perceived log axis once l >= this x w; a rounder ball rolls along x",
+    )
+
+
+class GripperConfig(Frozen):
+    """The Robotiq 2F-85 through the URCap's ASCII socket (port 63352, lines ending in newline).
+
+    `table` maps band length ell (m) to the gripper position (0 open ... 255 closed): measured on
+    the rig with calipers between the band's ends (docs/hardware.md); interpolated piecewise
+    linearly (monotone), never extrapolated.
+    """
+
+    host: str = Field(..., min_length=1, description="the robot's address (the URCap runs on it)")
+    port: int = Field(63352, ge=1, le=65535)
+    timeout: float = Field(1.0, gt=0, le=MAX_TIMEOUT, description="deadline for each exchange (s)")
+    activation_timeout: float = Field(10.0, gt=0, le=MAX_TIMEOUT, description="activation deadline (s)")
+    move_timeout: float = Field(4.0, gt=0, le=MAX_TIMEOUT, description="deadline for one move (s)")
+    speed: int = Field(64, ge=0, le=255, description="finger speed (0-255)")
+    force: int = Field(50, ge=0, le=255, description="grip force (0-255): low, the band is no object")
+    position_tolerance: int = Field(3, ge=0, le=50, description="a move may end this many counts off")
+    activate: bool = Field(
+        True, description="activate on connect if not active (the fingers close and open once)"
+    )
+    table: tuple[tuple[float, int], ...] = Field(
+        ..., min_length=2, description="(ell m, position 0-255) pairs, ell strictly increasing"
+    )
+
+    @field_validator("table")
+    @classmethod
+    def _monotone(cls, table: tuple[tuple[float, int], ...]) -> tuple[tuple[float, int], ...]:
+        ells = [e for e, _ in table]
+        positions = [p for _, p in table]
+        if any(e <= 0 for e in ells) or any(b <= a for a, b in zip(ells, ells[1:], strict=False)):
+            raise ValueError("band lengths must be positive and strictly increasing")
+        if any(not 0 <= p <= 255 for p in positions):
+            raise ValueError("gripper positions must lie in 0-255")
+        steps = np.diff(positions)
+        if not (np.all(steps > 0) or np.all(steps < 0)):
+            raise ValueError("gripper positions must be strictly monotone in ell (one count per length)")
+        return table
+
+
+class RealSenseFilters(Frozen):
+    """librealsense's post-processing, in this order (each may be switched off)."""
+
+    threshold_min: float = Field(0.2, ge=0, le=10.0, description="nearer depth is dropped (m)")
+    threshold_max: float = Field(1.2, gt=0, le=10.0, description="farther depth is dropped (m)")
+    spatial: bool = Field(True, description="edge-preserving spatial smoothing")
+    temporal: bool = Field(True, description="smoothing over the frames of one observation")
+    hole_filling: bool = Field(
+        False, description="fill missing depth; off: it invents depth on the dough's steep flanks"
+    )
+
+    @model_validator(mode="after")
+    def _order(self) -> RealSenseFilters:
+        if self.threshold_min >= self.threshold_max:
+            raise ValueError("threshold_min must be below threshold_max")
+        return self
+
+
+def _check_rigid(matrix) -> np.ndarray:
+    """The (4, 4) array of `matrix` if it is a rigid transform; ValueError otherwise."""
+    pose = np.asarray(matrix, dtype=float)
+    if pose.shape != (4, 4):
+        raise ValueError("must be a 4x4 matrix (4 rows of 4 numbers)")
+    if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
+        raise ValueError("the last row must be 0 0 0 1")
+    rot = pose[:3, :3]
+    if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0:
+        raise ValueError("the upper-left 3x3 block must be a rotation (orthonormal, determinant +1)")
+    return pose
+
+
+class RealSenseConfig(Frozen):
+    """The SR305 through pyrealsense2 2.54.2 (the last line that supports it). Depth scale and
+    intrinsics are read from the device; the extrinsics come from `dough rig calibrate-camera`."""
+
+    serial: str | None = Field(None, description="the camera's serial number (None: the only one)")
+    width: int = Field(640, gt=0, le=1280)
+    height: int = Field(480, gt=0, le=960)
+    fps: Literal[6, 10, 15, 30, 60] = 30
+    frame_timeout: float = Field(2.0, gt=0, le=MAX_TIMEOUT, description="deadline for one frame (s)")
+    warmup_frames: int = Field(30, ge=0, le=600, description="frames dropped after starting the stream")
+    frames_per_observation: int = Field(
+        5, ge=1, le=60, description="frames through the temporal filter per observation (the last is kept)"
+    )
+    filters: RealSenseFilters = Field(default_factory=RealSenseFilters)
+    world_from_camera: tuple[tuple[float, float, float, float], ...] = Field(
+        ..., description="camera pose in the base frame, 4x4 (from dough rig calibrate-camera)"
+    )
+    record: Path | None = Field(None, description="also record the raw stream to this .bag file")
+    playback: Path | None = Field(None, description="read this .bag instead of the device")
+
+    @field_validator("world_from_camera")
+    @classmethod
+    def _rigid(cls, v):
+        _check_rigid(v)
+        return v
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RealSenseConfig:
+        if self.record is not None and self.playback is not None:
+            raise ValueError("record and playback exclude each other")
+        return self
+
+    def pose(self) -> np.ndarray:
+        """Shape (4, 4): world_from_camera as an array."""
+        return np.asarray(self.world_from_camera, dtype=float)
+
+
+class ForceSensorConfig(Frozen):
+    """The ATI Axia80 through pynetft 2.1.3 (Net F/T RDT over UDP). The indenter (the paper's 30 mm
+    hemisphere) is screwed onto it; `indenter_top` is its apex in the base frame."""
+
+    host: str = Field(..., min_length=1, description="the sensor's address")
+    rdt_port: int = Field(49152, ge=1, le=65535)
+    http_port: int = Field(80, ge=1, le=65535, description="where netftapi2.xml gives counts per unit")
+    timeout: float = Field(
+        0.5, gt=0, le=MAX_TIMEOUT, description="deadline for the first and each sample (s)"
+    )
+    samples: int = Field(50, ge=1, le=10_000, description="samples averaged per reading")
+    counts_per_force: float | None = Field(
+        None, gt=0, description="counts per newton (None: read from the sensor)"
+    )
+    counts_per_torque: float | None = Field(
+        None, gt=0, description="counts per newton-metre (None: read from the sensor)"
+    )
+    axis: Literal["x", "y", "z"] = Field("z", description="the sensor axis the band presses along")
+    sign: Literal[-1, 1] = Field(-1, description="+1 if pressing reads positive on that axis")
+    max_force: float = Field(30.0, gt=0, le=200.0, description="a press stops (stopL) past this (N)")
+    indenter_top: Vec3 = Field(..., description="the indenter's apex in the base frame (m)")
+
+    @model_validator(mode="after")
+    def _both_counts(self) -> ForceSensorConfig:
+        if (self.counts_per_force is None) != (self.counts_per_torque is None):
+            raise ValueError("give both counts_per_force and counts_per_torque, or neither")
+        return self
+
+
+class EnvelopeConfig(Frozen):
+    """The box (base frame, m) the TCP never leaves: every waypoint is checked against it, and the
+    arm must already be inside when the rig connects. Keep it clear of the camera and its mount."""
+
+    x: Range
+    y: Range
+    z: Range
+    table_tolerance: float = Field(
+        0.004,
+        gt=0,
+        le=0.05,
+        description="the table the camera sees must lie within this of workspace.table_z (m)",
+    )
+
+    @model_validator(mode="after")
+    def _order(self) -> EnvelopeConfig:
+        for name in ("x", "y", "z"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"{name}: the lower bound must be below the upper bound")
+        return self
+
+    def contains(self, point) -> bool:
+        """Whether the TCP position `point` (3,) (m) lies inside the box."""
+        x, y, z = (float(v) for v in point[:3])
+        return all(lo <= v <= hi for v, (lo, hi) in zip((x, y, z), (self.x, self.y, self.z), strict=True))
+
+    def describe(self) -> str:
+        ranges = zip("xyz", (self.x, self.y, self.z), strict=True)
+        return ", ".join(f"{n} in [{lo:.3f}, {hi:.3f}]" for n, (lo, hi) in ranges)
+
+
+class CameraCalibrationConfig(Frozen):
+    """`dough rig calibrate-camera`: the indenter placed at `spots` places on the table, seen by the
+    camera, then touched with the TCP by hand (freedrive on the pendant)."""
+
+    spots: int = Field(6, ge=4, le=50, description="indenter placements (spread over the view)")
+    tolerance: float = Field(
+        0.003, gt=0, le=0.05, description="refuse a fit whose RMS residual exceeds this (m)"
+    )
+
+
+class OperatorConfig(Frozen):
+    """What the rig asks of the person beside it."""
+
+    reset: Literal["prompt", "none"] = Field(
+        "prompt", description="prompt: each reset waits for Enter after a fresh ball is placed"
+    )

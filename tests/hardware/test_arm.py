@@ -1,0 +1,211 @@
+"""The UR5 adapter: moves watched to their end through substitutes of the ur-rtde classes; a
+protective stop, a stuck move and Ctrl-C stop the arm; the controller's safety limits refuse a
+pose before anything moves; the plain-Python probe fails within its deadline against nothing and
+against a silent server; the real RTDE receive interface reads a fake controller (in a
+subprocess); the watchdog ends a process stuck in the SDK's constructor."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from dough_cli.backends.hardware import rtde_probe
+from dough_cli.backends.hardware.arm import UR5Arm
+from dough_cli.backends.hardware.plan import Waypoint
+from dough_cli.errors import HardwareError, SafetyError
+
+from .conftest import rig_config
+from .fakes import FakeControl, FakeReceive, FakeRobot, rtde_server
+
+DOWN = (np.pi, 0.0, 0.0)
+
+
+def arm_with(robot: FakeRobot, **arm) -> UR5Arm:
+    cfg = rig_config(**{f"arm.{k}": v for k, v in arm.items()}).arm
+    return UR5Arm(
+        cfg, control_factory=lambda c: FakeControl(robot), receive_factory=lambda c: FakeReceive(robot)
+    )
+
+
+def waypoint(
+    label: str, x: float, y: float, z: float, speed: float = 0.1, acceleration: float = 0.5
+) -> Waypoint:
+    return Waypoint(label, (x, y, z, *DOWN), speed, acceleration)
+
+
+def test_moves_run_in_order_and_end_where_they_were_sent():
+    robot = FakeRobot()
+    arm = arm_with(robot)
+    seen = []
+    arm.run(
+        [waypoint("above", 0.45, 0.0, 0.1), waypoint("down", 0.45, 0.0, 0.02)],
+        at={"down": lambda: seen.append(1)},
+    )
+    np.testing.assert_allclose(arm.tcp_pose()[:3], [0.45, 0.0, 0.02])
+    assert seen == [1] and robot.calls[:2] == ["setTcp", "setPayload"]
+    assert robot.calls.count("moveL") == 2 and "stopL" not in robot.calls
+    arm.close()
+    assert {"stopScript", "disconnect control", "disconnect receive"} <= set(robot.calls)
+
+
+def test_a_protective_stop_mid_roll_is_a_fault_and_nothing_more_is_sent():
+    robot = FakeRobot()
+    robot.protective_on_move = 2
+    arm = arm_with(robot)
+    path = [
+        waypoint("above", 0.45, 0.0, 0.1),
+        waypoint("down", 0.45, 0.0, 0.02),
+        waypoint("out", 0.48, 0.0, 0.02),
+    ]
+    with pytest.raises(
+        HardwareError, match=r"arm .*: protective stop during the down move .*clear it on the pendant"
+    ):
+        arm.run(path)
+    assert robot.calls.count("moveL") == 2  # the out move was never sent
+    assert "stopL" in robot.calls
+
+
+def test_a_move_that_does_not_end_is_stopped_at_its_deadline():
+    robot = FakeRobot()
+    robot.never_finish = True
+    arm = arm_with(robot, move_timeout_margin=0.2)
+    t0 = time.monotonic()
+    with pytest.raises(HardwareError, match="did not finish within"):
+        arm.move(waypoint("above", 0.45, -0.2, 0.3, speed=0.5, acceleration=2.5))  # planned 0.34 s
+    assert time.monotonic() - t0 < 2.0 and "stopL" in robot.calls
+
+
+def test_ctrl_c_during_a_move_stops_the_arm_first():
+    robot = FakeRobot()
+    robot.move_polls = 50
+    arm = arm_with(robot)
+
+    def interrupt():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        arm.move(waypoint("down", 0.45, 0.0, 0.05), guard=interrupt)
+    assert robot.calls[-1] == "stopL"
+
+
+def test_the_controllers_safety_limits_refuse_a_pose_before_anything_moves():
+    robot = FakeRobot()
+    robot.refuse_below_z = 0.05
+    arm = arm_with(robot)
+    with pytest.raises(SafetyError, match=r"waypoint down .* outside the robot's safety limits"):
+        arm.check_poses([waypoint("above", 0.45, 0.0, 0.1), waypoint("down", 0.45, 0.0, 0.02)])
+    assert "moveL" not in robot.calls
+
+
+def test_a_read_only_arm_moves_nothing():
+    robot = FakeRobot()
+    cfg = rig_config().arm
+    arm = UR5Arm(cfg, control=False, receive_factory=lambda c: FakeReceive(robot))
+    assert "RUNNING" in arm.state().describe()
+    with pytest.raises(HardwareError, match="read-only"):
+        arm.move(waypoint("above", 0.45, 0.0, 0.1))
+
+
+# ---------------------------------------------------------------------------------- the probe
+
+
+def test_the_probe_fails_at_once_when_nothing_listens():
+    t0 = time.monotonic()
+    with pytest.raises(
+        HardwareError, match=r"arm 127\.0\.0\.3: cannot connect to port 30004 \(Connection refused\)"
+    ):
+        rtde_probe.read_controller("127.0.0.3", 2.0)
+    assert time.monotonic() - t0 < 0.5
+
+
+def test_the_probe_fails_within_its_deadline_against_a_server_that_never_answers():
+    server = socket.socket()
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind(("127.0.0.4", rtde_probe.RTDE_PORT))
+    server.listen(1)
+    held = []
+    thread = threading.Thread(target=lambda: held.append(server.accept()[0]), daemon=True)
+    thread.start()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(
+            HardwareError, match="accepted the connection but did not answer the RTDE handshake within 0.4 s"
+        ):
+            rtde_probe.read_controller("127.0.0.4", 0.4)
+        assert 0.35 < time.monotonic() - t0 < 1.0
+    finally:
+        thread.join(2)
+        for conn in held:
+            conn.close()
+        server.close()
+
+
+def test_the_real_receive_interface_reads_a_fake_controller():
+    pytest.importorskip("rtde_receive")
+    with rtde_server("ok") as host:
+        state = rtde_probe.read_controller(host, 2.0)
+        assert state.version == (3, 15, 7, 0) and "RUNNING" in state.describe()
+        arm = UR5Arm(rig_config(**{"arm.host": host}).arm, control=False)  # ur-rtde's own class
+        try:
+            s = arm.state()
+        finally:
+            arm.close()
+    assert s.pose == pytest.approx((0.45, -0.25, 0.35, 3.14159, 0.0, 0.0))
+    assert s.robot_mode == 7 and s.safety_mode == 1 and not s.protective_stop
+
+
+@pytest.mark.parametrize(("mode", "match"), [("protective", "PROTECTIVE_STOP"), ("power-off", "POWER_OFF")])
+def test_no_control_script_is_uploaded_to_a_robot_that_cannot_move(mode, match):
+    pytest.importorskip("rtde_control")
+    from dough_cli.backends.hardware.arm import build_control
+
+    with rtde_server(mode) as host, pytest.raises(HardwareError, match=match):
+        build_control(rig_config(**{"arm.host": host}).arm)
+
+
+CHILD = """
+import json, sys
+import dough_cli.backends.hardware.arm as arm
+from dough_cli.config.rig_hardware import ArmConfig
+arm.WATCHDOG_SLACK = 0.5
+arm.build_receive(ArmConfig(**json.loads(sys.argv[1])))
+print("constructed")
+"""
+
+
+def test_the_watchdog_ends_a_process_stuck_in_the_sdks_constructor():
+    pytest.importorskip("rtde_receive")
+    with rtde_server("silent-second") as host:  # answers the probe, then never again
+        cfg = rig_config(**{"arm.host": host, "arm.connect_timeout": 0.5}).arm
+        t0 = time.monotonic()
+        child = subprocess.run(
+            [sys.executable, "-c", CHILD, json.dumps(cfg.model_dump(mode="json"))],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        elapsed = time.monotonic() - t0
+    assert child.returncode == -9 and "constructed" not in child.stdout
+    assert (
+        f"error: arm {host}: the RTDE receive interface did not finish connecting within 1 s" in child.stderr
+    )
+    assert elapsed < 6.0
+
+
+def test_a_missing_sdk_is_one_line_with_the_install_command(monkeypatch):
+    from dough_cli.backends.hardware.arm import build_receive
+    from dough_cli.errors import ConfigError
+
+    monkeypatch.setitem(sys.modules, "rtde_receive", None)  # as if ur-rtde were not installed
+    with pytest.raises(
+        ConfigError,
+        match=r"arm: the Python package ur-rtde is not available .*pip install -e '\.\[hardware\]'",
+    ):
+        build_receive(rig_config().arm)

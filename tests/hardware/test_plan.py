@@ -1,0 +1,147 @@
+"""The rig's pure geometry: UR5 kinematics, the paper's roll as waypoints across the perceived log
+axis, the gripper table, and the checks every waypoint passes before anything is sent."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dough_cli.backends.hardware import kinematics
+from dough_cli.backends.hardware.plan import (
+    check_path,
+    gripper_ell,
+    gripper_position,
+    press_plan,
+    roll_direction,
+    roll_plan,
+    tool_rotvec,
+)
+from dough_cli.errors import SafetyError
+from dough_cli.types import DoughState, RollAction, RollMotion
+
+from .conftest import BOUNDS, rig_config
+
+CFG = rig_config()
+TCP = CFG.arm.tcp
+
+
+def test_the_inverse_kinematics_inverts_the_forward_kinematics():
+    rng = np.random.default_rng(1)
+    found = 0
+    for _ in range(200):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        flange = kinematics.forward(q)
+        wrist = flange @ np.array([0.0, 0.0, -kinematics.D[5], 1.0])
+        shoulder = kinematics.D[3] / math.hypot(wrist[0], wrist[1])
+        if abs(math.sin(q[4])) < 0.1 or abs(math.cos(q[2])) > 0.99 or shoulder > 0.99:
+            continue  # near a singularity the inverse refuses by design
+        solutions = kinematics.inverse(flange)
+        assert solutions and all(
+            np.allclose(kinematics.forward(s), kinematics.forward(q), atol=1e-6) for s in solutions
+        )
+        found += any(
+            np.allclose((s - q + math.pi) % (2 * math.pi) - math.pi, 0, atol=1e-6) for s in solutions
+        )
+    assert found > 150
+
+
+def test_reach_and_the_workspace():
+    down = (math.pi, 0.0, 0.0)
+    assert kinematics.reachable((0.45, 0.0, 0.02, *down), TCP)  # the dough, fingertips near the table
+    assert not kinematics.reachable((1.2, 0.0, 0.02, *down), TCP)  # past the UR5's 0.85 m reach
+    assert not kinematics.reachable((0.0, 0.0, 0.3, *down), TCP)  # the wrist over the base axis
+
+
+def motion(x=0.45, y=0.0, h=0.03, ell=0.06, delta=0.012, alpha=1) -> RollMotion:
+    state = DoughState(l=0.12, w=0.04, h=h, x_h=x, y_h=y)
+    return RollMotion(RollAction(ell, delta), state, x, y, h - delta, alpha)
+
+
+def test_the_roll_is_the_papers_motion_across_the_given_direction():
+    m = motion(alpha=-1)
+    theta = math.radians(30)
+    plan = roll_plan(m, theta, CFG.arm, CFG.gripper, table_z=0.0)
+    labels = [w.label for w in plan.waypoints]
+    assert labels == ["above", "down", "out", "back", "return", "up", "park"]
+    p = {w.label: w.position for w in plan.waypoints}
+    u = np.array([math.cos(theta), math.sin(theta), 0.0])
+    assert p["above"][2] == pytest.approx(m.state.h + CFG.arm.safe_height)
+    np.testing.assert_allclose(p["down"], [m.x, m.y, m.z_tip])
+    np.testing.assert_allclose(p["out"] - p["down"], -m.action.ell / 2 * u, atol=1e-12)  # alpha = -1 first
+    np.testing.assert_allclose(p["back"] - p["out"], m.action.ell * u, atol=1e-12)
+    np.testing.assert_allclose(p["return"], p["down"])
+    np.testing.assert_allclose(p["park"], CFG.arm.park)
+    speeds = {w.label: w.speed for w in plan.waypoints}
+    assert speeds["out"] == speeds["back"] == CFG.arm.roll_speed and speeds["down"] == CFG.arm.press_speed
+    # the fingers open along the roll: the tool's axes are the configured ones turned by theta about z
+    rot = tool_rotvec(theta, CFG.arm.tool_orientation)
+    assert all(np.allclose(w.pose[3:], rot) for w in plan.waypoints)
+    assert plan.gripper_position == gripper_position(0.06, CFG.gripper.table)
+
+
+def test_the_direction_runs_across_the_perceived_length():
+    corners = np.array([[0.40, 0.0, 0], [0.50, 0.0, 0], [0.50, 0.03, 0], [0.40, 0.03, 0]])  # length along x
+    assert roll_direction(corners, 0.10, 0.03, 1.3) == pytest.approx(math.pi / 2)
+    along_y = corners[:, [1, 0, 2]]
+    assert roll_direction(along_y, 0.10, 0.03, 1.3) == pytest.approx(0.0, abs=1e-12)
+    tilted = np.array([[0, 0, 0], [math.cos(0.3), math.sin(0.3), 0], [0, 0, 0], [0, 0, 0]])
+    assert roll_direction(tilted, 0.10, 0.03, 1.3) == pytest.approx(0.3 + math.pi / 2 - math.pi)
+    assert roll_direction(corners, 0.05, 0.045, 1.3) == 0.0  # a ball: world x, the paper's direction
+
+
+def test_the_gripper_table_interpolates_and_never_extrapolates():
+    table = CFG.gripper.table
+    for ell, position in table:
+        assert gripper_position(ell, table) == position
+    middle = gripper_position((table[1][0] + table[2][0]) / 2, table)
+    assert min(table[1][1], table[2][1]) <= middle <= max(table[1][1], table[2][1])
+    assert gripper_ell(gripper_position(0.05, table), table) == pytest.approx(0.05, abs=5e-4)
+    with pytest.raises(SafetyError, match="outside the gripper table"):
+        gripper_position(table[-1][0] + 0.001, table)
+    with pytest.raises(SafetyError, match="outside the gripper table"):
+        gripper_position(table[0][0] / 2, table)
+
+
+def park_pose():
+    return np.array([*CFG.arm.park, *tool_rotvec(0.0, CFG.arm.tool_orientation)])
+
+
+def test_a_roll_inside_the_envelope_passes_every_check():
+    plan = roll_plan(motion(), 0.0, CFG.arm, CFG.gripper, 0.0)
+    check_path(park_pose(), plan, CFG.envelope, 0.0, BOUNDS.tip_clearance, TCP)
+
+
+@pytest.mark.parametrize(
+    ("case", "change", "match"),
+    [
+        ("leaves the envelope", dict(x=CFG.envelope.x[1] - 0.01), "leaves the envelope"),
+        ("fingertips at the table", dict(h=0.012, delta=0.010), "below the tip clearance"),
+    ],
+)
+def test_a_waypoint_that_breaks_a_rule_is_refused_before_anything_moves(case, change, match):
+    plan = roll_plan(motion(**change), 0.0, CFG.arm, CFG.gripper, 0.0)
+    with pytest.raises(SafetyError, match=match):
+        check_path(park_pose(), plan, CFG.envelope, 0.0, BOUNDS.tip_clearance, TCP)
+
+
+def test_an_unreachable_move_and_an_arm_outside_the_envelope_are_refused():
+    wide = rig_config(**{"envelope.x": [0.25, 1.5], "arm.park": [1.3, 0.0, 0.30]})
+    plan = roll_plan(motion(), 0.0, wide.arm, wide.gripper, 0.0)
+    with pytest.raises(SafetyError, match="cannot reach"):
+        check_path(park_pose(), plan, wide.envelope, 0.0, BOUNDS.tip_clearance, TCP)
+    outside = park_pose().copy()
+    outside[2] = CFG.envelope.z[1] + 0.05
+    with pytest.raises(SafetyError, match="jog it into the envelope"):
+        check_path(
+            outside, roll_plan(motion(), 0.0, CFG.arm, CFG.gripper, 0.0), CFG.envelope, 0.0, 0.005, TCP
+        )
+
+
+def test_a_press_goes_straight_down_and_up():
+    plan = press_plan("press", 0.3, 0.2, 0.045, 0.09, 0.05, CFG.arm, CFG.gripper, park=False)
+    assert [w.label for w in plan.waypoints] == ["above", "down", "up"]
+    assert [w.position[2] for w in plan.waypoints] == [0.09, 0.045, 0.09]
+    assert all(w.position[0] == 0.3 and w.position[1] == 0.2 for w in plan.waypoints)
+    assert plan.lines()[0].startswith("press: gripper SET POS")

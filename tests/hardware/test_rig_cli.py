@@ -1,0 +1,174 @@
+"""`dough rig check` against the loopback fakes (each device's state, exit 0) and against nothing
+listening (one line per device within seconds, exit 7); `dough rig calibrate-camera` wired to the
+devices; the dry run of a whole `dough roll` with the network cut off."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from dough_cli.backends.sim import SimBackend
+from dough_cli.backends.sim.render import DepthRenderer
+from dough_cli.cli.rig import app
+from dough_cli.config.backend import SimBackendConfig
+from dough_cli.config.camera import CameraConfig
+
+from .conftest import BOUNDS, CONFIGS, DOUGH, WORKSPACE, free_port, rig_data
+from .fakes import FakeRDT, FakeURCap, rtde_server, write_bag
+
+runner = CliRunner()
+
+
+def write_rig(tmp_path, **changes):
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(rig_data(**changes), sort_keys=False))
+    return path
+
+
+def camera_from(bag):
+    return {"camera.playback": str(bag), "camera.warmup_frames": 0, "camera.frames_per_observation": 1}
+
+
+@pytest.fixture
+def bag(tmp_path):
+    pytest.importorskip("pynetft")
+    from dough_cli.backends.hardware import sdk
+
+    try:
+        sdk.realsense()
+    except Exception as exc:  # noqa: BLE001
+        pytest.skip(f"pyrealsense2 is not available: {exc}")
+    with SimBackend(SimBackendConfig(), DOUGH, BOUNDS, WORKSPACE) as sim:
+        frames = [sim.reset(0).depth for _ in range(3)]
+    return write_bag(tmp_path / "table.bag", frames)
+
+
+def test_rig_check_against_the_fakes_prints_each_devices_state(tmp_path, bag):
+    pytest.importorskip("rtde_receive")
+    urcap, rdt = FakeURCap(), FakeRDT()
+    rdt.force = np.array([0.0, 0.0, -0.8])
+    try:
+        with rtde_server("ok") as host:
+            rig = write_rig(
+                tmp_path, **{"arm.host": host, "gripper.host": "127.0.0.1", "gripper.port": urcap.port,
+                             "force.host": "127.0.0.1", "force.rdt_port": rdt.port,
+                             "force.counts_per_force": FakeRDT.CPF, "force.counts_per_torque": FakeRDT.CPT,
+                             **camera_from(bag)}
+            )  # fmt: skip
+            result = runner.invoke(app, ["check", "--backend", str(rig), "--configs", str(CONFIGS)])
+    finally:
+        urcap.stop()
+        rdt.stop()
+    lines = result.stdout.strip().splitlines()
+    assert result.exit_code == 0, result.output
+    assert [line.split()[0] for line in lines] == ["arm", "gripper", "camera", "force", "config"]
+    assert all(line.split()[1] == "ok" for line in lines)
+    assert "robot mode RUNNING, safety mode NORMAL, TCP [+0.4500, -0.2500, +0.3500" in lines[0]
+    assert "active, position 3 (requested 3), OBJ 3, no fault" in lines[1]
+    assert "Software-Device" in lines[2] and "depth unit 0.1250 mm" in lines[2]
+    assert "F (+0.00, +0.00, -0.80) N" in lines[3]
+    assert not any(line.startswith("SET") for line in urcap.lines)  # moved nothing, activated nothing
+
+
+def test_rig_check_against_nothing_fails_in_seconds_with_one_line_per_device(tmp_path, bag):
+    pytest.importorskip("rtde_receive")  # (bag: the camera and force SDKs are here too)
+    rig = write_rig(
+        tmp_path, **{"arm.host": "127.0.0.2", "gripper.host": "127.0.0.1", "gripper.port": free_port(),
+                     "force.host": "127.0.0.1", "force.rdt_port": free_port(), "force.counts_per_force": 1e6,
+                     "force.counts_per_torque": 1e6, "camera.serial": "000000000000"}
+    )  # fmt: skip
+    t0 = time.monotonic()
+    result = runner.invoke(app, ["check", "--backend", str(rig), "--configs", str(CONFIGS)])
+    elapsed = time.monotonic() - t0
+    lines = result.stdout.strip().splitlines()
+    assert result.exit_code == 7 and elapsed < 5.0, (result.output, elapsed)
+    assert [line.split()[:2] for line in lines] == [
+        ["arm", "FAIL"], ["gripper", "FAIL"], ["camera", "FAIL"], ["force", "FAIL"], ["config", "ok"]
+    ]  # fmt: skip
+    assert "arm 127.0.0.2: cannot connect to port 30004 (Connection refused)" in lines[0]
+    assert "gripper 127.0.0.1:" in lines[1] and "Robotiq Grippers URCap" in lines[1]
+    assert "serial 000000000000 needed, found none" in lines[2]
+    assert "force sensor 127.0.0.1:" in lines[3]
+    assert "error: 4 of 5 checks failed (arm, gripper, camera, force)" in result.stderr
+
+
+def test_rig_check_refuses_a_backend_file_of_another_kind():
+    result = runner.invoke(app, ["check", "--backend", str(CONFIGS / "backends" / "sim.yaml")])
+    assert result.exit_code == 2 and "dough rig needs a rig file (kind: hardware)" in result.stderr
+
+
+def test_calibrate_camera_is_wired_to_the_arm_and_the_camera(tmp_path):
+    pytest.importorskip("rtde_receive")
+    pytest.importorskip("pynetft")
+    from dough_cli.backends.hardware import sdk
+
+    try:
+        sdk.realsense()
+    except Exception as exc:  # noqa: BLE001
+        pytest.skip(f"pyrealsense2 is not available: {exc}")
+    from .test_calibration import indenter_at
+
+    renderer = DepthRenderer(CameraConfig(), 0.0)
+    rng = np.random.default_rng(0)
+    spots = [(0.40, -0.05), (0.50, -0.05), (0.40, 0.06), (0.50, 0.06)]
+    bag = write_bag(tmp_path / "spots.bag", [renderer.render(indenter_at(x, y), rng).depth for x, y in spots])
+    with rtde_server("ok") as host:  # the fake TCP never moves: every touch at the same place
+        rig = write_rig(tmp_path, **{"arm.host": host, "camera_calibration.spots": 4, **camera_from(bag)})
+        result = runner.invoke(
+            app,
+            ["calibrate-camera", "--backend", str(rig), "--out", str(tmp_path / "cal.yaml")],
+            input="\n" * 8,
+        )
+    assert result.exit_code == 3, result.output
+    assert "spot 4/4: in freedrive, put the TCP" in result.stdout
+    assert "the touched spots lie (nearly) on one line" in result.stderr
+
+
+NO_NETWORK = textwrap.dedent(
+    """
+    import socket, sys
+
+    def cut(*args, **kwargs):
+        raise OSError("the network is cut off (test)")
+
+    socket.socket.connect = socket.socket.connect_ex = socket.socket.sendto = cut
+    socket.create_connection = cut
+    from dough_cli.cli.app import app
+    try:
+        app(sys.argv[1:], standalone_mode=False)
+    finally:
+        sdks = {"rtde_control", "rtde_receive", "pyrealsense2", "pynetft"} & set(sys.modules)
+        print("SDKs imported:", sorted(sdks))
+    """
+)
+
+
+def test_the_dry_run_of_a_whole_roll_works_with_the_network_cut_off(tmp_path):
+    rig = write_rig(tmp_path, **{"dry_run": True, "arm.host": "192.0.2.1", "gripper.host": "192.0.2.1"})
+    out_dirs = ["--data", str(tmp_path / "data"), "--results", str(tmp_path / "rolls")]
+    args = [
+        "roll",
+        "--goal",
+        "6in",
+        "--planner",
+        "heuristic",
+        "--backend",
+        str(rig),
+        "--configs",
+        str(CONFIGS),
+    ]
+    done = subprocess.run(
+        [sys.executable, "-c", NO_NETWORK, *args, *out_dirs], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = done.stdout
+    assert "SDKs imported: []" in out
+    assert out.count("dry run: roll: gripper SET POS") >= 3 and "moveL out" in out and "moveL back" in out
+    assert "reached" in out and "session:" in out

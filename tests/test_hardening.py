@@ -1,0 +1,710 @@
+"""Unbounded and meaningless input is refused before any work, and every fault is one line.
+
+Each test reproduces a reported case (what it gave before is in its docstring) and checks what it
+gives now: bounds that mean something (goals between the ball and the workspace, capped counts, no
+booleans for numbers, finite numbers with physical ranges for lengths, action bounds that fit the
+workspace, the gripper and the ball); one-line errors with an exit code from `errors.py` for the
+project's and the operating system's faults, no partial file behind; frames read as data from
+outside (sizes and dtypes checked before anything is decompressed, no pickle)."""
+
+from __future__ import annotations
+
+import errno
+import io
+import json
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+import time
+import tracemalloc
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import typer
+from conftest import CONFIGS, REPO_ROOT
+from typer.testing import CliRunner
+
+from dough_cli import runs
+from dough_cli.cli.app import app
+from dough_cli.cli.common import handles_errors
+from dough_cli.config import DoughConfig, RollConfig, WorkspaceConfig, load_config, read_yaml
+from dough_cli.config.collect import load_collect_config
+from dough_cli.config.experiments import load_experiment
+from dough_cli.dynamics import PolynomialDynamics
+from dough_cli.env import make_roll_env
+from dough_cli.env.setup import check_goal_length
+from dough_cli.errors import ConfigError, DataError
+from dough_cli.recording import COLUMNS, load_frame, read_meta, read_transitions, save_frame
+from dough_cli.stiffness import ForceModel, estimated_stiffness, load_calibration_config
+from dough_cli.types import CameraIntrinsics, DepthFrame
+from dough_cli.units import parse_length, short_repr
+
+runner = CliRunner()
+DATA = REPO_ROOT / "data"
+
+
+def cli(*args: str):
+    return runner.invoke(app, [*args])
+
+
+def one_line_error(result, code: int) -> str:
+    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
+    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
+    assert len(result.stderr) < 600, result.stderr
+    return result.stderr
+
+
+def leftovers(folder: Path) -> list[Path]:
+    return [p for p in Path(folder).rglob("*") if p.name.endswith(".tmp")]
+
+
+# ============================================================================ 2. bounds that mean something
+ALIAS_BOMB = """\
+kind: compare
+name: bomb
+seed: 0
+trials: 1
+a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]
+b: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]
+c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]
+d: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c]
+e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d]
+f: &f [*e, *e, *e, *e, *e, *e, *e, *e, *e]
+g: &g [*f, *f, *f, *f, *f, *f, *f, *f, *f]
+h: &h [*g, *g, *g, *g, *g, *g, *g, *g, *g]
+i: &x [*h, *h, *h, *h, *h, *h, *h, *h, *h]
+description: *x
+conditions:
+  - {label: r, dough: A, model_init: none, planner: {kind: random}, goals_in: [6]}
+"""
+
+
+ALIAS_CHAIN = "".join(
+    f"k{i}: &a{i} " + "[" * 20 + (f"[*a{i - 1}]" if i else "[1]") + "]" * 20 + "\n" for i in range(60)
+)
+
+
+def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
+    """Before: 109 s and 5.6 GB, then a MemoryError (the message printed the whole value)."""
+    path = tmp_path / "bomb.yaml"
+    path.write_text(ALIAS_BOMB)
+    start = time.perf_counter()
+    err = one_line_error(cli("compare", str(path), "--configs", str(CONFIGS), "--results", str(tmp_path)), 2)
+    assert time.perf_counter() - start < 10
+    assert "more than 100000 values once its YAML aliases are expanded" in err
+
+
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ("a: &a [*a]\n", "contains it"),  # an alias inside itself
+        ("a: " + "[" * 40 + "]" * 40 + "\n", "nested deeper than 32"),
+        ("a: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),  # before: RecursionError
+        (ALIAS_CHAIN, "nested deeper than 32"),  # 60 aliases, each 20 deep inside the one before
+        ("seed: 1" + "0" * 5000 + "\n", "not valid YAML"),  # before: ValueError (4300 digits)
+        ("a: 2001-13-45\n", "month must be in 1..12"),  # before: ValueError traceback
+    ],
+)
+def test_yaml_that_cannot_be_a_config_is_a_config_error(tmp_path, text, problem):
+    path = tmp_path / "x.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=problem) as info:
+        read_yaml(path)
+    assert str(path) in str(info.value) and len(str(info.value)) < 300
+
+
+def test_a_config_larger_than_a_megabyte_is_refused_unread(tmp_path):
+    path = tmp_path / "big.yaml"
+    path.write_text("# " + "x" * (1 << 20) + "\n")
+    with pytest.raises(ConfigError, match="larger than 1024 KiB"):
+        read_yaml(path)
+
+
+def test_validation_messages_cut_long_values(tmp_path):
+    """A value of any size shows at most ~80 characters (before: the whole value, megabytes)."""
+    experiment = yaml_experiment(description=["lol"] * 50_000)
+    path = tmp_path / "long.yaml"
+    path.write_text(experiment)
+    with pytest.raises(ConfigError, match=r"description: Input should be a valid string \(got \[") as info:
+        load_experiment(path, configs_dir=CONFIGS)
+    assert len(str(info.value)) < 300
+    assert len(short_repr(list(range(10**6)))) <= 80 and short_repr(10**5000) == "<int too large to show>"
+
+
+def yaml_experiment(**fields) -> str:
+    base = {
+        "kind": "compare", "name": "x", "seed": 0, "trials": 1,
+        "conditions": [{"label": "r", "dough": "A", "model_init": "none", "planner": {"kind": "random"},
+                        "goals_in": [6]}],
+    }  # fmt: skip
+    return json.dumps({**base, **fields})  # JSON is YAML
+
+
+def test_compare_refuses_a_billion_trials_before_planning_one(tmp_path):
+    """Before: `--set trials=1000000000` printed nothing and grew by ~12 MB/s."""
+    results = tmp_path / "results"
+    err = one_line_error(
+        cli("compare", "planners_6in", "--set", "trials=1000000000", "--results", str(results)), 2
+    )
+    assert "trials: Input should be less than or equal to 1000 (got 1000000000)" in err
+    err = one_line_error(
+        cli("compare", "planners_6in", "--trials", "1000000000", "--results", str(results)), 2
+    )
+    assert "trials 1000000000: must be an integer from 1 to 1000" in err
+    assert not (results / "planners_6in").exists()  # nothing was opened, let alone run
+
+
+def test_collect_refuses_endless_sessions_before_the_first_roll(tmp_path):
+    """Before: `--set protocol.rolls_per_init=100000000` started a collect that filled the disk."""
+    data = tmp_path / "data"
+    err = one_line_error(cli("collect", "--dough", "A", "--data", str(data),
+                             "--set", "protocol.rolls_per_init=100000000"), 2)  # fmt: skip
+    assert "protocol.rolls_per_init: Input should be less than or equal to 10000" in err
+    big = ["--set", "protocol.initialisations=1000", "--set", "protocol.max_initialisations=null",
+           "--set", "protocol.rolls_per_init=1000"]  # fmt: skip
+    err = one_line_error(cli("collect", "--dough", "A", "--data", str(data), *big), 2)
+    assert "1000000 transitions; at most 100000" in err
+    assert not data.exists()
+
+
+@pytest.mark.parametrize(
+    "loader, override, cap",
+    [
+        ("roll", "max_steps=1000000000", "max_steps: Input should be less than or equal to 10000"),
+        ("roll", "horizon=1000", "horizon: Input should be less than or equal to 100"),
+        (
+            "roll",
+            "planner={kind: cem, n_samples: 100000000}",
+            "n_samples: Input should be less than or equal to",
+        ),
+        (
+            "collect",
+            "protocol.initialisations=100000",
+            "initialisations: Input should be less than or equal to 1000",
+        ),
+        ("collect", "frames.every=100000", "every: Input should be less than or equal to 10000"),
+        ("collect", "backend.numerics.heightmap_resolution=1e-9", "greater than or equal to 0.0001"),
+        ("calibration", "palpation.step=1e-12", "presses per ball; at most 10000"),
+        ("calibration", "palpation.repeats=1000000", "repeats: Input should be less than or equal to 100"),
+    ],
+)
+def test_counts_are_capped_with_the_cap_in_the_message(loader, override, cap):
+    load = {
+        "roll": lambda o: load_config(RollConfig, CONFIGS / "roll" / "default.yaml", o),
+        "collect": lambda o: load_collect_config(
+            CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS, overrides=o
+        ),
+        "calibration": lambda o: load_calibration_config(CONFIGS, overrides=o),
+    }[loader]
+    with pytest.raises(ConfigError, match=re.escape(cap)):
+        load([override])
+
+
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("protocol.rolls_per_init=true", "protocol.rolls_per_init"),  # before: read as 1
+        ("workspace.size=[true, 0.3]", "size.0"),
+        ("bounds.ell_max=false", "ell_max"),
+        ("dough.water_g=yes", "water_g"),
+    ],
+)
+def test_booleans_are_not_numbers(override, field):
+    with pytest.raises(
+        ConfigError, match=rf"{field}: Input should be a valid \w+ \(got (true|false), a boolean\)"
+    ):
+        load_collect_config(CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS, overrides=[override])
+    # where a boolean is the value, it still is one
+    cfg = load_collect_config(
+        CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS, overrides=["frames.crop=false"]
+    )
+    assert cfg.frames.crop is False
+
+
+@pytest.mark.parametrize(
+    "override",
+    [
+        "dough.stiffness_n_per_mm=.inf",
+        "dough.mass_kg=.nan",
+        "workspace.size=[.inf, 0.3]",
+        "bounds.delta_min=-.inf",
+        "protocol.restart.min_gain=.nan",
+    ],  # fmt: skip
+)
+def test_numbers_are_finite(override):
+    with pytest.raises(ConfigError, match="finite number"):
+        load_collect_config(CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS, overrides=[override])
+
+
+@pytest.mark.parametrize(
+    "override, problem",
+    [
+        ("bounds.ell_max=10", "ell_max: Input should be less than or equal to 0.085"),  # before: 40 x unsafe
+        ("bounds.ell_max=0.03", "not wider than a fresh ball (40.9 mm across): no roll is allowed"),
+        ("workspace.size=[0.07, 0.3]", "ell_max (80.0 mm) does not fit the workspace (70.0 mm"),
+        ("bounds.delta_min=0.04", "is not below the height of a fresh ball (40.9 mm): no press"),
+        ("workspace.size=[0.3, 1e6]", "each extent must lie in (0, 10] m"),
+        ("dough.density_kg_m3=0.001", "density_kg_m3: Input should be greater than or equal to 100"),
+    ],
+)
+def test_action_bounds_that_cannot_work_are_refused_at_load(tmp_path, override, problem):
+    """Before: `bounds.ell_max=10` was accepted, then 40 balls ended `unsafe`, with a raw dict in the
+    message."""
+    data = tmp_path / "data"
+    err = one_line_error(cli("collect", "--dough", "A", "--data", str(data), "--set", override), 2)
+    assert problem in err
+    assert not data.exists()
+
+
+def test_calibration_presses_within_the_gripper():
+    with pytest.raises(ConfigError, match="force.ells reach 0.09 m, beyond bounds.ell_max"):
+        load_calibration_config(CONFIGS, overrides=["force.ells=[0.04, 0.09]"])
+    with pytest.raises(ConfigError, match="palpation.ell .* is beyond bounds.ell_max"):
+        load_calibration_config(CONFIGS, overrides=["palpation.ell=0.084", "bounds.ell_max=0.08"])
+
+
+# ----------------------------------------------------------------------------------------- goals
+@pytest.fixture(scope="module")
+def dough_a() -> DoughConfig:
+    return load_config(DoughConfig, CONFIGS / "doughs" / "A.yaml")
+
+
+@pytest.mark.parametrize(
+    "goal, problem",
+    [
+        ("1e9in", "longer than the workspace (304.8 mm, 12.0 in"),  # before: ran 150 steps
+        ("13in", "longer than the workspace"),  # before: ran 150 steps
+        ("1e-9in", "not longer than a fresh ball of dough A (40.9 mm across)"),  # before: "overshot"
+        ("1in", "not longer than a fresh ball"),
+        ("40mm", "not longer than a fresh ball"),
+    ],
+)
+def test_a_goal_must_lie_between_the_ball_and_the_workspace(dough_a, goal, problem):
+    with pytest.raises(ConfigError, match=re.escape(problem)):
+        check_goal_length(parse_length(goal, "--goal"), dough_a, WorkspaceConfig())
+
+
+@pytest.mark.parametrize("goal", ["2in", "6in", "12in", "45mm"])
+def test_goals_the_paper_uses_pass(dough_a, goal):
+    assert check_goal_length(parse_length(goal), dough_a, WorkspaceConfig()) == parse_length(goal)
+
+
+def test_a_goal_past_double_precision_is_no_length():
+    """Before: `--goal 1e400m` was inf metres and ended in a traceback from Powell."""
+    with pytest.raises(ConfigError, match="'1e400m' is not a finite length"):
+        parse_length("1e400m", "--goal")
+    with pytest.raises(ConfigError, match="cannot read"):
+        parse_length("6in" + " " * 200, "--goal")
+
+
+def test_every_command_checks_the_goal_before_any_work(tmp_path):
+    results = tmp_path / "rolls"
+    for goal in ("13in", "1e400m", "1e-9in"):
+        one_line_error(cli("roll", "--goal", goal, "--planner", "heuristic", "--results", str(results)), 2)
+    assert not results.exists()
+    with pytest.raises(ConfigError, match="longer than the workspace"):
+        make_roll_env(dough="A", goal="13in", configs=CONFIGS)
+    with pytest.raises(ConfigError, match="longer than the workspace"):
+        make_roll_env(dough="A", goal=0.5, configs=CONFIGS)  # metres
+    path = tmp_path / "goals.yaml"
+    goals = {
+        "label": "r",
+        "dough": "A",
+        "model_init": "none",
+        "planner": {"kind": "random"},
+        "goals_in": [6, 13],
+    }
+    path.write_text(yaml_experiment(conditions=[goals]))
+    err = one_line_error(
+        cli("compare", str(path), "--configs", str(CONFIGS), "--results", str(tmp_path / "r")), 2
+    )
+    assert "conditions.0 (r, dough A): goals_in.1 (13 in)" in err and "longer than the workspace" in err
+
+
+# ------------------------------------------------------------------------------------- CSV rows
+def _rows(path: Path, change: dict[str, str]) -> Path:
+    values = "s,0,0,A,sim,7,0.04,0.04,0.04,0.45,0.0,0.06,0.01,1,0.041,0.039,0.035,0.45,0.0,0.0,1.0"
+    row = dict(zip(COLUMNS, values.split(","), strict=True))
+    row.update(change)
+    path.write_text(",".join(COLUMNS) + "\n" + ",".join(row[c] for c in COLUMNS) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "column, text, problem",
+    [
+        ("l", "1e300", "'1e300' m is beyond the physical range (+-10 m)"),
+        ("x_h", "-20.0", "beyond the physical range"),
+        ("delta", "inf", "'inf' is not finite"),
+        ("seed", str(2**70), "is not an integer (of at most 64 bits)"),  # before: OverflowError in pandas
+        ("step", "1_0", "is not an integer"),
+        ("episode", "١", "is not an integer"),  # an Arabic-Indic digit: int() would take it
+        ("w", "0x10", "is not a number"),
+    ],
+)
+def test_csv_rows_are_finite_and_physical(tmp_path, column, text, problem):
+    with pytest.raises(DataError, match=rf"row 1 \(line 2\), column {column}: .*{re.escape(problem)}"):
+        read_transitions(_rows(tmp_path / "transitions.csv", {column: text}))
+
+
+def test_train_refuses_a_row_of_1e300_metres(tmp_path):
+    """Before: a ValueError traceback from scikit-learn (or a model `roll` then refused)."""
+    session = tmp_path / "data" / "sim" / "A" / "A-paper"
+    session.mkdir(parents=True)
+    lines = (DATA / "sim" / "A" / "A-paper" / "transitions.csv").read_text().split("\n")
+    fields = lines[5].split(",")
+    fields[COLUMNS.index("l")] = "1e300"
+    lines[5] = ",".join(fields)
+    (session / "transitions.csv").write_text("\n".join(lines))
+    err = one_line_error(cli("train", "--dough", "A", "--data", str(tmp_path / "data")), 3)
+    assert "row 5 (line 6), column l: '1e300' m is beyond the physical range" in err
+    assert not (tmp_path / "data" / "models").exists()
+
+
+# ---------------------------------------------------------------------------------------- models
+def _model_with(tmp_path: Path, **changes) -> Path:
+    data = {**json.loads((DATA / "models" / "A.json").read_text()), **changes}
+    path = tmp_path / "odd.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_model_with_huge_finite_coefficients_is_refused_at_load(tmp_path):
+    """Before: `dough roll` with it ended in an OverflowError traceback from Powell."""
+    coef = json.loads((DATA / "models" / "A.json").read_text())["coef"]
+    path = _model_with(tmp_path, coef=[[c * 1e300 for c in row] for row in coef])
+    with pytest.raises(DataError, match="coef holds .* m, beyond the physical range"):
+        PolynomialDynamics.load(path)
+    err = one_line_error(
+        cli("roll", "--goal", "6in", "--model", str(path), "--results", str(tmp_path / "r")), 3
+    )
+    assert "beyond the physical range" in err
+    with pytest.raises(DataError, match="input_mean must be positive"):
+        PolynomialDynamics.load(_model_with(tmp_path, input_mean=[-0.1, 0.04, 0.03, 0.06, 0.01]))
+
+
+def test_a_model_out_of_range_is_never_written(tmp_path):
+    model = PolynomialDynamics.load(DATA / "models" / "A.json")
+    model.coef_ = model.coef_ * 1e300
+    path = tmp_path / "models" / "A.json"
+    with pytest.raises(DataError, match="not written: .*coef holds"):
+        model.save(path)
+    assert not path.exists() and not leftovers(tmp_path)
+
+
+# ============================================================================ 3. every error path is one line
+def test_os_errors_are_one_line_with_the_path_and_the_reason():
+    def fake(exc):
+        @handles_errors
+        def command():
+            raise exc
+
+        app = typer.Typer()
+        app.command()(command)
+        return runner.invoke(app, [])
+
+    err = one_line_error(fake(PermissionError(errno.EACCES, "Permission denied", "/data/x.json")), 3)
+    assert err == "error: /data/x.json: Permission denied; check the permissions of the file and its folder\n"
+    err = one_line_error(fake(OSError(errno.ENOSPC, "No space left on device")), 3)
+    assert err.startswith("error: No space left on device; free some space")
+    err = one_line_error(fake(OSError(errno.EROFS, "Read-only file system", "/mnt/data")), 3)
+    assert "/mnt/data: Read-only file system; write elsewhere" in err
+    err = one_line_error(fake(MemoryError()), 1)
+    assert "out of memory" in err
+
+
+def test_a_config_that_is_not_utf8_is_a_config_error(tmp_path):
+    """Before: a UnicodeDecodeError traceback."""
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(b"dough: A\n# caf\xe9\n")
+    err = one_line_error(cli("collect", "--config", str(path), "--configs", str(CONFIGS)), 2)
+    assert f"{path}: not UTF-8 text (byte 14 is b'\\xe9')" in err
+
+
+def test_an_atomic_write_that_fails_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):
+    """Simulated: os.fsync fails with ENOSPC, as it does when a full disk shows only at the flush."""
+    path = tmp_path / "meta.json"
+    runs.write_atomic(path, "old\n")
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(runs.os, "fsync", full)
+    with pytest.raises(OSError, match="No space left") as info:
+        runs.write_atomic(path, "new\n")
+    assert info.value.filename == str(path)  # the file meant, not its .tmp
+    assert path.read_text() == "old\n" and not leftovers(tmp_path)
+    monkeypatch.undo()
+    with pytest.raises(KeyboardInterrupt), runs.atomic_file(path) as f:  # Ctrl-C mid-write
+        f.write("half")
+        raise KeyboardInterrupt
+    assert path.read_text() == "old\n" and not leftovers(tmp_path)
+    with pytest.raises(DataError, match="is a folder"):
+        runs.write_atomic(tmp_path, "x")
+
+
+def test_train_output_that_is_a_folder_is_refused_before_fitting(tmp_path):
+    """Before: an IsADirectoryError traceback after the fit, and `<folder>.tmp` left behind."""
+    folder = tmp_path / "out"
+    folder.mkdir()
+    err = one_line_error(cli("train", "--dough", "A", "--data", str(DATA), "--output", str(folder)), 3)
+    assert f"{folder}: is a folder" in err
+    assert not leftovers(tmp_path) and list(folder.iterdir()) == []
+
+
+def test_damaged_json_files_are_data_errors(tmp_path):
+    session = tmp_path / "s"
+    session.mkdir()
+    for content in (b"[1, 2]", b"[" * 100_000, b"1" * 5000, b"\xff\xfe"):
+        (session / "meta.json").write_bytes(content)
+        with pytest.raises(DataError):  # before: AttributeError, RecursionError, ValueError tracebacks
+            read_meta(session)
+        (session / "force_model.json").write_bytes(content)
+        with pytest.raises(DataError):
+            ForceModel.load(session / "force_model.json")
+    (session / "stiffness.json").write_text(
+        json.dumps({"format": "dough-stiffness-estimates", "doughs": {"A": [1]}})
+    )
+    with pytest.raises(DataError, match="expected an object"):
+        estimated_stiffness(session / "stiffness.json", "A")
+
+
+SANDBOX = textwrap.dedent(
+    """
+    import json, sys
+    sys.path.insert(0, {tests!r})
+    from typer.testing import CliRunner
+    from dough_cli.cli.app import app
+    root, configs = sys.argv[1], {configs!r}
+    runner = CliRunner()
+    commands = {{
+        "collect": ["collect", "--dough", "A", "--data", root + "/data",
+                    "--set", "protocol.initialisations=1", "--set", "protocol.rolls_per_init=2"],
+        "train": ["train", "--dough", "A", "--data", root + "/data"],
+        "calibrate": ["calibrate-stiffness", "--dough", "A", "--set", "palpation.repeats=1",
+                      "--data", root + "/data"],
+        "compare": ["compare", "planners_6in", "--trials", "1", "--results", root + "/results", "--data",
+                    root + "/data", "--set", "conditions=[{{label: h, dough: A, model_init: none, "
+                    "planner: {{kind: heuristic}}, refit: false, goals_in: [2]}}]",
+                    "--set", "roll.overrides.max_steps=1"],
+    }}
+    out = {{}}
+    for name, args in commands.items():
+        r = runner.invoke(app, args + (["--configs", configs] if name != "train" else []))
+        out[name] = {{"code": r.exit_code, "stderr": r.stderr, "exception": repr(r.exception)}}
+    print(json.dumps(out))
+    """
+)
+
+
+def _sandbox_possible(tmp_path: Path) -> bool:
+    if sys.platform != "linux" or shutil.which("unshare") is None:
+        return False
+    probe = tmp_path / "probe"
+    probe.mkdir()
+    done = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs -o size=64k tmpfs {probe}"],
+                          capture_output=True, check=False)  # fmt: skip
+    return done.returncode == 0
+
+
+@pytest.mark.parametrize("fault", ["read-only", "full"])
+def test_a_read_only_or_full_disk_is_one_line_for_every_writer(tmp_path, fault):
+    """A real fault, not a simulated one: in a private mount namespace (unshare -m; skipped where
+    that is not allowed) a fresh 8 MiB tmpfs holds a copy of dough A's session, its model and the
+    calibration, then is remounted read-only or filled to the last byte, and collect, train,
+    calibrate-stiffness and compare each write to it. Before: an OSError traceback from each (and
+    `.stiffness.json.tmp` / `A.json.tmp` left on the full disk)."""
+    if not _sandbox_possible(tmp_path):
+        pytest.skip("no private mount namespace here (unshare -m / mount -t tmpfs not permitted)")
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    script = tmp_path / "sandbox.py"
+    script.write_text(SANDBOX.format(tests=str(REPO_ROOT / "tests"), configs=str(CONFIGS)))
+    session, src = mnt / "data" / "sim" / "A" / "A-paper", DATA / "sim" / "A" / "A-paper"
+    fault_step = (
+        f"mount -o remount,ro {mnt}"
+        if fault == "read-only"
+        else f"(dd if=/dev/zero of={mnt}/fill bs=64k 2>/dev/null || true)"
+    )
+    shell = " && ".join([
+        f"mount -t tmpfs -o size=8m tmpfs {mnt}",
+        f"mkdir -p {session} {mnt}/data/calibration",
+        f"cp {src}/transitions.csv {src}/episodes.csv {src}/meta.json {src}/config.yaml {session}/",
+        f"cp {DATA}/calibration/force_model.json {mnt}/data/calibration/",
+        fault_step,
+        f"{sys.executable} {script} {mnt}",
+        f"find {mnt} -name '*.tmp*'",
+    ])  # fmt: skip
+    done = subprocess.run(["unshare", "-m", "sh", "-c", shell], capture_output=True, text=True, timeout=240,
+                          cwd=REPO_ROOT, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    report_line, *left = done.stdout.strip().split("\n")
+    report = json.loads(report_line)
+    for name, r in report.items():
+        assert r["code"] == 3, (name, r)
+        assert r["stderr"].startswith("error: ") and r["stderr"].count("\n") == 1, (name, r)
+        reason = "Read-only file system" if fault == "read-only" else "No space left on device"
+        assert reason in r["stderr"], (name, r)
+        assert r["exception"] in ("None", "SystemExit(3)"), (name, r)
+    assert left == [], left  # no temporary file survives
+
+
+# ============================================================================ 4. frames are data from outside
+def _frame() -> DepthFrame:
+    depth = np.arange(12 * 16, dtype=np.uint16).reshape(12, 16) + 3000
+    return DepthFrame(depth, 0.000125, CameraIntrinsics(16, 12, 20.0, 20.0, 7.5, 5.5), np.eye(4), 1.5)
+
+
+def _npz(path: Path, **replace) -> Path:
+    """A frame archive with some members replaced by raw .npy bytes (or dropped, with None)."""
+    good = save_frame(path.with_name("good.npz"), _frame()).read_bytes()
+    with zipfile.ZipFile(io.BytesIO(good)) as real, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for info in real.infolist():
+            name = info.filename[:-4]
+            if name in replace:
+                if replace[name] is not None:
+                    zf.writestr(info.filename, replace[name])
+            else:
+                zf.writestr(info.filename, real.read(info))
+    return path
+
+
+def _npy(array: np.ndarray | None = None, *, header: dict | None = None, payload: bytes = b"") -> bytes:
+    buf = io.BytesIO()
+    if header is not None:
+        np.lib.format.write_array_header_1_0(buf, header)
+        buf.write(payload)
+    else:
+        np.lib.format.write_array(buf, array, allow_pickle=True)
+    return buf.getvalue()
+
+
+def test_a_saved_frame_reads_back_exactly(tmp_path):
+    frame = load_frame(save_frame(tmp_path / "f.npz", _frame()))
+    assert np.array_equal(frame.depth, _frame().depth) and frame.depth.flags.writeable
+    assert frame.intrinsics == _frame().intrinsics and frame.timestamp == 1.5
+    fortran = load_frame(_npz(tmp_path / "fortran.npz", depth=_npy(np.asfortranarray(_frame().depth))))
+    assert np.array_equal(fortran.depth, _frame().depth)
+
+
+@pytest.mark.parametrize(
+    "damage, problem",
+    [
+        (lambda b: b"", "the file is empty"),  # before: only "Aborted." (click's answer to EOFError)
+        (lambda b: b[: len(b) // 2], "damaged: File is not a zip file"),  # before: BadZipFile traceback
+        (lambda b: b[:200] + bytes(x ^ 0x10 for x in b[200:-200]) + b[-200:], "frame"),
+        (lambda b: b[: len(b) // 3] + bytes([b[len(b) // 3] ^ 1]) + b[len(b) // 3 + 1 :], "frame"),
+        (lambda b: b"\x00" * 100, "not a readable .npz frame"),
+    ],
+)
+def test_a_damaged_frame_file_is_a_data_error(tmp_path, damage, problem):
+    path = tmp_path / "e000_s001.npz"
+    path.write_bytes(damage(save_frame(tmp_path / "good.npz", _frame()).read_bytes()))
+    with pytest.raises(DataError, match=problem) as info:
+        load_frame(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value) and len(str(info.value)) < 400
+
+
+def test_a_30000_pixel_frame_is_refused_before_it_is_decompressed(tmp_path):
+    """Before: a frame that decompresses to 30,000 x 30,000 pixels (1.8 GB) was loaded whole."""
+    header = {"descr": "<u2", "fortran_order": False, "shape": (30000, 30000)}
+    path = _npz(tmp_path / "huge.npz", depth=_npy(header=header, payload=b"\x00" * 4096))
+    tracemalloc.start()
+    with pytest.raises(DataError, match="30000 x 30000 pixels; each side must be 1 to 4096"):
+        load_frame(path)
+    assert tracemalloc.get_traced_memory()[1] < 20 << 20
+    tracemalloc.stop()
+    # the real thing, 10000 x 10000 zeros (200 MB, 0.2 MB compressed): refused by its size in the
+    # zip directory before a byte is inflated
+    big = tmp_path / "big.npz"
+    with (
+        zipfile.ZipFile(_npz(tmp_path / "base.npz", depth=None), "r") as base,
+        zipfile.ZipFile(big, "w") as zf,
+    ):
+        for info in base.infolist():
+            zf.writestr(info, base.read(info), zipfile.ZIP_DEFLATED)
+        info = zipfile.ZipInfo("depth.npy")
+        info.compress_type = zipfile.ZIP_DEFLATED
+        with zf.open(info, "w", force_zip64=True) as f:
+            f.write(_npy(header={"descr": "<u2", "fortran_order": False, "shape": (10000, 10000)}))
+            chunk = bytes(1 << 24)
+            for _ in range(200_000_000 // len(chunk)):
+                f.write(chunk)
+    tracemalloc.start()
+    with pytest.raises(DataError, match="array 'depth' would decompress to"):
+        load_frame(big)
+    assert tracemalloc.get_traced_memory()[1] < 20 << 20
+    tracemalloc.stop()
+
+
+UNPICKLED: list[str] = []
+
+
+def _boom():
+    UNPICKLED.append("code ran")
+    return 0
+
+
+class Evil:
+    def __reduce__(self):
+        return (_boom, ())
+
+
+@pytest.mark.parametrize(
+    "member, array, problem",
+    [
+        ("depth", np.array([Evil()], dtype=object), "dtype object, expected plain numbers"),  # no pickle
+        ("depth", _frame().depth.astype(">u2"), "2-D uint16 depth image"),
+        ("depth", _frame().depth.astype(np.float32), "dtype float32, expected plain numbers"),
+        ("depth", _frame().depth[None], "expected 2-D"),
+        ("intrinsics", np.array([16, 12, 20.0, np.nan, 7.5, 5.5]), "non-finite"),
+        ("intrinsics", np.array([16, 12, -20.0, 20.0, 7.5, 5.5]), "focal lengths fx, fy must be positive"),
+        ("intrinsics", np.array([17, 12, 20.0, 20.0, 7.5, 5.5]), "do not match the depth image"),
+        ("world_from_camera", np.eye(3), "shape (3, 3), expected (4, 4)"),
+        ("depth_scale", np.array(True), "dtype bool"),
+        ("timestamp", None, "missing arrays ['timestamp']"),
+    ],
+)
+def test_a_frame_with_the_wrong_arrays_is_a_data_error(tmp_path, member, array, problem):
+    content = None if array is None else _npy(array)
+    path = _npz(tmp_path / "odd.npz", **{member: content})
+    with pytest.raises(DataError, match=re.escape(problem)):
+        load_frame(path)
+    assert UNPICKLED == []
+
+
+def test_replay_of_an_empty_frame_is_one_line(tmp_path):
+    """Before: `dough replay` printed only 'Aborted.' (exit 1)."""
+    data = tmp_path / "data"
+    made = cli("collect", "--dough", "A", "--data", str(data), "--set", "protocol.initialisations=1",
+               "--set", "protocol.rolls_per_init=2", "--session", "s")  # fmt: skip
+    assert made.exit_code == 0, made.output
+    (data / "sim" / "A" / "s" / "frames" / "e000_s001.npz").write_bytes(b"")
+    err = one_line_error(cli("replay", str(data / "sim" / "A" / "s"), "--figure", str(tmp_path / "f.png")), 3)
+    assert "e000_s001.npz: not a usable dough-frame/1 frame: the file is empty" in err
+
+
+def test_committed_configs_and_data_still_load():
+    for name in ("A", "C"):
+        cfg = load_collect_config(CONFIGS / "collect" / f"{name}.yaml", configs_dir=CONFIGS)
+        assert cfg.protocol.total == 600
+        assert len(read_transitions(DATA / "sim" / name / f"{name}-paper" / "transitions.csv")) == 600
+        PolynomialDynamics.load(DATA / "models" / f"{name}.json")
+        load_collect_config(DATA / "sim" / name / f"{name}-paper" / "config.yaml", configs_dir=CONFIGS)
+    for path in sorted((CONFIGS / "experiments").glob("*.yaml")):
+        load_experiment(path, configs_dir=CONFIGS)
+    load_calibration_config(CONFIGS)
+    ForceModel.load(DATA / "calibration" / "force_model.json")
+    frames = sorted((DATA / "sim" / "A" / "A-paper" / "frames").glob("*.npz"))[:20]
+    for path in frames:
+        with np.load(path) as z:
+            frame = load_frame(path)
+            assert np.array_equal(frame.depth, z["depth"]) and np.array_equal(
+                frame.world_from_camera, z["world_from_camera"]
+            )
