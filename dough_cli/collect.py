@@ -40,7 +40,7 @@ from .config.base import format_validation_error
 from .config.collect import CollectConfig
 from .env import ENDINGS, SessionRecorder, make_env
 from .errors import ConfigError, DataError
-from .loop import StepRecord, run_episode
+from .loop import StepRecord, raise_on_fault, run_episode
 from .perception.features import Perceiver
 from .planning import RandomPlanner
 from .policies import PlannerPolicy
@@ -55,7 +55,7 @@ REWINDABLE_BACKENDS = frozenset({"sim"})
 # The endings an initialisation can have (every one is a key of env.ENDINGS).
 COLLECT_ENDINGS = (
     "step_cap", "stalled", "too_long", "no_action", "left_workspace", "unsafe", "lost_from_view",
-    "interrupted",
+    "hardware_fault", "interrupted",
 )  # fmt: skip
 
 
@@ -191,10 +191,11 @@ class _Collector:
             self.done += 1
             self._report(episode, step.transition.next_state)
 
-        run_episode(
+        run = run_episode(
             self.recorder, self.policy, seed=self.cfg.seed, episode=episode,
             max_steps=min(self.cfg.protocol.rolls_per_init, self.total - self.done), on_step=count,
         )  # fmt: skip
+        raise_on_fault(run, f"every completed roll is in {self.writer.directory}; fix it, then --resume")
 
 
 def collect(

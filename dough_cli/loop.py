@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from .env.roll_env import DoughRollEnv
-from .errors import PerceptionError
+from .errors import HardwareError, PerceptionError
 from .perception.features import Features
 from .types import DepthFrame, DoughState, EpisodeResult, RollAction, Transition
 
@@ -117,3 +117,10 @@ def run_episode(
     return Episode(
         steps, result, first, base.frame, info["world_seed"], states, first_features, last_features
     )
+
+
+def raise_on_fault(episode: Episode, where: str) -> None:
+    """HardwareError if the rig failed during `episode` (it ended as hardware_fault): the commands
+    stop there, after the episode's rows are on disk. `where` says what is kept."""
+    if episode.result.reason == "hardware_fault":
+        raise HardwareError(f"{episode.result.detail}; {where}")

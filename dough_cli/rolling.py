@@ -22,7 +22,7 @@ from .dynamics import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
 from .env import SessionRecorder, make_env
 from .env.setup import check_goal_length, check_rig
 from .errors import ConfigError, DataError
-from .loop import Episode, StepRecord, run_episode
+from .loop import Episode, StepRecord, raise_on_fault, run_episode
 from .perception.features import extract_state
 from .policies import NO_MODEL, InitialModel, make_policy, needs_model
 from .recording import SessionWriter, check_name, session_path
@@ -261,6 +261,7 @@ def roll(
                 "plan_time_mean_s": float(np.mean(result.plan_times_s)) if result.plan_times_s else 0.0,
             },
         )  # fmt: skip
+    raise_on_fault(episode, f"every completed step is in {directory / 'transitions.csv'}")
     figure = plot_episode(
         directory / "episode.png",
         episode.states,

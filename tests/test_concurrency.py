@@ -52,8 +52,16 @@ WAIT_S = 30.0  # the most any one wait may take (a loaded machine); a healthy ru
 # ---------------------------------------------------------------------------------------- helpers
 
 
+def _default_sigint() -> None:
+    # A test run started in the background of a non-interactive shell inherits SIGINT ignored, and a
+    # Python started so never raises KeyboardInterrupt: give the child the default, as a terminal would.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([*DOUGH, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [*DOUGH, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = WAIT_S) -> tuple[int, str, str]:

@@ -708,3 +708,11 @@ def test_committed_configs_and_data_still_load():
             assert np.array_equal(frame.depth, z["depth"]) and np.array_equal(
                 frame.world_from_camera, z["world_from_camera"]
             )
+
+
+def test_compare_refuses_more_workers_than_can_help():
+    from dough_cli.experiments.executors import MAX_WORKERS, check_executor
+
+    check_executor("process", MAX_WORKERS)
+    with pytest.raises(ConfigError, match=f"--workers 100000: must be from 1 to {MAX_WORKERS}"):
+        check_executor("process", 100000)

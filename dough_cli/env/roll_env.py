@@ -29,7 +29,7 @@ import numpy as np
 from ..backends.base import Backend, roll_motion, state_bounds
 from ..config.collect import RestartRule
 from ..config.rig import ActionBounds, WorkspaceConfig
-from ..errors import OutOfOrderError, PerceptionError, SafetyError
+from ..errors import HardwareError, OutOfOrderError, PerceptionError, SafetyError
 from ..perception.features import Features, Perceiver
 from ..planning.base import goal_distance
 from ..types import DoughState, RollAction, Transition
@@ -46,6 +46,8 @@ ENDINGS: dict[str, str] = {
     "left_workspace": "the highest point, where the hand must press, left the workspace",
     "unsafe": "the backend's safety check refused the roll; nothing moved",
     "lost_from_view": "perception found no dough in the frame",
+    "hardware_fault": "a device of the rig failed or stopped (a protective stop, a camera timeout, a "
+    "gripper fault): the episode ends where it is and the command stops with the fault",
     "stalled": "l grew by less than restart.min_gain over the last restart.window rolls (exploration)",
     "too_long": "l exceeded restart.max_length (exploration)",
     "interrupted": "the run was stopped and this backend cannot rewind to resume it",
@@ -201,6 +203,8 @@ class DoughRollEnv(gym.Env):
             after = self.backend.execute(motion)
         except SafetyError as refused:  # e.g. the roll's travel leaves the workspace
             self._reason, self._detail = "unsafe", str(refused)
+        except HardwareError as fault:  # the rig stopped mid-roll: what it did is unknown, end here
+            self._reason, self._detail = "hardware_fault", str(fault)
         else:
             try:
                 features = self._perceiver.features(after)

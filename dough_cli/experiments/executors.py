@@ -37,6 +37,10 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
+# Each worker is a Python process holding the models: far more than the cores only costs memory.
+MAX_WORKERS = 256
+
+
 def check_executor(executor: str, workers: int | None = None, address: str | None = None) -> None:
     """ConfigError for options that do not fit together, or Ray asked for but not installed; call it
     before any work so a typo does not surface after the models are loaded."""
@@ -44,8 +48,11 @@ def check_executor(executor: str, workers: int | None = None, address: str | Non
         raise ConfigError(f"--executor {executor!r}: use one of {', '.join(EXECUTORS)}")
     if address is not None and executor != "ray":
         raise ConfigError(f"--address {address}: only --executor ray connects to a cluster")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers {workers}: must be at least 1")
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise ConfigError(
+            f"--workers {workers}: must be from 1 to {MAX_WORKERS} (more processes than cores only cost "
+            "memory)"
+        )
     if executor == "ray":
         _import_ray()
 

@@ -21,7 +21,7 @@ import numpy as np
 from ..config.experiments import CompareExperiment
 from ..env import make_env
 from ..errors import ConfigError
-from ..loop import run_episode
+from ..loop import raise_on_fault, run_episode
 from ..policies import NO_MODEL, InitialModel, make_policy
 from ..rolling import blended_initial_model, load_initial_model, model_path
 from ..runs import build_manifest
@@ -91,6 +91,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     # and one setting everywhere keeps the arithmetic, and so the results, the same on each executor.
     with _one_blas_thread(), env:
         episode = run_episode(env, policy, seed=spec.seed)
+    raise_on_fault(episode, "the trials finished before it are in the results folder")
     r = episode.result
     ids = {"experiment": spec.experiment, "condition": spec.condition, "dough": spec.dough.name}
     ids_goal = {**ids, "goal_in": float(spec.goal_in), "trial": spec.trial}

@@ -32,7 +32,7 @@ from dough_cli.config.backend import SimBackendConfig
 from dough_cli.config.collect import load_collect_config
 from dough_cli.errors import ConfigError, HardwareError, SafetyError
 from dough_cli.perception.features import extract_state
-from dough_cli.recording import read_transitions
+from dough_cli.recording import read_episodes, read_transitions
 from dough_cli.types import RollAction
 
 from .conftest import BOUNDS, CONFIGS, DOUGH, WORKSPACE, rig_config
@@ -249,6 +249,9 @@ def test_a_fault_mid_episode_is_one_line_and_keeps_every_recorded_row(rig, tmp_p
         collect_on(backend, tmp_path)
     assert "\n" not in str(raised.value) and time.monotonic() - t0 < 20
     assert len(rows(tmp_path)) == 2  # the two rolls before the fault, on disk
+    assert "every completed roll is in" in str(raised.value)
+    episodes = read_episodes(tmp_path / "hardware" / "A" / "hw" / "episodes.csv")
+    assert episodes["reason"].tolist() == ["hardware_fault"] and episodes["rolls"].tolist() == [2]
     backend.close()
 
 
