@@ -20,7 +20,7 @@ import pandas as pd
 from .config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig
 from .config.base import read_yaml, validate
 from .env import make_env
-from .errors import DataError
+from .errors import ActionError, DataError
 from .loop import run_episode
 from .perception.features import Features
 from .recording import CONFIG_FILE, find_session, frame_path, load_frame, read_transitions
@@ -107,8 +107,12 @@ def recorded_states(rows: pd.DataFrame) -> list[DoughState]:
     return states + [DoughState(*(float(last[f"{n}_next"]) for n in STATE_NAMES))]
 
 
-def replay_session(ref: str | Path, data_root: Path | str = "data") -> ReplayReport:
-    """Re-perceive every frame of the session `ref` (a folder, or a name under `data_root`)."""
+def replay_session(
+    ref: str | Path, data_root: Path | str = "data", action_slack: float = 1e-3
+) -> ReplayReport:
+    """Re-perceive every frame of the session `ref` (a folder, or a name under `data_root`). A
+    recorded roll may lie up to `action_slack` (m) outside the box of the state as perceived again;
+    past that, its initialisation ends there (an ending of the report)."""
     directory = find_session(data_root, str(ref))
     config_path = directory / CONFIG_FILE
     if not config_path.is_file():
@@ -126,22 +130,34 @@ def replay_session(ref: str | Path, data_root: Path | str = "data") -> ReplayRep
     worst = {n: Deviation(n, -1.0, 0, 0) for n in STATE_NAMES}
     frames, endings, recorded = 0, [], {}
     env = _Perceptions(
-        make_env(backend, parts["dough"], parts["bounds"], parts["workspace"], max_steps=len(rows) + 1)
-    )
+        make_env(
+            backend, parts["dough"], parts["bounds"], parts["workspace"], max_steps=len(rows) + 1,
+            action_slack=action_slack,
+        )
+    )  # fmt: skip
     with env:
         for episode, group in rows.groupby("episode", sort=True):
             group = group.sort_values("step")
             truth = recorded[int(episode)] = recorded_states(group)
-            run = run_episode(
-                env, RecordedActions(group), seed=0, max_steps=len(group),
-                world_seed=int(group["seed"].iloc[0]),
-            )  # fmt: skip
-            if run.result.reason != "step_cap":
+            try:
+                run = run_episode(
+                    env, RecordedActions(group), seed=0, max_steps=len(group),
+                    world_seed=int(group["seed"].iloc[0]),
+                )  # fmt: skip
+            except ActionError as refused:  # perception read the state too far from the recording
+                seen_states = [f.state for f in env.seen]
                 endings.append(
-                    f"initialisation {episode} ended after {run.result.steps} of {len(group)} rolls: "
-                    f"{run.result.reason}{' (' + run.result.detail + ')' if run.result.detail else ''}"
+                    f"initialisation {episode} ended before roll {len(seen_states) - 1} of {len(group)}: "
+                    f"the recorded roll does not fit the state perceived again ({refused})"
                 )
-            for k, (seen, then) in enumerate(zip(run.states, truth, strict=False)):
+            else:
+                seen_states = run.states
+                if run.result.reason != "step_cap":
+                    endings.append(
+                        f"initialisation {episode} ended after {run.result.steps} of {len(group)} rolls: "
+                        f"{run.result.reason}{' (' + run.result.detail + ')' if run.result.detail else ''}"
+                    )
+            for k, (seen, then) in enumerate(zip(seen_states, truth, strict=False)):
                 frames += 1
                 for n in STATE_NAMES:
                     value = abs(getattr(seen, n) - getattr(then, n))

@@ -132,3 +132,13 @@ def test_dough_replay_names_a_missing_frame(tmp_path):
     frame_path(session, 0, 3).unlink()
     result = runner.invoke(app, ["replay", str(session)])
     assert result.exit_code == 3 and "frames.every=1" in result.output
+
+
+def test_a_recorded_roll_a_hair_outside_the_state_perceived_again_still_replays():
+    # In the committed C-paper session perception reads one state again 0.05 mm lower than it was
+    # recorded, so its recorded press lies just past the re-perceived box: within the slack it is
+    # replayed; with no slack its initialisation ends there, reported as an ending, not a traceback.
+    session = Path(__file__).resolve().parents[1] / "data" / "sim" / "C" / "C-paper"
+    assert replay_session(session).endings == ()
+    strict = replay_session(session, action_slack=0.0)
+    assert strict.endings and all("does not fit the state perceived again" in e for e in strict.endings)

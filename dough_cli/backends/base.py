@@ -76,10 +76,11 @@ def state_bounds(state: DoughState, bounds: ActionBounds) -> ActionBoundsBox:
     return action_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance)
 
 
-def check_action(action: RollAction, state: DoughState, bounds: ActionBounds) -> None:
-    """Raise ActionError (before anything moves) unless `action` lies in the state's bounds."""
+def check_action(action: RollAction, state: DoughState, bounds: ActionBounds, slack: float = 0.0) -> None:
+    """Raise ActionError (before anything moves) unless `action` lies in the state's bounds, or
+    within `slack` (m) of them (a replay: perception reads a recorded state again a hair apart)."""
     box = feasible_box(state, bounds.ell_max, bounds.delta_min, bounds.tip_clearance)
-    if not box.contains(action):
+    if not box.contains(action, tol=max(1e-9, slack)):
         raise ActionError(
             f"action ell = {action.ell * 1e3:.2f} mm, delta = {action.delta * 1e3:.2f} mm is outside the "
             f"bounds of this state: ell in [{box.ell_lo * 1e3:.2f}, {box.ell_hi * 1e3:.2f}] mm, "
@@ -88,12 +89,18 @@ def check_action(action: RollAction, state: DoughState, bounds: ActionBounds) ->
 
 
 def roll_motion(
-    state: DoughState, action: RollAction, alpha: int, bounds: ActionBounds, workspace: WorkspaceConfig
+    state: DoughState,
+    action: RollAction,
+    alpha: int,
+    bounds: ActionBounds,
+    workspace: WorkspaceConfig,
+    slack: float = 0.0,
 ) -> RollMotion:
-    """The paper's roll m(ell, ell, x_h, y_h, z_h - delta), after checking the action's bounds."""
+    """The paper's roll m(ell, ell, x_h, y_h, z_h - delta), after checking the action's bounds
+    (to within `slack`, m; see `check_action`)."""
     if alpha not in (-1, 1):
         raise ActionError(f"alpha must be +1 or -1, got {alpha}")
-    check_action(action, state, bounds)
+    check_action(action, state, bounds, slack)
     z_top = workspace.table_z + state.h
     return RollMotion(
         action=action, state=state, x=state.x_h, y=state.y_h, z_tip=z_top - action.delta, alpha=alpha

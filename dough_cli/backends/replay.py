@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig
 from ..errors import DataError, OutOfOrderError, ReplayDivergenceError
-from ..recording import frame_path, load_frame, read_transitions
+from ..recording import frame_path, load_frame, read_transitions, transition_from_row
 from ..types import DepthFrame, RollMotion
 from .base import check_action
 
@@ -64,9 +64,12 @@ class ReplayBackend:
 
     def execute(self, motion: RollMotion) -> DepthFrame:
         episode = self._require_episode()
-        check_action(motion.action, motion.state, self.bounds)
         rows = self._rows[self._rows["episode"] == episode]
         here = rows[rows["step"] == self._step]
+        # Whether an action fits is judged against the state as it was recorded: perception reading
+        # the recorded frame again may see it a hair apart, and the recording knows what fitted.
+        recorded = motion.state if here.empty else transition_from_row(here.iloc[0]).state
+        check_action(motion.action, recorded, self.bounds)
         if here.empty:
             raise ReplayDivergenceError(
                 f"{self.directory}: initialisation {episode} has no roll {self._step} recorded; the "

@@ -50,7 +50,7 @@ def command(
     data: DataOption = Path("data"),
 ) -> None:
     with err_console.status(f"replaying {session} ..."):
-        report = replay_session(session, data)
+        report = replay_session(session, data, action_slack=tolerance_mm * 1e-3)
     typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
     limits = {n: tolerance_mm for n in STATE_NAMES[:3]}
     if position_tolerance_mm is not None:

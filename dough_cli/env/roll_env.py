@@ -115,6 +115,8 @@ class DoughRollEnv(gym.Env):
     is carried over frame to frame; anything with its `features(frame)` will do).
     true_state: put the simulator's ground truth in `info["sim_true_state"]` (sim only; for tests
     and reports, never for planning).
+    action_slack: how far (m) an action may lie outside the perceived state's box; 0 but for a
+    replay, whose recorded actions fit the state as perception read it then.
 
     `info` after reset and every step: "state" (DoughState), "action_box" (the box the next
     action is normalised to), "end_reason" (an ENDINGS key, or None while the episode goes on),
@@ -139,12 +141,14 @@ class DoughRollEnv(gym.Env):
         restart: RestartRule | None = None,
         true_state: bool = False,
         perceiver: Callable[[], Perceiver] = Perceiver,
+        action_slack: float = 0.0,
     ) -> None:
         if max_steps < 1:
             raise ValueError(f"max_steps = {max_steps} must be at least 1")
         self.backend, self.bounds, self.workspace = backend, bounds, workspace
         self.goal, self.epsilon, self.max_steps = goal, float(epsilon), int(max_steps)
         self.true_state, self._make_perceiver = true_state, perceiver
+        self.action_slack = float(action_slack)
         self._rules = EpisodeRules(
             bounds, workspace, goal, self.epsilon, self.max_steps, stop_on_overshoot, restart
         )
@@ -196,7 +200,7 @@ class DoughRollEnv(gym.Env):
         state = self.state
         metres = action if isinstance(action, RollAction) else self.to_metres(action)
         alpha = int(self.np_random.choice((-1, 1)))
-        motion = roll_motion(state, metres, alpha, self.bounds, self.workspace)
+        motion = roll_motion(state, metres, alpha, self.bounds, self.workspace, self.action_slack)
         t_start = self._frame.timestamp
         transition = None
         try:

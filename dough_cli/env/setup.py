@@ -73,6 +73,7 @@ def make_env(
     restart: RestartRule | None = None,
     true_state: bool = False,
     perceiver: Callable[[], Perceiver] = Perceiver,
+    action_slack: float = 0.0,
 ) -> DoughRollEnv:
     """An environment over `backend` (a config, built here, or a backend already built) for
     `dough`: towards a goal cylinder of `goal_length` (m) and the dough's volume with `roll`'s
@@ -88,7 +89,7 @@ def make_env(
         world, bounds, workspace, goal=goal, epsilon=roll.epsilon,
         max_steps=max_steps if max_steps is not None else roll.max_steps,
         stop_on_overshoot=roll.stop_on_overshoot, restart=restart, true_state=true_state,
-        perceiver=perceiver,
+        perceiver=perceiver, action_slack=action_slack,
     )  # fmt: skip
 
 
