@@ -12,7 +12,7 @@
 kind: hardware
 
 arm:                          # UR5 (CB3) through ur-rtde 1.6.5; ports 30004 (RTDE), 29999 (dashboard) are fixed
-  host: 192.168.1.10          # the controller's address (pendant: Settings > System > Network)
+  host: ur5                   # the controller's address or name, e.g. 192.168.1.10 (pendant: Settings > System > Network)
   connect_timeout: 3.0        # s, each connection handshake; the SDK's constructors run under a watchdog
   rtde_frequency: 125.0       # Hz: 125 on a CB3, up to 500 on e-Series
   tcp: [0.0, 0.0, 0.190, 0.0, 0.0, 0.0]   # flange -> fingertip midpoint (measure: coupling + 2F-85 + finger pads)
@@ -34,7 +34,7 @@ arm:                          # UR5 (CB3) through ur-rtde 1.6.5; ports 30004 (RT
   axis_min_aspect: 1.3       # roll across the perceived log axis once l >= 1.3 w (rounder: along x)
 
 gripper:                      # Robotiq 2F-85 through the Robotiq Grippers URCap's socket
-  host: 192.168.1.10          # the URCap runs on the controller
+  host: ur5                   # the URCap runs on the controller: the same address
   port: 63352
   timeout: 1.0                # s, each line exchanged
   activation_timeout: 10.0    # s
@@ -81,7 +81,7 @@ camera:                       # Intel RealSense SR305 through pyrealsense2 2.54.
   playback: null              # a .bag path: read it instead of the camera
 
 force:                        # ATI Axia80 (Net F/T) through pynetft 2.1.3; the indenter sits on it
-  host: 192.168.1.1           # the sensor's address (its web page shows its settings)
+  host: axia80                # the sensor's address or name, e.g. 192.168.1.1 (its web page shows its settings)
   rdt_port: 49152
   http_port: 80
   timeout: 0.5                # s for the first sample and each one after
