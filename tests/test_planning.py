@@ -348,3 +348,24 @@ def test_roll_config_rejects_bad_values_with_config_error():
         validate(RollConfig, {"gamma": 1.5}, "roll.yaml")
     with pytest.raises(ConfigError, match="epsilon"):
         validate(RollConfig, {"epsilon": 0}, "roll.yaml")
+
+
+class RunsAway:
+    """A refitted model gone wild: every roll multiplies l by 1e200, past any float in two steps."""
+
+    def predict(self, states, actions):
+        s = np.asarray(states, dtype=float).copy()
+        with np.errstate(over="ignore"):
+            s[:, 0] = s[:, 0] * 1e200
+        return s
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_powell_survives_a_model_whose_predictions_run_past_any_float():
+    # Python floats raise OverflowError on (1e300) ** 2; the cost takes such a state as infinitely
+    # far from the goal instead of ending the episode, and the plan's first action stays in its box.
+    p = PowellPlanner(ELL_MAX, DELTA_MIN, horizon=4, gamma=0.9)
+    cost = SequenceCost(RunsAway(), STATE, GOAL, p)
+    assert cost(np.full(8, 0.5)) == math.inf
+    first = p.plan(STATE, GOAL, RunsAway(), np.random.default_rng(0))[0]
+    assert STATE.w <= first.ell <= ELL_MAX and DELTA_MIN <= first.delta <= STATE.h

@@ -100,7 +100,10 @@ class SequenceCost:
         gl, gw, gh = self.goal
         for i in range(n, len(states)):
             l, w, h = states[i]
-            total -= self._weights[i] * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
+            try:
+                total -= self._weights[i] * math.sqrt((l - gl) ** 2 + (w - gw) ** 2 + (h - gh) ** 2)
+            except OverflowError:  # a refitted model ran away past any float: as far as can be
+                total = -math.inf if self._weights[i] else total
             sums.append(total)
         self._u, self._states, self._sums = u, states, sums
         return -total
@@ -172,9 +175,12 @@ class PowellPlanner(BasePlanner):
         options = {"xtol": self.xtol, "ftol": self.ftol}
         if self.maxiter is not None:
             options["maxiter"] = self.maxiter
-        from scipy.optimize import minimize  # slow to import; every other command can do without
+        from scipy.optimize import OptimizeResult, minimize  # slow to import; others do without
 
-        res = minimize(cost, x0.ravel(), method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
+        if math.isfinite(initial_objective):
+            res = minimize(cost, x0.ravel(), method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
+        else:  # the model runs away from the start on: nothing to search, the start is the plan
+            res = OptimizeResult(x=x0.ravel(), nit=0, message="the model diverges", fun=-initial_objective)
         x = np.clip(res.x, 0.0, 1.0)
         # Powell returns its best point; keep the start if rounding ever made it worse.
         if -cost(x) < initial_objective:
