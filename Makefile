@@ -3,7 +3,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install install-hardware test lint bench figures clean
+.PHONY: install install-hardware test lint bench figures models clean
 
 install: $(STAMP)
 
@@ -81,6 +81,19 @@ fig-trials: fig-palpate fig-train-A fig-train-C
 	$(TIMED) $(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
 fig-report: fig-trials
 	$(TIMED) $(DOUGH) report
+
+# Beyond the paper (issue 16), after `make figures` (it needs the collected sessions and A.json,
+# C.json): the model zoo of both doughs (poly3, GP, MLP, bootstrap ensemble; poly2 is A.json, C.json),
+# poly2 on the first 50 to 400 rolls, both experiments, then REPORT.md with its Models section.
+ZOO := poly3 gp mlp ensemble
+ROWS := 50 100 200 400
+models: install
+	for d in A C; do \
+		for m in $(ZOO); do $(DOUGH) train --dough $$d --model $$m || exit 1; done; \
+		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n || exit 1; done; \
+	done
+	$(DOUGH) compare models learning_curve --executor $(EXECUTOR)
+	$(DOUGH) report
 
 clean:
 	rm -rf $(VENV) .pytest_cache

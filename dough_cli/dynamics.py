@@ -308,17 +308,19 @@ class PolynomialDynamics:
             "data_hash": self.data_hash_,
         }
 
-    def to_json(self) -> str:
-        """JSON text; floats are written with Python's repr, so a round trip is exact."""
-        return json.dumps(self.to_dict(), indent=2)
+    def to_json(self, extra: dict[str, Any] | None = None) -> str:
+        """JSON text; floats are written with Python's repr, so a round trip is exact. `extra`
+        fields (the zoo's training record) are appended after the model's own."""
+        data = self.to_dict() if not extra else {**self.to_dict(), **extra}
+        return json.dumps(data, indent=2)
 
-    def save(self, path: Path | str) -> Path:
+    def save(self, path: Path | str, extra: dict[str, Any] | None = None) -> Path:
         """Write the model as JSON, atomically (`runs.write_atomic`: a crash, a full disk or a
         read-only folder never leaves half a model behind). A model that `load` would refuse (a
         number out of its physical range: the data did not determine the fit) is a DataError, and
         nothing is written."""
         path = Path(path)
-        text = self.to_json()
+        text = self.to_json(extra)
         try:
             type(self).from_dict(json.loads(text), source="the fitted model")
         except DataError as exc:
@@ -407,29 +409,33 @@ class PolynomialDynamics:
     @classmethod
     def load(cls, path: Path | str) -> PolynomialDynamics:
         """Read a model saved by `save`. A missing, unreadable or malformed file raises DataError."""
-        path = Path(path)
-        if not path.is_file():
-            raise DataError(f"{path}: model file not found; train one with dough train or check the path")
-        try:
-            with open(path, "rb") as f:
-                raw = f.read(MAX_MODEL_FILE_BYTES + 1)
-        except OSError as exc:
-            raise DataError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
-        if len(raw) > MAX_MODEL_FILE_BYTES:
-            raise DataError(f"{path}: larger than {MAX_MODEL_FILE_BYTES >> 20} MiB; not a model file")
-        try:
-            data = json.loads(raw.decode("utf-8"))
-        except UnicodeDecodeError as exc:
-            raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged") from None
-        except json.JSONDecodeError as exc:
-            raise DataError(
-                f"{path}: not valid JSON (line {exc.lineno}: {exc.msg}); re-train the model"
-            ) from None
-        except (ValueError, RecursionError) as exc:  # a 5000-digit number, nesting past the stack
-            raise DataError(
-                f"{path}: not a usable model file ({short_repr(str(exc))}); re-train the model"
-            ) from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_model_file(Path(path)), source=str(path))
+
+
+def read_model_file(path: Path) -> Any:
+    """The parsed JSON of a model file of any kind; DataError for a missing, unreadable, oversized
+    or malformed file (the kinds' `from_dict` check the fields)."""
+    if not path.is_file():
+        raise DataError(f"{path}: model file not found; train one with dough train or check the path")
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_MODEL_FILE_BYTES + 1)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
+    if len(raw) > MAX_MODEL_FILE_BYTES:
+        raise DataError(f"{path}: larger than {MAX_MODEL_FILE_BYTES >> 20} MiB; not a model file")
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte {exc.start}); the file is damaged") from None
+    except json.JSONDecodeError as exc:
+        raise DataError(
+            f"{path}: not valid JSON (line {exc.lineno}: {exc.msg}); re-train the model"
+        ) from None
+    except (ValueError, RecursionError) as exc:  # a 5000-digit number, nesting past the stack
+        raise DataError(
+            f"{path}: not a usable model file ({short_repr(str(exc))}); re-train the model"
+        ) from None
 
 
 def beta_from_stiffness(sigma: float, sigma_hydrated: float, sigma_dry: float) -> float:

@@ -18,7 +18,7 @@ from .config.base import MAX_SEED
 from .config.collect import FramePolicy
 from .config.planning import RollConfig
 from .config.project import load_named
-from .dynamics import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
+from .dynamics import BlendedDynamics, beta_from_stiffness
 from .env import SessionRecorder, make_env
 from .env.setup import check_goal_length, check_rig
 from .errors import ConfigError, DataError
@@ -45,13 +45,23 @@ def load_initial_model(ref: str, data_root: Path | str) -> InitialModel:
     if not path.is_file():
         name = path.stem
         raise DataError(f"{path}: no trained model; train it first: dough train --dough {name}")
-    model = PolynomialDynamics.load(path)
-    dough = path.stem
+    from .models import BoundedPredictor, load_model_with_record
+    from .training import first_rows
+
+    model, record = load_model_with_record(path)  # any kind of the zoo (dough_cli.models)
+    # A zoo model's file names the dough and the rows it was fitted on (A-gp.json: dough A, all
+    # rows; A-n50.json: its first 50); the paper's files (A.json) are named after their dough.
+    dough = str(record.get("dough") or path.stem)
+    rows = record.get("rows")
     try:
         offline = load_training_set(data_root, dough)
+        if isinstance(rows, int) and not isinstance(rows, bool) and rows < len(offline):
+            offline = first_rows(offline, rows)
     except DataError:
         offline = None
-    return InitialModel(label=dough, model=model, offline=offline)
+    if record:  # a zoo model (dough train --model/--max-rows): clipped, so a runaway cannot overflow
+        model = BoundedPredictor(model)
+    return InitialModel(label=path.stem, model=model, offline=offline)
 
 
 def blended_initial_model(

@@ -11,13 +11,14 @@ Two errors are reported, because they answer different questions:
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .dynamics import OUTPUT_NAMES, PolynomialDynamics
+from .dynamics import OUTPUT_NAMES, PolynomialDynamics, one_step
 from .errors import DataError
 from .planning.base import project_states
 from .recording import load_sessions
@@ -75,9 +76,63 @@ def load_training_set(data_root: Path | str, dough: str) -> TrainingSet:
 
 
 def fit_model(
-    data: TrainingSet, degree: int = 2, sample_weight: np.ndarray | None = None
-) -> PolynomialDynamics:
-    return PolynomialDynamics(degree).fit(data.states, data.actions, data.next_states, sample_weight)
+    data: TrainingSet,
+    degree: int = 2,
+    sample_weight: np.ndarray | None = None,
+    *,
+    model: str | None = None,
+    seed: int = 0,
+):
+    """A PolynomialDynamics of `degree` (the paper's, and what MPC refits), or with `model` the zoo
+    model of that name (dough_cli.models: poly2, poly3, gp, mlp, ensemble), fitted on `data`."""
+    if model is None:
+        return PolynomialDynamics(degree).fit(data.states, data.actions, data.next_states, sample_weight)
+    from .models import make_model
+
+    return make_model(model, seed).fit(data.states, data.actions, data.next_states, sample_weight)
+
+
+def _fit(data: TrainingSet, degree: int, model: str | None, seed: int):
+    """fit_model as the validation calls it: the paper's call shape when `model` is None."""
+    if model is None:
+        return fit_model(data, degree)
+    return fit_model(data, degree, model=model, seed=seed)
+
+
+def first_rows(data: TrainingSet, n: int) -> TrainingSet:
+    """The first `n` transitions in recorded order (sessions by name, then initialisation and step):
+    the data a collect stopped after n rolls would have given. DataError past the data's length."""
+    if n > len(data):
+        raise DataError(f"training data: --max-rows {n}, but only {len(data)} transitions were collected")
+    return data.take(np.arange(len(data)) < n)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """fit_s: the final fit's wall time; batch_ms: predict on 1,000 rows in one call (CEM's way);
+    single_ms: 1,000 calls of one row each through `dynamics.one_step` (Powell's way)."""
+
+    fit_s: float
+    batch_ms: float
+    single_ms: float
+
+
+def time_model(model, data: TrainingSet, fit_s: float, repeats: int = 3) -> Timing:
+    """Prediction time per 1,000 queries, the best of `repeats`, on rows drawn from `data`."""
+    idx = np.arange(1000) % len(data)
+    s, a = data.states[idx], data.actions[idx]
+    best_batch = best_single = float("inf")
+    step = one_step(model)
+    pairs = [(tuple(s[i]), tuple(a[i])) for i in range(1000)]
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.predict(s, a)
+        best_batch = min(best_batch, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for st, ac in pairs:
+            step(st, ac)
+        best_single = min(best_single, time.perf_counter() - t0)
+    return Timing(fit_s=fit_s, batch_ms=best_batch * 1e3, single_ms=best_single * 1e3)
 
 
 @dataclass(frozen=True)
@@ -93,8 +148,21 @@ class TrainReport:
     one_step_r2: dict[str, float | None]  # None: the output never changed, R^2 is undefined
     multi_step_mae: dict[int, dict[str, float | None]] = field(default_factory=dict)  # None: diverged
     model_path: str = ""
+    model: str | None = None  # the zoo name; None: the default (poly2), reported as before
+    rows: int | None = None  # --max-rows
+    timing: Timing | None = None
 
     def to_dict(self) -> dict:
+        extra = {}
+        if self.model is not None:
+            extra = {"model": self.model, "rows": self.rows}
+            if self.timing is not None:
+                extra["fit_time_s"] = self.timing.fit_s
+                extra["predict_ms_per_1000_batch"] = self.timing.batch_ms
+                extra["predict_ms_per_1000_single"] = self.timing.single_ms
+        return {**extra, **self._base_dict()}
+
+    def _base_dict(self) -> dict:
         return {
             "dough": self.dough,
             "n_samples": self.n_samples,
@@ -108,7 +176,9 @@ class TrainReport:
         }
 
 
-def kfold_one_step(data: TrainingSet, k: int, degree: int, seed: int) -> tuple[int, dict, dict]:
+def kfold_one_step(
+    data: TrainingSet, k: int, degree: int, seed: int, model: str | None = None
+) -> tuple[int, dict, dict]:
     """The folds used, and RMSE (m) and R^2 of the predicted change of (l, w, h) out of fold: k folds
     of whole initialisations (`GroupKFold`, shuffled by `seed`), or one per initialisation when
     there are fewer than k."""
@@ -126,8 +196,8 @@ def kfold_one_step(data: TrainingSet, k: int, degree: int, seed: int) -> tuple[i
     pred = np.empty_like(truth)
     splitter = GroupKFold(n_splits=folds, shuffle=True, random_state=seed)
     for train, test in splitter.split(data.states, groups=data.groups):
-        model = fit_model(data.take(train), degree)
-        pred[test] = model.predict_delta(data.states[test], data.actions[test])
+        fitted = _fit(data.take(train), degree, model, seed)
+        pred[test] = fitted.predict_delta(data.states[test], data.actions[test])
     rmse = np.sqrt(np.mean((pred - truth) ** 2, axis=0))
     # An output that never changed has no R^2: NaN or -inf (reported as None), not scikit-learn's 1 or 0.
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -145,7 +215,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def held_out_multi_step(
-    data: TrainingSet, degree: int, horizons=HORIZONS
+    data: TrainingSet, degree: int, horizons=HORIZONS, model: str | None = None, seed: int = 0
 ) -> dict[int, dict[str, float | None]]:
     """Mean absolute error (m) after h chained predictions along recorded actions, leaving each
     trajectory out of the fit in turn. Windows start at every step of the held-out trajectory.
@@ -156,7 +226,7 @@ def held_out_multi_step(
     errors: dict[int, list[np.ndarray]] = {h: [] for h in horizons}
     for g in groups:
         held = data.groups == g
-        model = fit_model(data.take(~held), degree)
+        fitted = _fit(data.take(~held), degree, model, seed)
         traj = data.take(held)
         order = np.argsort(traj.steps, kind="stable")
         states, actions, nxt = traj.states[order], traj.actions[order], traj.next_states[order]
@@ -171,7 +241,7 @@ def held_out_multi_step(
             with np.errstate(over="ignore", invalid="ignore"):
                 for j in range(h):
                     # Chain exactly as the planners do, projecting onto physical sizes each step.
-                    pred = project_states(model.predict(pred, actions[starts + j]))
+                    pred = project_states(fitted.predict(pred, actions[starts + j]))
                 errors[h].append(np.abs(pred - nxt[starts + h - 1]))
     out = {}
     for h, errs in errors.items():
@@ -180,6 +250,17 @@ def held_out_multi_step(
                 mae = np.concatenate(errs).mean(axis=0)
             out[h] = {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, mae, strict=True)}
     return out
+
+
+def default_model_path(data_root: Path | str, dough: str, model: str | None, rows: int | None) -> Path:
+    """DATA/models/<dough>.json for the paper's model on all the data; else <dough>-<model>[-n<rows>].json
+    (poly2 keeps the bare name: A-n50.json)."""
+    name = dough
+    if model not in (None, "poly2"):
+        name += f"-{model}"
+    if rows is not None:
+        name += f"-n{rows}"
+    return Path(data_root) / "models" / f"{name}.json"
 
 
 def train(
@@ -191,29 +272,56 @@ def train(
     kfold: int = 5,
     seed: int = 0,
     manifest: dict | None = None,
+    model: str | None = None,
+    max_rows: int | None = None,
 ) -> TrainReport:
-    """Fit on every session of `dough`, validate, save the model JSON and a report beside it.
-    DataError before any fitting when the model or its report would have to replace a folder, and
-    before writing anything when the fitted model falls outside the physical range a model file
-    must keep (`PolynomialDynamics.save`)."""
-    path = Path(model_path) if model_path is not None else Path(data_root) / "models" / f"{dough}.json"
+    """Fit on every session of `dough` (the first `max_rows` transitions with it), validate, save
+    the model JSON and a report beside it. `model`: a zoo name (dough_cli.models); None is the
+    paper's polynomial of `degree`, saved and reported exactly as before the zoo. DataError before
+    any fitting when the model or its report would have to replace a folder, and before writing
+    anything when the fitted model falls outside the physical range a model file must keep
+    (`PolynomialDynamics.save`)."""
+    if model_path is None:
+        path = default_model_path(data_root, dough, model, max_rows)
+    else:
+        path = Path(model_path)
     for target in (path, path.with_suffix(".report.json")):
         if target.is_dir():
             raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
     data = load_training_set(data_root, dough)
-    folds, rmse, r2 = kfold_one_step(data, kfold, degree, seed)
-    multi = held_out_multi_step(data, degree)
-    model = fit_model(data, degree)
-    model.save(path)
+    if max_rows is not None:
+        data = first_rows(data, max_rows)
+    n_groups = len(set(data.groups.tolist()))
+    if max_rows is not None and n_groups < 2:
+        # The first rolls of one ball: no initialisation to hold out, so no validation, only the fit.
+        folds, rmse, r2, multi = 0, {}, {}, {}
+    else:
+        folds, rmse, r2 = kfold_one_step(data, kfold, degree, seed, model=model)
+        multi = held_out_multi_step(data, degree, model=model, seed=seed)
+    t0 = time.perf_counter()
+    fitted = fit_model(data, degree, model=model, seed=seed)
+    fit_s = time.perf_counter() - t0
+    if model is not None and fit_s < 2.0:  # a fast fit's first time is mostly importing scikit-learn
+        t0 = time.perf_counter()
+        fit_model(data, degree, model=model, seed=seed)
+        fit_s = min(fit_s, time.perf_counter() - t0)
+    timing = time_model(fitted, data, fit_s) if model is not None else None
+    record = None
+    if model not in (None, "poly2") or max_rows is not None:  # poly2 on all rows: the paper's file, unmarked
+        record = {"training": {"dough": dough, "model": model or f"poly{degree}", "rows": max_rows}}
+    fitted.save(path, extra=record) if record else fitted.save(path)
     report = TrainReport(
         dough=dough,
         n_samples=len(data),
-        n_trajectories=len(set(data.groups.tolist())),
+        n_trajectories=n_groups,
         kfold=folds,
         one_step_rmse=rmse,
         one_step_r2=r2,
         multi_step_mae=multi,
         model_path=str(path),
+        model=model if model is not None else (f"poly{degree}" if max_rows is not None else None),
+        rows=max_rows,
+        timing=timing,
     )
     write_json_atomic(path.with_suffix(".report.json"), {**report.to_dict(), "manifest": manifest or {}})
     return report

@@ -97,6 +97,7 @@ def run_trial(job: tuple[str, int]) -> dict:
         "label": label, "reached": episode.result.reached,
         "steps": episode.result.steps if episode.result.reached else roll.max_steps,
         "ells": ells, "errors": dl_errors(policy.model, load_training_set(DATA, "C")), "rolls": rolls,
+        "model": policy.model.to_dict(),
     }  # fmt: skip
 
 
@@ -141,10 +142,10 @@ def main(argv: list[str] | None = None) -> None:
             f"{errors[:, 0].mean():+.2f} / {errors[:, 1].mean():+.2f} |"
         )
     print(f"({len(jobs)} trials in {time.perf_counter() - started:.0f} s)")
-    coverage(results, c_data)
+    coverage(results, c_data, labels)
 
 
-def coverage(results: list[dict], c_data: TrainingSet) -> None:
+def coverage(results: list[dict], c_data: TrainingSet, labels: list[str]) -> None:
     """How f_A and f_C predict the rolls the trials made on long logs, where C's random data end."""
     rolls = [r for res in results for r in res["rolls"]]
     states = np.array([r[0] for r in rolls])
@@ -175,6 +176,17 @@ def coverage(results: list[dict], c_data: TrainingSet) -> None:
             f"| f_{name} | {len(trials)} ({int(near.sum())} at ell_max) | {true[near].mean():.2f} / "
             f"{true[~near].mean():.2f} | {at_max:+.2f} / {shorter:+.2f} |"
         )
+    print("What each condition's last model predicts for those rolls (mean over its trials):")
+    print(f"| condition | predicted dl at ell >= {NEAR_MAX * 1e3:.0f} mm / shorter (mm) |")
+    print("|---|---|")
+    for label in labels:
+        predicted = []
+        for res in (r for r in results if r["label"] == label):
+            model = PolynomialDynamics.from_dict(res["model"])
+            dl = (model.predict(trials.states, trials.actions)[:, 0] - trials.states[:, 0]) * 1e3
+            predicted.append((dl[near].mean(), dl[~near].mean()))
+        at_max, shorter = np.mean(predicted, axis=0)
+        print(f"| {label} | {at_max:.2f} / {shorter:.2f} |")
 
 
 if __name__ == "__main__":

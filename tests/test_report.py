@@ -25,7 +25,7 @@ from dough_cli.experiments.report import (
 from dough_cli.stiffness import PalpationReading, StiffnessEstimate, save_estimate
 
 RESULTS, DATA = REPO_ROOT / "results", REPO_ROOT / "data"
-COMMITTED = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
+COMMITTED = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init", "models", "learning_curve")
 
 
 def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
@@ -38,9 +38,13 @@ def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
 
 
 def _copy_data(tmp_path: Path) -> Path:
-    """data/calibration and the sessions' meta.json (the report reads their seeds), not the rest."""
+    """data/calibration, the sessions' meta.json (the report reads their seeds) and the models'
+    training reports (the Models section reads their errors), not the rest."""
     out = tmp_path / "data"
     shutil.copytree(DATA / "calibration", out / "calibration")
+    (out / "models").mkdir()
+    for report in DATA.glob("models/*.report.json"):
+        shutil.copy(report, out / "models" / report.name)
     for meta in DATA.glob("sim/*/*/meta.json"):
         target = out / meta.relative_to(DATA)
         target.parent.mkdir(parents=True)

@@ -7,9 +7,11 @@ from typing import Annotated
 
 import typer
 
+from ..errors import ConfigError
+from ..models import MODEL_KINDS
 from ..recording import check_name
 from ..runs import build_manifest
-from ..training import train
+from ..training import TrainReport, train
 from .common import DataOption, err_console, handles_errors
 
 DIVERGED_M = 1.0  # a mean error over a metre, on a table a third of that, means the chain ran away
@@ -20,7 +22,11 @@ HELP = (
     "as JSON (DATA/models/<dough>.json, with a .report.json beside it).\n\n"
     "Prints the one-step error per output over k folds of whole initialisations (fewer folds when "
     "there are fewer initialisations) and the multi-step error on held-out trajectories (each "
-    "initialisation left out in turn), in mm."
+    "initialisation left out in turn), in mm.\n\n"
+    "--model picks another model of the zoo (poly2, poly3, gp, mlp, ensemble; all: each in turn, "
+    "DATA/models/<dough>-<model>.json, poly2 as <dough>.json) and prints one table per run with the "
+    "fit time and the prediction time per 1,000 queries (batched, and one at a time as Powell asks); "
+    "--max-rows N fits the first N transitions only (-n<N> is added to the file name)."
 )
 
 
@@ -49,12 +55,77 @@ def command(
             "--seed", min=0, max=2**32 - 1, help="Seed of the shuffle of initialisations into folds (< 2^32)."
         ),
     ] = 0,
+    model: Annotated[
+        str | None,
+        typer.Option(
+            "--model", "-m", metavar="KIND",
+            help=f"Model kind: {', '.join(MODEL_KINDS)}, ensemble-<base>, or all (default: the paper's "
+            "poly2).",
+        ),
+    ] = None,  # fmt: skip
+    max_rows: Annotated[
+        int | None,
+        typer.Option("--max-rows", min=1, max=10**7, help="Fit on the first N transitions only."),
+    ] = None,
 ) -> None:
     check_name("dough", dough)
-    with err_console.status(f"fitting dough {dough} ..."):
-        report = train(
-            dough, data, output, degree=degree, kfold=kfold, seed=seed, manifest=build_manifest(seed)
+    if model is None and max_rows is None:
+        with err_console.status(f"fitting dough {dough} ..."):
+            report = train(
+                dough, data, output, degree=degree, kfold=kfold, seed=seed, manifest=build_manifest(seed)
+            )
+        _print_classic(dough, report)
+        return
+    kinds = list(MODEL_KINDS) if model == "all" else [model or f"poly{degree}"]
+    if len(kinds) > 1 and output is not None:
+        raise ConfigError("--model all writes one file per model under DATA/models/; leave out --output")
+    reports = []
+    for kind in kinds:
+        with err_console.status(f"fitting {kind} on dough {dough} ..."):
+            reports.append(
+                train(
+                    dough, data, output, degree=degree, kfold=kfold, seed=seed,
+                    manifest=build_manifest(seed), model=kind, max_rows=max_rows,
+                )
+            )  # fmt: skip
+    _print_table(dough, reports)
+
+
+def _print_table(dough: str, reports: list[TrainReport]) -> None:
+    """One row per model: errors in mm, times in s and ms per 1,000 queries."""
+    first = reports[0]
+    typer.echo(
+        f"dough {dough}: {first.n_samples} transitions from {first.n_trajectories} trajectories; "
+        f"one-step RMSE over {first.kfold} folds of initialisations, multi-step MAE after 10 steps on "
+        "held-out initialisations (mm); fit s; predict ms per 1,000 queries (batch / one at a time)"
+    )
+    header = (
+        f"{'model':<10} {'RMSE dl':>8} {'dw':>6} {'dh':>6}   {'MAE10 dl':>8} {'dw':>6} {'dh':>6}"
+        f"   {'fit s':>7} {'batch':>7} {'single':>8}  file"
+    )
+    typer.echo(header)
+    for r in reports:
+        rmse = [r.one_step_rmse.get(k) for k in ("dl", "dw", "dh")]
+        mae = [r.multi_step_mae.get(10, {}).get(k) for k in ("dl", "dw", "dh")]
+        t = r.timing
+        typer.echo(
+            f"{r.model:<10} {_cell(rmse[0], 8)} {_cell(rmse[1], 6)} {_cell(rmse[2], 6)}   "
+            f"{_cell(mae[0], 8)} {_cell(mae[1], 6)} {_cell(mae[2], 6)}   "
+            f"{t.fit_s:7.2f} {t.batch_ms:7.2f} {t.single_ms:8.1f}  {r.model_path}"
         )
+    if not first.one_step_rmse:
+        typer.echo("  (fewer than 2 initialisations in these rows: nothing to hold out, so no errors)")
+
+
+def _cell(error: float | None, width: int) -> str:
+    if error is None:
+        return f"{'-':>{width}}"
+    if _ran_away(error):
+        return f"{'diverged':>{width}}"
+    return f"{error * 1e3:{width}.2f}"
+
+
+def _print_classic(dough: str, report: TrainReport) -> None:
     typer.echo(
         f"dough {dough}: {report.n_samples} transitions from {report.n_trajectories} trajectories -> "
         f"{report.model_path}"

@@ -1,0 +1,156 @@
+"""The model zoo (dough_cli.models): our predict of each kind against scikit-learn's, JSON round
+trips without pickle, load_model's dispatch, the ensemble's spread, --max-rows, and the default
+`dough train` file unchanged by the zoo."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from conftest import REPO_ROOT
+from typer.testing import CliRunner
+
+from dough_cli import training
+from dough_cli.cli import app as app_module
+from dough_cli.dynamics import PolynomialDynamics, one_step
+from dough_cli.errors import ConfigError, DataError
+from dough_cli.models import (
+    BootstrapEnsemble,
+    BoundedPredictor,
+    GaussianProcessDynamics,
+    MLPDynamics,
+    load_model,
+    load_model_with_record,
+    make_model,
+    model_name,
+)
+from dough_cli.rolling import load_initial_model
+
+
+def _data(n: int = 120, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    l = rng.uniform(0.04, 0.25, n)
+    w = rng.uniform(0.012, 0.045, n)
+    h = rng.uniform(0.010, 0.042, n)
+    s = np.stack([l, w, h], axis=1)
+    a = np.stack([rng.uniform(w, 0.08), rng.uniform(0.005, h)], axis=1)
+    d = np.stack(
+        [0.1 * a[:, 1] - 0.02 * (w - 0.03), -0.05 * a[:, 1] + 0.01 * (l - 0.1), -0.2 * a[:, 1] ** 0.5 * h], 1
+    )
+    return s, a, s + d + rng.normal(0, 1e-4, s.shape)
+
+
+def test_gp_predict_equals_sklearn_and_round_trips(tmp_path):
+    s, a, s1 = _data()
+    gp = GaussianProcessDynamics(seed=0).fit(s, a, s1)
+    z = (np.concatenate([s, a], 1) - gp.input_mean_) / gp.input_scale_
+    for j, reg in enumerate(gp.sklearn_):
+        ours = gp.predict_delta(s, a)[:, j]
+        theirs = reg.predict(z) * gp.output_scale_[j] + gp.output_mean_[j]
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+    assert gp.length_scale_.shape == (3, 5)  # one length scale per input and output
+    loaded = load_model(gp.save(tmp_path / "gp.json"))
+    assert isinstance(loaded, GaussianProcessDynamics)
+    np.testing.assert_array_equal(loaded.predict(s, a), gp.predict(s, a))
+    assert b"pickle" not in (tmp_path / "gp.json").read_bytes()
+
+
+def test_mlp_predict_equals_sklearn_and_round_trips(tmp_path):
+    s, a, s1 = _data()
+    mlp = MLPDynamics(seed=1).fit(s, a, s1)
+    z = (np.concatenate([s, a], 1) - mlp.input_mean_) / mlp.input_scale_
+    theirs = mlp.sklearn_.predict(z) * mlp.output_scale_ + mlp.output_mean_
+    np.testing.assert_allclose(mlp.predict_delta(s, a), theirs, rtol=0, atol=1e-12)
+    loaded = load_model(mlp.save(tmp_path / "mlp.json"))
+    np.testing.assert_array_equal(loaded.predict(s, a), mlp.predict(s, a))
+
+
+def test_ensemble_mean_spread_and_round_trip(tmp_path):
+    s, a, s1 = _data()
+    ens = BootstrapEnsemble(base="poly2", seed=3).fit(s, a, s1)
+    members = np.stack([m.predict(s, a) for m in ens.members_])
+    np.testing.assert_allclose(ens.predict(s, a), members.mean(0), rtol=0, atol=1e-15)
+    assert (ens.predict_spread(s, a) > 0).all()
+    step = one_step(ens)
+    np.testing.assert_allclose(step(tuple(s[0]), tuple(a[0])), ens.predict(s[:1], a[:1])[0], atol=1e-12)
+    loaded = load_model(ens.save(tmp_path / "e.json", extra={"training": {"dough": "A", "rows": 50}}))
+    np.testing.assert_array_equal(loaded.predict(s, a), ens.predict(s, a))
+    assert load_model_with_record(tmp_path / "e.json")[1] == {"dough": "A", "rows": 50}
+    # the same seed draws the same rows: the same ensemble, bit for bit
+    again = BootstrapEnsemble(base="poly2", seed=3).fit(s, a, s1)
+    np.testing.assert_array_equal(again.predict(s, a), ens.predict(s, a))
+
+
+def test_names_and_dispatch(tmp_path):
+    for name in ("poly2", "poly3", "gp", "mlp", "ensemble", "ensemble-mlp"):
+        assert model_name(make_model(name)) == name
+    with pytest.raises(ConfigError):
+        make_model("svm")
+    s, a, s1 = _data()
+    poly = PolynomialDynamics(2).fit(s, a, s1)
+    assert isinstance(load_model(poly.save(tmp_path / "p.json")), PolynomialDynamics)
+    bad = json.loads((tmp_path / "p.json").read_text()) | {"kind": "forest"}
+    (tmp_path / "b.json").write_text(json.dumps(bad))
+    with pytest.raises(DataError, match="kind"):
+        load_model(tmp_path / "b.json")
+
+
+def test_default_train_file_unchanged_and_zoo_files_load(tmp_path):
+    """`dough train --dough A` writes the committed bytes; --model and --max-rows write their own
+    files, and load_initial_model refits on the rows a model was fitted on."""
+    data = tmp_path / "data"
+    shutil.copytree(REPO_ROOT / "data" / "sim" / "A", data / "sim" / "A")
+    runner = CliRunner()
+    out = runner.invoke(app_module.app, ["train", "--dough", "A", "--data", str(data)])
+    assert out.exit_code == 0, out.output
+    assert (data / "models" / "A.json").read_bytes() == (
+        REPO_ROOT / "data" / "models" / "A.json"
+    ).read_bytes()
+    out = runner.invoke(app_module.app, ["train", "--dough", "A", "--data", str(data), "--model", "ensemble"])
+    assert out.exit_code == 0, out.output
+    assert "ensemble" in out.output and "batch" in out.output
+    out = runner.invoke(app_module.app, ["train", "--dough", "A", "--data", str(data), "--max-rows", "50"])
+    assert out.exit_code == 0, out.output
+    init = load_initial_model("A-n50", data)
+    assert len(init.offline) == 50 and init.label == "A-n50"
+    init = load_initial_model("A-ensemble", data)
+    assert isinstance(init.model.model, BootstrapEnsemble) and len(init.offline) == 600
+    assert len(training.first_rows(init.offline, 10)) == 10
+
+
+def test_bounded_predictor_clips_runaways_only():
+    s, a, s1 = _data()
+    poly = PolynomialDynamics(3).fit(s, a, s1)
+    bounded = BoundedPredictor(poly)
+    np.testing.assert_array_equal(bounded.predict(s, a), poly.predict(s, a))  # in range: unchanged
+    step = one_step(bounded)
+    np.testing.assert_allclose(step(tuple(s[0]), tuple(a[0])), poly.predict(s[:1], a[:1])[0], atol=1e-12)
+    huge = np.full((1, 3), 1e200)
+    assert bounded.predict(huge, a[:1]).max() <= 10.0
+    assert max(step((1e200, 1e200, 1e200), (0.05, 0.01))) <= 10.0
+
+
+def test_models_section_only_with_its_results(tmp_path):
+    from dough_cli.experiments.report import models_section
+
+    assert models_section(tmp_path, tmp_path) == []
+    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
+    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "summary.csv").write_text(
+        cols
+        + "models,poly2-own-Powell,A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03\n"
+        + "models,gp-own-Powell,A,A-gp,powell,6.0,3,3,1.0,100,19.0,2.0,1.0,19.0,0.001,0.5\n"
+    )
+    (tmp_path / "learning_curve").mkdir()
+    (tmp_path / "learning_curve" / "summary.csv").write_text(
+        cols
+        + "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003\n"
+        + "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
+    )
+    text = "\n".join(models_section(tmp_path, tmp_path))
+    assert "## Models" in text and "17.0 [15.0, 19.0]" in text
+    assert "poly2 wins" in text and "600 random rolls are enough" in text and "success 100%" in text
+    assert (tmp_path / "learning_curve" / "steps_vs_rolls.png").is_file()
