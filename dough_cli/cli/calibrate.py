@@ -13,7 +13,15 @@ from ..config.project import load_named
 from ..errors import ConfigError
 from ..runs import build_manifest
 from ..stiffness import ForceModel, fit_force_model, load_calibration_config, palpate_and_save
-from .common import ConfigsOption, DataOption, SetOption, handles_errors, progress_bar
+from .common import (
+    BackendOption,
+    ConfigsOption,
+    DataOption,
+    DryRunOption,
+    SetOption,
+    handles_errors,
+    progress_bar,
+)
 
 HELP = (
     "Stiffness by palpation (paper Sec. IV-G).\n\n"
@@ -46,23 +54,8 @@ def command(
             "--config", "-c", metavar="PATH", help="Calibration config (default: CONFIGS/calibration.yaml)."
         ),
     ] = None,
-    backend: Annotated[
-        Path | None,
-        typer.Option(
-            "--backend",
-            metavar="NAME|PATH",
-            help="Backend file (a name in CONFIGS/backends/ or a path) in place of the calibration "
-            "config's: the rig presses the band onto the indenter on its Axia80.",
-        ),
-    ] = None,
-    dry_run: Annotated[
-        bool,
-        typer.Option(
-            "--dry-run",
-            help="With a rig file as --backend: simulate, print the rig commands, connect to nothing; "
-            "results go to DATA/dry-run/calibration/.",
-        ),
-    ] = False,
+    backend: BackendOption = None,
+    dry_run: DryRunOption = False,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),

@@ -16,8 +16,10 @@ from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
 from ..recording.lock import report_to
 from .common import (
+    BackendOption,
     ConfigsOption,
     DataOption,
+    DryRunOption,
     SeedOption,
     SetOption,
     handles_errors,
@@ -66,22 +68,8 @@ def command(
             "with; a cut-off last row is repaired first.",
         ),
     ] = None,
-    backend: Annotated[
-        Path | None,
-        typer.Option(
-            "--backend",
-            metavar="PATH",
-            help="Backend file (a name in CONFIGS/backends/ or a path) in place of the collect config's.",
-        ),
-    ] = None,
-    dry_run: Annotated[
-        bool,
-        typer.Option(
-            "--dry-run",
-            help="With a rig file as --backend: simulate the frames and print the rig commands of every "
-            "roll after the same checks; connects to nothing. Sessions go to DATA/dry-run/.",
-        ),
-    ] = False,
+    backend: BackendOption = None,
+    dry_run: DryRunOption = False,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),

@@ -67,6 +67,23 @@ SetOption = Annotated[
         ),
     ),
 ]
+BackendOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--backend",
+        metavar="NAME|PATH",
+        help="Backend file: a name in CONFIGS/backends/ (sim, replay, rig) or a path, in place of the "
+        "config's (default: the simulator).",
+    ),
+]
+DryRunOption = Annotated[
+    bool,
+    typer.Option(
+        "--dry-run",
+        help="With a rig file as --backend: simulate the frames and print the rig commands of every "
+        "step after the same checks; connects to nothing. What it writes goes under a dry-run/ folder.",
+    ),
+]
 SeedOption = Annotated[
     int | None,
     typer.Option("--seed", min=0, help="The run's one seed (replaces the config's `seed`)."),

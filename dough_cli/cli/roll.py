@@ -17,7 +17,7 @@ from ..recording import session_path
 from ..recording.lock import report_to
 from ..rolling import load_roll_job, roll
 from ..units import parse_length, to_inches
-from .common import ConfigsOption, DataOption, SetOption, handles_errors
+from .common import BackendOption, ConfigsOption, DataOption, DryRunOption, SetOption, handles_errors
 
 HELP = (
     "Roll a fresh dough ball towards a log of --goal length with MPC (paper Sec. IV-F): observe, "
@@ -100,23 +100,8 @@ def command(
             "--config", "-c", metavar="PATH", help="Roll config (default: CONFIGS/roll/default.yaml)."
         ),
     ] = None,
-    backend: Annotated[
-        Path | None,
-        typer.Option(
-            "--backend",
-            metavar="NAME|PATH",
-            help="Backend file: a name in CONFIGS/backends/ (sim, replay, rig) or a path (default: the "
-            "simulator's defaults).",
-        ),
-    ] = None,
-    dry_run: Annotated[
-        bool,
-        typer.Option(
-            "--dry-run",
-            help="With a rig file as --backend: simulate the frames and print the rig commands of every "
-            "step after the same checks; connects to nothing. The session goes to RESULTS/dry-run/.",
-        ),
-    ] = False,
+    backend: BackendOption = None,
+    dry_run: DryRunOption = False,
     seed: Annotated[int, typer.Option("--seed", min=0, help="The episode's one seed.")] = 0,
     session: Annotated[
         str | None,
