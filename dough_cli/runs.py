@@ -96,6 +96,13 @@ def atomic_file(path: Path | str, *, binary: bool = False) -> Iterator[IO[Any]]:
         raise
 
 
+def check_file_size(path: Path, limit: int, what: str) -> None:
+    """DataError unless the file at `path` is at most `limit` bytes: a reader refuses, before
+    reading it, a file far larger than `what` it expects can be (MiB in the message)."""
+    if path.stat().st_size > limit:
+        raise DataError(f"{path}: larger than {limit >> 20} MiB; not {what}")
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Replace `path` with `text` so that a reader (or a crash) sees the old file or the new one,
     never half of one (`atomic_file`)."""

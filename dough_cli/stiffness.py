@@ -27,7 +27,7 @@ from .config.calibration import CalibrationConfig
 from .config.dough import DoughConfig
 from .errors import DataError
 from .perception.features import extract_state
-from .runs import write_atomic, write_json_atomic
+from .runs import check_file_size, write_atomic, write_json_atomic
 from .types import DepthFrame, DoughState
 from .units import MAX_LENGTH_M, short_repr
 
@@ -37,8 +37,7 @@ MAX_FORCE_CSV_BYTES = 64 << 20  # force_data.csv: 100 x 100 grid points x 100 re
 
 def _read_json(path: Path, what: str, fix: str) -> Any:
     """A JSON file's value; DataError naming `path` when it is too large, not UTF-8 or not JSON."""
-    if path.stat().st_size > MAX_JSON_BYTES:
-        raise DataError(f"{path}: larger than {MAX_JSON_BYTES >> 20} MiB; not {what}")
+    check_file_size(path, MAX_JSON_BYTES, what)
     try:
         return json.loads(path.read_bytes().decode("utf-8"))
     except json.JSONDecodeError as exc:
@@ -104,8 +103,7 @@ def read_force_data(path: Path | str) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no force data; measure it first: dough calibrate-stiffness --force-model")
-    if path.stat().st_size > MAX_FORCE_CSV_BYTES:
-        raise DataError(f"{path}: larger than {MAX_FORCE_CSV_BYTES >> 20} MiB; not force data")
+    check_file_size(path, MAX_FORCE_CSV_BYTES, "force data")
     try:
         text = path.read_bytes().decode("utf-8").splitlines()
     except UnicodeDecodeError as exc:

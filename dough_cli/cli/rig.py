@@ -8,16 +8,16 @@ from typing import Annotated
 
 import typer
 
+from ..backends.hardware.dry_run import require_rig
 from ..config.backend import BackendConfig, HardwareBackendConfig
 from ..config.project import load_named
-from ..errors import ConfigError
 from .common import ConfigsOption, SetOption, handles_errors
 
 HELP = "The real rig (UR5, Robotiq 2F-85, SR305, Axia80): check the devices, calibrate the camera."
 
 app = typer.Typer(name="rig", help=HELP, no_args_is_help=True, add_completion=False)
 
-BackendOption = Annotated[
+RigFileOption = Annotated[
     Path,
     typer.Option(
         "--backend",
@@ -30,9 +30,7 @@ BackendOption = Annotated[
 def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
     """The rig file as a HardwareBackendConfig; ConfigError for another kind."""
     cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides or ()))
-    if not isinstance(cfg, HardwareBackendConfig):
-        raise ConfigError(f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
-    return cfg
+    return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
 
 
 CHECK_HELP = (
@@ -46,7 +44,7 @@ CHECK_HELP = (
 @app.command("check", help=CHECK_HELP)
 @handles_errors
 def check(
-    backend: BackendOption = Path("configs/backends/rig.yaml"),
+    backend: RigFileOption = Path("configs/backends/rig.yaml"),
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
 ) -> None:
@@ -75,7 +73,7 @@ CALIBRATE_HELP = (
 @app.command("calibrate-camera", help=CALIBRATE_HELP)
 @handles_errors
 def calibrate_camera(
-    backend: BackendOption = Path("configs/backends/rig.yaml"),
+    backend: RigFileOption = Path("configs/backends/rig.yaml"),
     out: Annotated[
         Path, typer.Option("--out", metavar="PATH", help="Where the fitted world_from_camera is written.")
     ] = Path("data/calibration/world_from_camera.yaml"),

@@ -16,6 +16,7 @@ from typing import Any
 import pandas as pd
 
 from ..errors import DataError
+from ..runs import check_file_size
 from ..types import DepthFrame
 from ..units import MAX_LENGTH_M, short_repr
 from .frames import frame_path, load_frame
@@ -62,10 +63,7 @@ def _read_lines(path: Path, header: tuple[str, ...]) -> tuple[list[str], str | N
     """(complete data lines, cut-off last line or None), after checking the header exactly."""
     if not path.is_file():
         raise DataError(f"{path}: file not found; is this a session folder written by `dough collect`?")
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise DataError(
-            f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB; not a session file (or a damaged one)"
-        )
+    check_file_size(path, MAX_CSV_BYTES, "a session file (or a damaged one)")
     try:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -223,8 +221,7 @@ def read_meta(directory: Path | str) -> dict[str, Any]:
     path = Path(directory) / META_FILE
     if not path.is_file():
         raise DataError(f"{path}: not found; {Path(directory)} is not a session folder")
-    if path.stat().st_size > MAX_META_BYTES:
-        raise DataError(f"{path}: larger than {MAX_META_BYTES >> 20} MiB; not a session's meta.json")
+    check_file_size(path, MAX_META_BYTES, "a session's meta.json")
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError, 5000 digits

@@ -15,6 +15,13 @@ from ...errors import ConfigError
 DRY_RUN_FOLDER = "dry-run"  # the sessions of a dry run go under <data or results>/dry-run/
 
 
+def require_rig(cfg: BackendConfig, refusal: str) -> HardwareBackendConfig:
+    """`cfg` if it is a rig file's (kind: hardware); ConfigError `refusal` otherwise."""
+    if not isinstance(cfg, HardwareBackendConfig):
+        raise ConfigError(refusal)
+    return cfg
+
+
 def load_backend(
     path: str | Path, configs_dir: Path | str = Path("configs"), dry_run: bool = False
 ) -> BackendConfig:
@@ -23,9 +30,9 @@ def load_backend(
     cfg = load_named(BackendConfig, "backends", path, configs_dir)
     if not dry_run:
         return cfg
-    if not isinstance(cfg, HardwareBackendConfig):
-        raise ConfigError(
-            f"--dry-run: {path} is kind {cfg.kind}; a dry run needs a rig file (kind: hardware), e.g. "
-            "configs/backends/rig.yaml"
-        )
-    return cfg.model_copy(update={"dry_run": True})
+    rig = require_rig(
+        cfg,
+        f"--dry-run: {path} is kind {cfg.kind}; a dry run needs a rig file (kind: hardware), e.g. "
+        "configs/backends/rig.yaml",
+    )
+    return rig.model_copy(update={"dry_run": True})
