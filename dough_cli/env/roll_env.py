@@ -146,11 +146,10 @@ class DoughRollEnv(gym.Env):
         if max_steps < 1:
             raise ValueError(f"max_steps = {max_steps} must be at least 1")
         self.backend, self.bounds, self.workspace = backend, bounds, workspace
-        self.goal, self.epsilon, self.max_steps = goal, float(epsilon), int(max_steps)
         self.true_state, self._make_perceiver = true_state, perceiver
         self.action_slack = float(action_slack)
         self._rules = EpisodeRules(
-            bounds, workspace, goal, self.epsilon, self.max_steps, stop_on_overshoot, restart
+            bounds, workspace, goal, float(epsilon), int(max_steps), stop_on_overshoot, restart
         )
         self.rules = self._rules  # this episode's (its step cap may be lower)
         self.observation_space = gym.spaces.Box(
@@ -234,6 +233,19 @@ class DoughRollEnv(gym.Env):
         if self._features is None:
             raise OutOfOrderError("the environment has not started: call reset() first")
         return self._features.state
+
+    @property
+    def goal(self) -> DoughState | None:
+        return self._rules.goal
+
+    @property
+    def epsilon(self) -> float:
+        return self._rules.epsilon
+
+    @property
+    def max_steps(self) -> int:
+        """The step cap of every episode (`reset`'s "max_steps" option may lower one episode's)."""
+        return self._rules.max_steps
 
     @property
     def frame(self):
