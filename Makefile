@@ -3,7 +3,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install install-hardware test lint bench figures models clean
+.PHONY: install install-hardware test lint bench figures models spread clean
 
 install: $(STAMP)
 
@@ -93,6 +93,15 @@ models: install
 		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n || exit 1; done; \
 	done
 	$(DOUGH) compare models learning_curve --executor $(EXECUTOR)
+	$(DOUGH) report
+
+# Each model-based claim on other data sets (issue 14), after `make figures`: doughs A and C
+# collected again with collect seeds $(SPREAD_SEEDS), trained, every experiment run again with the
+# same trial seeds (about 4 minutes a seed on 2 cores; work in build/realisations), then REPORT.md
+# with its "Spread over data sets" section (results/spread/claims.csv).
+SPREAD_SEEDS ?= 1 2 3
+spread: install
+	$(BIN)/python scripts/realisations.py --seeds $(SPREAD_SEEDS) --executor $(EXECUTOR)
 	$(DOUGH) report
 
 clean:

@@ -9,8 +9,10 @@ and C again with `dough collect --seed SEED` (everything else as `make figures`:
 restart rule), trains both models, reuses the committed palpations (data/calibration), and runs
 fig2_planners, fig3a_fixed_vs_iterative and fig3b_stiffness_init with their own trial seeds, so
 that only the data differ. Column 0 is the committed results/. Prints one markdown table: every
-claim of results/REPORT.md, overall and per dough, per seed. About 4 minutes per seed on 2 cores;
-a seed whose results are complete is read back, not run again. Not a test.
+claim of results/REPORT.md, overall and per dough, per seed, and writes the same numbers for the
+other seeds to results/spread/claims.csv (`--write`), which `dough report` shows beside the
+committed data set ("Spread over data sets"); `make spread` runs both. About 4 minutes per seed on
+2 cores; a seed whose results are complete is read back, not run again.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import sys
 from pathlib import Path
 
 from dough_cli.experiments.report import CLAIMS
+from dough_cli.experiments.spread import write_spread
 from dough_cli.experiments.tables import percent_fewer_steps, read_trials
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,13 +86,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--work", type=Path, default=ROOT / "build" / "realisations")
     parser.add_argument("--executor", default="process", choices=("serial", "process"))
+    parser.add_argument(
+        "--write",
+        type=Path,
+        default=ROOT / "results" / "spread",
+        help="where claims.csv goes (default results/spread)",
+    )
     args = parser.parse_args(argv)
     if 0 in args.seeds:
         parser.error("seed 0 is the committed data set (column 0); pick other seeds")
     columns = {0: claim_rows(ROOT / "results")}
+    realised = {}
     for seed in args.seeds:
         print(f"seed {seed}: collecting, training, running the experiments ...", file=sys.stderr, flush=True)
-        columns[seed] = claim_rows(realise(seed, args.work, args.executor))
+        realised[seed] = realise(seed, args.work, args.executor)
+        columns[seed] = claim_rows(realised[seed])
+    print(f"wrote {write_spread(args.write, realised, CLAIMS)}", file=sys.stderr)
     seeds = list(columns)
     print("| claim (collect seed) | " + " | ".join(str(s) for s in seeds) + " |")
     print("|---|" + "---|" * len(seeds))

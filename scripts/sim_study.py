@@ -440,59 +440,7 @@ def discretisation(w: World, args) -> None:
         + ["ms/roll"],
         rows,
     )
-    substep_convergence(w, args)
-
-
-SUBSTEP_DEGREES = (7.5, 15.0, 30.0, 45.0)  # the first is the reference
-CONVERGENCE_ROLLS = (5, 10, 20, 40)
-
-
-def substep_convergence(w: World, args) -> None:
-    """Random exploration from the same balls with the same generators at each sub-step size: the
-    trajectories part (actions are drawn from the state), so the medians over balls are compared."""
-    print("\n## Sub-step convergence: gain of l (mm) in random exploration, median over balls\n")
-    balls = max(args.seeds, 2)
-    rows, cpu = [], {}
-    for name in ("A", "C"):
-        dough = w.dough(name)
-        gains = {}
-        for deg in SUBSTEP_DEGREES:
-            t0 = time.process_time()
-            per_ball = []
-            for seed in range(balls):
-                # The log carries its numerics; the rolls only need the world's speeds and bounds.
-                log = w.ball(dough, seed, numerics={"max_rotation_per_substep_deg": deg})
-                lengths = random_exploration(log, w, CONVERGENCE_ROLLS[-1], np.random.default_rng(100 + seed))
-                per_ball.append([lengths[min(n, len(lengths) - 1)] - lengths[0] for n in CONVERGENCE_ROLLS])
-            gains[deg] = np.array(per_ball)  # (balls, len(CONVERGENCE_ROLLS)) m
-            cpu[(name, deg)] = time.process_time() - t0
-        ref = gains[SUBSTEP_DEGREES[0]]
-        for deg in SUBSTEP_DEGREES:
-            cells = []
-            for j in range(len(CONVERGENCE_ROLLS)):
-                g = gains[deg][:, j]
-                if deg == SUBSTEP_DEGREES[0]:
-                    cells.append(mm(float(np.median(g))))
-                else:
-                    rel = (g / ref[:, j] - 1.0) * 100.0
-                    cells.append(f"{mm(float(np.median(g)))} ({np.median(rel):+.0f} %)")
-            rows.append([name, f"{deg:g}", *cells])
-    table(
-        ["dough", "deg per sub-step", *(f"after {n} rolls" for n in CONVERGENCE_ROLLS)],
-        rows,
-    )
-    print(
-        f"\n({balls} balls per dough; in brackets the median over balls of the gain relative to the "
-        f"same ball at {SUBSTEP_DEGREES[0]:g} deg)"
-    )
-    default = w.sim.numerics.max_rotation_per_substep_deg  # the study's config, configs/sim.yaml
-    ratios = ", ".join(
-        f"{name} {deg:g} deg {cpu[(name, deg)] / cpu[(name, default)]:.1f}x"
-        for name in ("A", "C")
-        for deg in SUBSTEP_DEGREES
-        if deg != default
-    )
-    print(f"\nCPU time against the default {default:g} deg, same balls and rolls: {ratios}")
+    print("(The sub-step's convergence, over random rolls, is measured by scripts/convergence_study.py.)")
 
 
 def timing(w: World, args) -> None:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden" / "A-golden-1x12.csv"
@@ -56,9 +57,19 @@ def test_importing_dough_pins_the_kernels_before_numpy_loads():
 
 @pytest.mark.skipif(not _has_avx2_fma(), reason="the golden bytes were made with AVX2 + FMA kernels")
 def test_a_collect_gives_the_golden_bytes_whatever_numpy_vector_kernels_the_cpu_has(tmp_path):
-    """The committed golden session was made on an x86-64 CPU with AVX2 (OpenBLAS Haswell kernels).
-    The same collect gives it byte for byte here, and with numpy restricted to its baseline
-    kernels (as on a CPU without AVX2)."""
+    """The committed golden session was made on an x86-64 CPU with AVX2 (OpenBLAS Haswell kernels),
+    with the simulator's compiled kernels (the default). The same collect gives it byte for byte
+    here, and with numpy restricted to its baseline kernels (as on a CPU without AVX2)."""
     assert _collect(tmp_path / "native") == GOLDEN.read_bytes()
     older = _collect(tmp_path / "baseline", {"NPY_DISABLE_CPU_FEATURES": ABOVE_X86_V2})
     assert older == GOLDEN.read_bytes()
+
+
+def test_the_numpy_reference_path_gives_the_golden_session_to_round_off(tmp_path):
+    """DOUGH_SIM_KERNEL=numpy runs the reference code the kernels are tested against: the same
+    session, apart from the last bits of the sums the two paths add up in another order."""
+    golden = np.loadtxt(GOLDEN, delimiter=",", skiprows=1, usecols=range(6, 19))
+    path = tmp_path / "numpy.csv"
+    path.write_bytes(_collect(tmp_path / "numpy", {"DOUGH_SIM_KERNEL": "numpy"}))
+    reference = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(6, 19))
+    np.testing.assert_allclose(reference, golden, rtol=1e-12, atol=1e-15)

@@ -20,6 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 MIN_SPAN = 1e-3  # a span shorter than this (m) counts as this long: dough right at a fingertip
+# Numerical guard: beyond its radius the arc goes on down as a wall this steep (drop per lateral
+# metre), so no dough out there stands above it. Read at each call (also by kernels.solve_press).
+WALL_SLOPE = 1e3
 
 
 @dataclass(frozen=True)
@@ -38,10 +41,10 @@ class BandState:
 
 def arc_drop(tt: np.ndarray, radius: float) -> np.ndarray:
     """Depth of an arc of `radius` below its apex at lateral offsets tt (m, any shape). Beyond the
-    radius the arc goes on down its vertical tangent (a steep wall)."""
+    radius the arc goes on down its vertical tangent, as a wall of slope WALL_SLOPE."""
     r2 = radius * radius
     t2 = np.minimum(tt * tt, r2)
-    return radius - np.sqrt(r2 - t2) + np.maximum(np.abs(tt) - radius, 0.0) * 1e3
+    return radius - np.sqrt(r2 - t2) + np.maximum(np.abs(tt) - radius, 0.0) * WALL_SLOPE
 
 
 class BandSpans:

@@ -16,6 +16,10 @@ with indentation e_i below the arc, contact chord c_i and height h_i:
 A bracket of apex heights is evaluated in one vectorised pass; the root is interpolated, and refined
 by one secant step where that leaves the forces more than 2 % apart. R uses the tension and mean
 pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next value.
+
+`solve_contact` runs the compiled kernel (kernels.solve_press: the same arithmetic in scalar loops,
+without the vectorised passes' temporaries) unless DOUGH_SIM_KERNEL=numpy or kernels.kernel_path
+picks the numpy code below, which stays the reference the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import band as band_geom
+from . import kernels
 from .band import BandSpans, arc_drop, membrane_radius
 
 if TYPE_CHECKING:
@@ -33,6 +39,9 @@ if TYPE_CHECKING:
 N_CANDIDATES = 6  # apex heights tried at once to bracket the force balance
 BALANCE_TOL = 0.02  # a force balance this close (share of the band force) needs no secant step
 MIN_SQUEEZE = 0.02  # the friction hill's layer thickness never counts below this share of h
+RADIUS_CAP = 10.0  # the membrane radius never exceeds this many ball radii (a taut band is flat)
+# The guards here and in band.py are read at each call, by both paths: a study may setattr them.
+_FRACTIONS = np.linspace(0.0, 1.0, N_CANDIDATES)  # the candidates, as shares of [lo, z_top]
 
 
 @dataclass
@@ -119,7 +128,61 @@ def solve_contact(
 ) -> Contact | None:
     """Force balance of the band centred at axial offsets `rel` (m, shape (m,)) from slices `idx`,
     whose lab boundary is t, z (shape (m, K), m); fingertips at z_f (m), band length ell (m), for a
-    sub-step of dt (s). None where the band cannot touch the dough."""
+    sub-step of dt (s). None where the band cannot touch the dough. The compiled kernel or the numpy
+    reference, as kernels.compiled_enabled() says: the same Contact to round-off either way."""
+    if kernels.compiled_enabled():
+        return _solve_compiled(log, idx, rel, t, z, z_f, ell, dt)
+    return _solve_numpy(log, idx, rel, t, z, z_f, ell, dt)
+
+
+def _solve_compiled(
+    log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
+    z_f: float, ell: float, dt: float,
+) -> Contact | None:  # fmt: skip
+    """solve_contact through kernels.solve_press (arguments as there)."""
+    band, mat = log.band, log.dough.material
+    cap = RADIUS_CAP * log.dough.ball_radius_m
+    radius = min(log.band_radius, cap)
+    mu = 0.5 * (mat.table_friction + band.friction)
+    sigma_f = log.sigma_y * log.flow_scale  # what DoughLog.flow_stress scales
+    f64 = kernels.f64
+    found, force, apex, theta, tension, mean_p, length, e, chord, squeezed, pressure, cut, allow, plastic = (
+        kernels.solve_press(
+            f64(t), f64(z), f64(rel), f64(log.ds[idx]), float(z_f), float(ell), float(dt), float(radius),
+            _FRACTIONS,
+            (band.width, band.edge_radius, band.stiffness_n_per_m, band.rest_length,
+             band_geom.MIN_SPAN, band_geom.WALL_SLOPE),
+            (mat.yield_strain, mat.contact_factor, sigma_f, mat.static_fraction, mat.rate_ref,
+             mat.flow_index, mu, band.width, MIN_SQUEEZE),
+            BALANCE_TOL,
+        )
+    )  # fmt: skip
+    if not found:
+        return None
+    next_radius = membrane_radius(tension, band.width, mean_p, cap) or radius
+    return Contact(
+        force=force,
+        apex=apex,
+        band_theta=theta,
+        tension=tension,
+        next_radius=next_radius,
+        plastic=plastic,
+        allow_top=allow,
+        cut_bottom=cut,
+        chord=chord,
+        thickness=squeezed,
+        pressure=pressure,
+        indent=e,
+        length=length,
+        settled=abs(next_radius - radius) <= 0.01 * radius,
+    )
+
+
+def _solve_numpy(
+    log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
+    z_f: float, ell: float, dt: float,
+) -> Contact | None:  # fmt: skip
+    """solve_contact in vectorised numpy (arguments as there): the reference path."""
     band, mat = log.band, log.dough.material
     edge = np.maximum(np.abs(rel) - band.width / 2, 0.0) ** 2 / (2 * band.edge_radius)
     height = z.max(axis=1)
@@ -134,7 +197,7 @@ def solve_contact(
     tt = t[:, cols] - t[top, cols[k_top]]
     e_y = mat.yield_strain * height
     ds = log.ds[idx]
-    cap = 10.0 * log.dough.ball_radius_m
+    cap = RADIUS_CAP * log.dough.ball_radius_m
     radius = min(log.band_radius, cap)
     # Where the dough is flatter than the membrane arc, the band lies on it at the dough's own
     # curvature (its pressure T / (b r) is below yield there): it cannot carve the flanks.

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import kernels
+
 _Y = (np.arange(32) + 0.5) / 32  # midpoint quadrature nodes on [0, 1]
 
 
@@ -47,3 +49,27 @@ def friction_offset(
     """
     mu = max(mu, 1e-6)
     return np.asarray(back_stress) * np.asarray(thickness) / (2.0 * mu * np.maximum(pressure, 1e-9))
+
+
+def two_end_share(
+    axial_len: float,
+    lateral_len: np.ndarray,
+    thickness: np.ndarray,
+    pressure: np.ndarray,
+    back_stress: np.ndarray,
+    mu: float,
+) -> np.ndarray:
+    """Axial share per slice of an `axial_len` (m) long patch, both of its ends averaged: for each
+    end, `friction_offset` of its back-stress, then `axial_share` through it.
+
+    lateral_len (contact chord, m), thickness (squeezed layer, m), pressure (Pa): shape (p,);
+    back_stress: shape (2, p) (Pa), one row per end; mu: the contact friction. Returns shape (p,),
+    in [0, 1]. The compiled kernel or this numpy code, as kernels.compiled_enabled() says.
+    """
+    if kernels.compiled_enabled():
+        f64 = kernels.f64
+        return kernels.two_end_share(
+            float(axial_len), f64(lateral_len), f64(thickness), f64(pressure), f64(back_stress), float(mu), _Y
+        )
+    offset = friction_offset(np.ravel(back_stress), np.tile(thickness, 2), mu, np.tile(pressure, 2))
+    return axial_share(axial_len, np.tile(lateral_len, 2), offset).reshape(2, -1).mean(axis=0)

@@ -5,7 +5,9 @@ cross-section r_i(phi_k) on K polar angles; the whole log carries one roll angle
 psi = phi + theta) and every slice rests on the table. Every plastic step keeps A_i ds_i constant,
 and re-meshing moves the integral of r^2 exactly, so the volume is conserved to round-off.
 The band's force balance is in contact.py (geometry in band.py), where the cut dough goes in flow.py.
-Equations, parameters and their sources: docs/simulator.md.
+Equations, parameters and their sources: docs/simulator.md. The per-press shape work (lab, the cut,
+the flat under the band) runs compiled (kernels_cut.py, the same bits) unless kernels.py's switch
+picks the numpy code here, which stays the reference.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...config import BandConfig, DoughConfig, SimNumerics
+from . import kernels, kernels_cut
 from .contact import Contact, solve_contact
-from .flow import axial_share, friction_offset
+from .flow import two_end_share
 
 GRAVITY = 9.81
 FLAT_TOL = 3e-4  # a boundary point this close to the table is part of the bottom flat (m)
@@ -25,6 +28,12 @@ TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tippin
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
 REMESH_RATIO = 1.6  # re-mesh once a slice is this much longer than the mean
 SETTLE_STEP = math.radians(3.0)
+# Numerical guards of the cut (docs/simulator.md, "Discretisation" lists the run that shows each one
+# does not move the results): one sub-step never removes more than this share of a slice's section,
+# and no radius is cut below MIN_RADIUS (m). Both paths read them (and FLAT_TOL, LATERAL_POWER) at
+# each call, so a study may setattr them on this module.
+MAX_CUT_SHARE = 0.5
+MIN_RADIUS = 2e-5
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,7 @@ class DoughLog:
         self.r = r
         self._area = self.area(r)
         self._s: np.ndarray | None = None
+        self._trig_at: tuple[float, np.ndarray, np.ndarray] | None = None  # (theta, cos psi, sin psi)
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -124,13 +134,20 @@ class DoughLog:
         return np.concatenate([[s[0] - self.ds[0] / 2], s + self.ds / 2])
 
     def _trig(self, theta: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        psi = self.phi + (self.theta if theta is None else theta)
-        return np.cos(psi), np.sin(psi)
+        """cos and sin of the lab angles psi = phi + theta, shapes (K,): kept for the last theta (a
+        press asks three times for the same one). Callers must not write to them."""
+        theta = self.theta if theta is None else theta
+        if self._trig_at is None or self._trig_at[0] != theta:
+            psi = self.phi + theta
+            self._trig_at = (theta, np.cos(psi), np.sin(psi))
+        return self._trig_at[1], self._trig_at[2]
 
     def lab(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """Boundary points (t, z) of slices `idx` in the lab frame, each slice resting on the table;
         shapes (m, K) (m)."""
         cs, sn = self._trig()
+        if kernels.compiled_enabled():
+            return kernels_cut.lab(kernels.f64(self.r[idx]), cs, sn)
         r = self.r[idx]
         z = r * sn
         return r * cs, z - z.min(axis=1, keepdims=True)
@@ -155,6 +172,8 @@ class DoughLog:
 
     def flats(self, idx=slice(None)) -> np.ndarray:
         """Width of each slice's flat on the table, shape (m,) (m)."""
+        if kernels.compiled_enabled():
+            return kernels_cut.flat_widths(*self.lab(idx), FLAT_TOL)
         return self._flat_widths(*self.lab(idx))
 
     @staticmethod
@@ -199,12 +218,19 @@ class DoughLog:
             alpha = self._axial_share(idx, contact)
             contact.axial_share = float(np.mean(alpha))
             self._cut(i0 + plastic, contact.allow_top[plastic], contact.cut_bottom[plastic], alpha)
-        under = np.abs(rel) <= band.width / 2
+        contact.near_height, contact.near_flat = self._near(i0, rel)
+        return contact
+
+    def _near(self, i0: int, rel: np.ndarray) -> tuple[float, float]:
+        """Height and widest bottom flat (m) of the slices right under the band (the nearest one where
+        none is): rows i0 .. at axial offsets rel (m,) (m) from its centre."""
+        half = self.band.width / 2
+        if kernels.compiled_enabled():
+            return kernels_cut.near(self.r, i0, kernels.f64(rel), half, *self._trig(), FLAT_TOL)
+        under = np.abs(rel) <= half
         rows = i0 + (np.nonzero(under)[0] if under.any() else np.array([int(np.argmin(np.abs(rel)))]))
         tn, zn = self.lab(rows)
-        contact.near_height = float(zn.max())
-        contact.near_flat = float(self._flat_widths(tn, zn).max())
-        return contact
+        return float(zn.max()), float(self._flat_widths(tn, zn).max())
 
     def _axial_share(self, idx: slice, contact: Contact) -> np.ndarray:
         """Least-resistance axial share per plastic slice, both ends of the patch averaged.
@@ -215,36 +241,48 @@ class DoughLog:
         """
         mat, band = self.dough.material, self.band
         plastic = contact.plastic
-        first, last = idx.start + int(plastic[0]), idx.start + int(plastic[-1])
-        resist = mat.table_friction * self._area * self.ds * (self.dough.density_kg_m3 * GRAVITY)
-        if mat.table_friction_factor > 0:
-            stick = mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0)
-            resist = resist + stick * self._strip * self.ds
-        sides = np.array([resist[:first].sum(), resist[last + 1 :].sum()])
         mu = 0.5 * (mat.table_friction + band.friction)
-        area = self._area[idx][plastic]
-        back = (sides[:, None] / area[None]).ravel()
-        thickness, pressure = np.tile(contact.thickness[plastic], 2), np.tile(contact.pressure[plastic], 2)
-        offset = friction_offset(back, thickness, mu, pressure)
-        shares = axial_share(contact.length, np.tile(contact.chord[plastic], 2), offset)
-        return shares.reshape(2, -1).mean(axis=0)
+        weight = self.dough.density_kg_m3 * GRAVITY
+        stick = mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0)
+        if kernels.compiled_enabled():
+            back = kernels_cut.end_stress(
+                self._area, self.ds, kernels.f64(self._strip), idx.start + plastic, mat.table_friction,
+                weight, stick, mat.table_friction_factor > 0,
+            )  # fmt: skip
+        else:
+            first, last = idx.start + int(plastic[0]), idx.start + int(plastic[-1])
+            resist = mat.table_friction * self._area * self.ds * weight
+            if mat.table_friction_factor > 0:
+                resist = resist + stick * self._strip * self.ds
+            sides = np.array([resist[:first].sum(), resist[last + 1 :].sum()])
+            back = sides[:, None] / self._area[idx][plastic][None]  # (2, p): on each end face (Pa)
+        thickness, pressure = contact.thickness[plastic], contact.pressure[plastic]
+        return two_end_share(contact.length, contact.chord[plastic], thickness, pressure, back, mu)
 
     def _cut(
         self, rows: np.ndarray, allow_top: np.ndarray, cut_bottom: np.ndarray, alpha: np.ndarray
     ) -> None:
         """Cut slices `rows` down to `allow_top` (m, per boundary point, rest frame) and up from
         `cut_bottom` (m); alpha of the cut area goes along the axis (ds grows), the rest fills the
-        free sides."""
+        free sides. rows: (p,); allow_top: (p, K); cut_bottom, alpha: (p,)."""
+        cs, sn = self._trig()
+        if kernels.compiled_enabled():
+            f64 = kernels.f64  # the kernel writes into these: they must be the arrays themselves
+            self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
+            kernels_cut.cut(
+                self.r, self.ds, self._area, np.asarray(rows, np.int64), f64(allow_top), f64(cut_bottom),
+                f64(alpha), cs, sn, np.abs(cs) ** LATERAL_POWER, self.dphi, (MAX_CUT_SHARE, MIN_RADIUS),
+            )  # fmt: skip
+            self._changed()
+            return
         r = self.r[rows]
         a0 = self._area[rows]
-        cs, sn = self._trig()
         zc = -(r * sn).min(axis=1, keepdims=True)  # centre height: the slice rests on the table
         up, down = sn > 1e-6, sn < -1e-6
         rt = np.where(up, (allow_top - zc) / np.where(up, sn, 1.0), np.inf)
         rb = np.where(down, (cut_bottom[:, None] - zc) / np.where(down, sn, -1.0), np.inf)
-        rn = np.minimum(r, np.maximum(np.minimum(rt, rb), 2e-5))
-        # Numerical guard: one sub-step never removes more than half a slice's section.
-        keep = np.sqrt(np.clip(0.5 * a0 / np.maximum(self.area(rn), 1e-15), 1.0, None))
+        rn = np.minimum(r, np.maximum(np.minimum(rt, rb), MIN_RADIUS))
+        keep = np.sqrt(np.clip((1.0 - MAX_CUT_SHARE) * a0 / np.maximum(self.area(rn), 1e-15), 1.0, None))
         rn = np.minimum(r, rn * keep[:, None])
         d_area = a0 - self.area(rn)
         weight = (rn >= r) * np.abs(cs) ** LATERAL_POWER

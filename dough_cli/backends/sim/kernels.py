@@ -1,0 +1,350 @@
+"""Compiled (numba) versions of one press's hot loops, and the switch between them and numpy.
+
+A press works on about m = 20-40 slices x K = 48 angles, hundreds of times per roll; at that size
+numpy spends most of its time on per-call overhead and on (K, c, m) temporaries. The kernels here do
+the same arithmetic as the numpy code in contact.py, band.py and flow.py, in the same order where
+practical, as scalar loops (no fastmath: LLVM keeps every IEEE operation as written, no FMA). They
+differ from it only in the order of a few sums, which numpy does through BLAS (q @ ds, np.dot) or
+pairwise (ds[...].sum()): the last bits, about 1e-16 relative, and up to 1e-12 relative on an
+indentation that is a small difference of heights (tests/test_sim_kernels.py holds them to the
+numpy path). The axial share's mean is summed in numpy's pairwise order: the same bits. The numpy
+code stays the reference. kernels_cut.py holds the same for physics.py's shape work (the lab frame,
+the cut, the flat under the band), with the decorator and the switch of this module.
+
+The path is chosen per call: the environment variable DOUGH_SIM_KERNEL (`compiled`, the default, or
+`numpy`), unless `kernel_path(...)` forces one in this process (tests, benchmarks; not per thread).
+
+Compiled code is cached on disk (`cache=True`: __pycache__ next to this file, or NUMBA_CACHE_DIR),
+so a new process loads it (about 0.25 s, `warm_up`) instead of compiling again (about 4 s); editing
+this file invalidates the cache. Where no cache directory is writable, the kernels are compiled in
+each process instead: slower to start, the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numba
+import numpy as np
+
+from ...errors import ConfigError
+
+ENV_VAR = "DOUGH_SIM_KERNEL"
+PATHS = ("compiled", "numpy")
+_forced: str | None = None  # set by kernel_path(): wins over the environment
+_warned_uncached = False
+
+
+def kernel_mode() -> str:
+    """The path a press takes now: `compiled` or `numpy`."""
+    if _forced is not None:
+        return _forced
+    mode = os.environ.get(ENV_VAR)  # read on every press (1-2 us of a ~0.5 ms press): tests set it
+    if mode is None:
+        return "compiled"
+    mode = mode.strip().lower() or "compiled"
+    if mode not in PATHS:
+        raise ConfigError(f"{ENV_VAR}={mode!r} is not one of {', '.join(PATHS)}; unset it or pick one")
+    return mode
+
+
+def compiled_enabled() -> bool:
+    """Whether the press runs the compiled kernels (True) or the numpy reference code (False)."""
+    return kernel_mode() == "compiled"
+
+
+@contextmanager
+def kernel_path(mode: str) -> Iterator[None]:
+    """Run the block with the press on `mode` (`compiled` or `numpy`), whatever the environment says."""
+    global _forced
+    if mode not in PATHS:
+        raise ValueError(f"kernel path {mode!r} is not one of {PATHS}")
+    before, _forced = _forced, mode
+    try:
+        yield
+    finally:
+        _forced = before
+
+
+def f64(a) -> np.ndarray:
+    """A C-contiguous float64 array (no copy where it is one already): the one array type the
+    kernels are compiled for, so no other argument layout triggers a second compilation."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _jit(func):
+    """njit with an on-disk cache where numba finds a writable place for one, without it otherwise
+    (numba refuses `cache=True` outright when no cache directory is usable).
+
+    error_model="numpy": a division by zero gives inf or nan as in numpy instead of raising
+    ZeroDivisionError, and, without that check, LLVM can vectorise the divisions."""
+    global _warned_uncached
+    try:
+        return numba.njit(cache=True, error_model="numpy")(func)
+    except RuntimeError as err:  # "cannot cache function ...: no locator available"
+        if not _warned_uncached:  # one warning for the module, not one per kernel
+            _warned_uncached = True
+            warnings.warn(
+                f"{err}; the sim kernels are compiled in every process (set NUMBA_CACHE_DIR to a "
+                "writable folder to keep them)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        return numba.njit(error_model="numpy")(func)
+
+
+# ---------------------------------------------------------------------------------- the press
+@_jit
+def _first_max(a, b):
+    """(max, index of its first occurrence) of each of two 1-D arrays of one size: numpy's argmax,
+    ties to the first. One pass over both costs less than two."""
+    best_a, j_a, best_b, j_b = a[0], 0, b[0], 0
+    for p in range(1, a.size):
+        if a[p] > best_a:
+            best_a, j_a = a[p], p
+        if b[p] > best_b:
+            best_b, j_b = b[p], p
+    return best_a, j_a, best_b, j_b
+
+
+@_jit
+def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l):
+    """BandSpans.__call__ for one apex height (m): returns (force N, tension N, theta rad).
+
+    spans = (zz, arc, tt, run_r, run_l): the press's points flattened in row-major order, as
+    BandSpans holds them, each (n,) (m). grad_r, grad_l: (n,) scratch for the elevation seen from
+    each fingertip. Computing them in a loop of their own lets LLVM vectorise its divisions."""
+    zz, arc, tt, run_r, run_l = spans
+    for p in range(zz.size):
+        rise = min(zz[p], apex - arc[p]) - z_f  # the dough's top under the band
+        grad_r[p], grad_l[p] = rise / run_r[p], rise / run_l[p]
+    best_r, jr, best_l, jl = _first_max(grad_r, grad_l)
+    slope_r, slope_l = max(best_r, 0.0), max(best_l, 0.0)
+    secant_r, secant_l = math.sqrt(1.0 + slope_r * slope_r), math.sqrt(1.0 + slope_l * slope_l)
+    length = run_r[jr] * secant_r + run_l[jl] * secant_l + max(tt[jr] - tt[jl], 0.0)
+    tension = stiffness * max(length - rest_length, 0.0)
+    theta = 0.5 * (math.atan(slope_r) + math.atan(slope_l))
+    return tension * (slope_r / secant_r + slope_l / secant_l), tension, theta
+
+
+@_jit
+def _dough_force(apex, slices, dough, out):
+    """_Resistance.__call__ for one apex height (m): the push-back (N). Fills out = (e, chord,
+    squeezed, pressure), shapes (m,): indentation, chord, squeezed layer (m), pressure (Pa).
+
+    slices = (top, tt, top_max, edge, e_y, height_dt, floor, ds): top, tt (m, c) cut-top heights and
+    lateral offsets (m), the rest (m,) (m; height_dt m s). dough: the material tuple of `solve_press`."""
+    top, tt, top_max, edge, e_y, height_dt, floor, ds = slices
+    e, chord, squeezed, pressure = out
+    _, contact_factor, sigma_f, static_fraction, rate_ref, flow_index, mu, band_width, _ = dough
+    s0 = static_fraction * sigma_f
+    total = 0.0
+    for i in range(top.shape[0]):
+        e_i = max(top_max[i] - apex, 0.0)
+        c_i = 0.0
+        if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
+            t_hi, t_lo = -np.inf, np.inf
+            for k in range(top.shape[1]):
+                if top[i, k] > apex:
+                    t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
+            c_i = t_hi - t_lo
+        rate = max(e_i - e_y[i], 0.0) / height_dt[i]
+        # DoughLog.flow_stress (Herschel-Bulkley), written out: sigma_f = sigma_y * flow_scale. At
+        # rate 0 it is s0 (0 ** m = 0), without the costly pow.
+        flow = s0 if rate == 0.0 else s0 + (sigma_f - s0) * (max(rate, 0.0) / rate_ref) ** flow_index
+        p_i = contact_factor * flow
+        sq_i = max(apex - edge[i], floor[i])
+        p_i = p_i * (1.0 + mu * min(c_i, band_width) / (2.0 * sq_i))
+        total += p_i * c_i * min(1.0, e_i / e_y[i]) * ds[i]
+        e[i], chord[i], squeezed[i], pressure[i] = e_i, c_i, sq_i, p_i
+    return total
+
+
+@_jit
+def _row_max(a, i):
+    """max(a[i]) of a 2-D array a, the same number as numpy's."""
+    best = a[i, 0]
+    for k in range(1, a.shape[1]):
+        best = max(best, a[i, k])
+    return best
+
+
+@_jit
+def _missed(cols):
+    """solve_press's answer where the band cannot touch the dough (the same types as a contact)."""
+    empty = np.empty(0)
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, empty, empty, empty, empty, empty, np.empty((0, 0)), cols[:0]
+
+
+@_jit
+def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance_tol):
+    """contact.solve_contact's force balance in one compiled call.
+
+    t, z: (m, K) lab boundary (m); rel, ds: (m,) axial offsets from the band and slice thicknesses
+    (m); fingertips at z_f (m), ell (m) apart; sub-step dt (s); membrane radius (m, capped already);
+    fractions: (c,) the candidate apex heights as shares of [lo, z_top]. band = (width, edge_radius,
+    stiffness N/m, rest_length, min_span, wall_slope: band.arc_drop's), dough = (yield_strain,
+    contact_factor, sigma_f Pa, static_fraction, rate_ref 1/s, flow_index, mu, band width m,
+    min_squeeze): sigma_f is sigma_y * flow_scale, mu the mean of table and band friction;
+    balance_tol: contact.BALANCE_TOL. The guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE,
+    BALANCE_TOL, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
+    each call: a study's setattr on a module reaches both paths.
+
+    Returns (found, force N, apex m, theta rad, tension N, mean pressure Pa, patch length m, e, chord,
+    squeezed, pressure, cut_bottom (all (m,)), allow_top (m, K), plastic rows (p,)); found is False
+    (and the rest empty) where the band cannot touch the dough.
+    """
+    width, edge_radius, stiffness, rest_length, min_span, wall_slope = band
+    yield_strain, min_squeeze = dough[0], dough[8]
+    m, n_k = z.shape
+    edge, height = np.empty(m), np.empty(m)
+    for i in range(m):
+        d = max(abs(rel[i]) - width / 2, 0.0)
+        edge[i] = d * d / (2 * edge_radius)
+        height[i] = _row_max(z, i)  # array.max() on a row view costs more than the loop
+    lo = max(z_f, 0.0)
+    # Only boundary points above the fingertips can meet the band (the band never dips below them).
+    cols = np.empty(n_k, np.int64)
+    nc = 0
+    for k in range(n_k):
+        for i in range(m):
+            if z[i, k] - edge[i] > lo:
+                cols[nc] = k
+                nc += 1
+                break
+    if nc == 0:
+        return _missed(cols)
+    cols = cols[:nc]
+    zz, tt = np.empty((m, nc)), np.empty((m, nc))
+    top_i, top_k = 0, 0
+    for i in range(m):
+        for c in range(nc):
+            zz[i, c] = z[i, cols[c]] - edge[i]  # the band's edges curl away from the dough
+            tt[i, c] = t[i, cols[c]]
+            if zz[i, c] > zz[top_i, top_k]:
+                top_i, top_k = i, c
+    z_top, t_top = zz[top_i, top_k], tt[top_i, top_k]
+    e_y, floor, height_dt = yield_strain * height, min_squeeze * height, height * dt
+    half, r2 = ell / 2.0, radius * radius
+    arc, top, run_r, run_l = np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc))
+    top_max = np.empty(m)
+    for i in range(m):
+        zz_max = _row_max(zz, i)
+        for c in range(nc):  # contiguous rows, no branches: LLVM vectorises this loop
+            t_ic = tt[i, c] - t_top
+            tt[i, c] = t_ic
+            wall = max(abs(t_ic) - radius, 0.0) * wall_slope  # band.arc_drop: a steep wall beyond R
+            drop = radius - math.sqrt(r2 - min(t_ic * t_ic, r2)) + wall
+            # Flatter dough than the arc: the band lies on it at its own curvature (band.arc_drop).
+            arc[i, c] = min(drop, zz_max - zz[i, c])
+            top[i, c] = zz[i, c] + arc[i, c]
+            run_r[i, c] = max(half - t_ic, min_span)
+            run_l[i, c] = max(half + t_ic, min_span)
+        top_max[i] = _row_max(top, i)
+    n = m * nc
+    spans = (zz.reshape(n), arc.reshape(n), tt.reshape(n), run_r.reshape(n), run_l.reshape(n))
+    grad_r, grad_l = np.empty(n), np.empty(n)
+    slices = (top, tt, top_max, edge, e_y, height_dt, floor, ds)
+    e, chord, squeezed, pressure = out = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
+
+    # Bracket the balance: the gap F_band - F_dough rises with the apex height, so the first
+    # candidate with a positive gap ends it (the numpy code evaluates all of them; same numbers).
+    j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
+    for c in range(fractions.size):
+        a = lo + (z_top - lo) * fractions[c]
+        force = _band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l)[0]
+        g = force - _dough_force(a, slices, dough, out)
+        if g > 0.0:
+            j, a1, g1 = c, a, g
+            break
+        a0, g0 = a, g
+    if j < 0:
+        return _missed(cols)
+    apex = lo + (z_top - lo) * fractions[0]
+    if j > 0:
+        apex = a0 - g0 * (a1 - a0) / (g1 - g0)
+    force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
+    g = force - _dough_force(apex, slices, dough, out)
+    if j > 0 and abs(g) > balance_tol * max(force, 1e-3):
+        # One secant step against the bracket end of opposite sign.
+        other_a, other_g = (a1, g1) if g < 0 else (a0, g0)
+        if other_g != g:
+            apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
+            force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
+            _dough_force(apex, slices, dough, out)
+
+    cut_bottom, allow = np.empty(m), np.full((m, n_k), np.inf)
+    area, loaded, length, n_plastic = 0.0, 0.0, 0.0, 0
+    plastic = np.empty(m, np.int64)
+    for i in range(m):
+        e_p = max(e[i] - e_y[i], 0.0)
+        cut_bottom[i] = e_p / 2.0
+        area += chord[i] * ds[i]
+        loaded += pressure[i] * chord[i] * ds[i]
+        if chord[i] > 0:
+            length += ds[i]
+        if e_p > 1e-7:
+            plastic[n_plastic] = i
+            n_plastic += 1
+        for c in range(nc):
+            allow[i, cols[c]] = (apex - arc[i, c] + edge[i]) + (e_y[i] + e_p / 2.0)
+    mean_p = loaded / area if area > 0 else 0.0
+    return (
+        True, force, apex, theta, tension, mean_p, max(length, 1e-4),
+        e, chord, squeezed, pressure, cut_bottom, allow, plastic[:n_plastic],
+    )  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------- where the cut goes
+@_jit
+def two_end_share(axial_len, lateral_len, thickness, pressure, back_stress, mu, nodes):
+    """flow.friction_offset + flow.axial_share for both ends of the patch, averaged: shape (p,).
+
+    axial_len (m); lateral_len, thickness (m), pressure (Pa): (p,); back_stress: (2, p) (Pa) on the
+    two end faces; nodes: the midpoint quadrature nodes on [0, 1] (flow._Y), at most 128."""
+    mu = max(mu, 1e-6)
+    half_a = max(axial_len, 1e-9) / 2.0
+    out, acc = np.empty(lateral_len.size), np.empty(8)
+    n_eights = nodes.size - nodes.size % 8
+    for i in range(lateral_len.size):
+        half_c = max(lateral_len[i], 1e-9) / 2.0
+        both = 0.0
+        for end in range(2):
+            offset = back_stress[end, i] * thickness[i] / (2.0 * mu * max(pressure[i], 1e-9))
+            x0 = half_a - half_c + offset  # the axial region: x - y > x0
+            # The mean over the nodes, summed in numpy's pairwise order for up to 128 terms (eight
+            # running sums, then the rest in turn): the same bits as np.mean.
+            acc[:] = 0.0
+            for q in range(n_eights):
+                acc[q % 8] += half_a - min(max(x0 + nodes[q] * half_c, 0.0), half_a)
+            free = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+            for q in range(n_eights, nodes.size):
+                free += half_a - min(max(x0 + nodes[q] * half_c, 0.0), half_a)
+            area = free / nodes.size * half_c
+            both += min(max(area / (half_a * half_c), 0.0), 1.0)
+        out[i] = both / 2.0
+    return out
+
+
+def warm_up() -> float:
+    """Load every kernel from the cache (or compile it) now, on a tiny press, so that the first real
+    press is not the slow one; returns the seconds it took. The argument types are those of
+    contact.py and flow.py, so the same compiled versions serve them."""
+    start = time.perf_counter()
+    one = np.ones(1)
+    t, z = np.array([[0.01, 0.0, -0.01]]), np.array([[0.0, 0.01, 0.0]])
+    band = (0.02, 0.005, 200.0, 0.03, 1e-3, 1e3)
+    dough = (0.03, 2.0, 1e4, 0.3, 0.1, 0.3, 0.85, 0.02, 0.02)
+    solve_press(
+        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, np.linspace(0.0, 1.0, 6), band, dough, 0.02
+    )
+    two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
+    from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
+
+    kernels_cut.warm_up()
+    return time.perf_counter() - start

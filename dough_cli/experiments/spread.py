@@ -1,0 +1,126 @@
+"""How much of each claim is the data set: the claims recounted on other random explorations.
+
+Every model-based claim of `make figures` rests on one random exploration per dough (`dough collect`
+seed 0). `make spread` (scripts/realisations.py) collects both doughs again with other seeds, trains,
+runs the experiments with their own trial seeds, and writes each claim's percentage per seed to
+RESULTS/spread/claims.csv. The report then shows, beside the committed data set's bootstrap interval
+(which only knows about the trials), the range over data sets.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import pandas as pd
+
+from ..errors import DataError
+from ..runs import atomic_file, build_manifest, write_json_atomic
+from .store import TRIALS_FILE
+from .tables import percent_fewer_steps, read_trials
+
+SPREAD_DIR = "spread"
+SPREAD_FILE = "claims.csv"
+SPREAD_MANIFEST = "manifest.json"
+COLUMNS = ("seed", "claim", "dough", "percent")
+OVERALL = "all"  # the dough column of a claim counted over every dough
+
+
+def claim_percents(results: Path | str, claims) -> list[tuple[str, str, float]]:
+    """(claim text, dough or OVERALL, percent fewer steps) for every claim whose experiment is in
+    `results`, overall and, where an experiment has several doughs, per dough."""
+    results = Path(results)
+    rows = []
+    for claim in claims:
+        if not (results / claim.experiment / TRIALS_FILE).is_file():
+            continue
+        trials = read_trials(results / claim.experiment)
+        overall = percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by)
+        rows.append((claim.text, OVERALL, overall.percent))
+        doughs = list(dict.fromkeys(trials.dough))
+        for dough in doughs if len(doughs) > 1 else ():
+            sub = trials[trials.dough == dough]
+            if {claim.better, claim.baseline} <= set(sub.condition):
+                c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
+                rows.append((claim.text, str(dough), c.percent))
+    return rows
+
+
+def write_spread(out_dir: Path | str, results_by_seed: Mapping[int, Path], claims, argv=None) -> Path:
+    """Write each claim's percentage on each collect seed's results to OUT_DIR/claims.csv (long
+    format: seed, claim, dough, percent) with a manifest of the commit and seeds."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    records = [
+        {"seed": seed, "claim": text, "dough": dough, "percent": round(percent, 6)}
+        for seed, results in sorted(results_by_seed.items())
+        for text, dough, percent in claim_percents(results, claims)
+    ]
+    path = out_dir / SPREAD_FILE
+    with atomic_file(path) as fh:
+        pd.DataFrame(records, columns=list(COLUMNS)).to_csv(fh, index=False, lineterminator="\n")
+    manifest = build_manifest(None, argv)
+    manifest["collect_seeds"] = sorted(results_by_seed)
+    write_json_atomic(out_dir / SPREAD_MANIFEST, manifest)
+    return path
+
+
+def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
+    """The spread table of RESULTS/spread and its manifest, or None where `make spread` has not run."""
+    directory = Path(results) / SPREAD_DIR
+    path = directory / SPREAD_FILE
+    if not path.is_file():
+        return None
+    try:
+        table = pd.read_csv(path, keep_default_na=False)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a spread table ({exc}); run `make spread` again") from exc
+    missing = set(COLUMNS) - set(table.columns)
+    if missing:
+        raise DataError(f"{path}: missing column(s) {sorted(missing)}; run `make spread` again")
+    try:
+        manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
+    except (OSError, ValueError):
+        manifest = {}
+    return table, manifest
+
+
+def spread_section(results: Path | str, claims, current: list[tuple[str, str, float]]) -> list[str]:
+    """Markdown lines: each claim on the committed data set (`current`, collect seed 0) and on every
+    seed of RESULTS/spread, their range, and on how many data sets it keeps the paper's sign."""
+    found = read_spread(results)
+    if found is None:
+        return []
+    table, manifest = found
+    seeds = sorted(int(s) for s in table.seed.unique())
+    paper = {c.text: c.paper_percent for c in claims}
+    lines = [
+        "## Spread over data sets",
+        "",
+        "The claims above rest on one random exploration per dough (collect seed 0). `make spread` "
+        f"collected both doughs again with seeds {', '.join(map(str, seeds))}, trained and ran the "
+        "experiments with the same trial seeds, so only the data differ"
+        + (f" (commit {manifest['git_commit'][:10]})" if manifest.get("git_commit") else "")
+        + ". The bootstrap interval above knows only about the trials; this range also knows about the data.",
+        "",
+        "| claim | dough | seed 0 | "
+        + " | ".join(f"seed {s}" for s in seeds)
+        + " | range | paper's sign on |",
+        "|---|---|---|" + "---|" * len(seeds) + "---|---|",
+    ]
+    for text, dough, percent in current:
+        cells = [percent]
+        for s in seeds:
+            hit = table[(table.seed == s) & (table.claim == text) & (table.dough == dough)]
+            cells.append(float(hit.percent.iloc[0]) if len(hit) else float("nan"))
+        known = [c for c in cells if c == c]
+        sign = paper.get(text)
+        agree = sum((c > 0) == (sign > 0) for c in known) if sign is not None else 0
+        lines.append(
+            f"| {text} | {dough} | "
+            + " | ".join(f"{c:+.1f} %" if c == c else "" for c in cells)
+            + f" | {min(known):+.1f} to {max(known):+.1f} % | {agree} of {len(known)} |"
+        )
+    lines.append("")
+    return lines

@@ -1,0 +1,219 @@
+"""Does a roll's answer depend on the simulator's resolution? The measurements behind
+docs/simulator.md, "Discretisation" (issue 14).
+
+    .venv/bin/python scripts/convergence_study.py [SECTION ...] [--balls 6] [--rolls 10]
+
+SECTION is any of: resolution guards cause (default: all). Not a test: prints markdown tables.
+
+The protocol is built so that two resolutions can be compared roll by roll. Every ball gets one
+sequence of pre-drawn random numbers, and each roll's action is a fixed fraction of the current
+state's own range: ell = w + u_ell (ell_max - w), delta = 5 mm + u_delta (h - 10 mm), as `dough
+collect` draws them inside the tip clearance, with alpha, the per-roll flow stress factor and the
+hand's placement error drawn once per roll. A change of resolution then moves the trajectory only
+as much as the physics moves, instead of sending it down another random path. The figure of merit is
+the mean gain of l over the balls (the lengthening).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+from sim_study import World, table, world
+
+from dough_cli.backends.sim import band as band_module
+from dough_cli.backends.sim import contact as contact_module
+from dough_cli.backends.sim import physics
+from dough_cli.backends.sim.physics import DoughLog
+
+SECTIONS = ("resolution", "guards", "cause")
+TIP_CLEARANCE = 0.005  # m: configs/actions.yaml's delta_min and the tip clearance of docs/method.md
+
+
+@dataclass(frozen=True)
+class Roll:
+    u_ell: float
+    u_delta: float
+    alpha: int
+    flow_scale: float
+    placement: float  # m
+
+
+def roll_sequence(seed: int, rolls: int, w: World) -> list[Roll]:
+    rng = np.random.default_rng(10_000 + seed)
+    var = w.sim.variation
+    return [
+        Roll(
+            float(rng.uniform()),
+            float(rng.uniform()),
+            2 * int(rng.integers(2)) - 1,
+            float(math.exp(rng.normal(0.0, var.flow_stress_log_std))),
+            float(rng.normal(0.0, var.placement_std)),
+        )
+        for _ in range(rolls)
+    ]
+
+
+def lengthening(w: World, dough: str, numerics: dict, balls: int, rolls: int) -> tuple[np.ndarray, float]:
+    """Gain of l (m) of each ball after `rolls` rolls, shape (balls,), and the CPU ms per roll."""
+    cfg = w.with_(numerics=numerics)
+    d = w.dough(dough)
+    gains, t0 = [], time.process_time()
+    for seed in range(balls):
+        rng = np.random.default_rng(seed)
+        log = DoughLog(d, cfg.band, cfg.numerics, rng, cfg.variation.initial_shape_std)
+        l0 = log.length
+        for r in roll_sequence(seed, rolls, w):
+            _, width, height, s_h, _ = log.local_state()
+            ell = width + r.u_ell * max(w.bounds.ell_max - width, 0.0)
+            delta = TIP_CLEARANCE + r.u_delta * max(height - 2 * TIP_CLEARANCE, 0.0)
+            log.flow_scale = r.flow_scale
+            log.roll(s_h + r.placement, height - delta, ell, r.alpha, cfg.press_speed, cfg.roll_speed)
+        gains.append(log.length - l0)
+    return np.array(gains), (time.process_time() - t0) / (balls * rolls) * 1e3
+
+
+def compare(w: World, args, variants: list[tuple[str, dict, Callable | None]], reference: int) -> None:
+    """One row per variant and dough: mean gain (mm) and its change against variant `reference`,
+    as the mean over balls of each ball's relative change, with its range."""
+    rows = []
+    for dough in ("A", "C"):
+        results = []
+        for _, numerics, patch in variants:
+            with patch() if patch else _nothing():
+                results.append(lengthening(w, dough, numerics, args.balls, args.rolls))
+        ref = results[reference][0]
+        for (label, _, _), (gains, ms) in zip(variants, results, strict=True):
+            rel = (gains / ref - 1.0) * 100.0
+            rows.append(
+                [
+                    dough,
+                    label,
+                    f"{gains.mean() * 1e3:.1f}",
+                    f"{rel.mean():+.1f} % ({rel.min():+.0f} to {rel.max():+.0f})",
+                    f"{ms:.0f}",
+                ]
+            )
+    header = ["dough", "numerics", "mean gain of l (mm)", f"against {variants[reference][0]}", "CPU ms/roll"]
+    table(header, rows)
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield
+
+
+@contextmanager
+def constant(module, name: str, value) -> Iterator[None]:
+    old = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, old)
+
+
+# ---------------------------------------------------------------------------------------- sections
+def resolution(w: World, args) -> None:
+    print(f"## Resolution: gain of l over {args.rolls} fixed random rolls, {args.balls} balls\n")
+    default = w.sim.numerics
+    degs = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375, 0.1171875)
+    variants = [(f"{d:g} deg per sub-step", {"max_rotation_per_substep_deg": d}, None) for d in degs]
+    variants += [
+        ("30 deg, n_angles 96", {"n_angles": 2 * default.n_angles}, None),
+        ("30 deg, n_slices 192", {"n_slices": 2 * default.n_slices}, None),
+    ]
+    compare(w, args, variants, reference=len(degs) - 1)
+
+
+def guards(w: World, args) -> None:
+    """Each numerical guard switched off (or made 10x weaker), at the default sub-step and at 3.75 deg."""
+    print("## Numerical guards: each one off or 10x weaker\n")
+    cases = [
+        ("all guards as configured", None),
+        ("no cap on the section cut per sub-step", lambda: constant(physics, "MAX_CUT_SHARE", 1.0)),
+        ("MIN_SQUEEZE 0.002 (not 0.02)", lambda: constant(contact_module, "MIN_SQUEEZE", 0.002)),
+        ("membrane radius cap 100 R0 (not 10)", lambda: constant(contact_module, "RADIUS_CAP", 100.0)),
+        ("wall slope 1e4 (not 1e3)", lambda: constant(band_module, "WALL_SLOPE", 1e4)),
+    ]
+    for deg in (w.sim.numerics.max_rotation_per_substep_deg, 3.75):
+        print(f"### {deg:g} deg per sub-step\n")
+        numerics = {"max_rotation_per_substep_deg": deg}
+        compare(w, args, [(label, numerics, p) for label, p in cases], reference=0)
+
+
+def cause(w: World, args) -> None:
+    """Where the sub-step enters: the lift of a turned section and the cut per sub-step."""
+    print("## Cause: one roll of a round 90 mm C log (ell 70 mm, delta 0.6 h), by sub-step\n")
+    rows = []
+    for deg in (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375, 0.1171875):
+        cfg = w.with_(numerics={"max_rotation_per_substep_deg": deg})
+        log = physics.cylinder_log(w.dough("C"), cfg.band, cfg.numerics, 0.09)
+        records = []
+        press = log.press
+
+        def recording_press(s_band, z_f, ell, dt, iterations=1, _press=press, _log=log, _rec=records):
+            i = int(np.argmin(np.abs(_log.s_centers() - s_band)))
+            before = float(_log.dims(slice(i, i + 1))[0][0])
+            contact = _press(s_band, z_f, ell, dt, iterations)
+            after = float(_log.dims(slice(i, i + 1))[0][0])
+            if contact is not None:
+                _rec.append((before, after, _log.theta))
+            return contact
+
+        log.press = recording_press
+        _, _, height, s_h, _ = log.local_state()
+        l0 = log.length
+        report = log.roll(s_h, 0.4 * height, 0.07, 1, cfg.press_speed, cfg.roll_speed)
+        rec = np.array(records[1:])  # the first press sets the depth; the rest roll
+        lift = rec[1:, 0] - rec[:-1, 1]  # how much higher the slice under the band stands after a turn
+        cut = rec[:, 0] - rec[:, 1]
+        turned = np.degrees(np.abs(np.diff(rec[:, 2])).sum())
+        rows.append(
+            [
+                f"{deg:g}",
+                report.substeps,
+                f"{lift.mean() * 1e3:.3f}",
+                f"{lift.sum() / turned * 1e3:.4f}",
+                f"{cut.mean() * 1e3:.3f}",
+                f"{(log.length - l0) * 1e3:.2f}",
+            ]
+        )
+    table(
+        [
+            "deg per sub-step",
+            "sub-steps",
+            "lift per sub-step (mm)",
+            "lift per degree turned (mm)",
+            "height cut per sub-step (mm)",
+            "gain of l (mm)",
+        ],
+        rows,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
+    parser.add_argument("--balls", type=int, default=6, help="balls per dough (default 6)")
+    parser.add_argument("--rolls", type=int, default=10, help="rolls per ball (default 10)")
+    args = parser.parse_args(argv)
+    unknown = set(args.sections) - set(SECTIONS)
+    if unknown:
+        parser.error(f"unknown section(s) {sorted(unknown)}; pick from {', '.join(SECTIONS)}")
+    w = world()
+    for name in args.sections or SECTIONS:
+        t0 = time.perf_counter()
+        {"resolution": resolution, "guards": guards, "cause": cause}[name](w, args)
+        print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
