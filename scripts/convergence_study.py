@@ -119,6 +119,22 @@ def constant(module, name: str, value) -> Iterator[None]:
         setattr(module, name, old)
 
 
+@contextmanager
+def iterated_radius() -> Iterator[None]:
+    """Every sub-step's press iterates the membrane radius three times, as the first press does,
+    instead of carrying it over from the previous sub-step (a lag of one sub-step)."""
+    press = DoughLog.press
+
+    def iterated(self, s_band, z_f, ell, dt, iterations=1):
+        return press(self, s_band, z_f, ell, dt, max(iterations, 3))
+
+    DoughLog.press = iterated
+    try:
+        yield
+    finally:
+        DoughLog.press = press
+
+
 # ---------------------------------------------------------------------------------------- sections
 def resolution(w: World, args) -> None:
     print(f"## Resolution: gain of l over {args.rolls} fixed random rolls, {args.balls} balls\n")
@@ -141,6 +157,7 @@ def guards(w: World, args) -> None:
         ("MIN_SQUEEZE 0.002 (not 0.02)", lambda: constant(contact_module, "MIN_SQUEEZE", 0.002)),
         ("membrane radius cap 100 R0 (not 10)", lambda: constant(contact_module, "RADIUS_CAP", 100.0)),
         ("wall slope 1e4 (not 1e3)", lambda: constant(band_module, "WALL_SLOPE", 1e4)),
+        ("membrane radius iterated 3 times in every sub-step", iterated_radius),
     ]
     for deg in (w.sim.numerics.max_rotation_per_substep_deg, 3.75):
         print(f"### {deg:g} deg per sub-step\n")
@@ -161,10 +178,12 @@ def cause(w: World, args) -> None:
         def recording_press(s_band, z_f, ell, dt, iterations=1, _press=press, _log=log, _rec=records):
             i = int(np.argmin(np.abs(_log.s_centers() - s_band)))
             before = float(_log.dims(slice(i, i + 1))[0][0])
+            flat = float(_log.flats(slice(i, i + 1))[0])
             contact = _press(s_band, z_f, ell, dt, iterations)
             after = float(_log.dims(slice(i, i + 1))[0][0])
             if contact is not None:
-                _rec.append((before, after, _log.theta))
+                beyond = float(contact.indent.max()) - _log.dough.material.yield_strain * before
+                _rec.append((before, after, _log.theta, beyond, flat))
             return contact
 
         log.press = recording_press
@@ -182,6 +201,8 @@ def cause(w: World, args) -> None:
                 f"{lift.mean() * 1e3:.3f}",
                 f"{lift.sum() / turned * 1e3:.4f}",
                 f"{cut.mean() * 1e3:.3f}",
+                f"{rec[:, 3].mean() * 1e3:+.3f}",
+                f"{rec[:, 4].mean() * 1e3:.2f}",
                 f"{(log.length - l0) * 1e3:.2f}",
             ]
         )
@@ -192,6 +213,8 @@ def cause(w: World, args) -> None:
             "lift per sub-step (mm)",
             "lift per degree turned (mm)",
             "height cut per sub-step (mm)",
+            "indentation beyond e_y (mm)",
+            "table flat under the band (mm)",
             "gain of l (mm)",
         ],
         rows,

@@ -145,9 +145,14 @@ class DoughLog:
     def lab(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """Boundary points (t, z) of slices `idx` in the lab frame, each slice resting on the table;
         shapes (m, K) (m)."""
-        cs, sn = self._trig()
         if kernels.compiled_enabled():
+            cs, sn = self._trig()
             return kernels_cut.lab(kernels.f64(self.r[idx]), cs, sn)
+        return self._lab_numpy(idx)
+
+    def _lab_numpy(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """`lab` on the numpy path (the reference; the same bytes as the kernel's)."""
+        cs, sn = self._trig()
         r = self.r[idx]
         z = r * sn
         return r * cs, z - z.min(axis=1, keepdims=True)
@@ -394,8 +399,10 @@ class DoughLog:
 
         Each edge of a slice's boundary polygon is sampled at least every res / 2 (and `upsample`
         times), so no grid bin under a long edge stays empty: a flat, wide section has long edges,
-        and holes there would render as stripes."""
-        t, z = self.lab()
+        and holes there would render as stripes. The whole log's boundary comes from the numpy path:
+        the rest of this function ran 2.4 times slower on the kernel's arrays (the same bytes; cause
+        not found), and once per frame the kernel saves nothing."""
+        t, z = self._lab_numpy()
         n, k = t.shape
         dt, dz = np.roll(t, -1, 1) - t, np.roll(z, -1, 1) - z
         counts = np.maximum(np.ceil(np.abs(dt) / (0.5 * res)).astype(int), upsample).ravel()
