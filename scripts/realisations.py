@@ -11,8 +11,9 @@ fig2_planners, fig3a_fixed_vs_iterative and fig3b_stiffness_init with their own 
 that only the data differ. Column 0 is the committed results/. Prints one markdown table: every
 claim of results/REPORT.md, overall and per dough, per seed, and writes the same numbers for the
 other seeds to results/spread/claims.csv (`--write`), which `dough report` shows beside the
-committed data set ("Spread over data sets"); `make spread` runs both. About 4 minutes per seed on
-2 cores; a seed whose results are complete is read back, not run again.
+committed data set ("Spread over data sets"); `make spread` runs both, from an empty work folder.
+About 3.5 minutes per seed on 2 cores; a seed whose results are complete in the work folder is
+read back, not run again.
 """
 
 from __future__ import annotations

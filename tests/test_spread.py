@@ -13,9 +13,10 @@ from dough_cli.errors import DataError
 from dough_cli.experiments.report import CLAIMS
 from dough_cli.experiments.spread import (
     OVERALL,
+    POWELL_VS_CEM,
     SPREAD_DIR,
     SPREAD_FILE,
-    claim_percents,
+    claim_values,
     read_spread,
     spread_section,
     write_spread,
@@ -34,12 +35,14 @@ def results(tmp_path):
 
 
 def test_every_claim_is_counted_overall_and_per_dough(results):
-    rows = claim_percents(results, CLAIMS)
-    texts = {(text, dough) for text, dough, _ in rows}
+    rows = claim_values(results, CLAIMS)
+    texts = {(text, dough) for text, dough, _, _ in rows}
     assert {(c.text, OVERALL) for c in CLAIMS} <= texts
     assert ("iterative vs fixed model", "C") in texts and ("stiffness init vs incorrect init", "B") in texts
-    fig3a = dict(((t, d), p) for t, d, p in rows)
-    assert fig3a[("iterative vs fixed model", "A")] != fig3a[("iterative vs fixed model", "C")]
+    value = {(t, d): v for t, d, v, _ in rows}
+    assert value[("iterative vs fixed model", "A")] != value[("iterative vs fixed model", "C")]
+    wins = next(r for r in rows if r[0] == POWELL_VS_CEM)
+    assert wins[3] == "of 5 goals" and 0 <= wins[2] <= 5
 
 
 def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_path):
@@ -52,7 +55,7 @@ def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_pat
     write_spread(results / SPREAD_DIR, {1: other, 2: results}, CLAIMS, argv=["test"])
     table, manifest = read_spread(results)
     assert sorted(table.seed.unique()) == [1, 2] and manifest["collect_seeds"] == [1, 2]
-    lines = spread_section(results, CLAIMS, claim_percents(results, CLAIMS))
+    lines = spread_section(results, CLAIMS, claim_values(results, CLAIMS))
     assert lines[0] == "## Spread over data sets"
     row = next(line for line in lines if line.startswith("| iterative vs fixed model | all |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
@@ -60,11 +63,13 @@ def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_pat
     assert seed0 == seed2 and seed1 != seed0
     assert cells[5].startswith(min(seed0, seed1, key=lambda s: float(s.rstrip(" %")))[:-2])
     assert cells[6].endswith("of 3")
+    goals = next(line for line in lines if line.startswith(f"| {POWELL_VS_CEM} |"))
+    assert goals.count("of 5 goals") == 4 and goals.endswith("| 3 of 3 |")  # seeds 0-2, the range
 
 
 def test_without_make_spread_there_is_no_section(results):
     assert read_spread(results) is None
-    assert spread_section(results, CLAIMS, claim_percents(results, CLAIMS)) == []
+    assert spread_section(results, CLAIMS, claim_values(results, CLAIMS)) == []
 
 
 def test_a_damaged_spread_table_is_one_line_naming_the_file(results):

@@ -23,13 +23,16 @@ from .tables import percent_fewer_steps, read_trials
 SPREAD_DIR = "spread"
 SPREAD_FILE = "claims.csv"
 SPREAD_MANIFEST = "manifest.json"
-COLUMNS = ("seed", "claim", "dough", "percent")
+COLUMNS = ("seed", "claim", "dough", "value", "unit")
 OVERALL = "all"  # the dough column of a claim counted over every dough
+PERCENT = "%"
+POWELL_VS_CEM = "Powell better than CEM on every goal"  # counted in goals, not in percent
 
 
-def claim_percents(results: Path | str, claims) -> list[tuple[str, str, float]]:
-    """(claim text, dough or OVERALL, percent fewer steps) for every claim whose experiment is in
-    `results`, overall and, where an experiment has several doughs, per dough."""
+def claim_values(results: Path | str, claims) -> list[tuple[str, str, float, str]]:
+    """(claim text, dough or OVERALL, value, unit) for every claim whose experiment is in `results`:
+    percent fewer steps overall and, where an experiment has several doughs, per dough; and the
+    number of goals on which Powell needed fewer steps than CEM (unit "of N goals")."""
     results = Path(results)
     rows = []
     for claim in claims:
@@ -37,13 +40,19 @@ def claim_percents(results: Path | str, claims) -> list[tuple[str, str, float]]:
             continue
         trials = read_trials(results / claim.experiment)
         overall = percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by)
-        rows.append((claim.text, OVERALL, overall.percent))
+        rows.append((claim.text, OVERALL, overall.percent, PERCENT))
         doughs = list(dict.fromkeys(trials.dough))
         for dough in doughs if len(doughs) > 1 else ():
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
                 c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
-                rows.append((claim.text, str(dough), c.percent))
+                rows.append((claim.text, str(dough), c.percent, PERCENT))
+    if (results / "fig2_planners" / TRIALS_FILE).is_file():
+        trials = read_trials(results / "fig2_planners")
+        means = trials.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
+        if {"Powell", "CEM"} <= set(means.columns):
+            wins = int((means["Powell"] < means["CEM"]).sum())
+            rows.append((POWELL_VS_CEM, OVERALL, float(wins), f"of {len(means)} goals"))
     return rows
 
 
@@ -53,9 +62,9 @@ def write_spread(out_dir: Path | str, results_by_seed: Mapping[int, Path], claim
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     records = [
-        {"seed": seed, "claim": text, "dough": dough, "percent": round(percent, 6)}
+        {"seed": seed, "claim": text, "dough": dough, "value": round(value, 6), "unit": unit}
         for seed, results in sorted(results_by_seed.items())
-        for text, dough, percent in claim_percents(results, claims)
+        for text, dough, value, unit in claim_values(results, claims)
     ]
     path = out_dir / SPREAD_FILE
     with atomic_file(path) as fh:
@@ -86,9 +95,16 @@ def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
     return table, manifest
 
 
-def spread_section(results: Path | str, claims, current: list[tuple[str, str, float]]) -> list[str]:
+def _cell(value: float, unit: str) -> str:
+    if value != value:
+        return ""
+    return f"{value:+.1f} %" if unit == PERCENT else f"{value:g} {unit}"
+
+
+def spread_section(results: Path | str, claims, current: list[tuple[str, str, float, str]]) -> list[str]:
     """Markdown lines: each claim on the committed data set (`current`, collect seed 0) and on every
-    seed of RESULTS/spread, their range, and on how many data sets it keeps the paper's sign."""
+    seed of RESULTS/spread, their range, and on how many data sets it holds as the paper has it (the
+    paper's sign; Powell better than CEM: on every goal)."""
     found = read_spread(results)
     if found is None:
         return []
@@ -99,28 +115,34 @@ def spread_section(results: Path | str, claims, current: list[tuple[str, str, fl
         "## Spread over data sets",
         "",
         "The claims above rest on one random exploration per dough (collect seed 0). `make spread` "
-        f"collected both doughs again with seeds {', '.join(map(str, seeds))}, trained and ran the "
-        "experiments with the same trial seeds, so only the data differ"
-        + (f" (commit {manifest['git_commit'][:10]})" if manifest.get("git_commit") else "")
+        f"collected both doughs again with seeds {', '.join(map(str, seeds))}, trained and ran "
+        "fig2_planners, fig3a and fig3b with the same trial seeds, so only the data differ"
+        + (f" (written by commit {manifest['git_commit'][:10]})" if manifest.get("git_commit") else "")
         + ". The bootstrap interval above knows only about the trials; this range also knows about the data.",
         "",
         "| claim | dough | seed 0 | "
         + " | ".join(f"seed {s}" for s in seeds)
-        + " | range | paper's sign on |",
+        + " | range | as the paper on |",
         "|---|---|---|" + "---|" * len(seeds) + "---|---|",
     ]
-    for text, dough, percent in current:
-        cells = [percent]
+    for text, dough, value, unit in current:
+        cells = [value]
         for s in seeds:
             hit = table[(table.seed == s) & (table.claim == text) & (table.dough == dough)]
-            cells.append(float(hit.percent.iloc[0]) if len(hit) else float("nan"))
+            cells.append(float(hit.value.iloc[0]) if len(hit) else float("nan"))
         known = [c for c in cells if c == c]
-        sign = paper.get(text)
-        agree = sum((c > 0) == (sign > 0) for c in known) if sign is not None else 0
+        if unit == PERCENT:
+            sign = paper.get(text)
+            holds = sum((c > 0) == (sign > 0) for c in known) if sign is not None else 0
+            span = f"{min(known):+.1f} to {max(known):+.1f} %"
+        else:
+            goals = float(unit.split()[1])
+            holds = sum(c == goals for c in known)
+            span = f"{min(known):g} to {max(known):g} {unit}"
         lines.append(
             f"| {text} | {dough} | "
-            + " | ".join(f"{c:+.1f} %" if c == c else "" for c in cells)
-            + f" | {min(known):+.1f} to {max(known):+.1f} % | {agree} of {len(known)} |"
+            + " | ".join(_cell(c, unit) for c in cells)
+            + f" | {span} | {holds} of {len(known)} |"
         )
     lines.append("")
     return lines

@@ -28,10 +28,10 @@ TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tippin
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
 REMESH_RATIO = 1.6  # re-mesh once a slice is this much longer than the mean
 SETTLE_STEP = math.radians(3.0)
-# Numerical guards of the cut (docs/simulator.md, "Discretisation" lists the run that shows each one
-# does not move the results): one sub-step never removes more than this share of a slice's section,
-# and no radius is cut below MIN_RADIUS (m). Both paths read them (and FLAT_TOL, LATERAL_POWER) at
-# each call, so a study may setattr them on this module.
+# Numerical guards of the cut: one sub-step never removes more than this share of a slice's section
+# (docs/simulator.md, "Discretisation": switched off, it moves no result), and no radius is cut below
+# MIN_RADIUS (m), a floor against a zero radius far below any a log reaches. Both paths read them
+# (and FLAT_TOL, LATERAL_POWER) at each call, so a study may setattr them on this module.
 MAX_CUT_SHARE = 0.5
 MIN_RADIUS = 2e-5
 
