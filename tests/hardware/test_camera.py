@@ -86,13 +86,16 @@ def test_the_filter_chain_runs_on_every_frame(rs, tmp_path, sim_frames):
 
     bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames])
     threshold = {"threshold_min": 0.1, "threshold_max": 0.56, "spatial": False, "temporal": False}
-    camera = RealSenseCamera(camera_cfg(bag, frames_per_observation=3, filters=threshold))
+    # The whole filter chain on 640 x 480 frames can take longer than the other tests' 0.3 s between
+    # two frames on a loaded 2-core machine (it failed so once in CI): this test is not about timeouts.
+    slow = {"frame_timeout": 5.0}
+    camera = RealSenseCamera(camera_cfg(bag, frames_per_observation=3, filters=threshold, **slow))
     try:
         frame = camera.capture()
     finally:
         camera.close()
     smoothing = {"spatial": True, "temporal": True, "hole_filling": True}
-    camera = RealSenseCamera(camera_cfg(bag, frames_per_observation=3, filters=smoothing))
+    camera = RealSenseCamera(camera_cfg(bag, frames_per_observation=3, filters=smoothing, **slow))
     try:
         smoothed = camera.capture()  # the whole chain runs; smoothing changes the values a little
     finally:
