@@ -454,3 +454,29 @@ def test_a_fresh_process_loads_the_compiled_press_from_the_cache():
     out = subprocess.run(run, capture_output=True, text=True, timeout=120, env=env, check=True)
     counts = [tuple(int(x) for x in line.split()) for line in out.stdout.splitlines()]
     assert counts == [(0, 1)] * 4  # each kernel loaded once from the cache, none compiled
+
+
+def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):
+    """numba turns a SIGINT that lands while it converts a kernel's results into a SystemError caused
+    by the KeyboardInterrupt; a roll gives the KeyboardInterrupt back, and leaves other errors be."""
+    def interrupted(*args):  # as numba raises it: one SystemError wrapped in another
+        try:
+            raise SystemError("_numba_unpickle returned a result with an exception set") from (
+                KeyboardInterrupt()
+            )
+        except SystemError as inner:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from inner
+
+    log = DoughLog(dough("A"), SIM.band, SIM.numerics, np.random.default_rng(0))
+    _, _, height, s_h, _ = log.local_state()
+
+    def broken(*args):
+        raise SystemError("a real fault")
+
+    with kernels.kernel_path("compiled"):
+        monkeypatch.setattr(contact_module.kernels, "solve_press", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            log.roll(s_h, 0.5 * height, 0.06, 1, SIM.press_speed, SIM.roll_speed)
+        monkeypatch.setattr(contact_module.kernels, "solve_press", broken)
+        with pytest.raises(SystemError, match="a real fault"):
+            log.roll(s_h, 0.5 * height, 0.06, 1, SIM.press_speed, SIM.roll_speed)

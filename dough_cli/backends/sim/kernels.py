@@ -22,6 +22,7 @@ each process instead: slower to start, the same numbers.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -69,6 +70,37 @@ def kernel_path(mode: str) -> Iterator[None]:
         yield
     finally:
         _forced = before
+
+
+def keeps_interrupts(func):
+    """Decorate a Python function that calls kernels so that Ctrl-C stays a KeyboardInterrupt. A
+    SIGINT that lands while numba converts a kernel's arguments or results surfaces as a SystemError
+    ("returned a result with an exception set") caused, one or two SystemErrors down, by the
+    KeyboardInterrupt; the commands' Ctrl-C handling (exit 130, the steps so far kept) looks for
+    the KeyboardInterrupt."""
+
+    @functools.wraps(func)
+    def call(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except SystemError as exc:
+            if _interrupted(exc):
+                raise KeyboardInterrupt from None
+            raise
+
+    return call
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is somewhere in the chain of causes (numba wraps one
+    SystemError in another on the way out)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def f64(a) -> np.ndarray:

@@ -197,6 +197,7 @@ class DoughLog:
         return s0 + (sy - s0) * (np.maximum(rate, 0.0) / mat.rate_ref) ** mat.flow_index
 
     # ------------------------------------------------------------------ the press
+    @kernels.keeps_interrupts
     def press(self, s_band: float, z_f: float, ell: float, dt: float, iterations: int = 1) -> Contact | None:
         """One quasi-static press of the band centred at s_band with fingertips at height z_f (m) for
         dt (s): solve the force balance, cut the plastic part of the indentation, redistribute it.
@@ -316,6 +317,7 @@ class DoughLog:
             limit = 2.0 * height * math.tanh(mu * theta) / math.tan(theta)
         return float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
 
+    @kernels.keeps_interrupts
     def roll(
         self, s_band: float, z_f: float, ell: float, alpha: int, press_speed: float, roll_speed: float
     ) -> RollReport:
