@@ -142,6 +142,7 @@ class DoughLog:
             self._trig_at = (theta, np.cos(psi), np.sin(psi))
         return self._trig_at[1], self._trig_at[2]
 
+    @kernels.keeps_interrupts
     def lab(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """Boundary points (t, z) of slices `idx` in the lab frame, each slice resting on the table;
         shapes (m, K) (m)."""
@@ -175,6 +176,7 @@ class DoughLog:
             float(t_crest[i]),
         )
 
+    @kernels.keeps_interrupts
     def flats(self, idx=slice(None)) -> np.ndarray:
         """Width of each slice's flat on the table, shape (m,) (m)."""
         if kernels.compiled_enabled():
