@@ -130,19 +130,28 @@ def solve_contact(
     whose lab boundary is t, z (shape (m, K), m); fingertips at z_f (m), band length ell (m), for a
     sub-step of dt (s). None where the band cannot touch the dough. The compiled kernel or the numpy
     reference, as kernels.compiled_enabled() says: the same Contact to round-off either way."""
-    if kernels.compiled_enabled():
-        return _solve_compiled(log, idx, rel, t, z, z_f, ell, dt)
-    return _solve_numpy(log, idx, rel, t, z, z_f, ell, dt)
+    cap = RADIUS_CAP * log.dough.ball_radius_m
+    radius = min(log.band_radius, cap)  # the arc's radius this sub-step: the last one's R (m)
+    solve = _solve_compiled if kernels.compiled_enabled() else _solve_numpy
+    return solve(log, idx, rel, t, z, z_f, ell, dt, radius, cap)
+
+
+def _radius_update(
+    tension: float, width: float, mean_p: float, radius: float, cap: float
+) -> tuple[float, bool]:
+    """The membrane radius for the next sub-step (m), and whether the arc has settled (the radius
+    changed by under 1 %): the one rule both paths hand on."""
+    next_radius = membrane_radius(tension, width, mean_p, cap) or radius
+    return next_radius, abs(next_radius - radius) <= 0.01 * radius
 
 
 def _solve_compiled(
     log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
-    z_f: float, ell: float, dt: float,
+    z_f: float, ell: float, dt: float, radius: float, cap: float,
 ) -> Contact | None:  # fmt: skip
-    """solve_contact through kernels.solve_press (arguments as there)."""
+    """solve_contact through kernels.solve_press (arguments as there, plus this sub-step's arc radius
+    and the cap on the next one, m)."""
     band, mat = log.band, log.dough.material
-    cap = RADIUS_CAP * log.dough.ball_radius_m
-    radius = min(log.band_radius, cap)
     mu = 0.5 * (mat.table_friction + band.friction)
     sigma_f = log.sigma_y * log.flow_scale  # what DoughLog.flow_stress scales
     f64 = kernels.f64
@@ -159,7 +168,7 @@ def _solve_compiled(
     )  # fmt: skip
     if not found:
         return None
-    next_radius = membrane_radius(tension, band.width, mean_p, cap) or radius
+    next_radius, settled = _radius_update(tension, band.width, mean_p, radius, cap)
     return Contact(
         force=force,
         apex=apex,
@@ -174,15 +183,15 @@ def _solve_compiled(
         pressure=pressure,
         indent=e,
         length=length,
-        settled=abs(next_radius - radius) <= 0.01 * radius,
+        settled=settled,
     )
 
 
 def _solve_numpy(
     log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
-    z_f: float, ell: float, dt: float,
+    z_f: float, ell: float, dt: float, radius: float, cap: float,
 ) -> Contact | None:  # fmt: skip
-    """solve_contact in vectorised numpy (arguments as there): the reference path."""
+    """solve_contact in vectorised numpy (arguments as _solve_compiled's): the reference path."""
     band, mat = log.band, log.dough.material
     edge = np.maximum(np.abs(rel) - band.width / 2, 0.0) ** 2 / (2 * band.edge_radius)
     height = z.max(axis=1)
@@ -197,8 +206,6 @@ def _solve_numpy(
     tt = t[:, cols] - t[top, cols[k_top]]
     e_y = mat.yield_strain * height
     ds = log.ds[idx]
-    cap = RADIUS_CAP * log.dough.ball_radius_m
-    radius = min(log.band_radius, cap)
     # Where the dough is flatter than the membrane arc, the band lies on it at the dough's own
     # curvature (its pressure T / (b r) is below yield there): it cannot carve the flanks.
     arc = np.minimum(arc_drop(tt, radius), zz.max(axis=1, keepdims=True) - zz)
@@ -232,7 +239,7 @@ def _solve_numpy(
     area = np.dot(chord, ds)
     mean_p = float(np.dot(pressure * chord, ds) / area) if area > 0 else 0.0
     tension = float(state.tension[0])
-    next_radius = membrane_radius(tension, band.width, mean_p, cap) or radius
+    next_radius, settled = _radius_update(tension, band.width, mean_p, radius, cap)
     allow = np.full(z.shape, np.inf)
     allow[:, cols] = (apex - arc + edge[:, None]) + (e_y + e_p / 2.0)[:, None]
     return Contact(
@@ -249,5 +256,5 @@ def _solve_numpy(
         pressure=pressure,
         indent=e,
         length=max(float(ds[chord > 0].sum()), 1e-4),
-        settled=abs(next_radius - radius) <= 0.01 * radius,
+        settled=settled,
     )
