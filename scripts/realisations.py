@@ -25,8 +25,7 @@ import sys
 from pathlib import Path
 
 from dough_cli.experiments.report import CLAIMS
-from dough_cli.experiments.spread import write_spread
-from dough_cli.experiments.tables import percent_fewer_steps, read_trials
+from dough_cli.experiments.spread import OVERALL, claim_values, format_value, write_spread
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
@@ -63,23 +62,13 @@ def realise(seed: int, work: Path, executor: str) -> Path:
     return results
 
 
-def claim_rows(results: Path) -> dict[str, str]:
-    """Each claim's percentage (fewer steps, positive = the paper's direction for every claim)."""
-    rows = {}
-    for claim in CLAIMS:
-        trials = read_trials(results / claim.experiment)
-        rows[claim.text] = (
-            f"{percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by).percent:+.1f} %"
-        )
-        doughs = list(dict.fromkeys(trials.dough))
-        for dough in doughs if len(doughs) > 1 else ():
-            sub = trials[trials.dough == dough]
-            c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
-            rows[f"{claim.text}, dough {dough}"] = f"{c.percent:+.1f} %"
-    fig2 = read_trials(results / "fig2_planners")
-    means = fig2.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
-    rows["Powell better than CEM (goals)"] = f"{int((means['Powell'] < means['CEM']).sum())} of {len(means)}"
-    return rows
+def claim_rows(values: list[tuple[str, str, float, str]]) -> dict[str, str]:
+    """The table's cells for one data set: each claim, overall and per dough, as the report prints it
+    (percent fewer steps, positive = the paper's direction for every claim; Powell's goals)."""
+    return {
+        text if dough == OVERALL else f"{text}, dough {dough}": format_value(value, unit)
+        for text, dough, value, unit in values
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -96,13 +85,13 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if 0 in args.seeds:
         parser.error("seed 0 is the committed data set (column 0); pick other seeds")
-    columns = {0: claim_rows(ROOT / "results")}
-    realised = {}
+    values = {0: claim_values(ROOT / "results", CLAIMS)}
     for seed in args.seeds:
         print(f"seed {seed}: collecting, training, running the experiments ...", file=sys.stderr, flush=True)
-        realised[seed] = realise(seed, args.work, args.executor)
-        columns[seed] = claim_rows(realised[seed])
-    print(f"wrote {write_spread(args.write, realised, CLAIMS)}", file=sys.stderr)
+        values[seed] = claim_values(realise(seed, args.work, args.executor), CLAIMS)
+    others = {seed: v for seed, v in values.items() if seed != 0}
+    print(f"wrote {write_spread(args.write, others)}", file=sys.stderr)
+    columns = {seed: claim_rows(v) for seed, v in values.items()}
     seeds = list(columns)
     print("| claim (collect seed) | " + " | ".join(str(s) for s in seeds) + " |")
     print("|---|" + "---|" * len(seeds))

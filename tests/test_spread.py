@@ -52,10 +52,11 @@ def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_pat
     trials = pd.read_csv(other / "fig3a_fixed_vs_iterative" / "trials.csv")
     trials.loc[trials.condition == "iterative", "steps"] += 1
     trials.to_csv(other / "fig3a_fixed_vs_iterative" / "trials.csv", index=False)
-    write_spread(results / SPREAD_DIR, {1: other, 2: results}, CLAIMS, argv=["test"])
+    values = {1: claim_values(other, CLAIMS), 2: claim_values(results, CLAIMS)}
+    write_spread(results / SPREAD_DIR, values, argv=["test"])
     table, manifest = read_spread(results)
     assert sorted(table.seed.unique()) == [1, 2] and manifest["collect_seeds"] == [1, 2]
-    lines = spread_section(results, CLAIMS, claim_values(results, CLAIMS))
+    lines = spread_section(results, CLAIMS)
     assert lines[0] == "## Spread over data sets"
     row = next(line for line in lines if line.startswith("| iterative vs fixed model | all |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
@@ -69,7 +70,7 @@ def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_pat
 
 def test_without_make_spread_there_is_no_section(results):
     assert read_spread(results) is None
-    assert spread_section(results, CLAIMS, claim_values(results, CLAIMS)) == []
+    assert spread_section(results, CLAIMS) == []
 
 
 def test_a_damaged_spread_table_is_one_line_naming_the_file(results):

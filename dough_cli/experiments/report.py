@@ -46,7 +46,7 @@ from ..geometry import goal_state  # noqa: E402
 from ..recording import read_meta  # noqa: E402
 from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
-from .spread import claim_values, spread_section  # noqa: E402
+from .spread import spread_section  # noqa: E402
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE  # noqa: E402
 from .tables import FAILED_TRIALS_RULE, percent_fewer_steps, read_fingerprint, read_trials  # noqa: E402
 
@@ -427,7 +427,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         "|---|---|---|",
         *per_dough,
         "",
-        *spread_section(results, CLAIMS, claim_values(results, CLAIMS)),
+        *spread_section(results, CLAIMS),
         "## Sensitivity to epsilon",
         "",
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "

@@ -56,21 +56,23 @@ def claim_values(results: Path | str, claims) -> list[tuple[str, str, float, str
     return rows
 
 
-def write_spread(out_dir: Path | str, results_by_seed: Mapping[int, Path], claims, argv=None) -> Path:
-    """Write each claim's percentage on each collect seed's results to OUT_DIR/claims.csv (long
-    format: seed, claim, dough, percent) with a manifest of the commit and seeds."""
+def write_spread(
+    out_dir: Path | str, values_by_seed: Mapping[int, list[tuple[str, str, float, str]]], argv=None
+) -> Path:
+    """Write each collect seed's claims (`claim_values` of its results) to OUT_DIR/claims.csv (long
+    format: seed, claim, dough, value, unit) with a manifest of the commit and seeds."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     records = [
         {"seed": seed, "claim": text, "dough": dough, "value": round(value, 6), "unit": unit}
-        for seed, results in sorted(results_by_seed.items())
-        for text, dough, value, unit in claim_values(results, claims)
+        for seed, values in sorted(values_by_seed.items())
+        for text, dough, value, unit in values
     ]
     path = out_dir / SPREAD_FILE
     with atomic_file(path) as fh:
         pd.DataFrame(records, columns=list(COLUMNS)).to_csv(fh, index=False, lineterminator="\n")
     manifest = build_manifest(None, argv)
-    manifest["collect_seeds"] = sorted(results_by_seed)
+    manifest["collect_seeds"] = sorted(values_by_seed)
     write_json_atomic(out_dir / SPREAD_MANIFEST, manifest)
     return path
 
@@ -95,20 +97,22 @@ def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
     return table, manifest
 
 
-def _cell(value: float, unit: str) -> str:
+def format_value(value: float, unit: str) -> str:
+    """A claim's value as the report prints it: "+12.3 %", or "4 of 5 goals"; "" for a missing one."""
     if value != value:
         return ""
     return f"{value:+.1f} %" if unit == PERCENT else f"{value:g} {unit}"
 
 
-def spread_section(results: Path | str, claims, current: list[tuple[str, str, float, str]]) -> list[str]:
-    """Markdown lines: each claim on the committed data set (`current`, collect seed 0) and on every
+def spread_section(results: Path | str, claims) -> list[str]:
+    """Markdown lines: each claim on the committed data set (RESULTS, collect seed 0) and on every
     seed of RESULTS/spread, their range, and on how many data sets it holds as the paper has it (the
     paper's sign; Powell better than CEM: on every goal)."""
     found = read_spread(results)
     if found is None:
         return []
     table, manifest = found
+    current = claim_values(results, claims)
     seeds = sorted(int(s) for s in table.seed.unique())
     paper = {c.text: c.paper_percent for c in claims}
     lines = [
@@ -141,7 +145,7 @@ def spread_section(results: Path | str, claims, current: list[tuple[str, str, fl
             span = f"{min(known):g} to {max(known):g} {unit}"
         lines.append(
             f"| {text} | {dough} | "
-            + " | ".join(_cell(c, unit) for c in cells)
+            + " | ".join(format_value(c, unit) for c in cells)
             + f" | {span} | {holds} of {len(known)} |"
         )
     lines.append("")
