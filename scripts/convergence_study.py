@@ -1,9 +1,10 @@
 """Does a roll's answer depend on the simulator's resolution? The measurements behind
 docs/simulator.md, "Discretisation" (issue 14).
 
-    .venv/bin/python scripts/convergence_study.py [SECTION ...] [--balls 6] [--rolls 10]
+    .venv/bin/python scripts/convergence_study.py [SECTION ...] [--balls 6] [--rolls 10] [--exact-balance]
 
-SECTION is any of: resolution guards cause (default: all). Not a test: prints markdown tables.
+SECTION is any of: resolution guards cause operator noise (default: all). Not a test: prints markdown
+tables.
 
 The protocol is built so that two resolutions can be compared roll by roll. Every ball gets one
 sequence of pre-drawn random numbers, and each roll's action is a fixed fraction of the current
@@ -12,6 +13,15 @@ collect` draws them inside the tip clearance, with alpha, the per-roll flow stre
 hand's placement error drawn once per roll. A change of resolution then moves the trajectory only
 as much as the physics moves, instead of sending it down another random path. The figure of merit is
 the mean gain of l over the balls (the lengthening).
+
+That protocol still feeds each roll's outcome into the next roll's action, so a difference in the
+last bits grows over ten rolls: the same physics solved to two tolerances that both meet the balance
+(the `noise` section: the exact balance to 1e-6 and to 1e-9) moves single balls by up to 5 %. The
+`operator` section removes that feedback: one roll from each of 12 start states that every
+resolution builds alike (four hand-rolled balls, round and flattened logs of 60-160 mm), each with
+its own pre-drawn action, and the figure of merit is the sum of the 12 gains.
+It compares the force balance as configured (one secant step, 2 %) with the exact one (secant steps
+until the forces agree to 1e-9).
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ from dough_cli.backends.sim import contact as contact_module
 from dough_cli.backends.sim import physics
 from dough_cli.backends.sim.physics import DoughLog
 
-SECTIONS = ("resolution", "guards", "cause")
+SECTIONS = ("resolution", "guards", "cause", "operator", "noise")
 TIP_CLEARANCE = 0.005  # m: configs/actions.yaml's delta_min and the tip clearance of docs/method.md
 
 
@@ -43,6 +53,15 @@ class Roll:
     alpha: int
     flow_scale: float
     placement: float  # m
+
+
+@contextmanager
+def exact_balance() -> Iterator[None]:
+    """The force balance solved until band and dough forces agree to 1e-9 (at most 100 secant steps)
+    instead of one step to 2 %. 1e-6 is not enough below 0.2 deg: it moves C's one-roll gains by 6 %
+    at 0.12 deg."""
+    with constant(contact_module, "BALANCE_TOL", 1e-9), constant(contact_module, "BALANCE_STEPS", 100):
+        yield
 
 
 def roll_sequence(seed: int, rolls: int, w: World) -> list[Roll]:
@@ -221,11 +240,139 @@ def cause(w: World, args) -> None:
     )
 
 
+def noise(w: World, args) -> None:
+    """The trajectory protocol's own noise: one physics, the exact balance solved to two tolerances."""
+    print("## Noise of the trajectory protocol: the exact balance to 1e-6 and to 1e-9, 15 deg\n")
+    numerics = {"max_rotation_per_substep_deg": 15.0}
+    variants = [
+        ("exact balance to 1e-9", numerics, exact_balance),
+        ("exact balance to 1e-6", numerics, lambda: _tolerance(1e-6)),
+    ]
+    compare(w, args, variants, reference=0)
+
+
+@contextmanager
+def _tolerance(tol: float) -> Iterator[None]:
+    with constant(contact_module, "BALANCE_TOL", tol), constant(contact_module, "BALANCE_STEPS", 100):
+        yield
+
+
+def start_states(w: World, dough: str, numerics: dict) -> tuple[list[DoughLog], World]:
+    """Start states that any resolution builds alike: four hand-rolled balls (seeds 0-3) and round or
+    flattened (6 mm flat) logs of 60, 90, 120 and 160 mm."""
+    cfg = w.with_(numerics=numerics)
+    d = w.dough(dough)
+    logs = [
+        DoughLog(d, cfg.band, cfg.numerics, np.random.default_rng(seed), cfg.variation.initial_shape_std)
+        for seed in range(4)
+    ]
+    for length in (0.06, 0.09, 0.12, 0.16):
+        for flat in (0.0, 0.006):
+            logs.append(physics.cylinder_log(d, cfg.band, cfg.numerics, length, flat))
+    return logs, cfg
+
+
+def one_roll_gains(w: World, dough: str, numerics: dict) -> tuple[np.ndarray, float]:
+    """Gain of l (m) of one roll from each start state, shape (12,), and the CPU ms per roll. The
+    actions are drawn from one seed, as fractions of each state's range (as in `lengthening`)."""
+    logs, cfg = start_states(w, dough, numerics)
+    rng = np.random.default_rng(123)
+    gains, t0 = [], time.process_time()
+    for log in logs:
+        u_ell, u_delta, alpha = rng.uniform(), rng.uniform(), 2 * int(rng.integers(2)) - 1
+        _, width, height, s_h, _ = log.local_state()
+        ell = width + u_ell * max(w.bounds.ell_max - width, 0.0)
+        delta = TIP_CLEARANCE + u_delta * max(height - 2 * TIP_CLEARANCE, 0.0)
+        l0 = log.length
+        log.roll(s_h, height - delta, ell, alpha, cfg.press_speed, cfg.roll_speed)
+        gains.append(log.length - l0)
+    return np.array(gains), (time.process_time() - t0) / len(logs) * 1e3
+
+
+OPERATOR_DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375, 0.1171875, 0.05859375)
+
+
+def operator(w: World, args) -> None:
+    """One roll from each of 12 fixed start states, by sub-step, with the configured and the exact
+    force balance; then angles, slices and the guards, each against its own reference."""
+    print("## One roll from 12 fixed start states: total gain of l (mm), by resolution\n")
+    default = w.sim.numerics
+    for label, patch in (("force balance as configured (one secant step, 2 %)", _nothing),
+                         ("exact force balance (to 1e-9)", exact_balance)):  # fmt: skip
+        print(f"### {label}\n")
+        rows = []
+        with patch():
+            results = {
+                d: [one_roll_gains(w, d, {"max_rotation_per_substep_deg": deg}) for deg in OPERATOR_DEGS]
+                for d in ("A", "C")
+            }
+        for i, deg in enumerate(OPERATOR_DEGS):
+            row = [f"{deg:g}"]
+            for d in ("A", "C"):
+                gains, ms = results[d][i]
+                finest = results[d][-1][0].sum()
+                half = (
+                    f"{(gains.sum() / results[d][i + 1][0].sum() - 1) * 100:+.1f} %"
+                    if i + 1 < len(OPERATOR_DEGS)
+                    else ""
+                )
+                row += [
+                    f"{gains.sum() * 1e3:.2f}",
+                    half,
+                    f"{(gains.sum() / finest - 1) * 100:+.1f} %",
+                    f"{ms:.0f}",
+                ]
+            rows.append(row)
+        table(["deg per sub-step", "A: gain (mm)", "A: against half the step", "A: against the finest",
+               "A: CPU ms/roll", "C: gain (mm)", "C: against half the step", "C: against the finest",
+               "C: CPU ms/roll"], rows)  # fmt: skip
+    print("### Angles and slices, halved, and the guards (exact force balance)\n")
+    rows = []
+    fine = OPERATOR_DEGS[-3]
+    cases = [
+        (f"{fine:g} deg (reference)", {}, None),
+        (f"{fine:g} deg, {2 * default.n_angles} angles", {"n_angles": 2 * default.n_angles}, None),
+        (f"{fine:g} deg, {2 * default.n_slices} slices", {"n_slices": 2 * default.n_slices}, None),
+        (
+            f"{fine:g} deg, PLASTIC_MIN 0 (not 1e-7 m)",
+            {},
+            lambda: constant(contact_module, "PLASTIC_MIN", 0.0),
+        ),
+        (f"{fine:g} deg, exact balance to 1e-12", {}, lambda: constant(contact_module, "BALANCE_TOL", 1e-12)),
+        (f"{fine:g} deg, no cap on the section cut", {}, lambda: constant(physics, "MAX_CUT_SHARE", 1.0)),
+        (f"{fine:g} deg, MIN_SQUEEZE 0.002", {}, lambda: constant(contact_module, "MIN_SQUEEZE", 0.002)),
+        (f"{fine:g} deg, radius cap 100 R0", {}, lambda: constant(contact_module, "RADIUS_CAP", 100.0)),
+        (f"{fine:g} deg, wall slope 1e4", {}, lambda: constant(band_module, "WALL_SLOPE", 1e4)),
+    ]
+    with exact_balance():
+        for d in ("A", "C"):
+            ref = None
+            for label, numerics, patch in cases:
+                with patch() if patch else _nothing():
+                    gains, ms = one_roll_gains(w, d, {"max_rotation_per_substep_deg": fine, **numerics})
+                ref = gains.sum() if ref is None else ref
+                rows.append(
+                    [
+                        d,
+                        label,
+                        f"{gains.sum() * 1e3:.2f}",
+                        f"{(gains.sum() / ref - 1) * 100:+.1f} %",
+                        f"{ms:.0f}",
+                    ]
+                )
+    table(["dough", "numerics", "gain (mm)", "against the reference", "CPU ms/roll"], rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
     parser.add_argument("--balls", type=int, default=6, help="balls per dough (default 6)")
     parser.add_argument("--rolls", type=int, default=10, help="rolls per ball (default 10)")
+    parser.add_argument(
+        "--exact-balance",
+        action="store_true",
+        help="run the other sections with the exact force balance (operator runs both)",
+    )
     args = parser.parse_args(argv)
     unknown = set(args.sections) - set(SECTIONS)
     if unknown:
@@ -233,7 +380,15 @@ def main(argv: list[str] | None = None) -> int:
     w = world()
     for name in args.sections or SECTIONS:
         t0 = time.perf_counter()
-        {"resolution": resolution, "guards": guards, "cause": cause}[name](w, args)
+        sections = {
+            "resolution": resolution,
+            "guards": guards,
+            "cause": cause,
+            "operator": operator,
+            "noise": noise,
+        }
+        with exact_balance() if args.exact_balance else _nothing():
+            sections[name](w, args)
         print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
     return 0
 

@@ -346,6 +346,8 @@ GUARDS = [
     (contact_module, "MIN_SQUEEZE", 0.9, True, 0.2, 0.07, 0.02),
     (contact_module, "MIN_SQUEEZE", 0.002, False, 0.0, 0.1, 0.02),  # nor did the default floor
     (contact_module, "BALANCE_TOL", 1e-6, True, 0.4, 0.07, 0.02),
+    (contact_module, "BALANCE_STEPS", 0, True, 0.2, 0.07, 0.02),  # the bracket's interpolation alone
+    (contact_module, "PLASTIC_MIN", 1e-3, True, 0.4, 0.07, 0.02),
     (band_module, "WALL_SLOPE", 1.0, True, 0.4, 0.07, 0.003),
     (band_module, "WALL_SLOPE", 1e4, False, 0.4, 0.07, 0.003),  # a steeper wall: no dough stood above it
     (band_module, "MIN_SPAN", 0.02, True, 0.4, 0.035, 0.02),

@@ -319,9 +319,10 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
     return [
         "- The dough is a reduced-order slice model, not a continuum.",
         f"- A roll is integrated in sub-steps of at most {substep} degrees of log rotation, and the "
-        "lengthening is not converged there: over 5-40 random rolls the log gains about a quarter (A) "
-        "and a third (C) less than with 7.5 degree sub-steps. The sub-step is thus part of the "
-        'simulated dough, the same for every planner and trial (docs/simulator.md, "Discretisation").',
+        "lengthening is not converged there: with the force balance solved exactly, one roll from "
+        "fixed starts at 30 degrees gains 3 % less than at 0.06 degrees for A and 51 % less for C, and "
+        "C has not settled even there. The sub-step is thus part of the simulated dough, the same for "
+        'every planner and trial (docs/simulator.md, "Discretisation").',
         "- Its force scale (yield stress and band stiffness together) is set so that simulated "
         "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
         "No planner's result was used to set it.",

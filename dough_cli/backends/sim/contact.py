@@ -14,7 +14,8 @@ with indentation e_i below the arc, contact chord c_i and height h_i:
     rate_i = (e_i - e_y,i)+ / (h_i dt)                                 (plastic strain rate)
 
 A bracket of apex heights is evaluated in one vectorised pass; the root is interpolated, and refined
-by one secant step where that leaves the forces more than 2 % apart. R uses the tension and mean
+by secant steps (BALANCE_STEPS of them at most, one by default) while the forces are more than
+BALANCE_TOL (2 %) apart. R uses the tension and mean
 pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next value.
 
 `solve_contact` runs the compiled kernel (kernels.solve_press: the same arithmetic in scalar loops,
@@ -37,7 +38,13 @@ if TYPE_CHECKING:
     from .physics import DoughLog
 
 N_CANDIDATES = 6  # apex heights tried at once to bracket the force balance
-BALANCE_TOL = 0.02  # a force balance this close (share of the band force) needs no secant step
+# The force balance after its bracket: secant steps (Illinois) until the gap is under BALANCE_TOL of
+# the band force, at most BALANCE_STEPS of them. One step at 2 % is the default; at fine sub-steps it
+# decides whether a sub-step yields at all, so the convergence study tightens it (docs/simulator.md,
+# "Discretisation").
+BALANCE_TOL = 0.02
+BALANCE_STEPS = 1
+PLASTIC_MIN = 1e-7  # a slice yields where its plastic indentation exceeds this (m)
 MIN_SQUEEZE = 0.02  # the friction hill's layer thickness never counts below this share of h
 RADIUS_CAP = 10.0  # the membrane radius never exceeds this many ball radii (a taut band is flat)
 # The guards here and in band.py are read at each call, by both paths: a study may setattr them.
@@ -163,7 +170,7 @@ def _solve_compiled(
              band_geom.MIN_SPAN, band_geom.WALL_SLOPE),
             (mat.yield_strain, mat.contact_factor, sigma_f, mat.static_fraction, mat.rate_ref,
              mat.flow_index, mu, band.width, MIN_SQUEEZE),
-            BALANCE_TOL,
+            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN,
         )
     )  # fmt: skip
     if not found:
@@ -228,12 +235,28 @@ def _solve_numpy(
         a0, a1, g0, g1 = apexes[j - 1], apexes[j], g_all[j - 1], g_all[j]
         apex = float(a0 - g0 * (a1 - a0) / (g1 - g0))
     g, state, loads = balance(np.array([apex]))
-    if j > 0 and abs(g[0]) > BALANCE_TOL * max(float(state.force[0]), 1e-3):
-        # One secant step against the bracket end of opposite sign.
-        other_a, other_g = (a1, g1) if g[0] < 0 else (a0, g0)
-        if other_g != g[0]:
-            apex = float(np.clip(apex - g[0] * (other_a - apex) / (other_g - g[0]), a0, a1))
-            g, state, loads = balance(np.array([apex]))
+    gap, side, steps = float(g[0]), 0, 0
+    if j > 0:
+        a0, a1, g0, g1 = float(a0), float(a1), float(g0), float(g1)
+    while j > 0 and steps < BALANCE_STEPS and abs(gap) > BALANCE_TOL * max(float(state.force[0]), 1e-3):
+        # A secant step against the bracket end of opposite sign; Illinois halves the other end's gap
+        # when one end is replaced twice running (the kernel's loop, step for step).
+        steps += 1
+        if gap < 0:
+            a0, g0 = apex, gap
+            if side == -1:
+                g1 *= 0.5
+            side, other_a, other_g = -1, a1, g1
+        else:
+            a1, g1 = apex, gap
+            if side == 1:
+                g0 *= 0.5
+            side, other_a, other_g = 1, a0, g0
+        if other_g == gap:
+            break
+        apex = float(np.clip(apex - gap * (other_a - apex) / (other_g - gap), a0, a1))
+        g, state, loads = balance(np.array([apex]))
+        gap = float(g[0])
     _, e, chord, squeezed, pressure = (x[0] for x in loads)
     e_p = np.maximum(e - e_y, 0.0)
     area = np.dot(chord, ds)
@@ -248,7 +271,7 @@ def _solve_numpy(
         band_theta=float(state.theta[0]),
         tension=tension,
         next_radius=next_radius,
-        plastic=np.nonzero(e_p > 1e-7)[0],
+        plastic=np.nonzero(e_p > PLASTIC_MIN)[0],
         allow_top=allow,
         cut_bottom=e_p / 2.0,
         chord=chord,

@@ -214,7 +214,7 @@ def _missed(cols):
 
 
 @_jit
-def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance_tol):
+def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min):
     """contact.solve_contact's force balance in one compiled call.
 
     t, z: (m, K) lab boundary (m); rel, ds: (m,) axial offsets from the band and slice thicknesses
@@ -223,8 +223,11 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     stiffness N/m, rest_length, min_span, wall_slope: band.arc_drop's), dough = (yield_strain,
     contact_factor, sigma_f Pa, static_fraction, rate_ref 1/s, flow_index, mu, band width m,
     min_squeeze): sigma_f is sigma_y * flow_scale, mu the mean of table and band friction;
-    balance_tol: contact.BALANCE_TOL. The guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE,
-    BALANCE_TOL, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
+    balance = (contact.BALANCE_TOL, contact.BALANCE_STEPS): the force balance is refined by secant
+    steps until the gap is under that share of the band force, at most that many steps; plastic_min:
+    contact.PLASTIC_MIN (m), the least plastic indentation that counts a slice as yielding. The
+    guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE, the balance's tolerance and steps,
+    PLASTIC_MIN, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
     each call: a study's setattr on a module reaches both paths.
 
     Returns (found, force N, apex m, theta rad, tension N, mean pressure Pa, patch length m, e, chord,
@@ -302,13 +305,29 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         apex = a0 - g0 * (a1 - a0) / (g1 - g0)
     force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
     g = force - _dough_force(apex, slices, dough, out)
-    if j > 0 and abs(g) > balance_tol * max(force, 1e-3):
-        # One secant step against the bracket end of opposite sign.
-        other_a, other_g = (a1, g1) if g < 0 else (a0, g0)
-        if other_g != g:
-            apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
-            force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
-            _dough_force(apex, slices, dough, out)
+    tol, max_steps = balance
+    side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
+    steps = 0
+    while j > 0 and steps < max_steps and abs(g) > tol * max(force, 1e-3):
+        # A secant step against the bracket end of opposite sign (regula falsi). Illinois: when the
+        # same end is replaced twice running, the other end's gap is halved, so the bracket closes
+        # from both sides instead of creeping in from one.
+        steps += 1
+        if g < 0:
+            a0, g0 = apex, g
+            if side == -1:
+                g1 *= 0.5
+            side, other_a, other_g = -1, a1, g1
+        else:
+            a1, g1 = apex, g
+            if side == 1:
+                g0 *= 0.5
+            side, other_a, other_g = 1, a0, g0
+        if other_g == g:
+            break
+        apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
+        force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
+        g = force - _dough_force(apex, slices, dough, out)
 
     cut_bottom, allow = np.empty(m), np.full((m, n_k), np.inf)
     area, loaded, length, n_plastic = 0.0, 0.0, 0.0, 0
@@ -320,7 +339,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         loaded += pressure[i] * chord[i] * ds[i]
         if chord[i] > 0:
             length += ds[i]
-        if e_p > 1e-7:
+        if e_p > plastic_min:
             plastic[n_plastic] = i
             n_plastic += 1
         for c in range(nc):
@@ -373,7 +392,7 @@ def warm_up() -> float:
     band = (0.02, 0.005, 200.0, 0.03, 1e-3, 1e3)
     dough = (0.03, 2.0, 1e4, 0.3, 0.1, 0.3, 0.85, 0.02, 0.02)
     solve_press(
-        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, np.linspace(0.0, 1.0, 6), band, dough, 0.02
+        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, np.linspace(0.0, 1.0, 6), band, dough, (0.02, 1), 1e-7
     )
     two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
     from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
