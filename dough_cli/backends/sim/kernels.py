@@ -391,9 +391,8 @@ def warm_up() -> float:
     t, z = np.array([[0.01, 0.0, -0.01]]), np.array([[0.0, 0.01, 0.0]])
     band = (0.02, 0.005, 200.0, 0.03, 1e-3, 1e3)
     dough = (0.03, 2.0, 1e4, 0.3, 0.1, 0.3, 0.85, 0.02, 0.02)
-    solve_press(
-        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, np.linspace(0.0, 1.0, 6), band, dough, (0.02, 1), 1e-7
-    )
+    fractions = np.linspace(0.0, 1.0, 6)
+    solve_press(t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7)
     two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
     from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
 
