@@ -58,8 +58,8 @@ class Roll:
 @contextmanager
 def exact_balance() -> Iterator[None]:
     """The force balance solved until band and dough forces agree to 1e-9 (at most 100 secant steps)
-    instead of one step to 2 %. 1e-6 is not enough below 0.2 deg: it moves C's one-roll gains by 6 %
-    at 0.12 deg."""
+    instead of one step to 2 %. 1e-6 is not enough at fine steps: it moves C's one-roll gains by 4 %
+    at 0.23 deg."""
     with constant(contact_module, "BALANCE_TOL", 1e-9), constant(contact_module, "BALANCE_STEPS", 100):
         yield
 
