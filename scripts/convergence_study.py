@@ -56,12 +56,19 @@ class Roll:
 
 
 @contextmanager
-def exact_balance() -> Iterator[None]:
-    """The force balance solved until band and dough forces agree to 1e-9 (at most 100 secant steps)
-    instead of one step to 2 %. 1e-6 is not enough at fine steps: it moves C's one-roll gains by 4 %
-    at 0.23 deg."""
-    with constant(contact_module, "BALANCE_TOL", 1e-9), constant(contact_module, "BALANCE_STEPS", 100):
+def exact_balance(tol: float = 1e-9) -> Iterator[None]:
+    """The force balance solved until band and dough forces agree to `tol` of the band force (at most
+    100 secant steps) instead of one step to 2 %. 1e-6 is not enough at fine steps: it moves C's
+    one-roll gains by 4 % at 0.23 deg."""
+    with constant(contact_module, "BALANCE_TOL", tol), constant(contact_module, "BALANCE_STEPS", 100):
         yield
+
+
+def action(w: World, width: float, height: float, u_ell: float, u_delta: float) -> tuple[float, float]:
+    """ell and delta (m) as the fractions u_ell, u_delta of a state's range, inside the tip clearance."""
+    ell = width + u_ell * max(w.bounds.ell_max - width, 0.0)
+    delta = TIP_CLEARANCE + u_delta * max(height - 2 * TIP_CLEARANCE, 0.0)
+    return ell, delta
 
 
 def roll_sequence(seed: int, rolls: int, w: World) -> list[Roll]:
@@ -90,8 +97,7 @@ def lengthening(w: World, dough: str, numerics: dict, balls: int, rolls: int) ->
         l0 = log.length
         for r in roll_sequence(seed, rolls, w):
             _, width, height, s_h, _ = log.local_state()
-            ell = width + r.u_ell * max(w.bounds.ell_max - width, 0.0)
-            delta = TIP_CLEARANCE + r.u_delta * max(height - 2 * TIP_CLEARANCE, 0.0)
+            ell, delta = action(w, width, height, r.u_ell, r.u_delta)
             log.flow_scale = r.flow_scale
             log.roll(s_h + r.placement, height - delta, ell, r.alpha, cfg.press_speed, cfg.roll_speed)
         gains.append(log.length - l0)
@@ -246,15 +252,9 @@ def noise(w: World, args) -> None:
     numerics = {"max_rotation_per_substep_deg": 15.0}
     variants = [
         ("exact balance to 1e-9", numerics, exact_balance),
-        ("exact balance to 1e-6", numerics, lambda: _tolerance(1e-6)),
+        ("exact balance to 1e-6", numerics, lambda: exact_balance(1e-6)),
     ]
     compare(w, args, variants, reference=0)
-
-
-@contextmanager
-def _tolerance(tol: float) -> Iterator[None]:
-    with constant(contact_module, "BALANCE_TOL", tol), constant(contact_module, "BALANCE_STEPS", 100):
-        yield
 
 
 def start_states(w: World, dough: str, numerics: dict) -> tuple[list[DoughLog], World]:
@@ -281,8 +281,7 @@ def one_roll_gains(w: World, dough: str, numerics: dict) -> tuple[np.ndarray, fl
     for log in logs:
         u_ell, u_delta, alpha = rng.uniform(), rng.uniform(), 2 * int(rng.integers(2)) - 1
         _, width, height, s_h, _ = log.local_state()
-        ell = width + u_ell * max(w.bounds.ell_max - width, 0.0)
-        delta = TIP_CLEARANCE + u_delta * max(height - 2 * TIP_CLEARANCE, 0.0)
+        ell, delta = action(w, width, height, u_ell, u_delta)
         l0 = log.length
         log.roll(s_h, height - delta, ell, alpha, cfg.press_speed, cfg.roll_speed)
         gains.append(log.length - l0)
@@ -378,16 +377,17 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown section(s) {sorted(unknown)}; pick from {', '.join(SECTIONS)}")
     w = world()
+    sections = {
+        "resolution": resolution,
+        "guards": guards,
+        "cause": cause,
+        "operator": operator,
+        "noise": noise,
+    }
     for name in args.sections or SECTIONS:
         t0 = time.perf_counter()
-        sections = {
-            "resolution": resolution,
-            "guards": guards,
-            "cause": cause,
-            "operator": operator,
-            "noise": noise,
-        }
-        with exact_balance() if args.exact_balance else _nothing():
+        # operator compares the configured balance with the exact one itself
+        with exact_balance() if args.exact_balance and name != "operator" else _nothing():
             sections[name](w, args)
         print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
     return 0

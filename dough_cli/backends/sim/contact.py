@@ -236,8 +236,6 @@ def _solve_numpy(
         apex = float(a0 - g0 * (a1 - a0) / (g1 - g0))
     g, state, loads = balance(np.array([apex]))
     gap, side, steps = float(g[0]), 0, 0
-    if j > 0:
-        a0, a1, g0, g1 = float(a0), float(a1), float(g0), float(g1)
     while j > 0 and steps < BALANCE_STEPS and abs(gap) > BALANCE_TOL * max(float(state.force[0]), 1e-3):
         # A secant step against the bracket end of opposite sign; Illinois halves the other end's gap
         # when one end is replaced twice running (the kernel's loop, step for step).
