@@ -14,7 +14,7 @@ install: $(STAMP)
 # does it on every core, leaves out the packages' test suites (a third of the files) and pip and
 # setuptools (never imported at run time), and also compiles dough_cli, which an editable install
 # leaves as source. Like pip, it skips a file it cannot compile rather than fail the install. The
-# simulator's numba kernels are compiled here too, into their on-disk cache, so that the first
+# simulator's and Powell's numba kernels are compiled here too, into their on-disk cache, so that the first
 # `dough` commands (three of them at once in `make figures`) do not each compile them again.
 BOOTSTRAP := --quiet --upgrade pip 'setuptools>=77'
 $(STAMP): pyproject.toml
@@ -25,6 +25,7 @@ $(STAMP): pyproject.toml
 	-$(BIN)/python -m compileall -qq -j 0 -x 'site-packages/(.*/tests?|pip|setuptools|pkg_resources)/' \
 		dough_cli "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
 	$(BIN)/python -c 'from dough_cli.backends.sim import kernels; kernels.warm_up()'
+	$(BIN)/python -c 'from dough_cli.planning import powell_kernel; powell_kernel.warm_up()'
 	touch $(STAMP)
 
 # The rig's SDKs (ur-rtde, pyrealsense2 2.54.x with the libusb it needs, pynetft): the hardware

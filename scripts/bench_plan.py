@@ -1,5 +1,5 @@
 """Time planning: Powell's objective and whole optimisation against the vectorised rollout they
-replaced, and whole plans of CEM and Powell.
+replaced, and whole plans of CEM and Powell (compiled, against scipy's Powell, in the same run).
 
     .venv/bin/python scripts/bench_plan.py [--model data/models/A.json] [--states 20] [--seed 0]
 
@@ -9,7 +9,9 @@ run: Powell's cost (`SequenceCost`, Python floats; a fresh one each time, so it 
 caches nothing) against `rollout(..., normalised=True)` on a 1-row batch and `discounted_objective`
 (numpy, the baseline), and the two results are checked to agree. Then whole scipy Powell
 optimisations from the planner's start, with its cost (which also rolls on from the first changed
-step) against the vectorised objective. Not a test: timings depend on the machine.
+step) against the vectorised objective. Last, whole plans: CEM, and Powell on its compiled path
+(planning/powell_kernel.py, loaded or compiled before the clock starts) against scipy's, from the same
+states, checked to give the same plans. Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dough_cli.config import ActionBounds, DoughConfig, load_config
 from dough_cli.dynamics import PolynomialDynamics
 from dough_cli.errors import DoughError
 from dough_cli.geometry import goal_state
-from dough_cli.planning import CEMPlanner, PowellPlanner, discounted_objective, rollout
+from dough_cli.planning import CEMPlanner, PowellPlanner, discounted_objective, powell_kernel, rollout
 from dough_cli.planning.powell import SequenceCost
 from dough_cli.training import load_training_set
 from dough_cli.types import DoughState
@@ -101,18 +103,26 @@ def main(argv: list[str] | None = None) -> int:
             minimize(cost, x0, method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
             times.append((time.perf_counter() - t0) * 1e3)
 
+    ready = time.perf_counter()
+    powell_kernel.warm_up()
+    ready = time.perf_counter() - ready
     planners = {
-        "powell": PowellPlanner(**common, horizon=args.horizon, gamma=0.9),
-        "cem": CEMPlanner(**common, horizon=args.horizon, gamma=0.9),
+        "powell": (PowellPlanner(**common, horizon=args.horizon, gamma=0.9), "compiled"),
+        "powell (scipy)": (PowellPlanner(**common, horizon=args.horizon, gamma=0.9), "scipy"),
+        "cem": (CEMPlanner(**common, horizon=args.horizon, gamma=0.9), "compiled"),
     }
     plan_ms: dict[str, list[float]] = {name: [] for name in planners}
     for k, i in enumerate(rows):
         state = DoughState(*data.states[i], x_h=0.0, y_h=0.0)
         goal = goals[k % len(goals)]
-        for name, planner in planners.items():
-            t0 = time.perf_counter()
-            planner.solve(state, goal, model, np.random.default_rng(k))
-            plan_ms[name].append((time.perf_counter() - t0) * 1e3)
+        plans = {}
+        for name, (planner, path) in planners.items():
+            with powell_kernel.plan_path(path):
+                t0 = time.perf_counter()
+                plans[name] = planner.solve(state, goal, model, np.random.default_rng(k))
+                plan_ms[name].append((time.perf_counter() - t0) * 1e3)
+        if plans["powell"].actions != plans["powell (scipy)"].actions:
+            raise SystemExit(f"error: compiled and scipy Powell plan differently at state {data.states[i]}")
 
     print(f"model {args.model}, {len(rows)} states from its training data, H = {args.horizon}")
     print(
@@ -124,7 +134,12 @@ def main(argv: list[str] | None = None) -> int:
         f"{np.median(opt_base):.1f} ms -> {np.median(opt_base) / np.median(opt_new):.2f}x faster (median)"
     )
     for name, times in plan_ms.items():
-        print(f"{name:>7} plan: median {np.median(times):.1f} ms, p90 {np.percentile(times, 90):.1f} ms")
+        print(f"{name:>14} plan: median {np.median(times):.1f} ms, p90 {np.percentile(times, 90):.1f} ms")
+    compiled, scipy_ms = np.median(plan_ms["powell"]), np.median(plan_ms["powell (scipy)"])
+    print(
+        f"Powell plan: compiled {compiled:.1f} ms, scipy (baseline) {scipy_ms:.1f} ms -> "
+        f"{scipy_ms / compiled:.2f}x faster (median; the same plans; kernel ready in {ready:.2f} s)"
+    )
     return 0
 
 

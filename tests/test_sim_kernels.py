@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dough_cli import compiled
 from dough_cli.backends.sim import band as band_module
 from dough_cli.backends.sim import contact as contact_module
 from dough_cli.backends.sim import kernels, kernels_cut
@@ -418,14 +419,14 @@ def test_the_environment_picks_the_path_and_kernel_path_overrides_it(monkeypatch
 
 def test_a_kernel_without_a_cache_directory_still_compiles(monkeypatch):
     """numba refuses cache=True where it finds no writable cache directory (here: a function with
-    no source file); _jit then compiles it without a cache instead of failing the import."""
+    no source file); compiled.jit then compiles it without a cache instead of failing the import."""
     namespace: dict = {}
     exec("def add_one(x):\n    return x + 1.0\n", namespace)  # noqa: S102
-    monkeypatch.setattr(kernels, "_warned_uncached", False)
+    monkeypatch.setattr(compiled, "_warned_uncached", False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        add_one = kernels._jit(namespace["add_one"])
-        add_two = kernels._jit(namespace["add_one"])
+        add_one = compiled.jit(namespace["add_one"])
+        add_two = compiled.jit(namespace["add_one"])
     assert [str(w.message) for w in caught if "compiled in every process" in str(w.message)] != []
     assert len(caught) == 1  # one warning, not one per kernel
     assert add_one(1.0) == 2.0 and add_two(2.0) == 3.0

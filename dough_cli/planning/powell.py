@@ -81,6 +81,7 @@ class SequenceCost:
         self._weights = [1.0]  # gamma^n, multiplied up step by step
         for _ in range(planner.horizon - 1):
             self._weights.append(self._weights[-1] * planner.gamma)
+        self.discount = tuple(self._weights)
         self._u: list[float] = []
         self._states: list[tuple[float, float, float]] = []
         self._sums: list[float] = []  # the discounted sum after each step
@@ -107,6 +108,33 @@ class SequenceCost:
             sums.append(total)
         self._u, self._states, self._sums = u, states, sums
         return -total
+
+
+def _compiled_powell(model, cost: SequenceCost, x0: np.ndarray, options: dict):
+    """scipy's Powell on `cost`, run by powell_kernel (the same plan, bit for bit), as an
+    OptimizeResult; None where it is switched off, the model has no compiled form, or the kernel
+    hands the plan back to scipy."""
+    from . import powell_kernel
+
+    if powell_kernel.plan_mode() != "compiled":
+        return None
+    packed = powell_kernel.pack_model(model)
+    if packed is None:
+        return None
+    p = cost.planner
+    problem = (
+        np.array(cost.start), np.array(cost.goal), np.array(cost.discount), float(p.ell_max),
+        float(p.delta_min), float(p.tip_clearance), float(MIN_DIMENSION), 2.0,
+    )  # fmt: skip
+    x, fun, nit, nfev, status = powell_kernel.minimize_powell(
+        x0, packed, problem, options["xtol"], options["ftol"], options.get("maxiter")
+    )
+    if status == powell_kernel.FALLBACK:
+        return None
+    from scipy.optimize import OptimizeResult
+
+    message = powell_kernel.MESSAGES[status]
+    return OptimizeResult(x=x, fun=float(fun), nit=int(nit), message=message, nfev_compiled=nfev)
 
 
 class PowellPlanner(BasePlanner):
@@ -177,7 +205,11 @@ class PowellPlanner(BasePlanner):
             options["maxiter"] = self.maxiter
         from scipy.optimize import OptimizeResult, minimize  # slow to import; others do without
 
-        if math.isfinite(initial_objective):
+        finite = math.isfinite(initial_objective)
+        compiled = _compiled_powell(model, cost, x0.ravel(), options) if finite else None
+        if compiled is not None:
+            res = compiled
+        elif finite:
             res = minimize(cost, x0.ravel(), method="Powell", bounds=[(0.0, 1.0)] * x0.size, options=options)
         else:  # the model runs away from the start on: nothing to search, the start is the plan
             res = OptimizeResult(x=x0.ravel(), nit=0, message="the model diverges", fun=-initial_objective)
@@ -187,7 +219,7 @@ class PowellPlanner(BasePlanner):
             x = x0.ravel()
         actions, states = self._rollout(model, state, x.reshape(shape), normalised=True)
         objective = float(self._objective(states, goal)[0])
-        evaluations = cost.evaluations
+        evaluations = cost.evaluations + int(getattr(res, "nfev_compiled", 0))
         info = {
             "start": start, "iterations": int(res.nit), "message": str(res.message),
             "optimiser_objective": -float(res.fun),  # what the cost function said at res.x

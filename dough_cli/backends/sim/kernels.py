@@ -26,19 +26,17 @@ import functools
 import math
 import os
 import time
-import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-import numba
 import numpy as np
 
+from ...compiled import jit as _jit
 from ...errors import ConfigError
 
 ENV_VAR = "DOUGH_SIM_KERNEL"
 PATHS = ("compiled", "numpy")
 _forced: str | None = None  # set by kernel_path(): wins over the environment
-_warned_uncached = False
 
 
 def kernel_mode() -> str:
@@ -109,28 +107,6 @@ def f64(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _jit(func):
-    """njit with an on-disk cache where numba finds a writable place for one, without it otherwise
-    (numba refuses `cache=True` outright when no cache directory is usable).
-
-    error_model="numpy": a division by zero gives inf or nan as in numpy instead of raising
-    ZeroDivisionError, and, without that check, LLVM can vectorise the divisions."""
-    global _warned_uncached
-    try:
-        return numba.njit(cache=True, error_model="numpy")(func)
-    except RuntimeError as err:  # "cannot cache function ...: no locator available"
-        if not _warned_uncached:  # one warning for the module, not one per kernel
-            _warned_uncached = True
-            warnings.warn(
-                f"{err}; the sim kernels are compiled in every process (set NUMBA_CACHE_DIR to a "
-                "writable folder to keep them)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-        return numba.njit(error_model="numpy")(func)
-
-
-# ---------------------------------------------------------------------------------- the press
 @_jit
 def _first_max(a, b):
     """(max, index of its first occurrence) of each of two 1-D arrays of one size: numpy's argmax,
