@@ -3,7 +3,7 @@ docs/simulator.md, "Discretisation" (issue 14).
 
     .venv/bin/python scripts/convergence_study.py [SECTION ...] [--balls 6] [--rolls 10] [--exact-balance]
 
-SECTION is any of: resolution guards cause operator noise (default: all). Not a test: prints markdown
+SECTION is any of: resolution guards cause operator noise centre (default: all). Not a test: prints markdown
 tables.
 
 The protocol is built so that two resolutions can be compared roll by roll. Every ball gets one
@@ -39,10 +39,10 @@ from sim_study import World, table, world
 
 from dough_cli.backends.sim import band as band_module
 from dough_cli.backends.sim import contact as contact_module
-from dough_cli.backends.sim import physics
+from dough_cli.backends.sim import kernels, physics
 from dough_cli.backends.sim.physics import DoughLog
 
-SECTIONS = ("resolution", "guards", "cause", "operator", "noise")
+SECTIONS = ("resolution", "guards", "cause", "operator", "noise", "centre")
 TIP_CLEARANCE = 0.005  # m: configs/actions.yaml's delta_min and the tip clearance of docs/method.md
 
 
@@ -291,41 +291,53 @@ def one_roll_gains(w: World, dough: str, numerics: dict) -> tuple[np.ndarray, fl
 OPERATOR_DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375, 0.1171875, 0.05859375)
 
 
+def one_roll_table(w: World, degs: tuple[float, ...] = OPERATOR_DEGS) -> None:
+    """The one-roll sums of both doughs at each sub-step of `degs`, against half the step and against
+    the finest, with the CPU ms per roll: one markdown table."""
+    results = {
+        d: [one_roll_gains(w, d, {"max_rotation_per_substep_deg": deg}) for deg in degs] for d in ("A", "C")
+    }
+    rows = []
+    for i, deg in enumerate(degs):
+        row = [f"{deg:g}"]
+        for d in ("A", "C"):
+            gains, ms = results[d][i]
+            finest = results[d][-1][0].sum()
+            half = (
+                f"{(gains.sum() / results[d][i + 1][0].sum() - 1) * 100:+.1f} %" if i + 1 < len(degs) else ""
+            )
+            row += [
+                f"{gains.sum() * 1e3:.2f}",
+                half,
+                f"{(gains.sum() / finest - 1) * 100:+.1f} %",
+                f"{ms:.0f}",
+            ]
+        rows.append(row)
+    table(["deg per sub-step", "A: gain (mm)", "A: against half the step", "A: against the finest",
+           "A: CPU ms/roll", "C: gain (mm)", "C: against half the step", "C: against the finest",
+           "C: CPU ms/roll"], rows)  # fmt: skip
+
+
+def centre(w: World, args) -> None:
+    """The operator protocol with the arc centred on the centroid of the slices under the band
+    instead of their highest point (contact.ARC_CENTRE), exact force balance."""
+    print("## One roll from 12 fixed starts, the arc centred on the centroid (exact force balance)\n")
+    print("(The arc on the crest, today's rule, is `operator`'s exact-balance table.)\n")
+    with exact_balance(), constant(contact_module, "ARC_CENTRE", "centroid"):
+        one_roll_table(w, OPERATOR_DEGS[:-1])
+
+
 def operator(w: World, args) -> None:
     """One roll from each of 12 fixed start states, by sub-step, with the configured and the exact
     force balance; then angles, slices and the guards, each against its own reference."""
     print("## One roll from 12 fixed start states: total gain of l (mm), by resolution\n")
-    default = w.sim.numerics
     for label, patch in (("force balance as configured (one secant step, 2 %)", _nothing),
                          ("exact force balance (to 1e-9)", exact_balance)):  # fmt: skip
         print(f"### {label}\n")
-        rows = []
         with patch():
-            results = {
-                d: [one_roll_gains(w, d, {"max_rotation_per_substep_deg": deg}) for deg in OPERATOR_DEGS]
-                for d in ("A", "C")
-            }
-        for i, deg in enumerate(OPERATOR_DEGS):
-            row = [f"{deg:g}"]
-            for d in ("A", "C"):
-                gains, ms = results[d][i]
-                finest = results[d][-1][0].sum()
-                half = (
-                    f"{(gains.sum() / results[d][i + 1][0].sum() - 1) * 100:+.1f} %"
-                    if i + 1 < len(OPERATOR_DEGS)
-                    else ""
-                )
-                row += [
-                    f"{gains.sum() * 1e3:.2f}",
-                    half,
-                    f"{(gains.sum() / finest - 1) * 100:+.1f} %",
-                    f"{ms:.0f}",
-                ]
-            rows.append(row)
-        table(["deg per sub-step", "A: gain (mm)", "A: against half the step", "A: against the finest",
-               "A: CPU ms/roll", "C: gain (mm)", "C: against half the step", "C: against the finest",
-               "C: CPU ms/roll"], rows)  # fmt: skip
+            one_roll_table(w)
     print("### Angles and slices, halved, and the guards (exact force balance)\n")
+    default = w.sim.numerics
     rows = []
     fine = OPERATOR_DEGS[-3]
     cases = [
@@ -377,17 +389,19 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown section(s) {sorted(unknown)}; pick from {', '.join(SECTIONS)}")
     w = world()
+    kernels.warm_up()  # loaded before the clock starts, so the first CPU ms/roll is a roll's
     sections = {
         "resolution": resolution,
         "guards": guards,
         "cause": cause,
         "operator": operator,
         "noise": noise,
+        "centre": centre,
     }
     for name in args.sections or SECTIONS:
         t0 = time.perf_counter()
-        # operator compares the configured balance with the exact one itself
-        with exact_balance() if args.exact_balance and name != "operator" else _nothing():
+        # operator compares the configured balance with the exact one itself; centre uses the exact one
+        with exact_balance() if args.exact_balance and name not in ("operator", "centre") else _nothing():
             sections[name](w, args)
         print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
     return 0

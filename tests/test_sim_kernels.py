@@ -349,6 +349,7 @@ GUARDS = [
     (contact_module, "BALANCE_TOL", 1e-6, True, 0.4, 0.07, 0.02),
     (contact_module, "BALANCE_STEPS", 0, True, 0.2, 0.07, 0.02),  # the bracket's interpolation alone
     (contact_module, "PLASTIC_MIN", 1e-3, True, 0.4, 0.07, 0.02),
+    (contact_module, "ARC_CENTRE", "centroid", True, 0.4, 0.07, 0.02),  # the arc on the centroid
     (band_module, "WALL_SLOPE", 1.0, True, 0.4, 0.07, 0.003),
     (band_module, "WALL_SLOPE", 1e4, False, 0.4, 0.07, 0.003),  # a steeper wall: no dough stood above it
     (band_module, "MIN_SPAN", 0.02, True, 0.4, 0.035, 0.02),
@@ -377,6 +378,13 @@ def test_both_paths_follow_a_guard_changed_on_its_module(
         before, after = press_outcome(default, path), press_outcome(changed, path)
         change = np.max(np.abs(after - before) / np.maximum(np.abs(before), 1e-6))
         assert change > 1e-6 if moves else change == 0.0, (name, path, change)
+
+
+def test_an_unknown_arc_centre_is_refused(shapes, monkeypatch):
+    monkeypatch.setattr(contact_module, "ARC_CENTRE", "middle")
+    log = copy.deepcopy(shapes[2])
+    with pytest.raises(ValueError, match="ARC_CENTRE"):
+        log.press(log.local_state()[3], 0.5 * log.local_state()[2], 0.07, 0.05)
 
 
 def test_whole_rolls_agree_with_a_studys_guards(monkeypatch):

@@ -25,6 +25,7 @@ picks the numpy code below, which stays the reference the kernel is tested again
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -45,6 +46,12 @@ N_CANDIDATES = 6  # apex heights tried at once to bracket the force balance
 BALANCE_TOL = 0.02
 BALANCE_STEPS = 1
 PLASTIC_MIN = 1e-7  # a slice yields where its plastic indentation exceeds this (m)
+# Where the band's arc is centred across the log: "crest", its single highest boundary point (the
+# default), or "centroid", the lateral centroid of the slices it reaches (A ds weighted). On a top
+# cut flat to microns the crest is ill-conditioned, and at fine sub-steps it decides the answer;
+# the convergence study compares the two (docs/simulator.md, "Discretisation").
+ARC_CENTRE = "crest"
+ARC_CENTRES = ("crest", "centroid")
 MIN_SQUEEZE = 0.02  # the friction hill's layer thickness never counts below this share of h
 RADIUS_CAP = 10.0  # the membrane radius never exceeds this many ball radii (a taut band is flat)
 # The guards here and in band.py are read at each call, by both paths: a study may setattr them.
@@ -140,7 +147,23 @@ def solve_contact(
     cap = RADIUS_CAP * log.dough.ball_radius_m
     radius = min(log.band_radius, cap)  # the arc's radius this sub-step: the last one's R (m)
     solve = _solve_compiled if kernels.compiled_enabled() else _solve_numpy
-    return solve(log, idx, rel, t, z, z_f, ell, dt, radius, cap)
+    return solve(log, idx, rel, t, z, z_f, ell, dt, radius, cap, arc_centre(log, idx))
+
+
+def arc_centre(log: DoughLog, idx: slice) -> float:
+    """The lateral position (m, lab t) the arc is centred on, as ARC_CENTRE says: NaN for the crest
+    (each path finds the highest point itself), else the centroid of slices `idx`: per slice
+    sum_k r^3 cos(psi) dphi / 3 over its area, weighted by A ds."""
+    if ARC_CENTRE == "crest":
+        return math.nan
+    if ARC_CENTRE != "centroid":
+        raise ValueError(f"contact.ARC_CENTRE = {ARC_CENTRE!r} is not one of {ARC_CENTRES}")
+    cs, _ = log._trig()
+    r = log.r[idx]
+    area = log.area()[idx]
+    t_c = (r * r * r) @ cs * (log.dphi / 3.0) / area
+    weight = area * log.ds[idx]
+    return float(np.dot(weight, t_c) / weight.sum())
 
 
 def _radius_update(
@@ -154,10 +177,10 @@ def _radius_update(
 
 def _solve_compiled(
     log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
-    z_f: float, ell: float, dt: float, radius: float, cap: float,
+    z_f: float, ell: float, dt: float, radius: float, cap: float, centre: float,
 ) -> Contact | None:  # fmt: skip
-    """solve_contact through kernels.solve_press (arguments as there, plus this sub-step's arc radius
-    and the cap on the next one, m)."""
+    """solve_contact through kernels.solve_press (arguments as there, plus this sub-step's arc radius,
+    the cap on the next one, m, and the arc's centre, `arc_centre`)."""
     band, mat = log.band, log.dough.material
     mu = 0.5 * (mat.table_friction + band.friction)
     sigma_f = log.sigma_y * log.flow_scale  # what DoughLog.flow_stress scales
@@ -170,7 +193,7 @@ def _solve_compiled(
              band_geom.MIN_SPAN, band_geom.WALL_SLOPE),
             (mat.yield_strain, mat.contact_factor, sigma_f, mat.static_fraction, mat.rate_ref,
              mat.flow_index, mu, band.width, MIN_SQUEEZE),
-            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN,
+            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN, centre,
         )
     )  # fmt: skip
     if not found:
@@ -196,7 +219,7 @@ def _solve_compiled(
 
 def _solve_numpy(
     log: DoughLog, idx: slice, rel: np.ndarray, t: np.ndarray, z: np.ndarray,
-    z_f: float, ell: float, dt: float, radius: float, cap: float,
+    z_f: float, ell: float, dt: float, radius: float, cap: float, centre: float,
 ) -> Contact | None:  # fmt: skip
     """solve_contact in vectorised numpy (arguments as _solve_compiled's): the reference path."""
     band, mat = log.band, log.dough.material
@@ -210,7 +233,7 @@ def _solve_numpy(
     zz = z[:, cols] - edge[:, None]  # the band's edges curl away from the dough along the axis
     top, k_top = divmod(int(np.argmax(zz)), zz.shape[1])
     z_top = float(zz[top, k_top])
-    tt = t[:, cols] - t[top, cols[k_top]]
+    tt = t[:, cols] - (t[top, cols[k_top]] if math.isnan(centre) else centre)
     e_y = mat.yield_strain * height
     ds = log.ds[idx]
     # Where the dough is flatter than the membrane arc, the band lies on it at the dough's own

@@ -43,7 +43,7 @@ def kernel_mode() -> str:
     """The path a press takes now: `compiled` or `numpy`."""
     if _forced is not None:
         return _forced
-    mode = os.environ.get(ENV_VAR)  # read on every press (1-2 us of a ~0.5 ms press): tests set it
+    mode = os.environ.get(ENV_VAR)  # read at each outermost keeps_interrupts call: tests set it
     if mode is None:
         return "compiled"
     mode = mode.strip().lower() or "compiled"
@@ -71,20 +71,28 @@ def kernel_path(mode: str) -> Iterator[None]:
 
 
 def keeps_interrupts(func):
-    """Decorate a Python function that calls kernels so that Ctrl-C stays a KeyboardInterrupt. A
-    SIGINT that lands while numba converts a kernel's arguments or results surfaces as a SystemError
-    ("returned a result with an exception set") caused, one or two SystemErrors down, by the
-    KeyboardInterrupt; the commands' Ctrl-C handling (exit 130, the steps so far kept) looks for
-    the KeyboardInterrupt."""
+    """Decorate a Python function that calls kernels so that Ctrl-C stays a KeyboardInterrupt, and
+    the path is read once for the whole call. A SIGINT that lands while numba converts a kernel's
+    arguments or results surfaces as a SystemError ("returned a result with an exception set")
+    caused, one or two SystemErrors down, by the KeyboardInterrupt; the commands' Ctrl-C handling
+    (exit 130, the steps so far kept) looks for the KeyboardInterrupt. The outermost decorated call
+    pins the path it finds (as kernel_path does) until it returns: a roll asks for it at every step
+    of every press, and os.environ costs about 4 us a look."""
 
     @functools.wraps(func)
     def call(*args, **kwargs):
+        global _forced
+        outer = _forced
+        if outer is None:
+            _forced = kernel_mode()
         try:
             return func(*args, **kwargs)
         except SystemError as exc:
             if _interrupted(exc):
                 raise KeyboardInterrupt from None
             raise
+        finally:
+            _forced = outer
 
     return call
 
@@ -190,7 +198,7 @@ def _missed(cols):
 
 
 @_jit
-def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min):
+def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre):
     """contact.solve_contact's force balance in one compiled call.
 
     t, z: (m, K) lab boundary (m); rel, ds: (m,) axial offsets from the band and slice thicknesses
@@ -201,7 +209,8 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     min_squeeze): sigma_f is sigma_y * flow_scale, mu the mean of table and band friction;
     balance = (contact.BALANCE_TOL, contact.BALANCE_STEPS): the force balance is refined by secant
     steps until the gap is under that share of the band force, at most that many steps; plastic_min:
-    contact.PLASTIC_MIN (m), the least plastic indentation that counts a slice as yielding. The
+    contact.PLASTIC_MIN (m), the least plastic indentation that counts a slice as yielding; centre:
+    the lateral t (m) the arc is centred on, NaN for the highest point (contact.arc_centre). The
     guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE, the balance's tolerance and steps,
     PLASTIC_MIN, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
     each call: a study's setattr on a module reaches both paths.
@@ -239,7 +248,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
             tt[i, c] = t[i, cols[c]]
             if zz[i, c] > zz[top_i, top_k]:
                 top_i, top_k = i, c
-    z_top, t_top = zz[top_i, top_k], tt[top_i, top_k]
+    z_top, t_top = zz[top_i, top_k], (tt[top_i, top_k] if math.isnan(centre) else centre)
     e_y, floor, height_dt = yield_strain * height, min_squeeze * height, height * dt
     half, r2 = ell / 2.0, radius * radius
     arc, top, run_r, run_l = np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc))
@@ -368,7 +377,9 @@ def warm_up() -> float:
     band = (0.02, 0.005, 200.0, 0.03, 1e-3, 1e3)
     dough = (0.03, 2.0, 1e4, 0.3, 0.1, 0.3, 0.85, 0.02, 0.02)
     fractions = np.linspace(0.0, 1.0, 6)
-    solve_press(t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7)
+    solve_press(
+        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7, math.nan
+    )
     two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
     from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
 

@@ -319,6 +319,7 @@ class DoughLog:
             limit = 2.0 * height * math.tanh(mu * theta) / math.tan(theta)
         return float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
 
+    @kernels.keeps_interrupts
     def roll(
         self, s_band: float, z_f: float, ell: float, alpha: int, press_speed: float, roll_speed: float
     ) -> RollReport:
