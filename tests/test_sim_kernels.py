@@ -425,6 +425,27 @@ def test_the_environment_picks_the_path_and_kernel_path_overrides_it(monkeypatch
         kernels.kernel_path("fortran").__enter__()
 
 
+def test_a_decorated_call_reads_the_path_once_and_then_lets_go(monkeypatch):
+    """keeps_interrupts pins the path for its outermost call (a roll asks at every step of every
+    press); the next call reads the environment again."""
+    seen = []
+
+    @kernels.keeps_interrupts
+    def roll_like():
+        seen.append(kernels.kernel_mode())
+        monkeypatch.setenv(kernels.ENV_VAR, "numpy")  # changed mid-call: not for this call
+        seen.append(kernels.kernel_mode())
+
+    monkeypatch.delenv(kernels.ENV_VAR, raising=False)
+    roll_like()
+    assert seen == ["compiled", "compiled"]
+    assert kernels.kernel_mode() == "numpy"
+    with kernels.kernel_path("compiled"):  # a forced path stays what it was, inside and after
+        roll_like()
+        assert kernels.kernel_mode() == "compiled"
+    assert seen[2:] == ["compiled", "compiled"]
+
+
 def test_a_kernel_without_a_cache_directory_still_compiles(monkeypatch):
     """numba refuses cache=True where it finds no writable cache directory (here: a function with
     no source file); compiled.jit then compiles it without a cache instead of failing the import."""
