@@ -12,7 +12,7 @@ import pytest
 from dough_cli.dynamics import BlendedDynamics, PolynomialDynamics
 from dough_cli.errors import ConfigError
 from dough_cli.geometry import goal_state
-from dough_cli.planning import MIN_DIMENSION, PowellPlanner
+from dough_cli.planning import PowellPlanner
 from dough_cli.planning import powell_kernel as pk
 from dough_cli.planning.powell import SequenceCost
 from dough_cli.types import DoughState
@@ -111,10 +111,7 @@ def test_the_compiled_cost_is_sequence_cost_bit_for_bit():
         packed = pk.pack_model(model)
         for state, goal in states_and_goals(7, 40):
             cost = SequenceCost(model, state, goal, planner)
-            problem = (
-                np.array(cost.start), np.array(cost.goal), np.array(cost.discount),
-                ELL_MAX, DELTA_MIN, TIP, MIN_DIMENSION, 2.0,
-            )  # fmt: skip
+            problem = pk.problem_for(cost)
             for _ in range(200):
                 u = rng.uniform(-0.2, 1.2, 20)
                 fresh = SequenceCost(model, state, goal, planner)
@@ -145,8 +142,7 @@ def test_the_kernel_hands_a_plan_back_to_scipy_where_scipy_would_leave_its_path(
     state, goal = next(states_and_goals(11, 1))
     planner = PowellPlanner(ELL_MAX, DELTA_MIN, horizon=5, tip_clearance=TIP)
     cost = SequenceCost(MODELS["poly2"], state, goal, planner)
-    problem = (np.array(cost.start), np.array(cost.goal), np.array(cost.discount), ELL_MAX, DELTA_MIN, TIP,
-               MIN_DIMENSION, 2.0)  # fmt: skip
+    problem = pk.problem_for(cost)
     x0 = np.full(10, 0.5)
     assert pk._powell(x0, 1e-2, 1e-4, 10_000, 15, problem, packed)[4] == pk.FALLBACK
     assert pk._powell(x0, 1e-2, 1e-4, 10_000, 10_000, problem, packed)[4] == 0

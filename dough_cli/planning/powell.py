@@ -121,13 +121,8 @@ def _compiled_powell(model, cost: SequenceCost, x0: np.ndarray, options: dict):
     packed = powell_kernel.pack_model(model)
     if packed is None:
         return None
-    p = cost.planner
-    problem = (
-        np.array(cost.start), np.array(cost.goal), np.array(cost.discount), float(p.ell_max),
-        float(p.delta_min), float(p.tip_clearance), float(MIN_DIMENSION), 2.0,
-    )  # fmt: skip
     x, fun, nit, nfev, status = powell_kernel.minimize_powell(
-        x0, packed, problem, options["xtol"], options["ftol"], options.get("maxiter")
+        x0, packed, powell_kernel.problem_for(cost), options["xtol"], options["ftol"], options.get("maxiter")
     )
     if status == powell_kernel.FALLBACK:
         return None

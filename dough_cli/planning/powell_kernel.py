@@ -23,18 +23,15 @@ The switch: DOUGH_PLAN_KERNEL (`compiled`, the default, or `scipy`) or `plan_pat
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 
-from ..compiled import jit
-from ..errors import ConfigError
+from ..compiled import PathSwitch, jit
+from .base import MIN_DIMENSION
 
 ENV_VAR = "DOUGH_PLAN_KERNEL"
 PATHS = ("compiled", "scipy")
-_forced: str | None = None
+SWITCH = PathSwitch(ENV_VAR, PATHS, "plan")
 
 # _powell's status codes, as scipy's warnflag (0 success, 2 maxiter, 3 nan, 4 out of bounds), and
 # FALLBACK: scipy must run this one (maxfev reached, or a line search scipy solves another way).
@@ -51,25 +48,22 @@ _GOLDEN_MEAN = 0.5 * (3.0 - math.sqrt(5.0))
 
 def plan_mode() -> str:
     """The path Powell's plans take now: `compiled` or `scipy`."""
-    if _forced is not None:
-        return _forced
-    mode = (os.environ.get(ENV_VAR) or "compiled").strip().lower() or "compiled"
-    if mode not in PATHS:
-        raise ConfigError(f"{ENV_VAR}={mode!r} is not one of {', '.join(PATHS)}; unset it or pick one")
-    return mode
+    return SWITCH.mode()
 
 
-@contextmanager
-def plan_path(mode: str) -> Iterator[None]:
+def plan_path(mode: str):
     """Run the block with Powell's plans on `mode` (`compiled` or `scipy`), whatever the environment says."""
-    global _forced
-    if mode not in PATHS:
-        raise ValueError(f"plan path {mode!r} is not one of {PATHS}")
-    before, _forced = _forced, mode
-    try:
-        yield
-    finally:
-        _forced = before
+    return SWITCH.path(mode)
+
+
+def problem_for(cost) -> tuple:
+    """The kernel's problem tuple of a powell.SequenceCost: start (3,), goal (3,), discount (H,),
+    ell_max, delta_min, tip_clearance, MIN_DIMENSION and a run-time 2.0 (see _sequence_cost)."""
+    p = cost.planner
+    return (
+        np.array(cost.start), np.array(cost.goal), np.array(cost.discount), float(p.ell_max),
+        float(p.delta_min), float(p.tip_clearance), float(MIN_DIMENSION), 2.0,
+    )  # fmt: skip
 
 
 def pack_model(model) -> tuple | None:

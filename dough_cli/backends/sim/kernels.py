@@ -24,50 +24,32 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 
+from ...compiled import PathSwitch
 from ...compiled import jit as _jit
-from ...errors import ConfigError
 
 ENV_VAR = "DOUGH_SIM_KERNEL"
 PATHS = ("compiled", "numpy")
-_forced: str | None = None  # set by kernel_path(): wins over the environment
+SWITCH = PathSwitch(ENV_VAR, PATHS, "kernel")
 
 
 def kernel_mode() -> str:
-    """The path a press takes now: `compiled` or `numpy`."""
-    if _forced is not None:
-        return _forced
-    mode = os.environ.get(ENV_VAR)  # read at each outermost keeps_interrupts call: tests set it
-    if mode is None:
-        return "compiled"
-    mode = mode.strip().lower() or "compiled"
-    if mode not in PATHS:
-        raise ConfigError(f"{ENV_VAR}={mode!r} is not one of {', '.join(PATHS)}; unset it or pick one")
-    return mode
+    """The path a press takes now: `compiled` or `numpy` (read at each outermost keeps_interrupts
+    call: tests set it)."""
+    return SWITCH.mode()
 
 
 def compiled_enabled() -> bool:
     """Whether the press runs the compiled kernels (True) or the numpy reference code (False)."""
-    return kernel_mode() == "compiled"
+    return SWITCH.mode() == "compiled"
 
 
-@contextmanager
-def kernel_path(mode: str) -> Iterator[None]:
+def kernel_path(mode: str):
     """Run the block with the press on `mode` (`compiled` or `numpy`), whatever the environment says."""
-    global _forced
-    if mode not in PATHS:
-        raise ValueError(f"kernel path {mode!r} is not one of {PATHS}")
-    before, _forced = _forced, mode
-    try:
-        yield
-    finally:
-        _forced = before
+    return SWITCH.path(mode)
 
 
 def keeps_interrupts(func):
@@ -81,10 +63,9 @@ def keeps_interrupts(func):
 
     @functools.wraps(func)
     def call(*args, **kwargs):
-        global _forced
-        outer = _forced
+        outer = SWITCH.forced
         if outer is None:
-            _forced = kernel_mode()
+            SWITCH.forced = SWITCH.mode()
         try:
             return func(*args, **kwargs)
         except SystemError as exc:
@@ -92,7 +73,7 @@ def keeps_interrupts(func):
                 raise KeyboardInterrupt from None
             raise
         finally:
-            _forced = outer
+            SWITCH.forced = outer
 
     return call
 
