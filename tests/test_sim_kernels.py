@@ -271,6 +271,122 @@ def test_the_compiled_cut_is_the_numpy_cut_and_both_keep_the_volume(shapes):
     assert kernels_cut.cut.signatures
 
 
+def test_the_surface_top_cut_is_the_same_on_both_paths_and_keeps_the_volume(shapes, monkeypatch):
+    monkeypatch.setattr(physics_module, "TOP_CUT", "surface")
+    cuts = real_cuts(shapes)
+    changed = 0
+    for log, idx, contact, alpha in cuts:
+        compiled, reference = (cut_on(path, log, idx, contact, alpha) for path in ("compiled", "numpy"))
+        assert_same_cut(compiled, reference)
+        assert reference.volume() == pytest.approx(log.volume(), rel=1e-14, abs=0)
+        with monkeypatch.context() as plane:
+            plane.setattr(physics_module, "TOP_CUT", "plane")
+            changed += not np.array_equal(cut_on("numpy", log, idx, contact, alpha).r, reference.r)
+    assert changed >= len(cuts) // 2  # the rule does move real cuts
+
+
+def lowered_round_slice(lower: float, top_cut: str, monkeypatch) -> tuple[np.ndarray, np.ndarray]:
+    """One round slice (radius 10 mm, 48 angles) whose whole upper boundary may keep only its own
+    height less `lower` (m), cut by the TOP_CUT rule: the old and new radii, (K,) (m)."""
+    monkeypatch.setattr(physics_module, "TOP_CUT", top_cut)
+    log = cylinder_log(dough("A"), SIM.band, SIM.numerics, 0.1)
+    log.set_shape(np.full(log.r.shape, 0.01), log.ds)
+    log.theta = 1e-3  # a boundary point just above the horizontal, as a turning log has them
+    t, z = log.lab(slice(0, 1))
+    before = log.r[0].copy()
+    log._cut(np.array([0]), z - lower, np.zeros(1), np.ones(1))  # alpha 1: nothing refills the sides
+    return before, log.r[0]
+
+
+def test_a_surface_lowered_by_microns_loses_microns_even_at_the_horizontal(monkeypatch):
+    """Lowering a round boundary by 5 um moves each point in by about 5 um sin(psi) (the normal
+    shift of a circle), and no point by more than 5 um. The plane rule moves the point just above
+    the horizontal by 5 um / sin(psi), millimetres: the flaw the surface rule removes."""
+    lower = 5e-6
+    before, after = lowered_round_slice(lower, "surface", monkeypatch)
+    psi = np.arange(before.size) * 2 * math.pi / before.size + 1e-3
+    up = np.sin(psi) > 1e-6
+    assert np.all(before - after <= lower * 1.01)
+    np.testing.assert_allclose((before - after)[up], lower * np.sin(psi[up]), rtol=0.02, atol=2e-8)
+    before, after = lowered_round_slice(lower, "plane", monkeypatch)
+    assert np.max(before - after) > 100 * lower
+
+
+def test_an_unknown_wrap_is_refused(shapes, monkeypatch):
+    monkeypatch.setattr(contact_module, "WRAP", "all")
+    log = copy.deepcopy(shapes[2])
+    with pytest.raises(ValueError, match="WRAP"):
+        log.press(log.local_state()[3], 0.5 * log.local_state()[2], 0.07, 0.05)
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_a_tight_arc_on_a_thin_log_presses_only_between_the_spans(monkeypatch, path):
+    """A membrane radius under the log's half-width: WRAP "section" counts the log's whole width as
+    under the band (beyond R its arc is a wall, and the dough there is met at its own curvature),
+    "spans" only the part between the points where the band's spans leave the dough, and nothing
+    outside it is cut."""
+    log = cylinder_log(dough("C"), SIM.band, SIM.numerics, 0.09)
+    _, width, h, s_h, _ = log.local_state()
+    chords = {}
+    for wrap in ("section", "spans"):
+        monkeypatch.setattr(contact_module, "WRAP", wrap)
+        log.band_radius = 0.3 * width  # under the half-width
+        idx, rel, t, z = press_inputs(log, s_h)
+        with kernels.kernel_path(path):
+            contact = solve_contact(log, idx, rel, t, z, 0.3 * h, 0.06, 0.05)
+        chords[wrap] = contact.chord.max()
+        if wrap == "spans":
+            cut = np.isfinite(contact.allow_top)
+            assert cut.any() and not cut.all()
+            assert np.abs(t[cut]).max() < 0.5 * chords["section"]
+    assert chords["section"] == pytest.approx(width, rel=0.02)  # the whole width
+    assert chords["spans"] < 0.8 * width
+
+
+def polygon_width(t: np.ndarray, z: np.ndarray, height: float) -> float:
+    """Width (m) of a closed polygon (t, z: (K,) m) at `height`: its edges crossed linearly."""
+    t2, z2 = np.roll(t, -1), np.roll(z, -1)
+    straddle = (z > height) != (z2 > height)
+    cross = t[straddle] + (height - z[straddle]) / (z2[straddle] - z[straddle]) * (t2[straddle] - t[straddle])
+    return float(cross.max() - cross.min())
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_the_interpolated_chord_is_the_polygons_width_at_the_apex(monkeypatch, path):
+    """Under a flat band the chord of a slice is the width of its section at the apex height:
+    CHORD "interpolated" finds it along the boundary's edges (to the band's tiny curvature), while
+    "vertices" falls short by up to an angular step's worth."""
+    monkeypatch.setattr(contact_module, "RADIUS_CAP", 1e4)  # a flat band: no arc to speak of
+    log = cylinder_log(dough("A"), SIM.band, SIM.numerics, 0.12)
+    _, _, h, s_h, _ = log.local_state()
+    log.band_radius = 1e3
+    idx, rel, t, z = press_inputs(log, s_h)
+    i = int(np.argmin(np.abs(rel)))
+    errors = {}
+    for chord in ("vertices", "interpolated"):
+        monkeypatch.setattr(contact_module, "CHORD", chord)
+        with kernels.kernel_path(path):
+            contact = solve_contact(log, idx, rel, t, z, 0.5 * h, 0.06, 0.05)
+        width = polygon_width(t[i], z[i], contact.apex)
+        errors[chord] = abs(contact.chord[i] - width) / width
+    assert errors["interpolated"] < 1e-4
+    assert errors["vertices"] > 100 * errors["interpolated"]
+
+
+def test_an_unknown_chord_is_refused(shapes, monkeypatch):
+    monkeypatch.setattr(contact_module, "CHORD", "exact")
+    log = copy.deepcopy(shapes[2])
+    with pytest.raises(ValueError, match="CHORD"):
+        log.press(log.local_state()[3], 0.5 * log.local_state()[2], 0.07, 0.05)
+
+
+def test_an_unknown_top_cut_is_refused(shapes, monkeypatch):
+    monkeypatch.setattr(physics_module, "TOP_CUT", "ray")
+    log = copy.deepcopy(shapes[2])
+    with pytest.raises(ValueError, match="TOP_CUT"):
+        log.press(log.local_state()[3], 0.5 * log.local_state()[2], 0.07, 0.05)
+
+
 def test_the_cut_comparison_can_fail(shapes):
     """A change of 1e-9 m in the heights the cut may keep fails it: CUT_RTOL passes only round-off."""
     log, idx, contact, alpha = real_cuts(shapes)[0]
@@ -350,6 +466,9 @@ GUARDS = [
     (contact_module, "BALANCE_STEPS", 0, True, 0.2, 0.07, 0.02),  # the bracket's interpolation alone
     (contact_module, "PLASTIC_MIN", 1e-3, True, 0.4, 0.07, 0.02),
     (contact_module, "ARC_CENTRE", "centroid", True, 0.4, 0.07, 0.02),  # the arc on the centroid
+    (physics_module, "TOP_CUT", "surface", True, 0.4, 0.07, 0.02),  # the cut onto the allowed curve
+    (contact_module, "WRAP", "spans", True, 0.4, 0.07, 0.003),  # only the dough between the spans
+    (contact_module, "CHORD", "interpolated", True, 0.4, 0.07, 0.02),  # the chord to the crossings
     (band_module, "WALL_SLOPE", 1.0, True, 0.4, 0.07, 0.003),
     (band_module, "WALL_SLOPE", 1e4, False, 0.4, 0.07, 0.003),  # a steeper wall: no dough stood above it
     (band_module, "MIN_SPAN", 0.02, True, 0.4, 0.035, 0.02),
@@ -491,6 +610,7 @@ def test_a_fresh_process_loads_the_compiled_press_from_the_cache():
 def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):
     """numba turns a SIGINT that lands while it converts a kernel's results into a SystemError caused
     by the KeyboardInterrupt; a roll gives the KeyboardInterrupt back, and leaves other errors be."""
+
     def interrupted(*args):  # as numba raises it: one SystemError wrapped in another
         try:
             raise SystemError("_numba_unpickle returned a result with an exception set") from (

@@ -31,12 +31,16 @@ class BandState:
 
     force: vertical force on the dough T (sin theta_l + sin theta_r) (N). tension: T (N).
     theta: mean angle of the two straight spans above horizontal (rad). length: band length (m).
+    t_left, t_right: lateral offsets (m) of the points where the left and right spans leave the
+    dough: the band wraps the dough between them.
     """
 
     force: np.ndarray
     tension: np.ndarray
     theta: np.ndarray
     length: np.ndarray
+    t_left: np.ndarray
+    t_right: np.ndarray
 
 
 def arc_drop(tt: np.ndarray, radius: float) -> np.ndarray:
@@ -89,7 +93,8 @@ class BandSpans:
         length = self._run_r[jr] * secant_r + self._run_l[jl] * secant_l + np.maximum(t_r - t_l, 0.0)
         tension = self._stiffness * np.maximum(length - self._rest_length, 0.0)
         theta = 0.5 * (np.arctan(slope_r) + np.arctan(slope_l))
-        return BandState(tension * (slope_r / secant_r + slope_l / secant_l), tension, theta, length)
+        force = tension * (slope_r / secant_r + slope_l / secant_l)
+        return BandState(force, tension, theta, length, t_l, t_r)
 
 
 def band_over(

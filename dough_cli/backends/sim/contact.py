@@ -18,6 +18,12 @@ by secant steps (BALANCE_STEPS of them at most, one by default) while the forces
 BALANCE_TOL (2 %) apart. R uses the tension and mean
 pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next value.
 
+Four rules are module constants that the convergence study switches, each on both paths: where the
+arc is centred (ARC_CENTRE), which dough the band can press (WRAP), how a slice's chord is measured
+(CHORD), and, in physics.py, how the cut meets the allowed height (TOP_CUT). The defaults are the
+original rules; the others make the answer converge in the resolution (docs/simulator.md,
+"Discretisation").
+
 `solve_contact` runs the compiled kernel (kernels.solve_press: the same arithmetic in scalar loops,
 without the vectorised passes' temporaries) unless DOUGH_SIM_KERNEL=numpy or kernels.kernel_path
 picks the numpy code below, which stays the reference the kernel is tested against.
@@ -52,6 +58,18 @@ PLASTIC_MIN = 1e-7  # a slice yields where its plastic indentation exceeds this 
 # the convergence study compares the two (docs/simulator.md, "Discretisation").
 ARC_CENTRE = "crest"
 ARC_CENTRES = ("crest", "centroid")
+# Which boundary points the band can press: "section", every point above the fingertips (the
+# default), or "spans", only those between the points where its two straight spans leave the dough.
+# Where the membrane radius is under the section's half-width, "section" counts the whole width as
+# under the band (its arc is a wall beyond R, and flatter dough is met at its own curvature), so the
+# contact and the radius flip between sub-steps (docs/simulator.md, "Discretisation").
+WRAP = "section"
+WRAPS = ("section", "spans")
+# How wide a slice's contact chord is: "vertices", the lateral extent of its boundary points above
+# the arc (the default: it steps by a whole angular step as the apex moves), or "interpolated",
+# out to where the cut top crosses the arc along each boundary edge (docs/simulator.md).
+CHORD = "vertices"
+CHORDS = ("vertices", "interpolated")
 MIN_SQUEEZE = 0.02  # the friction hill's layer thickness never counts below this share of h
 RADIUS_CAP = 10.0  # the membrane radius never exceeds this many ball radii (a taut band is flat)
 # The guards here and in band.py are read at each call, by both paths: a study may setattr them.
@@ -102,8 +120,11 @@ class _Resistance:
     last axis several times slower than over the first; max and min are exact, so the layout changes
     no number either."""
 
-    def __init__(self, log: DoughLog, arc, tt, zz, edge, height, e_y, ds, dt) -> None:
+    def __init__(self, log: DoughLog, arc, tt, zz, edge, height, e_y, ds, dt, adjacent) -> None:
         mat, band = log.dough.material, log.band
+        # adjacent: (K,) whether column k and the next (cyclically) are neighbouring angles; None
+        # keeps the chord at the vertices (CHORD "vertices").
+        self._adjacent = adjacent
         top = zz + arc
         self._top_max = top.max(axis=1)
         self._top = np.ascontiguousarray(top.T)  # (K, m)
@@ -115,12 +136,23 @@ class _Resistance:
         self._mu = 0.5 * (mat.table_friction + band.friction)
         self._band_width = band.width
 
-    def __call__(self, apex: np.ndarray):
-        """Resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m)."""
+    def __call__(self, apex: np.ndarray, wrap: tuple[np.ndarray, np.ndarray] | None = None):
+        """Resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m).
+        wrap: (t_left, t_right) per candidate, (c,) each (m): only the points between them count
+        (WRAP "spans"); None: every point."""
         inside = self._top[:, None, :] > apex[None, :, None]  # (K, c, m)
-        e = np.maximum(self._top_max[None, :] - apex[:, None], 0.0)
+        if wrap is None:
+            e = np.maximum(self._top_max[None, :] - apex[:, None], 0.0)
+        else:
+            t = self._t[:, 0, :][:, None, :]  # (K, 1, m)
+            under = (t >= wrap[0][None, :, None]) & (t <= wrap[1][None, :, None])  # (K, c, m)
+            inside &= under
+            top_in = np.where(under, self._top[:, None, :], -np.inf).max(axis=0)
+            e = np.maximum(top_in - apex[:, None], 0.0)
         t_hi = np.where(inside, self._t, -np.inf).max(axis=0)
         t_lo = np.where(inside, self._t, np.inf).min(axis=0)
+        if self._adjacent is not None:
+            t_hi, t_lo = self._crossings(apex, inside, t_hi, t_lo, wrap)
         chord = np.where(e > 0.0, t_hi - t_lo, 0.0)
         rate = np.maximum(e - self._e_y, 0.0) / self._height_dt
         pressure = self._contact_factor * self._log.flow_stress(rate)
@@ -128,6 +160,26 @@ class _Resistance:
         pressure = pressure * (1.0 + self._mu * np.minimum(chord, self._band_width) / (2.0 * squeezed))
         q = pressure * chord * np.minimum(1.0, e / self._e_y)
         return q @ self._ds, e, chord, squeezed, pressure
+
+    def _crossings(self, apex, inside, t_hi, t_lo, wrap):
+        """CHORD "interpolated": t_hi, t_lo (c, m) widened to where the cut top crosses the apex
+        height along each edge between a point under the arc and its neighbour that is not (linear
+        along the edge; at the wrap's end where the band's spans leave the dough first)."""
+        top, t = self._top[:, None, :], self._t  # (K, 1, m) each
+        top_next, t_next = np.roll(top, -1, axis=0), np.roll(t, -1, axis=0)
+        inside_next = np.roll(inside, -1, axis=0)
+        ends = self._adjacent[:, None, None] & (inside != inside_next)  # (K, c, m)
+        top_in, top_out = np.where(inside, top, top_next), np.where(inside, top_next, top)
+        t_in, t_out = np.where(inside, t, t_next), np.where(inside, t_next, t)
+        below = top_out <= apex[None, :, None]  # else the neighbour is out only beyond the wrap
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = np.where(below, (top_in - apex[None, :, None]) / (top_in - top_out), 1.0)
+        cross = t_in + share * (t_out - t_in)
+        if wrap is not None:
+            cross = np.minimum(np.maximum(cross, wrap[0][None, :, None]), wrap[1][None, :, None])
+        t_hi = np.maximum(t_hi, np.where(ends, cross, -np.inf).max(axis=0))
+        t_lo = np.minimum(t_lo, np.where(ends, cross, np.inf).min(axis=0))
+        return t_hi, t_lo
 
 
 def solve_contact(
@@ -144,6 +196,10 @@ def solve_contact(
     whose lab boundary is t, z (shape (m, K), m); fingertips at z_f (m), band length ell (m), for a
     sub-step of dt (s). None where the band cannot touch the dough. The compiled kernel or the numpy
     reference, as kernels.compiled_enabled() says: the same Contact to round-off either way."""
+    if WRAP not in WRAPS:
+        raise ValueError(f"contact.WRAP = {WRAP!r} is not one of {WRAPS}")
+    if CHORD not in CHORDS:
+        raise ValueError(f"contact.CHORD = {CHORD!r} is not one of {CHORDS}")
     cap = RADIUS_CAP * log.dough.ball_radius_m
     radius = min(log.band_radius, cap)  # the arc's radius this sub-step: the last one's R (m)
     solve = _solve_compiled if kernels.compiled_enabled() else _solve_numpy
@@ -164,6 +220,14 @@ def arc_centre(log: DoughLog, idx: slice) -> float:
     t_c = (r * r * r) @ cs * (log.dphi / 3.0) / area
     weight = area * log.ds[idx]
     return float(np.dot(weight, t_c) / weight.sum())
+
+
+def _adjacent(cols: np.ndarray, n_angles: int) -> np.ndarray | None:
+    """Whether each of the band's columns and the next one (cyclically) are neighbouring angles,
+    shape (len(cols),); None unless CHORD is "interpolated"."""
+    if CHORD == "vertices":
+        return None
+    return (np.roll(cols, -1) - cols) % n_angles == 1
 
 
 def _radius_update(
@@ -193,7 +257,7 @@ def _solve_compiled(
              band_geom.MIN_SPAN, band_geom.WALL_SLOPE),
             (mat.yield_strain, mat.contact_factor, sigma_f, mat.static_fraction, mat.rate_ref,
              mat.flow_index, mu, band.width, MIN_SQUEEZE),
-            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN, centre,
+            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN, centre, WRAP == "spans", CHORD == "interpolated",
         )
     )  # fmt: skip
     if not found:
@@ -241,11 +305,13 @@ def _solve_numpy(
     arc = np.minimum(arc_drop(tt, radius), zz.max(axis=1, keepdims=True) - zz)
 
     spans = BandSpans(arc, tt, zz, z_f, ell, band.stiffness_n_per_m, band.rest_length)
-    resistance = _Resistance(log, arc, tt, zz, edge, height, e_y, ds, dt)
+    resistance = _Resistance(log, arc, tt, zz, edge, height, e_y, ds, dt, _adjacent(cols, z.shape[1]))
+
+    wrapped = WRAP == "spans"
 
     def balance(apex: np.ndarray):
         state = spans(apex)
-        loads = resistance(apex)
+        loads = resistance(apex, (state.t_left, state.t_right) if wrapped else None)
         return state.force - loads[0], state, loads
 
     apexes = lo + (z_top - lo) * np.linspace(0.0, 1.0, N_CANDIDATES)
@@ -286,6 +352,9 @@ def _solve_numpy(
     next_radius, settled = _radius_update(tension, band.width, mean_p, radius, cap)
     allow = np.full(z.shape, np.inf)
     allow[:, cols] = (apex - arc + edge[:, None]) + (e_y + e_p / 2.0)[:, None]
+    if wrapped:  # the band does not touch the dough beyond its spans' departure points
+        under = (tt >= state.t_left[0]) & (tt <= state.t_right[0])
+        allow[:, cols] = np.where(under, allow[:, cols], np.inf)
     return Contact(
         force=float(state.force[0]),
         apex=apex,

@@ -115,7 +115,8 @@ def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l):
 
     spans = (zz, arc, tt, run_r, run_l): the press's points flattened in row-major order, as
     BandSpans holds them, each (n,) (m). grad_r, grad_l: (n,) scratch for the elevation seen from
-    each fingertip. Computing them in a loop of their own lets LLVM vectorise its divisions."""
+    each fingertip. Computing them in a loop of their own lets LLVM vectorise its divisions. Also
+    returns the lateral offsets (m) where the left and right spans leave the dough."""
     zz, arc, tt, run_r, run_l = spans
     for p in range(zz.size):
         rise = min(zz[p], apex - arc[p]) - z_f  # the dough's top under the band
@@ -126,29 +127,75 @@ def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l):
     length = run_r[jr] * secant_r + run_l[jl] * secant_l + max(tt[jr] - tt[jl], 0.0)
     tension = stiffness * max(length - rest_length, 0.0)
     theta = 0.5 * (math.atan(slope_r) + math.atan(slope_l))
-    return tension * (slope_r / secant_r + slope_l / secant_l), tension, theta
+    return tension * (slope_r / secant_r + slope_l / secant_l), tension, theta, tt[jl], tt[jr]
 
 
 @_jit
-def _dough_force(apex, slices, dough, out):
+def _wrapped_extent(top, tt, i, apex, t_left, t_right):
+    """Slice i's highest cut-top height among the points between t_left and t_right (m; -inf where
+    none is), and the lateral extent (hi, lo) of those above the apex (m): contact.WRAP "spans"."""
+    best, t_hi, t_lo = -np.inf, -np.inf, np.inf
+    for k in range(top.shape[1]):
+        if t_left <= tt[i, k] <= t_right:
+            best = max(best, top[i, k])
+            if top[i, k] > apex:
+                t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
+    return best, t_hi, t_lo
+
+
+@_jit
+def _crossing_extent(top, tt, i, apex, adjacent, wrap, t_left, t_right, t_hi, t_lo):
+    """_Resistance._crossings for slice i: (t_hi, t_lo) widened to where the cut top crosses the
+    apex height along each edge between a point under the arc and a neighbour that is not (m)."""
+    nc = top.shape[1]
+    for c in range(nc):
+        if not adjacent[c]:
+            continue
+        c2 = c + 1 if c + 1 < nc else 0
+        in1 = top[i, c] > apex and (not wrap or t_left <= tt[i, c] <= t_right)
+        in2 = top[i, c2] > apex and (not wrap or t_left <= tt[i, c2] <= t_right)
+        if in1 == in2:
+            continue
+        top_in, top_out = (top[i, c], top[i, c2]) if in1 else (top[i, c2], top[i, c])
+        t_in, t_out = (tt[i, c], tt[i, c2]) if in1 else (tt[i, c2], tt[i, c])
+        share = (top_in - apex) / (top_in - top_out) if top_out <= apex else 1.0
+        cross = t_in + share * (t_out - t_in)
+        if wrap:
+            cross = min(max(cross, t_left), t_right)
+        t_hi, t_lo = max(t_hi, cross), min(t_lo, cross)
+    return t_hi, t_lo
+
+
+@_jit
+def _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent):
     """_Resistance.__call__ for one apex height (m): the push-back (N). Fills out = (e, chord,
     squeezed, pressure), shapes (m,): indentation, chord, squeezed layer (m), pressure (Pa).
 
     slices = (top, tt, top_max, edge, e_y, height_dt, floor, ds): top, tt (m, c) cut-top heights and
-    lateral offsets (m), the rest (m,) (m; height_dt m s). dough: the material tuple of `solve_press`."""
+    lateral offsets (m), the rest (m,) (m; height_dt m s). dough: the material tuple of `solve_press`.
+    wrap: only the points between t_left and t_right (m) count (contact.WRAP "spans"). adjacent:
+    (c,) whether each column and the next are neighbouring angles, empty for contact.CHORD
+    "vertices" (else the chord is interpolated to the crossings)."""
     top, tt, top_max, edge, e_y, height_dt, floor, ds = slices
     e, chord, squeezed, pressure = out
     _, contact_factor, sigma_f, static_fraction, rate_ref, flow_index, mu, band_width, _ = dough
     s0 = static_fraction * sigma_f
     total = 0.0
     for i in range(top.shape[0]):
-        e_i = max(top_max[i] - apex, 0.0)
-        c_i = 0.0
-        if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
+        if wrap:
+            best, t_hi, t_lo = _wrapped_extent(top, tt, i, apex, t_left, t_right)
+            e_i = max(best - apex, 0.0)
+        else:
+            e_i = max(top_max[i] - apex, 0.0)
             t_hi, t_lo = -np.inf, np.inf
-            for k in range(top.shape[1]):
-                if top[i, k] > apex:
-                    t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
+            if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
+                for k in range(top.shape[1]):
+                    if top[i, k] > apex:
+                        t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
+        c_i = 0.0
+        if e_i > 0.0:
+            if adjacent.size > 0:
+                t_hi, t_lo = _crossing_extent(top, tt, i, apex, adjacent, wrap, t_left, t_right, t_hi, t_lo)
             c_i = t_hi - t_lo
         rate = max(e_i - e_y[i], 0.0) / height_dt[i]
         # DoughLog.flow_stress (Herschel-Bulkley), written out: sigma_f = sigma_y * flow_scale. At
@@ -179,7 +226,9 @@ def _missed(cols):
 
 
 @_jit
-def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre):
+def solve_press(
+    t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre, wrap, chord
+):
     """contact.solve_contact's force balance in one compiled call.
 
     t, z: (m, K) lab boundary (m); rel, ds: (m,) axial offsets from the band and slice thicknesses
@@ -191,7 +240,9 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     balance = (contact.BALANCE_TOL, contact.BALANCE_STEPS): the force balance is refined by secant
     steps until the gap is under that share of the band force, at most that many steps; plastic_min:
     contact.PLASTIC_MIN (m), the least plastic indentation that counts a slice as yielding; centre:
-    the lateral t (m) the arc is centred on, NaN for the highest point (contact.arc_centre). The
+    the lateral t (m) the arc is centred on, NaN for the highest point (contact.arc_centre); wrap:
+    contact.WRAP is "spans" (only the points between the spans' departure points count); chord:
+    contact.CHORD is "interpolated" (the chord out to the crossings along the edges). The
     guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE, the balance's tolerance and steps,
     PLASTIC_MIN, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
     each call: a study's setattr on a module reaches both paths.
@@ -221,6 +272,9 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     if nc == 0:
         return _missed(cols)
     cols = cols[:nc]
+    adjacent = np.zeros(nc if chord else 0, np.bool_)
+    for c in range(adjacent.size):
+        adjacent[c] = (cols[(c + 1) % nc] - cols[c]) % n_k == 1
     zz, tt = np.empty((m, nc)), np.empty((m, nc))
     top_i, top_k = 0, 0
     for i in range(m):
@@ -258,8 +312,8 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
     for c in range(fractions.size):
         a = lo + (z_top - lo) * fractions[c]
-        force = _band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l)[0]
-        g = force - _dough_force(a, slices, dough, out)
+        force, _, _, t_left, t_right = _band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l)
+        g = force - _dough_force(a, slices, dough, out, wrap, t_left, t_right, adjacent)
         if g > 0.0:
             j, a1, g1 = c, a, g
             break
@@ -269,8 +323,10 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     apex = lo + (z_top - lo) * fractions[0]
     if j > 0:
         apex = a0 - g0 * (a1 - a0) / (g1 - g0)
-    force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
-    g = force - _dough_force(apex, slices, dough, out)
+    force, tension, theta, t_left, t_right = _band_force(
+        apex, spans, z_f, stiffness, rest_length, grad_r, grad_l
+    )
+    g = force - _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent)
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
     steps = 0
@@ -292,8 +348,10 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         if other_g == g:
             break
         apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
-        force, tension, theta = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l)
-        g = force - _dough_force(apex, slices, dough, out)
+        force, tension, theta, t_left, t_right = _band_force(
+            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l
+        )
+        g = force - _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent)
 
     cut_bottom, allow = np.empty(m), np.full((m, n_k), np.inf)
     area, loaded, length, n_plastic = 0.0, 0.0, 0.0, 0
@@ -309,7 +367,8 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
             plastic[n_plastic] = i
             n_plastic += 1
         for c in range(nc):
-            allow[i, cols[c]] = (apex - arc[i, c] + edge[i]) + (e_y[i] + e_p / 2.0)
+            if not wrap or t_left <= tt[i, c] <= t_right:  # beyond the spans the band is not on it
+                allow[i, cols[c]] = (apex - arc[i, c] + edge[i]) + (e_y[i] + e_p / 2.0)
     mean_p = loaded / area if area > 0 else 0.0
     return (
         True, force, apex, theta, tension, mean_p, max(length, 1e-4),
@@ -359,8 +418,9 @@ def warm_up() -> float:
     dough = (0.03, 2.0, 1e4, 0.3, 0.1, 0.3, 0.85, 0.02, 0.02)
     fractions = np.linspace(0.0, 1.0, 6)
     solve_press(
-        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7, math.nan
-    )
+        t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7, math.nan,
+        False, False,
+    )  # fmt: skip
     two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
     from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
 

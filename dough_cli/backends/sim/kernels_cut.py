@@ -198,14 +198,33 @@ def near(r, i0, rel, half_width, cs, sn, flat_tol):
 
 
 @_jit
-def cut(r, ds, area, rows, allow_top, cut_bottom, alpha, cs, sn, lateral, dphi, guards):
+def _surface_reach(ri, zc, plane, allow_row, cs, sn, k):
+    """DoughLog._surface_reach for boundary point k of one slice (ri, allow_row: (K,) m; zc, plane:
+    m), operation for operation; called only where sn[k] > 1e-6."""
+    n_k = cs.size
+    nxt, prv = (k + 1) % n_k, (k - 1) % n_k
+    excess = (zc + ri[k] * sn[k]) - allow_row[k]
+    d_t = ri[nxt] * cs[nxt] - ri[prv] * cs[prv]
+    d_l = allow_row[nxt] - allow_row[prv]
+    den = sn[k] * d_t - cs[k] * d_l
+    if not excess > 0.0 or den == 0.0 or not math.isfinite(d_l):
+        return plane
+    step = excess * d_t / den
+    if not (math.isfinite(step) and step >= 0.0):
+        return plane
+    return ri[k] - min(step, ri[k] - plane)
+
+
+@_jit
+def cut(r, ds, area, rows, allow_top, cut_bottom, alpha, cs, sn, lateral, dphi, guards, surface):
     """DoughLog._cut, in place on rows `rows` (p,) of r (n, K) (m), ds (n,) (m) and area (n,) (m^2).
 
     allow_top: (p, K) the height each boundary point may keep (m, rest frame; inf: uncut);
     cut_bottom: (p,) (m); alpha: (p,) axial share of each cut; cs, sn: (K,) cos and sin of the lab
     angles; lateral: (K,) |cos psi| ** LATERAL_POWER (from numpy, so its power is numpy's); dphi: the
-    angular step (rad); guards = (MAX_CUT_SHARE, MIN_RADIUS m) of physics.py. A ds of each row is
-    kept: ds *= a0 / area, so the volume is conserved to round-off."""
+    angular step (rad); guards = (MAX_CUT_SHARE, MIN_RADIUS m) of physics.py; surface: TOP_CUT is
+    "surface" (DoughLog._surface_reach, the same operations). A ds of each row is kept: ds *= a0 /
+    area, so the volume is conserved to round-off."""
     max_cut_share, min_radius = guards
     n_k = cs.size
     rn, weight = np.empty(n_k), np.empty(n_k)
@@ -221,6 +240,8 @@ def cut(r, ds, area, rows, allow_top, cut_bottom, alpha, cs, sn, lateral, dphi, 
             reach = np.inf  # how far the cut lets the radius reach at this angle
             if sn[k] > 1e-6:
                 reach = (allow_top[j, k] - zc) / sn[k]
+                if surface:
+                    reach = _surface_reach(ri, zc, reach, allow_top[j], cs, sn, k)
             elif sn[k] < -1e-6:
                 reach = (cut_bottom[j] - zc) / sn[k]
             rn[k] = min(ri[k], max(reach, min_radius))
@@ -247,4 +268,4 @@ def warm_up() -> None:
     near(r, 0, 0.0 * one, 0.01, cs, sn, 3e-4)
     rows = np.zeros(1, np.int64)
     end_stress(np.ones(2), np.ones(2), np.ones(2), rows, 0.5, 1e4, 1e3, True)
-    cut(r, np.ones(2), np.ones(2), rows, z[:1], one, one, cs, sn, cs * cs, 1.5, (0.5, 2e-5))
+    cut(r, np.ones(2), np.ones(2), rows, z[:1], one, one, cs, sn, cs * cs, 1.5, (0.5, 2e-5), True)

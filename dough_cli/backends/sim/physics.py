@@ -34,6 +34,13 @@ SETTLE_STEP = math.radians(3.0)
 # (and FLAT_TOL, LATERAL_POWER) at each call, so a study may setattr them on this module.
 MAX_CUT_SHARE = 0.5
 MIN_RADIUS = 2e-5
+# How the top cut brings a boundary point down to its allowed height L: "plane" moves it along its ray
+# to the horizontal line z = L (exact where the allowed curve is flat, as over a cut top), "surface"
+# to the allowed curve itself, one Newton step with L's slope from the neighbouring points and never
+# further than "plane". Where the dough's flank is lowered by microns, "plane" cuts a point near the
+# horizontal by microns / sin(psi): millimetres (docs/simulator.md, "Discretisation").
+TOP_CUT = "plane"
+TOP_CUTS = ("plane", "surface")
 
 
 @dataclass(frozen=True)
@@ -274,12 +281,16 @@ class DoughLog:
         `cut_bottom` (m); alpha of the cut area goes along the axis (ds grows), the rest fills the
         free sides. rows: (p,); allow_top: (p, K); cut_bottom, alpha: (p,)."""
         cs, sn = self._trig()
+        if TOP_CUT not in TOP_CUTS:
+            raise ValueError(f"physics.TOP_CUT = {TOP_CUT!r} is not one of {TOP_CUTS}")
+        surface = TOP_CUT == "surface"
         if kernels.compiled_enabled():
             f64 = kernels.f64  # the kernel writes into these: they must be the arrays themselves
             self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
             kernels_cut.cut(
                 self.r, self.ds, self._area, np.asarray(rows, np.int64), f64(allow_top), f64(cut_bottom),
                 f64(alpha), cs, sn, np.abs(cs) ** LATERAL_POWER, self.dphi, (MAX_CUT_SHARE, MIN_RADIUS),
+                surface,
             )  # fmt: skip
             self._changed()
             return
@@ -288,6 +299,8 @@ class DoughLog:
         zc = -(r * sn).min(axis=1, keepdims=True)  # centre height: the slice rests on the table
         up, down = sn > 1e-6, sn < -1e-6
         rt = np.where(up, (allow_top - zc) / np.where(up, sn, 1.0), np.inf)
+        if surface:
+            rt = self._surface_reach(r, zc, rt, allow_top, cs, sn)
         rb = np.where(down, (cut_bottom[:, None] - zc) / np.where(down, sn, -1.0), np.inf)
         rn = np.minimum(r, np.maximum(np.minimum(rt, rb), MIN_RADIUS))
         keep = np.sqrt(np.clip((1.0 - MAX_CUT_SHARE) * a0 / np.maximum(self.area(rn), 1e-15), 1.0, None))
@@ -301,6 +314,22 @@ class DoughLog:
         self.ds[rows] *= a0 / area  # exact volume conservation: A ds is unchanged
         self._area[rows] = area
         self._changed()
+
+    @staticmethod
+    def _surface_reach(r, zc, plane, allow_top, cs, sn) -> np.ndarray:
+        """TOP_CUT "surface": how far each ray may reach, (p, K) (m), so that its point lands on the
+        allowed curve L(t) rather than on the horizontal line through its own L. One Newton step along
+        the ray, dr = (z - L) / (sin psi - L' cos psi), L' the central difference of the neighbours'
+        allowed heights over their t; `plane` (today's reach) where that step is undefined (a
+        neighbour uncut: L = inf) and as its bound. r, plane, allow_top: (p, K); zc: (p, 1) (m)."""
+        t = r * cs
+        excess = (zc + r * sn) - allow_top
+        d_t = np.roll(t, -1, axis=1) - np.roll(t, 1, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            d_l = np.roll(allow_top, -1, axis=1) - np.roll(allow_top, 1, axis=1)
+            step = excess * d_t / (sn * d_t - cs * d_l)
+        newton = np.isfinite(step) & (step >= 0.0) & np.isfinite(d_l)
+        return np.where((sn > 1e-6) & (excess > 0.0) & newton, r - np.minimum(step, r - plane), plane)
 
     # ------------------------------------------------------------------ rolling
     def rolling_fraction(self, flat: float, height: float, theta: float) -> float:

@@ -1,0 +1,235 @@
+"""Does one roll's answer depend on the resolution, over many random starts? The convergence
+measurement behind docs/simulator.md, "Discretisation" (issue 14), with its sampling error.
+
+    .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--rules today,centroid,...]
+        [--angles 48] [--degs 30,15,...] [--at 7.5,3.75]
+
+SECTION is any of: substep resolution phase (default: all). Not a test: prints markdown tables.
+
+convergence_study.py's `operator` protocol sums one roll from each of 12 fixed starts, and a few deep
+presses carry most of that sum, so one roll that moves decides the figure. This study draws many
+starts instead: hand-rolled balls (seeds 1000, 1002, ...) and round logs of 50-180 mm, half of them
+with a 2-8 mm flat, each turned to a random roll angle (so a round log's answer also shows how much
+the polygon's phase matters), each rolled once with its own pre-drawn action (a fixed fraction of
+its state's range, as convergence_study draws them), with the force balance solved exactly. The
+figure of merit is the mean gain of l; two resolutions are compared start by start, and the
+interval is a 90 % bootstrap over the starts of the ratio of the two sums.
+
+The rules compared (module constants that both simulator paths read at each call):
+  today             the arc on the crest, the top cut to the horizontal line (the default)
+  centroid          the arc on the centroid of the slices under the band (contact.ARC_CENTRE)
+  centroid+surface  and the top cut onto the allowed curve (physics.TOP_CUT)
+  centroid+surface+spans  and only the dough between the band's spans pressed (contact.WRAP)
+  centroid+surface+spans+chord  and the contact chord out to the crossings (contact.CHORD)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+
+import numpy as np
+from convergence_study import action, constant, exact_balance
+from sim_study import World, table, world
+
+from dough_cli.backends.sim import contact as contact_module
+from dough_cli.backends.sim import kernels, physics
+from dough_cli.backends.sim.physics import DoughLog
+
+SECTIONS = ("substep", "resolution", "phase")
+RULES = {
+    "today": {},
+    "centroid": {(contact_module, "ARC_CENTRE"): "centroid"},
+    "centroid+surface": {(contact_module, "ARC_CENTRE"): "centroid", (physics, "TOP_CUT"): "surface"},
+    "centroid+surface+spans": {
+        (contact_module, "ARC_CENTRE"): "centroid",
+        (physics, "TOP_CUT"): "surface",
+        (contact_module, "WRAP"): "spans",
+    },
+    "centroid+surface+spans+chord": {
+        (contact_module, "ARC_CENTRE"): "centroid",
+        (physics, "TOP_CUT"): "surface",
+        (contact_module, "WRAP"): "spans",
+        (contact_module, "CHORD"): "interpolated",
+    },
+}
+DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375)
+
+
+@contextmanager
+def rule(name: str) -> Iterator[None]:
+    """The simulator with rule `name` of RULES and the exact force balance."""
+    with ExitStack() as stack:
+        stack.enter_context(exact_balance())
+        for (module, constant_name), value in RULES[name].items():
+            stack.enter_context(constant(module, constant_name, value))
+        yield
+
+
+def random_starts(w: World, dough: str, numerics: dict, n: int) -> tuple[list[DoughLog], object]:
+    """n start states that every resolution builds alike (the same draws), and the config."""
+    cfg = w.with_(numerics=numerics)
+    d = w.dough(dough)
+    rng = np.random.default_rng(777)
+    logs = []
+    for j in range(n):
+        if j % 2 == 0:
+            shape_rng = np.random.default_rng(1000 + j)
+            log = DoughLog(d, cfg.band, cfg.numerics, shape_rng, cfg.variation.initial_shape_std)
+        else:
+            length = float(rng.uniform(0.05, 0.18))
+            flat = float(rng.choice([0.0, rng.uniform(0.002, 0.008)]))
+            log = physics.cylinder_log(d, cfg.band, cfg.numerics, length, flat)
+        log.theta = float(rng.uniform(0.0, 2.0 * math.pi))
+        logs.append(log)
+    return logs, cfg
+
+
+def one_roll_gains(w: World, dough: str, numerics: dict, n: int) -> tuple[np.ndarray, float]:
+    """Gain of l (m) of one roll from each of n random starts, shape (n,), and the CPU ms per roll."""
+    logs, cfg = random_starts(w, dough, numerics, n)
+    rng = np.random.default_rng(123)
+    gains, t0 = [], time.process_time()
+    for log in logs:
+        u_ell, u_delta, alpha = rng.uniform(), rng.uniform(), 2 * int(rng.integers(2)) - 1
+        _, width, height, s_h, _ = log.local_state()
+        ell, delta = action(w, width, height, u_ell, u_delta)
+        l0 = log.length
+        log.roll(s_h, height - delta, ell, alpha, cfg.press_speed, cfg.roll_speed)
+        gains.append(log.length - l0)
+    return np.array(gains), (time.process_time() - t0) / n * 1e3
+
+
+def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000) -> str:
+    """x's sum against y's (the same starts), with a 90 % bootstrap interval over the starts."""
+    rng = np.random.default_rng(0)
+    pick = rng.integers(0, x.size, (draws, x.size))
+    boot = x[pick].sum(axis=1) / y[pick].sum(axis=1) - 1.0
+    low, high = np.percentile(boot, [5, 95]) * 100
+    return f"{(x.sum() / y.sum() - 1) * 100:+.1f} % ({low:+.1f} to {high:+.1f})"
+
+
+def substep(w: World, args) -> None:
+    print(
+        f"## One roll from {args.starts} random starts, by sub-step, {args.angles} angles"
+        " (exact force balance)\n"
+    )
+    print("Mean gain of l (mm); against half the step: the change of the sum, 90 % interval.\n")
+    for name in args.rules:
+        rows = []
+        with rule(name):
+            results = {d: [one_roll_gains(w, d, {"max_rotation_per_substep_deg": g, "n_angles": args.angles},
+                                          args.starts) for g in args.degs]
+                       for d in ("A", "C")}  # fmt: skip
+        for i, deg in enumerate(args.degs):
+            row = [f"{deg:g}"]
+            for d in ("A", "C"):
+                gains, ms = results[d][i]
+                half = paired_change(gains, results[d][i + 1][0]) if i + 1 < len(args.degs) else ""
+                row += [f"{gains.mean() * 1e3:.3f}", half, f"{ms:.0f}"]
+            rows.append(row)
+        print(f"### Rule: {name}\n")
+        table(["deg per sub-step", "A: gain (mm)", "A: against half the step", "A: CPU ms/roll",
+               "C: gain (mm)", "C: against half the step", "C: CPU ms/roll"], rows)  # fmt: skip
+
+
+def resolution(w: World, args) -> None:
+    """Angles and slices doubled at each of the steps args.at, under each rule."""
+    slices = w.sim.numerics.n_slices
+    print(f"## Angles and slices doubled, one roll from {args.starts} random starts (exact force balance)\n")
+    rows = []
+    for name in args.rules:
+        with rule(name):
+            for deg in args.at:
+                base = {"max_rotation_per_substep_deg": deg, "n_angles": args.angles}
+                for d in ("A", "C"):
+                    ref, ms = one_roll_gains(w, d, base, args.starts)
+                    row = [name, f"{deg:g}", d, f"{ref.mean() * 1e3:.3f}", f"{ms:.0f}"]
+                    for change in ({"n_angles": 2 * args.angles}, {"n_slices": 2 * slices}):
+                        row.append(
+                            paired_change(one_roll_gains(w, d, {**base, **change}, args.starts)[0], ref)
+                        )
+                    rows.append(row)
+    table(["rule", "deg per sub-step", "dough", f"gain (mm), {args.angles} angles, {slices} slices",
+           "CPU ms/roll", f"{2 * args.angles} angles", f"{2 * slices} slices"], rows)  # fmt: skip
+
+
+def phase(w: World, args) -> None:
+    """One deep roll of a round 90 mm C log (ell 60 mm, fingertips at 0.26 h, 1.875 deg per
+    sub-step) with the polygon turned by eighths of its angular step: a round log is the same log at
+    every phase, so the spread of its gain is the discretisation's. And the membrane radius along
+    the roll: how often its change flips sign from one sub-step to the next."""
+    print("## A round 90 mm C log, one roll, by the phase of the polygon (exact force balance)\n")
+    rows = []
+    for name in args.rules:
+        gains, flips, swings, radius_all, chord_all = [], [], [], [], []
+        with rule(name):
+            for eighth in range(8):
+                cfg = w.with_(numerics={"max_rotation_per_substep_deg": 1.875, "n_angles": args.angles})
+                log = physics.cylinder_log(w.dough("C"), cfg.band, cfg.numerics, 0.09)
+                log.theta = eighth / 8 * 2 * math.pi / args.angles
+                _, _, height, s_h, _ = log.local_state()
+                radii, chords = [], []
+                press = log.press
+
+                def recording(*a, _press=press, _log=log, _radii=radii, _chords=chords, **k):
+                    contact = _press(*a, **k)
+                    _radii.append(_log.band_radius)
+                    _chords.append(contact.chord.max() if contact is not None else 0.0)
+                    return contact
+
+                log.press = recording
+                l0 = log.length
+                log.roll(s_h, 0.26 * height, 0.06, 1, cfg.press_speed, cfg.roll_speed)
+                gains.append(log.length - l0)
+                change = np.diff(np.array(radii[1:]))
+                flips.append(np.mean(np.sign(change[1:]) * np.sign(change[:-1]) < 0))
+                swings.append(np.median(np.abs(change) / np.array(radii[1:-1])))
+                radius_all += radii[1:]
+                chord_all += chords[1:]
+        gains = np.array(gains) * 1e3
+        r10, r90 = np.percentile(radius_all, [10, 90]) * 1e3
+        c10, c90 = np.percentile(chord_all, [10, 90]) * 1e3
+        rows.append([name, f"{gains.min():.2f} to {gains.max():.2f}", f"{gains.mean():.2f}",
+                     f"{np.mean(flips) * 100:.0f} %", f"{np.mean(swings) * 100:.1f} %",
+                     f"{r10:.1f} to {r90:.1f}", f"{c10:.1f} to {c90:.1f}"])  # fmt: skip
+    print(f"(The log is {2 * math.sqrt(w.dough('C').volume_m3 / (math.pi * 0.09)) * 1e3:.1f} mm across.)\n")
+    table(["rule", "gain of l over 8 phases (mm)", "mean (mm)", "sub-steps whose change of R flips sign",
+           "median change of R per sub-step", "R, 10th to 90th percentile (mm)",
+           "widest contact chord, 10th to 90th percentile (mm)"], rows)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
+    parser.add_argument("--starts", type=int, default=64, help="random starts per dough (default 64)")
+    parser.add_argument("--rules", default=",".join(RULES), help=f"comma-separated, of {', '.join(RULES)}")
+    parser.add_argument("--angles", type=int, default=48, help="polar angles of a section (default 48)")
+    parser.add_argument(
+        "--degs", default=",".join(f"{d:g}" for d in DEGS), help="sub-steps (deg) for `substep`"
+    )
+    parser.add_argument(
+        "--at", default="7.5,3.75", help="sub-steps (deg) for `resolution` (default 7.5,3.75)"
+    )
+    args = parser.parse_args(argv)
+    args.degs = [float(x) for x in args.degs.split(",")]
+    args.rules = args.rules.split(",")
+    args.at = [float(x) for x in args.at.split(",")]
+    unknown = (set(args.sections) - set(SECTIONS)) | (set(args.rules) - set(RULES))
+    if unknown:
+        parser.error(f"unknown section(s) or rule(s) {sorted(unknown)}")
+    w = world()
+    kernels.warm_up()  # loaded before the clock starts, so the first CPU ms/roll is a roll's
+    for name in args.sections or SECTIONS:
+        t0 = time.perf_counter()
+        {"substep": substep, "resolution": resolution, "phase": phase}[name](w, args)
+        print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
