@@ -16,11 +16,13 @@ figure of merit is the mean gain of l; two resolutions are compared start by sta
 interval is a 90 % bootstrap over the starts of the ratio of the two sums.
 
 The rules compared (module constants that both simulator paths read at each call):
-  today             the arc on the crest, the top cut to the horizontal line (the default)
+  today             the arc on the crest, the top cut to the horizontal line, the band's arc
+                    reaching the whole section, the chord between vertices (the defaults)
   centroid          the arc on the centroid of the slices under the band (contact.ARC_CENTRE)
   centroid+surface  and the top cut onto the allowed curve (physics.TOP_CUT)
-  centroid+surface+spans  and only the dough between the band's spans pressed (contact.WRAP)
-  centroid+surface+spans+chord  and the contact chord out to the crossings (contact.CHORD)
+  centroid+surface+profile  and the band its arc between its spans' departure points and the
+                    straight spans beyond, pressing the dough above either (contact.WRAP)
+  centroid+surface+profile+chord  and the contact chord out to the crossings (contact.CHORD)
 """
 
 from __future__ import annotations
@@ -45,15 +47,15 @@ RULES = {
     "today": {},
     "centroid": {(contact_module, "ARC_CENTRE"): "centroid"},
     "centroid+surface": {(contact_module, "ARC_CENTRE"): "centroid", (physics, "TOP_CUT"): "surface"},
-    "centroid+surface+spans": {
+    "centroid+surface+profile": {
         (contact_module, "ARC_CENTRE"): "centroid",
         (physics, "TOP_CUT"): "surface",
-        (contact_module, "WRAP"): "spans",
+        (contact_module, "WRAP"): "profile",
     },
-    "centroid+surface+spans+chord": {
+    "centroid+surface+profile+chord": {
         (contact_module, "ARC_CENTRE"): "centroid",
         (physics, "TOP_CUT"): "surface",
-        (contact_module, "WRAP"): "spans",
+        (contact_module, "WRAP"): "profile",
         (contact_module, "CHORD"): "interpolated",
     },
 }

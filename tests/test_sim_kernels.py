@@ -320,27 +320,36 @@ def test_an_unknown_wrap_is_refused(shapes, monkeypatch):
 
 
 @pytest.mark.parametrize("path", ["numpy", "compiled"])
-def test_a_tight_arc_on_a_thin_log_presses_only_between_the_spans(monkeypatch, path):
+def test_a_tight_arc_on_a_thin_log_presses_the_band_as_it_lies(monkeypatch, path):
     """A membrane radius under the log's half-width: WRAP "section" counts the log's whole width as
-    under the band (beyond R its arc is a wall, and the dough there is met at its own curvature),
-    "spans" only the part between the points where the band's spans leave the dough, and nothing
-    outside it is cut."""
+    under the band (beyond R its arc is a wall, and the dough there is met at its own curvature);
+    "profile" presses only the dough above the band as it lies, its arc and then its straight spans
+    from where they leave the dough to the fingertips."""
     log = cylinder_log(dough("C"), SIM.band, SIM.numerics, 0.09)
     _, width, h, s_h, _ = log.local_state()
     chords = {}
-    for wrap in ("section", "spans"):
+    for wrap in ("section", "profile"):
         monkeypatch.setattr(contact_module, "WRAP", wrap)
         log.band_radius = 0.3 * width  # under the half-width
         idx, rel, t, z = press_inputs(log, s_h)
         with kernels.kernel_path(path):
-            contact = solve_contact(log, idx, rel, t, z, 0.3 * h, 0.06, 0.05)
-        chords[wrap] = contact.chord.max()
-        if wrap == "spans":
-            cut = np.isfinite(contact.allow_top)
-            assert cut.any() and not cut.all()
-            assert np.abs(t[cut]).max() < 0.5 * chords["section"]
+            chords[wrap] = solve_contact(log, idx, rel, t, z, 0.3 * h, 0.06, 0.05).chord.max()
     assert chords["section"] == pytest.approx(width, rel=0.02)  # the whole width
-    assert chords["spans"] < 0.8 * width
+    assert chords["profile"] < 0.9 * width
+
+
+@pytest.mark.parametrize("wrap", ["section", "profile"])
+def test_a_shallow_wide_press_on_a_ball_meets_the_dough(monkeypatch, wrap):
+    """Palpation's press: fingertips 30 mm out, 1 mm below the crest of a fresh ball. The band's
+    spans leave the dough next to the crest, and the dough above them still pushes back: the
+    contact is millimetres wide and carries the band (a band that pressed only between the
+    departure points met nothing here and read no stiffness)."""
+    monkeypatch.setattr(contact_module, "WRAP", wrap)
+    log = DoughLog(dough("C"), SIM.band, SIM.numerics, np.random.default_rng(3), 0.03)
+    _, _, h, s_h, _ = log.local_state()
+    contact = log.press(s_h, h - 1e-3, 0.06, 0.1, iterations=3)
+    assert contact.chord.max() > 5e-3
+    assert contact.force > 0.1
 
 
 def polygon_width(t: np.ndarray, z: np.ndarray, height: float) -> float:
@@ -467,7 +476,7 @@ GUARDS = [
     (contact_module, "PLASTIC_MIN", 1e-3, True, 0.4, 0.07, 0.02),
     (contact_module, "ARC_CENTRE", "centroid", True, 0.4, 0.07, 0.02),  # the arc on the centroid
     (physics_module, "TOP_CUT", "surface", True, 0.4, 0.07, 0.02),  # the cut onto the allowed curve
-    (contact_module, "WRAP", "spans", True, 0.4, 0.07, 0.003),  # only the dough between the spans
+    (contact_module, "WRAP", "profile", True, 0.4, 0.07, 0.003),  # the band as it lies: arc and spans
     (contact_module, "CHORD", "interpolated", True, 0.4, 0.07, 0.02),  # the chord to the crossings
     (band_module, "WALL_SLOPE", 1.0, True, 0.4, 0.07, 0.003),
     (band_module, "WALL_SLOPE", 1e4, False, 0.4, 0.07, 0.003),  # a steeper wall: no dough stood above it

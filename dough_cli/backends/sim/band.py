@@ -32,7 +32,9 @@ class BandState:
     force: vertical force on the dough T (sin theta_l + sin theta_r) (N). tension: T (N).
     theta: mean angle of the two straight spans above horizontal (rad). length: band length (m).
     t_left, t_right: lateral offsets (m) of the points where the left and right spans leave the
-    dough: the band wraps the dough between them.
+    dough (a span that rises to no dough lies flat: at its fingertip): the band is on the dough
+    between them. z_left, z_right: the heights there (m); slope_left, slope_right: the spans'
+    slopes (rise over run, >= 0): beyond those points the band is the straight span.
     """
 
     force: np.ndarray
@@ -41,6 +43,10 @@ class BandState:
     length: np.ndarray
     t_left: np.ndarray
     t_right: np.ndarray
+    z_left: np.ndarray
+    z_right: np.ndarray
+    slope_left: np.ndarray
+    slope_right: np.ndarray
 
 
 def arc_drop(tt: np.ndarray, radius: float) -> np.ndarray:
@@ -72,6 +78,7 @@ class BandSpans:
         rest_length: float,
     ) -> None:
         half = ell / 2.0
+        self._half = half
         self._zz = zz.reshape(-1)
         self._arc = arc.reshape(-1)
         self._t = tt.reshape(-1)
@@ -94,7 +101,12 @@ class BandSpans:
         tension = self._stiffness * np.maximum(length - self._rest_length, 0.0)
         theta = 0.5 * (np.arctan(slope_r) + np.arctan(slope_l))
         force = tension * (slope_r / secant_r + slope_l / secant_l)
-        return BandState(force, tension, theta, length, t_l, t_r)
+        # A span that rises to no dough lies flat from its fingertip: it leaves the dough there.
+        leave_l = np.where(slope_l > 0.0, t_l, -self._half)
+        leave_r = np.where(slope_r > 0.0, t_r, self._half)
+        z_l = np.where(slope_l > 0.0, np.minimum(self._zz[jl], apex - self._arc[jl]), self._z_f)
+        z_r = np.where(slope_r > 0.0, np.minimum(self._zz[jr], apex - self._arc[jr]), self._z_f)
+        return BandState(force, tension, theta, length, leave_l, leave_r, z_l, z_r, slope_l, slope_r)
 
 
 def band_over(

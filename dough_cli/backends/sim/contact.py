@@ -19,7 +19,7 @@ BALANCE_TOL (2 %) apart. R uses the tension and mean
 pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next value.
 
 Four rules are module constants that the convergence study switches, each on both paths: where the
-arc is centred (ARC_CENTRE), which dough the band can press (WRAP), how a slice's chord is measured
+arc is centred (ARC_CENTRE), which dough the band presses (WRAP), how a slice's chord is measured
 (CHORD), and, in physics.py, how the cut meets the allowed height (TOP_CUT). The defaults are the
 original rules; the others make the answer converge in the resolution (docs/simulator.md,
 "Discretisation").
@@ -58,13 +58,13 @@ PLASTIC_MIN = 1e-7  # a slice yields where its plastic indentation exceeds this 
 # the convergence study compares the two (docs/simulator.md, "Discretisation").
 ARC_CENTRE = "crest"
 ARC_CENTRES = ("crest", "centroid")
-# Which boundary points the band can press: "section", every point above the fingertips (the
-# default), or "spans", only those between the points where its two straight spans leave the dough.
-# Where the membrane radius is under the section's half-width, "section" counts the whole width as
-# under the band (its arc is a wall beyond R, and flatter dough is met at its own curvature), so the
-# contact and the radius flip between sub-steps (docs/simulator.md, "Discretisation").
+# What the band presses: "section", the dough above its arc wherever that is (the default; beyond the
+# membrane radius the arc is a wall and flatter dough is met at its own curvature, so where R is under
+# the section's half-width the whole width counts and the contact flips between sub-steps), or
+# "profile", the dough above the band as it lies: its arc between the points where its two straight
+# spans leave the dough, and those spans beyond them (docs/simulator.md, "Discretisation").
 WRAP = "section"
-WRAPS = ("section", "spans")
+WRAPS = ("section", "profile")
 # How wide a slice's contact chord is: "vertices", the lateral extent of its boundary points above
 # the arc (the default: it steps by a whole angular step as the apex moves), or "interpolated",
 # out to where the cut top crosses the arc along each boundary edge (docs/simulator.md).
@@ -125,6 +125,7 @@ class _Resistance:
         # adjacent: (K,) whether column k and the next (cyclically) are neighbouring angles; None
         # keeps the chord at the vertices (CHORD "vertices").
         self._adjacent = adjacent
+        self._zz = np.ascontiguousarray(zz.T)  # (K, m)
         top = zz + arc
         self._top_max = top.max(axis=1)
         self._top = np.ascontiguousarray(top.T)  # (K, m)
@@ -136,23 +137,36 @@ class _Resistance:
         self._mu = 0.5 * (mat.table_friction + band.friction)
         self._band_width = band.width
 
-    def __call__(self, apex: np.ndarray, wrap: tuple[np.ndarray, np.ndarray] | None = None):
+    def __call__(self, apex: np.ndarray, spans=None):
         """Resistance (N) per candidate apex, shape (c,), and per-slice details, shapes (c, m).
-        wrap: (t_left, t_right) per candidate, (c,) each (m): only the points between them count
-        (WRAP "spans"); None: every point."""
+        spans: the band's BandState for the candidates (WRAP "profile": beyond its departure
+        points the band is its straight spans); None: the dough above the arc everywhere."""
+        if spans is not None:
+            return self._profile(apex, spans)
         inside = self._top[:, None, :] > apex[None, :, None]  # (K, c, m)
-        if wrap is None:
-            e = np.maximum(self._top_max[None, :] - apex[:, None], 0.0)
-        else:
-            t = self._t[:, 0, :][:, None, :]  # (K, 1, m)
-            under = (t >= wrap[0][None, :, None]) & (t <= wrap[1][None, :, None])  # (K, c, m)
-            inside &= under
-            top_in = np.where(under, self._top[:, None, :], -np.inf).max(axis=0)
-            e = np.maximum(top_in - apex[:, None], 0.0)
+        e = np.maximum(self._top_max[None, :] - apex[:, None], 0.0)
+        return self._loads(apex, e, inside, self._top[:, None, :])
+
+    def _profile(self, apex: np.ndarray, spans):
+        """WRAP "profile": the cut top of each point against the band's own profile, the arc between
+        the spans' departure points and the straight spans beyond: top - apex = zz - band(t)."""
+        t = self._t  # (K, 1, m)
+        c = (slice(None), None)  # a candidate's values against (K, c, m)
+        span_r = spans.z_right[c] - spans.slope_right[c] * (t - spans.t_right[c])
+        span_l = spans.z_left[c] - spans.slope_left[c] * (spans.t_left[c] - t)
+        top = self._top[:, None, :]
+        top = np.where(t > spans.t_right[c], self._zz[:, None, :] + (apex[c] - span_r), top)
+        top = np.where(t < spans.t_left[c], self._zz[:, None, :] + (apex[c] - span_l), top)
+        e = np.maximum(top.max(axis=0) - apex[:, None], 0.0)
+        return self._loads(apex, e, top > apex[None, :, None], top)
+
+    def _loads(self, apex, e, inside, top):
+        """The rest of __call__ from the indentation e (c, m), the points under the band inside
+        (K, c, m) and the cut-top heights top ((K, 1, m) or (K, c, m))."""
         t_hi = np.where(inside, self._t, -np.inf).max(axis=0)
         t_lo = np.where(inside, self._t, np.inf).min(axis=0)
         if self._adjacent is not None:
-            t_hi, t_lo = self._crossings(apex, inside, t_hi, t_lo, wrap)
+            t_hi, t_lo = self._crossings(apex, inside, t_hi, t_lo, top)
         chord = np.where(e > 0.0, t_hi - t_lo, 0.0)
         rate = np.maximum(e - self._e_y, 0.0) / self._height_dt
         pressure = self._contact_factor * self._log.flow_stress(rate)
@@ -161,22 +175,19 @@ class _Resistance:
         q = pressure * chord * np.minimum(1.0, e / self._e_y)
         return q @ self._ds, e, chord, squeezed, pressure
 
-    def _crossings(self, apex, inside, t_hi, t_lo, wrap):
+    def _crossings(self, apex, inside, t_hi, t_lo, top):
         """CHORD "interpolated": t_hi, t_lo (c, m) widened to where the cut top crosses the apex
-        height along each edge between a point under the arc and its neighbour that is not (linear
-        along the edge; at the wrap's end where the band's spans leave the dough first)."""
-        top, t = self._top[:, None, :], self._t  # (K, 1, m) each
+        height along each edge between a point under the band and its neighbour that is not (linear
+        along the edge)."""
+        t = self._t  # (K, 1, m); top: (K, 1, m) or (K, c, m)
         top_next, t_next = np.roll(top, -1, axis=0), np.roll(t, -1, axis=0)
         inside_next = np.roll(inside, -1, axis=0)
         ends = self._adjacent[:, None, None] & (inside != inside_next)  # (K, c, m)
         top_in, top_out = np.where(inside, top, top_next), np.where(inside, top_next, top)
         t_in, t_out = np.where(inside, t, t_next), np.where(inside, t_next, t)
-        below = top_out <= apex[None, :, None]  # else the neighbour is out only beyond the wrap
         with np.errstate(invalid="ignore", divide="ignore"):
-            share = np.where(below, (top_in - apex[None, :, None]) / (top_in - top_out), 1.0)
+            share = (top_in - apex[None, :, None]) / (top_in - top_out)
         cross = t_in + share * (t_out - t_in)
-        if wrap is not None:
-            cross = np.minimum(np.maximum(cross, wrap[0][None, :, None]), wrap[1][None, :, None])
         t_hi = np.maximum(t_hi, np.where(ends, cross, -np.inf).max(axis=0))
         t_lo = np.minimum(t_lo, np.where(ends, cross, np.inf).min(axis=0))
         return t_hi, t_lo
@@ -257,7 +268,7 @@ def _solve_compiled(
              band_geom.MIN_SPAN, band_geom.WALL_SLOPE),
             (mat.yield_strain, mat.contact_factor, sigma_f, mat.static_fraction, mat.rate_ref,
              mat.flow_index, mu, band.width, MIN_SQUEEZE),
-            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN, centre, WRAP == "spans", CHORD == "interpolated",
+            (BALANCE_TOL, BALANCE_STEPS), PLASTIC_MIN, centre, WRAPS.index(WRAP), CHORD == "interpolated",
         )
     )  # fmt: skip
     if not found:
@@ -307,11 +318,9 @@ def _solve_numpy(
     spans = BandSpans(arc, tt, zz, z_f, ell, band.stiffness_n_per_m, band.rest_length)
     resistance = _Resistance(log, arc, tt, zz, edge, height, e_y, ds, dt, _adjacent(cols, z.shape[1]))
 
-    wrapped = WRAP == "spans"
-
     def balance(apex: np.ndarray):
         state = spans(apex)
-        loads = resistance(apex, (state.t_left, state.t_right) if wrapped else None)
+        loads = resistance(apex, spans=state if WRAP == "profile" else None)
         return state.force - loads[0], state, loads
 
     apexes = lo + (z_top - lo) * np.linspace(0.0, 1.0, N_CANDIDATES)
@@ -352,9 +361,12 @@ def _solve_numpy(
     next_radius, settled = _radius_update(tension, band.width, mean_p, radius, cap)
     allow = np.full(z.shape, np.inf)
     allow[:, cols] = (apex - arc + edge[:, None]) + (e_y + e_p / 2.0)[:, None]
-    if wrapped:  # the band does not touch the dough beyond its spans' departure points
-        under = (tt >= state.t_left[0]) & (tt <= state.t_right[0])
-        allow[:, cols] = np.where(under, allow[:, cols], np.inf)
+    if WRAP == "profile":  # beyond the spans' departure points the band is the straight spans
+        keep = (edge + e_y + e_p / 2.0)[:, None]
+        span_r = state.z_right[0] - state.slope_right[0] * (tt - state.t_right[0])
+        span_l = state.z_left[0] - state.slope_left[0] * (state.t_left[0] - tt)
+        allow[:, cols] = np.where(tt > state.t_right[0], span_r + keep, allow[:, cols])
+        allow[:, cols] = np.where(tt < state.t_left[0], span_l + keep, allow[:, cols])
     return Contact(
         force=float(state.force[0]),
         apex=apex,

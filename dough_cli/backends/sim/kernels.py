@@ -110,13 +110,14 @@ def _first_max(a, b):
 
 
 @_jit
-def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l):
-    """BandSpans.__call__ for one apex height (m): returns (force N, tension N, theta rad).
+def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half):
+    """BandSpans.__call__ for one apex height (m): returns (force N, tension N, theta rad, leave).
 
     spans = (zz, arc, tt, run_r, run_l): the press's points flattened in row-major order, as
     BandSpans holds them, each (n,) (m). grad_r, grad_l: (n,) scratch for the elevation seen from
     each fingertip. Computing them in a loop of their own lets LLVM vectorise its divisions. Also
-    returns the lateral offsets (m) where the left and right spans leave the dough."""
+    returns where the spans leave the dough: (t_left, t_right, z_left, z_right, slope_left,
+    slope_right), m and rise over run (BandState's fields); half: ell / 2."""
     zz, arc, tt, run_r, run_l = spans
     for p in range(zz.size):
         rise = min(zz[p], apex - arc[p]) - z_f  # the dough's top under the band
@@ -127,75 +128,90 @@ def _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l):
     length = run_r[jr] * secant_r + run_l[jl] * secant_l + max(tt[jr] - tt[jl], 0.0)
     tension = stiffness * max(length - rest_length, 0.0)
     theta = 0.5 * (math.atan(slope_r) + math.atan(slope_l))
-    return tension * (slope_r / secant_r + slope_l / secant_l), tension, theta, tt[jl], tt[jr]
+    # where each span leaves the dough (BandSpans: a span that rises to no dough, at its fingertip)
+    leave_l = tt[jl] if slope_l > 0.0 else -half
+    leave_r = tt[jr] if slope_r > 0.0 else half
+    z_l = min(zz[jl], apex - arc[jl]) if slope_l > 0.0 else z_f
+    z_r = min(zz[jr], apex - arc[jr]) if slope_r > 0.0 else z_f
+    force = tension * (slope_r / secant_r + slope_l / secant_l)
+    return force, tension, theta, (leave_l, leave_r, z_l, z_r, slope_l, slope_r)
 
 
 @_jit
-def _wrapped_extent(top, tt, i, apex, t_left, t_right):
-    """Slice i's highest cut-top height among the points between t_left and t_right (m; -inf where
-    none is), and the lateral extent (hi, lo) of those above the apex (m): contact.WRAP "spans"."""
-    best, t_hi, t_lo = -np.inf, -np.inf, np.inf
-    for k in range(top.shape[1]):
-        if t_left <= tt[i, k] <= t_right:
-            best = max(best, top[i, k])
-            if top[i, k] > apex:
-                t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
-    return best, t_hi, t_lo
+def _profile_top(top, zz, tt, apex, spans, eff, eff_max):
+    """_Resistance._profile: fills eff (m, c) with each point's cut top against the band's profile
+    (the arc between the spans' departure points, the straight spans beyond) and eff_max (m,) with
+    each row's highest. spans: _band_force's (t_left, t_right, z_left, z_right, slope_left,
+    slope_right)."""
+    t_l, t_r, z_l, z_r, s_l, s_r = spans
+    for i in range(top.shape[0]):
+        best = -np.inf
+        for c in range(top.shape[1]):
+            t = tt[i, c]
+            if t > t_r:
+                v = zz[i, c] + (apex - (z_r - s_r * (t - t_r)))
+            elif t < t_l:
+                v = zz[i, c] + (apex - (z_l - s_l * (t_l - t)))
+            else:
+                v = top[i, c]
+            eff[i, c] = v
+            best = max(best, v)
+        eff_max[i] = best
 
 
 @_jit
-def _crossing_extent(top, tt, i, apex, adjacent, wrap, t_left, t_right, t_hi, t_lo):
+def _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo):
     """_Resistance._crossings for slice i: (t_hi, t_lo) widened to where the cut top crosses the
-    apex height along each edge between a point under the arc and a neighbour that is not (m)."""
+    apex height along each edge between a point under the band and a neighbour that is not (m)."""
     nc = top.shape[1]
     for c in range(nc):
         if not adjacent[c]:
             continue
         c2 = c + 1 if c + 1 < nc else 0
-        in1 = top[i, c] > apex and (not wrap or t_left <= tt[i, c] <= t_right)
-        in2 = top[i, c2] > apex and (not wrap or t_left <= tt[i, c2] <= t_right)
+        in1, in2 = top[i, c] > apex, top[i, c2] > apex
         if in1 == in2:
             continue
         top_in, top_out = (top[i, c], top[i, c2]) if in1 else (top[i, c2], top[i, c])
         t_in, t_out = (tt[i, c], tt[i, c2]) if in1 else (tt[i, c2], tt[i, c])
-        share = (top_in - apex) / (top_in - top_out) if top_out <= apex else 1.0
-        cross = t_in + share * (t_out - t_in)
-        if wrap:
-            cross = min(max(cross, t_left), t_right)
+        cross = t_in + (top_in - apex) / (top_in - top_out) * (t_out - t_in)
         t_hi, t_lo = max(t_hi, cross), min(t_lo, cross)
     return t_hi, t_lo
 
 
 @_jit
-def _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent):
+def _resist(apex, leave, wrap, slices, profiled, zz, dough, out, adjacent):
+    """The dough's push-back at one apex height (N) for contact.WRAP's code wrap (0 section,
+    1 profile), given _band_force's departure points `leave`."""
+    if wrap == 1:
+        _profile_top(slices[0], zz, slices[1], apex, leave, profiled[0], profiled[2])
+        return _dough_force(apex, profiled, dough, out, adjacent)
+    return _dough_force(apex, slices, dough, out, adjacent)
+
+
+@_jit
+def _dough_force(apex, slices, dough, out, adjacent):
     """_Resistance.__call__ for one apex height (m): the push-back (N). Fills out = (e, chord,
     squeezed, pressure), shapes (m,): indentation, chord, squeezed layer (m), pressure (Pa).
 
     slices = (top, tt, top_max, edge, e_y, height_dt, floor, ds): top, tt (m, c) cut-top heights and
     lateral offsets (m), the rest (m,) (m; height_dt m s). dough: the material tuple of `solve_press`.
-    wrap: only the points between t_left and t_right (m) count (contact.WRAP "spans"). adjacent:
-    (c,) whether each column and the next are neighbouring angles, empty for contact.CHORD
-    "vertices" (else the chord is interpolated to the crossings)."""
+    adjacent: (c,) whether each column and the next are neighbouring angles, empty for
+    contact.CHORD "vertices" (else the chord is interpolated to the crossings)."""
     top, tt, top_max, edge, e_y, height_dt, floor, ds = slices
     e, chord, squeezed, pressure = out
     _, contact_factor, sigma_f, static_fraction, rate_ref, flow_index, mu, band_width, _ = dough
     s0 = static_fraction * sigma_f
     total = 0.0
     for i in range(top.shape[0]):
-        if wrap:
-            best, t_hi, t_lo = _wrapped_extent(top, tt, i, apex, t_left, t_right)
-            e_i = max(best - apex, 0.0)
-        else:
-            e_i = max(top_max[i] - apex, 0.0)
-            t_hi, t_lo = -np.inf, np.inf
-            if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
-                for k in range(top.shape[1]):
-                    if top[i, k] > apex:
-                        t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
+        e_i = max(top_max[i] - apex, 0.0)
         c_i = 0.0
-        if e_i > 0.0:
+        if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
+            t_hi, t_lo = -np.inf, np.inf
+            for k in range(top.shape[1]):
+                if top[i, k] > apex:
+                    t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
             if adjacent.size > 0:
-                t_hi, t_lo = _crossing_extent(top, tt, i, apex, adjacent, wrap, t_left, t_right, t_hi, t_lo)
+                t_hi, t_lo = _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo)
             c_i = t_hi - t_lo
         rate = max(e_i - e_y[i], 0.0) / height_dt[i]
         # DoughLog.flow_stress (Herschel-Bulkley), written out: sigma_f = sigma_y * flow_scale. At
@@ -241,7 +257,8 @@ def solve_press(
     steps until the gap is under that share of the band force, at most that many steps; plastic_min:
     contact.PLASTIC_MIN (m), the least plastic indentation that counts a slice as yielding; centre:
     the lateral t (m) the arc is centred on, NaN for the highest point (contact.arc_centre); wrap:
-    contact.WRAP is "spans" (only the points between the spans' departure points count); chord:
+    contact.WRAP as 0 "section" or 1 "profile" (beyond the points where the spans leave the dough
+    the band is those spans); chord:
     contact.CHORD is "interpolated" (the chord out to the crossings along the edges). The
     guards (band.MIN_SPAN, band.WALL_SLOPE, contact.MIN_SQUEEZE, the balance's tolerance and steps,
     PLASTIC_MIN, the radius capped at contact.RADIUS_CAP) are arguments, read from their modules at
@@ -305,6 +322,8 @@ def solve_press(
     spans = (zz.reshape(n), arc.reshape(n), tt.reshape(n), run_r.reshape(n), run_l.reshape(n))
     grad_r, grad_l = np.empty(n), np.empty(n)
     slices = (top, tt, top_max, edge, e_y, height_dt, floor, ds)
+    eff, eff_max = np.empty((m, nc) if wrap == 1 else (0, 0)), np.empty(m if wrap == 1 else 0)
+    profiled = (eff, tt, eff_max, edge, e_y, height_dt, floor, ds)
     e, chord, squeezed, pressure = out = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
 
     # Bracket the balance: the gap F_band - F_dough rises with the apex height, so the first
@@ -312,8 +331,8 @@ def solve_press(
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
     for c in range(fractions.size):
         a = lo + (z_top - lo) * fractions[c]
-        force, _, _, t_left, t_right = _band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l)
-        g = force - _dough_force(a, slices, dough, out, wrap, t_left, t_right, adjacent)
+        force, _, _, leave = _band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+        g = force - _resist(a, leave, wrap, slices, profiled, zz, dough, out, adjacent)
         if g > 0.0:
             j, a1, g1 = c, a, g
             break
@@ -323,10 +342,8 @@ def solve_press(
     apex = lo + (z_top - lo) * fractions[0]
     if j > 0:
         apex = a0 - g0 * (a1 - a0) / (g1 - g0)
-    force, tension, theta, t_left, t_right = _band_force(
-        apex, spans, z_f, stiffness, rest_length, grad_r, grad_l
-    )
-    g = force - _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent)
+    force, tension, theta, leave = _band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+    g = force - _resist(apex, leave, wrap, slices, profiled, zz, dough, out, adjacent)
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
     steps = 0
@@ -348,10 +365,10 @@ def solve_press(
         if other_g == g:
             break
         apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
-        force, tension, theta, t_left, t_right = _band_force(
-            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l
+        force, tension, theta, leave = _band_force(
+            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
         )
-        g = force - _dough_force(apex, slices, dough, out, wrap, t_left, t_right, adjacent)
+        g = force - _resist(apex, leave, wrap, slices, profiled, zz, dough, out, adjacent)
 
     cut_bottom, allow = np.empty(m), np.full((m, n_k), np.inf)
     area, loaded, length, n_plastic = 0.0, 0.0, 0.0, 0
@@ -366,8 +383,14 @@ def solve_press(
         if e_p > plastic_min:
             plastic[n_plastic] = i
             n_plastic += 1
+        t_l, t_r, z_l, z_r, s_l, s_r = leave
         for c in range(nc):
-            if not wrap or t_left <= tt[i, c] <= t_right:  # beyond the spans the band is not on it
+            t_ic = tt[i, c]
+            if wrap == 1 and t_ic > t_r:  # beyond the spans' departure points the band is a span
+                allow[i, cols[c]] = (z_r - s_r * (t_ic - t_r)) + ((edge[i] + e_y[i]) + e_p / 2.0)
+            elif wrap == 1 and t_ic < t_l:
+                allow[i, cols[c]] = (z_l - s_l * (t_l - t_ic)) + ((edge[i] + e_y[i]) + e_p / 2.0)
+            else:
                 allow[i, cols[c]] = (apex - arc[i, c] + edge[i]) + (e_y[i] + e_p / 2.0)
     mean_p = loaded / area if area > 0 else 0.0
     return (
@@ -419,7 +442,7 @@ def warm_up() -> float:
     fractions = np.linspace(0.0, 1.0, 6)
     solve_press(
         t, z, 0.0 * one, 0.01 * one, 0.0, 0.05, 0.1, 0.01, fractions, band, dough, (0.02, 1), 1e-7, math.nan,
-        False, False,
+        0, False,
     )  # fmt: skip
     two_end_share(0.01, one, one, one, np.ones((2, 1)), 0.5, 0.5 * one)
     from . import kernels_cut  # here, not at the top: kernels_cut imports _jit from this module
