@@ -84,10 +84,15 @@ def test_frames_from_a_bag_are_the_frames_the_simulator_rendered(rs, tmp_path, s
 def test_the_filter_chain_runs_on_every_frame(rs, tmp_path, sim_frames):
     from dough_cli.backends.hardware.camera import RealSenseCamera
 
-    bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames])
+    # The last frame is written four times more: the playback runs in real time from the pipeline's
+    # start until set_real_time(False) takes hold, and a frame or two played in that gap are lost
+    # on a loaded machine (HARDWARE.md: 21 of 60 came back without it). With three frames and three
+    # needed per observation, a lost one left the capture waiting (it failed so twice in CI). Either
+    # way the third frame captured is the last of the ball's frames.
+    bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames] + [sim_frames[2].depth] * 4)
     threshold = {"threshold_min": 0.1, "threshold_max": 0.56, "spatial": False, "temporal": False}
     # The whole filter chain on 640 x 480 frames can take longer than the other tests' 0.3 s between
-    # two frames on a loaded 2-core machine (it failed so once in CI): this test is not about timeouts.
+    # two frames on a loaded 2-core machine: this test is not about timeouts.
     slow = {"frame_timeout": 5.0}
     camera = RealSenseCamera(camera_cfg(bag, frames_per_observation=3, filters=threshold, **slow))
     try:
