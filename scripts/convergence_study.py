@@ -273,9 +273,14 @@ def start_states(w: World, dough: str, numerics: dict) -> tuple[list[DoughLog], 
 
 
 def one_roll_gains(w: World, dough: str, numerics: dict) -> tuple[np.ndarray, float]:
-    """Gain of l (m) of one roll from each start state, shape (12,), and the CPU ms per roll. The
-    actions are drawn from one seed, as fractions of each state's range (as in `lengthening`)."""
-    logs, cfg = start_states(w, dough, numerics)
+    """Gain of l (m) of one roll from each start state, shape (12,), and the CPU ms per roll."""
+    return roll_each(w, *start_states(w, dough, numerics))
+
+
+def roll_each(w: World, logs: list[DoughLog], cfg) -> tuple[np.ndarray, float]:
+    """One roll of each log at its highest point: the gains of l (m), shape (len(logs),), and the
+    CPU ms per roll. The actions are drawn from one seed, as fractions of each state's range (as in
+    `lengthening`), so every resolution rolls each start alike."""
     rng = np.random.default_rng(123)
     gains, t0 = [], time.process_time()
     for log in logs:

@@ -35,7 +35,7 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 
 import numpy as np
-from convergence_study import action, constant, exact_balance
+from convergence_study import constant, exact_balance, roll_each
 from sim_study import World, table, world
 
 from dough_cli.backends.sim import contact as contact_module
@@ -93,17 +93,7 @@ def random_starts(w: World, dough: str, numerics: dict, n: int) -> tuple[list[Do
 
 def one_roll_gains(w: World, dough: str, numerics: dict, n: int) -> tuple[np.ndarray, float]:
     """Gain of l (m) of one roll from each of n random starts, shape (n,), and the CPU ms per roll."""
-    logs, cfg = random_starts(w, dough, numerics, n)
-    rng = np.random.default_rng(123)
-    gains, t0 = [], time.process_time()
-    for log in logs:
-        u_ell, u_delta, alpha = rng.uniform(), rng.uniform(), 2 * int(rng.integers(2)) - 1
-        _, width, height, s_h, _ = log.local_state()
-        ell, delta = action(w, width, height, u_ell, u_delta)
-        l0 = log.length
-        log.roll(s_h, height - delta, ell, alpha, cfg.press_speed, cfg.roll_speed)
-        gains.append(log.length - l0)
-    return np.array(gains), (time.process_time() - t0) / n * 1e3
+    return roll_each(w, *random_starts(w, dough, numerics, n))
 
 
 def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000) -> str:

@@ -48,6 +48,13 @@ class BandState:
     slope_left: np.ndarray
     slope_right: np.ndarray
 
+    def spans_at(self, t: np.ndarray, pick) -> tuple[np.ndarray, np.ndarray]:
+        """Heights (m) of the left and right straight spans at lateral offsets t (m), for the
+        candidates `pick` selects (an index, or a slice that broadcasts them against t)."""
+        left = self.z_left[pick] - self.slope_left[pick] * (self.t_left[pick] - t)
+        right = self.z_right[pick] - self.slope_right[pick] * (t - self.t_right[pick])
+        return left, right
+
 
 def arc_drop(tt: np.ndarray, radius: float) -> np.ndarray:
     """Depth of an arc of `radius` below its apex at lateral offsets tt (m, any shape). Beyond the

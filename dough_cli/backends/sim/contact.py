@@ -125,7 +125,7 @@ class _Resistance:
         # adjacent: (K,) whether column k and the next (cyclically) are neighbouring angles; None
         # keeps the chord at the vertices (CHORD "vertices").
         self._adjacent = adjacent
-        self._zz = np.ascontiguousarray(zz.T)  # (K, m)
+        self._zz, self._zz_t = zz, None  # zz.T, (K, m), made on first need (WRAP "profile")
         top = zz + arc
         self._top_max = top.max(axis=1)
         self._top = np.ascontiguousarray(top.T)  # (K, m)
@@ -150,13 +150,14 @@ class _Resistance:
     def _profile(self, apex: np.ndarray, spans):
         """WRAP "profile": the cut top of each point against the band's own profile, the arc between
         the spans' departure points and the straight spans beyond: top - apex = zz - band(t)."""
-        t = self._t  # (K, 1, m)
+        if self._zz_t is None:
+            self._zz_t = np.ascontiguousarray(self._zz.T)[:, None, :]  # (K, 1, m)
+        t, zz = self._t, self._zz_t  # (K, 1, m)
         c = (slice(None), None)  # a candidate's values against (K, c, m)
-        span_r = spans.z_right[c] - spans.slope_right[c] * (t - spans.t_right[c])
-        span_l = spans.z_left[c] - spans.slope_left[c] * (spans.t_left[c] - t)
+        span_l, span_r = spans.spans_at(t, c)
         top = self._top[:, None, :]
-        top = np.where(t > spans.t_right[c], self._zz[:, None, :] + (apex[c] - span_r), top)
-        top = np.where(t < spans.t_left[c], self._zz[:, None, :] + (apex[c] - span_l), top)
+        top = np.where(t > spans.t_right[c], zz + (apex[c] - span_r), top)
+        top = np.where(t < spans.t_left[c], zz + (apex[c] - span_l), top)
         e = np.maximum(top.max(axis=0) - apex[:, None], 0.0)
         return self._loads(apex, e, top > apex[None, :, None], top)
 
@@ -363,8 +364,7 @@ def _solve_numpy(
     allow[:, cols] = (apex - arc + edge[:, None]) + (e_y + e_p / 2.0)[:, None]
     if WRAP == "profile":  # beyond the spans' departure points the band is the straight spans
         keep = (edge + e_y + e_p / 2.0)[:, None]
-        span_r = state.z_right[0] - state.slope_right[0] * (tt - state.t_right[0])
-        span_l = state.z_left[0] - state.slope_left[0] * (state.t_left[0] - tt)
+        span_l, span_r = state.spans_at(tt, 0)
         allow[:, cols] = np.where(tt > state.t_right[0], span_r + keep, allow[:, cols])
         allow[:, cols] = np.where(tt < state.t_left[0], span_l + keep, allow[:, cols])
     return Contact(
