@@ -5,13 +5,13 @@
 #   dough collect --dough A --set backend.numerics.max_rotation_per_substep_deg=15
 kind: sim
 band:
-  stiffness_n_per_m: 232.5
+  stiffness_n_per_m: 258.6
   rest_length: 0.030
   width: 0.020
   friction: 1.2
 numerics:
   n_slices: 96
-  n_angles: 48
+  n_angles: 96
   max_rotation_per_substep_deg: 30.0
   heightmap_resolution: 0.0007
 variation:

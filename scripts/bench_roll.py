@@ -10,13 +10,14 @@ every MPC episode do; the same frames are also perceived with a plane fitted to 
 baseline). Prints the median and p90 per part, the total against the 20 ms target, and the
 perception ratio against that baseline.
 
-Then the same rolls (the recorded motions, from the same seeds) are replayed for the physics alone on
-both paths of the press, the numpy reference and the compiled kernels (DOUGH_SIM_KERNEL), at X
-degrees per sub-step (default: the configured max_rotation_per_substep_deg): median and p90 of the
-physics time per roll and the ratio numpy / compiled. With --baseline-substep-deg Y the numpy path
-also replays them at Y degrees, so "today's roll" (numpy at 30 deg) and a new default (compiled at
-X) compare in one run. The first timed part runs on the path DOUGH_SIM_KERNEL picks (compiled
-unless it says numpy). Not a test: timings depend on the machine.
+Then the same rolls (the recorded motions, from the same seeds) are replayed on both paths of the
+press, the numpy reference and the compiled kernels (DOUGH_SIM_KERNEL), at X degrees per sub-step
+(default: the configured max_rotation_per_substep_deg), and as "today's roll": the simulator as it
+was before issue 14 (48 angles, 30 deg, its rules, force balance and force scale) on the numpy path,
+the code before the kernels. Median and p90 of the physics and of the whole roll (physics, render,
+perception) per roll, and the ratios compiled / today. With --baseline-substep-deg Y the numpy path
+also replays them at Y degrees. The first timed part runs on the path DOUGH_SIM_KERNEL picks
+(compiled unless it says numpy). Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -24,12 +25,18 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 
 import numpy as np
 
+from convergence_study import constant
+from ensemble_study import BEFORE
+
 from dough_cli.backends import make_backend
 from dough_cli.backends.base import roll_motion
+from dough_cli.backends.sim import contact as contact_module
 from dough_cli.backends.sim import kernels
 from dough_cli.collect import exploration_policy
 from dough_cli.config.collect import load_collect_config
@@ -48,40 +55,89 @@ def with_substep(backend_cfg, degrees: float | None):
     return backend_cfg.model_copy(update={"numerics": numerics})
 
 
-def replay_physics(cfg, backend_cfg, balls, path: str) -> np.ndarray:
-    """Physics time (s) of each recorded roll, replayed on `path` ("numpy" or "compiled"): execute
-    minus a second render of the same state, as in the main loop. balls: [(seed, [motion, ...])]."""
-    times = []
+@contextmanager
+def before_issue_14() -> Iterator[None]:
+    """The simulator's rules as they were before issue 14: the arc on the crest, the top cut to the
+    horizontal line, the band's arc over the whole section, chord and flat between vertices, and the
+    force balance one secant step to 2 %."""
+    with ExitStack() as stack:
+        stack.enter_context(constant(contact_module, "BALANCE_TOL", 0.02))
+        stack.enter_context(constant(contact_module, "BALANCE_STEPS", 1))
+        for (module, name), value in BEFORE.items():
+            stack.enter_context(constant(module, name, value))
+        yield
+
+
+def today(cfg):
+    """The collect config `cfg` as the simulator was before issue 14: 48 angles and the force scale
+    of then (kappa 0.645, k_b 232.5 N/m); run it inside before_issue_14()."""
+    backend = cfg.backend.model_copy(
+        update={
+            "numerics": cfg.backend.numerics.model_copy(update={"n_angles": 48}),
+            "band": cfg.backend.band.model_copy(update={"stiffness_n_per_m": 232.5}),
+        }
+    )
+    material = cfg.dough.material.model_copy(update={"palpation_factor": 0.645})
+    return cfg.model_copy(update={"backend": backend, "dough": cfg.dough.model_copy(update={"material": material})})
+
+
+def replay(cfg, backend_cfg, balls, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded rolls replayed on `path` ("numpy" or "compiled"): per roll, the physics time (s;
+    execute minus a second render of the same state, as in the main loop) and the whole roll's
+    (execute and perception). balls: [(seed, [motion, ...])]."""
+    physics_s, total_s = [], []
     backend = make_backend(backend_cfg, cfg.dough, cfg.bounds, cfg.workspace)
     with kernels.kernel_path(path), backend:
         for seed, motions in balls:
             backend.reset(seed)
+            perceive = Perceiver()
+            perceive(backend.observe())
             for motion in motions:
                 t0 = time.perf_counter()
-                backend.execute(motion)
+                frame = backend.execute(motion)
                 t1 = time.perf_counter()
+                perceive(frame)
+                t2 = time.perf_counter()
                 backend.observe()
-                times.append(max(t1 - t0 - (time.perf_counter() - t1), 0.0))
-    return np.asarray(times)
+                physics_s.append(max(t1 - t0 - (time.perf_counter() - t2), 0.0))
+                total_s.append(t2 - t0)
+    return np.asarray(physics_s), np.asarray(total_s)
 
 
 def side_by_side(cfg, balls, substep: float, baseline: float | None) -> None:
-    """Print the physics per roll on both paths (and the numpy baseline sub-step) and the ratios."""
-    runs = [("numpy", substep), ("compiled", substep)]
+    """Print the physics and the whole roll (physics, render, perception) per roll on both paths,
+    today's roll (the simulator before issue 14 on the numpy path, the code before the kernels) and,
+    with `baseline`, the numpy path at that sub-step; and the ratios."""
+    runs = {
+        "numpy": (cfg, with_substep(cfg.backend, substep), "numpy", nullcontext),
+        "compiled": (cfg, with_substep(cfg.backend, substep), "compiled", nullcontext),
+    }
+    old = today(cfg)
+    runs["today"] = (old, with_substep(old.backend, 30.0), "numpy", before_issue_14)
     if baseline is not None:
-        runs.append(("numpy", baseline))
-    ms = {run: replay_physics(cfg, with_substep(cfg.backend, run[1]), balls, run[0]) * 1e3 for run in runs}
-    print(f"physics per roll, the same {sum(len(m) for _, m in balls)} rolls replayed (ms)")
-    print(f"{'path':<10}{'substep':>9}{'median':>9}{'p90':>9}")
-    for (path, deg), values in ms.items():
-        print(f"{path:<10}{deg:>8g}d{np.median(values):9.2f}{np.percentile(values, 90):9.2f}")
-    fast = float(np.median(ms["compiled", substep]))
-    print(f"numpy / compiled at {substep:g} deg: {np.median(ms['numpy', substep]) / fast:.2f}x (median)")
-    if baseline is not None:
+        runs[f"numpy {baseline:g}d"] = (cfg, with_substep(cfg.backend, baseline), "numpy", nullcontext)
+    ms = {}
+    for name, (run_cfg, backend_cfg, path, rules) in runs.items():
+        with rules():
+            ms[name] = [x * 1e3 for x in replay(run_cfg, backend_cfg, balls, path)]
+    print(f"\nthe same {sum(len(m) for _, m in balls)} rolls replayed (ms); today = the simulator before issue 14")
+    print(f"(48 angles, 30 deg per sub-step, its rules and force scale) on the numpy path, the code before the kernels")
+    print(f"{'run':<14}{'angles':>7}{'substep':>9}{'physics':>9}{'p90':>8}{'roll':>8}{'p90':>8}")
+    for name, (physics_ms, total_ms) in ms.items():
+        numerics = runs[name][1].numerics
         print(
-            f"numpy at {baseline:g} deg / compiled at {substep:g} deg: "
-            f"{np.median(ms['numpy', baseline]) / fast:.2f}x (median)"
+            f"{name:<14}{numerics.n_angles:>7}{numerics.max_rotation_per_substep_deg:>8g}d"
+            f"{np.median(physics_ms):9.2f}{np.percentile(physics_ms, 90):8.2f}"
+            f"{np.median(total_ms):8.2f}{np.percentile(total_ms, 90):8.2f}"
         )
+    fast_physics, fast_roll = (float(np.median(x)) for x in ms["compiled"])
+    print(f"numpy / compiled, physics: {np.median(ms['numpy'][0]) / fast_physics:.2f}x (median)")
+    print(
+        f"compiled / today: physics {fast_physics / np.median(ms['today'][0]):.2f}x, "
+        f"whole roll {fast_roll / np.median(ms['today'][1]):.2f}x (median; the goal is 0.5x, at most 1x)"
+    )
+    if baseline is not None:
+        print(f"numpy at {baseline:g} deg / compiled: {np.median(ms[f'numpy {baseline:g}d'][0]) / fast_physics:.2f}x")
 
 
 def main(argv: list[str] | None = None) -> int:

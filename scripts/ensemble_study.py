@@ -1,7 +1,7 @@
 """Does one roll's answer depend on the resolution, over many random starts? The convergence
 measurement behind docs/simulator.md, "Discretisation" (issue 14), with its sampling error.
 
-    .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--rules today,centroid,...]
+    .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--rules before,centroid,...]
         [--angles 48] [--degs 30,15,...] [--at 7.5,3.75]
 
 SECTION is any of: substep resolution phase (default: all). Not a test: prints markdown tables.
@@ -16,13 +16,16 @@ figure of merit is the mean gain of l; two resolutions are compared start by sta
 interval is a 90 % bootstrap over the starts of the ratio of the two sums.
 
 The rules compared (module constants that both simulator paths read at each call):
-  today             the arc on the crest, the top cut to the horizontal line, the band's arc
-                    reaching the whole section, the chord between vertices (the defaults)
+  before            the arc on the crest, the top cut to the horizontal line, the band's arc
+                    reaching the whole section, the chord and the flat between vertices (the
+                    simulator up to issue 14)
   centroid          the arc on the centroid of the slices under the band (contact.ARC_CENTRE)
   centroid+surface  and the top cut onto the allowed curve (physics.TOP_CUT)
   centroid+surface+profile  and the band its arc between its spans' departure points and the
                     straight spans beyond, pressing the dough above either (contact.WRAP)
   centroid+surface+profile+chord  and the contact chord out to the crossings (contact.CHORD)
+  centroid+surface+profile+chord+flat  and the bottom flat out to its crossings (physics.FLAT):
+                    the default since issue 14
 """
 
 from __future__ import annotations
@@ -43,22 +46,28 @@ from dough_cli.backends.sim import kernels, physics
 from dough_cli.backends.sim.physics import DoughLog
 
 SECTIONS = ("substep", "resolution", "phase")
-RULES = {
-    "today": {},
-    "centroid": {(contact_module, "ARC_CENTRE"): "centroid"},
-    "centroid+surface": {(contact_module, "ARC_CENTRE"): "centroid", (physics, "TOP_CUT"): "surface"},
-    "centroid+surface+profile": {
-        (contact_module, "ARC_CENTRE"): "centroid",
-        (physics, "TOP_CUT"): "surface",
-        (contact_module, "WRAP"): "profile",
-    },
-    "centroid+surface+profile+chord": {
-        (contact_module, "ARC_CENTRE"): "centroid",
-        (physics, "TOP_CUT"): "surface",
-        (contact_module, "WRAP"): "profile",
-        (contact_module, "CHORD"): "interpolated",
-    },
+# Each rule sets every switch, so that a rule means the same whatever the defaults are. "before" is
+# the simulator up to issue 14; the last one is the default since.
+BEFORE = {
+    (contact_module, "ARC_CENTRE"): "crest",
+    (physics, "TOP_CUT"): "plane",
+    (contact_module, "WRAP"): "section",
+    (contact_module, "CHORD"): "vertices",
+    (physics, "FLAT"): "vertices",
 }
+_STEPS = [
+    ("centroid", (contact_module, "ARC_CENTRE"), "centroid"),
+    ("surface", (physics, "TOP_CUT"), "surface"),
+    ("profile", (contact_module, "WRAP"), "profile"),
+    ("chord", (contact_module, "CHORD"), "interpolated"),
+    ("flat", (physics, "FLAT"), "interpolated"),
+]
+RULES = {"before": dict(BEFORE)}
+for _i in range(len(_STEPS)):
+    RULES["+".join(name for name, _, _ in _STEPS[: _i + 1])] = {
+        **BEFORE, **{switch: value for _, switch, value in _STEPS[: _i + 1]}
+    }
+DEFAULT_RULE = "+".join(name for name, _, _ in _STEPS)
 DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375)
 
 

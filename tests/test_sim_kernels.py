@@ -212,10 +212,12 @@ def test_whole_rolls_give_the_same_dough_on_both_paths():
                     lengths.append(log.length)
             logs[path] = (log, np.array(lengths))
         (ref, ref_lengths), (comp, comp_lengths) = logs["numpy"], logs["compiled"]
-        assert ref_lengths[-1] > 1.03 * start.length  # the rolls did work the dough
+        assert ref_lengths[-1] > 1.02 * start.length  # the rolls did work the dough
         np.testing.assert_allclose(comp_lengths, ref_lengths, rtol=1e-9)
-        np.testing.assert_allclose(comp.r, ref.r, rtol=1e-8)
-        assert comp.theta == pytest.approx(ref.theta, rel=1e-9, abs=1e-12)
+        # The balance stops once the gap is under 1e-9 of the force; round-off may end it a secant
+        # step sooner on one path, which leaves nanometres in a radius, never more.
+        np.testing.assert_allclose(comp.r, ref.r, rtol=1e-8, atol=1e-8)
+        assert comp.theta == pytest.approx(ref.theta, rel=1e-9, abs=1e-8)
 
 
 # ------------------------------------------------------------------------------- the shape kernels
@@ -366,6 +368,7 @@ def test_the_interpolated_chord_is_the_polygons_width_at_the_apex(monkeypatch, p
     CHORD "interpolated" finds it along the boundary's edges (to the band's tiny curvature), while
     "vertices" falls short by up to an angular step's worth."""
     monkeypatch.setattr(contact_module, "RADIUS_CAP", 1e4)  # a flat band: no arc to speak of
+    monkeypatch.setattr(contact_module, "WRAP", "section")  # the band at the apex height all across
     log = cylinder_log(dough("A"), SIM.band, SIM.numerics, 0.12)
     _, _, h, s_h, _ = log.local_state()
     log.band_radius = 1e3
@@ -380,6 +383,33 @@ def test_the_interpolated_chord_is_the_polygons_width_at_the_apex(monkeypatch, p
         errors[chord] = abs(contact.chord[i] - width) / width
     assert errors["interpolated"] < 1e-4
     assert errors["vertices"] > 100 * errors["interpolated"]
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_the_interpolated_flat_of_a_round_log_is_its_width_at_the_tolerance(monkeypatch, path):
+    """A round log touches the table along a line: its flat is where its section is within FLAT_TOL
+    of the table, the chord 2 sqrt(2 R tol - tol^2). FLAT "interpolated" finds it to the polygon's
+    second-order error at any phase of the polygon; "vertices" falls short by up to a vertex spacing
+    on each side, and by a different amount at each phase."""
+    log = cylinder_log(dough("A"), SIM.band, SIM.numerics, 0.12)
+    radius, tol = float(np.median(log.r)), physics_module.FLAT_TOL
+    exact = 2.0 * math.sqrt(2.0 * radius * tol - tol * tol)
+    errors = {"vertices": [], "interpolated": []}
+    for eighth in range(8):
+        log.theta = eighth / 8 * log.dphi
+        for flat in errors:
+            monkeypatch.setattr(physics_module, "FLAT", flat)
+            with kernels.kernel_path(path):
+                errors[flat].append(abs(float(np.median(log.flats())) - exact) / exact)
+    assert max(errors["interpolated"]) < 0.03
+    assert max(errors["vertices"]) > 0.2
+
+
+def test_an_unknown_flat_is_refused(shapes, monkeypatch):
+    monkeypatch.setattr(physics_module, "FLAT", "exact")
+    log = copy.deepcopy(shapes[2])
+    with pytest.raises(ValueError, match="FLAT"):
+        log.flats()
 
 
 def test_an_unknown_chord_is_refused(shapes, monkeypatch):
@@ -406,9 +436,12 @@ def test_the_cut_comparison_can_fail(shapes):
         assert_same_cut(cut_on("compiled", log, idx, contact, alpha), reference)
 
 
-def test_the_lab_frame_flats_and_back_stress_are_the_numpy_ones(shapes):
+@pytest.mark.parametrize("flat", physics_module.FLATS)
+def test_the_lab_frame_flats_and_back_stress_are_the_numpy_ones(shapes, monkeypatch, flat):
     """Products, min and max are exact: the lab frame and the flats must be numpy's bits, not only its
-    numbers; the back-stress's pairwise sums are too here (held to round-off all the same)."""
+    numbers (the interpolated flat's crossings too: the same operations in the same order); the
+    back-stress's pairwise sums are too here (held to round-off all the same)."""
+    monkeypatch.setattr(physics_module, "FLAT", flat)
     for log, idx, contact, _ in real_cuts(shapes):
         rows = np.arange(idx.start, idx.stop)[::3]  # a fancy index too, as for the slices under the band
         for part in (idx, rows):
@@ -464,23 +497,26 @@ def test_whole_presses_agree_on_real_shapes(shapes):
 GUARDS = [
     (physics_module, "MAX_CUT_SHARE", 0.05, True, 0.2, 0.07, 0.02),
     (physics_module, "MAX_CUT_SHARE", 1.0, False, 0.0, 0.07, 0.02),  # no cap: the default one did not bind
-    (physics_module, "MIN_RADIUS", 8e-3, True, 0.1, 0.07, 0.02),
+    (physics_module, "MIN_RADIUS", 1.5e-2, True, 0.4, 0.07, 0.02),  # the surface cut lowers by microns
     (physics_module, "LATERAL_POWER", 0.5, True, 0.4, 0.07, 0.02),
     (physics_module, "FLAT_TOL", 3e-3, True, 0.4, 0.07, 0.02),
     (contact_module, "RADIUS_CAP", 0.5, True, 0.4, 0.07, 1.0),
     (contact_module, "RADIUS_CAP", 100.0, True, 0.4, 0.07, 1.0),
     (contact_module, "MIN_SQUEEZE", 0.9, True, 0.2, 0.07, 0.02),
     (contact_module, "MIN_SQUEEZE", 0.002, False, 0.0, 0.1, 0.02),  # nor did the default floor
-    (contact_module, "BALANCE_TOL", 1e-6, True, 0.4, 0.07, 0.02),
+    (contact_module, "BALANCE_TOL", 0.02, True, 0.4, 0.07, 0.02),  # the tolerance before issue 14
     (contact_module, "BALANCE_STEPS", 0, True, 0.2, 0.07, 0.02),  # the bracket's interpolation alone
     (contact_module, "PLASTIC_MIN", 1e-3, True, 0.4, 0.07, 0.02),
-    (contact_module, "ARC_CENTRE", "centroid", True, 0.4, 0.07, 0.02),  # the arc on the centroid
-    (physics_module, "TOP_CUT", "surface", True, 0.4, 0.07, 0.02),  # the cut onto the allowed curve
-    (contact_module, "WRAP", "profile", True, 0.4, 0.07, 0.003),  # the band as it lies: arc and spans
-    (contact_module, "CHORD", "interpolated", True, 0.4, 0.07, 0.02),  # the chord to the crossings
-    (band_module, "WALL_SLOPE", 1.0, True, 0.4, 0.07, 0.003),
+    # the rules before issue 14, each on its own
+    (contact_module, "ARC_CENTRE", "crest", True, 0.4, 0.07, 0.02),  # the arc on the highest point
+    (physics_module, "TOP_CUT", "plane", True, 0.4, 0.07, 0.02),  # the cut to the horizontal line
+    (contact_module, "WRAP", "section", True, 0.4, 0.07, 0.003),  # the arc over the whole section
+    (contact_module, "CHORD", "vertices", True, 0.4, 0.07, 0.02),  # the chord between vertices
+    (physics_module, "FLAT", "vertices", True, 0.4, 0.07, 0.02),  # the flat between vertices
+    # the wall beyond R is met only under WRAP "section": "profile" ends the arc where the spans leave it
+    (band_module, "WALL_SLOPE", 1.0, False, 0.4, 0.07, 0.003),
     (band_module, "WALL_SLOPE", 1e4, False, 0.4, 0.07, 0.003),  # a steeper wall: no dough stood above it
-    (band_module, "MIN_SPAN", 0.02, True, 0.4, 0.035, 0.02),
+    (band_module, "MIN_SPAN", 0.02, True, 0.4, 0.06, 0.02),
 ]
 
 

@@ -7,7 +7,7 @@ density_kg_m3: 1400.0       # student measurements of Play-Doh: 1250-1530 kg/m^3
 material:                   # simulator only; sources in docs/simulator.md
   yield_strain: 0.03
   contact_factor: 2.0
-  palpation_factor: 0.645
+  palpation_factor: 0.580
   static_fraction: 0.3
   flow_index: 0.3
   rate_ref: 0.1

@@ -18,7 +18,7 @@ class MaterialConfig(Frozen):
     yield_strain: float = Field(0.03, gt=0, lt=0.5, description="sigma_y / E: the springback share")
     contact_factor: float = Field(2.0, gt=0, description="c_p: mean contact pressure / yield stress")
     palpation_factor: float = Field(
-        0.645,
+        0.580,
         gt=0,
         le=1,
         description="kappa: the stiffness simulated palpation reads over the squeeze-between-flats "
@@ -38,7 +38,7 @@ class BandConfig(Frozen):
 
     # 150 N/m (the prototype's guess) / palpation_factor: Table I sets the force scale of band and
     # dough together, and rolling depends only on their ratio (docs/simulator.md, "Force scale").
-    stiffness_n_per_m: float = Field(232.5, gt=0, description="axial stiffness k_b of the band (N/m)")
+    stiffness_n_per_m: float = Field(258.6, gt=0, description="axial stiffness k_b of the band (N/m)")
     rest_length: float = Field(0.030, gt=0, le=MAX_LENGTH_M, description="unstretched band length (m)")
     width: float = Field(0.020, gt=0, le=MAX_LENGTH_M, description="band width along the log axis (m)")
     friction: float = Field(1.2, ge=0, description="rubber-dough friction coefficient")
@@ -54,7 +54,7 @@ class SimNumerics(Frozen):
     """Discretisation; the docs show how results move with it."""
 
     n_slices: int = Field(96, ge=16, le=1024)
-    n_angles: int = Field(48, ge=16, le=512)
+    n_angles: int = Field(96, ge=16, le=512)
     max_rotation_per_substep_deg: float = Field(30.0, gt=0, le=90)
     heightmap_resolution: float = Field(
         0.0007,

@@ -46,29 +46,30 @@ if TYPE_CHECKING:
 
 N_CANDIDATES = 6  # apex heights tried at once to bracket the force balance
 # The force balance after its bracket: secant steps (Illinois) until the gap is under BALANCE_TOL of
-# the band force, at most BALANCE_STEPS of them. One step at 2 % is the default; at fine sub-steps it
-# decides whether a sub-step yields at all, so the convergence study tightens it (docs/simulator.md,
-# "Discretisation").
-BALANCE_TOL = 0.02
-BALANCE_STEPS = 1
+# the band force, at most BALANCE_STEPS of them. Solved to 1e-9 (since issue 14): the simulator up to
+# then took one step at 2 %, and at fine sub-steps that tolerance, not the dough, decided whether a
+# sub-step yields at all (docs/simulator.md, "Discretisation").
+BALANCE_TOL = 1e-9
+BALANCE_STEPS = 100
 PLASTIC_MIN = 1e-7  # a slice yields where its plastic indentation exceeds this (m)
-# Where the band's arc is centred across the log: "crest", its single highest boundary point (the
-# default), or "centroid", the lateral centroid of the slices it reaches (A ds weighted). On a top
-# cut flat to microns the crest is ill-conditioned, and at fine sub-steps it decides the answer;
-# the convergence study compares the two (docs/simulator.md, "Discretisation").
-ARC_CENTRE = "crest"
+# Where the band's arc is centred across the log: "centroid", the lateral centroid of the slices it
+# reaches (A ds weighted; the default since issue 14), or "crest", its single highest boundary point.
+# On a top cut flat to microns the crest is ill-conditioned, and at fine sub-steps it decides the
+# answer (docs/simulator.md, "Discretisation").
+ARC_CENTRE = "centroid"
 ARC_CENTRES = ("crest", "centroid")
-# What the band presses: "section", the dough above its arc wherever that is (the default; beyond the
-# membrane radius the arc is a wall and flatter dough is met at its own curvature, so where R is under
-# the section's half-width the whole width counts and the contact flips between sub-steps), or
-# "profile", the dough above the band as it lies: its arc between the points where its two straight
-# spans leave the dough, and those spans beyond them (docs/simulator.md, "Discretisation").
-WRAP = "section"
+# What the band presses: "profile", the dough above the band as it lies: its arc between the points
+# where its two straight spans leave the dough, and those spans beyond them (the default since issue
+# 14), or "section", the dough above its arc wherever that is (beyond the membrane radius the arc is a
+# wall and flatter dough is met at its own curvature, so where R is under the section's half-width
+# the whole width counts and the contact flips between sub-steps) (docs/simulator.md,
+# "Discretisation").
+WRAP = "profile"
 WRAPS = ("section", "profile")
-# How wide a slice's contact chord is: "vertices", the lateral extent of its boundary points above
-# the arc (the default: it steps by a whole angular step as the apex moves), or "interpolated",
-# out to where the cut top crosses the arc along each boundary edge (docs/simulator.md).
-CHORD = "vertices"
+# How wide a slice's contact chord is: "interpolated", out to where the cut top crosses the arc along
+# each boundary edge (the default since issue 14), or "vertices", the lateral extent of its boundary
+# points above the arc, which steps by a whole angular step as the apex moves (docs/simulator.md).
+CHORD = "interpolated"
 CHORDS = ("vertices", "interpolated")
 MIN_SQUEEZE = 0.02  # the friction hill's layer thickness never counts below this share of h
 RADIUS_CAP = 10.0  # the membrane radius never exceeds this many ball radii (a taut band is flat)

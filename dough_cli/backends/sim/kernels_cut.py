@@ -13,7 +13,7 @@ code's bits, not only its numbers to round-off:
   built for another SIMD baseline (aarch64 with FMA, say) may round an area differently in the last
   bit; tests/test_sim_kernels.py therefore holds the paths to round-off, not to bits.
 
-The guards (physics.MAX_CUT_SHARE, MIN_RADIUS, LATERAL_POWER, FLAT_TOL) are arguments, read from the
+The guards (physics.MAX_CUT_SHARE, MIN_RADIUS, LATERAL_POWER, FLAT_TOL, FLAT) are arguments, read from the
 module at each call, so that a study can change them with setattr and both paths follow.
 """
 
@@ -155,26 +155,34 @@ def lab(r, cs, sn):
 
 
 @_jit
-def _flat(t_row, z_row, flat_tol):
-    """One slice's bottom flat (m): the lateral extent of its points below flat_tol (m); (K,) rows."""
+def _flat(t_row, z_row, flat_tol, interpolated):
+    """One slice's bottom flat (m): the lateral extent of its points below flat_tol (m), and with
+    `interpolated` out to where its edges cross flat_tol (physics.FLAT "interpolated"); (K,) rows."""
+    n_k = z_row.size
     hi, lo = -np.inf, np.inf
-    for k in range(z_row.size):
+    for k in range(n_k):
         if z_row[k] < flat_tol:
             hi, lo = max(hi, t_row[k]), min(lo, t_row[k])
+    if interpolated and hi >= lo:
+        for k in range(n_k):
+            nxt = (k + 1) % n_k
+            if (z_row[k] < flat_tol) != (z_row[nxt] < flat_tol):
+                crossing = t_row[k] + (flat_tol - z_row[k]) / (z_row[nxt] - z_row[k]) * (t_row[nxt] - t_row[k])
+                hi, lo = max(hi, crossing), min(lo, crossing)
     return max(hi - lo, 0.0)
 
 
 @_jit
-def flat_widths(t, z, flat_tol):
+def flat_widths(t, z, flat_tol, interpolated):
     """DoughLog._flat_widths: each slice's flat on the table, shape (m,) (m); t, z: (m, K) (m)."""
     out = np.empty(t.shape[0])
     for i in range(t.shape[0]):
-        out[i] = _flat(t[i], z[i], flat_tol)
+        out[i] = _flat(t[i], z[i], flat_tol, interpolated)
     return out
 
 
 @_jit
-def near(r, i0, rel, half_width, cs, sn, flat_tol):
+def near(r, i0, rel, half_width, cs, sn, flat_tol, interpolated):
     """The end of DoughLog.press: the height (m) and widest bottom flat (m) of the slices right under
     the band, |rel| <= half_width (the nearest slice where none is). r: (n, K) radii (m); rel: (m,)
     axial offsets (m) of rows i0 .. i0 + m - 1 from the band centre; cs, sn: (K,) as for `lab`."""
@@ -193,7 +201,7 @@ def near(r, i0, rel, half_width, cs, sn, flat_tol):
     for j in range(n_rows):
         for k in range(z.shape[1]):
             height = max(height, z[j, k])
-        flat = max(flat, _flat(t[j], z[j], flat_tol))
+        flat = max(flat, _flat(t[j], z[j], flat_tol, interpolated))
     return height, flat
 
 
@@ -264,8 +272,8 @@ def warm_up() -> None:
     one, r = np.ones(1), np.full((2, 4), 0.01)
     cs, sn = np.array([1.0, 0.0, -1.0, 0.0]), np.array([0.0, 1.0, 0.0, -1.0])
     t, z = lab(r, cs, sn)
-    flat_widths(t, z, 3e-4)
-    near(r, 0, 0.0 * one, 0.01, cs, sn, 3e-4)
+    flat_widths(t, z, 3e-4, True)
+    near(r, 0, 0.0 * one, 0.01, cs, sn, 3e-4, True)
     rows = np.zeros(1, np.int64)
     end_stress(np.ones(2), np.ones(2), np.ones(2), rows, 0.5, 1e4, 1e3, True)
     cut(r, np.ones(2), np.ones(2), rows, z[:1], one, one, cs, sn, cs * cs, 1.5, (0.5, 2e-5), True)

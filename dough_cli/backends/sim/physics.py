@@ -34,13 +34,26 @@ SETTLE_STEP = math.radians(3.0)
 # (and FLAT_TOL, LATERAL_POWER) at each call, so a study may setattr them on this module.
 MAX_CUT_SHARE = 0.5
 MIN_RADIUS = 2e-5
-# How the top cut brings a boundary point down to its allowed height L: "plane" moves it along its ray
-# to the horizontal line z = L (exact where the allowed curve is flat, as over a cut top), "surface"
-# to the allowed curve itself, one Newton step with L's slope from the neighbouring points and never
-# further than "plane". Where the dough's flank is lowered by microns, "plane" cuts a point near the
-# horizontal by microns / sin(psi): millimetres (docs/simulator.md, "Discretisation").
-TOP_CUT = "plane"
+# How the top cut brings a boundary point down to its allowed height L: "surface" (the default since
+# issue 14) to the allowed curve itself, one Newton step with L's slope from the neighbouring points
+# and never further than "plane"; "plane" moves it along its ray to the horizontal line z = L (exact
+# where the allowed curve is flat, as over a cut top). Where the dough's flank is lowered by microns,
+# "plane" cuts a point near the horizontal by microns / sin(psi): millimetres (docs/simulator.md,
+# "Discretisation").
+TOP_CUT = "surface"
 TOP_CUTS = ("plane", "surface")
+# How a slice's bottom flat is measured: "interpolated" (the default since issue 14), out to where its
+# edges cross FLAT_TOL; "vertices", the lateral extent of its boundary points within FLAT_TOL of the
+# table, which steps by a vertex spacing: an error of first order in the angles, and the flat decides
+# whether a deep-pressed ball rolls or drags (`rolling_fraction`) (docs/simulator.md, "Discretisation").
+FLAT = "interpolated"
+FLATS = ("vertices", "interpolated")
+
+
+def _interpolated_flat() -> bool:
+    if FLAT not in FLATS:
+        raise ValueError(f"physics.FLAT = {FLAT!r} is not one of {FLATS}")
+    return FLAT == "interpolated"
 
 
 @dataclass(frozen=True)
@@ -187,14 +200,23 @@ class DoughLog:
     def flats(self, idx=slice(None)) -> np.ndarray:
         """Width of each slice's flat on the table, shape (m,) (m)."""
         if kernels.compiled_enabled():
-            return kernels_cut.flat_widths(*self.lab(idx), FLAT_TOL)
+            return kernels_cut.flat_widths(*self.lab(idx), FLAT_TOL, _interpolated_flat())
         return self._flat_widths(*self.lab(idx))
 
     @staticmethod
     def _flat_widths(t: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Each slice's flat (m,) (m), as FLAT says, from its lab boundary t, z: (m, K) (m)."""
         on_table = z < FLAT_TOL
         hi = np.where(on_table, t, -np.inf).max(axis=1)
         lo = np.where(on_table, t, np.inf).min(axis=1)
+        if _interpolated_flat():
+            # the edge from each point to the next crosses FLAT_TOL where one end is on the table
+            t_next, z_next = np.roll(t, -1, axis=1), np.roll(z, -1, axis=1)
+            crossing = on_table != np.roll(on_table, -1, axis=1)
+            share = (FLAT_TOL - z) / np.where(crossing, z_next - z, 1.0)
+            t_cross = t + share * (t_next - t)
+            hi = np.maximum(hi, np.where(crossing, t_cross, -np.inf).max(axis=1))
+            lo = np.minimum(lo, np.where(crossing, t_cross, np.inf).min(axis=1))
         return np.maximum(hi - lo, 0.0)
 
     # ------------------------------------------------------------------ material
@@ -241,7 +263,9 @@ class DoughLog:
         none is): rows i0 .. at axial offsets rel (m,) (m) from its centre."""
         half = self.band.width / 2
         if kernels.compiled_enabled():
-            return kernels_cut.near(self.r, i0, kernels.f64(rel), half, *self._trig(), FLAT_TOL)
+            return kernels_cut.near(
+                self.r, i0, kernels.f64(rel), half, *self._trig(), FLAT_TOL, _interpolated_flat()
+            )
         under = np.abs(rel) <= half
         rows = i0 + (np.nonzero(under)[0] if under.any() else np.array([int(np.argmin(np.abs(rel)))]))
         tn, zn = self.lab(rows)
