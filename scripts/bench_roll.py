@@ -30,7 +30,6 @@ from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 
 import numpy as np
-
 from convergence_study import constant
 from ensemble_study import BEFORE
 
@@ -78,7 +77,8 @@ def today(cfg):
         }
     )
     material = cfg.dough.material.model_copy(update={"palpation_factor": 0.645})
-    return cfg.model_copy(update={"backend": backend, "dough": cfg.dough.model_copy(update={"material": material})})
+    dough = cfg.dough.model_copy(update={"material": material})
+    return cfg.model_copy(update={"backend": backend, "dough": dough})
 
 
 def replay(cfg, backend_cfg, balls, path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +120,9 @@ def side_by_side(cfg, balls, substep: float, baseline: float | None) -> None:
     for name, (run_cfg, backend_cfg, path, rules) in runs.items():
         with rules():
             ms[name] = [x * 1e3 for x in replay(run_cfg, backend_cfg, balls, path)]
-    print(f"\nthe same {sum(len(m) for _, m in balls)} rolls replayed (ms); today = the simulator before issue 14")
-    print(f"(48 angles, 30 deg per sub-step, its rules and force scale) on the numpy path, the code before the kernels")
+    rolls = sum(len(m) for _, m in balls)
+    print(f"\nthe same {rolls} rolls replayed (ms); today = the simulator before issue 14 (48 angles,")
+    print("30 deg per sub-step, its rules and force scale) on the numpy path, the code before the kernels")
     print(f"{'run':<14}{'angles':>7}{'substep':>9}{'physics':>9}{'p90':>8}{'roll':>8}{'p90':>8}")
     for name, (physics_ms, total_ms) in ms.items():
         numerics = runs[name][1].numerics
@@ -137,7 +138,8 @@ def side_by_side(cfg, balls, substep: float, baseline: float | None) -> None:
         f"whole roll {fast_roll / np.median(ms['today'][1]):.2f}x (median; the goal is 0.5x, at most 1x)"
     )
     if baseline is not None:
-        print(f"numpy at {baseline:g} deg / compiled: {np.median(ms[f'numpy {baseline:g}d'][0]) / fast_physics:.2f}x")
+        slow = np.median(ms[f"numpy {baseline:g}d"][0])
+        print(f"numpy at {baseline:g} deg / compiled: {slow / fast_physics:.2f}x")
 
 
 def main(argv: list[str] | None = None) -> int:

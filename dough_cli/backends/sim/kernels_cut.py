@@ -167,7 +167,8 @@ def _flat(t_row, z_row, flat_tol, interpolated):
         for k in range(n_k):
             nxt = (k + 1) % n_k
             if (z_row[k] < flat_tol) != (z_row[nxt] < flat_tol):
-                crossing = t_row[k] + (flat_tol - z_row[k]) / (z_row[nxt] - z_row[k]) * (t_row[nxt] - t_row[k])
+                share = (flat_tol - z_row[k]) / (z_row[nxt] - z_row[k])
+                crossing = t_row[k] + share * (t_row[nxt] - t_row[k])
                 hi, lo = max(hi, crossing), min(lo, crossing)
     return max(hi - lo, 0.0)
 
