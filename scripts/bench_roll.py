@@ -25,18 +25,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager, nullcontext
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
-from convergence_study import constant
-from ensemble_study import BEFORE
 
 from dough_cli.backends import make_backend
 from dough_cli.backends.base import roll_motion
-from dough_cli.backends.sim import contact as contact_module
-from dough_cli.backends.sim import kernels
+from dough_cli.backends.sim import kernels, rules
 from dough_cli.collect import exploration_policy
 from dough_cli.config.collect import load_collect_config
 from dough_cli.env.roll_env import EpisodeRules, episode_streams
@@ -54,31 +50,9 @@ def with_substep(backend_cfg, degrees: float | None):
     return backend_cfg.model_copy(update={"numerics": numerics})
 
 
-@contextmanager
-def before_issue_14() -> Iterator[None]:
-    """The simulator's rules as they were before issue 14: the arc on the crest, the top cut to the
-    horizontal line, the band's arc over the whole section, chord and flat between vertices, and the
-    force balance one secant step to 2 %."""
-    with ExitStack() as stack:
-        stack.enter_context(constant(contact_module, "BALANCE_TOL", 0.02))
-        stack.enter_context(constant(contact_module, "BALANCE_STEPS", 1))
-        for (module, name), value in BEFORE.items():
-            stack.enter_context(constant(module, name, value))
-        yield
-
-
-def today(cfg):
-    """The collect config `cfg` as the simulator was before issue 14: 48 angles and the force scale
-    of then (kappa 0.645, k_b 232.5 N/m); run it inside before_issue_14()."""
-    backend = cfg.backend.model_copy(
-        update={
-            "numerics": cfg.backend.numerics.model_copy(update={"n_angles": 48}),
-            "band": cfg.backend.band.model_copy(update={"stiffness_n_per_m": 232.5}),
-        }
-    )
-    material = cfg.dough.material.model_copy(update={"palpation_factor": 0.645})
-    dough = cfg.dough.model_copy(update={"material": material})
-    return cfg.model_copy(update={"backend": backend, "dough": dough})
+def overrides_before_issue_14() -> list[str]:
+    """--set overrides for the numerics and force scale the simulator had before issue 14."""
+    return [f"{key}={value}" for key, value in rules.BEFORE_ISSUE_14_SETTINGS.items()]
 
 
 def replay(cfg, backend_cfg, balls, path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -104,7 +78,7 @@ def replay(cfg, backend_cfg, balls, path: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(physics_s), np.asarray(total_s)
 
 
-def side_by_side(cfg, balls, substep: float, baseline: float | None) -> None:
+def side_by_side(cfg, old, balls, substep: float, baseline: float | None) -> None:
     """Print the physics and the whole roll (physics, render, perception) per roll on both paths,
     today's roll (the simulator before issue 14 on the numpy path, the code before the kernels) and,
     with `baseline`, the numpy path at that sub-step; and the ratios."""
@@ -112,13 +86,17 @@ def side_by_side(cfg, balls, substep: float, baseline: float | None) -> None:
         "numpy": (cfg, with_substep(cfg.backend, substep), "numpy", nullcontext),
         "compiled": (cfg, with_substep(cfg.backend, substep), "compiled", nullcontext),
     }
-    old = today(cfg)
-    runs["today"] = (old, with_substep(old.backend, 30.0), "numpy", before_issue_14)
+    runs["today"] = (
+        old,
+        with_substep(old.backend, 30.0),
+        "numpy",
+        lambda: rules.switched(rules.BEFORE_ISSUE_14),
+    )
     if baseline is not None:
         runs[f"numpy {baseline:g}d"] = (cfg, with_substep(cfg.backend, baseline), "numpy", nullcontext)
     ms = {}
-    for name, (run_cfg, backend_cfg, path, rules) in runs.items():
-        with rules():
+    for name, (run_cfg, backend_cfg, path, switches) in runs.items():
+        with switches():
             ms[name] = [x * 1e3 for x in replay(run_cfg, backend_cfg, balls, path)]
     rolls = sum(len(m) for _, m in balls)
     print(f"\nthe same {rolls} rolls replayed (ms); today = the simulator before issue 14 (48 angles,")
@@ -156,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    cfg = load_collect_config(args.configs / "collect" / f"{args.dough}.yaml", configs_dir=args.configs)
+    collect_file = args.configs / "collect" / f"{args.dough}.yaml"
+    cfg = load_collect_config(collect_file, configs_dir=args.configs)
     if cfg.backend.kind != "sim":
         parser.error(f"bench_roll times the simulator; the config's backend is {cfg.backend.kind!r}")
     substep = args.substep_deg or cfg.backend.numerics.max_rotation_per_substep_deg
@@ -221,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         f"perception: {carried:.2f} ms with the plane carried over / {fitted:.2f} ms fitting a plane to "
         f"each frame = {carried / fitted:.2f}x"
     )
-    side_by_side(cfg, balls, substep, args.baseline_substep_deg)
+    old = load_collect_config(collect_file, configs_dir=args.configs, overrides=overrides_before_issue_14())
+    side_by_side(cfg, old, balls, substep, args.baseline_substep_deg)
     return 0
 
 

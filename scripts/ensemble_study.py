@@ -42,18 +42,17 @@ from convergence_study import constant, exact_balance, roll_each
 from sim_study import World, table, world
 
 from dough_cli.backends.sim import contact as contact_module
-from dough_cli.backends.sim import kernels, physics
+from dough_cli.backends.sim import kernels, physics, rules
 from dough_cli.backends.sim.physics import DoughLog
 
 SECTIONS = ("substep", "resolution", "phase")
 # Each rule sets every switch, so that a rule means the same whatever the defaults are. "before" is
-# the simulator up to issue 14; the last one is the default since.
+# the simulator up to issue 14 (rules.BEFORE_ISSUE_14, here with the exact balance of every rule); the
+# last one is the default since.
 BEFORE = {
-    (contact_module, "ARC_CENTRE"): "crest",
-    (physics, "TOP_CUT"): "plane",
-    (contact_module, "WRAP"): "section",
-    (contact_module, "CHORD"): "vertices",
-    (physics, "FLAT"): "vertices",
+    key: value
+    for key, value in rules.BEFORE_ISSUE_14.items()
+    if key[1] not in ("BALANCE_TOL", "BALANCE_STEPS")
 }
 _STEPS = [
     ("centroid", (contact_module, "ARC_CENTRE"), "centroid"),
@@ -65,7 +64,8 @@ _STEPS = [
 RULES = {"before": dict(BEFORE)}
 for _i in range(len(_STEPS)):
     RULES["+".join(name for name, _, _ in _STEPS[: _i + 1])] = {
-        **BEFORE, **{switch: value for _, switch, value in _STEPS[: _i + 1]}
+        **BEFORE,
+        **{switch: value for _, switch, value in _STEPS[: _i + 1]},
     }
 DEFAULT_RULE = "+".join(name for name, _, _ in _STEPS)
 DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375)

@@ -151,7 +151,8 @@ def test_without_experiments_the_report_takes_the_configured_epsilon(tmp_path, c
     text = report.read_text()
     assert "| Powell vs heuristic | 63.1 +/- 18.3 % | not run (" in text
     assert "| Table I stiffness, 3 g water (B) | 0.85 N/mm |" in text
-    assert "sub-steps of at most 30 degrees" in text and "fingertips stay 5 mm above" in text
+    assert "sub-steps of at most 30 degrees" in text and "on 96 polar angles" in text
+    assert "fingertips stay 5 mm above" in text
 
 
 # ------------------------------------------------------------------------------------ dough report

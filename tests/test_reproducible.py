@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden" / "A-golden-1x12.csv"
+BEFORE_ISSUE_14 = Path(__file__).parent / "golden" / "A-golden-1x12-before-issue-14.csv"
 COLLECT = [
     "collect", "--dough", "A", "--session", "golden", "--set", "protocol.initialisations=1",
     "--set", "protocol.rolls_per_init=12", "--set", "frames.every=0",
@@ -73,3 +74,24 @@ def test_the_numpy_reference_path_gives_the_golden_session_to_round_off(tmp_path
     path.write_bytes(_collect(tmp_path / "numpy", {"DOUGH_SIM_KERNEL": "numpy"}))
     reference = np.loadtxt(path, delimiter=",", skiprows=1, usecols=range(6, 19))
     np.testing.assert_allclose(reference, golden, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.skipif(not _has_avx2_fma(), reason="the golden bytes were made with AVX2 + FMA kernels")
+def test_the_rules_before_issue_14_still_give_that_simulators_bytes(tmp_path):
+    """The converged physics is a set of switches: with every one as it was (rules.BEFORE_ISSUE_14)
+    and the numerics and force scale of then, the same collect gives the golden session the simulator
+    gave before issue 14, byte for byte, so a comparison of before and after runs the old code."""
+    from typer.testing import CliRunner
+
+    from dough_cli.backends.sim import rules
+    from dough_cli.cli.app import app
+
+    settings = [
+        arg for key, value in rules.BEFORE_ISSUE_14_SETTINGS.items() for arg in ("--set", f"{key}={value}")
+    ]
+    with rules.switched(rules.BEFORE_ISSUE_14):
+        result = CliRunner().invoke(app, [*COLLECT, *settings, "--data", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    session = tmp_path / "sim" / "A" / "golden" / "transitions.csv"
+    assert session.read_bytes() == BEFORE_ISSUE_14.read_bytes()
+    assert session.read_bytes() != GOLDEN.read_bytes()  # and the converged physics is another dough

@@ -46,7 +46,7 @@ from ..geometry import goal_state  # noqa: E402
 from ..recording import read_meta  # noqa: E402
 from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
-from .spread import spread_section  # noqa: E402
+from .spread import baseline_section, spread_section  # noqa: E402
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE  # noqa: E402
 from .tables import FAILED_TRIALS_RULE, percent_fewer_steps, read_fingerprint, read_trials  # noqa: E402
 
@@ -312,17 +312,18 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
     if not setups:
         setups = [_configured_setup(configs)]
     substep = _either((sim.numerics.max_rotation_per_substep_deg for sim, _ in setups), lambda v: f"{v:g}")
+    angles = _either((sim.numerics.n_angles for sim, _ in setups), lambda v: f"{v:d}")
     tilt = _either((camera_tilt_deg(sim) for sim, _ in setups), lambda v: f"{v:.0f}")
     clearance = _either((b.tip_clearance for _, b in setups), lambda v: f"{v * 1e3:g} mm")
     seeds = collect_seeds(data_root)
     seed = f" seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}" if seeds else ""
     return [
         "- The dough is a reduced-order slice model, not a continuum.",
-        f"- A roll is integrated in sub-steps of at most {substep} degrees of log rotation, and the "
-        "lengthening is not converged there: with the force balance solved exactly, one roll from "
-        "fixed starts at 30 degrees gains 3 % less than at 0.06 degrees for A and 51 % less for C, and "
-        "C has not settled even there. The sub-step is thus part of the simulated dough, the same for "
-        'every planner and trial (docs/simulator.md, "Discretisation").',
+        f"- A roll is integrated in sub-steps of at most {substep} degrees of log rotation, on {angles} "
+        "polar angles. There, halving the sub-step or doubling the angles or the slices moves the mean "
+        "lengthening of one roll from 256 random starts by under 3 % on both doughs; the answer still "
+        "creeps up by about 2 % with each halving of the sub-step, so finer integration would roll both "
+        'doughs somewhat further (docs/simulator.md, "Discretisation").',
         "- Its force scale (yield stress and band stiffness together) is set so that simulated "
         "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
         "No planner's result was used to set it.",
@@ -429,6 +430,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         *per_dough,
         "",
         *spread_section(results, CLAIMS),
+        *baseline_section(results, data_root, CLAIMS),
         "## Sensitivity to epsilon",
         "",
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "

@@ -150,3 +150,57 @@ def spread_section(results: Path | str, claims) -> list[str]:
         )
     lines.append("")
     return lines
+
+
+BASELINE_DIR = "baseline"  # DATA/baseline: the claims as an earlier simulator gave them (committed)
+
+
+def baseline_section(results: Path | str, data_root: Path | str, claims) -> list[str]:
+    """Markdown lines: each claim on every data set as DATA/baseline/claims.csv has it (the claims of
+    an earlier simulator, in write_spread's format, seed 0 the committed data set) beside the same
+    data sets now (RESULTS and RESULTS/spread); [] where there is no baseline."""
+    directory = Path(data_root) / BASELINE_DIR
+    path = directory / SPREAD_FILE
+    if not path.is_file():
+        return []
+    try:
+        before = pd.read_csv(path, keep_default_na=False)
+        manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
+    except (pd.errors.ParserError, UnicodeDecodeError, OSError, ValueError) as exc:
+        raise DataError(f"{directory}: not a baseline of claims ({exc}); restore it from git") from exc
+    missing = set(COLUMNS) - set(before.columns)
+    if missing:
+        raise DataError(f"{path}: missing column(s) {sorted(missing)}; restore it from git")
+    found = read_spread(results)
+    after = found[0] if found is not None else pd.DataFrame(columns=list(COLUMNS))
+    after_seeds = [0] + sorted(int(s) for s in after.seed.unique())
+    before_seeds = sorted(int(s) for s in before.seed.unique())
+    current = {(text, dough): value for text, dough, value, _ in claim_values(results, claims)}
+
+    def cell(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
+        if seed == 0 and table is after:
+            return current.get((text, dough), float("nan"))
+        hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
+        return float(hit.value.iloc[0]) if len(hit) else float("nan")
+
+    lines = [
+        "## Before and after the simulator changed",
+        "",
+        f"{manifest.get('what', 'The claims as an earlier simulator gave them')} (commit "
+        f"{str(manifest.get('commit', '?'))[:10]}), beside the same data sets (collect seeds) now. "
+        "docs/simulator.md says what changed in the physics.",
+        "",
+        "| claim | dough | "
+        + " | ".join(f"before: seed {s}" for s in before_seeds)
+        + " | "
+        + " | ".join(f"now: seed {s}" for s in after_seeds)
+        + " |",
+        "|---|---|" + "---|" * (len(before_seeds) + len(after_seeds)),
+    ]
+    for (text, dough, unit), _ in before.groupby(["claim", "dough", "unit"], sort=False):
+        cells = [cell(before, s, text, dough) for s in before_seeds] + [
+            cell(after, s, text, dough) for s in after_seeds
+        ]
+        lines.append(f"| {text} | {dough} | " + " | ".join(format_value(c, unit) for c in cells) + " |")
+    lines.append("")
+    return lines
