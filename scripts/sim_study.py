@@ -339,11 +339,14 @@ def sensitivity(w: World, args) -> None:
 
 
 def sticking(w: World, args) -> None:
-    print("## Random exploration vs the table friction factor m (none, +-25 %)\n")
+    print("## Random exploration vs the table friction factor m\n")
     base = w.dough("A").material.table_friction_factor
+    if args.m:
+        factors = [float(x) for x in args.m.split(",")]
+    else:
+        factors = [min(base * f, 1.0) for f in (0.0, 0.75, 1.0, 1.25)]
     rows = []
-    for factor in (0.0, 0.75, 1.0, 1.25):
-        m = min(base * factor, 1.0)
+    for m in factors:
         res = random_study(w, args, dough_kw={"table_friction_factor": m})
         for name, (curves, stalls, slabs) in res.items():
             done = sorted(s for s in stalls if s is not None)
@@ -477,6 +480,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
     parser.add_argument("--seeds", type=int, default=6, help="random-exploration seeds per dough (default 6)")
     parser.add_argument("--rolls", type=int, default=250, help="rolls per random exploration (default 250)")
+    parser.add_argument(
+        "--m",
+        default="",
+        help="`sticking`: comma-separated table friction factors (default: 0, 0.75, 1, 1.25 x configured)",
+    )
     args = parser.parse_args(argv)
     unknown = sorted(set(args.sections) - set(SECTIONS))
     if unknown:

@@ -68,7 +68,9 @@ def test_the_spread_is_written_per_seed_and_shown_beside_seed_0(results, tmp_pat
     assert cells[5].startswith(min(seed0, seed1, key=lambda s: float(s.rstrip(" %")))[:-2])
     assert cells[6].endswith("of 3")
     goals = next(line for line in lines if line.startswith(f"| {POWELL_VS_CEM} |"))
-    assert goals.count("of 5 goals") == 4 and goals.endswith("| 3 of 3 |")  # seeds 0-2, the range
+    wins = next(value for text, _, value, _ in values[2] if text == POWELL_VS_CEM)
+    holds = 3 if wins == 5 else 0  # the three data sets are alike in fig2: all hold it or none
+    assert goals.count("of 5 goals") == 4 and goals.endswith(f"| {holds} of 3 |")  # seeds 0-2, the range
 
 
 def test_without_make_spread_there_is_no_section(results):

@@ -4,7 +4,7 @@ dough:
   stiffness_n_per_mm: 0.49
   mass_kg: 0.05
   density_kg_m3: 1400.0
-  material: {yield_strain: 0.03, contact_factor: 2.0, palpation_factor: 0.645, static_fraction: 0.3,
+  material: {yield_strain: 0.03, contact_factor: 2.0, palpation_factor: 0.58, static_fraction: 0.3,
     flow_index: 0.3, rate_ref: 0.1, table_friction: 0.5, table_friction_factor: 0.7}
 bounds: {ell_max: 0.08, delta_min: 0.005, tip_clearance: 0.005}
 workspace:
@@ -14,9 +14,9 @@ workspace:
   z_clearance: 0.15
 backend:
   kind: sim
-  band: {stiffness_n_per_m: 232.5, rest_length: 0.03, width: 0.02, friction: 1.2,
+  band: {stiffness_n_per_m: 258.6, rest_length: 0.03, width: 0.02, friction: 1.2,
     edge_radius: 0.005}
-  numerics: {n_slices: 96, n_angles: 48, max_rotation_per_substep_deg: 30.0, heightmap_resolution: 0.0007}
+  numerics: {n_slices: 96, n_angles: 96, max_rotation_per_substep_deg: 30.0, heightmap_resolution: 0.0007}
   variation: {flow_stress_log_std: 0.05, placement_std: 0.001, yaw_std_deg: 2.0, initial_shape_std: 0.03,
     initial_offset: 0.02}
   camera:
