@@ -334,9 +334,10 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
         "- The action space departs from the paper's in one bound: the fingertips stay "
         f"{clearance} above the table (delta <= h - {clearance}, not delta <= h). With the paper's "
         "bound, Powell pressed the ball flat into a disc that the band cannot roll (docs/method.md).",
-        "- Random exploration under that bound stalls early on the stiff dough C, short of its 4 in "
-        'goal (docs/simulator.md, "With the camera and perception in the loop"), so the model of '
-        "C extrapolates near that goal, and the rows for dough C are the least certain.",
+        "- Random exploration under that bound stalls early on the stiff dough C: most of its balls "
+        "are restarted before they become logs, far short of its 4 in goal (docs/simulator.md, "
+        '"With the camera and perception in the loop"), so the model of C extrapolates over most of '
+        "every C trial, and the rows for dough C are the least certain.",
         f"- Every model-based row rests on one random exploration per dough (`dough collect`{seed}). "
         "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
         '("Other data sets") gives how far each claim moves.',
