@@ -4,7 +4,7 @@ measurement behind docs/simulator.md, "Discretisation" (issue 14), with its samp
     .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--rules before,centroid,...]
         [--angles 48] [--degs 30,15,...] [--at 7.5,3.75]
 
-SECTION is any of: substep resolution phase (default: all). Not a test: prints markdown tables.
+SECTION is any of: substep resolution phase guards (default: all). Not a test: prints markdown tables.
 
 convergence_study.py's `operator` protocol sums one roll from each of 12 fixed starts, and a few deep
 presses carry most of that sum, so one roll that moves decides the figure. This study draws many
@@ -41,11 +41,12 @@ import numpy as np
 from convergence_study import constant, exact_balance, roll_each
 from sim_study import World, table, world
 
+from dough_cli.backends.sim import band as band_module
 from dough_cli.backends.sim import contact as contact_module
 from dough_cli.backends.sim import kernels, physics, rules
 from dough_cli.backends.sim.physics import DoughLog
 
-SECTIONS = ("substep", "resolution", "phase")
+SECTIONS = ("substep", "resolution", "phase", "guards")
 # Each rule sets every switch, so that a rule means the same whatever the defaults are. "before" is
 # the simulator up to issue 14 (rules.BEFORE_ISSUE_14, here with the exact balance of every rule); the
 # last one is the default since.
@@ -105,13 +106,13 @@ def one_roll_gains(w: World, dough: str, numerics: dict, n: int) -> tuple[np.nda
     return roll_each(w, *random_starts(w, dough, numerics, n))
 
 
-def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000) -> str:
+def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000, digits: int = 1) -> str:
     """x's sum against y's (the same starts), with a 90 % bootstrap interval over the starts."""
     rng = np.random.default_rng(0)
     pick = rng.integers(0, x.size, (draws, x.size))
     boot = x[pick].sum(axis=1) / y[pick].sum(axis=1) - 1.0
     low, high = np.percentile(boot, [5, 95]) * 100
-    return f"{(x.sum() / y.sum() - 1) * 100:+.1f} % ({low:+.1f} to {high:+.1f})"
+    return f"{(x.sum() / y.sum() - 1) * 100:+.{digits}f} % ({low:+.{digits}f} to {high:+.{digits}f})"
 
 
 def substep(w: World, args) -> None:
@@ -204,6 +205,38 @@ def phase(w: World, args) -> None:
            "widest contact chord, 10th to 90th percentile (mm)"], rows)  # fmt: skip
 
 
+GUARD_CASES = (
+    ("no cap on the section cut per sub-step (MAX_CUT_SHARE 1)", physics, "MAX_CUT_SHARE", 1.0),
+    ("MIN_RADIUS 2e-6 m (not 2e-5)", physics, "MIN_RADIUS", 2e-6),
+    ("MIN_SQUEEZE 0.002 (not 0.02)", contact_module, "MIN_SQUEEZE", 0.002),
+    ("membrane radius cap 100 R0 (not 10)", contact_module, "RADIUS_CAP", 100.0),
+    ("wall slope 1e4 (not 1e3)", band_module, "WALL_SLOPE", 1e4),
+    ("PLASTIC_MIN 1e-8 m (not 1e-7)", contact_module, "PLASTIC_MIN", 1e-8),
+)
+
+
+def guards(w: World, args) -> None:
+    """Each numerical guard switched off or made 10x weaker, under the default rule, at each step of
+    args.at and args.angles: the change of the sum against the guards as configured."""
+    print(
+        f"## Numerical guards, one roll from {args.starts} random starts, {args.angles} angles"
+        " (exact force balance)\n"
+    )
+    rows = []
+    with rule(DEFAULT_RULE):
+        for deg in args.at:
+            numerics = {"max_rotation_per_substep_deg": deg, "n_angles": args.angles}
+            ref = {d: one_roll_gains(w, d, numerics, args.starts)[0] for d in ("A", "C")}
+            for label, module, name, value in GUARD_CASES:
+                with constant(module, name, value):
+                    row = [label, f"{deg:g}"]
+                    for d in ("A", "C"):
+                        gains = one_roll_gains(w, d, numerics, args.starts)[0]
+                        row.append(paired_change(gains, ref[d], digits=3))
+                rows.append(row)
+    table(["guard", "deg per sub-step", "A: against the configured", "C: against the configured"], rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
@@ -227,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     kernels.warm_up()  # loaded before the clock starts, so the first CPU ms/roll is a roll's
     for name in args.sections or SECTIONS:
         t0 = time.perf_counter()
-        {"substep": substep, "resolution": resolution, "phase": phase}[name](w, args)
+        {"substep": substep, "resolution": resolution, "phase": phase, "guards": guards}[name](w, args)
         print(f"[{name}: {time.perf_counter() - t0:.0f} s]", file=sys.stderr)
     return 0
 
