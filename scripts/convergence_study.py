@@ -39,7 +39,7 @@ from sim_study import World, table, world
 
 from dough_cli.backends.sim import band as band_module
 from dough_cli.backends.sim import contact as contact_module
-from dough_cli.backends.sim import kernels, physics
+from dough_cli.backends.sim import kernels, physics, rules
 from dough_cli.backends.sim.physics import DoughLog
 
 SECTIONS = ("resolution", "guards", "cause", "operator", "noise", "centre")
@@ -134,14 +134,9 @@ def _nothing() -> Iterator[None]:
     yield
 
 
-@contextmanager
-def constant(module, name: str, value) -> Iterator[None]:
-    old = getattr(module, name)
-    setattr(module, name, value)
-    try:
-        yield
-    finally:
-        setattr(module, name, old)
+def constant(module, name: str, value):
+    """One module constant set for a block (rules.switched with one entry)."""
+    return rules.switched({(module, name): value})
 
 
 @contextmanager
