@@ -77,19 +77,32 @@ def write_spread(
     return path
 
 
+def _read_claims(path: Path, what: str, remedy: str) -> pd.DataFrame:
+    """A claims table in write_spread's format at `path`; a DataError naming it, `what` it should be
+    and the `remedy`, where it cannot be read or lacks a column."""
+    try:
+        table = pd.read_csv(path, keep_default_na=False)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not {what} ({exc}); {remedy}") from exc
+    missing = set(COLUMNS) - set(table.columns)
+    if missing:
+        raise DataError(f"{path}: missing column(s) {sorted(missing)}; {remedy}")
+    return table
+
+
+def _claim_value(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
+    """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent)."""
+    hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
+    return float(hit.value.iloc[0]) if len(hit) else float("nan")
+
+
 def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
     """The spread table of RESULTS/spread and its manifest, or None where `make spread` has not run."""
     directory = Path(results) / SPREAD_DIR
     path = directory / SPREAD_FILE
     if not path.is_file():
         return None
-    try:
-        table = pd.read_csv(path, keep_default_na=False)
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a spread table ({exc}); run `make spread` again") from exc
-    missing = set(COLUMNS) - set(table.columns)
-    if missing:
-        raise DataError(f"{path}: missing column(s) {sorted(missing)}; run `make spread` again")
+    table = _read_claims(path, "a spread table", "run `make spread` again")
     try:
         manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
     except (OSError, ValueError):
@@ -130,10 +143,7 @@ def spread_section(results: Path | str, claims) -> list[str]:
         "|---|---|---|" + "---|" * len(seeds) + "---|---|",
     ]
     for text, dough, value, unit in current:
-        cells = [value]
-        for s in seeds:
-            hit = table[(table.seed == s) & (table.claim == text) & (table.dough == dough)]
-            cells.append(float(hit.value.iloc[0]) if len(hit) else float("nan"))
+        cells = [value] + [_claim_value(table, s, text, dough) for s in seeds]
         known = [c for c in cells if c == c]
         if unit == PERCENT:
             sign = paper.get(text)
@@ -163,25 +173,25 @@ def baseline_section(results: Path | str, data_root: Path | str, claims) -> list
     path = directory / SPREAD_FILE
     if not path.is_file():
         return []
+    remedy = "restore it from git"
+    before = _read_claims(path, "a baseline of claims", remedy)
     try:
-        before = pd.read_csv(path, keep_default_na=False)
         manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
-    except (pd.errors.ParserError, UnicodeDecodeError, OSError, ValueError) as exc:
-        raise DataError(f"{directory}: not a baseline of claims ({exc}); restore it from git") from exc
-    missing = set(COLUMNS) - set(before.columns)
-    if missing:
-        raise DataError(f"{path}: missing column(s) {sorted(missing)}; restore it from git")
+    except (OSError, ValueError) as exc:
+        raise DataError(
+            f"{directory / SPREAD_MANIFEST}: not a baseline's manifest ({exc}); {remedy}"
+        ) from exc
+    # now: the committed data set as seed 0, beside the spread's seeds
+    now = [
+        {"seed": 0, "claim": t, "dough": d, "value": v, "unit": u}
+        for t, d, v, u in claim_values(results, claims)
+    ]
     found = read_spread(results)
-    after = found[0] if found is not None else pd.DataFrame(columns=list(COLUMNS))
-    after_seeds = [0] + sorted(int(s) for s in after.seed.unique())
+    after = pd.concat(
+        [pd.DataFrame(now, columns=list(COLUMNS)), *([found[0]] if found else [])], ignore_index=True
+    )
+    after_seeds = sorted(int(s) for s in after.seed.unique())
     before_seeds = sorted(int(s) for s in before.seed.unique())
-    current = {(text, dough): value for text, dough, value, _ in claim_values(results, claims)}
-
-    def cell(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
-        if seed == 0 and table is after:
-            return current.get((text, dough), float("nan"))
-        hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
-        return float(hit.value.iloc[0]) if len(hit) else float("nan")
 
     lines = [
         "## Before and after the simulator changed",
@@ -198,8 +208,8 @@ def baseline_section(results: Path | str, data_root: Path | str, claims) -> list
         "|---|---|" + "---|" * (len(before_seeds) + len(after_seeds)),
     ]
     for (text, dough, unit), _ in before.groupby(["claim", "dough", "unit"], sort=False):
-        cells = [cell(before, s, text, dough) for s in before_seeds] + [
-            cell(after, s, text, dough) for s in after_seeds
+        cells = [_claim_value(before, s, text, dough) for s in before_seeds] + [
+            _claim_value(after, s, text, dough) for s in after_seeds
         ]
         lines.append(f"| {text} | {dough} | " + " | ".join(format_value(c, unit) for c in cells) + " |")
     lines.append("")
