@@ -35,7 +35,7 @@ import math
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 
 import numpy as np
 from convergence_study import constant, exact_balance, roll_each
@@ -75,10 +75,7 @@ DEGS = (30.0, 15.0, 7.5, 3.75, 1.875, 0.9375, 0.46875, 0.234375)
 @contextmanager
 def rule(name: str) -> Iterator[None]:
     """The simulator with rule `name` of RULES and the exact force balance."""
-    with ExitStack() as stack:
-        stack.enter_context(exact_balance())
-        for (module, constant_name), value in RULES[name].items():
-            stack.enter_context(constant(module, constant_name, value))
+    with exact_balance(), rules.switched(RULES[name]):
         yield
 
 

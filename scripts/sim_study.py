@@ -342,11 +342,11 @@ def sticking(w: World, args) -> None:
     print("## Random exploration vs the table friction factor m\n")
     base = w.dough("A").material.table_friction_factor
     if args.m:
-        factors = [float(x) for x in args.m.split(",")]
+        m_values = [float(x) for x in args.m.split(",")]
     else:
-        factors = [min(base * f, 1.0) for f in (0.0, 0.75, 1.0, 1.25)]
+        m_values = [min(base * f, 1.0) for f in (0.0, 0.75, 1.0, 1.25)]
     rows = []
-    for m in factors:
+    for m in m_values:
         res = random_study(w, args, dough_kw={"table_friction_factor": m})
         for name, (curves, stalls, slabs) in res.items():
             done = sorted(s for s in stalls if s is not None)
