@@ -14,15 +14,15 @@ with indentation e_i below the arc, contact chord c_i and height h_i:
     rate_i = (e_i - e_y,i)+ / (h_i dt)                                 (plastic strain rate)
 
 A bracket of apex heights is evaluated in one vectorised pass; the root is interpolated, and refined
-by secant steps (BALANCE_STEPS of them at most, one by default) while the forces are more than
-BALANCE_TOL (2 %) apart. R uses the tension and mean
-pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next value.
+by Illinois secant steps (at most BALANCE_STEPS, 100) until the forces agree to BALANCE_TOL (1e-9)
+of the band force. R uses the tension and mean pressure of the previous sub-step (it changes slowly)
+and the solved contact hands on the next value.
 
-Four rules are module constants that the convergence study switches, each on both paths: where the
-arc is centred (ARC_CENTRE), which dough the band presses (WRAP), how a slice's chord is measured
-(CHORD), and, in physics.py, how the cut meets the allowed height (TOP_CUT). The defaults are the
-original rules; the others make the answer converge in the resolution (docs/simulator.md,
-"Discretisation").
+Five rules are module constants, each read by both paths at every call: where the arc is centred
+(ARC_CENTRE), which dough the band presses (WRAP), how a slice's chord is measured (CHORD), and, in
+physics.py, how the cut meets the allowed height (TOP_CUT) and how the bottom flat is measured
+(FLAT). The defaults, since issue 14, make the answer converge in the resolution; rules.py holds the
+ones before (docs/simulator.md, "Discretisation").
 
 `solve_contact` runs the compiled kernel (kernels.solve_press: the same arithmetic in scalar loops,
 without the vectorised passes' temporaries) unless DOUGH_SIM_KERNEL=numpy or kernels.kernel_path
