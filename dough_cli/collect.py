@@ -116,8 +116,8 @@ def resume_target(data_root: Path | str, ref: str) -> tuple[CollectConfig, Path,
 
 
 class _Collector:
-    def __init__(self, cfg: CollectConfig, recorder: SessionRecorder, progress, session: str):
-        self.cfg, self.recorder, self.progress, self.session = cfg, recorder, progress, session
+    def __init__(self, cfg: CollectConfig, recorder: SessionRecorder, progress):
+        self.cfg, self.recorder, self.progress = cfg, recorder, progress
         self.writer = recorder.writer
         self.policy = exploration_policy(cfg)
         self.total = cfg.protocol.total
@@ -131,8 +131,7 @@ class _Collector:
     def pending_rows(self) -> tuple[int, list[str]]:
         """On resume: (first initialisation to run, recorded rows of it that a re-run must match)."""
         rows, lines = self.writer.recorded, self.writer.recorded_lines()
-        recorded = [EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)]
-        self.episodes = recorded
+        self.episodes = [EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)]
         per_episode = rows["episode"].value_counts()
         first = len(self.episodes)
         for record in self.episodes:
@@ -147,12 +146,9 @@ class _Collector:
         unfinished = rows[rows["episode"] == first]
         self.done = len(rows) - len(unfinished)
         if len(unfinished) and self.cfg.backend.kind not in REWINDABLE_BACKENDS:
-            seed, l_start, l_end = (
-                int(unfinished["seed"].iloc[0]),
-                unfinished["l"].iloc[0],
-                unfinished["l_next"].iloc[-1],
-            )
-            record = EpisodeRecord(first, seed, len(unfinished), "interrupted", float(l_start), float(l_end))
+            seed, l_start = int(unfinished["seed"].iloc[0]), float(unfinished["l"].iloc[0])
+            l_end = float(unfinished["l_next"].iloc[-1])
+            record = EpisodeRecord(first, seed, len(unfinished), "interrupted", l_start, l_end)
             self.writer.append_episode(record)
             self.episodes.append(record)
             self.done += len(unfinished)
@@ -221,7 +217,7 @@ def collect(
             recorder = SessionRecorder(
                 env, writer, session=name, dough=cfg.dough.name, backend=cfg.backend.kind, frames=cfg.frames
             )
-            collector = _Collector(cfg, recorder, progress, name)
+            collector = _Collector(cfg, recorder, progress)
             stopped_by = None
             try:
                 first, replay = collector.pending_rows() if resume else (0, [])

@@ -8,58 +8,49 @@ from __future__ import annotations
 
 
 class DoughError(Exception):
-    """Base of every user-facing error. The message is one line: what, where, how to fix."""
+    """Base of every user-facing error. The message is one line: what, where, how to fix.
+    A subclass names its own exit code, `class ConfigError(DoughError, exit_code=2)`, or keeps its
+    parent's."""
 
     exit_code = 1
 
+    def __init_subclass__(cls, exit_code: int | None = None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if exit_code is not None:
+            cls.exit_code = exit_code
 
-class ConfigError(DoughError):
+
+class ConfigError(DoughError, exit_code=2):
     """A YAML file, a field or a `--set` override is missing or invalid."""
 
-    exit_code = 2
 
-
-class DataError(DoughError):
+class DataError(DoughError, exit_code=3):
     """A recorded session, CSV, model or calibration file is missing or malformed."""
 
-    exit_code = 3
 
-
-class PerceptionError(DoughError):
+class PerceptionError(DoughError, exit_code=4):
     """A depth frame holds no dough (empty scene, dough out of view, no table)."""
 
-    exit_code = 4
 
-
-class ActionError(DoughError):
+class ActionError(DoughError, exit_code=5):
     """An action lies outside the bounds the current state allows; nothing was moved."""
 
-    exit_code = 5
 
-
-class SafetyError(DoughError):
+class SafetyError(DoughError, exit_code=6):
     """A motion would leave the configured workspace envelope; nothing was moved."""
 
-    exit_code = 6
 
-
-class HardwareError(DoughError):
+class HardwareError(DoughError, exit_code=7):
     """The rig (arm, gripper, camera, force sensor) could not be reached or reported a fault."""
 
-    exit_code = 7
 
-
-class OutOfOrderError(DoughError):
+class OutOfOrderError(DoughError, exit_code=1):
     """A backend or environment was used out of order: closed, not reset yet, or stepped after its
     episode ended. Nothing was moved."""
 
-    exit_code = 1
 
-
-class ReplayDivergenceError(DoughError):
+class ReplayDivergenceError(DoughError, exit_code=8):
     """A replayed session was asked for an action it did not record."""
-
-    exit_code = 8
 
 
 EXIT_CODES: dict[str, int] = {

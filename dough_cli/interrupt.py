@@ -87,12 +87,9 @@ def interrupts(signals: tuple[int, ...] = SIGNALS) -> Iterator[None]:
         seen.append(signum)
         raise Interrupted(signum)
 
-    previous = {}
-    for number in signals:
-        current = signal.getsignal(number)
-        if current is signal.SIG_IGN:
-            continue
-        previous[number] = current
+    handlers = {number: signal.getsignal(number) for number in signals}
+    previous = {number: current for number, current in handlers.items() if current is not signal.SIG_IGN}
+    for number in previous:
         signal.signal(number, handler)
     _seen.append(seen)
     try:

@@ -222,8 +222,14 @@ def episode_figure(
     first_features: Features | None = None,
     last_features: Features | None = None,
 ) -> Figure:
-    """The figure `plot_episode` saves. Axes, in order: state per step, action per step, first
-    frame, last frame (then the two colour bars)."""
+    """(l, w, h) per step against the goal, the actions chosen, and the first and last frames as
+    height maps with what perception found on them (see `plot_perceived_frame`). Axes, in order:
+    state per step, action per step, first frame, last frame (then the two colour bars).
+
+    states: the observed states, one more than `actions` (m); actions: (ell, delta) per step (m).
+    first_features, last_features: perception's result on the frames (None: perceived here, each
+    against a table plane fitted to that frame).
+    """
     fig = plt.figure(figsize=(13, 6.2), dpi=110, layout="constrained")
     grid = fig.add_gridspec(2, 3, width_ratios=[1.3, 1, 1])
     ax_state = fig.add_subplot(grid[0, 0])
@@ -265,29 +271,9 @@ def episode_figure(
     return fig
 
 
-def plot_episode(
-    path: Path | str,
-    states: list[DoughState],
-    actions: list[tuple[float, float]],
-    goal: DoughState,
-    epsilon: float,
-    first_frame: DepthFrame,
-    last_frame: DepthFrame,
-    title: str,
-    *,
-    first_features: Features | None = None,
-    last_features: Features | None = None,
-) -> Path:
-    """One PNG: (l, w, h) per step against the goal, the actions chosen, and the first and last
-    frames as height maps with what perception found on them (see `plot_perceived_frame`).
-
-    states: the observed states, one more than `actions` (m); actions: (ell, delta) per step (m).
-    first_features, last_features: perception's result on the frames (None: perceived here, each
-    against a table plane fitted to that frame).
-    """
-    fig = episode_figure(states, actions, goal, epsilon, first_frame, last_frame, title,
-                         first_features=first_features, last_features=last_features)  # fmt: skip
-    return save_figure(fig, path)
+def plot_episode(path: Path | str, *args, **kwargs) -> Path:
+    """`episode_figure(*args, **kwargs)` as one PNG."""
+    return save_figure(episode_figure(*args, **kwargs), path)
 
 
 def frame_check_figure(
@@ -296,8 +282,11 @@ def frame_check_figure(
     perceived_features: Features | None = None,
     title: str = "",
 ) -> Figure:
-    """The figure `plot_frame_check` saves. Axes, in order: the frame, the table of numbers (then
-    the colour bar)."""
+    """A recorded frame checked again: its height map with the re-perceived rectangle and highest
+    point (red), the recorded highest point (white x) and the recorded l x w drawn at the perceived
+    centre and angle (white dashes; a state holds no angle), and a table of recorded against
+    re-perceived numbers (mm). perceived_features: None perceives the frame here. Axes, in order:
+    the frame, the table of numbers (then the colour bar)."""
     features = _perceive(frame, perceived_features)
     fig = plt.figure(figsize=(10.5, 5.6), dpi=110, layout="constrained")
     ax_map, ax_text = fig.subplots(1, 2, width_ratios=[1.6, 1])
@@ -335,28 +324,19 @@ def state_table(recorded: DoughState, perceived: DoughState | None) -> str:
     return "\n".join(lines)
 
 
-def plot_frame_check(
-    path: Path | str,
-    frame: DepthFrame,
-    recorded_state: DoughState,
-    perceived_features: Features | None = None,
-    title: str = "",
-) -> Path:
-    """One PNG of a recorded frame checked again: its height map with the re-perceived rectangle
-    and highest point (red), the recorded highest point (white x) and the recorded l x w drawn at
-    the perceived centre and angle (white dashes; a state holds no angle), and a table of recorded
-    against re-perceived numbers (mm). perceived_features: None perceives the frame here."""
-    return save_figure(frame_check_figure(frame, recorded_state, perceived_features, title), path)
+def plot_frame_check(path: Path | str, *args, **kwargs) -> Path:
+    """`frame_check_figure(*args, **kwargs)` as one PNG."""
+    return save_figure(frame_check_figure(*args, **kwargs), path)
 
 
-def save_figure(fig: Figure, path: Path | str) -> Path:
-    """Write `fig` to `path` as PNG (folders made as needed; atomically, so a full disk leaves the
-    old file or none, never half a picture) and free it."""
+def save_figure(fig: Figure, path: Path | str, dpi: float | str = "figure") -> Path:
+    """Write `fig` to `path` as PNG at `dpi` (folders made as needed; atomically, so a full disk leaves
+    the old file or none, never half a picture) and free it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         with atomic_file(path, binary=True) as f:
-            fig.savefig(f, format="png")
+            fig.savefig(f, format="png", dpi=dpi)
     finally:
         plt.close(fig)
     return path

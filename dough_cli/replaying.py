@@ -2,10 +2,11 @@
 environment on the replay backend, its recorded actions as the policy, so every recorded frame is
 perceived again; each re-perceived state is compared with the one recorded beside it.
 
-Frames are usually stored cropped to the dough (`frames.crop`), so the table plane is fitted on
-fewer pixels than when the session was recorded and the states agree to a fraction of a
-millimetre, not to the bit; the highest point (x_h, y_h) of a flat-topped log is not well defined
-along its ridge and may move much further (a few centimetres) when the plane tilts by a hair.
+A recorded frame carries the table plane perception read it with (`DepthFrame.table`), however it
+was cropped and whichever frames were kept, so reading it again gives the recorded state to the
+bit. A frame stored without its plane (`unplaned` in the report) has the plane fitted again on what
+was kept of it: on a crop that is fewer pixels of table, and the states then differ by up to a few
+millimetre, the highest point (x_h, y_h) of a flat-topped log by centimetres along its ridge.
 """
 
 from __future__ import annotations
@@ -26,22 +27,28 @@ from .perception.features import Features
 from .recording import CONFIG_FILE, find_session, frame_path, load_frame, read_transitions
 from .types import STATE_FIELDS, DoughState, RollAction, Transition
 
-STATE_NAMES = STATE_FIELDS
-
 
 class _Perceptions(gym.Wrapper):
     """Keeps what perception found in each frame of the current episode (frame k: `seen[k]`)."""
 
+    unplaned = 0  # frames read that carried no table plane
+
     def reset(self, **kwargs):
         out = self.env.reset(**kwargs)
-        self.seen = [self.env.unwrapped.features]
+        self.seen = []
+        self._keep()
         return out
 
     def step(self, action):
         out = self.env.step(action)
         if out[-1]["transition"] is not None:
-            self.seen.append(self.env.unwrapped.features)
+            self._keep()
         return out
+
+    def _keep(self) -> None:
+        base = self.env.unwrapped
+        self.seen.append(base.features)
+        self.unplaned += base.frame.table is None
 
 
 class RecordedActions:
@@ -50,18 +57,14 @@ class RecordedActions:
     name = "recorded"
 
     def __init__(self, rows: pd.DataFrame) -> None:
-        self.actions = [
-            RollAction(float(e), float(d)) for e, d in zip(rows["ell"], rows["delta"], strict=True)
-        ]
-        self._next = 0
+        self.actions = [RollAction(float(e), float(d)) for e, d in zip(rows.ell, rows.delta, strict=True)]
+        self.reset(None, None)
 
     def reset(self, goal, rng) -> None:
-        self._next = 0
+        self._next = iter(self.actions)
 
     def act(self, state: DoughState) -> RollAction:
-        action = self.actions[self._next]
-        self._next += 1
-        return action
+        return next(self._next)
 
     def observe(self, transition: Transition) -> bool:
         return False
@@ -84,9 +87,10 @@ class ReplayReport:
     directory: Path
     frames: int  # frames re-perceived
     episodes: int
-    deviations: tuple[Deviation, ...]  # one per STATE_NAMES field
+    deviations: tuple[Deviation, ...]  # one per STATE_FIELDS field
     endings: tuple[str, ...]  # an episode the replay ended before its recorded rolls ran out
     recorded: dict[int, list[DoughState]]  # initialisation -> recorded state 0..N
+    unplaned: int = 0  # frames stored without the table plane they were read with (fitted again)
 
     @property
     def largest(self) -> Deviation:
@@ -102,9 +106,9 @@ class ReplayReport:
 
 def recorded_states(rows: pd.DataFrame) -> list[DoughState]:
     """State 0..N of one episode's rows (sorted by step): each row's state, then the last row's next."""
-    states = [DoughState(*(float(r[n]) for n in STATE_NAMES)) for _, r in rows.iterrows()]
+    states = [DoughState(*(float(r[n]) for n in STATE_FIELDS)) for _, r in rows.iterrows()]
     last = rows.iloc[-1]
-    return states + [DoughState(*(float(last[f"{n}_next"]) for n in STATE_NAMES))]
+    return states + [DoughState(*(float(last[f"{n}_next"]) for n in STATE_FIELDS))]
 
 
 def replay_session(
@@ -127,7 +131,7 @@ def replay_session(
     if rows.empty:
         raise DataError(f"{directory}: the session holds no transitions to replay")
     backend = ReplayBackendConfig(session=directory)
-    worst = {n: Deviation(n, -1.0, 0, 0) for n in STATE_NAMES}
+    worst = {n: Deviation(n, -1.0, 0, 0) for n in STATE_FIELDS}
     frames, endings, recorded = 0, [], {}
     env = _Perceptions(
         make_env(
@@ -159,10 +163,10 @@ def replay_session(
                     )
             for k, (seen, then) in enumerate(zip(seen_states, truth, strict=False)):
                 frames += 1
-                for n in STATE_NAMES:
+                for n in STATE_FIELDS:
                     value = abs(getattr(seen, n) - getattr(then, n))
                     if not math.isfinite(value) or value > worst[n].value:
                         worst[n] = Deviation(n, value, int(episode), k, env.seen[k])
-    deviations = tuple(worst[n] for n in STATE_NAMES)
+    deviations = tuple(worst[n] for n in STATE_FIELDS)
     episodes = int(rows["episode"].nunique())
-    return ReplayReport(directory, frames, episodes, deviations, tuple(endings), recorded)
+    return ReplayReport(directory, frames, episodes, deviations, tuple(endings), recorded, env.unplaned)

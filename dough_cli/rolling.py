@@ -31,6 +31,9 @@ from .runs import build_manifest
 from .stiffness import ForceModel, load_calibration_config, palpate_dough
 from .units import short_repr, to_inches
 
+# The configs a roll's config.yaml holds, in its order.
+_CONFIG_PARTS = ("dough", "bounds", "workspace", "backend", "roll")
+
 
 @dataclass(frozen=True)
 class RollJob:
@@ -58,19 +61,9 @@ class RollJob:
 
     def resolved(self, model_label: str) -> str:
         """The resolved config as YAML, for the session's config.yaml."""
-        return yaml.safe_dump(
-            {
-                "dough": self.dough.model_dump(mode="json"),
-                "bounds": self.bounds.model_dump(mode="json"),
-                "workspace": self.workspace.model_dump(mode="json"),
-                "backend": self.backend.model_dump(mode="json"),
-                "roll": self.roll.model_dump(mode="json"),
-                "goal_length_m": self.goal_length,
-                "model": model_label,
-                "seed": self.seed,
-            },
-            sort_keys=False,
-        )
+        parts = {name: getattr(self, name).model_dump(mode="json") for name in _CONFIG_PARTS}
+        resolved = {**parts, "goal_length_m": self.goal_length, "model": model_label, "seed": self.seed}
+        return yaml.safe_dump(resolved, sort_keys=False)
 
 
 def load_roll_job(
@@ -100,15 +93,10 @@ def load_roll_job(
     if dry_run and backend is None:
         raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
     return RollJob(
-        dough=dough_cfg,
-        roll=roll,
+        dough=dough_cfg, roll=roll, bounds=bounds, workspace=workspace, goal_length=goal_length,
         backend=SimBackendConfig() if backend is None else load_backend(backend, configs_dir, dry_run),
-        bounds=bounds,
-        workspace=workspace,
-        goal_length=goal_length,
-        configs_dir=configs_dir,
-        **options,
-    )
+        configs_dir=configs_dir, **options,
+    )  # fmt: skip
 
 
 def choose_initial_model(job: RollJob, note: Callable[[str], None] = lambda _: None) -> InitialModel:
@@ -175,11 +163,8 @@ def roll(
     policy = make_policy(job.roll, job.bounds, initial)  # ConfigError first: a planner without its model
     backend_kind = job.backend.kind
     parent = session_path(job.results_root, backend_kind, job.dough.name, "x").parent
-    if job.session is not None:
-        session = check_name("session", job.session)
-    else:
-        base = f"{job.dough.name}-{job.roll.planner.kind}-{job.goal_length * 1e3:.0f}mm-s{job.seed}"
-        session = _free_session_name(parent, base)
+    base = f"{job.dough.name}-{job.roll.planner.kind}-{job.goal_length * 1e3:.0f}mm-s{job.seed}"
+    session = _free_session_name(parent, base) if job.session is None else check_name("session", job.session)
     env = make_env(
         job.backend, job.dough, job.bounds, job.workspace, goal_length=job.goal_length, roll=job.roll
     )
@@ -214,20 +199,14 @@ def roll(
             },
         )  # fmt: skip
     raise_on_fault(episode, f"every completed step is in {directory / 'transitions.csv'}")
+    actions = [(s.transition.action.ell, s.transition.action.delta) for s in episode.steps]
     figure = plot_episode(
-        directory / "episode.png",
-        episode.states,
-        [(s.transition.action.ell, s.transition.action.delta) for s in episode.steps],
-        goal,
-        job.roll.epsilon,
-        episode.first_frame,
-        episode.last_frame,
-        first_features=episode.first_features,
-        last_features=episode.last_features,
+        directory / "episode.png", episode.states, actions, goal, job.roll.epsilon, episode.first_frame,
+        episode.last_frame, first_features=episode.first_features, last_features=episode.last_features,
         title=(
             f"dough {job.dough.name}, model {initial.label}, {job.roll.planner.kind}, goal "
             f"{to_inches(job.goal_length):.1f} in: {'reached' if result.reached else 'not reached'} "
             f"after {result.steps} steps"
         ),
-    )
+    )  # fmt: skip
     return RollOutcome(episode, initial, policy.refits, directory, figure, session)

@@ -81,6 +81,7 @@ def first_difference(old: Any, new: Any, where: str = "") -> str | None:
         return None
     return None if old == new else (where or "(top level)")
 
+
 def resolved_config_dump(model: BaseModel) -> str:
     """The model as YAML with every default filled in; loading it back gives an equal model."""
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
@@ -128,19 +129,3 @@ def write_atomic(path: Path, text: str) -> None:
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     write_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
-
-
-def write_manifest(
-    run_dir: Path | str,
-    config: BaseModel,
-    seed: int | None,
-    argv: list[str] | tuple[str, ...] | None = None,
-) -> Path:
-    """Write `manifest.json` (provenance) and `config.yaml` (the resolved config) into `run_dir`,
-    creating it. Returns the manifest's path."""
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(run_dir / "config.yaml", resolved_config_dump(config))
-    path = run_dir / "manifest.json"
-    write_json_atomic(path, build_manifest(seed, argv))
-    return path

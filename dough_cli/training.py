@@ -12,7 +12,7 @@ Two errors are reported, because they answer different questions:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -56,18 +56,11 @@ class TrainingSet:
         )
 
     def take(self, mask: np.ndarray) -> TrainingSet:
-        return TrainingSet(
-            self.states[mask], self.actions[mask], self.next_states[mask], self.groups[mask], self.steps[mask]
-        )
+        return TrainingSet(*(getattr(self, f.name)[mask] for f in fields(self)))
 
     def concat(self, other: TrainingSet) -> TrainingSet:
-        return TrainingSet(
-            np.concatenate([self.states, other.states]),
-            np.concatenate([self.actions, other.actions]),
-            np.concatenate([self.next_states, other.next_states]),
-            np.concatenate([self.groups, other.groups]),
-            np.concatenate([self.steps, other.steps]),
-        )
+        pairs = ((getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
+        return TrainingSet(*(np.concatenate(pair) for pair in pairs))
 
 
 def load_training_set(data_root: Path | str, dough: str) -> TrainingSet:
@@ -88,13 +81,6 @@ def fit_model(
     if model is None:
         return PolynomialDynamics(degree).fit(data.states, data.actions, data.next_states, sample_weight)
     return make_model(model, seed).fit(data.states, data.actions, data.next_states, sample_weight)
-
-
-def _fit(data: TrainingSet, degree: int, model: str | None, seed: int):
-    """fit_model as the validation calls it: the paper's call shape when `model` is None."""
-    if model is None:
-        return fit_model(data, degree)
-    return fit_model(data, degree, model=model, seed=seed)
 
 
 def first_rows(data: TrainingSet, n: int) -> TrainingSet:
@@ -158,10 +144,8 @@ class TrainReport:
                 extra["fit_time_s"] = self.timing.fit_s
                 extra["predict_ms_per_1000_batch"] = self.timing.batch_ms
                 extra["predict_ms_per_1000_single"] = self.timing.single_ms
-        return {**extra, **self._base_dict()}
-
-    def _base_dict(self) -> dict:
         return {
+            **extra,
             "dough": self.dough,
             "n_samples": self.n_samples,
             "n_trajectories": self.n_trajectories,
@@ -194,17 +178,14 @@ def kfold_one_step(
     pred = np.empty_like(truth)
     splitter = GroupKFold(n_splits=folds, shuffle=True, random_state=seed)
     for train, test in splitter.split(data.states, groups=data.groups):
-        fitted = _fit(data.take(train), degree, model, seed)
+        fitted = fit_model(data.take(train), degree, model=model, seed=seed)
         pred[test] = fitted.predict_delta(data.states[test], data.actions[test])
     rmse = np.sqrt(np.mean((pred - truth) ** 2, axis=0))
     # An output that never changed has no R^2: NaN or -inf (reported as None), not scikit-learn's 1 or 0.
     with np.errstate(divide="ignore", invalid="ignore"):
         r2 = r2_score(truth, pred, multioutput="raw_values", force_finite=False)
-    return (
-        folds,
-        {name: float(v) for name, v in zip(OUTPUT_NAMES, rmse, strict=True)},
-        {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)},
-    )
+    rmse_by_name = {name: float(v) for name, v in zip(OUTPUT_NAMES, rmse, strict=True)}
+    return folds, rmse_by_name, {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)}
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -224,7 +205,7 @@ def held_out_multi_step(
     errors: dict[int, list[np.ndarray]] = {h: [] for h in horizons}
     for g in groups:
         held = data.groups == g
-        fitted = _fit(data.take(~held), degree, model, seed)
+        fitted = fit_model(data.take(~held), degree, model=model, seed=seed)
         traj = data.take(held)
         order = np.argsort(traj.steps, kind="stable")
         states, actions, nxt = traj.states[order], traj.actions[order], traj.next_states[order]
@@ -253,12 +234,9 @@ def held_out_multi_step(
 def default_model_path(data_root: Path | str, dough: str, model: str | None, rows: int | None) -> Path:
     """DATA/models/<dough>.json for the paper's model on all the data; else <dough>-<model>[-n<rows>].json
     (poly2 keeps the bare name: A-n50.json)."""
-    name = dough
-    if model not in (None, "poly2"):
-        name += f"-{model}"
-    if rows is not None:
-        name += f"-n{rows}"
-    return Path(data_root) / "models" / f"{name}.json"
+    kind = "" if model in (None, "poly2") else f"-{model}"
+    first = "" if rows is None else f"-n{rows}"
+    return Path(data_root) / "models" / f"{dough}{kind}{first}.json"
 
 
 def train(
@@ -279,10 +257,7 @@ def train(
     any fitting when the model or its report would have to replace a folder, and before writing
     anything when the fitted model falls outside the physical range a model file must keep
     (`PolynomialDynamics.save`)."""
-    if model_path is None:
-        path = default_model_path(data_root, dough, model, max_rows)
-    else:
-        path = Path(model_path)
+    path = default_model_path(data_root, dough, model, max_rows) if model_path is None else Path(model_path)
     for target in (path, path.with_suffix(".report.json")):
         if target.is_dir():
             raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
@@ -307,19 +282,12 @@ def train(
     record = None
     if model not in (None, "poly2") or max_rows is not None:  # poly2 on all rows: the paper's file, unmarked
         record = {"training": {"dough": dough, "model": model or f"poly{degree}", "rows": max_rows}}
-    fitted.save(path, extra=record) if record else fitted.save(path)
+    fitted.save(path, extra=record)
     report = TrainReport(
-        dough=dough,
-        n_samples=len(data),
-        n_trajectories=n_groups,
-        kfold=folds,
-        one_step_rmse=rmse,
-        one_step_r2=r2,
-        multi_step_mae=multi,
-        model_path=str(path),
+        dough=dough, n_samples=len(data), n_trajectories=n_groups, kfold=folds, one_step_rmse=rmse,
+        one_step_r2=r2, multi_step_mae=multi, model_path=str(path),
         model=model if model is not None else (f"poly{degree}" if max_rows is not None else None),
-        rows=max_rows,
-        timing=timing,
-    )
+        rows=max_rows, timing=timing,
+    )  # fmt: skip
     write_json_atomic(path.with_suffix(".report.json"), {**report.to_dict(), "manifest": manifest or {}})
     return report

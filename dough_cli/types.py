@@ -35,11 +35,6 @@ class DoughState:
         """Shape (3,): [l, w, h] in metres, the part the dynamics model sees."""
         return np.array([self.l, self.w, self.h], dtype=float)
 
-    @classmethod
-    def from_array(cls, a) -> DoughState:
-        a = np.asarray(a, dtype=float).reshape(-1)
-        return cls(*(float(v) for v in a[:5]))
-
 
 @dataclass(frozen=True)
 class RollAction:
@@ -97,15 +92,8 @@ class RollMotion:
 
     def waypoints(self) -> np.ndarray:
         """Shape (4, 3): the hand's path [start, +alpha*d/2, -alpha*d/2, start] in metres."""
-        half = self.alpha * self.distance / 2
-        return np.array(
-            [
-                [self.x, self.y, self.z_tip],
-                [self.x + half, self.y, self.z_tip],
-                [self.x - half, self.y, self.z_tip],
-                [self.x, self.y, self.z_tip],
-            ]
-        )
+        x, y, z, half = self.x, self.y, self.z_tip, self.alpha * self.distance / 2
+        return np.array([[x, y, z], [x + half, y, z], [x - half, y, z], [x, y, z]])
 
 
 @dataclass(frozen=True)
@@ -128,6 +116,9 @@ class DepthFrame:
     depth_scale: metres per raw unit (SR305: 0.000125 m).
     world_from_camera: shape (4, 4), the camera pose in the world frame (camera axes: x right,
         y down, z forward along the optical axis).
+    table: None for a frame straight from a camera; for a recorded frame, shape (6,), the table
+        plane perception read it with (unit normal (3,), offset (m), noise_ref (m), inlier
+        fraction), so that reading it again gives the recorded state whatever was cropped away.
     """
 
     depth: np.ndarray
@@ -135,6 +126,7 @@ class DepthFrame:
     intrinsics: CameraIntrinsics
     world_from_camera: np.ndarray
     timestamp: float = 0.0
+    table: np.ndarray | None = None
 
     def depth_m(self) -> np.ndarray:
         """Shape (height, width) float64 depth in metres; NaN where invalid."""

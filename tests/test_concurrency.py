@@ -180,7 +180,7 @@ def test_collect_killed_at_random_moments_resumes_to_the_uninterrupted_session(t
     assert "interrupted; every completed roll is on disk: dough collect --resume A-s0" in err
     assert "Traceback" not in err
     assert assert_prefix_of(session, uninterrupted) > kept
-    assert not (session / LOCK_FILE).exists()  # released on the way out
+    assert lock_pid(session) is None  # released on the way out
     assert json.loads((session / "meta.json").read_text())["status"] == "incomplete"
 
     third = start(*resume_args(data))
@@ -190,7 +190,7 @@ def test_collect_killed_at_random_moments_resumes_to_the_uninterrupted_session(t
     assert f"{TOTAL} transitions" in out
     for name in (TRANSITIONS_FILE, EPISODES_FILE):
         assert (session / name).read_bytes() == (uninterrupted / name).read_bytes(), name
-    assert not (session / LOCK_FILE).exists()
+    assert lock_pid(session) is None
 
 
 def test_a_second_writer_of_a_running_collect_is_refused_with_its_pid(tmp_path, uninterrupted):
@@ -228,7 +228,7 @@ def test_a_second_writer_of_a_running_collect_is_refused_with_its_pid(tmp_path, 
     (warning,) = warnings
     assert warning.startswith(f"warning: {session}: took over the lock left by pid {first.pid} (")
     assert "collect --dough A" in warning and "which ended without releasing it (killed?)" in warning
-    assert not (session / LOCK_FILE).exists()
+    assert lock_pid(session) is None
 
 
 def test_two_resumes_at_once_run_one_and_refuse_the_other(tmp_path, uninterrupted):
@@ -294,7 +294,7 @@ def test_ctrl_c_during_roll_exits_130_with_the_line_and_keeps_the_steps(tmp_path
     assert f"every completed step is in {session / TRANSITIONS_FILE}" in err
     assert "interrupted after " in err and "Traceback" not in err
     assert out.count("\nstep ") >= wanted - 1  # the step lines printed before the interrupt
-    assert not (session / LOCK_FILE).exists()
+    assert lock_pid(session) is None
 
 
 # ------------------------------------------------------------------------------------- compare
@@ -375,14 +375,14 @@ def test_compare_killed_at_random_moments_reruns_to_the_uninterrupted_results(tm
     assert "interrupted; every finished trial is in trials.csv" in err
     assert "Traceback" not in err and "leaked" not in err, err
     assert_trials_intact(folder, reference, tmp_path / "seen.csv")
-    assert not (folder / LOCK_FILE).exists()
+    assert lock_pid(folder) is None
 
     rc, out, err = finish(start(*compare_args(path, results, data)))
     assert rc == 0, err
     assert "took over" not in err and "already done" in out
     for name in RESULT_FILES:
         assert deterministic_text(folder / name) == deterministic_text(reference / name), name
-    assert not (folder / LOCK_FILE).exists()
+    assert lock_pid(folder) is None
 
 
 def test_a_second_compare_into_a_folder_in_use_is_refused_with_its_pid(tmp_path, experiment):
@@ -424,7 +424,7 @@ def test_a_create_that_loses_the_race_for_the_folder_gets_one_clear_error(tmp_pa
 def test_a_stale_lock_file_is_taken_over_and_every_exit_releases(tmp_path, caplog):
     directory = tmp_path / "S"
     SessionWriter.create(directory, {"session": "S"}).close()
-    assert not (directory / LOCK_FILE).exists()
+    assert lock_pid(directory) is None
     # What `kill -9` leaves: the file with its holder's pid, and no flock on it.
     (directory / LOCK_FILE).write_text(json.dumps({"pid": 4242, "argv": ["dough", "collect"]}))
     with caplog.at_level(logging.WARNING, logger="dough_cli.recording.lock"):
@@ -433,29 +433,29 @@ def test_a_stale_lock_file_is_taken_over_and_every_exit_releases(tmp_path, caplo
     assert "took over the lock left by pid 4242 (dough collect" in caplog.text
     writer.close()
     writer.close()  # twice is harmless
-    assert not (directory / LOCK_FILE).exists()
+    assert lock_pid(directory) is None
     # A resume refused halfway (a damaged file) lets go too.
     (directory / TRANSITIONS_FILE).write_text("not,a,header\n")
     with pytest.raises(DataError):
         SessionWriter.resume(directory)
-    assert not (directory / LOCK_FILE).exists()
+    assert lock_pid(directory) is None
     # In one process the lock is re-entrant; the last release unlocks.
     outer = acquire(directory)
     inner = acquire(directory)
     inner.release()
     assert lock_pid(directory) == os.getpid()
     outer.release()
-    assert not (directory / LOCK_FILE).exists()
+    assert lock_pid(directory) is None
 
 
 def test_a_results_store_refused_by_its_config_lets_go_of_the_folder(tmp_path):
     folder = tmp_path / "exp"
     with ResultStore.open(folder, {"seed": 1}, {"argv": ["dough"]}, lambda key: (0, 0, 0)):
         assert lock_pid(folder) == os.getpid()
-    assert not (folder / LOCK_FILE).exists()
+    assert lock_pid(folder) is None
     with pytest.raises(ConfigError, match="seed differs"):
         ResultStore.open(folder, {"seed": 2}, {}, lambda key: (0, 0, 0))
-    assert sorted(p.name for p in folder.iterdir()) == sorted([*RESULT_FILES, "experiment.json"])
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*RESULT_FILES, "experiment.json", LOCK_FILE])
 
 
 def test_the_process_pool_passes_errors_back_and_notices_a_dead_worker():

@@ -14,7 +14,7 @@ from dough_cli.config.dough import DoughConfig
 from dough_cli.config.project import available_names, resolve_config
 from dough_cli.config.rig import ActionBounds, WorkspaceConfig
 from dough_cli.errors import ConfigError
-from dough_cli.runs import build_manifest, resolved_config_dump, write_manifest
+from dough_cli.runs import build_manifest, resolved_config_dump
 
 
 @pytest.mark.parametrize("dough, inits, rolls", [("A", 4, 150), ("C", 6, 100)])
@@ -120,15 +120,12 @@ def test_the_resolved_dump_loads_back_to_the_same_config(tmp_path):
     assert CollectConfig.model_validate(json.loads(json.dumps(cfg.model_dump(mode="json")))) == cfg
 
 
-def test_a_manifest_names_version_commit_seed_and_command(tmp_path):
-    cfg = load_collect_config(CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS)
-    path = write_manifest(tmp_path / "run", cfg, seed=4, argv=["dough", "collect", "--dough", "A"])
-    manifest = json.loads(path.read_text())
+def test_a_manifest_names_version_commit_seed_and_command():
+    manifest = json.loads(json.dumps(build_manifest(4, ["dough", "collect", "--dough", "A"])))
     assert manifest["seed"] == 4 and manifest["argv"] == ["dough", "collect", "--dough", "A"]
     assert manifest["version"] == "0.1.0" and manifest["python"].startswith("3.")
     commit = manifest["git_commit"]
     assert commit == "unknown" or (len(commit) == 40 and isinstance(manifest["git_dirty"], bool))
-    assert load_collect_config(tmp_path / "run" / "config.yaml") == cfg
     assert build_manifest(None, [])["argv"] == []
 
 

@@ -343,9 +343,9 @@ def test_kfold_holds_whole_initialisations_out(monkeypatch):
     fitted: list[tuple[set, int]] = []
     fit = training.fit_model
 
-    def spy(d, degree=2, sample_weight=None):
+    def spy(d, degree=2, sample_weight=None, **options):
         fitted.append((set(d.groups.tolist()), len(d)))
-        return fit(d, degree, sample_weight)
+        return fit(d, degree, sample_weight, **options)
 
     monkeypatch.setattr(training, "fit_model", spy)
     folds, rmse, r2 = training.kfold_one_step(data, 5, 2, seed=0)

@@ -1,7 +1,7 @@
 """Unbounded and meaningless input is refused before any work, and every fault is one line.
 
-Each test reproduces a reported case (what it gave before is in its docstring) and checks what it
-gives now: bounds that mean something (goals between the ball and the workspace, capped counts, no
+Each test reproduces a reported case (its docstring says what that input does unchecked) and checks
+what it gives: bounds that mean something (goals between the ball and the workspace, capped counts, no
 booleans for numbers, finite numbers with physical ranges for lengths, action bounds that fit the
 workspace, the gripper and the ball); one-line errors with an exit code from `errors.py` for the
 project's and the operating system's faults, no partial file behind; frames read as data from
@@ -91,7 +91,8 @@ ALIAS_CHAIN = "".join(
 
 
 def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
-    """Before: 109 s and 5.6 GB, then a MemoryError (the message printed the whole value)."""
+    """Refused in seconds: expanded unchecked, it takes 109 s and 5.6 GB, then a MemoryError whose
+    message prints the whole value."""
     path = tmp_path / "bomb.yaml"
     path.write_text(ALIAS_BOMB)
     start = time.perf_counter()
@@ -105,10 +106,10 @@ def test_a_yaml_alias_bomb_is_refused_at_once(tmp_path):
     [
         ("a: &a [*a]\n", "contains it"),  # an alias inside itself
         ("a: " + "[" * 40 + "]" * 40 + "\n", "nested deeper than 32"),
-        ("a: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),  # before: RecursionError
+        ("a: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),  # unchecked: a RecursionError
         (ALIAS_CHAIN, "nested deeper than 32"),  # 60 aliases, each 20 deep inside the one before
-        ("seed: 1" + "0" * 5000 + "\n", "not valid YAML"),  # before: ValueError (4300 digits)
-        ("a: 2001-13-45\n", "month must be in 1..12"),  # before: ValueError traceback
+        ("seed: 1" + "0" * 5000 + "\n", "not valid YAML"),  # unchecked: a ValueError (4300 digits)
+        ("a: 2001-13-45\n", "month must be in 1..12"),  # unchecked: a ValueError traceback
     ],
 )
 def test_yaml_that_cannot_be_a_config_is_a_config_error(tmp_path, text, problem):
@@ -127,7 +128,8 @@ def test_a_config_larger_than_a_megabyte_is_refused_unread(tmp_path):
 
 
 def test_validation_messages_cut_long_values(tmp_path):
-    """A value of any size shows at most ~80 characters (before: the whole value, megabytes)."""
+    """A value of any size shows at most ~80 characters: uncut, the message holds the whole value,
+    megabytes."""
     experiment = yaml_experiment(description=["lol"] * 50_000)
     path = tmp_path / "long.yaml"
     path.write_text(experiment)
@@ -147,7 +149,8 @@ def yaml_experiment(**fields) -> str:
 
 
 def test_compare_refuses_a_billion_trials_before_planning_one(tmp_path):
-    """Before: `--set trials=1000000000` printed nothing and grew by ~12 MB/s."""
+    """`--set trials=1000000000` is refused before a trial is planned: unchecked, the run prints
+    nothing and grows by ~12 MB/s."""
     results = tmp_path / "results"
     err = one_line_error(
         cli("compare", "planners_6in", "--set", "trials=1000000000", "--results", str(results)), 2
@@ -161,7 +164,8 @@ def test_compare_refuses_a_billion_trials_before_planning_one(tmp_path):
 
 
 def test_collect_refuses_endless_sessions_before_the_first_roll(tmp_path):
-    """Before: `--set protocol.rolls_per_init=100000000` started a collect that filled the disk."""
+    """`--set protocol.rolls_per_init=100000000` is refused before the first roll: unchecked, it
+    starts a collect that fills the disk."""
     data = tmp_path / "data"
     err = one_line_error(cli("collect", "--dough", "A", "--data", str(data),
                              "--set", "protocol.rolls_per_init=100000000"), 2)  # fmt: skip
@@ -209,7 +213,7 @@ def test_counts_are_capped_with_the_cap_in_the_message(loader, override, cap):
 @pytest.mark.parametrize(
     "override, field",
     [
-        ("protocol.rolls_per_init=true", "protocol.rolls_per_init"),  # before: read as 1
+        ("protocol.rolls_per_init=true", "protocol.rolls_per_init"),  # unchecked: read as 1
         ("workspace.size=[true, 0.3]", "size.0"),
         ("bounds.ell_max=false", "ell_max"),
         ("dough.water_g=yes", "water_g"),
@@ -245,7 +249,7 @@ def test_numbers_are_finite(override):
 @pytest.mark.parametrize(
     "override, problem",
     [
-        ("bounds.ell_max=10", "ell_max: Input should be less than or equal to 0.085"),  # before: 40 x unsafe
+        ("bounds.ell_max=10", "ell_max: Input should be less than or equal to 0.085"),  # unchecked: 40 unsafe
         ("bounds.ell_max=0.03", "not wider than a fresh ball (40.9 mm across): no roll is allowed"),
         ("workspace.size=[0.07, 0.3]", "ell_max (80.0 mm) does not fit the workspace (70.0 mm"),
         ("bounds.delta_min=0.04", "is not below the height of a fresh ball (40.9 mm): no press"),
@@ -254,8 +258,8 @@ def test_numbers_are_finite(override):
     ],
 )
 def test_action_bounds_that_cannot_work_are_refused_at_load(tmp_path, override, problem):
-    """Before: `bounds.ell_max=10` was accepted, then 40 balls ended `unsafe`, with a raw dict in the
-    message."""
+    """`bounds.ell_max=10` is refused at load: accepted, it ends 40 balls `unsafe`, with a raw dict in
+    the message."""
     data = tmp_path / "data"
     err = one_line_error(cli("collect", "--dough", "A", "--data", str(data), "--set", override), 2)
     assert problem in err
@@ -278,9 +282,9 @@ def dough_a() -> DoughConfig:
 @pytest.mark.parametrize(
     "goal, problem",
     [
-        ("1e9in", "longer than the workspace (304.8 mm, 12.0 in"),  # before: ran 150 steps
-        ("13in", "longer than the workspace"),  # before: ran 150 steps
-        ("1e-9in", "not longer than a fresh ball of dough A (40.9 mm across)"),  # before: "overshot"
+        ("1e9in", "longer than the workspace (304.8 mm, 12.0 in"),  # unchecked: runs 150 steps
+        ("13in", "longer than the workspace"),  # unchecked: runs 150 steps
+        ("1e-9in", "not longer than a fresh ball of dough A (40.9 mm across)"),  # unchecked: "overshot"
         ("1in", "not longer than a fresh ball"),
         ("40mm", "not longer than a fresh ball"),
     ],
@@ -296,7 +300,8 @@ def test_goals_the_paper_uses_pass(dough_a, goal):
 
 
 def test_a_goal_past_double_precision_is_no_length():
-    """Before: `--goal 1e400m` was inf metres and ended in a traceback from Powell."""
+    """`--goal 1e400m` is no length: read unchecked, it is inf metres and ends in a traceback from
+    Powell."""
     with pytest.raises(ConfigError, match="'1e400m' is not a finite length"):
         parse_length("1e400m", "--goal")
     with pytest.raises(ConfigError, match="cannot read"):
@@ -342,7 +347,7 @@ def _rows(path: Path, change: dict[str, str]) -> Path:
         ("l", "1e300", "'1e300' m is beyond the physical range (+-10 m)"),
         ("x_h", "-20.0", "beyond the physical range"),
         ("delta", "inf", "'inf' is not finite"),
-        ("seed", str(2**70), "is not an integer (of at most 64 bits)"),  # before: OverflowError in pandas
+        ("seed", str(2**70), "is not an integer (of at most 64 bits)"),  # unchecked: OverflowError in pandas
         ("step", "1_0", "is not an integer"),
         ("episode", "١", "is not an integer"),  # an Arabic-Indic digit: int() would take it
         ("w", "0x10", "is not a number"),
@@ -354,7 +359,8 @@ def test_csv_rows_are_finite_and_physical(tmp_path, column, text, problem):
 
 
 def test_train_refuses_a_row_of_1e300_metres(tmp_path):
-    """Before: a ValueError traceback from scikit-learn (or a model `roll` then refused)."""
+    """Refused as it is read: unchecked, the row ends in a ValueError traceback from scikit-learn (or
+    in a model that `roll` then refuses)."""
     session = tmp_path / "data" / "sim" / "A" / "A-paper"
     session.mkdir(parents=True)
     lines = (DATA / "sim" / "A" / "A-paper" / "transitions.csv").read_text().split("\n")
@@ -376,7 +382,7 @@ def _model_with(tmp_path: Path, **changes) -> Path:
 
 
 def test_a_model_with_huge_finite_coefficients_is_refused_at_load(tmp_path):
-    """Before: `dough roll` with it ended in an OverflowError traceback from Powell."""
+    """Unchecked, `dough roll` with such a model ends in an OverflowError traceback from Powell."""
     coef = json.loads((DATA / "models" / "A.json").read_text())["coef"]
     path = _model_with(tmp_path, coef=[[c * 1e300 for c in row] for row in coef])
     with pytest.raises(DataError, match="coef holds .* m, beyond the physical range"):
@@ -420,7 +426,7 @@ def test_os_errors_are_one_line_with_the_path_and_the_reason():
 
 
 def test_a_config_that_is_not_utf8_is_a_config_error(tmp_path):
-    """Before: a UnicodeDecodeError traceback."""
+    """One line naming the byte: unchecked, a UnicodeDecodeError traceback."""
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"dough: A\n# caf\xe9\n")
     err = one_line_error(cli("collect", "--config", str(path), "--configs", str(CONFIGS)), 2)
@@ -450,7 +456,8 @@ def test_an_atomic_write_that_fails_leaves_the_old_file_and_no_temporary_one(tmp
 
 
 def test_train_output_that_is_a_folder_is_refused_before_fitting(tmp_path):
-    """Before: an IsADirectoryError traceback after the fit, and `<folder>.tmp` left behind."""
+    """Refused before the fit: unchecked, an IsADirectoryError traceback after it, and `<folder>.tmp`
+    left behind."""
     folder = tmp_path / "out"
     folder.mkdir()
     err = one_line_error(cli("train", "--dough", "A", "--data", str(DATA), "--output", str(folder)), 3)
@@ -463,7 +470,7 @@ def test_damaged_json_files_are_data_errors(tmp_path):
     session.mkdir()
     for content in (b"[1, 2]", b"[" * 100_000, b"1" * 5000, b"\xff\xfe"):
         (session / "meta.json").write_bytes(content)
-        with pytest.raises(DataError):  # before: AttributeError, RecursionError, ValueError tracebacks
+        with pytest.raises(DataError):  # unchecked: AttributeError, RecursionError, ValueError tracebacks
             read_meta(session)
         (session / "force_model.json").write_bytes(content)
         with pytest.raises(DataError):
@@ -518,8 +525,8 @@ def test_a_read_only_or_full_disk_is_one_line_for_every_writer(tmp_path, fault):
     """A real fault, not a simulated one: in a private mount namespace (unshare -m; skipped where
     that is not allowed) a fresh 8 MiB tmpfs holds a copy of dough A's session, its model and the
     calibration, then is remounted read-only or filled to the last byte, and collect, train,
-    calibrate-stiffness and compare each write to it. Before: an OSError traceback from each (and
-    `.stiffness.json.tmp` / `A.json.tmp` left on the full disk)."""
+    calibrate-stiffness and compare each write to it. Unchecked, each ends in an OSError traceback (and
+    leaves `.stiffness.json.tmp` / `A.json.tmp` on the full disk)."""
     if not _sandbox_possible(tmp_path):
         pytest.skip("no private mount namespace here (unshare -m / mount -t tmpfs not permitted)")
     mnt = tmp_path / "mnt"
@@ -596,8 +603,8 @@ def test_a_saved_frame_reads_back_exactly(tmp_path):
 @pytest.mark.parametrize(
     "damage, problem",
     [
-        (lambda b: b"", "the file is empty"),  # before: only "Aborted." (click's answer to EOFError)
-        (lambda b: b[: len(b) // 2], "damaged: File is not a zip file"),  # before: BadZipFile traceback
+        (lambda b: b"", "the file is empty"),  # unchecked: only "Aborted." (click's answer to EOFError)
+        (lambda b: b[: len(b) // 2], "damaged: File is not a zip file"),  # unchecked: a BadZipFile traceback
         (lambda b: b[:200] + bytes(x ^ 0x10 for x in b[200:-200]) + b[-200:], "frame"),
         (lambda b: b[: len(b) // 3] + bytes([b[len(b) // 3] ^ 1]) + b[len(b) // 3 + 1 :], "frame"),
         (lambda b: b"\x00" * 100, "not a readable .npz frame"),
@@ -612,7 +619,8 @@ def test_a_damaged_frame_file_is_a_data_error(tmp_path, damage, problem):
 
 
 def test_a_30000_pixel_frame_is_refused_before_it_is_decompressed(tmp_path):
-    """Before: a frame that decompresses to 30,000 x 30,000 pixels (1.8 GB) was loaded whole."""
+    """A frame that decompresses to 30,000 x 30,000 pixels (1.8 GB) is refused unread: unchecked, it
+    is loaded whole."""
     header = {"descr": "<u2", "fortran_order": False, "shape": (30000, 30000)}
     path = _npz(tmp_path / "huge.npz", depth=_npy(header=header, payload=b"\x00" * 4096))
     tracemalloc.start()
@@ -680,7 +688,7 @@ def test_a_frame_with_the_wrong_arrays_is_a_data_error(tmp_path, member, array, 
 
 
 def test_replay_of_an_empty_frame_is_one_line(tmp_path):
-    """Before: `dough replay` printed only 'Aborted.' (exit 1)."""
+    """An empty frame is one line: unchecked, `dough replay` prints only 'Aborted.' (exit 1)."""
     data = tmp_path / "data"
     made = cli("collect", "--dough", "A", "--data", str(data), "--set", "protocol.initialisations=1",
                "--set", "protocol.rolls_per_init=2", "--session", "s")  # fmt: skip

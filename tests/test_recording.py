@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -144,6 +145,7 @@ def test_meta_is_replaced_atomically(csv):
         writer.update_meta(status="complete")
     assert json.loads((csv.parent / "meta.json").read_text())["status"] == "complete"
     assert sorted(p.name for p in csv.parent.iterdir()) == [
+        ".lock",
         "episodes.csv",
         "frames",
         "meta.json",
@@ -204,6 +206,22 @@ def test_frame_round_trip_without_pickle(tmp_path):
     assert np.array_equal(back.world_from_camera, frame.world_from_camera)
     with np.load(path, allow_pickle=False) as z:  # plain arrays only
         assert all(z[name].dtype != object for name in z.files)
+
+
+def test_a_frame_keeps_the_table_plane_it_was_read_with(tmp_path):
+    frame = top_down_frame()
+    assert load_frame(save_frame(tmp_path / "bare.npz", frame)).table is None
+    plane = np.array([0.0, 0.6, 0.8, 0.01, 4e-4, 0.9])
+    cropped = crop_frame(replace(frame, table=plane), 3, 4, 20, 30)
+    back = load_frame(save_frame(tmp_path / "f.npz", cropped))
+    assert np.array_equal(back.table, plane) and back.table.dtype == np.float64
+    not_unit = [0, 0, 2, 0, 4e-4, 0.9]
+    no_noise = [0, 0.6, 0.8, 0.01, 0, 0.9]
+    not_finite = [0, 0.6, 0.8, np.nan, 4e-4, 1]
+    for bad in (not_unit, no_noise, not_finite):
+        save_frame(tmp_path / "bad.npz", replace(frame, table=np.array(bad)))
+        with pytest.raises(DataError, match="bad.npz: its table plane is not a unit normal"):
+            load_frame(tmp_path / "bad.npz")
 
 
 def test_load_frame_refuses_other_files(tmp_path):

@@ -3,6 +3,7 @@ replay` runs a session through the environment again as a perception check."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -16,9 +17,9 @@ from dough_cli.config import ActionBounds, DoughConfig, ReplayBackendConfig, Wor
 from dough_cli.config.collect import load_collect_config
 from dough_cli.errors import DataError, ReplayDivergenceError
 from dough_cli.perception.features import Perceiver, extract_state
-from dough_cli.recording import frame_path, read_transitions
+from dough_cli.recording import frame_path, load_frame, read_transitions, save_frame
 from dough_cli.replaying import replay_session
-from dough_cli.types import RollAction
+from dough_cli.types import STATE_FIELDS, RollAction
 
 runner = CliRunner()
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -40,8 +41,7 @@ def _record(root: Path, every: int, crop: bool = True) -> Path:
 
 def test_exact_replay_reproduces_the_recorded_states(tmp_path):
     # Whole frames, perceived as collect did (one Perceiver for the initialisation): perception is a
-    # pure function of the frames, so the states match to the bit. (Cropped frames fit the table
-    # plane on fewer pixels and agree to a few micrometres.)
+    # pure function of the frames, so the states match to the bit.
     session = _record(tmp_path, every=1, crop=False)
     rows = read_transitions(session / "transitions.csv")
     perceive = Perceiver()
@@ -112,19 +112,43 @@ def test_replay_of_whole_frames_gives_back_every_recorded_state(tmp_path):
     assert [d.value for d in report.deviations] == [0.0] * 5  # perception is a function of the frames
 
 
-def test_dough_replay_reports_deviations_and_fails_past_the_tolerance(tmp_path):
-    session = _record(tmp_path, every=1)  # cropped frames: the plane is fitted on fewer pixels
+def test_cropped_frames_replay_to_the_bit_with_the_table_plane_they_were_read_with(tmp_path):
+    session = _record(tmp_path, every=1)  # cropped: without its stored plane, a fit on fewer pixels
     figure = tmp_path / "check.png"
     ok = runner.invoke(app, ["replay", str(session), "--figure", str(figure)])
     assert ok.exit_code == 0, ok.output
     assert "5 frames of 1 episodes re-perceived" in ok.output
-    for name in ("l ", "w ", "h ", "x_h", "y_h"):
-        assert f"  {name}" in ok.output
+    for name in STATE_FIELDS:
+        assert f"  {name:4s} largest deviation    0.000 mm" in ok.output
     assert figure.stat().st_size > 0
     report = replay_session(session)
-    assert 0 < max(d.value for d in report.deviations[:3]) < 1e-3
-    strict = runner.invoke(app, ["replay", str(session), "--tolerance-mm", "0", "--figure", str(figure)])
+    assert [d.value for d in report.deviations] == [0.0] * 5 and report.unplaned == 0
+
+
+def test_frames_stored_without_their_plane_replay_apart_and_say_why(tmp_path):
+    session = _record(tmp_path, every=1)
+    for path in sorted((session / "frames").glob("*.npz")):
+        save_frame(path, replace(load_frame(path), table=None))
+    report = replay_session(session)
+    assert report.unplaned == 5 and 0 < max(d.value for d in report.deviations[:3]) < 1e-3
+    strict = runner.invoke(app, ["replay", str(session), "--figure", str(tmp_path / "check.png")])
     assert strict.exit_code == 8 and "OVER" in strict.output and "Traceback" not in strict.output
+    assert "5 of its 5 frames were stored without the table plane they were read with" in strict.output
+
+
+def test_each_kept_frame_reads_its_recorded_state_alone(tmp_path):
+    """A session that keeps every other frame: each kept frame, read on its own (no plane carried
+    from the frames before it), gives the state recorded beside it, to the bit."""
+    session = _record(tmp_path, every=2)
+    rows = read_transitions(session / "transitions.csv")
+    states = [tuple(r[n] for n in STATE_FIELDS) for _, r in rows.iterrows()]
+    states.append(tuple(rows.iloc[-1][f"{n}_next"] for n in STATE_FIELDS))
+    kept = sorted((session / "frames").glob("*.npz"))
+    assert [p.name for p in kept] == ["e000_s000.npz", "e000_s002.npz", "e000_s004.npz"]
+    for path in kept:
+        step = int(path.stem.split("_s")[1])
+        seen = extract_state(load_frame(path))
+        assert tuple(getattr(seen, n) for n in STATE_FIELDS) == states[step], path.name
 
 
 def test_dough_replay_names_a_missing_frame(tmp_path):

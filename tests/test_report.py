@@ -108,7 +108,8 @@ def test_table1_takes_water_and_the_papers_stiffness_from_the_dough_configs(tmp_
 
 def test_write_report_reproduces_the_committed_report(tmp_path):
     """Every number comes from the committed results/ and data/: the report made from copies of them
-    is the committed one (made before `dough report` replaced `python -m ...report`, or after)."""
+    is the committed one (whichever of `python -m ...report` and `dough report` it names as its
+    command)."""
     results = _copy_results(tmp_path)
     path = write_report(results, _copy_data(tmp_path), CONFIGS)
     committed = (RESULTS / "REPORT.md").read_text()

@@ -10,14 +10,16 @@ work starts. `make_backend` lives in `factory.py`, above the backends that impor
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, Self, TypeVar, runtime_checkable
 
-from ..errors import ActionError, ConfigError
+from ..errors import ActionError, ConfigError, OutOfOrderError
 from ..planning.base import action_box, feasible_box
 from ..types import ActionBoundsBox, DepthFrame, DoughState, RollAction, RollMotion
 
 if TYPE_CHECKING:
     from ..config import ActionBounds, WorkspaceConfig
+
+T = TypeVar("T")
 
 
 @runtime_checkable
@@ -58,6 +60,35 @@ class RevealsTruth(Protocol):
     """Report the true state (the simulator): for tests and reports, never for planning."""
 
     def ground_truth(self) -> DoughState: ...
+
+
+class Lifecycle:
+    """What every backend does alike around its world: `with` closes it, and a closed backend, or
+    one asked about its world before reset(seed), raises OutOfOrderError naming it (`name`)."""
+
+    name: str
+    _closed = False
+    _before_reset = "has no dough yet"  # what the error says a backend lacks before reset(seed)
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise OutOfOrderError(f"the {self.name} backend is closed; create a new one")
+
+    def _started(self, world: T | None) -> T:
+        """`world` (what reset(seed) set up: None before it), once the backend is open and reset."""
+        self._check_open()
+        if world is None:
+            raise OutOfOrderError(f"the {self.name} backend {self._before_reset}: call reset(seed) first")
+        return world
 
 
 def require(backend: object, capability: type, purpose: str) -> None:

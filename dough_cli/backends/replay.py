@@ -7,10 +7,10 @@ every `execute` must ask for the action recorded at that step (to 1 um) and is a
 recorded frame. Asking for anything else raises ReplayDivergenceError: a recording cannot say what
 another action would have done. It needs the session's frames (collect with `frames.every: 1`).
 
-There is no "nearest" mode any more: answering a new action with the frame after the closest
-recorded roll made a world of recorded states that a planner hopped between (two neighbouring
-states answered each other, and an MPC roll looped between them), which taught nothing about
-planning; the simulator is the world for actions nobody recorded.
+A new action is not answered with the frame after the closest recorded roll: that makes a world
+of recorded states a planner hops between (two neighbouring states answer each other, and an MPC
+roll loops between them), which teaches nothing about planning; the simulator is the world for
+actions nobody recorded.
 """
 
 from __future__ import annotations
@@ -18,16 +18,17 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..config import ActionBounds, DoughConfig, ReplayBackendConfig, WorkspaceConfig
-from ..errors import DataError, OutOfOrderError, ReplayDivergenceError
+from ..errors import DataError, ReplayDivergenceError
 from ..recording import frame_path, load_frame, read_transitions, transition_from_row
 from ..types import DepthFrame, RollMotion
-from .base import check_action
+from .base import Lifecycle, check_action
 
 MATCH_TOLERANCE = 1e-6  # m: recorded actions are stored losslessly, so this only absorbs arithmetic
 
 
-class ReplayBackend:
+class ReplayBackend(Lifecycle):
     name = "replay"
+    _before_reset = "has not started"
 
     def __init__(
         self, cfg: ReplayBackendConfig, dough: DoughConfig, bounds: ActionBounds, workspace: WorkspaceConfig
@@ -47,7 +48,6 @@ class ReplayBackend:
         self._episodes = sorted(rows["episode"].unique().tolist())
         firsts = rows.drop_duplicates("episode")
         self._by_seed = dict(zip(firsts["seed"].astype(int), firsts["episode"].astype(int), strict=True))
-        self._closed = False
         self._episode: int | None = None
         self._step = 0
 
@@ -59,13 +59,10 @@ class ReplayBackend:
         return self._frame(self._episode, 0)
 
     def observe(self) -> DepthFrame:
-        episode = self._require_episode()
-        return self._frame(episode, self._step)
+        return self._frame(self._started(self._episode), self._step)
 
     def execute(self, motion: RollMotion) -> DepthFrame:
-        episode = self._require_episode()
-        rows = self._rows[self._rows["episode"] == episode]
-        here = rows[rows["step"] == self._step]
+        episode, here = self._recorded()
         # Whether an action fits is judged against the state as it was recorded: perception reading
         # the recorded frame again may see it a hair apart, and the recording knows what fitted.
         recorded = motion.state if here.empty else transition_from_row(here.iloc[0]).state
@@ -87,25 +84,10 @@ class ReplayBackend:
         self._step += 1
         return self._frame(episode, self._step)
 
-    def close(self) -> None:
-        self._closed = True
-
-    def __enter__(self) -> ReplayBackend:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     # ------------------------------------------------------------------ replay only
-    def recorded_steps(self) -> int:
-        """How many rolls the current initialisation recorded."""
-        episode = self._require_episode()
-        return int((self._rows["episode"] == episode).sum())
-
     def recorded_action(self) -> tuple[float, float, int]:
         """(ell, delta, alpha) recorded at the current step, so a caller can follow the recording."""
-        episode = self._require_episode()
-        rows = self._rows[(self._rows["episode"] == episode) & (self._rows["step"] == self._step)]
+        episode, rows = self._recorded()
         if rows.empty:
             raise ReplayDivergenceError(f"{self.directory}: no roll {self._step} in initialisation {episode}")
         row = rows.iloc[0]
@@ -120,12 +102,8 @@ class ReplayBackend:
             )
         return load_frame(path)
 
-    def _check_open(self) -> None:
-        if self._closed:
-            raise OutOfOrderError("the replay backend is closed; create a new one")
-
-    def _require_episode(self) -> int:
-        self._check_open()
-        if self._episode is None:
-            raise OutOfOrderError("the replay backend has not started: call reset(seed) first")
-        return self._episode
+    def _recorded(self):
+        """(the current initialisation, its rows recorded at the current step: one, or none)."""
+        episode = self._started(self._episode)
+        rows = self._rows
+        return episode, rows[(rows["episode"] == episode) & (rows["step"] == self._step)]

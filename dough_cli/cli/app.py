@@ -1,16 +1,16 @@
-"""The `dough` command. Each subcommand lives in its own module; adding one is an import and a line
-in `_register`."""
+"""The `dough` command. Each subcommand lives in its own module; adding one is an import and an entry
+of `COMMANDS`."""
 
 from __future__ import annotations
 
 import re
-from typing import Annotated
 
 import typer
 
 from .. import __version__
 from ..errors import EXIT_CODES
 from . import calibrate, collect, compare, replay, report, rig, roll, train
+from .common import option
 
 
 def _exit_codes() -> str:
@@ -43,28 +43,21 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
+VersionOption = option(
+    bool, "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+)
+
+
 @app.callback()
-def _root(
-    version: Annotated[
-        bool,
-        typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version and exit."),
-    ] = False,
-) -> None:
+def _root(version: VersionOption = False) -> None:
     """Options that apply before any command."""
 
 
-def _register() -> None:
-    app.command("collect", help=collect.HELP)(collect.command)
-    app.command("train", help=train.HELP)(train.command)
-    app.command("roll", help=roll.HELP)(roll.command)
-    app.command("calibrate-stiffness", help=calibrate.HELP)(calibrate.command)
-    app.command("compare", help=compare.HELP)(compare.command)
-    app.command("replay", help=replay.HELP)(replay.command)
-    app.command("report", help=report.HELP)(report.command)
-    app.add_typer(rig.app, name="rig", help=rig.HELP)
-
-
-_register()
+COMMANDS = {"collect": collect, "train": train, "roll": roll, "calibrate-stiffness": calibrate,
+            "compare": compare, "replay": replay, "report": report}  # fmt: skip
+for _name, _module in COMMANDS.items():
+    app.command(_name, help=_module.HELP)(_module.command)
+app.add_typer(rig.app, name="rig", help=rig.HELP)
 
 
 def main() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
@@ -15,15 +14,7 @@ from ..errors import ConfigError
 from ..interrupt import interruptible
 from ..runs import build_manifest
 from ..stiffness import ForceModel, fit_force_model, load_calibration_config, palpate_and_save
-from .common import (
-    BackendOption,
-    ConfigsOption,
-    DataOption,
-    DryRunOption,
-    SetOption,
-    handles_errors,
-    progress_bar,
-)
+from . import common
 
 HELP = (
     "Stiffness by palpation (paper Sec. IV-G).\n\n"
@@ -35,50 +26,38 @@ HELP = (
     "and stores them in DATA/calibration/stiffness.json (read by `dough roll --init stiffness`)."
 )
 
+ForceModelOption = common.option(bool, "--force-model", help="Measure the indenter grid and fit F = h(ell, "
+    "delta).")  # fmt: skip
+DoughsOption = common.option(list[str] | None, "--dough", "-d", metavar="NAME", help="Palpate this dough "
+    "(CONFIGS/doughs/); repeat to palpate several in turn.")  # fmt: skip
+ConfigOption = common.option(Path | None, "--config", "-c", metavar="PATH", help="Calibration config "
+    "(default: CONFIGS/calibration.yaml).")  # fmt: skip
 
-@handles_errors
+
+@common.handles_errors
 @interruptible(
     then="what was being measured is not saved (a calibration is written when it finishes): run it again"
 )
 def command(
-    force_model: Annotated[
-        bool, typer.Option("--force-model", help="Measure the indenter grid and fit F = h(ell, delta).")
-    ] = False,
-    dough: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--dough",
-            "-d",
-            metavar="NAME",
-            help="Palpate this dough (CONFIGS/doughs/); repeat to palpate several in turn.",
-        ),
-    ] = None,
-    config: Annotated[
-        Path | None,
-        typer.Option(
-            "--config", "-c", metavar="PATH", help="Calibration config (default: CONFIGS/calibration.yaml)."
-        ),
-    ] = None,
-    backend: BackendOption = None,
-    dry_run: DryRunOption = False,
-    overrides: SetOption = None,
-    configs: ConfigsOption = Path("configs"),
-    data: DataOption = Path("data"),
+    force_model: ForceModelOption = False,
+    dough: DoughsOption = None,
+    config: ConfigOption = None,
+    backend: common.BackendOption = None,
+    dry_run: common.DryRunOption = False,
+    overrides: common.SetOption = None,
+    configs: common.ConfigsOption = Path("configs"),
+    data: common.DataOption = Path("data"),
 ) -> None:
     if force_model == bool(dough):
         raise ConfigError("give exactly one of --force-model (fit the force model) or --dough NAME (palpate)")
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, CalibrationConfig)
-    cfg = load_calibration_config(configs, config, overrides)
-    if rig is not None:
-        cfg = cfg.model_copy(update={"backend": rig})
-    elif dry_run:
-        raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
+    cfg = common.on_backend(load_calibration_config(configs, config, overrides), rig, dry_run)
     out_dir = (data / DRY_RUN_FOLDER if dry_run else data) / "calibration"
     if force_model:
         # The indenter needs no dough, but a sim world is built around one.
         dough_cfg = load_named(DoughConfig, "doughs", "A", configs)
         grid = cfg.force
-        with progress_bar() as bar:
+        with common.progress_bar() as bar:
             task = bar.add_task("indenter", total=len(grid.ells) * len(grid.deltas) * grid.repeats)
             model, data_path, model_path = fit_force_model(
                 cfg, dough_cfg, out_dir, progress=lambda done, total: bar.update(task, completed=done),
@@ -101,7 +80,7 @@ def command(
 
 
 def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path) -> None:
-    with progress_bar() as bar:
+    with common.progress_bar() as bar:
         task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
         estimate, saved = palpate_and_save(
             cfg, dough_cfg, model, out_dir, progress=lambda done, total: bar.update(task, completed=done)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from collections import Counter
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
@@ -14,18 +13,9 @@ from ..collect import CollectProgress, collect, default_session_name, resume_tar
 from ..config.collect import CollectConfig, load_collect_config
 from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
-from ..interrupt import by, exit_code, interruptible
+from ..interrupt import interruptible
 from ..recording.lock import report_to
-from .common import (
-    BackendOption,
-    ConfigsOption,
-    DataOption,
-    DryRunOption,
-    SeedOption,
-    SetOption,
-    handles_errors,
-    progress_bar,
-)
+from . import common
 
 HELP = (
     "Roll fresh dough balls with random actions and record every transition (paper Sec. V-D).\n\n"
@@ -40,59 +30,37 @@ HELP = (
     "(exit 3) with the running one's process id."
 )
 
+DoughOption = common.option(str | None, "--dough", "-d", metavar="NAME", help="Dough to collect on, a name "
+    "in CONFIGS/doughs/ (A, B, C). Reads CONFIGS/collect/<dough>.yaml unless --config is given.")  # fmt: skip
+ConfigOption = common.option(Path | None, "--config", "-c", metavar="PATH", help="Collect config file "
+    "(default: from --dough).")  # fmt: skip
+SessionOption = common.option(str | None, "--session", metavar="NAME", help="Session folder name (default: "
+    "<dough>-s<seed>).")  # fmt: skip
+ResumeOption = common.option(str | None, "--resume", metavar="SESSION", help="Continue SESSION (its name "
+    "under --data, or its folder) with the config it was recorded with; a cut-off last row is repaired "
+    "first.")  # fmt: skip
 
-@handles_errors
+
+@common.handles_errors
 @interruptible
 def command(
-    dough: Annotated[
-        str | None,
-        typer.Option(
-            "--dough",
-            "-d",
-            metavar="NAME",
-            help="Dough to collect on, a name in CONFIGS/doughs/ (A, B, C). Reads "
-            "CONFIGS/collect/<dough>.yaml unless --config is given.",
-        ),
-    ] = None,
-    config: Annotated[
-        Path | None,
-        typer.Option("--config", "-c", metavar="PATH", help="Collect config file (default: from --dough)."),
-    ] = None,
-    seed: SeedOption = None,
-    session: Annotated[
-        str | None,
-        typer.Option("--session", metavar="NAME", help="Session folder name (default: <dough>-s<seed>)."),
-    ] = None,
-    resume: Annotated[
-        str | None,
-        typer.Option(
-            "--resume",
-            metavar="SESSION",
-            help="Continue SESSION (its name under --data, or its folder) with the config it was recorded "
-            "with; a cut-off last row is repaired first.",
-        ),
-    ] = None,
-    backend: BackendOption = None,
-    dry_run: DryRunOption = False,
-    overrides: SetOption = None,
-    configs: ConfigsOption = Path("configs"),
-    data: DataOption = Path("data"),
+    dough: DoughOption = None,
+    config: ConfigOption = None,
+    seed: common.SeedOption = None,
+    session: SessionOption = None,
+    resume: ResumeOption = None,
+    backend: common.BackendOption = None,
+    dry_run: common.DryRunOption = False,
+    overrides: common.SetOption = None,
+    configs: common.ConfigsOption = Path("configs"),
+    data: common.DataOption = Path("data"),
 ) -> None:
     if resume is not None:
-        options = {
-            "--dough": dough,
-            "--config": config,
-            "--seed": seed,
-            "--session": session,
-            "--set": overrides,
-            "--backend": backend,
-            "--dry-run": dry_run or None,
-        }
-        given = [flag for flag, value in options.items() if value is not None and value != []]
+        options = {"--dough": dough, "--config": config, "--seed": seed, "--session": session,
+                   "--set": overrides, "--backend": backend, "--dry-run": dry_run or None}  # fmt: skip
+        given = ", ".join(flag for flag, value in options.items() if value is not None and value != [])
         if given:
-            raise ConfigError(
-                f"--resume continues a session with its recorded config; drop {', '.join(given)}"
-            )
+            raise ConfigError(f"--resume continues a session with its recorded config; drop {given}")
         cfg, data_root, name = resume_target(data, resume)
     else:
         if config is None and dough is None:
@@ -100,22 +68,16 @@ def command(
             raise ConfigError(
                 f"say which dough: --dough NAME ({names}), or give a collect config with --config PATH"
             )
-        path = (
-            config
-            if config is not None
-            else resolve_config("collect", dough, configs, where="--dough (or give --config PATH)")
-        )
+        where = "--dough (or give --config PATH)"
+        path = config if config is not None else resolve_config("collect", dough, configs, where=where)
         extra = ([f"dough={dough}"] if dough else []) + ([f"seed={seed}"] if seed is not None else [])
         rig, overrides = resolve_backend(backend, overrides, configs, dry_run, CollectConfig)
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + overrides)
-        if rig is not None:
-            cfg = cfg.model_copy(update={"backend": rig})
-        elif dry_run:
-            raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
+        cfg = common.on_backend(cfg, rig, dry_run)
         data_root = data / DRY_RUN_FOLDER if dry_run else data
         name = session or default_session_name(cfg)
 
-    with report_to(lambda line: typer.echo(line, err=True)), progress_bar() as bar:
+    with report_to(lambda line: typer.echo(line, err=True)), common.progress_bar() as bar:
         task = bar.add_task(f"{name}", total=cfg.protocol.total)
 
         def show(p: CollectProgress) -> None:
@@ -123,21 +85,13 @@ def command(
 
         try:
             result = collect(
-                cfg,
-                data_root=data_root,
-                session=name,
-                resume=resume is not None,
-                progress=show,
+                cfg, data_root=data_root, session=name, resume=resume is not None, progress=show,
                 argv=sys.argv,
-            )
+            )  # fmt: skip
         except KeyboardInterrupt as exc:
             where = "" if Path(data_root) == Path("data") else f" --data {data_root}"
-            typer.echo(
-                f"interrupted{by(exc)}; every completed roll is on disk: dough collect --resume "
-                f"{name}{where}",
-                err=True,
-            )
-            raise typer.Exit(code=exit_code(exc)) from None
+            rerun = f"dough collect --resume {name}{where}"
+            raise common.interrupted(exc, f"; every completed roll is on disk: {rerun}") from None
 
     endings = ", ".join(f"{k} {v}" for k, v in Counter(r.reason for r in result.episodes).items())
     repaired = f"; repaired a cut-off last line in {', '.join(result.repaired)}" if result.repaired else ""

@@ -7,87 +7,74 @@ import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
+from pydantic import BaseModel
+from rich import progress
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
-from ..errors import DataError, DoughError
+from ..config.backend import BackendConfig
+from ..errors import ConfigError, DataError, DoughError
+from ..interrupt import by, exit_code
 from ..units import short_text
 
 F = TypeVar("F", bound=Callable[..., object])
+C = TypeVar("C", bound=BaseModel)
 
 # Progress and diagnostics go to stderr so stdout carries only results (summary lines, tables).
 err_console = Console(stderr=True)
 
 
-def progress_bar() -> Progress:
+def progress_bar() -> progress.Progress:
     """The one progress bar every long command shows on stderr: label, bar, n/N, elapsed, remaining.
     Hidden when stderr is not a terminal (logs, CI, `make figures`), so output stays one line a result."""
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
+    return progress.Progress(
+        progress.TextColumn("{task.description}"),
+        progress.BarColumn(),
+        progress.MofNCompleteColumn(),
+        progress.TimeElapsedColumn(),
+        progress.TimeRemainingColumn(),
         console=err_console,
         disable=not err_console.is_terminal,
     )
 
-ConfigsOption = Annotated[
-    Path,
-    typer.Option(
-        "--configs",
-        metavar="DIR",
-        help="Folder of the named config files: --dough A reads DIR/doughs/A.yaml and DIR/collect/A.yaml.",
-    ),
-]
-DataOption = Annotated[
-    Path,
-    typer.Option(
-        "--data", metavar="DIR", help="Data folder; sessions are written to DIR/<backend>/<dough>/<session>/."
-    ),
-]
-SetOption = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--set",
-        metavar="KEY.PATH=VALUE",
-        help=(
-            "Override one config field, e.g. --set protocol.rolls_per_init=50 or --set dough.water_g=10; "
-            "the value is read as YAML. Repeat for more fields."
-        ),
-    ),
-]
-BackendOption = Annotated[
-    Path | None,
-    typer.Option(
-        "--backend",
-        metavar="NAME|PATH",
-        help="Backend file: a name in CONFIGS/backends/ (sim, replay, rig) or a path, in place of the "
-        "config's (default: the simulator).",
-    ),
-]
-DryRunOption = Annotated[
-    bool,
-    typer.Option(
-        "--dry-run",
-        help="With a rig file as --backend: simulate the frames and print the rig commands of every "
-        "step after the same checks; connects to nothing. What it writes goes under a dry-run/ folder.",
-    ),
-]
-SeedOption = Annotated[
-    int | None,
-    typer.Option("--seed", min=0, help="The run's one seed (replaces the config's `seed`)."),
-]
+
+def option(kind: Any, *names: str, **settings: Any) -> Any:
+    """The type of a command's option, `Annotated[kind, typer.Option(*names, **settings)]`, so that
+    a command's signature holds one line an option."""
+    return Annotated[kind, typer.Option(*names, **settings)]
+
+
+ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: --dough A "
+    "reads DIR/doughs/A.yaml and DIR/collect/A.yaml.")  # fmt: skip
+DataOption = option(Path, "--data", metavar="DIR", help="Data folder; sessions are written to "
+    "DIR/<backend>/<dough>/<session>/.")  # fmt: skip
+SetOption = option(list[str] | None, "--set", metavar="KEY.PATH=VALUE", help="Override one config field, "
+    "e.g. --set protocol.rolls_per_init=50 or --set dough.water_g=10; the value is read as YAML. Repeat for "
+    "more fields.")  # fmt: skip
+BackendOption = option(Path | None, "--backend", metavar="NAME|PATH", help="Backend file: a name in "
+    "CONFIGS/backends/ (sim, replay, rig) or a path, in place of the config's (default: the "
+    "simulator).")  # fmt: skip
+DryRunOption = option(bool, "--dry-run", help="With a rig file as --backend: simulate the frames and print "
+    "the rig commands of every step after the same checks; connects to nothing. What it writes goes under a "
+    "dry-run/ folder.")  # fmt: skip
+SeedOption = option(int | None, "--seed", min=0, help="The run's one seed (replaces the config's `seed`).")
+
+
+def on_backend(cfg: C, rig: BackendConfig | None, dry_run: bool) -> C:
+    """`cfg` with the backend file of --backend (as `resolve_backend` read it) in place of its own;
+    ConfigError for --dry-run without one."""
+    if rig is None and dry_run:
+        raise ConfigError("--dry-run needs --backend RIG_FILE (kind: hardware), e.g. --backend rig")
+    return cfg if rig is None else cfg.model_copy(update={"backend": rig})
+
+
+def interrupted(exc: BaseException, rest: str) -> typer.Exit:
+    """Print `interrupted[ by SIG...]<rest>` on stderr and return the Exit carrying 128 + the
+    signal's number (130, 143, 129)."""
+    typer.echo(f"interrupted{by(exc)}{rest}", err=True)
+    return typer.Exit(code=exit_code(exc))
 
 
 def fail(exc: DoughError) -> typer.Exit:

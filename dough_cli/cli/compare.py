@@ -15,9 +15,9 @@ from ..config.project import resolve_config
 from ..errors import ConfigError
 from ..experiments.runner import TrialResult, run_experiments, write_outputs
 from ..experiments.tables import FAILED_TRIALS_RULE
-from ..interrupt import by, exit_code, interruptible
-from ..recording.lock import acquire, report_to
-from .common import handles_errors, progress_bar
+from ..interrupt import interruptible
+from ..recording.lock import LOCK_FILE, acquire, report_to
+from .common import handles_errors, interrupted, option, progress_bar
 
 HELP = (
     "Run an experiment of the paper (Sec. VI): every condition x goal x trial of an experiment file "
@@ -38,24 +38,27 @@ HELP = (
 
 ExecutorKind = Literal["serial", "process", "ray"]
 
-SetOption = Annotated[
-    list[str] | None,
-    typer.Option(
-        "--set",
-        metavar="KEY.PATH=VALUE",
-        help="Override one field of every experiment file given, e.g. --set "
-        "roll.overrides.max_steps=30 or --set seed=5; the value is read as YAML. Repeat for more "
-        "fields. Results made with other settings are refused: use another --results.",
-    ),
-]
-ConfigsOption = Annotated[
-    Path,
-    typer.Option(
-        "--configs",
-        metavar="DIR",
-        help="Folder of the named config files: experiments/, roll/, doughs/, actions.yaml, workspace.yaml.",
-    ),
-]
+SetOption = option(list[str] | None, "--set", metavar="KEY.PATH=VALUE", help="Override one field of every "
+    "experiment file given, e.g. --set roll.overrides.max_steps=30 or --set seed=5; the value is read as "
+    "YAML. Repeat for more fields. Results made with other settings are refused: use another "
+    "--results.")  # fmt: skip
+ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: "
+    "experiments/, roll/, doughs/, actions.yaml, workspace.yaml.")  # fmt: skip
+ConfigArgument = Annotated[list[str], typer.Argument(metavar="CONFIG", help="Experiments: names in "
+    "CONFIGS/experiments/ (fig2_planners) or YAML paths. Actions experiments (fig4_actions) run after the "
+    "others.")]  # fmt: skip
+ExecutorOption = option(ExecutorKind, "--executor", "-x", help="Where trials run: serial (this process), "
+    "process (a local process pool), ray (a Ray cluster; needs the `distributed` extra).")  # fmt: skip
+WorkersOption = option(int | None, "--workers", "-j", min=1, help="Processes for --executor process "
+    "(default: all CPUs), CPUs of a local Ray cluster.")  # fmt: skip
+AddressOption = option(str | None, "--address", metavar="ADDR", help="Ray cluster to connect to (e.g. "
+    "ray://host:10001 or auto); default: start a local one. The cluster's nodes need dough-cli installed and "
+    "DATA readable.")  # fmt: skip
+TrialsOption = option(int | None, "--trials", "-n", min=1, help="Trials per condition and goal instead of "
+    "the file's (quick runs); a later run with more trials adds to the same results.")  # fmt: skip
+DataOption = option(Path, "--data", metavar="DIR", help="Data folder: trained models in DIR/models/, the "
+    "collected sessions refits use, DIR/calibration/stiffness.json.")  # fmt: skip
+ResultsOption = option(Path, "--results", metavar="DIR", help="Results go to DIR/<experiment>/.")
 
 
 def _print_summary(summary) -> None:
@@ -71,65 +74,15 @@ def _print_summary(summary) -> None:
 @handles_errors
 @interruptible
 def command(
-    config: Annotated[
-        list[str],
-        typer.Argument(
-            metavar="CONFIG",
-            help="Experiments: names in CONFIGS/experiments/ (fig2_planners) or YAML paths. Actions "
-            "experiments (fig4_actions) run after the others.",
-        ),
-    ],
-    executor: Annotated[
-        ExecutorKind,
-        typer.Option(
-            "--executor",
-            "-x",
-            help="Where trials run: serial (this process), process (a local process pool), ray (a Ray "
-            "cluster; needs the `distributed` extra).",
-        ),
-    ] = "serial",
-    workers: Annotated[
-        int | None,
-        typer.Option(
-            "--workers",
-            "-j",
-            min=1,
-            help="Processes for --executor process (default: all CPUs), CPUs of a local Ray cluster.",
-        ),
-    ] = None,
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address",
-            metavar="ADDR",
-            help="Ray cluster to connect to (e.g. ray://host:10001 or auto); "
-            "default: start a local one. The cluster's nodes need dough-cli installed and DATA readable.",
-        ),
-    ] = None,
-    trials: Annotated[
-        int | None,
-        typer.Option(
-            "--trials",
-            "-n",
-            min=1,
-            help="Trials per condition and goal instead of the file's (quick "
-            "runs); a later run with more trials adds to the same results.",
-        ),
-    ] = None,
+    config: ConfigArgument,
+    executor: ExecutorOption = "serial",
+    workers: WorkersOption = None,
+    address: AddressOption = None,
+    trials: TrialsOption = None,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
-    data: Annotated[
-        Path,
-        typer.Option(
-            "--data",
-            metavar="DIR",
-            help="Data folder: trained models in DIR/models/, the "
-            "collected sessions refits use, DIR/calibration/stiffness.json.",
-        ),
-    ] = Path("data"),
-    results: Annotated[
-        Path, typer.Option("--results", metavar="DIR", help="Results go to DIR/<experiment>/.")
-    ] = Path("results"),
+    data: DataOption = Path("data"),
+    results: ResultsOption = Path("results"),
 ) -> None:
     loaded = []
     for name in config:
@@ -172,8 +125,11 @@ def _holding(folders: Iterable[Path]) -> Iterator[None]:
 
 
 def _remove_if_empty(folder: Path) -> None:
+    """Remove `folder` if it holds nothing but its (released) lock file."""
     with contextlib.suppress(OSError):
-        folder.rmdir()
+        if {p.name for p in folder.iterdir()} <= {LOCK_FILE}:
+            (folder / LOCK_FILE).unlink(missing_ok=True)
+            folder.rmdir()
 
 
 def _run_trials(runs, configs, data, results, executor, workers, address, trials) -> None:
@@ -195,12 +151,8 @@ def _run_trials(runs, configs, data, results, executor, workers, address, trials
             )  # fmt: skip
         except KeyboardInterrupt as exc:
             folders = ", ".join(str(results / cfg.name) for cfg, _ in runs)
-            typer.echo(
-                f"interrupted{by(exc)}; every finished trial is in trials.csv of {folders}: rerun the "
-                "same command to continue",
-                err=True,
-            )
-            raise typer.Exit(code=exit_code(exc)) from None
+            kept = f"every finished trial is in trials.csv of {folders}: rerun the same command to continue"
+            raise interrupted(exc, f"; {kept}") from None
 
     for (cfg, _), run in zip(runs, finished, strict=True):
         for warning in run.warnings:

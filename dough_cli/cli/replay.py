@@ -8,53 +8,45 @@ from typing import Annotated
 import typer
 
 from ..errors import ReplayDivergenceError
-from ..replaying import STATE_NAMES, replay_session
-from .common import DataOption, err_console, handles_errors
+from ..replaying import replay_session
+from ..types import STATE_FIELDS
+from .common import DataOption, err_console, handles_errors, option
 
 HELP = (
     "Check perception on a recorded session: run each of its episodes again on the replay backend "
     "with the recorded actions, perceive every recorded frame again, and compare each state with the "
     "one recorded beside it.\n\n"
     "Prints the largest deviation per field (mm) and where it happened, and draws that frame (its "
-    "height map with both readings) to --figure. Exits with code 8 when l, w or h deviate by more "
-    "than --tolerance-mm, when x_h or y_h deviate by more than --position-tolerance-mm (if given), or "
-    "when an episode ends before its recorded rolls do. Needs every frame (collect with frames.every=1)."
+    "height map with both readings) to --figure. Each recorded frame carries the table plane it was "
+    "read with, so a replay reads the recorded states exactly. Exits with code 8 when l, w or h deviate "
+    "by more than --tolerance-mm, when x_h or y_h deviate by more than --position-tolerance-mm, or when "
+    "an episode ends before its recorded rolls do. Needs every frame (collect with frames.every=1)."
 )
+
+SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
+    "under DATA.")]  # fmt: skip
+ToleranceOption = option(float, "--tolerance-mm", min=0.0, help="Largest deviation of l, w or h allowed "
+    "(mm); the default is the printed precision.")  # fmt: skip
+PositionToleranceOption = option(float | None, "--position-tolerance-mm", min=0.0, help="Largest deviation "
+    "of the highest point x_h, y_h allowed (mm; default: --tolerance-mm). On frames stored without their "
+    "table plane, a flat-topped log's highest point may move centimetres along its ridge.")  # fmt: skip
+FigureOption = option(Path | None, "--figure", metavar="PATH", help="Where to draw the frame of the largest "
+    "deviation (default: results/replay/<session>.png).")  # fmt: skip
 
 
 @handles_errors
 def command(
-    session: Annotated[
-        str, typer.Argument(metavar="SESSION", help="A session folder, or its name under DATA.")
-    ],
-    tolerance_mm: Annotated[
-        float, typer.Option("--tolerance-mm", min=0.0, help="Largest deviation of l, w or h allowed (mm).")
-    ] = 1.0,
-    position_tolerance_mm: Annotated[
-        float | None,
-        typer.Option(
-            "--position-tolerance-mm",
-            min=0.0,
-            help="Largest deviation of the highest point x_h, y_h allowed (mm); unchecked by default, "
-            "since a flat-topped log's highest point is not unique along its ridge.",
-        ),
-    ] = None,
-    figure: Annotated[
-        Path | None,
-        typer.Option(
-            "--figure",
-            metavar="PATH",
-            help="Where to draw the frame of the largest deviation (default: results/replay/<session>.png).",
-        ),
-    ] = None,
+    session: SessionArgument,
+    tolerance_mm: ToleranceOption = 0.0005,
+    position_tolerance_mm: PositionToleranceOption = None,
+    figure: FigureOption = None,
     data: DataOption = Path("data"),
 ) -> None:
     with err_console.status(f"replaying {session} ..."):
         report = replay_session(session, data, action_slack=tolerance_mm * 1e-3)
     typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
-    limits = {n: tolerance_mm for n in STATE_NAMES[:3]}
-    if position_tolerance_mm is not None:
-        limits.update(x_h=position_tolerance_mm, y_h=position_tolerance_mm)
+    position = tolerance_mm if position_tolerance_mm is None else position_tolerance_mm
+    limits = {n: tolerance_mm for n in STATE_FIELDS[:3]} | {"x_h": position, "y_h": position}
     over = []
     for d in report.deviations:
         limit = limits.get(d.field)
@@ -79,11 +71,15 @@ def command(
     )  # fmt: skip
     typer.echo(f"figure: {path}")
     if over or report.endings:
-        what = (
-            ", ".join(over)
-            + (" and " if over and report.endings else "")
-            + ("an early ending" if report.endings else "")
-        )
+        parts = (", ".join(over), "an early ending" if report.endings else "")
+        what = " and ".join(part for part in parts if part)
+        unplaned = (
+            f"; {report.unplaned} of its {report.frames} frames were stored without the table plane they "
+            "were read with, so it was fitted again on what was kept of them (collect the session again "
+            "for an exact replay, or allow for it with --tolerance-mm and --position-tolerance-mm)"
+            if report.unplaned else ""
+        )  # fmt: skip
         raise ReplayDivergenceError(
             f"{report.directory}: re-perceived states differ from the recorded ones ({what}); see above"
+            + unplaned
         )

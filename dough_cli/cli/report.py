@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
-from .common import handles_errors
+from .common import handles_errors, option
 
 HELP = (
     "Write RESULTS/REPORT.md: each claim of the paper (Sec. VI, Table I) against the simulator's "
@@ -22,35 +21,21 @@ HELP = (
 )
 
 
+ResultsOption = option(Path, "--results", metavar="DIR", help="Results folder: reads DIR/<experiment>/ "
+    "(dough compare's output), writes DIR/REPORT.md, DIR/fig5_force/ and DIR/table1_stiffness/.")  # fmt: skip
+DataOption = option(Path, "--data", metavar="DIR", help="Data folder: DIR/calibration/ (dough "
+    "calibrate-stiffness's force data, force model and stiffness.json) and the sessions under "
+    "DIR/sim/.")  # fmt: skip
+ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: doughs/ "
+    "(Table I), calibration.yaml (the indenter), and roll/default.yaml (epsilon) and actions.yaml where no "
+    "experiment has been run.")  # fmt: skip
+
+
 @handles_errors
 def command(
-    results: Annotated[
-        Path,
-        typer.Option(
-            "--results",
-            metavar="DIR",
-            help="Results folder: reads DIR/<experiment>/ (dough compare's output), writes "
-            "DIR/REPORT.md, DIR/fig5_force/ and DIR/table1_stiffness/.",
-        ),
-    ] = Path("results"),
-    data: Annotated[
-        Path,
-        typer.Option(
-            "--data",
-            metavar="DIR",
-            help="Data folder: DIR/calibration/ (dough calibrate-stiffness's force data, force model "
-            "and stiffness.json) and the sessions under DIR/sim/.",
-        ),
-    ] = Path("data"),
-    configs: Annotated[
-        Path,
-        typer.Option(
-            "--configs",
-            metavar="DIR",
-            help="Folder of the named config files: doughs/ (Table I), calibration.yaml (the "
-            "indenter), and roll/default.yaml (epsilon) and actions.yaml where no experiment has been run.",
-        ),
-    ] = Path("configs"),
+    results: ResultsOption = Path("results"),
+    data: DataOption = Path("data"),
+    configs: ConfigsOption = Path("configs"),
 ) -> None:
     from ..experiments.report import write_report  # matplotlib: only when a report is drawn
 

@@ -3,8 +3,8 @@
 
 from __future__ import annotations
 
+from contextlib import closing
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
@@ -12,27 +12,9 @@ from ..backends.hardware.dry_run import require_rig
 from ..config.backend import BackendConfig, HardwareBackendConfig
 from ..config.project import load_named
 from ..interrupt import interruptible
-from .common import ConfigsOption, SetOption, handles_errors
+from .common import ConfigsOption, SetOption, handles_errors, option
 
 HELP = "The real rig (UR5, Robotiq 2F-85, SR305, Axia80): check the devices, calibrate the camera."
-
-app = typer.Typer(name="rig", help=HELP, no_args_is_help=True, add_completion=False)
-
-RigFileOption = Annotated[
-    Path,
-    typer.Option(
-        "--backend",
-        metavar="PATH",
-        help="The rig file (kind: hardware), e.g. configs/backends/rig.yaml; see docs/hardware.md.",
-    ),
-]
-
-
-def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
-    """The rig file as a HardwareBackendConfig; ConfigError for another kind."""
-    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides or ()))
-    return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
-
 
 CHECK_HELP = (
     "Connect to each device of the rig, print its state, move nothing: the arm through RTDE (read "
@@ -43,12 +25,32 @@ CHECK_HELP = (
     "not running, the TCP outside the envelope)."
 )
 
+CALIBRATE_HELP = (
+    "Fit the camera's pose in the robot's base frame (camera.world_from_camera): place the 30 mm "
+    "indenter at camera_calibration.spots places, let the camera find its top, touch it with the "
+    "TCP in freedrive. Prints each spot's residual, the RMS (refused above camera_calibration."
+    "tolerance) and the lines to paste into the rig file; writes them to --out."
+)
+
+app = typer.Typer(name="rig", help=HELP, no_args_is_help=True, add_completion=False)
+
+RigFileOption = option(Path, "--backend", metavar="PATH", help="The rig file (kind: hardware), e.g. "
+    "configs/backends/rig.yaml; see docs/hardware.md.")  # fmt: skip
+RIG_FILE = Path("configs/backends/rig.yaml")
+OutOption = option(Path, "--out", metavar="PATH", help="Where the fitted world_from_camera is written.")
+
+
+def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
+    """The rig file as a HardwareBackendConfig; ConfigError for another kind."""
+    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides or ()))
+    return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
+
 
 @app.command("check", help=CHECK_HELP)
 @handles_errors
 @interruptible(then="the check did not finish")
 def check(
-    backend: RigFileOption = Path("configs/backends/rig.yaml"),
+    backend: RigFileOption = RIG_FILE,
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
 ) -> None:
@@ -66,22 +68,12 @@ def check(
         raise typer.Exit(code=max(r.exit_code for r in failed))
 
 
-CALIBRATE_HELP = (
-    "Fit the camera's pose in the robot's base frame (camera.world_from_camera): place the 30 mm "
-    "indenter at camera_calibration.spots places, let the camera find its top, touch it with the "
-    "TCP in freedrive. Prints each spot's residual, the RMS (refused above camera_calibration."
-    "tolerance) and the lines to paste into the rig file; writes them to --out."
-)
-
-
 @app.command("calibrate-camera", help=CALIBRATE_HELP)
 @handles_errors
 @interruptible(then="nothing was written: run it again")
 def calibrate_camera(
-    backend: RigFileOption = Path("configs/backends/rig.yaml"),
-    out: Annotated[
-        Path, typer.Option("--out", metavar="PATH", help="Where the fitted world_from_camera is written.")
-    ] = Path("data/calibration/world_from_camera.yaml"),
+    backend: RigFileOption = RIG_FILE,
+    out: OutOption = Path("data/calibration/world_from_camera.yaml"),
     overrides: SetOption = None,
     configs: ConfigsOption = Path("configs"),
 ) -> None:
@@ -91,26 +83,17 @@ def calibrate_camera(
     from ..runs import write_atomic
 
     cfg = load_rig(backend, overrides, configs)
-    arm = UR5Arm(cfg.arm, control=False)
-    try:
-        camera = RealSenseCamera(cfg.camera)
-        try:
-            fit = run(
-                camera.capture,
-                lambda: arm.tcp_pose()[:3],
-                cfg.camera_calibration.spots,
-                cfg.camera_calibration.tolerance,
-                prompt=lambda message: input(f"{message} "),
-            )
-        finally:
-            camera.close()
-    finally:
-        arm.close()
+    spots, tolerance = cfg.camera_calibration.spots, cfg.camera_calibration.tolerance
+    # The camera is closed before the arm, and the arm also when the camera cannot be opened.
+    with closing(UR5Arm(cfg.arm, control=False)) as arm, closing(RealSenseCamera(cfg.camera)) as camera:
+        fit = run(
+            camera.capture, lambda: arm.tcp_pose()[:3], spots, tolerance, prompt=lambda m: input(f"{m} ")
+        )
     for i, r in enumerate(fit.residuals):
         typer.echo(f"spot {i + 1}: residual {r * 1e3:.2f} mm")
     typer.echo(
         f"world_from_camera fitted: RMS residual {fit.rms * 1e3:.2f} mm (tolerance "
-        f"{cfg.camera_calibration.tolerance * 1e3:.2f} mm); paste under camera: in {backend}:"
+        f"{tolerance * 1e3:.2f} mm); paste under camera: in {backend}:"
     )
     typer.echo(fit.yaml_block())
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Literal
 
 import typer
 
 from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
 from ..config.planning import RollConfig, load_roll_config
 from ..config.project import resolve_config
-from ..interrupt import by, exit_code, interruptible
+from ..interrupt import interruptible
 from ..loop import StepRecord
 from ..policies import needs_model
 from ..recording.lock import report_to
 from ..rolling import load_roll_job, roll
 from ..units import parse_length, to_inches
-from .common import BackendOption, ConfigsOption, DataOption, DryRunOption, SetOption, handles_errors
+from . import common
 
 HELP = (
     "Roll a fresh dough ball towards a log of --goal length with MPC (paper Sec. IV-F): observe, "
@@ -34,6 +34,27 @@ HELP = (
 PlannerKind = Literal["random", "heuristic", "cem", "powell"]
 InitKind = Literal["model", "stiffness"]
 
+GoalOption = common.option(str, "--goal", "-g", help="Goal log length with a unit: 6in, 15cm, 150mm, 0.15m.")
+DoughOption = common.option(str, "--dough", "-d", metavar="NAME", help="Dough to roll (CONFIGS/doughs/).")
+ModelOption = common.option(str | None, "--model", "-m", metavar="NAME|PATH", help="Initial model: a name in "
+    "DATA/models/ or a .json path (default: the dough's own). Not needed by the random and heuristic "
+    "planners.")  # fmt: skip
+PlannerOption = common.option(PlannerKind | None, "--planner", "-p", help="Planner; another kind than the "
+    "config's starts from its defaults.")  # fmt: skip
+InitOption = common.option(InitKind, "--init", help="model: start from --model; stiffness: blend models A "
+    "and C by the dough's stiffness (paper eq. 4.1), palpated first unless --stiffness is "
+    "given.")  # fmt: skip
+StiffnessOption = common.option(float | None, "--stiffness", min=0.0, metavar="N/MM", help="Known stiffness "
+    "for --init stiffness.")  # fmt: skip
+RefitOption = common.option(bool | None, "--refit/--no-refit", help="Refit the model every T steps (default: "
+    "the config's).")  # fmt: skip
+ConfigOption = common.option(Path | None, "--config", "-c", metavar="PATH", help="Roll config (default: "
+    "CONFIGS/roll/default.yaml).")  # fmt: skip
+SeedOption = common.option(int, "--seed", min=0, help="The episode's one seed.")
+SessionOption = common.option(str | None, "--session", metavar="NAME", help="Session name (default: derived, "
+    "never reused).")  # fmt: skip
+ResultsOption = common.option(Path, "--results", metavar="DIR", help="Where roll sessions go.")
+
 
 def _print_step(step: StepRecord) -> None:
     t = step.transition
@@ -47,66 +68,25 @@ def _print_step(step: StepRecord) -> None:
     )
 
 
-@handles_errors
+@common.handles_errors
 @interruptible
 def command(
-    goal: Annotated[
-        str, typer.Option("--goal", "-g", help="Goal log length with a unit: 6in, 15cm, 150mm, 0.15m.")
-    ],
-    dough: Annotated[
-        str, typer.Option("--dough", "-d", metavar="NAME", help="Dough to roll (CONFIGS/doughs/).")
-    ] = "A",
-    model: Annotated[
-        str | None,
-        typer.Option(
-            "--model",
-            "-m",
-            metavar="NAME|PATH",
-            help="Initial model: a name in DATA/models/ or a .json "
-            "path (default: the dough's own). Not needed by the random and heuristic planners.",
-        ),
-    ] = None,
-    planner: Annotated[
-        PlannerKind | None,
-        typer.Option(
-            "--planner", "-p", help="Planner; another kind than the config's starts from its defaults."
-        ),
-    ] = None,
-    init: Annotated[
-        InitKind,
-        typer.Option(
-            "--init",
-            help="model: start from --model; stiffness: blend models A and C by the dough's stiffness "
-            "(paper eq. 4.1), palpated first unless --stiffness is given.",
-        ),
-    ] = "model",
-    stiffness: Annotated[
-        float | None,
-        typer.Option("--stiffness", min=0.0, metavar="N/MM", help="Known stiffness for --init stiffness."),
-    ] = None,
-    refit: Annotated[
-        bool | None,
-        typer.Option("--refit/--no-refit", help="Refit the model every T steps (default: the config's)."),
-    ] = None,
-    config: Annotated[
-        Path | None,
-        typer.Option(
-            "--config", "-c", metavar="PATH", help="Roll config (default: CONFIGS/roll/default.yaml)."
-        ),
-    ] = None,
-    backend: BackendOption = None,
-    dry_run: DryRunOption = False,
-    seed: Annotated[int, typer.Option("--seed", min=0, help="The episode's one seed.")] = 0,
-    session: Annotated[
-        str | None,
-        typer.Option("--session", metavar="NAME", help="Session name (default: derived, never reused)."),
-    ] = None,
-    overrides: SetOption = None,
-    configs: ConfigsOption = Path("configs"),
-    data: DataOption = Path("data"),
-    results: Annotated[Path, typer.Option("--results", metavar="DIR", help="Where roll sessions go.")] = Path(
-        "results/rolls"
-    ),
+    goal: GoalOption,
+    dough: DoughOption = "A",
+    model: ModelOption = None,
+    planner: PlannerOption = None,
+    init: InitOption = "model",
+    stiffness: StiffnessOption = None,
+    refit: RefitOption = None,
+    config: ConfigOption = None,
+    backend: common.BackendOption = None,
+    dry_run: common.DryRunOption = False,
+    seed: SeedOption = 0,
+    session: SessionOption = None,
+    overrides: common.SetOption = None,
+    configs: common.ConfigsOption = Path("configs"),
+    data: common.DataOption = Path("data"),
+    results: ResultsOption = Path("results/rolls"),
 ) -> None:
     goal_length = parse_length(goal, "--goal")
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, RollConfig)
@@ -118,10 +98,8 @@ def command(
         session=session, init=init, model=model, stiffness=stiffness,
     )  # fmt: skip
     r_cfg = job.roll
-    if not needs_model(r_cfg):
-        mode = "it plans without a model"
-    else:
-        mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
+    mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
+    mode = mode if needs_model(r_cfg) else "it plans without a model"
     steps = []
     made: list[Path] = []  # the folder `roll` records into, once it has one
 
@@ -141,16 +119,10 @@ def command(
             outcome = roll(job, on_step=on_step, note=typer.echo, argv=sys.argv, on_start=on_start)
     except KeyboardInterrupt as exc:
         if not made:  # interrupted before the session was made: nothing was rolled
-            typer.echo(f"interrupted{by(exc)} before the first roll; nothing was written", err=True)
-            raise typer.Exit(code=exit_code(exc)) from None
-        where = made[0] / "transitions.csv"
-        n = len(steps)
-        typer.echo(
-            f"interrupted{by(exc)} after {n} step{'' if n == 1 else 's'}; every completed step is in "
-            f"{where} (a roll is one episode and is not resumed: run it again)",
-            err=True,
-        )
-        raise typer.Exit(code=exit_code(exc)) from None
+            raise common.interrupted(exc, " before the first roll; nothing was written") from None
+        n, where = len(steps), made[0] / "transitions.csv"
+        kept = f"every completed step is in {where} (a roll is one episode and is not resumed: run it again)"
+        raise common.interrupted(exc, f" after {n} step{'' if n == 1 else 's'}; {kept}") from None
     r = outcome.episode.result
     fs, g = r.final_state, r.goal
     typer.echo(

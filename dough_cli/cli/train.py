@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
@@ -12,7 +12,7 @@ from ..models import MODEL_KINDS
 from ..recording import check_name
 from ..runs import build_manifest
 from ..training import TrainReport, train
-from .common import DataOption, err_console, handles_errors
+from .common import DataOption, err_console, handles_errors, option
 
 DIVERGED_M = 1.0  # a mean error over a metre, on a table a third of that, means the chain ran away
 
@@ -30,50 +30,35 @@ HELP = (
 )
 
 
+DoughOption = option(str, "--dough", "-d", metavar="NAME", help="Dough whose sessions to fit (A, C).")
+OutputOption = option(Path | None, "--output", "-o", metavar="PATH", help="Model file (default: "
+    "DATA/models/<dough>.json).")  # fmt: skip
+KfoldOption = option(int, "--kfold", min=2, max=1000, help="Folds of whole initialisations for the one-step "
+    "error.")  # fmt: skip
+DegreeOption = option(int, "--degree", min=1, max=4, help="Polynomial degree (paper: 2).")
+SeedOption = option(int, "--seed", min=0, max=2**32 - 1, help="Seed of the shuffle of initialisations into "
+    "folds (< 2^32).")  # fmt: skip
+ModelOption = option(str | None, "--model", "-m", metavar="KIND", help=f"Model kind: {', '.join(MODEL_KINDS)}"
+    ", ensemble-<base>, or all (default: the paper's poly2).")  # fmt: skip
+RowsOption = option(int | None, "--max-rows", min=1, max=10**7, help="Fit on the first N transitions only.")
+
+
 @handles_errors
 def command(
-    dough: Annotated[
-        str, typer.Option("--dough", "-d", metavar="NAME", help="Dough whose sessions to fit (A, C).")
-    ],
+    dough: DoughOption,
     data: DataOption = Path("data"),
-    output: Annotated[
-        Path | None,
-        typer.Option(
-            "--output", "-o", metavar="PATH", help="Model file (default: DATA/models/<dough>.json)."
-        ),
-    ] = None,
-    kfold: Annotated[
-        int,
-        typer.Option(
-            "--kfold", min=2, max=1000, help="Folds of whole initialisations for the one-step error."
-        ),
-    ] = 5,
-    degree: Annotated[int, typer.Option("--degree", min=1, max=4, help="Polynomial degree (paper: 2).")] = 2,
-    seed: Annotated[
-        int,
-        typer.Option(
-            "--seed", min=0, max=2**32 - 1, help="Seed of the shuffle of initialisations into folds (< 2^32)."
-        ),
-    ] = 0,
-    model: Annotated[
-        str | None,
-        typer.Option(
-            "--model", "-m", metavar="KIND",
-            help=f"Model kind: {', '.join(MODEL_KINDS)}, ensemble-<base>, or all (default: the paper's "
-            "poly2).",
-        ),
-    ] = None,  # fmt: skip
-    max_rows: Annotated[
-        int | None,
-        typer.Option("--max-rows", min=1, max=10**7, help="Fit on the first N transitions only."),
-    ] = None,
+    output: OutputOption = None,
+    kfold: KfoldOption = 5,
+    degree: DegreeOption = 2,
+    seed: SeedOption = 0,
+    model: ModelOption = None,
+    max_rows: RowsOption = None,
 ) -> None:
     check_name("dough", dough)
+    fit = functools.partial(train, dough, data, output, degree=degree, kfold=kfold, seed=seed)
     if model is None and max_rows is None:
         with err_console.status(f"fitting dough {dough} ..."):
-            report = train(
-                dough, data, output, degree=degree, kfold=kfold, seed=seed, manifest=build_manifest(seed)
-            )
+            report = fit(manifest=build_manifest(seed))
         _print_classic(dough, report)
         return
     kinds = list(MODEL_KINDS) if model == "all" else [model or f"poly{degree}"]
@@ -82,12 +67,7 @@ def command(
     reports = []
     for kind in kinds:
         with err_console.status(f"fitting {kind} on dough {dough} ..."):
-            reports.append(
-                train(
-                    dough, data, output, degree=degree, kfold=kfold, seed=seed,
-                    manifest=build_manifest(seed), model=kind, max_rows=max_rows,
-                )
-            )  # fmt: skip
+            reports.append(fit(manifest=build_manifest(seed), model=kind, max_rows=max_rows))
     _print_table(dough, reports)
 
 
@@ -99,11 +79,10 @@ def _print_table(dough: str, reports: list[TrainReport]) -> None:
         f"one-step RMSE over {first.kfold} folds of initialisations, multi-step MAE after 10 steps on "
         "held-out initialisations (mm); fit s; predict ms per 1,000 queries (batch / one at a time)"
     )
-    header = (
+    typer.echo(
         f"{'model':<10} {'RMSE dl':>8} {'dw':>6} {'dh':>6}   {'MAE10 dl':>8} {'dw':>6} {'dh':>6}"
         f"   {'fit s':>7} {'batch':>7} {'single':>8}  file"
     )
-    typer.echo(header)
     for r in reports:
         rmse = [r.one_step_rmse.get(k) for k in ("dl", "dw", "dh")]
         mae = [r.multi_step_mae.get(10, {}).get(k) for k in ("dl", "dw", "dh")]

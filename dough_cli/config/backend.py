@@ -7,8 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from ..units import MAX_LENGTH_M
-from .base import Frozen
+from .base import Frozen, Metres, NonNegative, Positive
 from .camera import CameraConfig
 from .rig_hardware import (
     ArmConfig,
@@ -28,12 +27,10 @@ class SimBackendConfig(Frozen):
     numerics: SimNumerics = Field(default_factory=SimNumerics)
     variation: SimVariation = Field(default_factory=SimVariation)
     camera: CameraConfig = Field(default_factory=CameraConfig)
-    press_speed: float = Field(0.010, gt=0, description="hand speed pressing down (m/s)")
-    roll_speed: float = Field(0.030, gt=0, description="hand speed rolling (m/s)")
-    indenter_radius: float = Field(
-        0.015, gt=0, le=MAX_LENGTH_M, description="the rigid hemispherical indenter (paper: 30 mm), m"
-    )
-    force_sensor_noise: float = Field(0.02, ge=0, description="force sensor noise std (Axia80-like), N")
+    press_speed: Positive = Field(0.010, description="hand speed pressing down (m/s)")
+    roll_speed: Positive = Field(0.030, description="hand speed rolling (m/s)")
+    indenter_radius: Metres = Field(0.015, description="the rigid hemispherical indenter (paper: 30 mm), m")
+    force_sensor_noise: NonNegative = Field(0.02, description="force sensor noise std (Axia80-like), N")
 
 
 class ReplayBackendConfig(Frozen):

@@ -9,16 +9,17 @@ is not 1), and every message shows at most `units.SHOWN_CHARS` of a value.
 
 from __future__ import annotations
 
+import copy
 import types
 from pathlib import Path
 from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 from ..errors import ConfigError
+from ..units import MAX_LENGTH_M, short_repr, short_text
 from ..units import SHOWN_CHARS as SHOWN
-from ..units import short_repr, short_text
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -27,6 +28,17 @@ MAX_CONFIG_VALUES = 100_000  # scalars, lists and mappings, counting every expan
 MAX_CONFIG_DEPTH = 32  # the deepest committed config nests 4 levels
 MAX_OVERRIDE_CHARS = 10_000  # one --set KEY.PATH=VALUE
 MAX_SEED = 2**63 - 1  # seeds are written to CSV columns that readers hold as signed 64-bit integers
+
+# The constrained numbers that recur across the configs; a field adds its default and description
+# (a Count also its upper bound). Lengths are metres, at most units.MAX_LENGTH_M.
+Metres = Annotated[float, Field(gt=0, le=MAX_LENGTH_M)]
+MetresOrZero = Annotated[float, Field(ge=0, le=MAX_LENGTH_M)]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Share = Annotated[float, Field(gt=0, le=1)]  # a fraction that cannot be 0
+Fraction = Annotated[float, Field(ge=0, le=1)]
+Count = Annotated[int, Field(ge=1)]
+Seed = Annotated[int, Field(ge=0, le=MAX_SEED)]
 
 
 def _numeric_only(annotation: Any) -> bool:
@@ -77,16 +89,8 @@ class Frozen(BaseModel):
     def _no_booleans_for_numbers(cls, data: Any) -> Any:
         if not isinstance(data, dict):
             return data
-        fields = cls.model_fields
-        out = None
-        for key, value in data.items():
-            field = fields.get(key) if isinstance(key, str) else None
-            if field is not None and _numeric_only(field.annotation):
-                checked = _no_bool(value)
-                if checked is not value:
-                    out = dict(data) if out is None else out
-                    out[key] = checked
-        return data if out is None else out
+        numeric = {name for name, field in cls.model_fields.items() if _numeric_only(field.annotation)}
+        return {key: _no_bool(value) if key in numeric else value for key, value in data.items()}
 
 
 class _TreeProblem(Exception):
@@ -135,11 +139,6 @@ def tree_problem(data: Any) -> str | None:
     return None
 
 
-def _parse_yaml(text: str) -> Any:
-    """yaml.safe_load; its exceptions pass through (the callers word them)."""
-    return yaml.safe_load(text)
-
-
 def is_file(path: Path) -> bool:
     """Path.is_file that says False, not raises, for a name the OS cannot even look up (too long,
     a NUL byte in it)."""
@@ -176,7 +175,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
             "save the file as UTF-8"
         ) from None
     try:
-        data = _parse_yaml(text)
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
@@ -213,7 +212,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not parts:
         raise ConfigError(f"--set {shown}: the key before '=' is empty")
     try:
-        value = _parse_yaml(raw) if raw.strip() else ""
+        value = yaml.safe_load(raw) if raw.strip() else ""
     except Exception:  # noqa: BLE001 - not YAML (or a value YAML cannot build): the text itself
         value = raw
     problem = tree_problem(value)
@@ -224,8 +223,6 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...] | None) -> dict[str, Any]:
     """Return a copy of `data` with every `key.path=value` applied (creating nested mappings)."""
-    import copy
-
     out = copy.deepcopy(data)
     for text in overrides or ():
         parts, value = parse_override(text)
@@ -268,12 +265,6 @@ def _walk(model: type[BaseModel] | None, loc: tuple) -> tuple[Any, list[bool]]:
     return node, [*tags, False][: len(loc)]
 
 
-def allowed_fields(model: type[BaseModel] | None, loc: tuple) -> list[str]:
-    """The field names the model accepts at the mapping that holds `loc[-1]` (empty if unknown)."""
-    fields = getattr(_walk(model, loc)[0], "model_fields", None)
-    return sorted(fields) if fields else []
-
-
 def field_path(model: type[BaseModel] | None, loc: tuple) -> str:
     """`loc` as the dotted path a user writes in a file or after --set: without the tags of
     discriminated unions (`backend.hardware.arm.host` is `backend.arm.host`)."""
@@ -292,7 +283,8 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
         msg = msg[len("Value error, ") :]  # our validators' own words need no prefix
     msg = short_text(msg, 3 * SHOWN)
     if first["type"] == "extra_forbidden":
-        allowed = allowed_fields(model, tuple(first["loc"]))
+        # The fields the model accepts at the mapping that holds the unknown one (none if unknown).
+        allowed = sorted(getattr(_walk(model, tuple(first["loc"]))[0], "model_fields", None) or ())
         msg = "unknown field" + (f"; allowed: {', '.join(allowed)}" if allowed else " (check its spelling)")
     elif first["type"] == "missing":
         msg = "field required"

@@ -6,7 +6,7 @@ from pydantic import Field, field_validator, model_validator
 
 from ..units import MAX_LENGTH_M
 from .backend import BackendConfig, SimBackendConfig
-from .base import MAX_SEED, Frozen
+from .base import Count, Frozen, Metres, Seed
 from .rig import ActionBounds, WorkspaceConfig, rig_problem
 
 MAX_GRID_POINTS = 100  # band lengths or depths of the indenter grid
@@ -29,10 +29,8 @@ class ForceGrid(Frozen):
         max_length=MAX_GRID_POINTS,
         description="indentation depths past first contact, m",
     )
-    repeats: int = Field(2, ge=1, le=MAX_REPEATS, description="presses per grid point (the sensor is noisy)")
-    indenter_radius: float = Field(
-        0.015, gt=0, le=MAX_LENGTH_M, description="indenter radius (paper: 30 mm diameter), m"
-    )
+    repeats: Count = Field(2, le=MAX_REPEATS, description="presses per grid point (the sensor is noisy)")
+    indenter_radius: Metres = Field(0.015, description="indenter radius (paper: 30 mm diameter), m")
 
     @field_validator("ells", "deltas")
     @classmethod
@@ -47,26 +45,16 @@ class ForceGrid(Frozen):
 class PalpationProtocol(Frozen):
     """Press deeper by `step` until the camera sees the top deflect by `threshold` (paper Sec. IV-G)."""
 
-    ell: float = Field(0.06, gt=0, le=MAX_LENGTH_M, description="band length while palpating, m")
-    step: float = Field(0.0005, gt=0, le=MAX_LENGTH_M, description="press depth increment, m")
-    max_depth: float = Field(
-        0.02,
-        gt=0,
-        le=MAX_LENGTH_M,
-        description=f"give up past this press depth, m (at most {MAX_PRESSES} steps: max_depth / step)",
+    ell: Metres = Field(0.06, description="band length while palpating, m")
+    step: Metres = Field(0.0005, description="press depth increment, m")
+    max_depth: Metres = Field(
+        0.02, description=f"give up past this press depth, m (at most {MAX_PRESSES} steps: max_depth / step)"
     )
-    threshold: float = Field(
-        0.001,
-        gt=0,
-        le=MAX_LENGTH_M,
-        description="deflection the camera must see, m (several times the noise of h)",
+    threshold: Metres = Field(
+        0.001, description="deflection the camera must see, m (several times the noise of h)"
     )
-    repeats: int = Field(
-        5, ge=1, le=MAX_REPEATS, description="fresh balls palpated; the estimate is their mean"
-    )
-    seed: int = Field(
-        0, ge=0, le=MAX_SEED, description="seed of the first ball; the others are its SeedSequence children"
-    )
+    repeats: Count = Field(5, le=MAX_REPEATS, description="fresh balls palpated; the estimate is their mean")
+    seed: Seed = Field(0, description="seed of the first ball; the others are its SeedSequence children")
 
     @model_validator(mode="after")
     def _presses_bounded(self) -> PalpationProtocol:

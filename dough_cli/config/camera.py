@@ -6,7 +6,7 @@ from pydantic import Field, model_validator
 
 from ..recording.schema import MAX_FRAME_SIDE_PX
 from ..units import MAX_LENGTH_M
-from .base import Frozen
+from .base import Frozen, Metres, NonNegative, Positive
 
 
 class CameraConfig(Frozen):
@@ -25,22 +25,21 @@ class CameraConfig(Frozen):
 
     width: int = Field(640, gt=0, le=MAX_FRAME_SIDE_PX, description=f"pixels (at most {MAX_FRAME_SIDE_PX})")
     height: int = Field(480, gt=0, le=MAX_FRAME_SIDE_PX, description=f"pixels (at most {MAX_FRAME_SIDE_PX})")
-    fx: float = Field(474.3, gt=0, description="focal length in pixels (x)")
-    fy: float = Field(471.0, gt=0, description="focal length in pixels (y)")
+    fx: Positive = Field(474.3, description="focal length in pixels (x)")
+    fy: Positive = Field(471.0, description="focal length in pixels (y)")
     cx: float = Field(319.5, description="principal point x (pixels)")
     cy: float = Field(239.5, description="principal point y (pixels)")
     position: tuple[float, float, float] = Field((0.45, -0.15, 0.55), description="camera centre, world m")
     look_at: tuple[float, float, float] = Field(
         (0.45, 0.0, 0.0), description="point on the optical axis, world m"
     )
-    depth_scale: float = Field(0.000125, gt=0, description="metres per raw depth unit")
-    min_range: float = Field(0.2, gt=0, le=MAX_LENGTH_M, description="nearest valid depth (m)")
-    max_range: float = Field(1.5, gt=0, le=MAX_LENGTH_M, description="farthest valid depth (m)")
-    noise_std: float = Field(0.0004, ge=0, description="depth noise at 0.5 m (m); grows with depth squared")
+    depth_scale: Positive = Field(0.000125, description="metres per raw depth unit")
+    min_range: Metres = Field(0.2, description="nearest valid depth (m)")
+    max_range: Metres = Field(1.5, description="farthest valid depth (m)")
+    noise_std: NonNegative = Field(0.0004, description="depth noise at 0.5 m (m); grows with depth squared")
     invalid_fraction: float = Field(0.005, ge=0, le=0.5, description="share of pixels dropped at random")
-    edge_invalid_slope: float = Field(
+    edge_invalid_slope: Positive = Field(
         5.0,
-        gt=0,
         description="surfaces steeper than this (dz/dxy; 5 = 79 degrees) return no depth, as SR305 edges do",
     )
 

@@ -9,9 +9,8 @@ from pathlib import Path
 from pydantic import Field, model_validator
 
 from ..recording.schema import MAX_FRAME_SIDE_PX
-from ..units import MAX_LENGTH_M
 from .backend import BackendConfig, SimBackendConfig
-from .base import MAX_SEED, Frozen
+from .base import Count, Frozen, Metres, MetresOrZero, Seed
 from .dough import DoughConfig
 from .project import load_composed
 from .rig import ActionBounds, WorkspaceConfig, rig_problem
@@ -28,18 +27,13 @@ class RestartRule(Frozen):
     substantially". Made concrete: after each roll, restart when the length grew by less than
     `min_gain` over the last `window` rolls, or once the log is longer than `max_length`."""
 
-    window: int = Field(
-        10, ge=1, le=MAX_ROLLS_PER_INIT, description="rolls over which the length gain is measured"
+    window: Count = Field(
+        10, le=MAX_ROLLS_PER_INIT, description="rolls over which the length gain is measured"
     )
-    min_gain: float = Field(
-        0.002,
-        ge=0,
-        le=MAX_LENGTH_M,
-        description="restart when l grew by less than this over the last `window` rolls (m)",
+    min_gain: MetresOrZero = Field(
+        0.002, description="restart when l grew by less than this over the last `window` rolls (m)"
     )
-    max_length: float | None = Field(
-        0.3048, gt=0, le=MAX_LENGTH_M, description="restart once l exceeds this (m); null: no limit"
-    )
+    max_length: Metres | None = Field(0.3048, description="restart once l exceeds this (m); null: no limit")
 
 
 class ProtocolConfig(Frozen):
@@ -47,22 +41,19 @@ class ProtocolConfig(Frozen):
     ball) runs at most `rolls_per_init` rolls; when one ends early, further initialisations make up
     the total, up to `max_initialisations`."""
 
-    initialisations: int = Field(
+    initialisations: Count = Field(
         ...,
-        ge=1,
         le=MAX_INITIALISATIONS,
         description=f"planned number of fresh balls (at most {MAX_INITIALISATIONS})",
     )
-    rolls_per_init: int = Field(
+    rolls_per_init: Count = Field(
         ...,
-        ge=1,
         le=MAX_ROLLS_PER_INIT,
         description=f"most rolls from one ball (at most {MAX_ROLLS_PER_INIT}: a ball stalls within a few "
         "hundred rolls; the paper rolled 150)",
     )
-    max_initialisations: int | None = Field(
+    max_initialisations: Count | None = Field(
         None,
-        ge=1,
         le=10 * MAX_INITIALISATIONS,
         description="give up past this many balls; null: 10 x initialisations",
     )
@@ -112,9 +103,7 @@ class CollectConfig(Frozen):
     bounds: ActionBounds = Field(default_factory=ActionBounds)
     workspace: WorkspaceConfig = Field(default_factory=WorkspaceConfig)
     backend: BackendConfig = Field(default_factory=SimBackendConfig)
-    seed: int = Field(
-        0, ge=0, le=MAX_SEED, description="the session seed; initialisations get SeedSequence children"
-    )
+    seed: Seed = Field(0, description="the session seed; initialisations get SeedSequence children")
     protocol: ProtocolConfig
     frames: FramePolicy = Field(default_factory=FramePolicy)
 

@@ -19,7 +19,7 @@ from pydantic import Field, model_validator
 from ..errors import ConfigError
 from ..units import short_repr
 from .backend import BackendConfig, SimBackendConfig
-from .base import MAX_SEED, Frozen, apply_overrides, read_yaml, validate
+from .base import Count, Frozen, Seed, apply_overrides, read_yaml, validate
 from .planning import PlannerConfig
 from .project import resolve_config
 from .rig import ActionBounds, WorkspaceConfig, rig_problem
@@ -126,10 +126,9 @@ class CompareExperiment(Frozen):
     kind: Literal["compare"] = "compare"
     name: str = Field(..., pattern=NAME_PATTERN, description="results go to RESULTS/<name>/")
     description: str = ""
-    seed: int = Field(..., ge=0, le=MAX_SEED, description="the experiment's one seed")
-    trials: int = Field(
+    seed: Seed = Field(..., description="the experiment's one seed")
+    trials: Count = Field(
         ...,
-        ge=1,
         le=MAX_TRIALS,
         description=f"trials per condition and goal (at most {MAX_TRIALS}; the paper ran 6 to 15)",
     )

@@ -11,8 +11,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from ..units import MAX_LENGTH_M
-from .base import Frozen, apply_overrides, read_yaml, validate
+from .base import Count, Fraction, Frozen, Metres, Positive, Share, apply_overrides, read_yaml, validate
 
 # Caps on one episode's work: each is far past any setting that finishes (the paper: H = 10,
 # K = 100, M = 3, at most 150 steps), and keeps a typo from planning forever.
@@ -33,9 +32,9 @@ class HeuristicPlannerConfig(Frozen):
     """Paper Sec. IV-D: ell = ell_fraction * ell_max, delta = h - goal_height_fraction * h_goal."""
 
     kind: Literal["heuristic"] = "heuristic"
-    ell_fraction: float = Field(0.8, gt=0, le=1, description="ell as a fraction of ell_max (paper: 4/5)")
-    goal_height_fraction: float = Field(
-        0.5, ge=0, le=1, description="delta = h - fraction * goal height (paper: z_h - z_g/2, so 1/2)"
+    ell_fraction: Share = Field(0.8, description="ell as a fraction of ell_max (paper: 4/5)")
+    goal_height_fraction: Fraction = Field(
+        0.5, description="delta = h - fraction * goal height (paper: z_h - z_g/2, so 1/2)"
     )
 
 
@@ -49,16 +48,13 @@ class CEMPlannerConfig(Frozen):
         le=MAX_SAMPLES,
         description=f"K, sequences sampled per iteration (paper: 100; at most {MAX_SAMPLES})",
     )
-    n_iterations: int = Field(
-        3,
-        ge=1,
-        le=MAX_ITERATIONS,
-        description=f"M, refinement iterations (paper: 3; at most {MAX_ITERATIONS})",
+    n_iterations: Count = Field(
+        3, le=MAX_ITERATIONS, description=f"M, refinement iterations (paper: 3; at most {MAX_ITERATIONS})"
     )
     n_elites: int = Field(10, ge=2, description="size of A_top (not in the paper; 10% of K)")
-    smoothing: float = Field(0.5, gt=0, le=1, description="beta, smoothing of mean and variance (paper: 0.5)")
-    init_std: float = Field(
-        0.5, gt=0, description="initial std as a fraction of the observed box's half-width (not in the paper)"
+    smoothing: Share = Field(0.5, description="beta, smoothing of mean and variance (paper: 0.5)")
+    init_std: Positive = Field(
+        0.5, description="initial std as a fraction of the observed box's half-width (not in the paper)"
     )
     execute: Literal["mean", "best"] = Field(
         "mean", description="execute the final mean (paper) or the best sampled sequence"
@@ -83,21 +79,16 @@ class PowellPlannerConfig(Frozen):
         "heuristic", description="starting point without a previous plan (not in the paper)"
     )
     warm_start: bool = Field(True, description="start from the previous plan shifted by one step")
-    xtol: float = Field(
+    xtol: Positive = Field(
         1e-2,
-        gt=0,
-        description=(
-            "the line searches' absolute tolerance, in box fractions (1e-2: about one gripper count of ell)"
-        ),
+        description="the line searches' absolute tolerance, in box fractions "
+        "(1e-2: about one gripper count of ell)",
     )
-    ftol: float = Field(
-        1e-4, gt=0, description="a sweep that improves the objective by less than this share ends the search"
+    ftol: Positive = Field(
+        1e-4, description="a sweep that improves the objective by less than this share ends the search"
     )
-    maxiter: int | None = Field(
-        None,
-        ge=1,
-        le=MAX_POWELL_ITER,
-        description="at most this many sweeps over the directions; null = 1000 x 2H",
+    maxiter: Count | None = Field(
+        None, le=MAX_POWELL_ITER, description="at most this many sweeps over the directions; null = 1000 x 2H"
     )
 
 
@@ -111,29 +102,22 @@ class RollConfig(Frozen):
     """One MPC episode: plan, execute the first action, refit every T steps, stop at the goal."""
 
     planner: PlannerConfig = Field(default_factory=PowellPlannerConfig)
-    epsilon: float = Field(
-        0.005,
-        gt=0,
-        le=MAX_LENGTH_M,
-        description="goal reached when ||(l, w, h) - goal|| < epsilon (m; not in the paper)",
+    epsilon: Metres = Field(
+        0.005, description="goal reached when ||(l, w, h) - goal|| < epsilon (m; not in the paper)"
     )
-    horizon: int = Field(
+    horizon: Count = Field(
         10,
-        ge=1,
         le=MAX_HORIZON,
         description=f"H, planning horizon in steps (paper: 10, later 5; at most {MAX_HORIZON})",
     )
-    refit_every: int = Field(
-        10, ge=1, le=MAX_STEPS, description="T, steps between model refits (paper: T = H)"
-    )
-    gamma: float = Field(0.9, ge=0, le=1, description="discount of the objective (not in the paper)")
-    max_steps: int = Field(
+    refit_every: Count = Field(10, le=MAX_STEPS, description="T, steps between model refits (paper: T = H)")
+    gamma: Fraction = Field(0.9, description="discount of the objective (not in the paper)")
+    max_steps: Count = Field(
         150,
-        ge=1,
         le=MAX_STEPS,
         description=f"step cap; an episode that hits it ends as failed (at most {MAX_STEPS})",
     )
-    on_policy_weight: float = Field(10.0, gt=0, description="weight of this episode's rolls (paper: 10)")
+    on_policy_weight: Positive = Field(10.0, description="weight of this episode's rolls (paper: 10)")
     refit: bool = Field(True, description="refit the model every T steps (false: the fixed-model runs)")
     stop_on_overshoot: bool = Field(
         True, description="end as failed once l > goal length + epsilon (rolling only lengthens)"

@@ -23,11 +23,7 @@ DEFAULT_CONFIGS_DIR = Path("configs")
 
 # kind -> folder under the configs directory that holds the files of that kind ("" = top level).
 REFERENCE_KINDS: dict[str, str] = {
-    "doughs": "doughs",
-    "collect": "collect",
-    "roll": "roll",
-    "experiments": "experiments",
-    "backends": "backends",
+    **{kind: kind for kind in ("doughs", "collect", "roll", "experiments", "backends")},
     "top": "",
 }
 

@@ -9,17 +9,11 @@ from __future__ import annotations
 from pydantic import Field, field_validator, model_validator
 
 from ..units import MAX_LENGTH_M
-from .base import Frozen
+from .base import Frozen, Metres, NonNegative, Positive
 
 # The paper's gripper is a Robotiq 2F-85: its fingertips open at most 85 mm, so the band between
 # them can be no longer. `ell_max` (configs/actions.yaml: 80 mm) must not exceed it.
 GRIPPER_STROKE_M = 0.085
-
-
-def _within(values: tuple[float, ...], limit: float, what: str) -> tuple[float, ...]:
-    if any(abs(v) > limit for v in values):
-        raise ValueError(f"{what} must lie within +-{limit:g} m, got {values}")
-    return values
 
 
 class WorkspaceConfig(Frozen):
@@ -37,14 +31,14 @@ class WorkspaceConfig(Frozen):
     size: tuple[float, float] = Field(
         (0.3048, 0.3048), description=f"extent along x and y (m; each in (0, {MAX_LENGTH_M:g}])"
     )
-    z_clearance: float = Field(
-        0.15, gt=0, le=MAX_LENGTH_M, description="highest hand position above the table (m)"
-    )
+    z_clearance: Metres = Field(0.15, description="highest hand position above the table (m)")
 
     @field_validator("center")
     @classmethod
     def _center_on_a_table(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return _within(v, MAX_LENGTH_M, "center")
+        if any(abs(c) > MAX_LENGTH_M for c in v):
+            raise ValueError(f"center must lie within +-{MAX_LENGTH_M:g} m, got {v}")
+        return v
 
     @field_validator("size")
     @classmethod
@@ -87,10 +81,9 @@ class ActionBounds(Frozen):
         description="maximum band length = gripper throw "
         f"(m; at most the gripper's stroke, {GRIPPER_STROKE_M} m)",
     )
-    delta_min: float = Field(0.005, gt=0, description="minimum press depth, guarantees contact (m)")
-    tip_clearance: float = Field(
+    delta_min: Positive = Field(0.005, description="minimum press depth, guarantees contact (m)")
+    tip_clearance: NonNegative = Field(
         0.005,
-        ge=0,
         description="the fingertips stay this far above the table: delta <= h - tip_clearance (m); "
         "0 is the paper's delta <= h",
     )

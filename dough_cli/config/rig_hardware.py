@@ -9,12 +9,12 @@ explains each field and how to measure it; `dough rig check` prints what the dev
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from .base import Frozen
+from .base import Count, Frozen, Positive
 
 Vec3 = tuple[float, float, float]
 Pose6 = tuple[float, float, float, float, float, float]
@@ -26,6 +26,10 @@ MAX_SPEED = 0.5  # m/s
 MAX_ACCELERATION = 3.0  # m/s^2
 MAX_TIMEOUT = 120.0  # s
 
+Timeout = Annotated[float, Field(gt=0, le=MAX_TIMEOUT)]  # s
+Acceleration = Annotated[float, Field(gt=0, le=MAX_ACCELERATION)]  # m/s^2
+Port = Annotated[int, Field(ge=1, le=65535)]
+
 
 class ArmConfig(Frozen):
     """The UR5 through ur-rtde 1.6.5 (RTDE on port 30004, the dashboard on 29999, fixed ports).
@@ -36,9 +40,7 @@ class ArmConfig(Frozen):
     """
 
     host: str = Field(..., min_length=1, description="the controller's address (IPv4 or host name)")
-    connect_timeout: float = Field(
-        3.0, gt=0, le=MAX_TIMEOUT, description="deadline for each connection handshake (s)"
-    )
+    connect_timeout: Timeout = Field(3.0, description="deadline for each connection handshake (s)")
     rtde_frequency: float = Field(
         125.0, gt=0, le=500.0, description="RTDE rate (Hz): 125 on a CB3 UR5, up to 500 on e-Series"
     )
@@ -53,11 +55,11 @@ class ArmConfig(Frozen):
         description="TCP axis-angle (rad) with the fingers down and opening along world +x",
     )
     approach_speed: float = Field(0.10, gt=0, le=MAX_SPEED, description="free moves above the dough (m/s)")
-    approach_acceleration: float = Field(0.5, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    approach_acceleration: Acceleration = Field(0.5, description="(m/s^2)")
     press_speed: float = Field(0.01, gt=0, le=0.1, description="down into and up out of the dough (m/s)")
-    press_acceleration: float = Field(0.2, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    press_acceleration: Acceleration = Field(0.2, description="(m/s^2)")
     roll_speed: float = Field(0.03, gt=0, le=0.25, description="the roll itself, out and back (m/s)")
-    roll_acceleration: float = Field(0.3, gt=0, le=MAX_ACCELERATION, description="(m/s^2)")
+    roll_acceleration: Acceleration = Field(0.3, description="(m/s^2)")
     stop_deceleration: float = Field(2.0, gt=0, le=10.0, description="stopL deceleration (m/s^2)")
     safe_height: float = Field(
         0.04, gt=0, le=0.3, description="approach and leave this far above the dough's top (m)"
@@ -70,20 +72,15 @@ class ArmConfig(Frozen):
         "speed (m; at most safe_height, which presses slowly all the way down)",
     )
     park: Vec3 = Field(..., description="TCP position between rolls, out of the camera's view (m)")
-    move_timeout_margin: float = Field(
-        3.0, gt=0, le=MAX_TIMEOUT, description="a move may take this much longer than planned (s)"
+    move_timeout_margin: Timeout = Field(3.0, description="a move may take this much longer than planned (s)")
+    call_timeout: Timeout = Field(
+        2.0, description="deadline for each call into ur-rtde but a move's wait (s)"
     )
-    call_timeout: float = Field(
-        2.0, gt=0, le=MAX_TIMEOUT, description="deadline for each call into ur-rtde but a move's wait (s)"
+    stop_timeout: Timeout = Field(2.0, description="deadline for stopL's answer (s)")
+    stop_retry_timeout: Timeout = Field(
+        1.0, description="deadline for the one more stopL an interrupt during a waiting stopL sends (s)"
     )
-    stop_timeout: float = Field(2.0, gt=0, le=MAX_TIMEOUT, description="deadline for stopL's answer (s)")
-    stop_retry_timeout: float = Field(
-        1.0, gt=0, le=MAX_TIMEOUT,
-        description="deadline for the one more stopL an interrupt during a waiting stopL sends (s)",
-    )  # fmt: skip
-    close_timeout: float = Field(
-        1.0, gt=0, le=MAX_TIMEOUT, description="deadline for stopScript and each disconnect (s)"
-    )
+    close_timeout: Timeout = Field(1.0, description="deadline for stopScript and each disconnect (s)")
     position_tolerance: float = Field(
         0.002, gt=0, le=0.02, description="a move that ends farther than this from its target failed (m)"
     )
@@ -116,10 +113,10 @@ class GripperConfig(Frozen):
     """
 
     host: str = Field(..., min_length=1, description="the robot's address (the URCap runs on it)")
-    port: int = Field(63352, ge=1, le=65535)
-    timeout: float = Field(1.0, gt=0, le=MAX_TIMEOUT, description="deadline for each exchange (s)")
-    activation_timeout: float = Field(10.0, gt=0, le=MAX_TIMEOUT, description="activation deadline (s)")
-    move_timeout: float = Field(4.0, gt=0, le=MAX_TIMEOUT, description="deadline for one move (s)")
+    port: Port = 63352
+    timeout: Timeout = Field(1.0, description="deadline for each exchange (s)")
+    activation_timeout: Timeout = Field(10.0, description="activation deadline (s)")
+    move_timeout: Timeout = Field(4.0, description="deadline for one move (s)")
     speed: int = Field(64, ge=0, le=255, description="finger speed (0-255)")
     force: int = Field(50, ge=0, le=255, description="grip force (0-255): low, the band is no object")
     position_tolerance: int = Field(3, ge=0, le=50, description="a move may end this many counts off")
@@ -163,19 +160,6 @@ class RealSenseFilters(Frozen):
         return self
 
 
-def _check_rigid(matrix) -> np.ndarray:
-    """The (4, 4) array of `matrix` if it is a rigid transform; ValueError otherwise."""
-    pose = np.asarray(matrix, dtype=float)
-    if pose.shape != (4, 4):
-        raise ValueError("must be a 4x4 matrix (4 rows of 4 numbers)")
-    if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
-        raise ValueError("the last row must be 0 0 0 1")
-    rot = pose[:3, :3]
-    if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0:
-        raise ValueError("the upper-left 3x3 block must be a rotation (orthonormal, determinant +1)")
-    return pose
-
-
 class RealSenseConfig(Frozen):
     """The SR305 through pyrealsense2 2.54.2 (the last line that supports it). Depth scale and
     intrinsics are read from the device; the extrinsics come from `dough rig calibrate-camera`."""
@@ -184,10 +168,10 @@ class RealSenseConfig(Frozen):
     width: int = Field(640, gt=0, le=1280)
     height: int = Field(480, gt=0, le=960)
     fps: Literal[6, 10, 15, 30, 60] = 30
-    frame_timeout: float = Field(2.0, gt=0, le=MAX_TIMEOUT, description="deadline for one frame (s)")
+    frame_timeout: Timeout = Field(2.0, description="deadline for one frame (s)")
     warmup_frames: int = Field(30, ge=0, le=600, description="frames dropped after starting the stream")
-    frames_per_observation: int = Field(
-        5, ge=1, le=60, description="frames through the temporal filter per observation (the last is kept)"
+    frames_per_observation: Count = Field(
+        5, le=60, description="frames through the temporal filter per observation (the last is kept)"
     )
     filters: RealSenseFilters = Field(default_factory=RealSenseFilters)
     world_from_camera: tuple[tuple[float, float, float, float], ...] = Field(
@@ -199,7 +183,14 @@ class RealSenseConfig(Frozen):
     @field_validator("world_from_camera")
     @classmethod
     def _rigid(cls, v):
-        _check_rigid(v)
+        pose = np.asarray(v, dtype=float)
+        if pose.shape != (4, 4):
+            raise ValueError("must be a 4x4 matrix (4 rows of 4 numbers)")
+        if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
+            raise ValueError("the last row must be 0 0 0 1")
+        rot = pose[:3, :3]
+        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0:
+            raise ValueError("the upper-left 3x3 block must be a rotation (orthonormal, determinant +1)")
         return v
 
     @model_validator(mode="after")
@@ -218,17 +209,15 @@ class ForceSensorConfig(Frozen):
     hemisphere) is screwed onto it; `indenter_top` is its apex in the base frame."""
 
     host: str = Field(..., min_length=1, description="the sensor's address")
-    rdt_port: int = Field(49152, ge=1, le=65535)
-    http_port: int = Field(80, ge=1, le=65535, description="where netftapi2.xml gives counts per unit")
-    timeout: float = Field(
-        0.5, gt=0, le=MAX_TIMEOUT, description="deadline for the first and each sample (s)"
+    rdt_port: Port = 49152
+    http_port: Port = Field(80, description="where netftapi2.xml gives counts per unit")
+    timeout: Timeout = Field(0.5, description="deadline for the first and each sample (s)")
+    samples: Count = Field(50, le=10_000, description="samples averaged per reading")
+    counts_per_force: Positive | None = Field(
+        None, description="counts per newton (None: read from the sensor)"
     )
-    samples: int = Field(50, ge=1, le=10_000, description="samples averaged per reading")
-    counts_per_force: float | None = Field(
-        None, gt=0, description="counts per newton (None: read from the sensor)"
-    )
-    counts_per_torque: float | None = Field(
-        None, gt=0, description="counts per newton-metre (None: read from the sensor)"
+    counts_per_torque: Positive | None = Field(
+        None, description="counts per newton-metre (None: read from the sensor)"
     )
     axis: Literal["x", "y", "z"] = Field("z", description="the sensor axis the band presses along")
     sign: Literal[-1, 1] = Field(-1, description="+1 if pressing reads positive on that axis")

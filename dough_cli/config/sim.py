@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from ..units import MAX_LENGTH_M
-from .base import Frozen
+from .base import Fraction, Frozen, Metres, MetresOrZero, NonNegative, Positive, Share
 
 
 class MaterialConfig(Frozen):
@@ -16,20 +15,18 @@ class MaterialConfig(Frozen):
     """
 
     yield_strain: float = Field(0.03, gt=0, lt=0.5, description="sigma_y / E: the springback share")
-    contact_factor: float = Field(2.0, gt=0, description="c_p: mean contact pressure / yield stress")
-    palpation_factor: float = Field(
+    contact_factor: Positive = Field(2.0, description="c_p: mean contact pressure / yield stress")
+    palpation_factor: Share = Field(
         0.580,
-        gt=0,
-        le=1,
         description="kappa: the stiffness simulated palpation reads over the squeeze-between-flats "
         "estimate c_p sigma_y pi R0 (measured; docs/simulator.md)",
     )
-    static_fraction: float = Field(0.3, gt=0, le=1, description="s0 / sigma_y, the rate-independent part")
-    flow_index: float = Field(0.3, gt=0, le=1, description="m in s0 + (sigma_y - s0)(rate/rate_ref)^m")
-    rate_ref: float = Field(0.1, gt=0, description="strain rate of the stiffness test (1/s)")
-    table_friction: float = Field(0.5, ge=0, description="Coulomb friction dough-table")
-    table_friction_factor: float = Field(
-        0.7, ge=0, le=1, description="m: the dough sticks to the table with shear m sigma_y / sqrt(3)"
+    static_fraction: Share = Field(0.3, description="s0 / sigma_y, the rate-independent part")
+    flow_index: Share = Field(0.3, description="m in s0 + (sigma_y - s0)(rate/rate_ref)^m")
+    rate_ref: Positive = Field(0.1, description="strain rate of the stiffness test (1/s)")
+    table_friction: NonNegative = Field(0.5, description="Coulomb friction dough-table")
+    table_friction_factor: Fraction = Field(
+        0.7, description="m: the dough sticks to the table with shear m sigma_y / sqrt(3)"
     )
 
 
@@ -38,15 +35,12 @@ class BandConfig(Frozen):
 
     # 150 N/m (the prototype's guess) / palpation_factor: Table I sets the force scale of band and
     # dough together, and rolling depends only on their ratio (docs/simulator.md, "Force scale").
-    stiffness_n_per_m: float = Field(258.6, gt=0, description="axial stiffness k_b of the band (N/m)")
-    rest_length: float = Field(0.030, gt=0, le=MAX_LENGTH_M, description="unstretched band length (m)")
-    width: float = Field(0.020, gt=0, le=MAX_LENGTH_M, description="band width along the log axis (m)")
-    friction: float = Field(1.2, ge=0, description="rubber-dough friction coefficient")
-    edge_radius: float = Field(
-        0.005,
-        gt=0,
-        le=MAX_LENGTH_M,
-        description="radius with which the band's free edges curl away along the log (m)",
+    stiffness_n_per_m: Positive = Field(258.6, description="axial stiffness k_b of the band (N/m)")
+    rest_length: Metres = Field(0.030, description="unstretched band length (m)")
+    width: Metres = Field(0.020, description="band width along the log axis (m)")
+    friction: NonNegative = Field(1.2, description="rubber-dough friction coefficient")
+    edge_radius: Metres = Field(
+        0.005, description="radius with which the band's free edges curl away along the log (m)"
     )
 
 
@@ -68,14 +62,12 @@ class SimNumerics(Frozen):
         1e-9, gt=0, lt=1, description="the force balance ends once band and dough agree to this share"
     )
     balance_steps: int = Field(100, ge=0, le=10_000, description="secant steps the balance may take")
-    plastic_min: float = Field(
-        1e-7, ge=0, le=MAX_LENGTH_M, description="a slice yields where its plastic indentation is deeper (m)"
+    plastic_min: MetresOrZero = Field(
+        1e-7, description="a slice yields where its plastic indentation is deeper (m)"
     )
-    flat_tol: float = Field(
-        3e-4, gt=0, le=MAX_LENGTH_M, description="a boundary point this close to the table is on its flat (m)"
-    )
-    min_squeeze: float = Field(
-        0.02, gt=0, le=1, description="the friction hill's layer never counts below this share of the height"
+    flat_tol: Metres = Field(3e-4, description="a boundary point this close to the table is on its flat (m)")
+    min_squeeze: Share = Field(
+        0.02, description="the friction hill's layer never counts below this share of the height"
     )
     radius_cap: float = Field(
         10.0,
@@ -86,13 +78,9 @@ class SimNumerics(Frozen):
     wall_slope: float = Field(
         1e3, gt=0, le=1e9, description="beyond its radius the band's arc goes down as a wall this steep"
     )
-    min_span: float = Field(
-        1e-3, gt=0, le=MAX_LENGTH_M, description="a straight span shorter than this counts as this long (m)"
-    )
-    max_cut_share: float = Field(
-        0.5, gt=0, le=1, description="one sub-step cuts at most this share of a slice's section"
-    )
-    min_radius: float = Field(2e-5, gt=0, le=MAX_LENGTH_M, description="no radius is cut below this (m)")
+    min_span: Metres = Field(1e-3, description="a straight span shorter than this counts as this long (m)")
+    max_cut_share: Share = Field(0.5, description="one sub-step cuts at most this share of a slice's section")
+    min_radius: Metres = Field(2e-5, description="no radius is cut below this (m)")
     remesh_ratio: float = Field(
         1.6,
         gt=1,
@@ -107,12 +95,10 @@ class SimNumerics(Frozen):
 class SimVariation(Frozen):
     """Per-roll randomness, seeded: the real dough is never the same twice."""
 
-    flow_stress_log_std: float = Field(
-        0.05, ge=0, description="log-normal spread of the flow stress per roll"
+    flow_stress_log_std: NonNegative = Field(
+        0.05, description="log-normal spread of the flow stress per roll"
     )
-    placement_std: float = Field(0.001, ge=0, le=MAX_LENGTH_M, description="hand placement error (m)")
+    placement_std: MetresOrZero = Field(0.001, description="hand placement error (m)")
     yaw_std_deg: float = Field(2.0, ge=0, le=180, description="log axis wander per roll (deg)")
-    initial_shape_std: float = Field(0.03, ge=0, description="relative radius noise of the hand-rolled ball")
-    initial_offset: float = Field(
-        0.02, ge=0, le=MAX_LENGTH_M, description="ball placement spread around the centre (m)"
-    )
+    initial_shape_std: NonNegative = Field(0.03, description="relative radius noise of the hand-rolled ball")
+    initial_offset: MetresOrZero = Field(0.02, description="ball placement spread around the centre (m)")

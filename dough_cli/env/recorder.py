@@ -7,6 +7,7 @@ Whatever acts in the env, our policies or any Gymnasium agent, is recorded the s
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import gymnasium as gym
 
@@ -19,9 +20,15 @@ from ..types import DepthFrame
 
 def frame_to_keep(frame: DepthFrame, policy: FramePolicy, features: Features | None) -> DepthFrame:
     """The frame as the policy stores it: whole, or cut to the pixels where perception found the
-    dough (`features`, perceived from this frame) plus `margin_px` on every side, enough table for
-    perception to fit its plane again. Without features (no dough found) it is kept whole."""
-    if not policy.crop or features is None:
+    dough (`features`, perceived from this frame) plus `margin_px` on every side. It carries the
+    table plane perception read it with (`DepthFrame.table`): a plane fitted again on a crop, or
+    carried over from frames that are not kept, would read another state. Without features (no
+    dough found) it is kept whole, as it came."""
+    if features is None:
+        return frame
+    if features.plane is not None:  # None: a perceiver that reads no table (the sim's true state)
+        frame = replace(frame, table=features.plane.as_record())
+    if not policy.crop:
         return frame
     rows, cols = features.pixels[:, 0], features.pixels[:, 1]
     m = policy.margin_px
@@ -39,18 +46,9 @@ class SessionRecorder(gym.Wrapper):
     `expect(lines)` makes the next episode check its rows against lines already on disk instead of
     writing them (a collect resume re-running an interrupted initialisation)."""
 
-    def __init__(
-        self,
-        env: gym.Env,
-        writer: SessionWriter,
-        *,
-        session: str,
-        dough: str,
-        backend: str,
-        frames: FramePolicy | None = None,
-        ends: bool = False,
-        first_episode: int = 0,
-    ) -> None:
+    def __init__(self, env: gym.Env, writer: SessionWriter, *, session: str, dough: str, backend: str,
+                 frames: FramePolicy | None = None, ends: bool = False,
+                 first_episode: int = 0) -> None:  # fmt: skip
         super().__init__(env)
         self.writer, self.session, self.dough, self.backend_kind = writer, session, dough, backend
         self.frames, self.ends = frames or FramePolicy(), ends
@@ -73,14 +71,12 @@ class SessionRecorder(gym.Wrapper):
         try:
             obs, info = self.env.reset(seed=seed, options=options)
         except PerceptionError:
-            seed_used = self.env.unwrapped.world_seed
-            self._append_episode(
-                EpisodeRecord(self._episode, seed_used, 0, "lost_from_view", math.nan, math.nan)
-            )
+            seed = self.env.unwrapped.world_seed
+            self._append_episode(EpisodeRecord(self._episode, seed, 0, "lost_from_view", math.nan, math.nan))
             raise
         self._l_start = info["state"].l
         if self.ends or self._keeps(0):
-            self._save(0, self.env.unwrapped.frame, self.env.unwrapped.features)
+            self._save(0)
         if info["end_reason"] is not None:
             self._end(info)
         return obs, info
@@ -97,7 +93,7 @@ class SessionRecorder(gym.Wrapper):
             )  # fmt: skip
             self._step += 1
             if self._keeps(self._step):
-                self._save(self._step, self.env.unwrapped.frame, self.env.unwrapped.features)
+                self._save(self._step)
             self._write(record)
         if terminated or truncated:
             self._end(info)
@@ -108,8 +104,11 @@ class SessionRecorder(gym.Wrapper):
         every = self.frames.every
         return bool(every) and index % every == 0
 
-    def _save(self, index: int, frame: DepthFrame, features: Features | None) -> None:
-        self.writer.save_frame(self._episode, index, frame_to_keep(frame, self.frames, features))
+    def _save(self, index: int, lost: bool = False) -> None:
+        """Store the env's last frame, whole where it is `lost` (it holds no dough to crop to)."""
+        base = self.env.unwrapped
+        frame = frame_to_keep(base.frame, self.frames, None if lost else base.features)
+        self.writer.save_frame(self._episode, index, frame)
 
     def _write(self, record: TransitionRecord) -> None:
         if not self._expected:
@@ -126,14 +125,9 @@ class SessionRecorder(gym.Wrapper):
     def _end(self, info) -> None:
         reason = info["end_reason"]
         if self.ends and self._step > 0:
-            lost = reason == "lost_from_view"  # the last frame holds no dough to crop to
-            base = self.env.unwrapped
-            self._save(self._step, base.frame, None if lost else base.features)
-        self._append_episode(
-            EpisodeRecord(
-                self._episode, info["world_seed"], self._step, reason, self._l_start, info["state"].l
-            )
-        )
+            self._save(self._step, lost=reason == "lost_from_view")
+        seed, l_end = info["world_seed"], info["state"].l
+        self._append_episode(EpisodeRecord(self._episode, seed, self._step, reason, self._l_start, l_end))
 
     def _append_episode(self, record: EpisodeRecord) -> None:
         self.writer.append_episode(record)

@@ -128,41 +128,34 @@ class DoughRollEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(
-        self,
-        backend: Backend,
-        bounds: ActionBounds,
-        workspace: WorkspaceConfig,
-        *,
-        goal: DoughState | None = None,
-        epsilon: float = 0.005,
-        max_steps: int = 150,
-        stop_on_overshoot: bool = True,
-        restart: RestartRule | None = None,
-        true_state: bool = False,
-        perceiver: Callable[[], Perceiver] = Perceiver,
-        action_slack: float = 0.0,
-    ) -> None:
+    def __init__(self, backend: Backend, bounds: ActionBounds, workspace: WorkspaceConfig, *,
+                 goal: DoughState | None = None, epsilon: float = 0.005, max_steps: int = 150,
+                 stop_on_overshoot: bool = True, restart: RestartRule | None = None, true_state: bool = False,
+                 perceiver: Callable[[], Perceiver] = Perceiver,
+                 action_slack: float = 0.0) -> None:  # fmt: skip
         if max_steps < 1:
             raise ValueError(f"max_steps = {max_steps} must be at least 1")
         self.backend, self.bounds, self.workspace = backend, bounds, workspace
         self.true_state, self._make_perceiver = true_state, perceiver
         self.action_slack = float(action_slack)
+        # the goal, epsilon and step cap of every episode (`reset`'s "max_steps" option may lower one's)
+        self.goal, self.epsilon, self.max_steps = goal, float(epsilon), int(max_steps)
         self._rules = EpisodeRules(
-            bounds, workspace, goal, float(epsilon), int(max_steps), stop_on_overshoot, restart
+            bounds, workspace, goal, self.epsilon, self.max_steps, stop_on_overshoot, restart
         )
         self.rules = self._rules  # this episode's (its step cap may be lower)
         self.observation_space = gym.spaces.Box(
             low=np.array([0.0, 0.0, 0.0, -UNBOUNDED, -UNBOUNDED]), high=UNBOUNDED, dtype=np.float64
         )
         self.action_space = gym.spaces.Box(low=0.0, high=1.0, shape=(2,), dtype=np.float64)
-        self._features: Features | None = None
-        self._frame = None
-        self._reason: str | None = None
+        self.frame = None  # the last depth frame the backend returned (DepthFrame)
+        # what perception found in the last frame it could read (None before the first reset)
+        self.features: Features | None = None
+        self.end_reason: str | None = None
         self._detail = ""
-        self._steps = 0
+        self.steps = 0
         self._lengths: list[float] = []
-        self._world_seed = 0
+        self.world_seed = 0  # the backend reset seed of the current episode
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -173,56 +166,56 @@ class DoughRollEnv(gym.Env):
         options = dict(options or {})
         super().reset(seed=seed)
         if seed is not None:
-            self._world_seed, self._np_random = episode_streams(seed, options.get("episode"))
+            self.world_seed, self._np_random = episode_streams(seed, options.get("episode"))
         else:  # carry on from the generator the last seeded reset left
-            self._world_seed = int(self.np_random.integers(2**32))
+            self.world_seed = int(self.np_random.integers(2**32))
         if options.get("world_seed") is not None:
-            self._world_seed = int(options["world_seed"])
-        self._steps, self._reason, self._detail = 0, None, ""
+            self.world_seed = int(options["world_seed"])
+        self.steps, self.end_reason, self._detail = 0, None, ""
         cap = min(int(options.get("max_steps", self.max_steps)), self.max_steps)
         self.rules = replace(self._rules, max_steps=cap)
         self._perceiver = self._make_perceiver()
-        self._features = None  # until this ball is seen: a lost ball leaves nothing to step from
-        self._frame = self.backend.reset(self._world_seed)
-        self._features = self._perceiver.features(self._frame)  # PerceptionError: nothing to roll
+        self.features = None  # until this ball is seen: a lost ball leaves nothing to step from
+        self.frame = self.backend.reset(self.world_seed)
+        self.features = self._perceiver.features(self.frame)  # PerceptionError: nothing to roll
         self._lengths = [self.state.l]
-        self._reason, self._detail = self.rules.ending(self.state, 0, self._lengths)
-        return self._obs(), self._info()
+        self.end_reason, self._detail = self.rules.ending(self.state, 0, self._lengths)
+        return self.state.as_array(), self._info()
 
     def step(self, action):
         """Roll once: `action` is u in the action space (normalised, see the module docstring) or a
         RollAction in metres. Returns (obs, reward, terminated, truncated, info)."""
-        if self._features is None:
+        if self.features is None:
             raise OutOfOrderError("the environment has not started: call reset() first")
-        if self._reason is not None:
-            raise OutOfOrderError(f"the episode has ended ({self._reason}); call reset() for a new one")
+        if self.end_reason is not None:
+            raise OutOfOrderError(f"the episode has ended ({self.end_reason}); call reset() for a new one")
         state = self.state
         metres = action if isinstance(action, RollAction) else self.to_metres(action)
         alpha = int(self.np_random.choice((-1, 1)))
         motion = roll_motion(state, metres, alpha, self.bounds, self.workspace, self.action_slack)
-        t_start = self._frame.timestamp
+        t_start = self.frame.timestamp
         transition = None
         try:
             after = self.backend.execute(motion)
         except SafetyError as refused:  # e.g. the roll's travel leaves the workspace
-            self._reason, self._detail = "unsafe", str(refused)
+            self.end_reason, self._detail = "unsafe", str(refused)
         except HardwareError as fault:  # the rig stopped mid-roll: what it did is unknown, end here
-            self._reason, self._detail = "hardware_fault", str(fault)
+            self.end_reason, self._detail = "hardware_fault", str(fault)
         else:
             try:
                 features = self._perceiver.features(after)
             except PerceptionError:
-                self._frame, self._reason = after, "lost_from_view"
+                self.frame, self.end_reason = after, "lost_from_view"
             else:
-                self._frame, self._features = after, features
+                self.frame, self.features = after, features
                 transition = Transition(state, metres, alpha, features.state, t_start, after.timestamp)
-                self._steps += 1
+                self.steps += 1
                 self._lengths.append(features.state.l)
-                self._reason, self._detail = self.rules.ending(features.state, self._steps, self._lengths)
+                self.end_reason, self._detail = self.rules.ending(features.state, self.steps, self._lengths)
         info = {**self._info(), "transition": transition, "action_m": (metres.ell, metres.delta)}
-        terminated = self._reason is not None and self._reason not in TRUNCATING
-        truncated = self._reason in TRUNCATING
-        return self._obs(), self.reward(self.state), terminated, truncated, info
+        terminated = self.end_reason is not None and self.end_reason not in TRUNCATING
+        truncated = self.end_reason in TRUNCATING
+        return self.state.as_array(), self.reward(self.state), terminated, truncated, info
 
     def close(self) -> None:
         self.backend.close()
@@ -230,45 +223,9 @@ class DoughRollEnv(gym.Env):
     # ------------------------------------------------------------------ the rules
     @property
     def state(self) -> DoughState:
-        if self._features is None:
+        if self.features is None:
             raise OutOfOrderError("the environment has not started: call reset() first")
-        return self._features.state
-
-    @property
-    def goal(self) -> DoughState | None:
-        return self._rules.goal
-
-    @property
-    def epsilon(self) -> float:
-        return self._rules.epsilon
-
-    @property
-    def max_steps(self) -> int:
-        """The step cap of every episode (`reset`'s "max_steps" option may lower one episode's)."""
-        return self._rules.max_steps
-
-    @property
-    def frame(self):
-        """The last depth frame the backend returned (DepthFrame)."""
-        return self._frame
-
-    @property
-    def features(self) -> Features | None:
-        """What perception found in the last frame it could read (None before the first reset)."""
-        return self._features
-
-    @property
-    def steps(self) -> int:
-        return self._steps
-
-    @property
-    def end_reason(self) -> str | None:
-        return self._reason
-
-    @property
-    def world_seed(self) -> int:
-        """The backend reset seed of the current episode."""
-        return self._world_seed
+        return self.features.state
 
     def reward(self, state: DoughState) -> float:
         """Minus the distance (m) of (l, w, h) to the goal; 0 without a goal."""
@@ -283,14 +240,11 @@ class DoughRollEnv(gym.Env):
             delta=float(box.delta_lo + (box.delta_hi - box.delta_lo) * u[1]),
         )
 
-    def _obs(self) -> np.ndarray:
-        return self.state.as_array()
-
     def _info(self) -> dict[str, Any]:
         info = {
             "state": self.state, "action_box": state_bounds(self.state, self.bounds),
-            "end_reason": self._reason, "detail": self._detail, "world_seed": self._world_seed,
-            "steps": self._steps, "goal": self.goal, "distance": -self.reward(self.state),
+            "end_reason": self.end_reason, "detail": self._detail, "world_seed": self.world_seed,
+            "steps": self.steps, "goal": self.goal, "distance": -self.reward(self.state),
         }  # fmt: skip
         if self.true_state and hasattr(self.backend, "ground_truth"):
             info["sim_true_state"] = self.backend.ground_truth()

@@ -61,20 +61,11 @@ def check_rig(bounds: ActionBounds, workspace: WorkspaceConfig, dough: DoughConf
         raise ConfigError(problem + ("" if dough is None else f" (dough {dough.name})"))
 
 
-def make_env(
-    backend: BackendConfig | Backend,
-    dough: DoughConfig,
-    bounds: ActionBounds,
-    workspace: WorkspaceConfig,
-    *,
-    goal_length: float | None = None,
-    roll: RollConfig | None = None,
-    max_steps: int | None = None,
-    restart: RestartRule | None = None,
-    true_state: bool = False,
-    perceiver: Callable[[], Perceiver] = Perceiver,
-    action_slack: float = 0.0,
-) -> DoughRollEnv:
+def make_env(backend: BackendConfig | Backend, dough: DoughConfig, bounds: ActionBounds,
+             workspace: WorkspaceConfig, *, goal_length: float | None = None, roll: RollConfig | None = None,
+             max_steps: int | None = None, restart: RestartRule | None = None, true_state: bool = False,
+             perceiver: Callable[[], Perceiver] = Perceiver,
+             action_slack: float = 0.0) -> DoughRollEnv:  # fmt: skip
     """An environment over `backend` (a config, built here, or a backend already built) for
     `dough`: towards a goal cylinder of `goal_length` (m) and the dough's volume with `roll`'s
     epsilon, step cap and overshoot rule, or, without a goal, exploration capped at `max_steps`
@@ -93,26 +84,18 @@ def make_env(
     )  # fmt: skip
 
 
-def make_roll_env(
-    dough: str = "A",
-    goal: str | float = "6in",
-    backend: BackendConfig | str | Path | None = None,
-    configs: str | Path = "configs",
-    roll: str | Path = "default",
-    true_state: bool = True,
-) -> DoughRollEnv:
+def make_roll_env(dough: str = "A", goal: str | float = "6in",
+                  backend: BackendConfig | str | Path | None = None, configs: str | Path = "configs",
+                  roll: str | Path = "default", true_state: bool = True) -> DoughRollEnv:  # fmt: skip
     """`gym.make("dough/Roll-v0", ...)`: dough `dough` (CONFIGS/doughs/NAME.yaml), a goal length
     with a unit ("6in", "15cm") or in metres, the simulator unless `backend` (a backend config or
     a YAML file of one), the action bounds and workspace of CONFIGS, the epsilon and step cap of
     CONFIGS/roll/ROLL.yaml. `info["sim_true_state"]` carries the simulator's ground truth."""
     configs = Path(configs)
     goal_length = parse_length(goal, "goal") if isinstance(goal, str) else goal
-    if backend is None:
-        backend_cfg: BackendConfig = SimBackendConfig()
-    elif isinstance(backend, str | Path):
+    backend_cfg: BackendConfig = SimBackendConfig() if backend is None else backend
+    if isinstance(backend, str | Path):
         backend_cfg = load_named(BackendConfig, "backends", backend, configs)
-    else:
-        backend_cfg = backend
     return make_env(
         backend_cfg, load_named(DoughConfig, "doughs", dough, configs),
         load_named(ActionBounds, "top", "actions", configs),

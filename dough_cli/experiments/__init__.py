@@ -10,49 +10,28 @@ from typing import TYPE_CHECKING, Any
 
 # Imported on first use (PEP 562): a `dough compare` worker process needs only the runner, not the
 # tables' scipy.stats and pandas or the figures' matplotlib, and it starts once per core.
-_SOURCES = {
-    "ActionsResult": "actions",
-    "action_trends": "actions",
-    "run_actions": "actions",
-    "EXECUTORS": "executors",
-    "execute": "executors",
-    "TrialSpec": "plan",
-    "plan_trials": "plan",
-    "resolve_conditions": "plan",
-    "trial_seed": "plan",
-    "ExperimentRun": "runner",
-    "TrialResult": "runner",
-    "run_experiment": "runner",
-    "run_experiments": "runner",
-    "run_trial": "runner",
-    "write_outputs": "runner",
-    "STEP_COLUMNS": "store",
-    "TIMING_COLUMNS": "store",
-    "TRIAL_COLUMNS": "store",
-    "FAILED_TRIALS_RULE": "tables",
-    "PercentComparison": "tables",
-    "add_counted_steps": "tables",
-    "percent_fewer_steps": "tables",
-    "read_steps": "tables",
-    "read_trials": "tables",
-    "summarise": "tables",
-    "t_half_width": "tables",
-    "write_report": "report",
-}
+_EXPORTS = {
+    "actions": ("ActionsResult", "action_trends", "run_actions"),
+    "executors": ("EXECUTORS", "execute"),
+    "plan": ("TrialSpec", "plan_trials", "resolve_conditions", "trial_seed"),
+    "runner": (
+        "ExperimentRun", "TrialResult", "run_experiment", "run_experiments", "run_trial", "write_outputs",
+    ),
+    "store": ("STEP_COLUMNS", "TIMING_COLUMNS", "TRIAL_COLUMNS"),
+    "tables": (
+        "FAILED_TRIALS_RULE", "PercentComparison", "add_counted_steps", "percent_fewer_steps", "read_steps",
+        "read_trials", "summarise", "t_half_width",
+    ),
+    "report": ("write_report",),
+}  # fmt: skip
+_SOURCES = {name: module for module, names in _EXPORTS.items() for name in names}
 
 if TYPE_CHECKING:
     from .actions import ActionsResult, action_trends, run_actions
     from .executors import EXECUTORS, execute
     from .plan import TrialSpec, plan_trials, resolve_conditions, trial_seed
     from .report import write_report
-    from .runner import (
-        ExperimentRun,
-        TrialResult,
-        run_experiment,
-        run_experiments,
-        run_trial,
-        write_outputs,
-    )
+    from .runner import ExperimentRun, TrialResult, run_experiment, run_experiments, run_trial, write_outputs
     from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
     from .tables import (
         FAILED_TRIALS_RULE,
@@ -75,31 +54,9 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
-    "EXECUTORS",
-    "FAILED_TRIALS_RULE",
-    "STEP_COLUMNS",
-    "TIMING_COLUMNS",
-    "TRIAL_COLUMNS",
-    "ActionsResult",
-    "ExperimentRun",
-    "PercentComparison",
-    "TrialResult",
-    "TrialSpec",
-    "action_trends",
-    "add_counted_steps",
-    "execute",
-    "percent_fewer_steps",
-    "plan_trials",
-    "read_steps",
-    "read_trials",
-    "resolve_conditions",
-    "run_actions",
-    "run_experiment",
-    "run_experiments",
-    "run_trial",
-    "summarise",
-    "t_half_width",
-    "trial_seed",
-    "write_outputs",
-    "write_report",
-]
+    "EXECUTORS", "FAILED_TRIALS_RULE", "STEP_COLUMNS", "TIMING_COLUMNS", "TRIAL_COLUMNS", "ActionsResult",
+    "ExperimentRun", "PercentComparison", "TrialResult", "TrialSpec", "action_trends", "add_counted_steps",
+    "execute", "percent_fewer_steps", "plan_trials", "read_steps", "read_trials", "resolve_conditions",
+    "run_actions", "run_experiment", "run_experiments", "run_trial", "summarise", "t_half_width",
+    "trial_seed", "write_outputs", "write_report",
+]  # fmt: skip

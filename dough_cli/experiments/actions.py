@@ -62,7 +62,8 @@ class ActionsResult:
 
 def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") -> ActionsResult:
     """Read each series' source experiment, write RESULTS/<name>/actions.csv and <name>.png."""
-    from .figures import plot_actions
+    from ..plots import save_figure
+    from .figures import actions_figure, series_label
 
     results_root = Path(results_root)
     frames = []
@@ -80,7 +81,7 @@ def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") ->
             )
         picked = [t[(t.condition == s.condition) & t.dough.isin(cfg.doughs)] for t in (steps, trials)]
         trend = action_trends(*picked, bins=cfg.bins, include_failed=cfg.include_failed)
-        label = s.label or f"{s.source}/{s.condition}"
+        label = series_label(s)
         for dough in cfg.doughs:
             of_dough = picked[1][picked[1].dough == dough]
             used = len(of_dough) if cfg.include_failed else int(of_dough["reached"].astype(bool).sum())
@@ -98,5 +99,5 @@ def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") ->
     directory.mkdir(parents=True, exist_ok=True)
     table = directory / "actions.csv"
     write_atomic(table, trends.to_csv(index=False, lineterminator="\n"))
-    figure = plot_actions(directory / f"{cfg.name}.png", cfg, trends, counts)
+    figure = save_figure(actions_figure(cfg, trends, counts), directory / f"{cfg.name}.png")
     return ActionsResult(table, figure, trends)

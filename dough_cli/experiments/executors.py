@@ -34,10 +34,6 @@ R = TypeVar("R")
 _DONE = object()
 
 
-def default_workers() -> int:
-    return os.cpu_count() or 1
-
-
 # Each worker is a Python process holding the models: far more than the cores only costs memory.
 MAX_WORKERS = 256
 
@@ -75,7 +71,7 @@ def execute(
     if executor == "serial":
         return (run(s) for s in specs)
     if executor == "process":
-        return _process_pool(specs, run, workers or default_workers())
+        return _process_pool(specs, run, workers or os.cpu_count() or 1)
     return _ray(ray, specs, run, workers, address)
 
 

@@ -7,13 +7,12 @@
   goal, one column per dough (paper Fig. 4).
 
 `compare_figure` and `actions_figure` return the matplotlib Figure (tests check what is drawn);
-`plot_compare` and `plot_actions` save it as a PNG.
+`plots.save_figure` saves it as a PNG.
 """
 
 from __future__ import annotations
 
 import textwrap
-from pathlib import Path
 
 import matplotlib
 
@@ -24,8 +23,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
-from ..config.experiments import ActionsExperiment, CompareExperiment  # noqa: E402
-from ..plots import save_figure  # noqa: E402
+from ..config.experiments import ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
 
 INCH = METRES_PER["in"]
@@ -34,6 +32,10 @@ INCH = METRES_PER["in"]
 def _colours(labels: list[str], given: dict[str, str]) -> dict[str, str]:
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     return {label: given.get(label, cycle[i % len(cycle)]) for i, label in enumerate(labels)}
+
+
+def series_label(series: ActionSeries) -> str:
+    return series.label or f"{series.source}/{series.condition}"
 
 
 def _group_label(dough: str, goal: float, one_dough: bool, one_goal_per_dough: bool) -> str:
@@ -102,10 +104,7 @@ def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, 
     for _, t in at_goal.drop_duplicates("condition").iterrows():
         rows = steps[(steps.condition == t.condition) & (steps.dough == t.dough) &
                      (steps.goal_in == goal_in) & (steps.trial == 0)].sort_values("step")  # fmt: skip
-        if rows.empty:
-            lengths = [t.final_l]
-        else:
-            lengths = [*rows["l"], rows["l_next"].iloc[-1]]
+        lengths = [t.final_l] if rows.empty else [*rows["l"], rows["l_next"].iloc[-1]]
         end = "" if t.reached else " (not reached)"
         ax.plot(np.arange(len(lengths)), np.array(lengths) / INCH, "o-", ms=3, lw=1.2,
                 color=colours[t.condition], label=f"{t.condition}: {t.steps} steps{end}")  # fmt: skip
@@ -117,22 +116,8 @@ def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, 
     ax.grid(alpha=0.3)
 
 
-def plot_compare(
-    path: Path | str,
-    cfg: CompareExperiment,
-    summary: pd.DataFrame,
-    trials: pd.DataFrame,
-    steps: pd.DataFrame,
-) -> Path:
-    """The experiment's figure as a PNG: see `compare_figure`."""
-    return save_figure(compare_figure(cfg, summary, trials, steps), path)
-
-
 def compare_figure(
-    cfg: CompareExperiment,
-    summary: pd.DataFrame,
-    trials: pd.DataFrame,
-    steps: pd.DataFrame,
+    cfg: CompareExperiment, summary: pd.DataFrame, trials: pd.DataFrame, steps: pd.DataFrame
 ) -> Figure:
     """The experiment's figure: bars (and the progression panel if the config asks for it), the bars
     on the first axes."""
@@ -142,38 +127,23 @@ def compare_figure(
     groups = len(set(zip(summary["dough"], summary["goal_in"], strict=True)))
     if goal is None:
         fig, ax = plt.subplots(figsize=(max(5.5, 1.0 + 0.45 * groups * len(labels)), 4.4), dpi=120)
-        _bars(ax, summary, colours)
     else:
         fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.4), dpi=120, width_ratios=[1.5, 1])
-        _bars(ax, summary, colours)
         _progression(ax2, steps, trials, goal, colours)
+    _bars(ax, summary, colours)
     title = cfg.figure.title or cfg.description or cfg.name
     fig.suptitle(textwrap.fill(title, width=int(fig.get_figwidth() * 11)), fontsize=10)
     fig.tight_layout()
     return fig
 
 
-def plot_actions(
-    path: Path | str,
-    cfg: ActionsExperiment,
-    trends: pd.DataFrame,
-    counts: dict[tuple[str, str], tuple[int, int]] | None = None,
-) -> Path:
-    """The actions figure as a PNG: see `actions_figure`."""
-    return save_figure(actions_figure(cfg, trends, counts), path)
-
-
 def actions_figure(
-    cfg: ActionsExperiment,
-    trends: pd.DataFrame,
-    counts: dict[tuple[str, str], tuple[int, int]] | None = None,
+    cfg: ActionsExperiment, trends: pd.DataFrame, counts: dict[tuple[str, str], tuple[int, int]] | None = None
 ) -> Figure:
     """Rows ell and delta (mm), one column per dough, a line and a +-1 std band per series.
     counts: (series, dough) -> (trials drawn, trials run), noted in each column's legend."""
-    series = list(dict.fromkeys(s.label or f"{s.source}/{s.condition}" for s in cfg.series))
-    colours = _colours(
-        series, {s.label or f"{s.source}/{s.condition}": s.color for s in cfg.series if s.color}
-    )
+    series = list(dict.fromkeys(map(series_label, cfg.series)))
+    colours = _colours(series, {series_label(s): s.color for s in cfg.series if s.color})
     fig, axes = plt.subplots(2, len(cfg.doughs), figsize=(4.6 * len(cfg.doughs), 6.6), dpi=120, squeeze=False,
                              sharex=True, sharey="row")  # fmt: skip
     for col, dough in enumerate(cfg.doughs):
@@ -211,4 +181,3 @@ def actions_figure(
     fig.suptitle((cfg.title or cfg.description or cfg.name) + f"\nmean ± 1 std over {which}", fontsize=10)
     fig.tight_layout()
     return fig
-

@@ -188,25 +188,15 @@ def plan_trials(
     root = str(Path(data_root).resolve())
     return [
         TrialSpec(
-            experiment=cfg.name,
-            condition=c.label,
-            condition_index=c.index,
-            goal_index=g,
-            goal_in=goal,
-            trial=t,
-            seed=trial_seed(cfg.seed, c.index, g, t),
-            dough=c.dough,
-            roll=c.roll,
-            backend=cfg.backend,
-            bounds=cfg.bounds,
-            workspace=cfg.workspace,
-            model=c.models[t % len(c.models)],
-            data_root=root,
-        )  # fmt: skip
+            experiment=cfg.name, condition=c.label, condition_index=c.index, goal_index=g, goal_in=goal,
+            trial=t, seed=trial_seed(cfg.seed, c.index, g, t), dough=c.dough, roll=c.roll,
+            backend=cfg.backend, bounds=cfg.bounds, workspace=cfg.workspace,
+            model=c.models[t % len(c.models)], data_root=root,
+        )
         for c in conditions
         for g, goal in enumerate(c.condition.goals_in)
         for t in range(trials)
-    ]
+    ]  # fmt: skip
 
 
 def fingerprint(cfg: CompareExperiment, conditions: list[ResolvedCondition]) -> dict[str, Any]:
@@ -242,12 +232,9 @@ def fingerprint_as_read_now(recorded: Any) -> Any:
         if key in out:
             out[key] = as_read_now(model, out[key])
     if isinstance(out.get("conditions"), list):
+        per_condition = {"dough": DoughConfig, "roll": RollConfig}
         out["conditions"] = [
-            {
-                **c,
-                "dough": as_read_now(DoughConfig, c.get("dough")),
-                "roll": as_read_now(RollConfig, c.get("roll")),
-            }
+            {**c, **{key: as_read_now(model, c.get(key)) for key, model in per_condition.items()}}
             if isinstance(c, dict)
             else c
             for c in out["conditions"]

@@ -27,28 +27,33 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ValidationError
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from pydantic import BaseModel, ValidationError  # noqa: E402
-
-from ..config import DoughConfig  # noqa: E402
-from ..config.backend import SimBackendConfig  # noqa: E402
-from ..config.base import format_validation_error  # noqa: E402
-from ..config.planning import RollConfig  # noqa: E402
-from ..config.project import load_named  # noqa: E402
-from ..config.rig import ActionBounds  # noqa: E402
-from ..errors import DataError  # noqa: E402
-from ..geometry import goal_state  # noqa: E402
-from ..recording import read_meta  # noqa: E402
-from ..units import METRES_PER  # noqa: E402
-from .report_calibration import plot_force, table1, table1_doughs  # noqa: E402
-from .report_models import models_section  # noqa: E402
-from .spread import baseline_section, spread_section  # noqa: E402
-from .store import META_FILE, STEPS_FILE, TRIALS_FILE  # noqa: E402
-from .tables import FAILED_TRIALS_RULE, percent_fewer_steps, read_fingerprint, read_trials  # noqa: E402
+from ..config import DoughConfig
+from ..config.backend import SimBackendConfig
+from ..config.base import format_validation_error
+from ..config.planning import RollConfig
+from ..config.project import load_named
+from ..config.rig import ActionBounds
+from ..errors import DataError
+from ..geometry import goal_state
+from ..recording import read_meta
+from ..units import METRES_PER
+from .report_calibration import plot_force, table1, table1_doughs
+from .report_models import models_section
+from .spread import baseline_section, spread_section
+from .store import META_FILE, STEPS_FILE, TRIALS_FILE
+from .tables import (
+    FAILED_TRIALS_RULE,
+    PercentComparison,
+    md_header,
+    md_row,
+    percent_fewer_steps,
+    read_fingerprint,
+    read_trials,
+)
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -65,23 +70,24 @@ class Claim:
     experiment: str
     better: str
     baseline: str
-    by: tuple[str, ...]
     paper_percent: float | None
+    by: tuple[str, ...] = ("dough", "goal_in")  # the cells paired: each goal of each dough
+
+    def compare(self, trials: pd.DataFrame) -> PercentComparison:
+        """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
+        return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
 
 # The paper's claims (Sec. VI) with its numbers as printed: the only results typed in here (the two
 # constants above are the report's own choices, not results).
 CLAIMS = (
     Claim("heuristic vs random (fewer steps)", "27.6 +/- 6.1 %", "fig2_planners", "heuristic", "random",
-          ("dough", "goal_in"), 27.6),
-    Claim("CEM vs heuristic", "33.4 +/- 18 %", "fig2_planners", "CEM", "heuristic",
-          ("dough", "goal_in"), 33.4),
-    Claim("Powell vs heuristic", "63.1 +/- 18.3 %", "fig2_planners", "Powell", "heuristic",
-          ("dough", "goal_in"), 63.1),
-    Claim("iterative vs fixed model", "45.8 %", "fig3a_fixed_vs_iterative", "iterative", "fixed",
-          ("dough", "goal_in"), 45.8),
+          27.6),
+    Claim("CEM vs heuristic", "33.4 +/- 18 %", "fig2_planners", "CEM", "heuristic", 33.4),
+    Claim("Powell vs heuristic", "63.1 +/- 18.3 %", "fig2_planners", "Powell", "heuristic", 63.1),
+    Claim("iterative vs fixed model", "45.8 %", "fig3a_fixed_vs_iterative", "iterative", "fixed", 45.8),
     Claim("stiffness init vs incorrect init", "39.6 %", "fig3b_stiffness_init", "stiffness", "incorrect",
-          ("dough", "goal_in"), 39.6),
+          39.6),
 )  # fmt: skip
 
 
@@ -130,17 +136,6 @@ def read_run_settings(directory: Path | str) -> RunSettings:
     return RunSettings(epsilon, volume, sim, _from_file(ActionBounds, bounds, f"{path}: fingerprint.bounds"))
 
 
-def configured_epsilon(configs: Path) -> float:
-    """The goal tolerance of CONFIGS/roll/default.yaml, for a report with no experiment run."""
-    return load_named(RollConfig, "roll", "default", configs).epsilon
-
-
-def _configured_setup(configs: Path) -> tuple[SimBackendConfig, ActionBounds]:
-    """The simulator and bounds an experiment would run with: the simulator's settings every
-    command uses (configs/sim.yaml writes them out) and CONFIGS/actions.yaml."""
-    return SimBackendConfig(), load_named(ActionBounds, "top", "actions", configs)
-
-
 def camera_tilt_deg(sim: SimBackendConfig) -> float:
     """Angle between the camera's line of sight and straight down."""
     sight = np.subtract(sim.camera.look_at, sim.camera.position)
@@ -164,19 +159,16 @@ def recount(
     tighter one would have let trials run on."""
     out = trials.copy()
     key = ["condition", "dough", "goal_in", "trial"]
-    first = {}
+    first = {}  # trial -> the step count at its first hit; a trial with none keeps its cap
     for k, g in steps.groupby(key):
         goal = goals[(k[1], float(k[2]))]
         tolerance = eps[(k[0], k[1])] if isinstance(eps, Mapping) else eps
         d = np.linalg.norm(g[["l_next", "w_next", "h_next"]].to_numpy(float) - goal, axis=1)
         hit = np.flatnonzero(d < tolerance)
-        first[k] = int(g["step"].to_numpy()[hit[0]]) + 1 if hit.size else None
-    counted = []
-    for row in out.itertuples():
-        k = (row.condition, row.dough, row.goal_in, row.trial)
-        hit = first.get(k)
-        counted.append(hit if hit is not None else row.max_steps)
-    out["steps_counted"] = counted
+        if hit.size:
+            first[k] = int(g["step"].to_numpy()[hit[0]]) + 1
+    rows = zip(*(out[c] for c in key), out["max_steps"], strict=True)
+    out["steps_counted"] = [first.get(tuple(k), cap) for *k, cap in rows]
     return out
 
 
@@ -191,8 +183,8 @@ def _goals(trials: pd.DataFrame, volume_m3: Mapping[str, float]) -> dict[tuple[s
 
 
 # ------------------------------------------------------------------------------------ the report
-def _fmt_pct(value: float, lo: float, hi: float) -> str:
-    return f"{value:+.1f} % [{lo:+.1f}, {hi:+.1f}]"
+def _fmt_pct(c: PercentComparison) -> str:
+    return f"{c.percent:+.1f} % [{c.ci_low:+.1f}, {c.ci_high:+.1f}]"
 
 
 def _mm(value: float) -> str:
@@ -207,8 +199,8 @@ def _either(values: Iterable[float], fmt) -> str:
 def _epsilon_text(settings: Mapping[str, RunSettings], configs: Path) -> tuple[str, float | None]:
     """The header's sentence on epsilon, and the one epsilon every experiment used (None if not)."""
     used = {e for s in settings.values() for e in s.epsilon.values()}
-    if not used:
-        used = {configured_epsilon(configs)}
+    if not used:  # no experiment run: the goal tolerance of CONFIGS/roll/default.yaml
+        used = {load_named(RollConfig, "roll", "default", configs).epsilon}
     if len(used) == 1:
         eps = next(iter(used))
         return f"Goal tolerance epsilon = {eps * 1e3:.1f} mm ({eps / INCH:.2f} in) over (l, w, h).", eps
@@ -223,7 +215,9 @@ def _epsilon_column(factor: float, eps: float | None) -> str:
 def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: Path) -> list[str]:
     setups = [(s.backend, s.bounds) for s in settings.values() if s.backend is not None]
     if not setups:
-        setups = [_configured_setup(configs)]
+        # No experiment run: the simulator's settings every command uses (configs/sim.yaml writes them
+        # out) and CONFIGS/actions.yaml.
+        setups = [(SimBackendConfig(), load_named(ActionBounds, "top", "actions", configs))]
     substep = _either((sim.numerics.max_rotation_per_substep_deg for sim, _ in setups), lambda v: f"{v:g}")
     angles = _either((sim.numerics.n_angles for sim, _ in setups), lambda v: f"{v:d}")
     tilt = _either((camera_tilt_deg(sim) for sim, _ in setups), lambda v: f"{v:.0f}")
@@ -277,31 +271,25 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
             rows.append(f"| {claim.text} | {claim.paper} | not run ({directory} missing) | | |")
             continue
         trials, run = trials_of[claim.experiment], settings[claim.experiment]
-        cmp = percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by)
+        cmp = claim.compare(trials)
         rate = {c: trials[trials.condition == c]["reached"].astype(str).str.lower().eq("true").mean()
                 for c in (claim.better, claim.baseline)}  # fmt: skip
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         match = ("yes" if clear else "yes, but the CI includes 0") if same_sign else "no"
-        rows.append(
-            f"| {claim.text} | {claim.paper} | {_fmt_pct(cmp.percent, cmp.ci_low, cmp.ci_high)} | "
-            f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%} | {match} |"
-        )
+        rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
+        rows.append(md_row(claim.text, claim.paper, _fmt_pct(cmp), rates, match))
         for dough in dict.fromkeys(trials.dough):
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
-                c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
-                per_dough.append(f"| {claim.text} | {dough} | {_fmt_pct(c.percent, c.ci_low, c.ci_high)} |")
+                per_dough.append(md_row(claim.text, dough, _fmt_pct(claim.compare(sub))))
         steps = pd.read_csv(directory / STEPS_FILE)
         goals = _goals(trials, run.volume_m3)
         row = [claim.text]
         for f in EPSILON_FACTORS:
-            looser = {k: f * e for k, e in run.epsilon.items()}
-            c = percent_fewer_steps(
-                recount(trials, steps, goals, looser), claim.better, claim.baseline, by=claim.by
-            )
-            row.append(f"{c.percent:+.1f} %")
-        sens.append("| " + " | ".join(row) + " |")
+            recounted = recount(trials, steps, goals, {k: f * e for k, e in run.epsilon.items()})
+            row.append(f"{claim.compare(recounted).percent:+.1f} %")
+        sens.append(md_row(*row))
     if "fig2_planners" in trials_of:
         t = trials_of["fig2_planners"]
         means = t.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
@@ -333,14 +321,14 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         "",
         "## The paper's claims",
         "",
-        "| claim | paper | simulator (95 % CI) | success rate (better / baseline) | direction matches |",
-        "|---|---|---|---|---|",
+        *md_header(
+            "claim", "paper", "simulator (95 % CI)", "success rate (better / baseline)", "direction matches"
+        ),
         *rows,
         "",
         "## Per dough",
         "",
-        "| claim | dough | simulator (95 % CI) |",
-        "|---|---|---|",
+        *md_header("claim", "dough", "simulator (95 % CI)"),
         *per_dough,
         "",
         *spread_section(results, CLAIMS),
@@ -350,8 +338,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "
         "looser tolerance (a tighter one cannot be recounted: those trials would have rolled on).",
         "",
-        "| claim | " + " | ".join(_epsilon_column(f, eps) for f in EPSILON_FACTORS) + " |",
-        "|---|" + "---|" * len(EPSILON_FACTORS),
+        *md_header("claim", *(_epsilon_column(f, eps) for f in EPSILON_FACTORS)),
         *sens,
         "",
         "## Where the simulator departs from the real rig",

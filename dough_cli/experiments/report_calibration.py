@@ -17,6 +17,7 @@ from ..config import DoughConfig  # noqa: E402
 from ..config.backend import SimBackendConfig  # noqa: E402
 from ..config.project import available_names, load_named  # noqa: E402
 from ..errors import DataError  # noqa: E402
+from ..plots import save_figure  # noqa: E402
 from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
 
 
@@ -47,11 +48,7 @@ def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "fig5_force.png"
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "fig5_force.png")
 
 
 def table1_doughs(configs: Path) -> list[DoughConfig]:
@@ -73,17 +70,11 @@ def table1(data_root: Path, out_dir: Path, doughs: Iterable[DoughConfig]) -> pd.
                 f"no palpation of dough {dough.name}; run dough calibrate-stiffness --dough {dough.name}"
             )
         paper = dough.stiffness_n_per_mm
-        rows.append(
-            {
-                "dough": dough.name,
-                "water_g": dough.water_g,
-                "paper_n_per_mm": paper,
-                "estimate_n_per_mm": e["mean_n_per_mm"],
-                "std_n_per_mm": e["std_n_per_mm"],
-                "n": e["n"],
-                "error_percent": 100 * (e["mean_n_per_mm"] - paper) / paper,
-            }
-        )
+        rows.append({
+            "dough": dough.name, "water_g": dough.water_g, "paper_n_per_mm": paper,
+            "estimate_n_per_mm": e["mean_n_per_mm"], "std_n_per_mm": e["std_n_per_mm"], "n": e["n"],
+            "error_percent": 100 * (e["mean_n_per_mm"] - paper) / paper,
+        })  # fmt: skip
     df = pd.DataFrame(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = df.assign(water_g=[f"{w:g}" for w in df.water_g])  # 1, not 1.0000: grams as configured
@@ -100,9 +91,5 @@ def table1(data_root: Path, out_dir: Path, doughs: Iterable[DoughConfig]) -> pd.
     ax.set_title("Table I: palpated stiffness (mean +/- std)", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_dir / "table1_stiffness.png")
-    plt.close(fig)
+    save_figure(fig, out_dir / "table1_stiffness.png")
     return df
-
-
-# ------------------------------------------------------------------------------------ epsilon

@@ -14,7 +14,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from ..plots import save_figure  # noqa: E402
+from .tables import md_header, md_row  # noqa: E402
+
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
+STEPS = "steps to goal [95 % CI]"
+ERRORS = ("one-step RMSE l", "10-step MAE l")
 
 
 def _ci(row) -> str:
@@ -24,16 +29,16 @@ def _ci(row) -> str:
     return f"{row.mean_steps:.1f} [{lo:.1f}, {hi:.1f}]"
 
 
-def _train_errors(data_root: Path, ref: str) -> tuple[str, str]:
-    """(one-step RMSE of l, 10-step MAE of l) in mm from DATA/models/<ref>.report.json, or blanks."""
-    path = data_root / "models" / f"{ref}.report.json"
+def _train_errors(data_root: Path, row) -> tuple[str, str]:
+    """(one-step RMSE of l, 10-step MAE of l) in mm of the model of a summary row (its model_init),
+    from DATA/models/<model_init>.report.json, or blanks."""
+    path = data_root / "models" / f"{row.model_init}.report.json"
     try:
         rep = json.loads(path.read_text())
     except (OSError, ValueError):
         return "", ""
     rmse = (rep.get("one_step_rmse_m") or {}).get("dl")
-    mae = (rep.get("multi_step_mae_m") or {}).get("10", {}) or {}
-    mae_l = mae.get("dl") if "10" in (rep.get("multi_step_mae_m") or {}) else None
+    mae_l = ((rep.get("multi_step_mae_m") or {}).get("10") or {}).get("dl")
     one = "" if rmse is None else f"{rmse * 1e3:.2f}"
     if mae_l is None or mae_l > 1.0:  # past a metre on a table a third of that: the chain ran away
         multi = "diverged" if rmse is not None else ""
@@ -65,19 +70,13 @@ def models_section(results: Path, data_root: Path) -> list[str]:
     notes: list[str] = []
     if "models" in have:
         s = pd.read_csv(results / "models" / "summary.csv")
-        out += [
-            "| dough (goal) | model (data) | planner | steps to goal [95 % CI] | success | plan s/step | "
-            "one-step RMSE l | 10-step MAE l |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
+        out += md_header("dough (goal)", "model (data)", "planner", STEPS, "success", "plan s/step", *ERRORS)
         for r in s.itertuples():
             kind, source, planner = str(r.condition).rsplit("-", 2)
-            one, multi = _train_errors(data_root, str(r.model_init))
             out.append(
-                f"| {r.dough} ({r.goal_in:g} in) | {kind} ({source}: {r.model_init}) | {planner} | "
-                f"{_ci(r)} | "
-                f"{r.success_rate:.0%} | {r.mean_plan_time_s:.4f} | {one} | {multi} |"
-            )
+                md_row(f"{r.dough} ({r.goal_in:g} in)", f"{kind} ({source}: {r.model_init})", planner, _ci(r),
+                       f"{r.success_rate:.0%}", f"{r.mean_plan_time_s:.4f}", *_train_errors(data_root, r))
+            )  # fmt: skip
         out.append("")
         own = s[s.condition.str.contains("-own-")]
         for (dough, planner), g in own.groupby(
@@ -94,11 +93,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
             )
     if "learning_curve" in have:
         s = pd.read_csv(results / "learning_curve" / "summary.csv")
-        out += [
-            "| dough (goal) | random rolls trained on | planner | steps to goal [95 % CI] | success | "
-            "one-step RMSE l | 10-step MAE l |",
-            "|---|---|---|---|---|---|---|",
-        ]
+        out += md_header("dough (goal)", "random rolls trained on", "planner", STEPS, "success", *ERRORS)
         lc = s.assign(
             rows=s.condition.str.extract(r"^n(\d+)-")[0].astype(int),
             planner_label=s.condition.str.rsplit("-", n=1).str[1],
@@ -107,22 +102,12 @@ def models_section(results: Path, data_root: Path) -> list[str]:
         for (dough, planner), g in lc.groupby(["dough", "planner_label"]):
             g = g.sort_values("rows")
             for r in g.itertuples():
-                one, multi = _train_errors(data_root, str(r.model_init))
                 out.append(
-                    f"| {dough} ({r.goal_in:g} in) | {r.rows} | {planner} | {_ci(r)} | "
-                    f"{r.success_rate:.0%} | {one} | {multi} |"
-                )
+                    md_row(f"{dough} ({r.goal_in:g} in)", r.rows, planner, _ci(r), f"{r.success_rate:.0%}",
+                           *_train_errors(data_root, r))
+                )  # fmt: skip
             half = np.nan_to_num(g.ci95_steps.to_numpy(float))
             ax.errorbar(g.rows, g.mean_steps, yerr=half, marker="o", capsize=3, label=f"{dough}, {planner}")
-        ax.set_xlabel("random rolls the model was trained on")
-        ax.set_ylabel("steps to the goal (failed = cap)")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(results / "learning_curve" / "steps_vs_rolls.png", dpi=120)
-        plt.close(fig)
-        out.append("")
-        for (dough, planner), g in lc.groupby(["dough", "planner_label"]):
-            g = g.sort_values("rows")
             full = g.iloc[-1]
             head = f"- Learning curve, dough {dough}, {planner}:"
             if full.success_rate == 0:
@@ -136,6 +121,12 @@ def models_section(results: Path, data_root: Path) -> list[str]:
                 f"{head} {enough.rows} random rolls are enough (mean steps within the 95 % interval "
                 f"of {full.rows} rolls', success {enough.success_rate:.0%})."
             )
+        ax.set_xlabel("random rolls the model was trained on")
+        ax.set_ylabel("steps to the goal (failed = cap)")
+        ax.legend()
+        fig.tight_layout()
+        save_figure(fig, results / "learning_curve" / "steps_vs_rolls.png", dpi=120)
+        out.append("")
     if notes:
         out += ["Closing note (computed from the tables above):", "", *notes, ""]
     return out

@@ -101,22 +101,13 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     }  # fmt: skip
     steps = tuple(
         {
-            **ids_goal,
-            "step": s.step,
-            "l": t.state.l,
-            "w": t.state.w,
-            "h": t.state.h,
-            "ell": t.action.ell,
-            "delta": t.action.delta,
-            "alpha": t.alpha,
-            "l_next": t.next_state.l,
-            "w_next": t.next_state.w,
-            "h_next": t.next_state.h,
-            "plan_time_s": float(s.plan_time_s),
+            **ids_goal, "step": s.step, "l": t.state.l, "w": t.state.w, "h": t.state.h, "ell": t.action.ell,
+            "delta": t.action.delta, "alpha": t.alpha, "l_next": t.next_state.l, "w_next": t.next_state.w,
+            "h_next": t.next_state.h, "plan_time_s": float(s.plan_time_s),
         }
         for s in episode.steps
         for t in (s.transition,)
-    )
+    )  # fmt: skip
     ending = {**ids_goal, "reason": r.reason, "refits": policy.refits}
     return TrialResult(trial, steps, ending)
 
@@ -160,21 +151,13 @@ def expected_cost(spec: TrialSpec) -> float:
 
 @dataclass
 class _Pending:
-    """One experiment of a run: its conditions, its open results folder, and the trials still to do."""
+    """One experiment of a run: its plan, its open results folder, and the trials still to do."""
 
     conditions: list[ResolvedCondition]
-    total: int
+    n_trials: int  # per goal
+    specs: list[TrialSpec]
     store: ResultStore
     todo: list[TrialSpec]
-
-
-def _prepare(cfg, source, configs_dir, data_root, executor, n_trials) -> tuple[list, list[TrialSpec]]:
-    if cfg.backend.kind == "hardware" and executor != "serial":
-        raise ConfigError(
-            f"{source}: backend hardware: one rig runs one trial at a time; use --executor serial"
-        )
-    conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
-    return conditions, plan_trials(cfg, conditions, data_root, n_trials)
 
 
 def run_experiments(
@@ -204,7 +187,12 @@ def run_experiments(
         n_trials = cfg.trials if trials is None else trials
         if n_trials < 1:
             raise ConfigError(f"--trials {n_trials}: must be at least 1")
-        plans.append((cfg, n_trials, *_prepare(cfg, source, configs_dir, data_root, executor, n_trials)))
+        if cfg.backend.kind == "hardware" and executor != "serial":
+            raise ConfigError(
+                f"{source}: backend hardware: one rig runs one trial at a time; use --executor serial"
+            )
+        conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
+        plans.append((cfg, n_trials, conditions, plan_trials(cfg, conditions, data_root, n_trials)))
     # Every store holds its folder's lock from here until the runs are counted, and lets go of it
     # however this ends (a failed open of a later store included).
     with contextlib.ExitStack() as stores:
@@ -213,17 +201,15 @@ def run_experiments(
             manifest = {**build_manifest(cfg.seed, argv), "executor": executor, "trials": n_trials}
             fp = {**fingerprint(cfg, conditions), "caps": caps_of(conditions)}
             store = stores.enter_context(
-                ResultStore.open(
-                    Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions), code=code_digest(),
-                    read_now=fingerprint_as_read_now,
-                )  # fmt: skip
-            )
+                ResultStore.open(Path(results_root) / cfg.name, fp, manifest, sort_key_for(conditions),
+                                 code=code_digest(), read_now=fingerprint_as_read_now)
+            )  # fmt: skip
             todo = [s for s in specs if not store.done(s.key)]
-            pending[cfg.name] = _Pending(conditions, len(specs), store, todo)
-        return _run_pending(plans, pending, executor, workers, address, progress)
+            pending[cfg.name] = _Pending(conditions, n_trials, specs, store, todo)
+        return _run_pending(pending, executor, workers, address, progress)
 
 
-def _run_pending(plans, pending, executor, workers, address, progress) -> list[ExperimentRun]:
+def _run_pending(pending, executor, workers, address, progress) -> list[ExperimentRun]:
     """Run every pending experiment's remaining trials in one pool, each row to its store as its
     trial finishes, and count what each run did."""
     todo = [spec for p in pending.values() for spec in p.todo]
@@ -231,7 +217,7 @@ def _run_pending(plans, pending, executor, workers, address, progress) -> list[E
         # Workers take trials in submission order: the long ones first, so none is left running
         # alone at the end. trials.csv is written in plan order whatever the completion order.
         todo.sort(key=expected_cost, reverse=True)
-    total = sum(p.total for p in pending.values())
+    total = sum(len(p.specs) for p in pending.values())
     done = total - len(todo)
     if progress is not None:
         progress(done, total, None)
@@ -245,26 +231,20 @@ def _run_pending(plans, pending, executor, workers, address, progress) -> list[E
         for p in pending.values():
             p.store.rewrite()
     runs = []
-    for (_, n_trials, _, specs), p in zip(plans, pending.values(), strict=True):
+    for p in pending.values():
         warnings = list(p.store.warnings)
-        beyond = len(set(p.store.trials) - {s.key for s in specs})
+        beyond = len(set(p.store.trials) - {s.key for s in p.specs})
         if beyond > 0:
             warnings.append(
-                f"{p.store.directory} also holds {beyond} trials beyond the {n_trials} per goal asked "
+                f"{p.store.directory} also holds {beyond} trials beyond the {p.n_trials} per goal asked "
                 "for; the tables and figures use every trial in it"
             )
         executed = sum(1 for s in p.todo if p.store.done(s.key))
         runs.append(
-            ExperimentRun(
-                directory=p.store.directory,
-                total=p.total,
-                executed=executed,
-                skipped=p.total - len(p.todo),
-                dropped=p.store.dropped,
-                conditions=tuple(p.conditions),
-                warnings=tuple(warnings),
-            )
-        )
+            ExperimentRun(directory=p.store.directory, total=len(p.specs), executed=executed,
+                          skipped=len(p.specs) - len(p.todo), dropped=p.store.dropped,
+                          conditions=tuple(p.conditions), warnings=tuple(warnings))
+        )  # fmt: skip
     return runs
 
 
@@ -276,14 +256,13 @@ def run_experiment(cfg: CompareExperiment, *, source: str, **options) -> Experim
 def write_outputs(cfg: CompareExperiment, directory: Path | str):
     """summary.csv, README.md and the figure from what `directory` holds; (summary path, summary,
     figure path or None when no trial has finished yet)."""
-    from .figures import plot_compare
+    from ..plots import save_figure
+    from .figures import compare_figure
     from .tables import read_steps, read_trials, write_summary
 
     directory = Path(directory)
     summary_path, summary = write_summary(directory, cfg.name, cfg.description)
     if summary.empty:
         return summary_path, summary, None
-    figure = plot_compare(
-        directory / f"{cfg.name}.png", cfg, summary, read_trials(directory), read_steps(directory)
-    )
-    return summary_path, summary, figure
+    fig = compare_figure(cfg, summary, read_trials(directory), read_steps(directory))
+    return summary_path, summary, save_figure(fig, directory / f"{cfg.name}.png")

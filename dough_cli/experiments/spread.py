@@ -18,7 +18,7 @@ import pandas as pd
 from ..errors import DataError
 from ..runs import atomic_file, build_manifest, write_json_atomic
 from .store import TRIALS_FILE
-from .tables import percent_fewer_steps, read_trials
+from .tables import md_header, md_row, read_trials
 
 SPREAD_DIR = "spread"
 SPREAD_FILE = "claims.csv"
@@ -39,14 +39,12 @@ def claim_values(results: Path | str, claims) -> list[tuple[str, str, float, str
         if not (results / claim.experiment / TRIALS_FILE).is_file():
             continue
         trials = read_trials(results / claim.experiment)
-        overall = percent_fewer_steps(trials, claim.better, claim.baseline, by=claim.by)
-        rows.append((claim.text, OVERALL, overall.percent, PERCENT))
+        rows.append((claim.text, OVERALL, claim.compare(trials).percent, PERCENT))
         doughs = list(dict.fromkeys(trials.dough))
         for dough in doughs if len(doughs) > 1 else ():
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
-                c = percent_fewer_steps(sub, claim.better, claim.baseline, by=claim.by)
-                rows.append((claim.text, str(dough), c.percent, PERCENT))
+                rows.append((claim.text, str(dough), claim.compare(sub).percent, PERCENT))
     if (results / "fig2_planners" / TRIALS_FILE).is_file():
         trials = read_trials(results / "fig2_planners")
         means = trials.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
@@ -137,10 +135,7 @@ def spread_section(results: Path | str, claims) -> list[str]:
         + (f" (written by commit {manifest['git_commit'][:10]})" if manifest.get("git_commit") else "")
         + ". The bootstrap interval above knows only about the trials; this range also knows about the data.",
         "",
-        "| claim | dough | seed 0 | "
-        + " | ".join(f"seed {s}" for s in seeds)
-        + " | range | as the paper on |",
-        "|---|---|---|" + "---|" * len(seeds) + "---|---|",
+        *md_header("claim", "dough", "seed 0", *(f"seed {s}" for s in seeds), "range", "as the paper on"),
     ]
     for text, dough, value, unit in current:
         cells = [value] + [_claim_value(table, s, text, dough) for s in seeds]
@@ -153,11 +148,8 @@ def spread_section(results: Path | str, claims) -> list[str]:
             goals = float(unit.split()[1])
             holds = sum(c == goals for c in known)
             span = f"{min(known):g} to {max(known):g} {unit}"
-        lines.append(
-            f"| {text} | {dough} | "
-            + " | ".join(format_value(c, unit) for c in cells)
-            + f" | {span} | {holds} of {len(known)} |"
-        )
+        values = (format_value(c, unit) for c in cells)
+        lines.append(md_row(text, dough, *values, span, f"{holds} of {len(known)}"))
     lines.append("")
     return lines
 
@@ -182,14 +174,9 @@ def baseline_section(results: Path | str, data_root: Path | str, claims) -> list
             f"{directory / SPREAD_MANIFEST}: not a baseline's manifest ({exc}); {remedy}"
         ) from exc
     # now: the committed data set as seed 0, beside the spread's seeds
-    now = [
-        {"seed": 0, "claim": t, "dough": d, "value": v, "unit": u}
-        for t, d, v, u in claim_values(results, claims)
-    ]
+    now = pd.DataFrame([(0, *v) for v in claim_values(results, claims)], columns=list(COLUMNS))
     found = read_spread(results)
-    after = pd.concat(
-        [pd.DataFrame(now, columns=list(COLUMNS)), *([found[0]] if found else [])], ignore_index=True
-    )
+    after = pd.concat([now, *([found[0]] if found else [])], ignore_index=True)
     after_seeds = sorted(int(s) for s in after.seed.unique())
     before_seeds = sorted(int(s) for s in before.seed.unique())
 
@@ -200,17 +187,12 @@ def baseline_section(results: Path | str, data_root: Path | str, claims) -> list
         f"{str(manifest.get('commit', '?'))[:10]}), beside the same data sets (collect seeds) now. "
         "docs/simulator.md says what changed in the physics.",
         "",
-        "| claim | dough | "
-        + " | ".join(f"before: seed {s}" for s in before_seeds)
-        + " | "
-        + " | ".join(f"now: seed {s}" for s in after_seeds)
-        + " |",
-        "|---|---|" + "---|" * (len(before_seeds) + len(after_seeds)),
-    ]
+        *md_header("claim", "dough", *(f"before: seed {s}" for s in before_seeds),
+                   *(f"now: seed {s}" for s in after_seeds)),
+    ]  # fmt: skip
+    sides = ((before, before_seeds), (after, after_seeds))
     for (text, dough, unit), _ in before.groupby(["claim", "dough", "unit"], sort=False):
-        cells = [_claim_value(before, s, text, dough) for s in before_seeds] + [
-            _claim_value(after, s, text, dough) for s in after_seeds
-        ]
-        lines.append(f"| {text} | {dough} | " + " | ".join(format_value(c, unit) for c in cells) + " |")
+        cells = [_claim_value(t, s, text, dough) for t, seeds in sides for s in seeds]
+        lines.append(md_row(text, dough, *(format_value(c, unit) for c in cells)))
     lines.append("")
     return lines

@@ -20,6 +20,7 @@ with the first one's pid before it reads or writes anything.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -79,11 +80,7 @@ def _read_rows(path: Path, columns: Sequence[str]) -> list[dict[str, str]]:
     if not path.is_file():
         return []
     text = path.read_text(encoding="utf-8")
-    if not text:
-        return []
-    if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    lines = list(csv.reader(io.StringIO(text)))
+    lines = list(csv.reader(io.StringIO(text[: text.rfind("\n") + 1])))  # up to the last newline
     if not lines:
         return []
     if tuple(lines[0]) != tuple(columns):
@@ -94,7 +91,7 @@ def _read_rows(path: Path, columns: Sequence[str]) -> list[dict[str, str]]:
     return [dict(zip(columns, line, strict=True)) for line in lines[1:] if len(line) == len(columns)]
 
 
-class ResultStore:
+class ResultStore(contextlib.AbstractContextManager):
     """Appends finished trials to one experiment folder; see the module docstring for the rules.
     Holds the folder's lock from `open` to `close` (or until it is garbage-collected)."""
 
@@ -253,9 +250,6 @@ class ResultStore:
         self._close_handles()
         if self._unlock is not None:
             self._unlock()
-
-    def __enter__(self) -> ResultStore:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()

@@ -81,7 +81,7 @@ def read_fingerprint(directory: Path | str) -> dict:
             f"{path}: missing; run the experiment first: dough compare {path.parent.name}"
         ) from None
     except (json.JSONDecodeError, KeyError, TypeError):
-        raise DataError(f"{path}: has no fingerprint; is this a dough compare results folder?") from None
+        fingerprint = None
     if not isinstance(fingerprint, dict):
         raise DataError(f"{path}: has no fingerprint; is this a dough compare results folder?")
     return fingerprint
@@ -232,46 +232,35 @@ def percent_fewer_steps(
     if "steps_counted" not in trials:
         raise ValueError("trials lack steps_counted: read them with read_trials or add_counted_steps")
     by = list(by)
-    groups = []
     for label in (better, baseline):
         if label not in set(trials["condition"]):
             raise DataError(
                 f"no condition {label!r}; there are {', '.join(dict.fromkeys(trials['condition']))}"
             )
-    x_cells = {
-        k: g["steps_counted"].to_numpy(float) for k, g in trials[trials.condition == better].groupby(by)
-    }
-    y_cells = {
-        k: g["steps_counted"].to_numpy(float) for k, g in trials[trials.condition == baseline].groupby(by)
-    }
+    x_cells, y_cells = (
+        {k: g["steps_counted"].to_numpy(float) for k, g in trials[trials.condition == label].groupby(by)}
+        for label in (better, baseline)
+    )
     keys = [k for k in x_cells if k in y_cells]
     if not keys:
         raise DataError(f"{better} and {baseline} share no {'/'.join(by)}: nothing to pair")
-
-    for k in keys:
-        kk = k if isinstance(k, tuple) else (k,)
-        groups.append(
+    per_group = pd.DataFrame(
+        [
             {
-                **dict(zip(by, kk, strict=True)),
+                **dict(zip(by, k if isinstance(k, tuple) else (k,), strict=True)),
                 "steps_better": x_cells[k].mean(),
                 "steps_baseline": y_cells[k].mean(),
                 "percent": _percent_fewer(x_cells[k].mean(), y_cells[k].mean()),
             }
-        )
-    per_group = pd.DataFrame(groups)
-    rng = np.random.default_rng(seed)
-    boot = _bootstrap([(x_cells[k], y_cells[k]) for k in keys], n_boot, rng)
+            for k in keys
+        ]
+    )
+    boot = _bootstrap([(x_cells[k], y_cells[k]) for k in keys], n_boot, np.random.default_rng(seed))
     lo, hi = np.percentile(boot, [2.5, 97.5])
     values = per_group["percent"].to_numpy(float)
+    mean, n_groups = float(values.mean()), len(keys)
     return PercentComparison(
-        better,
-        baseline,
-        float(values.mean()),
-        float(lo),
-        float(hi),
-        t_half_width(values),
-        len(keys),
-        per_group,
+        better, baseline, mean, float(lo), float(hi), t_half_width(values), n_groups, per_group
     )
 
 
@@ -307,3 +296,13 @@ def write_summary(directory: Path | str, name: str, description: str = "") -> tu
     write_atomic(path, summary.to_csv(index=False, lineterminator="\n"))
     write_atomic(directory / README_FILE, readme_text(name, description))
     return path, summary
+
+
+def md_row(*cells: object) -> str:
+    """One line of a Markdown table (an empty cell is two spaces wide)."""
+    return "| " + " | ".join(map(str, cells)) + " |"
+
+
+def md_header(*cells: object) -> list[str]:
+    """A Markdown table's header line and the rule under it."""
+    return [md_row(*cells), "|" + "---|" * len(cells)]

@@ -19,10 +19,10 @@ from .base import DynamicsModel, Predictor
 from .combine import BlendedDynamics, BoundedPredictor, beta_from_stiffness
 from .ensemble import BootstrapEnsemble
 from .gp import GaussianProcessDynamics
-from .io import INPUT_NAMES, OUTPUT_NAMES, read_model_file
+from .io import INPUT_NAMES, OUTPUT_NAMES
 from .mlp import MLPDynamics
 from .poly import PolynomialDynamics
-from .zoo import MODEL_KINDS, load_model, load_model_with_record, make_model, model_from_dict, model_name
+from .zoo import MODEL_KINDS, load_model, load_model_with_record, make_model, model_name
 
 __all__ = [
     "INPUT_NAMES",
@@ -40,7 +40,5 @@ __all__ = [
     "load_model",
     "load_model_with_record",
     "make_model",
-    "model_from_dict",
     "model_name",
-    "read_model_file",
 ]

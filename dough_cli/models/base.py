@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..units import short_repr
-from .io import INPUT_NAMES, read_array
+from .io import INPUT_NAMES, JsonModel, failer, header, read_array
 
 
 @runtime_checkable
@@ -29,17 +29,8 @@ class DynamicsModel(Predictor, Protocol):
     """A learnable dynamics model (scikit-learn conventions: fit returns self, learned attributes end
     in _)."""
 
-    def fit(
-        self,
-        states: np.ndarray,
-        actions: np.ndarray,
-        next_states: np.ndarray,
-        sample_weight: np.ndarray | None = None,
-    ) -> DynamicsModel: ...
-
-
-def not_fitted() -> DataError:
-    return DataError("dynamics model is not fitted; train one (dough train) or load a model file")
+    def fit(self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray,
+            sample_weight: np.ndarray | None = None) -> DynamicsModel: ...  # fmt: skip
 
 
 def model_inputs(states, actions) -> np.ndarray:
@@ -66,9 +57,7 @@ def check_training_arrays(
     states, actions, next_states, sample_weight
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validate shapes and values; DataError names the array and the first bad row."""
-    s = np.asarray(states, dtype=float)
-    a = np.asarray(actions, dtype=float)
-    s1 = np.asarray(next_states, dtype=float)
+    s, a, s1 = (np.asarray(arr, dtype=float) for arr in (states, actions, next_states))
     for name, arr, cols in (("states", s, 3), ("actions", a, 2), ("next_states", s1, 3)):
         if arr.ndim != 2 or arr.shape[1] != cols:
             raise DataError(f"training data: {name} must have shape (N, {cols}), got {arr.shape}")
@@ -106,28 +95,48 @@ def _standardise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(scale > 1e-12, scale, 1.0)
 
 
-class StandardisedModel:
-    """What the scikit-learn kinds (GP, MLP) share: standardised inputs and outputs, the fit's
-    bookkeeping, predict from predict_delta, and the common fields of their JSON."""
+class ZooModel(JsonModel):
+    """What every kind of the zoo shares: the check that it is fitted, and the change of state its
+    next states imply."""
 
     kind = ""
+    _learned = ""  # an attribute that fit and from_dict set: the model is fitted once it has one
 
     def _require_fitted(self) -> None:
-        if not hasattr(self, "input_mean_"):
-            raise not_fitted()
+        if not hasattr(self, self._learned):
+            raise DataError("dynamics model is not fitted; train one (dough train) or load a model file")
+
+    def predict_delta(self, states, actions) -> np.ndarray:
+        """Shape (N, 3): predicted change of (l, w, h) in metres."""
+        return self.predict(states, actions) - np.asarray(states, dtype=float)
+
+
+# The standardisation of the scikit-learn kinds, as their JSON holds it: field and shape.
+_SCALES = {"input_mean": (5,), "input_scale": (5,), "output_mean": (3,), "output_scale": (3,)}
+
+
+class StandardisedModel(ZooModel):
+    """What the scikit-learn kinds (GP, MLP) share: a seed, standardised inputs and outputs, the
+    fit's bookkeeping, predict from their predict_delta, and the common fields of their JSON."""
+
+    _learned = "input_mean_"
+    EQUATION = ""  # how a reader evaluates the kind's file, written into it
+    UNWEIGHTED = ""  # the kind's DataError for sample weights, which it cannot fit
+
+    def __init__(self, seed: int = 0):
+        self.seed = int(seed)
 
     def _inputs(self, states, actions) -> np.ndarray:
         return (model_inputs(states, actions) - self.input_mean_) / self.input_scale_
-
-    def predict_delta(self, states, actions) -> np.ndarray:
-        raise NotImplementedError
 
     def predict(self, states, actions) -> np.ndarray:
         """Shape (N, 3): predicted next (l, w, h) in metres."""
         s = np.asarray(states, dtype=float)
         return s + self.predict_delta(s, actions)
 
-    def _fit_common(self, states, actions, next_states) -> tuple[np.ndarray, np.ndarray]:
+    def _fit_common(self, states, actions, next_states, sample_weight) -> tuple[np.ndarray, np.ndarray]:
+        if sample_weight is not None:
+            raise DataError(f"{self.UNWEIGHTED}; refits in MPC use poly2")
         s, a, s1, w = check_training_arrays(states, actions, next_states, None)
         x = np.concatenate([s, a], axis=1)
         self.input_mean_, self.input_scale_ = _standardise(x)
@@ -137,25 +146,34 @@ class StandardisedModel:
         self.n_samples_ = int(s.shape[0])
         return (x - self.input_mean_) / self.input_scale_, (dy - self.output_mean_) / self.output_scale_
 
-    def _common_dict(self) -> dict[str, Any]:
+    def _numbers(self) -> dict[str, Any]:
+        """The kind's own fitted numbers, as its JSON holds them after the common fields."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        self._require_fitted()
         return {
-            "input_mean": self.input_mean_.tolist(),
-            "input_scale": self.input_scale_.tolist(),
-            "output_mean": self.output_mean_.tolist(),
-            "output_scale": self.output_scale_.tolist(),
+            **header(self.kind),
+            "equation": self.EQUATION,
+            **{key: getattr(self, f"{key}_").tolist() for key in _SCALES},
             "n_samples": self.n_samples_,
             "data_hash": self.data_hash_,
+            "seed": self.seed,
+            **self._numbers(),
         }
 
-    def _read_common(self, data: dict, fail) -> None:
-        self.input_mean_ = read_array(data, "input_mean", (5,), fail)
-        self.input_scale_ = read_array(data, "input_scale", (5,), fail)
-        self.output_mean_ = read_array(data, "output_mean", (3,), fail)
-        self.output_scale_ = read_array(data, "output_scale", (3,), fail)
-        if (self.input_scale_ <= 0).any() or (self.output_scale_ <= 0).any():
+    @classmethod
+    def _read_common(cls, data: dict, source: str):
+        """(the model with the common fields of its JSON read, the `failer` of `source`)."""
+        fail = failer(source)
+        m = cls(seed=int(data.get("seed", 0)))
+        for key, shape in _SCALES.items():
+            setattr(m, f"{key}_", read_array(data, key, shape, fail))
+        if (m.input_scale_ <= 0).any() or (m.output_scale_ <= 0).any():
             raise fail("input_scale and output_scale must be positive")
         n = data.get("n_samples")
         if not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise fail(f"n_samples must be a positive integer, got {short_repr(n)}")
-        self.n_samples_ = n
-        self.data_hash_ = str(data.get("data_hash", ""))
+        m.n_samples_ = n
+        m.data_hash_ = str(data.get("data_hash", ""))
+        return m, fail

@@ -59,9 +59,6 @@ class BlendedDynamics:
         return combine(parts, self._weights)
 
 
-_ONE = np.ones(1)
-
-
 class BoundedPredictor:
     """A zoo model in the MPC loop: its next states clipped to [0, MAX_LENGTH_M] (10 m), NaN to the
     top. A model that runs away when chained (poly3, or poly2 on 50 rolls) would otherwise overflow
@@ -77,4 +74,4 @@ class BoundedPredictor:
     def predict(self, states, actions) -> np.ndarray:
         with np.errstate(over="ignore", invalid="ignore"):
             out = self.model.predict(states, actions)
-        return combine(out[None], _ONE, 1.0, MAX_LENGTH_M)
+        return combine(out[None], np.ones(1), 1.0, MAX_LENGTH_M)

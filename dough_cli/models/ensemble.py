@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from ..units import short_repr
-from .base import check_training_arrays, not_fitted, training_data_hash
+from .base import ZooModel, check_training_arrays, training_data_hash
 from .gp import GaussianProcessDynamics
-from .io import JsonModel, check_header, failer, header
+from .io import check_header, failer, header
 from .kernel import combine, form_of, mixture_form
 from .mlp import MLPDynamics
 from .poly import PolynomialDynamics
@@ -43,19 +43,16 @@ def member_from_dict(data: Any, source: str):
     return MEMBER_KINDS[kind].from_dict(data, source=source)
 
 
-class BootstrapEnsemble(JsonModel):
+class BootstrapEnsemble(ZooModel):
     """ENSEMBLE_MEMBERS models of zoo kind `base`, member i fitted on N rows drawn with replacement
     by numpy's default_rng(SeedSequence(seed, spawn_key=(i,))). predict: the members' mean;
     predict_spread: their standard deviation (the planners use the mean only)."""
 
     kind = "ensemble"
+    _learned = "members_"
 
     def __init__(self, base: str = "poly2", n_members: int = ENSEMBLE_MEMBERS, seed: int = 0):
         self.base, self.n_members, self.seed = base, int(n_members), int(seed)
-
-    def _require_fitted(self) -> None:
-        if not hasattr(self, "members_"):
-            raise not_fitted()
 
     def fit(self, states, actions, next_states, sample_weight=None) -> BootstrapEnsemble:
         s, a, s1, w = check_training_arrays(states, actions, next_states, sample_weight)
@@ -84,9 +81,6 @@ class BootstrapEnsemble(JsonModel):
         """Shape (N, 3): the members' mean next (l, w, h), in metres."""
         parts = np.stack(self._all(states, actions))
         return combine(parts, np.ones(len(parts)), float(len(parts)))
-
-    def predict_delta(self, states, actions) -> np.ndarray:
-        return self.predict(states, actions) - np.asarray(states, dtype=float)
 
     def predict_spread(self, states, actions) -> np.ndarray:
         """Shape (N, 3): the members' standard deviation of the next (l, w, h), in metres."""

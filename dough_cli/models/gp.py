@@ -13,34 +13,33 @@ import numpy as np
 
 from ..errors import DataError
 from .base import StandardisedModel
-from .io import OUTPUT_NAMES, JsonModel, failer, header, read_array
+from .io import OUTPUT_NAMES, read_array
 
 MAX_GP_ROWS = 5000  # a GP's fit is cubic in its rows: past this it takes minutes and gigabytes
 GP_HYPER_ROWS = 200  # rows the GP's hyper-parameters are fitted on (all rows give its weights)
 
 
-class GaussianProcessDynamics(StandardisedModel, JsonModel):
+class GaussianProcessDynamics(StandardisedModel):
     """One Gaussian process per output of the standardised change of state, on standardised inputs:
     kernel c * RBF(length scale per input) + white noise, hyper-parameters by maximum marginal
     likelihood (scikit-learn's L-BFGS, no restarts: reproducible). The mean prediction is
     c * exp(-|(z - X)/ls|^2 / 2) @ alpha (the white kernel adds nothing off the training points)."""
 
     kind = "gp"
-
-    def __init__(self, seed: int = 0):
-        self.seed = int(seed)
+    UNWEIGHTED = "a Gaussian process fits no sample weights"
+    EQUATION = (
+        "next_state = state + output_mean + output_scale * (constant * exp(-|(z - x_train) / "
+        "length_scale|^2 / 2) @ alpha), z = (x - input_mean) / input_scale, one GP per output"
+    )
 
     def fit(self, states, actions, next_states, sample_weight=None) -> GaussianProcessDynamics:
-        if sample_weight is not None:
-            raise DataError("a Gaussian process fits no sample weights; refits in MPC use poly2")
         from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-        z, y = self._fit_common(states, actions, next_states)
+        z, y = self._fit_common(states, actions, next_states, sample_weight)
         if len(z) > MAX_GP_ROWS:
             raise DataError(f"a Gaussian process on {len(z)} rows is too slow; at most {MAX_GP_ROWS}")
         self.x_train_ = z
-        self.constant_, self.length_scale_, self.noise_, self.alpha_ = [], [], [], []
         self.sklearn_ = []  # the fitted regressors, for tests; never saved
         # Maximising the marginal likelihood on every row costs minutes (cubic, 7 parameters, per
         # output); on GP_HYPER_ROWS rows drawn by the seed it takes a second, and the weights are
@@ -48,25 +47,20 @@ class GaussianProcessDynamics(StandardisedModel, JsonModel):
         rng = np.random.default_rng(self.seed)
         sub = np.sort(rng.permutation(len(z))[:GP_HYPER_ROWS])
         for j in range(len(OUTPUT_NAMES)):
-            kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(5), (1e-2, 1e3)) + WhiteKernel(
-                1e-2, (1e-8, 1.0)
-            )
+            signal = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(5), (1e-2, 1e3))
+            kernel = signal + WhiteKernel(1e-2, (1e-8, 1.0))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a hyper-parameter at its bound is a result, not an error
                 hyper = GaussianProcessRegressor(kernel, normalize_y=False, random_state=self.seed)
                 hyper.fit(z[sub], y[sub, j])
                 gp = GaussianProcessRegressor(hyper.kernel_, optimizer=None, normalize_y=False)
                 gp.fit(z, y[:, j])
-            k = gp.kernel_
-            self.constant_.append(float(k.k1.k1.constant_value))
-            self.length_scale_.append(np.atleast_1d(k.k1.k2.length_scale).astype(float))
-            self.noise_.append(float(k.k2.noise_level))
-            self.alpha_.append(np.asarray(gp.alpha_, dtype=float).reshape(-1))
             self.sklearn_.append(gp)
-        self.length_scale_ = np.array(self.length_scale_)
-        self.alpha_ = np.array(self.alpha_)
-        self.constant_ = np.array(self.constant_)
-        self.noise_ = np.array(self.noise_)
+        kernels = [gp.kernel_ for gp in self.sklearn_]  # c * RBF + white
+        self.constant_ = np.array([float(k.k1.k1.constant_value) for k in kernels])
+        self.length_scale_ = np.array([np.atleast_1d(k.k1.k2.length_scale).astype(float) for k in kernels])
+        self.noise_ = np.array([float(k.k2.noise_level) for k in kernels])
+        self.alpha_ = np.array([np.asarray(gp.alpha_, dtype=float).reshape(-1) for gp in self.sklearn_])
         return self
 
     def predict_delta(self, states, actions) -> np.ndarray:
@@ -81,14 +75,8 @@ class GaussianProcessDynamics(StandardisedModel, JsonModel):
             out[:, j] = k @ self.alpha_[j]
         return out * self.output_scale_ + self.output_mean_
 
-    def to_dict(self) -> dict[str, Any]:
-        self._require_fitted()
+    def _numbers(self) -> dict[str, Any]:
         return {
-            **header("gp"),
-            "equation": "next_state = state + output_mean + output_scale * (constant * exp(-|(z - x_train) / "
-            "length_scale|^2 / 2) @ alpha), z = (x - input_mean) / input_scale, one GP per output",
-            **self._common_dict(),
-            "seed": self.seed,
             "constant": self.constant_.tolist(),
             "length_scale": self.length_scale_.tolist(),
             "noise_level": self.noise_.tolist(),
@@ -98,9 +86,7 @@ class GaussianProcessDynamics(StandardisedModel, JsonModel):
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "model") -> GaussianProcessDynamics:
-        fail = failer(source)
-        m = cls(seed=int(data.get("seed", 0)))
-        m._read_common(data, fail)
+        m, fail = cls._read_common(data, source)
         m.x_train_ = read_array(data, "x_train", (-1, 5), fail)
         n = m.x_train_.shape[0]
         m.alpha_ = read_array(data, "alpha", (3, n), fail)

@@ -89,12 +89,10 @@ def blended_initial_model(
     model = BlendedDynamics(f_hyd.model, f_dry.model, beta)
     parts = [(f_hyd.offline, 1.0 - beta), (f_dry.offline, beta)]
     parts = [(data, w) for data, w in parts if data is not None and w > 0]
-    offline, weights = None, None
-    for data, w in parts:
+    offline = None
+    for data, _ in parts:
         offline = data if offline is None else offline.concat(data)
-        weights = (
-            np.full(len(data), w) if weights is None else np.concatenate([weights, np.full(len(data), w)])
-        )
+    weights = np.concatenate([np.full(len(data), w) for data, w in parts]) if parts else None
     label = f"blend({hydrated},{dry};beta={beta:.2f})"
     return InitialModel(label=label, model=model, offline=offline, offline_weight=weights)
 

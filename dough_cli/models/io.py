@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
-from ..runs import write_atomic
+from ..runs import check_file_size, write_atomic
 from ..units import short_repr
 
 INPUT_NAMES = ("l", "w", "h", "ell", "delta")
@@ -80,13 +80,11 @@ def read_model_file(path: Path) -> Any:
     or malformed file (the kinds' `from_dict` check the fields)."""
     if not path.is_file():
         raise DataError(f"{path}: model file not found; train one with dough train or check the path")
+    check_file_size(path, MAX_MODEL_FILE_BYTES, "a model file")
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_MODEL_FILE_BYTES + 1)
+        raw = path.read_bytes()
     except OSError as exc:
         raise DataError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
-    if len(raw) > MAX_MODEL_FILE_BYTES:
-        raise DataError(f"{path}: larger than {MAX_MODEL_FILE_BYTES >> 20} MiB; not a model file")
     try:
         return json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
@@ -103,13 +101,6 @@ def read_model_file(path: Path) -> Any:
 
 class JsonModel:
     """Persistence of a model kind that has `to_dict` and a `from_dict(data, source)` classmethod."""
-
-    def to_dict(self) -> dict[str, Any]:
-        raise NotImplementedError
-
-    @classmethod
-    def from_dict(cls, data: Any, source: str = "model"):
-        raise NotImplementedError
 
     def to_json(self, extra: dict[str, Any] | None = None) -> str:
         """JSON text; `extra` fields (the zoo's training record) are appended after the model's own."""

@@ -9,36 +9,31 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DataError
 from .base import StandardisedModel
-from .io import JsonModel, failer, header, read_array
+from .io import read_array
 
 
-class MLPDynamics(StandardisedModel, JsonModel):
+class MLPDynamics(StandardisedModel):
     """scikit-learn's MLPRegressor (two tanh layers of 32, L-BFGS for at most 300 iterations, L2
     1e-3) on standardised inputs and standardised changes of state; predicted with our own forward
     pass of the saved weights."""
 
     kind = "mlp"
     HIDDEN = (32, 32)
-
-    def __init__(self, seed: int = 0):
-        self.seed = int(seed)
+    UNWEIGHTED = "the MLP fits no sample weights here"
+    EQUATION = (
+        "next_state = state + output_mean + output_scale * net(z), z = (x - input_mean) / "
+        "input_scale, net: h = tanh(h @ W + b) for each hidden layer, then h @ W + b"
+    )
 
     def fit(self, states, actions, next_states, sample_weight=None) -> MLPDynamics:
-        if sample_weight is not None:
-            raise DataError("the MLP fits no sample weights here; refits in MPC use poly2")
         from sklearn.neural_network import MLPRegressor
 
-        z, y = self._fit_common(states, actions, next_states)
+        z, y = self._fit_common(states, actions, next_states, sample_weight)
         net = MLPRegressor(
-            hidden_layer_sizes=self.HIDDEN,
-            activation="tanh",
-            solver="lbfgs",
-            alpha=1e-3,
-            max_iter=300,
+            hidden_layer_sizes=self.HIDDEN, activation="tanh", solver="lbfgs", alpha=1e-3, max_iter=300,
             random_state=self.seed,
-        )
+        )  # fmt: skip
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # ConvergenceWarning at max_iter: the fit is still usable
             net.fit(z, y)
@@ -60,14 +55,8 @@ class MLPDynamics(StandardisedModel, JsonModel):
         self._require_fitted()
         return self._forward(self._inputs(states, actions)) * self.output_scale_ + self.output_mean_
 
-    def to_dict(self) -> dict[str, Any]:
-        self._require_fitted()
+    def _numbers(self) -> dict[str, Any]:
         return {
-            **header("mlp"),
-            "equation": "next_state = state + output_mean + output_scale * net(z), z = (x - input_mean) / "
-            "input_scale, net: h = tanh(h @ W + b) for each hidden layer, then h @ W + b",
-            **self._common_dict(),
-            "seed": self.seed,
             "activation": "tanh",
             "weights": [w.tolist() for w in self.coefs_],
             "biases": [b.tolist() for b in self.intercepts_],
@@ -75,9 +64,7 @@ class MLPDynamics(StandardisedModel, JsonModel):
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "model") -> MLPDynamics:
-        fail = failer(source)
-        m = cls(seed=int(data.get("seed", 0)))
-        m._read_common(data, fail)
+        m, fail = cls._read_common(data, source)
         weights, biases = data.get("weights"), data.get("biases")
         if not isinstance(weights, list) or not isinstance(biases, list) or len(weights) != len(biases):
             raise fail("weights and biases must be lists of the same length")

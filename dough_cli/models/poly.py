@@ -21,17 +21,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..units import MAX_LENGTH_M, short_repr
-from .base import check_training_arrays, model_inputs, not_fitted, training_data_hash
-from .io import (
-    INPUT_NAMES,
-    MODEL_FORMAT,
-    MODEL_VERSION,
-    OUTPUT_NAMES,
-    JsonModel,
-    check_header,
-    failer,
-    read_array,
-)
+from .base import ZooModel, check_training_arrays, model_inputs, training_data_hash
+from .io import INPUT_NAMES, MODEL_FORMAT, MODEL_VERSION, OUTPUT_NAMES, check_header, failer, read_array
 from .kernel import polynomial_form, predict_with
 
 # The physical range of a model's numbers, in metres: the means and scales of lengths on a table-top
@@ -42,29 +33,18 @@ _REQUIRED = ("degree", "inputs", "outputs", "input_mean", "input_scale", "featur
              "intercept", "n_samples", "data_hash")  # fmt: skip
 
 
-def _monomials(degree: int) -> list[tuple[int, ...]]:
-    """Index tuples of every monomial of degree 1..`degree` of the five inputs, in scikit-learn's
-    PolynomialFeatures order."""
-    out: list[tuple[int, ...]] = []
-    for d in range(1, degree + 1):
-        out.extend(itertools.combinations_with_replacement(range(len(INPUT_NAMES)), d))
-    return out
-
-
-def _monomial_name(index: tuple[int, ...]) -> str:
-    """The name scikit-learn's `get_feature_names_out` gives a monomial, e.g. (0, 0, 1) -> "l^2 w"."""
-    parts = []
-    for i in sorted(set(index)):
-        power = index.count(i)
-        parts.append(INPUT_NAMES[i] if power == 1 else f"{INPUT_NAMES[i]}^{power}")
-    return " ".join(parts)
-
-
 def feature_names(degree: int) -> list[str]:
-    return [_monomial_name(m) for m in _monomials(degree)]
+    """The names scikit-learn's `get_feature_names_out` gives every monomial of degree 1..`degree` of
+    the five inputs, in its PolynomialFeatures order: the factors (0, 0, 1) are "l^2 w"."""
+    names = []
+    for d in range(1, degree + 1):
+        for index in itertools.combinations_with_replacement(range(len(INPUT_NAMES)), d):
+            factors = [(INPUT_NAMES[i], index.count(i)) for i in sorted(set(index))]
+            names.append(" ".join(name if power == 1 else f"{name}^{power}" for name, power in factors))
+    return names
 
 
-class PolynomialDynamics(JsonModel):
+class PolynomialDynamics(ZooModel):
     """Paper model: next - state = intercept + coef @ features(z), z = (x - input_mean) / input_scale,
     x = (l, w, h, ell, delta) in metres, features = all monomials of z up to `degree` (no bias).
 
@@ -72,6 +52,8 @@ class PolynomialDynamics(JsonModel):
     metres; feature_names_ (F names over the standardised inputs, e.g. "l^2", "w ell");
     data_hash_ (sha256 of the training arrays and weights); n_samples_.
     """
+
+    _learned = "coef_"
 
     def __init__(self, degree: int = 2):
         if not 1 <= int(degree) <= 4:
@@ -103,18 +85,13 @@ class PolynomialDynamics(JsonModel):
             raise RuntimeError(f"scikit-learn's PolynomialFeatures order changed: {names}")
         reg = LinearRegression().fit(feats, s1 - s, sample_weight=w)
 
-        self.input_mean_ = mean
-        self.input_scale_ = scale
+        self.input_mean_, self.input_scale_ = mean, scale
         self.coef_ = np.asarray(reg.coef_, dtype=float).reshape(len(OUTPUT_NAMES), -1)
         self.intercept_ = np.asarray(reg.intercept_, dtype=float).reshape(len(OUTPUT_NAMES))
         self.feature_names_ = names
         self.data_hash_ = training_data_hash(s, a, s1, w)
         self.n_samples_ = int(s.shape[0])
         return self
-
-    def _require_fitted(self) -> None:
-        if not hasattr(self, "coef_"):
-            raise not_fitted()
 
     def kernel_form(self) -> tuple:
         """The model as the compiled kernel's arrays (models/kernel.py)."""
@@ -124,10 +101,6 @@ class PolynomialDynamics(JsonModel):
     def predict(self, states, actions) -> np.ndarray:
         """Shape (N, 3): predicted next (l, w, h) in metres for states (N, 3), actions (N, 2)."""
         return predict_with(self.kernel_form(), model_inputs(states, actions))
-
-    def predict_delta(self, states, actions) -> np.ndarray:
-        """Shape (N, 3): predicted change of (l, w, h) in metres."""
-        return self.predict(states, actions) - np.asarray(states, dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
         self._require_fitted()
@@ -188,11 +161,7 @@ class PolynomialDynamics(JsonModel):
             raise fail("data_hash must be a 'sha256:...' string")
 
         model = cls(degree=degree)
-        model.input_mean_ = arrays["input_mean"]
-        model.input_scale_ = arrays["input_scale"]
-        model.coef_ = arrays["coef"]
-        model.intercept_ = arrays["intercept"]
-        model.feature_names_ = names
-        model.data_hash_ = digest
-        model.n_samples_ = n
+        for key, arr in arrays.items():
+            setattr(model, f"{key}_", arr)  # input_mean_, input_scale_, coef_, intercept_
+        model.feature_names_, model.data_hash_, model.n_samples_ = names, digest, n
         return model

@@ -121,8 +121,10 @@ def extract_features(
     table: TablePlane | None = None,
 ) -> Features:
     """Featurise one depth frame. `table`: the plane of an earlier frame of this camera, used when it
-    still fits this frame (`plane_still_fits`) instead of a new fit; `rng` draws the hypotheses of a
-    fit, None a fixed seed, so the same frame (and table) always gives the same state. Raises
+    still fits this frame (`plane_still_fits`) instead of a new fit; a recorded frame that carries
+    the plane it was read with (`frame.table`) is read with that one, unchecked. `rng` draws the
+    hypotheses of a fit, None a fixed seed, so the same frame (and table) always gives the same
+    state. Raises
     PerceptionError when there is no table plane, no dough on it, or dough cut off by the image
     border."""
     intr = frame.intrinsics
@@ -135,7 +137,9 @@ def extract_features(
     rng = np.random.default_rng(0) if rng is None else rng
     pose = np.asarray(frame.world_from_camera, dtype=float)
     scale = float(frame.depth_scale)
-    if table is not None and plane_still_fits(table, raw, scale, intr, pose, params):
+    if frame.table is not None:
+        plane = TablePlane.from_record(frame.table)
+    elif table is not None and plane_still_fits(table, raw, scale, intr, pose, params):
         plane = table
     else:
         plane = fit_frame_plane(raw, scale, intr, pose, params, rng)

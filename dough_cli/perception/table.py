@@ -48,6 +48,16 @@ class TablePlane:
     inlier_fraction: float
     _limits: dict = field(default_factory=dict, init=False, repr=False)  # depth_limit per camera
 
+    def as_record(self) -> np.ndarray:
+        """Shape (6,) float64: normal (3,), offset, noise_ref, inlier_fraction (`DepthFrame.table`)."""
+        return np.array([*self.normal, self.offset, self.noise_ref, self.inlier_fraction], dtype=np.float64)
+
+    @classmethod
+    def from_record(cls, record: np.ndarray) -> TablePlane:
+        """The plane `as_record` wrote, bit for bit."""
+        r = np.asarray(record, dtype=np.float64)
+        return cls(r[:3].copy(), float(r[3]), noise_ref=float(r[4]), inlier_fraction=float(r[5]))
+
     def noise_at(self, depth: np.ndarray | float) -> np.ndarray | float:
         """Noise std (m) at `depth` (m), from the measured noise and the depth-squared law."""
         return self.noise_ref * (np.asarray(depth) / _NOISE_REF_DEPTH) ** 2

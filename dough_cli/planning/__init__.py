@@ -6,29 +6,12 @@ a dynamics model, never a backend.
 
 from __future__ import annotations
 
-from pydantic import BaseModel
-
-from ..config.planning import (
-    CEMPlannerConfig,
-    HeuristicPlannerConfig,
-    PowellPlannerConfig,
-    RandomPlannerConfig,
-    RollConfig,
-)
+from ..config.planning import RollConfig
 from ..config.rig import ActionBounds
 from ..errors import ConfigError
-from .base import (
-    BasePlanner,
-    Planner,
-    PlanResult,
-    action_box,
-    feasible_box,
-    goal_distance,
-    goal_reached,
-    overshot,
-)
+from .base import BasePlanner, Planner, PlanResult, action_box, goal_distance, goal_reached, overshot
 from .cem import CEMPlanner
-from .heuristic import HeuristicPlanner, heuristic_actions
+from .heuristic import HeuristicPlanner
 from .powell import PowellPlanner
 from .random_sampler import RandomPlanner
 from .rollout import MIN_DIMENSION, discounted_objective, rollout
@@ -46,6 +29,8 @@ def warm_up() -> None:
     Powell and a CEM plan on a model with a kernel form, and a Powell plan on a clipped one known
     only by its predict (as a GP or an MLP is: the interpreted rollout calls the compiled box and
     projection on array views, the clip calls the kernel's mixture)."""
+    from types import SimpleNamespace
+
     import numpy as np
 
     from ..models import BoundedPredictor, PolynomialDynamics
@@ -59,12 +44,8 @@ def warm_up() -> None:
     rng = np.random.default_rng(0)
     PowellPlanner(0.08, 0.005, horizon=2).solve(state, goal, model, rng)
     CEMPlanner(0.08, 0.005, horizon=2, n_samples=10, n_elites=2).solve(state, goal, model, rng)
-    PowellPlanner(0.08, 0.005, horizon=2).solve(state, goal, _PredictOnly(BoundedPredictor(model)), rng)
-
-
-class _PredictOnly:
-    def __init__(self, model):
-        self.predict = model.predict
+    predict_only = SimpleNamespace(predict=BoundedPredictor(model).predict)
+    PowellPlanner(0.08, 0.005, horizon=2).solve(state, goal, predict_only, rng)
 
 
 def planner_class(cfg: RollConfig) -> type[BasePlanner]:
@@ -77,22 +58,17 @@ def planner_class(cfg: RollConfig) -> type[BasePlanner]:
 
 def make_planner(cfg: RollConfig, bounds: ActionBounds) -> BasePlanner:
     """The planner `cfg.planner` names, with the loop's horizon H and discount gamma and the rig's bounds."""
-    p = cfg.planner
+    cls = planner_class(cfg)
     common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
-    # Each planner's constructor takes its config's fields by name; the horizon and discount are
-    # the loop's, for the planners that look ahead.
-    own = p.model_dump(exclude={"kind"}) if isinstance(p, BaseModel) else {}
-    if isinstance(p, RandomPlannerConfig | HeuristicPlannerConfig):
-        return planner_class(cfg)(**common, **own)
-    if isinstance(p, CEMPlannerConfig | PowellPlannerConfig):
-        return planner_class(cfg)(**common, horizon=cfg.horizon, gamma=cfg.gamma, **own)
-    kind = getattr(p, "kind", p)
-    raise ConfigError(f"planner.kind: unknown kind {kind!r}; use random, heuristic, cem or powell")
+    # Each planner's constructor takes its config's fields by name; the planners that need a model
+    # are the ones that look ahead, and they take the loop's horizon and discount.
+    if cls.needs_model:
+        common.update(horizon=cfg.horizon, gamma=cfg.gamma)
+    return cls(**common, **cfg.planner.model_dump(exclude={"kind"}))
 
 
 __all__ = [
     "MIN_DIMENSION",
-    "PLANNERS",
     "BasePlanner",
     "CEMPlanner",
     "HeuristicPlanner",
@@ -102,10 +78,8 @@ __all__ = [
     "RandomPlanner",
     "action_box",
     "discounted_objective",
-    "feasible_box",
     "goal_distance",
     "goal_reached",
-    "heuristic_actions",
     "make_planner",
     "overshot",
     "planner_class",

@@ -4,6 +4,7 @@ the plumbing of the planners; the rollout and the objective they score plans wit
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -89,23 +90,11 @@ class Planner(Protocol):
 
     name: str
 
-    def plan(
-        self,
-        state: DoughState,
-        goal: DoughState,
-        model: Predictor | None,
-        rng: np.random.Generator,
-        previous: list[RollAction] | None = None,
-    ) -> list[RollAction]: ...
+    def plan(self, state: DoughState, goal: DoughState, model: Predictor | None, rng: np.random.Generator,
+             previous: list[RollAction] | None = None) -> list[RollAction]: ...  # fmt: skip
 
-    def solve(
-        self,
-        state: DoughState,
-        goal: DoughState,
-        model: Predictor | None,
-        rng: np.random.Generator,
-        previous: list[RollAction] | None = None,
-    ) -> PlanResult: ...
+    def solve(self, state: DoughState, goal: DoughState, model: Predictor | None, rng: np.random.Generator,
+              previous: list[RollAction] | None = None) -> PlanResult: ...  # fmt: skip
 
 
 class BasePlanner(ABC):
@@ -114,14 +103,8 @@ class BasePlanner(ABC):
     name = "base"
     needs_model = True
 
-    def __init__(
-        self,
-        ell_max: float,
-        delta_min: float,
-        horizon: int = 1,
-        gamma: float = 1.0,
-        tip_clearance: float = 0.0,
-    ):
+    def __init__(self, ell_max: float, delta_min: float, horizon: int = 1, gamma: float = 1.0,
+                 tip_clearance: float = 0.0):  # fmt: skip
         if not (ell_max > 0 and 0 < delta_min < ell_max):
             raise ConfigError(f"action bounds: need 0 < delta_min < ell_max, got {delta_min}, {ell_max}")
         if not 0.0 <= tip_clearance < ell_max:
@@ -130,11 +113,8 @@ class BasePlanner(ABC):
             raise ConfigError(f"planning horizon H = {horizon} must be at least 1")
         if not 0.0 <= gamma <= 1.0:
             raise ConfigError(f"discount gamma = {gamma} must lie in [0, 1]")
-        self.ell_max = float(ell_max)
-        self.delta_min = float(delta_min)
-        self.horizon = int(horizon)
-        self.gamma = float(gamma)
-        self.tip_clearance = float(tip_clearance)
+        self.ell_max, self.delta_min, self.horizon = float(ell_max), float(delta_min), int(horizon)
+        self.gamma, self.tip_clearance = float(gamma), float(tip_clearance)
 
     def plan(self, state, goal, model, rng, previous=None) -> list[RollAction]:
         return list(self.solve(state, goal, model, rng, previous).actions)
@@ -156,11 +136,9 @@ class BasePlanner(ABC):
         """lo, hi (K, 2) of predicted states (K, 3)."""
         return predicted_bounds(states, self.ell_max, self.delta_min, self.tip_clearance)
 
-    def _rollout(self, model, state: DoughState, raw: np.ndarray, normalised: bool = False):
-        return rollout(
-            model, state.lwh, raw, self.ell_max, self.delta_min, normalised=normalised,
-            tip_clearance=self.tip_clearance,
-        )  # fmt: skip
+    def _rollout(self, model, lwh: np.ndarray, raw: np.ndarray, normalised: bool = False):
+        """`rollout` of raw (K, H, 2) from the state (l, w, h) `lwh`, in this planner's bounds."""
+        return rollout(model, lwh, raw, self.ell_max, self.delta_min, normalised, self.tip_clearance)
 
     def _objective(self, states: np.ndarray, goal: DoughState) -> np.ndarray:
         return discounted_objective(states, goal.lwh, self.gamma)
@@ -169,15 +147,11 @@ class BasePlanner(ABC):
         self, state: DoughState, goal: DoughState, model: Predictor | None, action: np.ndarray
     ) -> PlanResult:
         """PlanResult for a one-action plan (random, heuristic): scored by the model when there is one."""
-        act = RollAction(ell=float(action[0]), delta=float(action[1]))
         if model is None:
-            predicted = np.full((1, 3), np.nan)
-            objective = float("nan")
-        else:
-            _, states = self._rollout(model, state, action.reshape(1, 1, 2))
-            predicted = states[0]
-            objective = float(self._objective(states, goal)[0])
-        return PlanResult((act,), predicted, objective, objective, 0 if model is None else 1)
+            return PlanResult(to_actions(action[None]), np.full((1, 3), np.nan), math.nan, math.nan, 0)
+        _, states = self._rollout(model, state.lwh, action.reshape(1, 1, 2))
+        objective = float(self._objective(states, goal)[0])
+        return PlanResult(to_actions(action[None]), states[0], objective, objective, 1)
 
 
 def shift_plan(previous: list[RollAction], horizon: int) -> np.ndarray:

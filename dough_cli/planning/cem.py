@@ -30,21 +30,10 @@ from .base import BasePlanner, PlanResult, shift_plan, to_actions
 class CEMPlanner(BasePlanner):
     name = "cem"
 
-    def __init__(
-        self,
-        ell_max: float,
-        delta_min: float,
-        horizon: int = 10,
-        gamma: float = 0.9,
-        n_samples: int = 100,
-        n_iterations: int = 3,
-        n_elites: int = 10,
-        smoothing: float = 0.5,
-        init_std: float = 0.5,
-        execute: Literal["mean", "best"] = "mean",
-        warm_start: bool = True,
-        tip_clearance: float = 0.0,
-    ):
+    def __init__(self, ell_max: float, delta_min: float, horizon: int = 10, gamma: float = 0.9,
+                 n_samples: int = 100, n_iterations: int = 3, n_elites: int = 10, smoothing: float = 0.5,
+                 init_std: float = 0.5, execute: Literal["mean", "best"] = "mean", warm_start: bool = True,
+                 tip_clearance: float = 0.0):  # fmt: skip
         super().__init__(ell_max, delta_min, horizon, gamma, tip_clearance)
         if not 2 <= n_elites <= n_samples:
             raise ConfigError(f"cem: need 2 <= n_elites <= n_samples, got n_elites={n_elites}, K={n_samples}")
@@ -56,13 +45,9 @@ class CEMPlanner(BasePlanner):
             raise ConfigError(f"cem: init_std = {init_std} must be positive")
         if execute not in ("mean", "best"):
             raise ConfigError(f"cem: execute = {execute!r}; use mean (the paper) or best")
-        self.n_samples = int(n_samples)
-        self.n_iterations = int(n_iterations)
-        self.n_elites = int(n_elites)
-        self.smoothing = float(smoothing)
-        self.init_std = float(init_std)
-        self.execute = execute
-        self.warm_start = bool(warm_start)
+        self.n_samples, self.n_iterations, self.n_elites = int(n_samples), int(n_iterations), int(n_elites)
+        self.smoothing, self.init_std = float(smoothing), float(init_std)
+        self.execute, self.warm_start = execute, bool(warm_start)
 
     def solve(self, state, goal, model, rng: np.random.Generator, previous=None) -> PlanResult:
         model = self._require_model(model)
@@ -81,7 +66,7 @@ class CEMPlanner(BasePlanner):
         initial_objective = best_first = -np.inf
         for m in range(self.n_iterations):
             noise = rng.standard_normal((self.n_samples, self.horizon, 2))
-            actions, states = self._rollout(model, state, mean + np.sqrt(var) * noise)
+            actions, states = self._rollout(model, state.lwh, mean + np.sqrt(var) * noise)
             scores = self._objective(states, goal)
             order = np.argsort(-scores, kind="stable")
             if m == 0:
@@ -94,7 +79,7 @@ class CEMPlanner(BasePlanner):
             mean = self.smoothing * elites.mean(axis=0) + (1.0 - self.smoothing) * mean
             var = self.smoothing * elites.var(axis=0) + (1.0 - self.smoothing) * var
 
-        plan_actions, plan_states = self._rollout(model, state, mean[None])
+        plan_actions, plan_states = self._rollout(model, state.lwh, mean[None])
         objective = float(self._objective(plan_states, goal)[0])
         evaluations = self.n_samples * self.n_iterations + 1
         info = {
@@ -103,10 +88,7 @@ class CEMPlanner(BasePlanner):
             "best_first_sample_objective": best_first,
             "start": "warm" if self.warm_start and previous else "centre",
         }
+        plan = (plan_actions[0], plan_states[0], objective)
         if self.execute == "best" and best_objective > objective:
-            return PlanResult(
-                to_actions(best_actions), best_states, best_objective, initial_objective, evaluations, info
-            )
-        return PlanResult(
-            to_actions(plan_actions[0]), plan_states[0], objective, initial_objective, evaluations, info
-        )
+            plan = (best_actions, best_states, best_objective)
+        return PlanResult(to_actions(plan[0]), plan[1], plan[2], initial_objective, evaluations, info)

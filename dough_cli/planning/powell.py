@@ -47,19 +47,10 @@ def minimise_sequence(task: tuple, x0: np.ndarray, xtol: float, ftol: float, max
 class PowellPlanner(BasePlanner):
     name = "powell"
 
-    def __init__(
-        self,
-        ell_max: float,
-        delta_min: float,
-        horizon: int = 10,
-        gamma: float = 0.9,
-        start: Literal["heuristic", "centre"] = "heuristic",
-        warm_start: bool = True,
-        xtol: float = 1e-2,
-        ftol: float = 1e-4,
-        maxiter: int | None = None,
-        tip_clearance: float = 0.0,
-    ):
+    def __init__(self, ell_max: float, delta_min: float, horizon: int = 10, gamma: float = 0.9,
+                 start: Literal["heuristic", "centre"] = "heuristic", warm_start: bool = True,
+                 xtol: float = 1e-2, ftol: float = 1e-4, maxiter: int | None = None,
+                 tip_clearance: float = 0.0):  # fmt: skip
         super().__init__(ell_max, delta_min, horizon, gamma, tip_clearance)
         if start not in ("heuristic", "centre"):
             raise ConfigError(f"powell: start = {start!r}; use heuristic or centre")
@@ -67,15 +58,12 @@ class PowellPlanner(BasePlanner):
             raise ConfigError(f"powell: xtol = {xtol} and ftol = {ftol} must be positive")
         if maxiter is not None and maxiter < 1:
             raise ConfigError(f"powell: maxiter = {maxiter} must be at least 1 (or null for 1000 x 2H)")
-        self.start = start
-        self.warm_start = bool(warm_start)
-        self.xtol = float(xtol)
-        self.ftol = float(ftol)
-        self.maxiter = maxiter
+        self.start, self.warm_start, self.maxiter = start, bool(warm_start), maxiter
+        self.xtol, self.ftol = float(xtol), float(ftol)
 
     def _to_unit(self, model, state, sequence: np.ndarray) -> np.ndarray:
         """(H, 2) metres -> (H, 2) in [0, 1] of each predicted state's box, rolling `sequence` forward."""
-        actions, states = self._rollout(model, state, sequence[None])
+        actions, states = self._rollout(model, state.lwh, sequence[None])
         lo, hi = self._bounds(np.concatenate([state.lwh.reshape(1, 3), states[0, :-1]]))
         width = hi - lo
         # a collapsed box (width 0) has one action; any u maps onto it, so take the middle.
@@ -89,8 +77,7 @@ class PowellPlanner(BasePlanner):
             seq[n] = heuristic_actions(
                 s.reshape(1, 3), goal.h, self.ell_max, self.delta_min, tip_clearance=self.tip_clearance
             )[0]
-            s = rollout.rollout(model, s, seq[n].reshape(1, 1, 2), self.ell_max, self.delta_min,
-                                tip_clearance=self.tip_clearance)[1][0, 0]  # fmt: skip
+            s = self._rollout(model, s, seq[n].reshape(1, 1, 2))[1][0, 0]
         return seq
 
     def initial_point(self, state, goal, model, previous: list[RollAction] | None) -> tuple[np.ndarray, str]:
@@ -119,7 +106,7 @@ class PowellPlanner(BasePlanner):
             message = "converged" if converged else f"stopped after maxiter = {maxiter} sweeps"
         else:  # the model runs away from the start on: nothing to search, the start is the plan
             x, cost, sweeps, evaluations, message = x0, -initial_objective, 0, 0, "the model diverges"
-        actions, states = self._rollout(model, state, x.reshape(1, self.horizon, 2), normalised=True)
+        actions, states = self._rollout(model, state.lwh, x.reshape(1, self.horizon, 2), normalised=True)
         objective = float(self._objective(states, goal)[0])
         info = {
             "start": start, "iterations": int(sweeps), "message": message,

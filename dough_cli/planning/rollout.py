@@ -187,15 +187,9 @@ def discount_weights(gamma: float, horizon: int) -> np.ndarray:
 
 
 @keeps_interrupts
-def rollout(
-    model,
-    state: np.ndarray,
-    raw: np.ndarray,
-    ell_max: float,
-    delta_min: float,
-    normalised: bool = False,
-    tip_clearance: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
+def rollout(model, state: np.ndarray, raw: np.ndarray, ell_max: float, delta_min: float,
+            normalised: bool = False, tip_clearance: float = 0.0,
+            ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Roll K candidate sequences of H actions through the model from one state.
 
     state: (3,) observed (l, w, h) in metres. raw: (K, H, 2) actions, in metres or, with
@@ -241,9 +235,8 @@ def discounted_objective(states: np.ndarray, goal: np.ndarray, gamma: float) -> 
     better)."""
     states = f64(states)
     out = np.empty(states.shape[0])
-    _objective_into(
-        states, f64(np.asarray(goal, dtype=float)[:3]), discount_weights(gamma, states.shape[1]), out
-    )
+    weights = discount_weights(gamma, states.shape[1])
+    _objective_into(states, f64(np.asarray(goal, dtype=float)[:3]), weights, out)
     return out
 
 

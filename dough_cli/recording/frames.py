@@ -37,6 +37,7 @@ def crop_frame(frame: DepthFrame, u0: int, v0: int, u1: int, v1: int) -> DepthFr
         intrinsics=cropped,
         world_from_camera=frame.world_from_camera,
         timestamp=frame.timestamp,
+        table=frame.table,
     )
 
 
@@ -44,6 +45,7 @@ def save_frame(path: Path | str, frame: DepthFrame) -> Path:
     """Write `frame` as a compressed .npz of plain arrays (no pickle), atomically."""
     path = Path(path)
     k = frame.intrinsics
+    table = {} if frame.table is None else {"table": np.asarray(frame.table, dtype=np.float64)}
     with atomic_file(path, binary=True) as f:
         np.savez_compressed(
             f,
@@ -53,6 +55,7 @@ def save_frame(path: Path | str, frame: DepthFrame) -> Path:
             intrinsics=np.array([k.width, k.height, k.fx, k.fy, k.cx, k.cy], dtype=np.float64),
             world_from_camera=np.asarray(frame.world_from_camera, dtype=np.float64),
             timestamp=np.float64(frame.timestamp),
+            **table,
         )
     return path
 
@@ -65,7 +68,9 @@ _ARRAYS: dict[str, tuple[str, tuple[int, ...] | None]] = {
     "intrinsics": ("fiu", (6,)),
     "world_from_camera": ("fiu", (4, 4)),
     "timestamp": ("fiu", ()),
+    "table": ("f", (6,)),
 }
+_OPTIONAL = {"table"}  # a frame saved without the plane it was read with (straight from a camera)
 _SMALL_ARRAY_BYTES = 4096  # every array but the depth image holds at most 16 numbers
 _MAX_DEPTH_BYTES = MAX_FRAME_SIDE_PX * MAX_FRAME_SIDE_PX * 2
 # On disk: the depth image compressed (zlib never grows data by more than a few parts in a
@@ -135,10 +140,11 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
         if len(infos) > _MAX_MEMBERS:
             raise _Damaged(f"{len(infos)} members; a frame has {len(_ARRAYS)}")
         members = {info.filename: info for info in infos}
-        missing = sorted(n for n in _ARRAYS if f"{n}.npy" not in members)
+        missing = sorted(n for n in _ARRAYS if f"{n}.npy" not in members and n not in _OPTIONAL)
         if missing:
             raise _Damaged(f"missing arrays {missing}; not a {FRAME_FORMAT} file")
-        return {name: _read_member(zf, members[f"{name}.npy"], name) for name in _ARRAYS}
+        return {name: _read_member(zf, members[f"{name}.npy"], name) for name in _ARRAYS
+                if f"{name}.npy" in members}  # fmt: skip
 
 
 def load_frame(path: Path | str) -> DepthFrame:
@@ -172,10 +178,17 @@ def load_frame(path: Path | str) -> DepthFrame:
         raise DataError(f"{path}: intrinsics {intr.shape} or pose {pose.shape} do not match the depth image")
     if float(arrays["depth_scale"]) <= 0 or intr[2] <= 0 or intr[3] <= 0:
         raise DataError(f"{path}: depth_scale and the focal lengths fx, fy must be positive")
+    table = arrays.get("table")
+    if table is not None and not (
+        np.isfinite(table).all() and abs(float(np.linalg.norm(table[:3])) - 1.0) < 1e-6 and table[4] > 0
+        and 0 < table[5] <= 1
+    ):  # fmt: skip
+        raise DataError(f"{path}: its table plane is not a unit normal, offset, positive noise and a share")
     return DepthFrame(
         depth=depth,
         depth_scale=float(arrays["depth_scale"]),
         intrinsics=CameraIntrinsics(int(intr[0]), int(intr[1]), *(float(v) for v in intr[2:])),
         world_from_camera=pose,
         timestamp=float(arrays["timestamp"]),
+        table=table,
     )

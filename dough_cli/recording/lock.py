@@ -1,20 +1,20 @@
-"""One writer per folder: an OS file lock (`flock`) on `<folder>/.lock`.
+"""One writer per folder: a `filelock` lock on `<folder>/.lock`, which also names its holder.
 
 Every command that writes a session (`collect`, `collect --resume`, `roll`) or a results folder
 (`compare`) holds the lock of that folder for the whole run. A second writer is refused with a
 `DataError` naming the folder and the holder's process id, before it reads or changes anything.
 
-The lock is the `flock` on an open file, not the file's existence: the operating system releases it
-whenever the holder's process ends, however it ends. A clean release removes `.lock`; a process
-killed with SIGKILL (or a power cut) leaves the file behind with its holder's pid in it but nothing
-holding it, and the next writer takes it over as stale and says so (a `logging` warning on this
-module's logger; the commands print it as `warning: ...`).
+The lock is an OS lock on the open file (`flock` on POSIX), not the file's existence: the operating
+system releases it whenever the holder's process ends, however it ends. The file stays in the folder
+(`filelock` keeps it, so that every waiter locks the same inode); while a writer holds it, it holds
+that writer's pid, host, command line and start time, and a clean release empties it. A process killed
+with SIGKILL (or a power cut) leaves its record behind with nothing holding the lock; the next writer
+takes it over as stale and says so (a `logging` warning on this module's logger; the commands print
+it as `warning: ...`).
 
 Within one process a held lock is re-entrant: `dough compare` holds its results folders around the
 whole command (tables and figures included) while the results store inside it opens the same
 folders. Each `acquire` needs its own `release`; the last one unlocks.
-
-POSIX only (`fcntl`); where it is missing (Windows, which is not a target) nothing is locked.
 """
 
 from __future__ import annotations
@@ -32,38 +32,18 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ..errors import DataError
+import filelock
 
-try:  # guarded: importing the package must work where fcntl does not exist
-    import fcntl
-except ImportError:  # pragma: no cover - Windows
-    fcntl = None  # type: ignore[assignment]
+from ..errors import DataError
 
 LOCK_FILE = ".lock"
 
 log = logging.getLogger(__name__)
 
-# The locks this process holds, by the folder's real path, and how many acquires each has. An RLock:
-# a writer dropped without `close` releases from its finalizer, which may run inside `acquire`.
-_held: dict[str, _Lock] = {}
+# Serialises this process's acquires and releases, so that the holder record is written by the
+# first acquire and emptied by the last release only. An RLock: a writer dropped without `close`
+# releases from its finalizer, which may run inside `acquire`.
 _guard = threading.RLock()
-
-
-def _forget_in_child() -> None:  # a forked child holds none of its parent's locks
-    _held.clear()
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_in_child)
-
-
-def _holder_info(argv: list[str] | None) -> dict[str, Any]:
-    return {
-        "pid": os.getpid(),
-        "host": socket.gethostname(),
-        "argv": list(sys.argv if argv is None else argv),
-        "since_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
 
 
 def _parse(data: bytes) -> dict[str, Any] | None:
@@ -74,8 +54,11 @@ def _parse(data: bytes) -> dict[str, Any] | None:
     return info if isinstance(info, dict) and isinstance(info.get("pid"), int) else None
 
 
-def _read(fd: int) -> bytes:
-    return os.pread(fd, 65536, 0)
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return b""
 
 
 def _command(info: dict[str, Any]) -> str:
@@ -96,34 +79,24 @@ def describe(info: dict[str, Any] | None) -> str:
     return f"pid {info['pid']}{on} ({_command(info)}, since {info.get('since_utc', '?')})"
 
 
-class _Lock:
-    """The flock on one folder, shared by every acquire of it in this process."""
-
-    def __init__(self, directory: Path, key: str, fd: int | None, stale: dict[str, Any] | None):
-        self.directory, self.key, self.fd, self.stale = directory, key, fd, stale
-        self.count = 1
-
-    def close(self) -> None:
-        if self.fd is None:
-            return
-        # Remove the file while still holding it: a process that opened it meanwhile finds, once it
-        # gets the flock, that the path no longer names its file, and tries again on a fresh one.
-        path = self.directory / LOCK_FILE
-        with contextlib.suppress(OSError):
-            if os.path.samestat(os.fstat(self.fd), os.stat(path)):  # still ours (not a moved folder)
-                os.unlink(path)
-        os.close(self.fd)
-        self.fd = None
+def _write_record(path: Path, data: bytes) -> None:
+    # Through a descriptor of its own: on POSIX, closing it leaves the lock (held on filelock's open
+    # file description) in place.
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, data, 0)
+    finally:
+        os.close(fd)
 
 
 class FolderLock:
     """One acquire of a folder's lock; `release` it (or use it as a context manager). Releasing twice
     is harmless. `stale` is the holder a stale lock was taken over from (its pid, argv, ...) or None."""
 
-    def __init__(self, lock: _Lock):
-        self._lock: _Lock | None = lock
-        self.directory = lock.directory
-        self.stale = lock.stale
+    def __init__(self, directory: Path, lock: filelock.BaseFileLock, stale: dict[str, Any] | None):
+        self.directory, self.stale = directory, stale
+        self._lock: filelock.BaseFileLock | None = lock
 
     @property
     def held(self) -> bool:
@@ -134,10 +107,10 @@ class FolderLock:
             lock, self._lock = self._lock, None
             if lock is None:
                 return
-            lock.count -= 1
-            if lock.count == 0:
-                _held.pop(lock.key, None)
-                lock.close()
+            if lock.lock_counter == 1:
+                with contextlib.suppress(OSError):  # a folder moved or removed meanwhile
+                    _write_record(self.directory / LOCK_FILE, b"")
+            lock.release()
 
     def __enter__(self) -> FolderLock:
         return self
@@ -158,68 +131,49 @@ def acquire(directory: Path | str, *, argv: list[str] | None = None) -> FolderLo
     """Lock the existing folder `directory` for writing, or raise DataError naming who holds it.
     `argv` (default: this process's command line) goes into the lock file for that message."""
     directory = Path(directory)
-    key = os.path.realpath(directory)
+    if not directory.is_dir():
+        raise DataError(f"{directory}: no such folder")
+    path = directory / LOCK_FILE
+    # One lock object per folder in this process (a singleton by path): its counter is what makes
+    # the lock re-entrant, across threads too.
+    lock = filelock.FileLock(os.path.realpath(path), timeout=0, thread_local=False, is_singleton=True)
     with _guard:
-        lock = _held.get(key)
-        if lock is not None:
-            lock.count += 1
-            return FolderLock(lock)
-        lock = _take(directory, key, argv)
-        _held[key] = lock
-    if lock.stale is not None:
+        try:
+            lock.acquire()
+        except filelock.Timeout:
+            raise DataError(busy_message(directory, _wait_for_info(path))) from None
+        except OSError as exc:
+            raise DataError(f"{path}: cannot lock ({exc.strerror})") from None
+        stale = None
+        if lock.lock_counter == 1:
+            previous = _read(path)
+            stale = (_parse(previous) or {"pid": "unknown"}) if previous.strip() else None
+            _write_record(path, json.dumps(_holder_info(argv)).encode("utf-8") + b"\n")
+    if stale is not None:
         log.warning(
             "%s: took over the lock left by %s, which ended without releasing it (killed?); "
             "everything it completed is kept",
             directory,
-            describe(lock.stale),
+            describe(stale),
         )
-    return FolderLock(lock)
+    return FolderLock(directory, lock, stale)
 
 
-def _take(directory: Path, key: str, argv: list[str] | None) -> _Lock:
-    if fcntl is None:  # pragma: no cover - no flock on this platform: nothing is locked
-        return _Lock(directory, key, None, None)
-    path = directory / LOCK_FILE
-    for _ in range(100):
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        except (FileNotFoundError, NotADirectoryError):
-            raise DataError(f"{directory}: no such folder") from None
-        except OSError as exc:
-            raise DataError(f"{path}: cannot open the lock file ({exc.strerror})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            info = _wait_for_info(fd)
-            os.close(fd)
-            raise DataError(busy_message(directory, info)) from None
-        except OSError as exc:
-            os.close(fd)
-            raise DataError(f"{path}: cannot lock ({exc.strerror}); is the folder on a filesystem "
-                            "without file locks?") from None  # fmt: skip
-        try:
-            current = os.stat(path)
-        except FileNotFoundError:
-            current = None
-        if current is not None and os.path.samestat(os.fstat(fd), current):
-            break
-        os.close(fd)  # the holder removed the file between our open and our flock: again
-    else:  # pragma: no cover - a hundred releases in a row between open and flock
-        raise DataError(f"{directory}: could not take its lock; try again")
-    previous = _read(fd)
-    data = json.dumps(_holder_info(argv)).encode("utf-8") + b"\n"
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, data, 0)
-    stale = (_parse(previous) or {"pid": "unknown"}) if previous.strip() else None
-    return _Lock(directory, key, fd, stale)
+def _holder_info(argv: list[str] | None) -> dict[str, Any]:
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "argv": list(sys.argv if argv is None else argv),
+        "since_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
 
 
-def _wait_for_info(fd: int, patience_s: float = 0.5) -> dict[str, Any] | None:
-    """The holder's lock file contents; it writes them just after taking the lock, so a moment's
-    wait covers a holder that is starting right now."""
+def _wait_for_info(path: Path, patience_s: float = 0.5) -> dict[str, Any] | None:
+    """The holder's record; it writes it just after taking the lock, so a moment's wait covers a
+    holder that is starting right now."""
     deadline = time.monotonic() + patience_s
     while True:
-        info = _parse(_read(fd))
+        info = _parse(_read(path))
         if info is not None or time.monotonic() > deadline:
             return info
         time.sleep(0.01)
@@ -238,11 +192,7 @@ def _alive(pid: int) -> bool:
 def recorded_holder(directory: Path | str) -> dict[str, Any] | None:
     """Who the lock file of `directory` says holds it, if that process is still alive on this host;
     None otherwise. Only for wording messages (it takes no lock): `acquire` is what decides."""
-    try:
-        data = (Path(directory) / LOCK_FILE).read_bytes()
-    except OSError:
-        return None
-    info = _parse(data)
+    info = _parse(_read(Path(directory) / LOCK_FILE))
     if info is None or info.get("host") != socket.gethostname() or not _alive(info["pid"]):
         return None
     return info

@@ -8,18 +8,10 @@
    dry and hydrated dough models (dynamics.BlendedDynamics).
 """
 
-from .force import (
-    ForceModel,
-    calibrate_force_model,
-    fit_force_model,
-    measure_force_data,
-    read_force_data,
-    write_force_data,
-)
+from .force import ForceModel, calibrate_force_model, fit_force_model, read_force_data, write_force_data
 from .palpation import (
     PalpationReading,
     StiffnessEstimate,
-    estimate_stiffness,
     estimated_stiffness,
     load_calibration_config,
     palpate_and_save,
@@ -27,7 +19,6 @@ from .palpation import (
     palpate_once,
     read_estimates,
     save_estimate,
-    seeds_for,
 )
 
 __all__ = [
@@ -35,17 +26,14 @@ __all__ = [
     "PalpationReading",
     "StiffnessEstimate",
     "calibrate_force_model",
-    "estimate_stiffness",
     "estimated_stiffness",
     "fit_force_model",
     "load_calibration_config",
-    "measure_force_data",
     "palpate_and_save",
     "palpate_dough",
     "palpate_once",
     "read_estimates",
     "read_force_data",
     "save_estimate",
-    "seeds_for",
     "write_force_data",
 ]

@@ -55,22 +55,13 @@ def _number(value: Any) -> float:
     return float(value)
 
 
-def force_grid(ells: list[float], deltas: list[float]) -> list[tuple[float, float]]:
-    return [(e, d) for e in ells for d in deltas]
-
-
-def measure_force_data(
-    backend: PressesIndenter,
-    ells: list[float],
-    deltas: list[float],
-    repeats: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> pd.DataFrame:
+def measure_force_data(backend: PressesIndenter, ells: list[float], deltas: list[float], repeats: int = 1,
+                       progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:  # fmt: skip
     """Force (N) at every (ell, delta) of the grid (m), `repeats` times: columns FORCE_COLUMNS.
     ConfigError before the first press if the backend has no indenter."""
     require(backend, PressesIndenter, "press the band onto the force sensor's indenter")
     rows = []
-    grid = force_grid(ells, deltas)
+    grid = [(ell, delta) for ell in ells for delta in deltas]
     total = len(grid) * repeats
     for r in range(repeats):
         for ell, delta in grid:
@@ -108,19 +99,15 @@ def read_force_data(path: Path | str) -> pd.DataFrame:
             raise DataError(f"{path}: row {n}: expected {len(FORCE_COLUMNS)} fields, got {len(parts)}")
         values = []
         for col, raw in zip(FORCE_COLUMNS, parts, strict=True):
+            where = f"{path}: row {n}, column {col}: {short_repr(raw)}"
             try:
                 v = float(raw)
             except ValueError:
-                raise DataError(f"{path}: row {n}, column {col}: {short_repr(raw)} is not a number") from None
+                raise DataError(f"{where} is not a number") from None
             if not math.isfinite(v) or (col != "force" and v < 0):
-                raise DataError(
-                    f"{path}: row {n}, column {col}: {short_repr(raw)} must be finite and non-negative"
-                )
+                raise DataError(f"{where} must be finite and non-negative")
             if col in ("ell", "delta") and v > MAX_LENGTH_M:
-                raise DataError(
-                    f"{path}: row {n}, column {col}: {short_repr(raw)} m is beyond the physical range "
-                    f"(0 to {MAX_LENGTH_M:g} m)"
-                )
+                raise DataError(f"{where} m is beyond the physical range (0 to {MAX_LENGTH_M:g} m)")
             values.append(v)
         rows.append(values)
     if not rows:
@@ -193,9 +180,7 @@ class ForceModel:
         if not isinstance(data, dict) or data.get("format") != FORCE_FORMAT:
             raise DataError(f"{path}: not a force model (format must be {FORCE_FORMAT!r})")
         terms = data.get("terms", [])
-        if not isinstance(terms, list) or [tuple(t) if isinstance(t, list) else t for t in terms] != list(
-            FORCE_TERMS
-        ):
+        if terms != [list(t) for t in FORCE_TERMS]:
             raise DataError(
                 f"{path}: terms {short_repr(terms)} differ from this version's; refit the force model"
             )
@@ -221,22 +206,13 @@ class ForceModel:
                 raise DataError(
                     f"{path}: {name} must be a length in (0, {MAX_LENGTH_M:g}] m; refit the force model"
                 )
-        model.coef_ = arr
-        model.rmse_ = rmse
-        model.max_abs_error_ = max_abs
-        model.n_samples_ = n_samples
+        model.coef_, model.rmse_, model.max_abs_error_, model.n_samples_ = arr, rmse, max_abs, n_samples
         return model
 
 
-def calibrate_force_model(
-    backend: PressesIndenter,
-    ells: list[float],
-    deltas: list[float],
-    repeats: int,
-    out_dir: Path | str,
-    progress: Callable[[int, int], None] | None = None,
-    manifest: dict | None = None,
-) -> tuple[ForceModel, Path, Path]:
+def calibrate_force_model(backend: PressesIndenter, ells: list[float], deltas: list[float], repeats: int,
+                          out_dir: Path | str, progress: Callable[[int, int], None] | None = None,
+                          manifest: dict | None = None) -> tuple[ForceModel, Path, Path]:  # fmt: skip
     """Measure the grid, write force_data.csv, fit and write force_model.json (in out_dir)."""
     out_dir = Path(out_dir)
     df = measure_force_data(backend, list(ells), list(deltas), repeats, progress)
@@ -246,13 +222,9 @@ def calibrate_force_model(
     return model, data_path, model_path
 
 
-def fit_force_model(
-    cfg: CalibrationConfig,
-    dough: DoughConfig,
-    out_dir: Path | str,
-    progress: Callable[[int, int], None] | None = None,
-    manifest: dict | None = None,
-) -> tuple[ForceModel, Path, Path]:
+def fit_force_model(cfg: CalibrationConfig, dough: DoughConfig, out_dir: Path | str,
+                    progress: Callable[[int, int], None] | None = None,
+                    manifest: dict | None = None) -> tuple[ForceModel, Path, Path]:  # fmt: skip
     """`calibrate_force_model` on the calibration config's backend and grid (the indenter needs no
     dough, but a world is built around one: `dough`)."""
     grid = cfg.force

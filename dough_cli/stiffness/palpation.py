@@ -52,18 +52,9 @@ class StiffnessEstimate:
         return float(np.std(self.values, ddof=1)) if len(self.readings) > 1 else 0.0
 
 
-def palpate_once(
-    backend: Backend,
-    force_model: ForceModel,
-    perceive: Callable[[DepthFrame], DoughState],
-    seed: int,
-    *,
-    ell: float,
-    step: float,
-    max_depth: float,
-    threshold: float,
-    table_z: float = 0.0,
-) -> PalpationReading:
+def palpate_once(backend: Backend, force_model: ForceModel, perceive: Callable[[DepthFrame], DoughState],
+                 seed: int, *, ell: float, step: float, max_depth: float, threshold: float,
+                 table_z: float = 0.0) -> PalpationReading:  # fmt: skip
     """Palpate a fresh ball at its perceived highest point: press deeper by `step` until the
     perceived top is `threshold` lower than before the first press (all m; `table_z` places the
     fingertips in the world)."""
@@ -83,42 +74,6 @@ def palpate_once(
         f"palpation: no deflection of {threshold * 1e3:.1f} mm seen by {max_depth * 1e3:.0f} mm of press; "
         "the dough is stiffer than the band can probe (raise palpation.max_depth or ell)"
     )
-
-
-def estimate_stiffness(
-    backend: Backend,
-    force_model: ForceModel,
-    perceive: Callable[[DepthFrame], DoughState],
-    seeds: list[int],
-    *,
-    ell: float,
-    step: float,
-    max_depth: float,
-    threshold: float,
-    table_z: float = 0.0,
-    progress: Callable[[int, int], None] | None = None,
-) -> StiffnessEstimate:
-    """Palpate one fresh ball per seed and collect the readings. ConfigError before the first ball
-    if the backend cannot palpate."""
-    require(backend, Palpates, "palpate the dough")
-    readings = []
-    for i, seed in enumerate(seeds):
-        readings.append(
-            palpate_once(
-                backend,
-                force_model,
-                perceive,
-                seed,
-                ell=ell,
-                step=step,
-                max_depth=max_depth,
-                threshold=threshold,
-                table_z=table_z,
-            )
-        )
-        if progress is not None:
-            progress(i + 1, len(seeds))
-    return StiffnessEstimate(tuple(readings))
 
 
 # ------------------------------------------------------------------------------------ estimates on disk
@@ -150,11 +105,8 @@ def read_estimates(path: Path | str) -> dict[str, dict]:
             f"{path}: no stiffness estimates yet; palpate first: dough calibrate-stiffness --dough A"
         )
     data = read_json(path, "a stiffness estimates file", "")
-    if (
-        not isinstance(data, dict)
-        or data.get("format") != ESTIMATES_FORMAT
-        or not isinstance(data.get("doughs"), dict)
-    ):
+    if not (isinstance(data, dict) and data.get("format") == ESTIMATES_FORMAT
+            and isinstance(data.get("doughs"), dict)):  # fmt: skip
         raise DataError(f"{path}: not a stiffness estimates file (format {ESTIMATES_FORMAT!r})")
     return data["doughs"]
 
@@ -162,24 +114,15 @@ def read_estimates(path: Path | str) -> dict[str, dict]:
 def estimated_stiffness(path: Path | str, dough: str) -> float:
     """The palpated mean stiffness (N/mm) of `dough`; DataError naming the command that makes it."""
     entry = read_estimates(path).get(dough)
-    if entry is not None and not isinstance(entry, dict):
-        raise DataError(
-            f"{path}: dough {dough}: expected an object with mean_n_per_mm, got {short_repr(entry)}"
-        )
+    where = f"{path}: dough {dough}"
     if entry is None:
-        raise DataError(
-            f"{path}: dough {dough} was never palpated; run dough calibrate-stiffness --dough {dough}"
-        )
+        raise DataError(f"{where} was never palpated; run dough calibrate-stiffness --dough {dough}")
+    if not isinstance(entry, dict):
+        raise DataError(f"{where}: expected an object with mean_n_per_mm, got {short_repr(entry)}")
     value = entry.get("mean_n_per_mm")
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not math.isfinite(value)
-        or value <= 0
-    ):
-        raise DataError(
-            f"{path}: dough {dough}: mean_n_per_mm must be a positive number, got {short_repr(value)}"
-        )
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (number and math.isfinite(value) and value > 0):
+        raise DataError(f"{where}: mean_n_per_mm must be a positive number, got {short_repr(value)}")
     return float(value)
 
 
@@ -188,13 +131,9 @@ def seeds_for(seed: int, n: int) -> list[int]:
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
-def palpate_and_save(
-    cfg: CalibrationConfig,
-    dough: DoughConfig,
-    force_model: ForceModel,
-    out_dir: Path | str,
-    progress: Callable[[int, int], None] | None = None,
-) -> tuple[StiffnessEstimate, Path]:
+def palpate_and_save(cfg: CalibrationConfig, dough: DoughConfig, force_model: ForceModel, out_dir: Path | str,
+                     progress: Callable[[int, int], None] | None = None,
+                     ) -> tuple[StiffnessEstimate, Path]:  # fmt: skip
     """Palpate `dough` (`palpate_dough`, perception fitting each frame) and merge the estimate into
     OUT_DIR/stiffness.json; returns it and the file."""
     estimate = palpate_dough(cfg, dough, force_model, extract_state, progress)
@@ -202,20 +141,24 @@ def palpate_and_save(
     return estimate, save_estimate(Path(out_dir) / "stiffness.json", dough.name, estimate, extra)
 
 
-def palpate_dough(
-    cfg: CalibrationConfig,
-    dough: DoughConfig,
-    force_model: ForceModel,
-    perceive: Callable[[DepthFrame], DoughState],
-    progress: Callable[[int, int], None] | None = None,
-) -> StiffnessEstimate:
-    """The calibration config's palpation protocol on fresh balls of `dough`."""
+def palpate_dough(cfg: CalibrationConfig, dough: DoughConfig, force_model: ForceModel,
+                  perceive: Callable[[DepthFrame], DoughState],
+                  progress: Callable[[int, int], None] | None = None) -> StiffnessEstimate:  # fmt: skip
+    """The calibration config's palpation protocol: `palpate_once` on one fresh ball of `dough` per
+    seed of `seeds_for`. ConfigError before the first ball if the backend cannot palpate."""
     p = cfg.palpation
+    seeds = seeds_for(p.seed, p.repeats)
+    readings = []
     with make_backend(cfg.backend, dough, cfg.bounds, cfg.workspace) as backend:
-        return estimate_stiffness(
-            backend, force_model, perceive, seeds_for(p.seed, p.repeats), ell=p.ell, step=p.step,
-            max_depth=p.max_depth, threshold=p.threshold, table_z=cfg.workspace.table_z, progress=progress,
-        )  # fmt: skip
+        require(backend, Palpates, "palpate the dough")
+        for i, seed in enumerate(seeds):
+            readings.append(palpate_once(
+                backend, force_model, perceive, seed, ell=p.ell, step=p.step, max_depth=p.max_depth,
+                threshold=p.threshold, table_z=cfg.workspace.table_z,
+            ))  # fmt: skip
+            if progress is not None:
+                progress(i + 1, len(seeds))
+    return StiffnessEstimate(tuple(readings))
 
 
 def load_calibration_config(
@@ -226,10 +169,8 @@ def load_calibration_config(
     from ..config.rig import ActionBounds, WorkspaceConfig
 
     source = Path(path) if path is not None else resolve_config("top", "calibration", configs_dir)
+    references = {"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)}
     return load_composed(
-        CalibrationConfig,
-        source,
-        configs_dir=Path(configs_dir),
-        references={"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)},
+        CalibrationConfig, source, configs_dir=Path(configs_dir), references=references,
         overrides=tuple(overrides or ()),
-    )
+    )  # fmt: skip

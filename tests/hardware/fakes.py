@@ -287,7 +287,7 @@ class FakeWorld:
 
 
 class FakeCamera:
-    """The DepthCamera the rig sees the FakeWorld through."""
+    """The depth camera (RealSenseCamera's capture, describe, close) the rig sees the FakeWorld through."""
 
     def __init__(self, world: FakeWorld, fail_after: int | None = None) -> None:
         self.world, self.fail_after, self.captures = world, fail_after, 0

@@ -159,7 +159,7 @@ def test_a_kill_mid_move_stops_the_arm_keeps_every_roll_and_resumes(tmp_path, si
         last_move = len(calls) - 1 - calls[::-1].index("moveL")
         assert calls[last_move + 1] == "stopL"  # stopped at once: nothing else came between
         assert "moveL" not in calls[last_move + 1 :]  # the move was never finished, nor another sent
-        assert len(kept) >= 1 and not (session / ".lock").exists()
+        assert len(kept) >= 1 and (session / ".lock").read_bytes() == b""
         assert meta["interrupted"] == signal.Signals(signum).name and meta["status"] == "incomplete"
 
         resumed = start(log, "collect", "--resume", "hw", "--data", str(data))
@@ -244,4 +244,4 @@ def test_sigterm_on_the_simulator_discards_the_step_and_lets_go_of_the_session(t
     assert len(read_transitions(session / "transitions.csv", allow_partial=True)) >= 1
     meta = json.loads((session / "meta.json").read_text())
     assert meta["status"] == "interrupted" and meta["interrupted"] == "SIGTERM"
-    assert not (session / ".lock").exists()
+    assert (session / ".lock").read_bytes() == b""

@@ -70,19 +70,10 @@ def build_receive(cfg: ArmConfig, slack: float | None = None):
     receive_mod = sdk.rtde_receive()
     rtde_probe.read_controller(cfg.host, cfg.connect_timeout)
     seconds = cfg.connect_timeout + (WATCHDOG_SLACK if slack is None else slack)
-    console = sdk.SdkCalls(f"arm {cfg.host}")
-    # the watcher starts first: its line goes to the real stderr, not to the capture
-    with rtde_probe.watchdog(seconds, _stuck(cfg, "RTDE receive interface", seconds)):
-        try:
-            with console.capture():
-                return receive_mod.RTDEReceiveInterface(
-                    cfg.host, cfg.rtde_frequency, list(rtde_probe.VARIABLES)
-                )
-        except RuntimeError as exc:
-            raise HardwareError(
-                f"arm {cfg.host}: RTDE receive interface failed ({exc}){console.printed(str(exc))}; "
-                "check the controller"
-            ) from None
+    return _construct(
+        cfg, "RTDE receive interface", seconds, "check the controller",
+        receive_mod.RTDEReceiveInterface, cfg.host, cfg.rtde_frequency, list(rtde_probe.VARIABLES),
+    )  # fmt: skip
 
 
 def build_control(cfg: ArmConfig):
@@ -101,24 +92,31 @@ def build_control(cfg: ArmConfig):
             "the stop on the pendant first"
         )
     rtde_probe.dashboard_hello(cfg.host, cfg.connect_timeout)
+    advice = "the robot must be in remote control (e-Series) and no other program may hold it"
     seconds = cfg.connect_timeout + WATCHDOG_SLACK
+    return _construct(
+        cfg, "RTDE control interface", seconds, advice, control_mod.RTDEControlInterface, cfg.host,
+        cfg.rtde_frequency,
+    )  # fmt: skip
+
+
+def _construct(cfg: ArmConfig, what: str, seconds: float, advice: str, constructor: Callable, *args):
+    """`constructor(*args)` (one of ur-rtde's, which has no timeout) under the watchdog of
+    `seconds`, with what it prints caught; HardwareError naming `what`, then `advice`, when it fails."""
     console = sdk.SdkCalls(f"arm {cfg.host}")
-    with rtde_probe.watchdog(seconds, _stuck(cfg, "RTDE control interface", seconds)):
-        try:
-            with console.capture():
-                return control_mod.RTDEControlInterface(cfg.host, cfg.rtde_frequency)
-        except RuntimeError as exc:
-            raise HardwareError(
-                f"arm {cfg.host}: RTDE control interface failed ({exc}){console.printed(str(exc))}; the "
-                "robot must be in remote control (e-Series) and no other program may hold it"
-            ) from None
-
-
-def _stuck(cfg: ArmConfig, what: str, seconds: float) -> str:
-    return (
+    stuck = (
         f"arm {cfg.host}: the {what} did not finish connecting within {seconds:g} s (the controller "
         "answered the probe, then went silent); the process was stopped. Check the controller, then rerun"
     )
+    # the watcher starts first: its line goes to the real stderr, not to the capture
+    with rtde_probe.watchdog(seconds, stuck):
+        try:
+            with console.capture():
+                return constructor(*args)
+        except RuntimeError as exc:
+            raise HardwareError(
+                f"arm {cfg.host}: {what} failed ({exc}){console.printed(str(exc))}; {advice}"
+            ) from None
 
 
 class UR5Arm:
@@ -142,12 +140,10 @@ class UR5Arm:
         if control:
             try:
                 self._control = control_factory(cfg)
-                if not self._sdk("setTcp", self._control.setTcp, list(cfg.tcp)):
-                    raise self._fault("setTcp was refused; check the controller")
-                if not self._sdk(
-                    "setPayload", self._control.setPayload, cfg.payload_kg, list(cfg.payload_cog)
-                ):
-                    raise self._fault("setPayload was refused; check the controller")
+                settings = {"setTcp": (list(cfg.tcp),), "setPayload": (cfg.payload_kg, list(cfg.payload_cog))}
+                for what, args in settings.items():
+                    if not self._sdk(what, getattr(self._control, what), *args):
+                        raise self._fault(f"{what} was refused; check the controller")
             except BaseException:
                 self.close()
                 raise
@@ -188,15 +184,9 @@ class UR5Arm:
     def _check_safe(self, doing: str) -> None:
         s = self.state()
         if s.protective_stop or s.emergency_stop or s.safety_mode not in SAFE_MODES:
-            kind = (
-                "emergency stop"
-                if s.emergency_stop
-                else "protective stop"
-                if s.protective_stop
-                else "safety stop"
-            )
+            kind = "emergency" if s.emergency_stop else "protective" if s.protective_stop else "safety"
             raise self._fault(
-                f"{kind} {doing} (safety mode {SAFETY_MODES.get(s.safety_mode, s.safety_mode)}); "
+                f"{kind} stop {doing} (safety mode {SAFETY_MODES.get(s.safety_mode, s.safety_mode)}); "
                 "nothing more was sent. Check for a collision, clear it on the pendant, then rerun"
             )
 
@@ -277,11 +267,9 @@ class UR5Arm:
         return float(np.linalg.norm(p[:3] - np.asarray(w.pose[:3]))) <= self.cfg.position_tolerance
 
     def run(
-        self,
-        waypoints: Sequence[Waypoint],
-        at: dict[str, Callable[[], None]] | None = None,
+        self, waypoints: Sequence[Waypoint], at: dict[str, Callable[[], None]] | None = None,
         guard: Callable[[], None] | None = None,
-    ) -> None:
+    ) -> None:  # fmt: skip
         """The moves in order; after the move labelled k, `at[k]()` runs (a frame, a force reading,
         a bias) with the arm at rest there, after `settle_time`."""
         for w in waypoints:

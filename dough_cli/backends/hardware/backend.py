@@ -30,7 +30,7 @@ from ...perception.features import extract_features
 from ...perception.params import DEFAULT_PARAMS
 from ...perception.table import fit_frame_plane
 from ...types import DepthFrame, RollMotion
-from ..base import check_action
+from ..base import Lifecycle, check_action
 from . import plan as rig_plan
 from .dry_run import DryRunLog
 from .plan import RigPlan
@@ -56,7 +56,7 @@ class RigDevices:
                     pass
 
 
-def connect_rig(cfg: HardwareBackendConfig, *, control: bool = True) -> RigDevices:
+def connect_rig(cfg: HardwareBackendConfig) -> RigDevices:
     """Connect every device of `cfg`, each within its deadline; on the first failure the ones
     already connected are closed and its HardwareError (or ConfigError: a missing SDK) goes on."""
     from .arm import UR5Arm
@@ -64,20 +64,17 @@ def connect_rig(cfg: HardwareBackendConfig, *, control: bool = True) -> RigDevic
     from .force import Axia80
     from .gripper import RobotiqGripper
 
-    opened: list = []
+    devices = RigDevices(arm=None, gripper=None, camera=None)  # filled in as each one connects
     try:
-        arm = UR5Arm(cfg.arm, control=control)
-        opened.append(arm)
-        gripper = RobotiqGripper(cfg.gripper)
-        opened.append(gripper)
-        if control and cfg.gripper.activate:
-            gripper.activate()
-        camera = RealSenseCamera(cfg.camera)
-        opened.append(camera)
-        force = Axia80(cfg.force) if cfg.force is not None else None
-        return RigDevices(arm=arm, gripper=gripper, camera=camera, force=force)
+        devices.arm = UR5Arm(cfg.arm)
+        devices.gripper = RobotiqGripper(cfg.gripper)
+        if cfg.gripper.activate:
+            devices.gripper.activate()
+        devices.camera = RealSenseCamera(cfg.camera)
+        devices.force = Axia80(cfg.force) if cfg.force is not None else None
+        return devices
     except BaseException:
-        RigDevices(*opened, *([None] * (4 - len(opened)))).close()
+        devices.close()
         raise
 
 
@@ -98,23 +95,17 @@ def terminal_operator(cfg: OperatorConfig) -> Callable[[str], None]:
     return ask
 
 
-class HardwareBackend:
+class HardwareBackend(Lifecycle):
     """The rig (or its dry run). Built by `make_backend` for `kind: hardware`; connecting happens
     here, unless `devices` are given (tests give loopback fakes behind the real clients)."""
 
     name = "hardware"
 
     def __init__(
-        self,
-        cfg: HardwareBackendConfig,
-        dough: DoughConfig,
-        bounds: ActionBounds,
-        workspace: WorkspaceConfig,
-        *,
-        devices: RigDevices | None = None,
-        operator: Callable[[str], None] | None = None,
-        note: Callable[[str], None] | None = None,
-    ) -> None:
+        self, cfg: HardwareBackendConfig, dough: DoughConfig, bounds: ActionBounds,
+        workspace: WorkspaceConfig, *, devices: RigDevices | None = None,
+        operator: Callable[[str], None] | None = None, note: Callable[[str], None] | None = None,
+    ) -> None:  # fmt: skip
         self.cfg, self.dough, self.bounds, self.workspace = cfg, dough, bounds, workspace
         table = cfg.gripper.table
         if table[-1][0] < bounds.ell_max - 1e-9:
@@ -138,7 +129,6 @@ class HardwareBackend:
             self._dry_log = DryRunLog(cfg, workspace.table_z, bounds.tip_clearance)
         else:
             self._devices = devices if devices is not None else connect_rig(cfg)
-        self._closed = False
         self._frame: DepthFrame | None = None
         # the dry run's TCP: it starts parked, and every plan leaves it at its last waypoint
         self._dry_pose = np.array([*cfg.arm.park, *rig_plan.tool_rotvec(0.0, cfg.arm.tool_orientation)])
@@ -160,12 +150,12 @@ class HardwareBackend:
         return frame
 
     def observe(self) -> DepthFrame:
-        self._require_reset()
+        self._started(self._frame)
         self._frame = self._sim.observe() if self._sim is not None else self._devices.camera.capture()
         return self._frame
 
     def execute(self, motion: RollMotion) -> DepthFrame:
-        self._require_reset()
+        self._started(self._frame)
         check_action(motion.action, motion.state, self.bounds)
         direction = self._direction(motion)
         plan = rig_plan.roll_plan(motion, direction, self.cfg.arm, self.cfg.gripper, self.workspace.table_z)
@@ -176,12 +166,8 @@ class HardwareBackend:
                     f"workspace {self.workspace.describe()}; re-centre the dough"
                 )
         self._send(plan)
-        if self._sim is not None:
-            frame = self._sim.execute(motion)
-        else:
-            frame = self._capture_after("roll")
-        self._frame = frame
-        return frame
+        self._frame = self._sim.execute(motion) if self._sim is not None else self._capture_after("roll")
+        return self._frame
 
     def close(self) -> None:
         if self._closed:
@@ -194,17 +180,11 @@ class HardwareBackend:
         if self._devices is not None:
             self._devices.close()
 
-    def __enter__(self) -> HardwareBackend:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     # ------------------------------------------------------------------ capabilities
     def palpate(self, x: float, y: float, z_tip: float, ell: float) -> DepthFrame:
         """Press the band straight down at (x, y) to fingertip height z_tip (m, world) and return the
         frame taken while pressed; then up and out of view."""
-        self._require_reset()
+        self._started(self._frame)
         if not self.workspace.contains(x, y):
             raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
         top = self.workspace.table_z + self._perceived(self._frame).state.h
@@ -282,15 +262,11 @@ class HardwareBackend:
         rot = rig_plan.tool_rotvec(0.0, arm_cfg.tool_orientation)
         park = np.asarray(arm_cfg.park, dtype=float)
         here = self._dry_pose if self._sim is not None else self._devices.arm.tcp_pose()
-        steps = []
+        fast = arm_cfg.approach_speed, arm_cfg.approach_acceleration
+        steps = [rig_plan.Waypoint("park", (*park, *rot), *fast)]
         if here[2] < park[2] - 1e-6:  # straight up first, the tool turned as it is: clear of the dough
             lift = tuple(float(v) for v in (here[0], here[1], park[2], *here[3:]))
-            steps.append(
-                rig_plan.Waypoint("lift", lift, arm_cfg.approach_speed, arm_cfg.approach_acceleration)
-            )
-        steps.append(
-            rig_plan.Waypoint("park", (*park, *rot), arm_cfg.approach_speed, arm_cfg.approach_acceleration)
-        )
+            steps.insert(0, rig_plan.Waypoint("lift", lift, *fast))
         plan = RigPlan("park", ell=0.0, gripper_position=-1, direction=0.0, waypoints=tuple(steps))
         self._send(plan)
 
@@ -341,13 +317,3 @@ class HardwareBackend:
                 f"workspace.table_z = {self.workspace.table_z:.4f} m (tolerance {tol * 1e3:.1f} mm); "
                 "recalibrate the camera (dough rig calibrate-camera) or correct table_z"
             )
-
-    # ------------------------------------------------------------------ internals
-    def _check_open(self) -> None:
-        if self._closed:
-            raise OutOfOrderError("the hardware backend is closed; create a new one")
-
-    def _require_reset(self) -> None:
-        self._check_open()
-        if self._frame is None:
-            raise OutOfOrderError("the hardware backend has no dough yet: call reset(seed) first")

@@ -11,7 +11,7 @@ robot's base frame (= world; m).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -76,15 +76,8 @@ def indenter_top(frame: DepthFrame) -> np.ndarray:
     """Shape (3,): the top of the one object on the table, in the camera frame (m): perception's
     highest point, found in the frame taken as if the camera were the world (identity pose), so
     no extrinsics are needed. PerceptionError if nothing stands on the table."""
-    local = DepthFrame(
-        depth=frame.depth,
-        depth_scale=frame.depth_scale,
-        intrinsics=frame.intrinsics,
-        world_from_camera=np.eye(4),
-        timestamp=frame.timestamp,
-    )
     try:
-        return np.asarray(extract_features(local).highest_point, dtype=float)
+        return np.asarray(extract_features(replace(frame, world_from_camera=np.eye(4))).highest_point, float)
     except PerceptionError as exc:
         raise PerceptionError(f"camera calibration: the indenter was not found ({exc})") from None
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import time
-from typing import Protocol
 
 import numpy as np
 
@@ -21,16 +20,6 @@ from ...config.rig_hardware import RealSenseConfig
 from ...errors import HardwareError
 from ...types import CameraIntrinsics, DepthFrame
 from . import sdk
-
-
-class DepthCamera(Protocol):
-    """What the rig needs of a depth camera (this module's RealSenseCamera; tests substitute it)."""
-
-    def capture(self) -> DepthFrame: ...
-
-    def describe(self) -> str: ...
-
-    def close(self) -> None: ...
 
 
 class RealSenseCamera:
@@ -50,8 +39,7 @@ class RealSenseCamera:
                 raise HardwareError(f"{self.where}: no such .bag file; check camera.playback")
             config.enable_device_from_file(str(cfg.playback), repeat_playback=False)
         else:
-            serial = self._find_device(cfg.serial)
-            config.enable_device(serial)
+            config.enable_device(self._find_device(cfg.serial))
         config.enable_stream(rs.stream.depth, cfg.width, cfg.height, rs.format.z16, cfg.fps)
         if cfg.record is not None:
             config.enable_record_to_file(str(cfg.record))
@@ -76,21 +64,13 @@ class RealSenseCamera:
                 self._playback = device.as_playback()
                 self._playback.set_real_time(False)
             self.name = device.get_info(rs.camera_info.name)
-            self.serial = (
-                device.get_info(rs.camera_info.serial_number)
-                if device.supports(rs.camera_info.serial_number)
-                else ""
-            )
+            serial = rs.camera_info.serial_number
+            self.serial = device.get_info(serial) if device.supports(serial) else ""
             self.depth_scale = float(device.first_depth_sensor().get_depth_scale())
             video = profile.get_stream(rs.stream.depth).as_video_stream_profile()
             k = video.get_intrinsics()
             self.intrinsics = CameraIntrinsics(
-                width=int(k.width),
-                height=int(k.height),
-                fx=float(k.fx),
-                fy=float(k.fy),
-                cx=float(k.ppx),
-                cy=float(k.ppy),
+                int(k.width), int(k.height), float(k.fx), float(k.fy), cx=float(k.ppx), cy=float(k.ppy)
             )
             self.distortion = (str(k.model).split(".")[-1], tuple(float(c) for c in k.coeffs))
             for _ in range(cfg.warmup_frames):
@@ -103,9 +83,8 @@ class RealSenseCamera:
         """The serial number of the camera to open, at once (pipeline.start would wait 15 s for a
         device that is not there)."""
         rs = self._rs
-        found = {}
-        for device in rs.context().query_devices():
-            found[device.get_info(rs.camera_info.serial_number)] = device.get_info(rs.camera_info.name)
+        info = rs.camera_info
+        found = {d.get_info(info.serial_number): d.get_info(info.name) for d in rs.context().query_devices()}
         if serial is None and len(found) == 1:
             return next(iter(found))
         if serial is not None and serial in found:
@@ -172,13 +151,7 @@ class RealSenseCamera:
             raise HardwareError(
                 f"{self.where}: frame of {depth.shape[::-1]} pixels, expected {k.width}x{k.height}"
             )
-        return DepthFrame(
-            depth=depth,
-            depth_scale=self.depth_scale,
-            intrinsics=k,
-            world_from_camera=self.cfg.pose(),
-            timestamp=stamp,
-        )
+        return DepthFrame(depth, self.depth_scale, k, world_from_camera=self.cfg.pose(), timestamp=stamp)
 
     def describe(self) -> str:
         k = self.intrinsics

@@ -11,13 +11,14 @@ The offline checks (the park position inside the envelope and reachable) need no
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,11 +52,8 @@ def _arm(cfg: HardwareBackendConfig, receive_factory) -> str:
     from .rtde_probe import RUNNING, SAFE_MODES, SAFETY_MODES
 
     factory = receive_factory or (lambda c: build_receive(c, slack=ARM_SLACK))
-    arm = UR5Arm(cfg.arm, control=False, receive_factory=factory)
-    try:
+    with UR5Arm(cfg.arm, control=False, receive_factory=factory) as arm:
         state = arm.state()
-    finally:
-        arm.close()
     problems = []
     if state.emergency_stop or state.safety_mode in EMERGENCY_MODES:
         problems.append("in an emergency stop: release the button, then clear the stop on the pendant")
@@ -80,33 +78,23 @@ def _arm(cfg: HardwareBackendConfig, receive_factory) -> str:
 def _gripper(cfg: HardwareBackendConfig) -> str:
     from .gripper import RobotiqGripper
 
-    gripper = RobotiqGripper(cfg.gripper)
-    try:
+    with contextlib.closing(RobotiqGripper(cfg.gripper)) as gripper:
         return gripper.status().describe()
-    finally:
-        gripper.close()
 
 
 def _camera(cfg: HardwareBackendConfig) -> str:
     from .camera import RealSenseCamera
 
-    camera = RealSenseCamera(cfg.camera)
-    try:
-        frame = camera.capture()
-        valid = float((frame.depth > 0).mean())
+    with contextlib.closing(RealSenseCamera(cfg.camera)) as camera:
+        valid = float((camera.capture().depth > 0).mean())
         return f"{camera.describe()}; {valid:.0%} of the pixels have depth"
-    finally:
-        camera.close()
 
 
 def _force(cfg: HardwareBackendConfig) -> str:
     from .force import Axia80
 
-    sensor = Axia80(cfg.force)
-    try:
+    with contextlib.closing(Axia80(cfg.force)) as sensor:
         return sensor.describe()
-    finally:
-        sensor.close()
 
 
 def _offline(cfg: HardwareBackendConfig) -> str:
@@ -120,11 +108,8 @@ def _offline(cfg: HardwareBackendConfig) -> str:
             f"the UR5 cannot reach the park position {tuple(cfg.arm.park)} with the configured TCP"
         )
     top = cfg.force.indenter_top if cfg.force is not None else None
-    note = (
-        ""
-        if top is None or cfg.envelope.contains(top)
-        else f"; the indenter top {top} is OUTSIDE the envelope"
-    )
+    outside = top is not None and not cfg.envelope.contains(top)
+    note = f"; the indenter top {top} is OUTSIDE the envelope" if outside else ""
     return f"park position inside the envelope and reachable; envelope {cfg.envelope.describe()}{note}"
 
 
@@ -137,13 +122,11 @@ def check_rig(cfg: HardwareBackendConfig, *, receive_factory: Callable | None = 
     # The arm in a child process: ur-rtde's constructor holds the GIL while it connects, so a
     # controller that answers the probe and then goes silent would stall every thread here. The
     # child is forked before this process starts a thread of its own, and runs only the arm.
-    jobs: list[tuple[str, _Job]] = [
-        ("arm", _InChild(f"arm {cfg.arm.host}", lambda: _arm(cfg, receive_factory)))
+    jobs: list[tuple[str, _InChild | _InThread]] = [
+        ("arm", _InChild(f"arm {cfg.arm.host}", lambda: _arm(cfg, receive_factory))),
+        ("gripper", _InThread(f"gripper {cfg.gripper.host}:{cfg.gripper.port}", lambda: _gripper(cfg))),
+        ("camera", _InThread("camera", lambda: _camera(cfg))),
     ]
-    jobs.append(
-        ("gripper", _InThread(f"gripper {cfg.gripper.host}:{cfg.gripper.port}", lambda: _gripper(cfg)))
-    )
-    jobs.append(("camera", _InThread("camera", lambda: _camera(cfg))))
     if cfg.force is not None:
         jobs.append(("force", _InThread(f"force sensor {cfg.force.host}", lambda: _force(cfg))))
     reports = [job.report(device, t0 + limits[device], limits[device]) for device, job in jobs]
@@ -176,12 +159,7 @@ def _late(where: str, seconds: float) -> str:
     )
 
 
-class _Job:
-    def report(self, device: str, until: float, seconds: float) -> DeviceReport:
-        raise NotImplementedError
-
-
-class _InThread(_Job):
+class _InThread:
     """A check in a daemon thread, given up at its deadline."""
 
     def __init__(self, where: str, run: Callable[[], str]) -> None:
@@ -201,11 +179,10 @@ class _InThread(_Job):
             return DeviceReport(device, False, _late(self.where, seconds), HardwareError.exit_code)
         if "error" in self.box:
             raise self.box["error"]  # a bug, with its traceback
-        found: DeviceReport = self.box["report"]
-        return DeviceReport(device, found.ok, found.text, found.exit_code)
+        return replace(self.box["report"], device=device)
 
 
-class _InChild(_Job):
+class _InChild:
     """A check in a forked child process, killed at its deadline. The child's stdout and stderr go
     to a file: the watchdog's `error:` line (a constructor that never returned) is read from it."""
 
@@ -231,8 +208,7 @@ class _InChild(_Job):
             self.process.join(5)
             self.answer.close()
         if got is not None:
-            ok, text, code = got
-            return DeviceReport(device, ok, text, code)
+            return replace(got, device=device)
         self.output.seek(0)
         said = [line[len("error: ") :] for line in self.output.read().decode("utf-8", "replace").splitlines()
                 if line.startswith("error: ")]  # fmt: skip
@@ -244,9 +220,8 @@ def _child(run: Callable[[], str], sender, output: int) -> None:
     os.dup2(output, 1)
     os.dup2(output, 2)
     try:
-        found = _outcome("", run)
-        sender.send((found.ok, found.text, found.exit_code))
+        sender.send(_outcome("", run))
     except Exception as exc:  # noqa: BLE001 - a bug: its line is all the parent gets
-        sender.send((False, f"{type(exc).__name__}: {exc}", 1))
+        sender.send(DeviceReport("", False, f"{type(exc).__name__}: {exc}", 1))
     finally:
         sender.close()

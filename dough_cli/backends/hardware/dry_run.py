@@ -16,12 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel
 
-from ...config.backend import (
-    BackendConfig,
-    HardwareBackendConfig,
-    ReplayBackendConfig,
-    SimBackendConfig,
-)
+from ...config.backend import BackendConfig, HardwareBackendConfig, ReplayBackendConfig, SimBackendConfig
 from ...config.base import parse_override
 from ...config.project import load_named
 from ...errors import ConfigError

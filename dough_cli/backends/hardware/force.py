@@ -26,18 +26,13 @@ class Axia80:
     cannot start, sends no sample within `cfg.timeout`, or faults."""
 
     def __init__(self, cfg: ForceSensorConfig) -> None:
-        netft = sdk.netft()
+        self._netft = netft = sdk.netft()
         self.cfg = cfg
         self.where = f"force sensor {cfg.host}:{cfg.rdt_port}"
-        self._netft = netft
         calibration = None
         if cfg.counts_per_force is not None:
-            calibration = netft.Calibration(
-                cfg.counts_per_force,
-                cfg.counts_per_torque,
-                netft.ForceUnit.NEWTON,
-                netft.TorqueUnit.NEWTON_METER,
-            )
+            units = netft.ForceUnit.NEWTON, netft.TorqueUnit.NEWTON_METER
+            calibration = netft.Calibration(cfg.counts_per_force, cfg.counts_per_torque, *units)
         config = netft.Config(
             sensor_host=cfg.host,
             rdt_port=cfg.rdt_port,
@@ -58,7 +53,7 @@ class Axia80:
             ) from None
         if not self._client.wait_for_first_sample(cfg.timeout):
             health = self._client.health()
-            self._stop()
+            self.close()
             raise HardwareError(
                 f"{self.where}: no sample within {cfg.timeout:g} s ({health.state.value}"
                 f"{': ' + health.last_error if health.last_error else ''}); check its power and address, "
@@ -132,11 +127,8 @@ class Axia80:
             f"T ({w[3]:+.3f}, {w[4]:+.3f}, {w[5]:+.3f}) N m"
         )
 
-    def _stop(self) -> None:
+    def close(self) -> None:
         try:
             self._client.stop()
         except Exception:  # noqa: BLE001 - closing: nothing left to report to
             pass
-
-    def close(self) -> None:
-        self._stop()

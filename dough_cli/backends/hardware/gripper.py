@@ -90,12 +90,10 @@ class RobotiqGripper:
         """Append what arrives to the buffer. With `quiet`, False when nothing more came for that
         long or the exchange's deadline passed; without, HardwareError past the deadline."""
         left = deadline - time.monotonic()
-        if left <= 0:
-            if quiet is not None:
-                return False
-            raise self._silent(asked)
-        self._sock.settimeout(left if quiet is None else min(left, quiet))
         try:
+            if left <= 0:
+                raise TimeoutError  # past the deadline: the same as a recv that timed out
+            self._sock.settimeout(left if quiet is None else min(left, quiet))
             chunk = self._sock.recv(256)
         except TimeoutError:
             if quiet is not None:

@@ -121,8 +121,7 @@ def gripper_position(ell: float, table: tuple[tuple[float, int], ...]) -> int:
     """The gripper position (0-255) that stretches the band to `ell` (m), interpolated piecewise
     linearly in the calibration `table` of (ell m, position) pairs (ell increasing). SafetyError
     for an ell outside the table: nothing is extrapolated."""
-    ells = np.array([e for e, _ in table], dtype=float)
-    positions = np.array([p for _, p in table], dtype=float)
+    ells, positions = np.array(table, dtype=float).T
     if not ells[0] - 1e-9 <= ell <= ells[-1] + 1e-9:
         raise SafetyError(
             f"band length ell = {ell * 1e3:.1f} mm is outside the gripper table "
@@ -139,8 +138,7 @@ def gripper_command(position: int, gripper: GripperConfig) -> str:
 def gripper_ell(position: float, table: tuple[tuple[float, int], ...]) -> float:
     """The band length (m) at gripper `position`, the inverse of `gripper_position` (clipped to
     the table)."""
-    ells = np.array([e for e, _ in table], dtype=float)
-    positions = np.array([p for _, p in table], dtype=float)
+    ells, positions = np.array(table, dtype=float).T
     order = np.argsort(positions)
     return float(np.interp(position, positions[order], ells[order]))
 
@@ -174,11 +172,7 @@ def _pose(point, rotvec) -> tuple[float, float, float, float, float, float]:
 
 
 def roll_plan(
-    motion: RollMotion,
-    direction: float,
-    arm: ArmConfig,
-    gripper: GripperConfig,
-    table_z: float,
+    motion: RollMotion, direction: float, arm: ArmConfig, gripper: GripperConfig, table_z: float
 ) -> RigPlan:
     """The paper's roll of `motion` across `direction` (rad), as moveL waypoints (see the module
     docstring); `table_z` (m) places the dough's top at table_z + h."""
@@ -207,26 +201,25 @@ def roll_plan(
         *([("clear", above, fast)] if in_air else []),
         ("park", np.asarray(arm.park, float), fast),
     ]
+    return _plan("roll", motion.action.ell, gripper, direction, rot, steps)
+
+
+def _plan(kind: str, ell: float, gripper: GripperConfig, direction: float, rot, steps: list) -> RigPlan:
+    """The step `kind` for band length `ell`: a move to each (label, point, (speed, acceleration))
+    of `steps`, the tool turned to `rot`."""
     return RigPlan(
-        kind="roll",
-        ell=motion.action.ell,
-        gripper_position=gripper_position(motion.action.ell, gripper.table),
+        kind=kind,
+        ell=ell,
+        gripper_position=gripper_position(ell, gripper.table),
         direction=direction,
         waypoints=tuple(Waypoint(label, _pose(p, rot), v, a) for label, p, (v, a) in steps),
     )
 
 
 def press_plan(
-    kind: str,
-    x: float,
-    y: float,
-    z_tip: float,
-    z_above: float,
-    ell: float,
-    arm: ArmConfig,
-    gripper: GripperConfig,
-    park: bool,
-) -> RigPlan:
+    kind: str, x: float, y: float, z_tip: float, z_above: float, ell: float, arm: ArmConfig,
+    gripper: GripperConfig, park: bool,
+) -> RigPlan:  # fmt: skip
     """Straight down at (x, y) from `z_above` to fingertip height `z_tip` and back up (m), the
     fingers along world x; then to the park position if `park`. The "down" waypoint is where the
     frame (palpation) or the force (indenter) is read."""
@@ -235,22 +228,11 @@ def press_plan(
     steps = [("above", (x, y, z_above), fast), ("down", (x, y, z_tip), slow), ("up", (x, y, z_above), slow)]
     if park:
         steps.append(("park", tuple(arm.park), fast))
-    return RigPlan(
-        kind=kind,
-        ell=ell,
-        gripper_position=gripper_position(ell, gripper.table),
-        direction=0.0,
-        waypoints=tuple(Waypoint(label, _pose(p, rot), v, a) for label, p, (v, a) in steps),
-    )
+    return _plan(kind, ell, gripper, 0.0, rot, steps)
 
 
 def check_path(
-    start,
-    plan: RigPlan,
-    envelope: EnvelopeConfig,
-    table_z: float,
-    tip_clearance: float,
-    tcp_offset,
+    start, plan: RigPlan, envelope: EnvelopeConfig, table_z: float, tip_clearance: float, tcp_offset
 ) -> None:
     """SafetyError, naming the waypoint and the rule, unless every move of `plan` from the TCP
     pose `start` (6,) stays inside `envelope`, keeps the fingertips `tip_clearance` (m) above the

@@ -43,15 +43,10 @@ SAFE_MODES = (1, 2)  # normal, reduced
 
 # The variables the probe (and the arm's receive interface) reads, with their RTDE types.
 VARIABLES = {
-    "timestamp": "DOUBLE",
-    "actual_TCP_pose": "VECTOR6D",
-    "actual_q": "VECTOR6D",
-    "robot_mode": "INT32",
-    "safety_mode": "INT32",
-    "runtime_state": "UINT32",
-    "robot_status_bits": "UINT32",
+    "timestamp": "DOUBLE", "actual_TCP_pose": "VECTOR6D", "actual_q": "VECTOR6D", "robot_mode": "INT32",
+    "safety_mode": "INT32", "runtime_state": "UINT32", "robot_status_bits": "UINT32",
     "safety_status_bits": "UINT32",
-}
+}  # fmt: skip
 FORMATS = {
     "BOOL": "?", "UINT8": "B", "UINT32": "I", "UINT64": "Q", "INT32": "i", "DOUBLE": "d",
     "VECTOR3D": "3d", "VECTOR6D": "6d", "VECTOR6INT32": "6i", "VECTOR6UINT32": "6I",
@@ -173,8 +168,7 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0, device: 
     """One RTDE data package of VARIABLES from the controller at `host`, every exchange within
     `timeout` (s) in all. HardwareError naming `device` (default "arm HOST") otherwise."""
     device = device or f"arm {host}"
-    link = _Link(host, RTDE_PORT, timeout, device, "RTDE handshake")
-    try:
+    with contextlib.closing(_Link(host, RTDE_PORT, timeout, device, "RTDE handshake")) as link:
         link.send(_package("V", struct.pack(">H", 2)))
         if not struct.unpack(">B", _expect(link, "V")[:1])[0]:
             raise HardwareError(f"{device}: the controller refused RTDE protocol version 2; update PolyScope")
@@ -208,21 +202,16 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0, device: 
         with contextlib.suppress(HardwareError):
             link.send(_package("P"))
         return ControllerState(version=version, values=values)  # type: ignore[arg-type]
-    finally:
-        link.close()
 
 
 def dashboard_hello(host: str, timeout: float, device: str = "") -> str:
     """The dashboard server's answer to `PolyscopeVersion` (port 29999), within `timeout` (s)."""
     device = device or f"arm {host}"
-    link = _Link(host, DASHBOARD_PORT, timeout, device, "dashboard greeting")
-    try:
+    with contextlib.closing(_Link(host, DASHBOARD_PORT, timeout, device, "dashboard greeting")) as link:
         link.line()  # "Connected: Universal Robots Dashboard Server"
         link.what = "dashboard's PolyscopeVersion"
         link.send(b"PolyscopeVersion\n")
         return link.line()
-    finally:
-        link.close()
 
 
 _WATCHDOG = """\

@@ -28,27 +28,25 @@ def _missing(device: str, package: str, exc: BaseException) -> ConfigError:
     )
 
 
+def _module(name: str, device: str, package: str) -> ModuleType:
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        raise _missing(device, package, exc) from None
+
+
 def rtde() -> tuple[ModuleType, ModuleType]:
     """(rtde_control, rtde_receive) of ur-rtde 1.6.5."""
-    try:
-        return importlib.import_module("rtde_control"), importlib.import_module("rtde_receive")
-    except ImportError as exc:
-        raise _missing("arm", "ur-rtde", exc) from None
+    return _module("rtde_control", "arm", "ur-rtde"), _module("rtde_receive", "arm", "ur-rtde")
 
 
 def rtde_receive() -> ModuleType:
-    try:
-        return importlib.import_module("rtde_receive")
-    except ImportError as exc:
-        raise _missing("arm", "ur-rtde", exc) from None
+    return _module("rtde_receive", "arm", "ur-rtde")
 
 
 def netft() -> ModuleType:
     """pynetft 2.1.3 (ATI Net F/T RDT)."""
-    try:
-        return importlib.import_module("pynetft")
-    except ImportError as exc:
-        raise _missing("force sensor", "pynetft", exc) from None
+    return _module("pynetft", "force sensor", "pynetft")
 
 
 def realsense() -> ModuleType:

@@ -7,10 +7,10 @@ import math
 import numpy as np
 
 from ...config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig
-from ...errors import ActionError, OutOfOrderError, SafetyError
+from ...errors import ActionError, SafetyError
 from ...geometry import min_area_rectangle
 from ...types import DepthFrame, DoughState, RollMotion
-from ..base import check_action
+from ..base import Lifecycle, check_action
 from .indenter import ForceSensor, indenter_force
 from .physics import DoughLog
 from .render import DepthRenderer, HeightField
@@ -20,7 +20,7 @@ from .render import DepthRenderer, HeightField
 AXIS_YAW = math.pi / 2
 
 
-class SimBackend:
+class SimBackend(Lifecycle):
     """Embedded dough world. `reset(seed)` places a fresh hand-rolled ball; every roll goes through
     the same checks a real rig applies, then the physics, then the camera."""
 
@@ -32,7 +32,6 @@ class SimBackend:
         self.cfg, self.dough, self.bounds, self.workspace = cfg, dough, bounds, workspace
         self._renderer: DepthRenderer | None = None
         self._log: DoughLog | None = None
-        self._closed = False
         self.clock = 0.0
         self._sensor: ForceSensor | None = None
 
@@ -52,11 +51,11 @@ class SimBackend:
         return self.observe()
 
     def observe(self) -> DepthFrame:
-        self._require_log()
+        self._started(self._log)
         return self._render().render(self.heightfield(), self._camera_rng, timestamp=self.clock)
 
     def execute(self, motion: RollMotion) -> DepthFrame:
-        log = self._require_log()
+        log = self._started(self._log)
         check_action(motion.action, motion.state, self.bounds)
         self._check_envelope(motion)
         var, act = self.cfg.variation, motion.action
@@ -87,7 +86,7 @@ class SimBackend:
     def palpate(self, x: float, y: float, z_tip: float, ell: float) -> DepthFrame:
         """Press the band straight down at (x, y) to fingertip height z_tip (m, world) and return the
         camera frame while it is pressed; on release the plastic part of the dent stays."""
-        log = self._require_log()
+        log = self._started(self._log)
         ws = self.workspace
         if not ws.contains(x, y):
             raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
@@ -119,14 +118,8 @@ class SimBackend:
         return HeightField(z=z, x0=field.x0, y0=field.y0, res=field.res)
 
     def close(self) -> None:
-        self._closed = True
+        super().close()
         self._log = None
-
-    def __enter__(self) -> SimBackend:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ sim only (tests, reports)
     def ground_truth(self, min_height: float = 0.0) -> DoughState:
@@ -134,7 +127,7 @@ class SimBackend:
         l, w the minimum-area rectangle of the dough's footprint where it stands more than
         `min_height` (m) above the table, h and (x_h, y_h) its highest point (the crest of the highest
         slice; on a uniform log any point of the ridge is as high). Never for planning."""
-        log = self._require_log()
+        log = self._started(self._log)
         field = self.heightfield()
         gx, gy = field.cell_centres()
         mask = field.z > min_height
@@ -145,12 +138,9 @@ class SimBackend:
         x, y = self._to_world(float(log.s_centers()[top]), float(crest[top]))
         return DoughState(float(length), float(width), float(height.max()), x, y)
 
-    def volume(self) -> float:
-        return self._require_log().volume()
-
     def heightfield(self) -> HeightField:
         """The dough's upper surface on a world-aligned grid (heights above the table, m)."""
-        log = self._require_log()
+        log = self._started(self._log)
         res = self.cfg.numerics.heightmap_resolution
         prof, t_max = log.top_profiles(res)
         edges = log.s_edges()
@@ -187,16 +177,6 @@ class SimBackend:
         if self._renderer is None:
             self._renderer = DepthRenderer(self.cfg.camera, self.workspace.table_z)
         return self._renderer
-
-    def _check_open(self) -> None:
-        if self._closed:
-            raise OutOfOrderError("the sim backend is closed; create a new one")
-
-    def _require_log(self) -> DoughLog:
-        self._check_open()
-        if self._log is None:
-            raise OutOfOrderError("the sim backend has no dough yet: call reset(seed) first")
-        return self._log
 
     def _check_envelope(self, motion: RollMotion) -> None:
         ws = self.workspace

@@ -102,21 +102,10 @@ def solve_contact(
     indent, chord, squeezed, pressure, cut, allow, plastic = map(from_kernel, arrays)
     next_radius = membrane_radius(tension, band.width, mean_p, cap) or radius
     return Contact(
-        force=force,
-        apex=apex,
-        band_theta=theta,
-        tension=tension,
-        next_radius=next_radius,
-        plastic=plastic,
-        allow_top=allow,
-        cut_bottom=cut,
-        chord=chord,
-        thickness=squeezed,
-        pressure=pressure,
-        indent=indent,
-        length=length,
-        settled=abs(next_radius - radius) <= 0.01 * radius,
-    )
+        force=force, apex=apex, band_theta=theta, tension=tension, next_radius=next_radius,
+        plastic=plastic, allow_top=allow, cut_bottom=cut, chord=chord, thickness=squeezed,
+        pressure=pressure, indent=indent, length=length, settled=abs(next_radius - radius) <= 0.01 * radius,
+    )  # fmt: skip
 
 
 @jit

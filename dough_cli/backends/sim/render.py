@@ -65,12 +65,9 @@ class HeightField:
 
     @classmethod
     def from_function(
-        cls,
-        height: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        x_range: tuple[float, float],
-        y_range: tuple[float, float],
-        res: float,
-    ) -> HeightField:
+        cls, height: Callable[[np.ndarray, np.ndarray], np.ndarray], x_range: tuple[float, float],
+        y_range: tuple[float, float], res: float,
+    ) -> HeightField:  # fmt: skip
         """Sample `height(x, y)` (world m -> m above the table; NaN or negative = no dough) at the
         cell centres of a grid covering `x_range` x `y_range`."""
         xs = np.arange(x_range[0], x_range[1] + 0.5 * res, res)
@@ -146,11 +143,7 @@ class DepthRenderer:
         if n_drop:
             raw.flat[rng.integers(0, raw.size, size=n_drop)] = 0
         return DepthFrame(
-            depth=raw,
-            depth_scale=float(cam.depth_scale),
-            intrinsics=self.intrinsics,
-            world_from_camera=self.world_from_camera.copy(),
-            timestamp=float(timestamp),
+            raw, float(cam.depth_scale), self.intrinsics, self.world_from_camera.copy(), float(timestamp)
         )
 
     def _cast(self, field: HeightField) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -229,14 +222,8 @@ class DepthRenderer:
         shape = (v1.max() - cv + 1, u1.max() - cu + 1)
         # +1 at each rectangle's top-left and bottom-right, -1 at the other two corners; the 2-D
         # running sum is then the number of rectangles covering each pixel.
-        corner_idx = np.concatenate(
-            [
-                (v0 - cv) * shape[1] + (u0 - cu),
-                (v1 - cv) * shape[1] + (u1 - cu),
-                (v0 - cv) * shape[1] + (u1 - cu),
-                (v1 - cv) * shape[1] + (u0 - cu),
-            ]
-        )
+        rectangle_corners = ((v0, u0), (v1, u1), (v0, u1), (v1, u0))
+        corner_idx = np.concatenate([(v - cv) * shape[1] + (u - cu) for v, u in rectangle_corners])
         sign = np.repeat(np.array([1.0, 1.0, -1.0, -1.0]), u0.size)
         marks = np.bincount(corner_idx, weights=sign, minlength=shape[0] * shape[1]).reshape(shape)
         covered = np.cumsum(np.cumsum(marks, axis=0), axis=1)[:-1, :-1] > 0.5
@@ -288,11 +275,7 @@ def _quads(z: np.ndarray) -> np.ndarray:
     ny, nx = z.shape
     padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)
     padded[:ny, :nx] = z
-    quads = np.empty((ny, nx, 4), dtype=np.float32)
-    quads[:, :, 0] = padded[:-1, :-1]
-    quads[:, :, 1] = padded[:-1, 1:]
-    quads[:, :, 2] = padded[1:, :-1]
-    quads[:, :, 3] = padded[1:, 1:]
+    quads = np.stack([padded[:-1, :-1], padded[:-1, 1:], padded[1:, :-1], padded[1:, 1:]], axis=-1)
     return quads.view(np.complex128).reshape(-1)
 
 
@@ -353,21 +336,8 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
         k = k_hit[found]
         t_up = t_in[found] + dt[found] * np.maximum(k - 1, 0)
         t_down = t_in[found] + dt[found] * k
-        th = _regula_falsi(
-            z.ravel(),
-            nx,
-            ny,
-            t_up,
-            t_down,
-            np.where(k > 0, f_lo[found], 0.0),
-            f_hi[found],
-            gx0,
-            gy0,
-            gh0,
-            sx[found],
-            sy[found],
-            dz[found],
-        )
+        bracket = (t_up, t_down, np.where(k > 0, f_lo[found], 0.0), f_hi[found])
+        th = _regula_falsi(z.ravel(), nx, ny, *bracket, gx0, gy0, gh0, sx[found], sy[found], dz[found])
         t_hit[found] = th
         gx, gy = gx0 + th * sx[found], gy0 + th * sy[found]
         _, slope[found] = _bilinear(z.ravel(), nx, ny, gx, gy, with_slope=True)

@@ -1,0 +1,84 @@
+"""The paper's own numbers (`configs/paper.yaml`): what identification aims at and what the report
+compares with. Each group keeps the sentence it is read from, so a reader can check every number
+against the paper's text."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from .base import Frozen, load_config
+
+PAPER_FILE = "paper.yaml"
+
+
+class PalpatedDough(Frozen):
+    water_g: float = Field(gt=0)
+    stiffness_n_per_mm: float = Field(gt=0)
+
+
+class Palpation(Frozen):
+    sentence: str
+    dough_mass_g: float = Field(gt=0)
+    doughs: dict[str, PalpatedDough]
+    too_sticky_water_g: float = Field(gt=0)
+    indenter_diameter_mm: float = Field(gt=0)
+
+
+class ExploredDough(Frozen):
+    initialisations: int = Field(ge=1)
+    rolls_per_init: int = Field(ge=1)
+
+
+class Exploration(Frozen):
+    sentence: str
+    doughs: dict[str, ExploredDough]
+    sparse_sentence: str
+    slower_sentence: str
+
+
+class Workspace(Frozen):
+    sentence: str
+    side_in: float = Field(gt=0)
+
+
+class CemSettings(Frozen):
+    samples: int = Field(ge=1)
+    iterations: int = Field(ge=1)
+    smoothing: float = Field(ge=0, le=1)
+
+
+class Experiment(Frozen):
+    sentence: str
+    goals_in: list[float] | dict[str, float]
+    trials: int = Field(ge=1)
+    dough: str | None = None
+    horizon: int | None = Field(None, ge=1)
+    refit_every: int | None = Field(None, ge=1)
+    cem: CemSettings | None = None
+    on_policy_weight: float | None = Field(None, gt=0)
+
+
+class Claim(Frozen):
+    """One comparison the paper states: `percent` fewer steps (with its +/- where the paper gives
+    one), or, for `every_goal`, that the first condition took fewer steps at every goal."""
+
+    sentence: str
+    percent: float | None = None
+    plus_minus: float | None = Field(None, ge=0)
+    every_goal: bool = False
+
+
+class Paper(Frozen):
+    palpation: Palpation
+    exploration: Exploration
+    workspace: Workspace
+    experiments: dict[str, Experiment]
+    claims: dict[str, Claim]
+    fig4_trends: dict[str, str]
+
+
+def load_paper(configs_dir: Path | str) -> Paper:
+    """`<configs_dir>/paper.yaml`, checked (ConfigError naming the file and field otherwise)."""
+    return load_config(Paper, Path(configs_dir) / PAPER_FILE)
