@@ -69,45 +69,69 @@ bench: install
 test-nojit: install
 	$(BIN)/python -m pytest tests/test_sim_nojit.py
 
-# Every table and figure of the paper, from nothing: the generated data and results are removed and
-# made again (collect, train, calibrate, every experiment, REPORT.md). EXECUTOR=serial JOBS=1 runs
-# everything in one process at a time, to compare.
+# Every table and figure of the paper, from nothing: what this target makes (FIGURE_OUTPUTS) is removed
+# and made again (collect, train, calibrate, every experiment, REPORT.md); nothing else under data/ and
+# results/ is touched (the models and spread results of `make models` and `make spread`, a user's own
+# sessions and rolls). DATA and RESULTS move it elsewhere (`make check` does). EXECUTOR=serial JOBS=1
+# runs everything in one process at a time, to compare.
 # The steps below `figures` form a graph, run JOBS at a time: the stiffnesses are palpated while the
 # two doughs are collected. Then one `dough compare` runs the trials of all three experiments in one
 # pool of processes (one per core, longest trials first), so no core idles between experiments and
-# none is shared by two pools. The palpations share data/calibration/stiffness.json, so they run one
+# none is shared by two pools. The palpations share DATA/calibration/stiffness.json, so they run one
 # after another.
 EXECUTOR ?= process
 JOBS ?= 3
+DATA ?= data
+RESULTS ?= results
 DOUGH := $(BIN)/dough
-# Each step's wall and CPU time goes to results/timings.csv (scripts/timed.py), the one place the
+# Each step's wall and CPU time goes to RESULTS/timings.csv (scripts/timed.py), the one place the
 # timings of the last run are kept.
-TIMED = $(BIN)/python scripts/timed.py $(subst fig-,,$@) --
+TIMED = TIMINGS_FILE=$(RESULTS)/timings.csv $(BIN)/python scripts/timed.py $(subst fig-,,$@) --
 EXPERIMENTS := fig2_planners fig3a_fixed_vs_iterative fig3b_stiffness_init fig4_actions
 FIGURE_STEPS := fig-collect-A fig-collect-C fig-train-A fig-train-C fig-force fig-palpate \
 	fig-trials fig-report
-.PHONY: $(FIGURE_STEPS)
+FIGURE_OUTPUTS := $(DATA)/sim/A/A-paper $(DATA)/sim/C/C-paper $(DATA)/calibration \
+	$(foreach d,A C,$(DATA)/models/$(d).json $(DATA)/models/$(d).report.json) \
+	$(foreach e,$(EXPERIMENTS) fig5_force table1_stiffness,$(RESULTS)/$(e)) \
+	$(RESULTS)/REPORT.md $(RESULTS)/timings.csv
+.PHONY: $(FIGURE_STEPS) check
 
 figures: install
-	rm -rf data/sim data/models data/calibration results
-	$(BIN)/python scripts/timed.py all -- $(MAKE) --no-print-directory -j$(JOBS) --output-sync=line fig-report
+	rm -rf $(FIGURE_OUTPUTS)
+	mkdir -p $(RESULTS)
+	TIMINGS_FILE=$(RESULTS)/timings.csv $(BIN)/python scripts/timed.py all -- \
+		$(MAKE) --no-print-directory -j$(JOBS) --output-sync=line fig-report
 
 fig-collect-A:
-	$(TIMED) $(DOUGH) collect --dough A --session A-paper
+	$(TIMED) $(DOUGH) collect --dough A --session A-paper --data $(DATA)
 fig-collect-C:
-	$(TIMED) $(DOUGH) collect --dough C --session C-paper
+	$(TIMED) $(DOUGH) collect --dough C --session C-paper --data $(DATA)
 fig-train-A: fig-collect-A
-	$(TIMED) $(DOUGH) train --dough A
+	$(TIMED) $(DOUGH) train --dough A --data $(DATA) --force
 fig-train-C: fig-collect-C
-	$(TIMED) $(DOUGH) train --dough C
+	$(TIMED) $(DOUGH) train --dough C --data $(DATA) --force
 fig-force:
-	$(TIMED) $(DOUGH) calibrate-stiffness --force-model
+	$(TIMED) $(DOUGH) calibrate-stiffness --force-model --data $(DATA)
 fig-palpate: fig-force
-	$(TIMED) $(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A
+	$(TIMED) $(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A --data $(DATA)
 fig-trials: fig-palpate fig-train-A fig-train-C
-	$(TIMED) $(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR)
+	$(TIMED) $(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR) --data $(DATA) --results $(RESULTS)
 fig-report: fig-trials
-	$(TIMED) $(DOUGH) report
+	$(TIMED) $(DOUGH) report --data $(DATA) --results $(RESULTS)
+
+# `make figures` again into build/check, compared file by file with the committed data/ and results/
+# (scripts/check_outputs.py): one line per file that differs, ignoring the wall-clock columns and the
+# manifests' provenance (commit, time, host, platform, Python, command line). The committed results of
+# `make models` and `make spread` are copied in first, as the report reads them.
+CHECK := build/check
+check: install
+	rm -rf $(CHECK)
+	mkdir -p $(CHECK)/data/models $(CHECK)/results
+	cp -R results/models results/learning_curve results/spread $(CHECK)/results/
+	cp $(filter-out data/models/A.json data/models/A.report.json data/models/C.json \
+		data/models/C.report.json,$(wildcard data/models/*.json)) $(CHECK)/data/models/
+	$(MAKE) --no-print-directory figures DATA=$(CHECK)/data RESULTS=$(CHECK)/results
+	$(BIN)/python scripts/check_outputs.py --made $(CHECK) --committed .
 
 # Beyond the paper, after `make figures` (it needs the collected sessions and A.json,
 # C.json): the model zoo of both doughs (poly3, GP, MLP, bootstrap ensemble; poly2 is A.json, C.json),
@@ -116,8 +140,8 @@ ZOO := poly3 gp mlp ensemble
 ROWS := 50 100 200 400
 models: install
 	for d in A C; do \
-		for m in $(ZOO); do $(DOUGH) train --dough $$d --model $$m || exit 1; done; \
-		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n || exit 1; done; \
+		for m in $(ZOO); do $(DOUGH) train --dough $$d --model $$m --force || exit 1; done; \
+		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n --force || exit 1; done; \
 	done
 	$(DOUGH) compare models learning_curve --executor $(EXECUTOR)
 	$(DOUGH) report

@@ -40,11 +40,13 @@ def _git(*args: str) -> str | None:
 
 def git_state() -> tuple[str, bool | str]:
     """(commit, dirty) of the checkout the package runs from; ("unknown", "unknown") outside git.
-    Only tracked files count as dirty: freshly collected data under data/ does not."""
+    Dirty describes the source that makes a result: a tracked file changed outside data/ and
+    results/, which runs rewrite themselves (their inputs are traced by their hashes instead)."""
     commit = _git("rev-parse", "HEAD")
     if not commit:
         return UNKNOWN, UNKNOWN
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", ":(top,exclude)data",
+                  ":(top,exclude)results")  # fmt: skip
     return commit, (UNKNOWN if status is None else bool(status))
 
 

@@ -250,17 +250,23 @@ def train(
     manifest: dict | None = None,
     model: str | None = None,
     max_rows: int | None = None,
+    force: bool = False,
 ) -> TrainReport:
     """Fit on every session of `dough` (the first `max_rows` transitions with it), validate, save
     the model JSON and a report beside it. `model`: a zoo name (dough_cli.models); None is the
     paper's polynomial of `degree`, saved and reported without the zoo's fields. DataError before
     any fitting when the model or its report would have to replace a folder, and before writing
     anything when the fitted model falls outside the physical range a model file must keep
-    (`PolynomialDynamics.save`)."""
+    (`PolynomialDynamics.save`). An existing model file is replaced only with `force`."""
     path = default_model_path(data_root, dough, model, max_rows) if model_path is None else Path(model_path)
     for target in (path, path.with_suffix(".report.json")):
         if target.is_dir():
             raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
+    if path.exists() and not force:
+        raise DataError(
+            f"{path}: a model is already there (with {path.with_suffix('.report.json').name}); pass --force "
+            "to replace both, or --output another file"
+        )
     data = load_training_set(data_root, dough)
     if max_rows is not None:
         data = first_rows(data, max_rows)

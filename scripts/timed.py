@@ -1,4 +1,5 @@
-"""Run one step of `make figures` and append how long it took to results/timings.csv.
+"""Run one step of `make figures` and append how long it took to results/timings.csv (or to the file
+the environment variable TIMINGS_FILE names).
 
     python scripts/timed.py STEP -- COMMAND [ARGS...]
 
@@ -17,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-TIMINGS = Path("results") / "timings.csv"
+TIMINGS = Path(os.environ.get("TIMINGS_FILE", "results/timings.csv"))
 HEADER = "step,wall_s,cpu_s,exit_code,cores\n"
 
 

@@ -38,7 +38,7 @@ from dough_cli.env import make_roll_env
 from dough_cli.env.setup import check_goal_length
 from dough_cli.errors import ConfigError, DataError
 from dough_cli.models import PolynomialDynamics
-from dough_cli.recording import COLUMNS, load_frame, read_meta, read_transitions, save_frame
+from dough_cli.recording import COLUMNS, load_frame, read_meta, read_transitions, save_frame, session_path
 from dough_cli.stiffness import ForceModel, estimated_stiffness, load_calibration_config
 from dough_cli.types import CameraIntrinsics, DepthFrame
 from dough_cli.units import parse_length, short_repr
@@ -724,3 +724,55 @@ def test_compare_refuses_more_workers_than_can_help():
     check_executor("process", MAX_WORKERS)
     with pytest.raises(ConfigError, match=f"--workers 100000: must be from 1 to {MAX_WORKERS}"):
         check_executor("process", 100000)
+
+
+# ============================================================================ duplicate YAML keys
+@pytest.mark.parametrize(
+    "text, key, lines",
+    [
+        ("dough: A\nseed: 0\nseed: 5\n", "seed", (2, 3)),  # unrefused: session A-s5
+        ("dough: A\nprotocol:\n  initialisations: 1\n  rolls_per_init: 2\nprotocol:\n  initialisations: 3\n",
+         "protocol", (2, 5)),  # unrefused: the second block replaces the first whole
+        ("dough: A\nframes: {every: 1, every: 0}\n", "every", (2, 2)),
+    ],
+)  # fmt: skip
+def test_a_key_given_twice_is_refused_naming_the_file_the_key_and_both_lines(tmp_path, text, key, lines):
+    path = tmp_path / "twice.yaml"
+    path.write_text(text)
+    err = one_line_error(cli("collect", "--config", str(path), "--data", str(tmp_path / "d")), 2)
+    assert f"{path} line {lines[1]}: key '{key}' is given twice, on lines {lines[0]} and {lines[1]}" in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_a_key_given_twice_in_a_referenced_file_or_a_set_value_is_refused(tmp_path):
+    configs = tmp_path / "configs"
+    shutil.copytree(REPO_ROOT / "configs", configs)
+    dough = configs / "doughs" / "A.yaml"
+    dough.write_text(dough.read_text() + "water_g: 6\n")
+    args = ("collect", "--dough", "A", "--configs", str(configs), "--data", str(tmp_path))
+    err = one_line_error(cli(*args), 2)
+    assert f"{dough} line" in err and "key 'water_g' is given twice" in err
+    err = one_line_error(cli("collect", "--dough", "A", "--set", "frames={every: 1, every: 0}"), 2)
+    assert "--set 'frames={every: 1, every: 0}': key 'every' is given twice" in err
+    merged = tmp_path / "merge.yaml"  # a key a merge brings in may be given again: that is YAML's override
+    merged.write_text("base: &b {every: 1}\nframes:\n  <<: *b\n  every: 2\n")
+    assert read_yaml(merged)["frames"] == {"every": 2}
+
+
+# ============================================================================ a first run keeps what is there
+def test_train_replaces_a_model_only_with_force_and_refuses_a_session_collected_twice(tmp_path):
+    data = tmp_path / "data"
+    for name in ("A-s0", "A-paper"):  # the same collect twice, under two names
+        session = session_path(data, "sim", "A", name)
+        session.mkdir(parents=True)
+        shutil.copy(DATA / "sim" / "A" / "A-paper" / "transitions.csv", session / "transitions.csv")
+    err = one_line_error(cli("train", "--dough", "A", "--data", str(data)), 3)
+    assert "A-s0 holds the same transitions as" in err and "A-paper" in err and "counted twice" in err
+    shutil.rmtree(session_path(data, "sim", "A", "A-s0"))
+    model = data / "models" / "A.json"
+    assert cli("train", "--dough", "A", "--data", str(data)).exit_code == 0
+    before = model.read_bytes(), model.with_suffix(".report.json").read_bytes()
+    err = one_line_error(cli("train", "--dough", "A", "--data", str(data)), 3)
+    assert f"{model}: a model is already there (with A.report.json); pass --force" in err
+    assert (model.read_bytes(), model.with_suffix(".report.json").read_bytes()) == before
+    assert cli("train", "--dough", "A", "--data", str(data), "--force").exit_code == 0

@@ -47,7 +47,7 @@ def dough_a():
 
 
 def test_train_writes_a_model_that_reloads_identically(data_root):
-    report = train("A", data_root, kfold=3)
+    report = train("A", data_root, kfold=3, force=True)
     model = PolynomialDynamics.load(report.model_path)
     data = load_training_set(data_root, "A")
     refitted = PolynomialDynamics().fit(data.states, data.actions, data.next_states)
@@ -62,7 +62,8 @@ def test_train_writes_a_model_that_reloads_identically(data_root):
 
 
 def test_train_cli_prints_errors_per_output(data_root):
-    result = runner.invoke(app, ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3"])
+    args = ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3", "--force"]
+    result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     for name in ("dl:", "dw:", "dh:", "after  1 steps"):
         assert name in result.output
@@ -73,7 +74,8 @@ def test_a_model_that_runs_away_when_chained_is_reported_as_such(data_root):
     # 40 transitions are too few for a degree-2 model on 5 inputs: chained along a held-out
     # trajectory its predictions run away (past overflow). That is a result to report, in strict
     # JSON and in words, not a numpy warning and an "Infinity" no JSON reader accepts.
-    result = runner.invoke(app, ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3"])
+    args = ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3", "--force"]
+    result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     saved = (data_root / "models" / "A.report.json").read_text()
     report = json.loads(saved, parse_constant=lambda name: pytest.fail(f"{name} in the report"))
@@ -167,7 +169,7 @@ def test_refit_weights_on_policy_rows(data_root):
 
 
 def test_mpc_refits_every_t_steps_only_when_asked(dough_a, data_root):
-    train("A", data_root, kfold=3)
+    train("A", data_root, kfold=3, force=True)
     model = PolynomialDynamics.load(data_root / "models" / "A.json")
     initial = InitialModel("A", model, load_training_set(data_root, "A"))
     cem = CEMPlannerConfig(n_samples=20, n_iterations=1, n_elites=2)
@@ -219,7 +221,7 @@ def test_roll_init_stiffness_blends_the_two_models(tmp_path, data_root):
 
     from dough_cli.stiffness import PalpationReading, StiffnessEstimate, save_estimate
 
-    train("A", data_root, kfold=3)
+    train("A", data_root, kfold=3, force=True)
     shutil.copy(data_root / "models" / "A.json", data_root / "models" / "C.json")  # a stand-in dry model
     args = ["roll", "--dough", "B", "--goal", "3in", "--init", "stiffness", "--stiffness", "0.8",
             "--data", str(data_root), "--results", str(tmp_path), "--set", "max_steps=2"]  # fmt: skip

@@ -33,12 +33,11 @@ def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
 
 
 def _copy_data(tmp_path: Path) -> Path:
-    """data/calibration, data/baseline (the claims before and after), the sessions' meta.json (the
+    """data/calibration, the sessions' meta.json (the
     report reads their seeds) and the models' training reports (the Models section reads their
     errors), not the rest."""
     out = tmp_path / "data"
     shutil.copytree(DATA / "calibration", out / "calibration")
-    shutil.copytree(DATA / "baseline", out / "baseline")
     (out / "models").mkdir()
     for report in DATA.glob("models/*.report.json"):
         shutil.copy(report, out / "models" / report.name)

@@ -12,14 +12,11 @@ from conftest import REPO_ROOT
 from dough_cli.errors import DataError
 from dough_cli.experiments.report import CLAIMS
 from dough_cli.experiments.spread import (
-    BASELINE_DIR,
     OVERALL,
     POWELL_VS_CEM,
     SPREAD_DIR,
     SPREAD_FILE,
-    baseline_section,
     claim_values,
-    format_value,
     read_spread,
     spread_section,
     write_spread,
@@ -83,31 +80,3 @@ def test_a_damaged_spread_table_is_one_line_naming_the_file(results):
     (results / SPREAD_DIR / SPREAD_FILE).write_text("seed,claim\n1,x\n")
     with pytest.raises(DataError, match=r"claims\.csv: missing column.*make spread"):
         read_spread(results)
-
-
-def test_a_baseline_of_claims_is_shown_before_the_same_data_sets_now(results, tmp_path):
-    values = claim_values(results, CLAIMS)
-    data = tmp_path / "data"
-    # an earlier simulator's claims: seed 0 and seed 2, each 10 points lower than now
-    write_spread(data / BASELINE_DIR, {0: [(t, d, v - 10, u) for t, d, v, u in values], 2: values})
-    write_spread(results / SPREAD_DIR, {2: values}, argv=["test"])
-    lines = baseline_section(results, data, CLAIMS)
-    header = next(line for line in lines if line.startswith("| claim"))
-    assert header.count("before: seed") == 2 and header.count("now: seed") == 2
-    text, dough, value, unit = next(v for v in values if v[3] == "%")
-    row = next(line for line in lines if line.startswith(f"| {text} | {dough} |"))
-    cells = [c.strip() for c in row.strip("|").split("|")][2:]
-    shown = format_value(value, unit)
-    assert cells == [format_value(value - 10, unit), shown, shown, shown]
-
-
-def test_without_a_baseline_there_is_no_before_and_after(results, tmp_path):
-    assert baseline_section(results, tmp_path, CLAIMS) == []
-
-
-def test_a_damaged_baseline_is_one_line_naming_the_folder(results, tmp_path):
-    (tmp_path / BASELINE_DIR).mkdir()
-    (tmp_path / BASELINE_DIR / SPREAD_FILE).write_text("seed,claim\n0,x\n")
-    (tmp_path / BASELINE_DIR / "manifest.json").write_text("{}")
-    with pytest.raises(DataError, match="missing column"):
-        baseline_section(results, tmp_path, CLAIMS)

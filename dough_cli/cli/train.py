@@ -41,6 +41,7 @@ SeedOption = option(int, "--seed", min=0, max=2**32 - 1, help="Seed of the shuff
 ModelOption = option(str | None, "--model", "-m", metavar="KIND", help=f"Model kind: {', '.join(MODEL_KINDS)}"
     ", ensemble-<base>, or all (default: the paper's poly2).")  # fmt: skip
 RowsOption = option(int | None, "--max-rows", min=1, max=10**7, help="Fit on the first N transitions only.")
+ForceOption = option(bool, "--force", help="Replace a model file that is already there (and its report).")
 
 
 @handles_errors
@@ -53,9 +54,10 @@ def command(
     seed: SeedOption = 0,
     model: ModelOption = None,
     max_rows: RowsOption = None,
+    force: ForceOption = False,
 ) -> None:
     check_name("dough", dough)
-    fit = functools.partial(train, dough, data, output, degree=degree, kfold=kfold, seed=seed)
+    fit = functools.partial(train, dough, data, output, degree=degree, kfold=kfold, seed=seed, force=force)
     if model is None and max_rows is None:
         with err_console.status(f"fitting dough {dough} ..."):
             report = fit(manifest=build_manifest(seed))

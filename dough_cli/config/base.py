@@ -148,6 +148,40 @@ def is_file(path: Path) -> bool:
         return False
 
 
+class DuplicateKeyError(yaml.YAMLError):
+    """A key given twice in one mapping of a YAML file."""
+
+    def __init__(self, key: Any, first: int, second: int):
+        super().__init__(f"key {short_repr(key)} is given twice, on lines {first} and {second}; keep one")
+        self.second = second
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """`safe_load` that refuses a key given twice in one mapping: PyYAML keeps the last one silently
+    (YAML itself requires keys to be unique), so a second `seed:` or `protocol:` block would replace
+    the first without a word. Keys a merge (`<<: *base`) brings in may still be given again."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key, line = self.construct_object(key_node, deep=True), key_node.start_mark.line + 1
+                try:
+                    if key in seen:
+                        raise DuplicateKeyError(key, seen[key], line)
+                    seen[key] = line
+                except TypeError:  # an unhashable key: the base constructor says so
+                    continue
+        return super().construct_mapping(node, deep=deep)
+
+
+def safe_load(text: str) -> Any:
+    """yaml.safe_load, refusing duplicate keys (DuplicateKeyError)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a YAML mapping with `safe_load`; any problem becomes a ConfigError naming the file:
     missing, unreadable, larger than MAX_CONFIG_BYTES, not UTF-8, not YAML, too big once its aliases
@@ -175,7 +209,9 @@ def read_yaml(path: Path) -> dict[str, Any]:
             "save the file as UTF-8"
         ) from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_load(text)
+    except DuplicateKeyError as exc:
+        raise ConfigError(f"{path} line {exc.second}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark is not None else ""
@@ -212,7 +248,9 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not parts:
         raise ConfigError(f"--set {shown}: the key before '=' is empty")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = safe_load(raw) if raw.strip() else ""
+    except DuplicateKeyError as exc:
+        raise ConfigError(f"--set {shown}: {exc}") from None
     except Exception:  # noqa: BLE001 - not YAML (or a value YAML cannot build): the text itself
         value = raw
     problem = tree_problem(value)

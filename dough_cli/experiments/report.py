@@ -43,7 +43,7 @@ from ..recording import read_meta
 from ..units import METRES_PER
 from .report_calibration import plot_force, table1, table1_doughs
 from .report_models import models_section
-from .spread import baseline_section, spread_section
+from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
 from .tables import (
     FAILED_TRIALS_RULE,
@@ -332,7 +332,6 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         *per_dough,
         "",
         *spread_section(results, CLAIMS),
-        *baseline_section(results, data_root, CLAIMS),
         "## Sensitivity to epsilon",
         "",
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "

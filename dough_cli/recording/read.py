@@ -7,6 +7,7 @@ read whole, so each is capped in size first."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -257,7 +258,9 @@ def load_sessions(
     root: Path | str, dough: str, *, backend: str | None = None, allow_partial: bool = False
 ) -> pd.DataFrame:
     """Every session of `dough` under `<root>/<backend or any>/<dough>/`, concatenated in sorted
-    folder order (so the result is deterministic). Raises DataError when there is none."""
+    folder order (so the result is deterministic). Raises DataError when there is none, and when two
+    sessions hold the same transitions but for their names (the same collect run twice): fitting
+    both would count every roll twice and let the k-fold error see its own training rows."""
     pattern = f"{backend or '*'}/{dough}/*/{TRANSITIONS_FILE}"
     paths = sorted(Path(root).glob(pattern))
     if not paths:
@@ -265,4 +268,16 @@ def load_sessions(
             f"no sessions for dough {dough!r} under {Path(root)}/{pattern.rsplit('/', 1)[0]}; "
             f"collect some first: dough collect --dough {dough}"
         )
-    return pd.concat([read_transitions(p, allow_partial=allow_partial) for p in paths], ignore_index=True)
+    frames, seen = [], {}
+    for path in paths:
+        frame = read_transitions(path, allow_partial=allow_partial)
+        rows = pd.util.hash_pandas_object(frame.drop(columns="session"), index=False).to_numpy()
+        digest = hashlib.sha256(rows.tobytes()).hexdigest()
+        if digest in seen:
+            raise DataError(
+                f"{path.parent} holds the same transitions as {seen[digest]} (the same collect run "
+                f"twice); move one of them out of {Path(root)} so that no roll is counted twice"
+            )
+        seen[digest] = path.parent
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
