@@ -15,6 +15,7 @@ nav:
   - Method: method.md
   - The simulator: simulator.md
   - Simulator studies: studies.md
+  - Identifying the simulator: identification.md
   - Reproducing the paper: reproducibility.md
   - Architecture: architecture.md
   - The real rig: hardware.md

@@ -8,13 +8,13 @@ with equal odds, all from one generator per initialisation; the hand rolls at th
 It is the episode loop (`loop.run_episode`) with the random sampler as its policy, in an
 environment without a goal, recorded by a `SessionRecorder`.
 
-A session holds `initialisations * rolls_per_init` transitions. An initialisation ends
-(`COLLECT_ENDINGS`, explained in `env.ENDINGS`) at its step cap (`rolls_per_init`, or what the
-session's total still needs), or early: when the length grew by less
-than `restart.min_gain` over the last `restart.window` rolls (the paper's "progress diminishes"),
-when the log is longer than `restart.max_length`, when no action is allowed (w > ell_max or
-h - tip_clearance < delta_min), when the highest point left the workspace, when perception lost the
-dough, or when the backend refused the motion. Further initialisations make up the total.
+A session rolls `initialisations` fresh balls, as the paper did (A: 4 x 150 rolls, C: 6 x 100). A
+ball ends (`COLLECT_ENDINGS`, explained in `env.ENDINGS`) at its step cap (`rolls_per_init`), or
+early where it physically must: the log is longer than `restart.max_length`, no action is allowed (w >
+ell_max or h - tip_clearance < delta_min: a slab), the highest point left the workspace, perception
+lost the dough, or the backend refused the motion; and, only with `restart.progress`, once its
+progress diminishes relative to its own first rolls. No further ball makes up for one that ended
+early: the session holds what the balls gave, and episodes.csv says how each ended.
 Initialisation i gets `SeedSequence(seed, spawn_key=(i,))`: its reset seed and action generator do
 not depend on how many initialisations came before, so the same seed gives the same session byte for
 byte.
@@ -27,7 +27,6 @@ on other backends the world cannot be rewound, so it ends as "interrupted" and t
 from __future__ import annotations
 
 import time
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,6 +144,7 @@ class _Collector:
             raise DataError(f"{self.writer.directory}: transitions.csv has rows past initialisation {first}")
         unfinished = rows[rows["episode"] == first]
         self.done = len(rows) - len(unfinished)
+        self.total -= sum(self.cfg.protocol.rolls_per_init - record.rolls for record in self.episodes)
         if len(unfinished) and self.cfg.backend.kind not in REWINDABLE_BACKENDS:
             seed, l_start = int(unfinished["seed"].iloc[0]), float(unfinished["l"].iloc[0])
             l_end = float(unfinished["l_next"].iloc[-1])
@@ -152,25 +152,19 @@ class _Collector:
             self.writer.append_episode(record)
             self.episodes.append(record)
             self.done += len(unfinished)
+            self.total -= self.cfg.protocol.rolls_per_init - record.rolls
             return first + 1, []
         return first, lines[self.done :]
 
     def run(self, first: int, replay: list[str]) -> None:
         self._report(first, None)
-        episode = first
-        limit = self.cfg.protocol.initialisation_limit
         self.recorder.expect(replay)
-        while self.done < self.total:
-            if episode >= limit:
-                endings = ", ".join(f"{k} {v}" for k, v in Counter(r.reason for r in self.episodes).items())
-                raise ConfigError(
-                    f"protocol.max_initialisations: {limit} initialisations gave {self.done} of {self.total} "
-                    f"transitions (ended: {endings}); relax protocol.restart or raise "
-                    "protocol.max_initialisations in a new session"
-                )
+        for episode in range(first, self.cfg.protocol.initialisations):
             self.run_episode(episode)
             self.episodes.append(self.recorder.ended[-1])
-            episode += 1
+            # The progress bar counts the most a session can hold; a ball that ended early gives
+            # up the rolls it did not make.
+            self.total -= self.cfg.protocol.rolls_per_init - self.episodes[-1].rolls
 
     def run_episode(self, episode: int) -> None:
         def count(step: StepRecord) -> None:
@@ -179,7 +173,7 @@ class _Collector:
 
         run = run_episode(
             self.recorder, self.policy, seed=self.cfg.seed, episode=episode,
-            max_steps=min(self.cfg.protocol.rolls_per_init, self.total - self.done), on_step=count,
+            max_steps=self.cfg.protocol.rolls_per_init, on_step=count,
         )  # fmt: skip
         raise_on_fault(run, f"every completed roll is in {self.writer.directory}; fix it, then --resume")
 
@@ -229,7 +223,8 @@ def collect(
                 on_disk = len(writer.recorded_lines())
                 writer.meta.pop("interrupted", None)
                 writer.update_meta(
-                    status="complete" if on_disk >= cfg.protocol.total else "incomplete",
+                    status="complete" if len(writer.recorded_episodes()) >= cfg.protocol.initialisations
+                    else "incomplete",
                     transitions=on_disk,
                     episodes=writer.recorded_episodes()["reason"].tolist(),
                     **({"interrupted": stopped_by} if stopped_by else {}),

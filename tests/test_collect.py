@@ -16,7 +16,7 @@ from conftest import CONFIGS, tiny_collect_config
 from dough_cli.backends.base import check_action
 from dough_cli.collect import COLLECT_ENDINGS, collect, exploration_policy, load_session_config, resume_target
 from dough_cli.config.backend import BackendConfig, HardwareBackendConfig
-from dough_cli.config.collect import CollectConfig, load_collect_config
+from dough_cli.config.collect import CollectConfig, ProgressRule, load_collect_config
 from dough_cli.config.project import load_named
 from dough_cli.env import ENDINGS, frame_to_keep
 from dough_cli.env.roll_env import EpisodeRules
@@ -159,66 +159,73 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path, tiny_config):
     ]
 
 
-def test_stalled_balls_are_replaced_until_the_total_is_reached(tmp_path):
+def test_a_ball_that_ends_early_is_not_made_up_for(tmp_path):
+    """The paper's protocol: exactly `initialisations` balls; one that stalls (with the progress rule
+    asked for) ends there, and the session holds what the balls gave."""
     cfg = tiny_collect_config(
-        "A",
-        "protocol.rolls_per_init=40",
-        "protocol.restart.window=3",
-        "protocol.restart.min_gain=0.004",
-        "protocol.max_initialisations=30",
-    )
+        "A", "protocol.initialisations=3", "protocol.rolls_per_init=40",
+        "protocol.restart.progress={window: 3, min_share: 0.5}",
+    )  # fmt: skip
     result, _ = run(cfg, tmp_path, ToyWorld(l_stop=0.07))
     episodes = SessionReader(result.directory).episodes()
-    assert result.transitions == 80
-    assert "stalled" in set(episodes["reason"]) and len(episodes) > 2
-    assert episodes["rolls"].sum() == 80
+    assert len(episodes) == 3 and set(episodes["reason"]) == {"stalled"}
+    assert result.transitions == episodes["rolls"].sum() < 3 * 40
+    assert SessionReader(result.directory).meta["status"] == "complete"
     # an initialisation's seed does not depend on how many came before it
-    assert episodes["seed"].tolist() == [episode_world_seed(0, i) for i in range(len(episodes))]
+    assert episodes["seed"].tolist() == [episode_world_seed(0, i) for i in range(3)]
+
+
+def test_without_the_progress_rule_every_ball_rolls_to_its_cap(tmp_path):
+    cfg = tiny_collect_config("A", "protocol.initialisations=2", "protocol.rolls_per_init=30")
+    result, _ = run(cfg, tmp_path, ToyWorld(l_stop=0.07))
+    episodes = SessionReader(result.directory).episodes()
+    assert episodes["reason"].tolist() == ["step_cap", "step_cap"] and result.transitions == 60
 
 
 def test_a_too_long_log_ends_its_initialisation(tmp_path):
     cfg = tiny_collect_config(
-        "A",
-        "protocol.rolls_per_init=8",
-        "protocol.restart.max_length=0.06",
-        "protocol.max_initialisations=20",
+        "A", "protocol.initialisations=3", "protocol.rolls_per_init=8", "protocol.restart.max_length=0.06"
     )
     result, _ = run(cfg, tmp_path, ToyWorld(l_stop=0.5))
     episodes = SessionReader(result.directory).episodes()
-    assert set(episodes["reason"][:-1]) == {"too_long"}
-    assert (episodes["l_end"][:-1] > 0.06).all()
+    assert episodes["reason"].tolist() == ["too_long"] * 3
+    assert (episodes["l_end"] > 0.06).all()
 
 
-def test_the_protocol_gives_up_after_max_initialisations(tmp_path):
-    cfg = tiny_collect_config("A", "protocol.max_initialisations=3")
-    with pytest.raises(
-        ConfigError, match=r"protocol.max_initialisations: 3 initialisations gave 0 of 10.*lost_from_view"
-    ):
-        run(cfg, tmp_path, ToyWorld(lost_at_reset=True))
-    assert SessionReader(tmp_path / "sim" / "A" / "A-s0").meta["status"] == "incomplete"
+def test_balls_lost_from_view_end_the_session_with_what_it_has(tmp_path):
+    cfg = tiny_collect_config("A", "protocol.initialisations=3")
+    result, _ = run(cfg, tmp_path, ToyWorld(lost_at_reset=True))
+    episodes = SessionReader(result.directory).episodes()
+    assert episodes["reason"].tolist() == ["lost_from_view"] * 3 and result.transitions == 0
 
 
 def test_restart_reasons(tiny_config):
-    rules = EpisodeRules(
-        tiny_config.bounds, tiny_config.workspace, max_steps=5, restart=tiny_config.protocol.restart
-    )
+    progress = ProgressRule(window=3, min_share=0.5)
+    rule = tiny_config.protocol.restart.model_copy(update={"progress": progress})
+    rules = EpisodeRules(tiny_config.bounds, tiny_config.workspace, max_steps=50, restart=rule)
 
     def ending(state, lengths, steps=1):
         return rules.ending(state, steps, lengths)[0]
 
     ball = DoughState(0.041, 0.041, 0.035, 0.45, 0.0)
     assert ending(ball, [0.041]) is None
-    assert ending(ball, [0.041], steps=5) == "step_cap"
+    assert ending(ball, [0.041], steps=50) == "step_cap"
     assert ending(DoughState(0.2, 0.09, 0.01, 0.45, 0.0), [0.2]) == "no_action"
     assert ending(DoughState(0.2, 0.03, 0.004, 0.45, 0.0), [0.2]) == "no_action"
     assert ending(DoughState(0.1, 0.03, 0.02, 0.7, 0.0), [0.1]) == "left_workspace"
     assert ending(DoughState(0.31, 0.02, 0.015, 0.45, 0.0), [0.31]) == "too_long"
-    window = tiny_config.protocol.restart.window
-    flat = [0.1] * window + [0.1 + 0.0019]
-    assert ending(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat) == "stalled"
-    assert ending(DoughState(0.1019, 0.03, 0.02, 0.45, 0.0), flat[1:]) is None
-    growing = [0.1] * window + [0.1 + 0.0021]
-    assert ending(DoughState(0.1021, 0.03, 0.02, 0.45, 0.0), growing) is None
+    state = DoughState(0.07, 0.03, 0.02, 0.45, 0.0)
+    early = [0.04, 0.05, 0.06, 0.07]  # 30 mm over the first 3 rolls
+    assert ending(state, early) is None  # not 2 windows yet
+    assert ending(state, early + [0.075, 0.08, 0.0849]) == "stalled"  # 14.9 mm < half of 30
+    assert ending(state, early + [0.075, 0.08, 0.0851]) is None  # 15.1 mm
+    slow = [0.041, 0.042, 0.043, 0.044, 0.0445, 0.045, 0.0456]  # a stiff ball: 3 mm, then 1.6 mm
+    assert ending(state, slow) is None  # relative to its own start, it still progresses
+    assert rules.ending(state, 1, early + [0.075, 0.08, 0.0849])[1] == (
+        "l grew 14.9 mm in the last 3 rolls, 30.0 mm in the first"
+    )
+    default = EpisodeRules(tiny_config.bounds, tiny_config.workspace, restart=tiny_config.protocol.restart)
+    assert default.ending(state, 1, early + [0.07] * 10)[0] is None  # no progress rule by default
     assert set(COLLECT_ENDINGS) <= set(ENDINGS)
 
 
@@ -294,15 +301,15 @@ def test_a_backend_that_cannot_rewind_restarts_the_interrupted_initialisation(tm
         run(cfg, tmp_path, ToyWorld(fail_at_roll=3))
     resumed, _ = run(cfg, tmp_path, resume=True)
     episodes = SessionReader(resumed.directory).episodes()
-    assert episodes["reason"].tolist()[0] == "interrupted" and episodes["rolls"].tolist()[0] == 3
-    assert resumed.transitions == 10 and episodes["rolls"].sum() == 10
+    assert episodes["reason"].tolist() == ["interrupted", "step_cap"] and episodes["rolls"].tolist() == [3, 5]
+    assert resumed.transitions == 8  # the interrupted ball is one of the session's two, as on the real rig
 
 
 def test_resume_refuses_a_different_config(tmp_path, tiny_config):
     with pytest.raises(KeyboardInterrupt):
         run(tiny_config, tmp_path, ToyWorld(fail_at_roll=2))
-    changed = tiny_collect_config("A", "protocol.restart.min_gain=0.001")
-    with pytest.raises(ConfigError, match=r"protocol.restart.min_gain differs from the config the session"):
+    changed = tiny_collect_config("A", "protocol.restart.max_length=0.2")
+    with pytest.raises(ConfigError, match=r"protocol.restart.max_length differs from the config the session"):
         run(changed, tmp_path, resume=True)
 
 
@@ -313,12 +320,12 @@ def test_resume_reads_a_session_recorded_before_a_field_was_added_with_its_defau
         run(tiny_config, tmp_path, ToyWorld(fail_at_roll=2))
     meta_path = tmp_path / "sim" / "A" / "A-s0" / "meta.json"
     meta = json.loads(meta_path.read_text())
-    del meta["config"]["protocol"]["restart"]["min_gain"]  # as a session written before that field
+    del meta["config"]["protocol"]["restart"]["progress"]  # as a session written without that field
     meta_path.write_text(json.dumps(meta))
     resumed, _ = run(tiny_config, tmp_path, resume=True)
     assert resumed.transitions == 10
-    changed = tiny_collect_config("A", "protocol.restart.min_gain=0.001")
-    with pytest.raises(ConfigError, match=r"protocol.restart.min_gain differs"):
+    changed = tiny_collect_config("A", "protocol.restart.progress={window: 4, min_share: 0.2}")
+    with pytest.raises(ConfigError, match=r"protocol.restart.progress differs"):
         run(changed, tmp_path, resume=True)
 
 

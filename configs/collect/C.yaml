@@ -7,13 +7,12 @@ backend:
   kind: sim               # sim | replay | hardware
 seed: 0                   # the one seed: initialisations get children of it (numpy SeedSequence)
 protocol:
-  initialisations: 6      # the session holds initialisations x rolls_per_init transitions
-  rolls_per_init: 100     # at most this many rolls from one ball
-  max_initialisations: 60 # give up (an error) if this many balls do not make up the total
-  restart:                # "restart once progress diminishes", made concrete
-    window: 10            # look back this many rolls ...
-    min_gain: 0.002       # ... and restart when l grew less than this over them (m)
-    max_length: 0.3048    # restart once the log is longer than the workspace (m, 12 in)
+  initialisations: 6      # fresh balls (paper Sec. V-D); one that ends early is not made up for
+  rolls_per_init: 100     # random rolls from each ball, unless it ends early where it physically must
+  restart:
+    max_length: 0.3048    # end a ball once the log is longer than the workspace (m, 12 in)
+    progress: null        # or {window: 10, min_share: 0.1}: end it once the last 10 rolls gained less than
+                          # a tenth of its first 10 (the paper's "once rate of progress ... diminish")
 frames:
   every: 1                # keep every frame (0: none, n: every n-th)
   crop: true              # cut each frame to the pixels perception found the dough in ...

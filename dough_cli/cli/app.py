@@ -9,7 +9,7 @@ import typer
 
 from .. import __version__
 from ..errors import EXIT_CODES
-from . import calibrate, collect, compare, replay, report, rig, roll, train
+from . import calibrate, collect, compare, identify, replay, report, rig, roll, train
 from .common import option
 
 
@@ -54,7 +54,7 @@ def _root(version: VersionOption = False) -> None:
 
 
 COMMANDS = {"collect": collect, "train": train, "roll": roll, "calibrate-stiffness": calibrate,
-            "compare": compare, "replay": replay, "report": report}  # fmt: skip
+            "compare": compare, "replay": replay, "report": report, "identify": identify}  # fmt: skip
 for _name, _module in COMMANDS.items():
     app.command(_name, help=_module.HELP)(_module.command)
 app.add_typer(rig.app, name="rig", help=rig.HELP)

@@ -10,7 +10,7 @@ from pydantic import Field, model_validator
 
 from ..recording.schema import MAX_FRAME_SIDE_PX
 from .backend import BackendConfig, SimBackendConfig
-from .base import Count, Frozen, Metres, MetresOrZero, Seed
+from .base import Count, Frozen, Metres, Seed, Share
 from .dough import DoughConfig
 from .project import load_composed
 from .rig import ActionBounds, WorkspaceConfig, rig_problem
@@ -22,56 +22,52 @@ MAX_ROLLS_PER_INIT = 10_000
 MAX_TRANSITIONS = 100_000  # about 35 min of simulated rolls; the paper's sessions hold 600
 
 
-class RestartRule(Frozen):
-    """The paper restarts "once rate of progress (dough-lengthening) appeared to diminish
-    substantially". Made concrete: after each roll, restart when the length grew by less than
-    `min_gain` over the last `window` rolls, or once the log is longer than `max_length`."""
+class ProgressRule(Frozen):
+    """The paper restarted "once rate of progress (dough-lengthening) appeared to diminish
+    substantially". Made concrete relative to the ball's own start, so that one rule serves a soft
+    and a stiff dough: after each roll past the first `window`, restart when l grew over the last
+    `window` rolls by less than `min_share` of what it grew over the ball's first `window` rolls."""
 
-    window: Count = Field(
-        10, le=MAX_ROLLS_PER_INIT, description="rolls over which the length gain is measured"
+    window: Count = Field(10, le=MAX_ROLLS_PER_INIT, description="rolls over which the gain in l is measured")
+    min_share: Share = Field(
+        0.1, description="restart when the last window's gain falls below this share of the first window's"
     )
-    min_gain: MetresOrZero = Field(
-        0.002, description="restart when l grew by less than this over the last `window` rolls (m)"
-    )
+
+
+class RestartRule(Frozen):
+    """When a ball ends before its `rolls_per_init`: where it physically must (`max_length`, and the
+    environment's no_action and left_workspace), and, only if asked for, when its progress
+    diminishes (`progress`)."""
+
     max_length: Metres | None = Field(0.3048, description="restart once l exceeds this (m); null: no limit")
+    progress: ProgressRule | None = Field(
+        None, description="restart once progress diminishes (ProgressRule); null: roll every ball to the end"
+    )
 
 
 class ProtocolConfig(Frozen):
-    """A session holds `initialisations * rolls_per_init` transitions. Each initialisation (a fresh
-    ball) runs at most `rolls_per_init` rolls; when one ends early, further initialisations make up
-    the total, up to `max_initialisations`."""
+    """A session rolls `initialisations` fresh balls, each for `rolls_per_init` random rolls unless
+    it ends early (`restart`; every ending is counted in episodes.csv). A ball that ends early is not
+    made up for by another: the session holds what the balls gave, at most `total` transitions."""
 
     initialisations: Count = Field(
-        ...,
-        le=MAX_INITIALISATIONS,
-        description=f"planned number of fresh balls (at most {MAX_INITIALISATIONS})",
+        ..., le=MAX_INITIALISATIONS, description=f"fresh balls to roll (at most {MAX_INITIALISATIONS})"
     )
     rolls_per_init: Count = Field(
         ...,
         le=MAX_ROLLS_PER_INIT,
-        description=f"most rolls from one ball (at most {MAX_ROLLS_PER_INIT}: a ball stalls within a few "
-        "hundred rolls; the paper rolled 150)",
-    )
-    max_initialisations: Count | None = Field(
-        None,
-        le=10 * MAX_INITIALISATIONS,
-        description="give up past this many balls; null: 10 x initialisations",
+        description=f"most rolls from one ball (at most {MAX_ROLLS_PER_INIT}; the paper rolled 150 on A, 100 "
+        "on C)",
     )
     restart: RestartRule = Field(default_factory=RestartRule)
 
     @property
     def total(self) -> int:
-        """Transitions the session holds when complete."""
+        """Transitions the session holds when no ball ends early."""
         return self.initialisations * self.rolls_per_init
 
-    @property
-    def initialisation_limit(self) -> int:
-        return self.max_initialisations or 10 * self.initialisations
-
     @model_validator(mode="after")
-    def _limit_covers_plan(self) -> ProtocolConfig:
-        if self.max_initialisations is not None and self.max_initialisations < self.initialisations:
-            raise ValueError("max_initialisations must be at least initialisations")
+    def _total_is_bounded(self) -> ProtocolConfig:
         if self.total > MAX_TRANSITIONS:
             raise ValueError(
                 f"initialisations x rolls_per_init = {self.total} transitions; at most {MAX_TRANSITIONS} "

@@ -48,7 +48,8 @@ ENDINGS: dict[str, str] = {
     "lost_from_view": "perception found no dough in the frame",
     "hardware_fault": "a device of the rig failed or stopped (a protective stop, a camera timeout, a "
     "gripper fault): the episode ends where it is and the command stops with the fault",
-    "stalled": "l grew by less than restart.min_gain over the last restart.window rolls (exploration)",
+    "stalled": "l grew over the last restart.progress.window rolls by less than restart.progress.min_share "
+    "of its gain over the ball's first window (exploration, when asked for)",
     "too_long": "l exceeded restart.max_length (exploration)",
     "interrupted": "the run was stopped and this backend cannot rewind to resume it",
 }
@@ -100,8 +101,13 @@ class EpisodeRules:
         if rule is not None:
             if rule.max_length is not None and state.l > rule.max_length:
                 return "too_long", ""
-            if len(lengths) > rule.window and lengths[-1] - lengths[-1 - rule.window] < rule.min_gain:
-                return "stalled", ""
+            progress = rule.progress
+            if progress is not None and len(lengths) > 2 * progress.window:
+                n = progress.window
+                early, late = lengths[n] - lengths[0], lengths[-1] - lengths[-1 - n]
+                if late < progress.min_share * early:
+                    gains = f"{late * 1e3:.1f} mm in the last {n} rolls, {early * 1e3:.1f} mm in the first"
+                    return "stalled", f"l grew {gains}"
         return None, ""
 
 

@@ -1,0 +1,88 @@
+"""`dough identify`: fit the simulator's least-known parameters to the paper's planner-free
+observations (thin: parse, call `identify`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..identify import settings_for
+from ..identify.study import run_study, summarise
+from ..identify.targets import TargetResult, evaluate, objective
+from ..identify.write import plot_search, write_parameters
+from .common import ConfigsOption, DataOption, SetOption, err_console, handles_errors, option, progress_bar
+
+HELP = (
+    "System identification of the simulator: an Optuna study (TPE, seeded) over the free parameters of "
+    "one study of CONFIGS/identify.yaml (A and C: the dough's material; band: the band shared by all), "
+    "each trial scoring the paper's planner-free observations (CONFIGS/paper.yaml): Table I by "
+    "palpation, the reach and progress of the paper's random exploration, and the model-free policies "
+    "reaching every Fig. 2 goal on trial seeds of their own. No learned planner is in the objective.\n\n"
+    "The study is kept in DATA/identify/<study>.db: the same command resumes it. Prints the best trial's "
+    "parameters and every target's residual; --show does that for a finished study without simulating "
+    "(and draws DATA/identify/<study>.png); --check measures every target at the committed parameters "
+    "on palpation seeds disjoint from the study's; --write-configs writes the best parameters into "
+    "CONFIGS/doughs/*.yaml or CONFIGS/sim.yaml (--force for committed files). Only --workers 1 "
+    "reproduces a study trial for trial."
+)
+
+StudyOption = option(str, "--dough", "-d", metavar="STUDY", help="The study of CONFIGS/identify.yaml to "
+    "run: A, C or band.")  # fmt: skip
+TrialsOption = option(int, "--trials", "-n", min=1, max=10_000, help="Trials to add to the study.")
+WorkersOption = option(int, "--workers", "-w", min=1, max=256, help="Processes running trials at once.")
+ShowOption = option(bool, "--show", help="Print (and draw) the study as it is; run no trial.")
+CheckOption = option(bool, "--check", help="Measure every target at the committed parameters; no study.")
+WriteOption = option(bool, "--write-configs", help="Write the best parameters into the dough/band configs.")
+ForceOption = option(bool, "--force", help="With --write-configs: also into committed config files.")
+
+
+def print_targets(results: list[TargetResult]) -> None:
+    typer.echo(f"  {'target':30s} {'measured':>9s}  {'wanted':44s} {'residual':>8s}  detail")
+    for r in results:
+        mark = "met" if r.met else "MISSED"
+        typer.echo(f"  {r.name:30s} {r.measured:9.3f}  {r.wanted:44s} {r.residual:8.3f}  {mark}  {r.detail}")
+    met = sum(r.met for r in results)
+    typer.echo(f"  {met} of {len(results)} targets met; objective {objective(results):.4g}")
+
+
+@handles_errors
+def command(
+    study: StudyOption = "A",
+    trials: TrialsOption = 50,
+    workers: WorkersOption = 1,
+    show: ShowOption = False,
+    check: CheckOption = False,
+    write_configs: WriteOption = False,
+    force: ForceOption = False,
+    configs: ConfigsOption = Path("configs"),
+    data: DataOption = Path("data"),
+    overrides: SetOption = None,
+) -> None:
+    settings = settings_for(study, configs, data, overrides or ())
+    if check:
+        with err_console.status(f"measuring the targets of study {study} at the committed parameters ..."):
+            results = evaluate({}, settings.doughs, settings.cfg, settings.paper, settings.configs,
+                               settings.data_root, settings.cfg.palpation.check_seed)  # fmt: skip
+        seed = settings.cfg.palpation.check_seed
+        typer.echo(f"study {study} at the committed parameters (palpation seed {seed}):")
+        print_targets(results)
+        return
+    if not show:
+        with progress_bar() as bar:
+            task = bar.add_task(f"identify {study}", total=trials)
+            run_study(settings, trials, workers, lambda done, total: bar.update(task, completed=done))
+    summary = summarise(settings)
+    typer.echo(f"study {study}: {summary.trials} trials in {settings.storage.removeprefix('sqlite:///')}")
+    typer.echo("best parameters:")
+    for name, value in summary.best_params.items():
+        p = settings.space.free[name]
+        bounds = f"[{p.low:g}, {p.high:g}]{' log' if p.log else ''}"
+        typer.echo(f"  {name:34s} {value:10.5g}   in {bounds}  {p.why}")
+    print_targets(summary.targets)
+    figure = plot_search(summary, f"dough identify --dough {study}", Path(settings.storage.removeprefix(
+        "sqlite:///")).with_suffix(".png"))  # fmt: skip
+    typer.echo(f"figure: {figure}")
+    if write_configs:
+        for path in write_parameters(summary.best_params, settings.doughs, settings.configs, force):
+            typer.echo(f"wrote {path}")

@@ -1,0 +1,26 @@
+"""`dough identify`: system identification of the simulator against the paper's planner-free
+observations (`targets`), searched by Optuna (`study`), written into the configs when asked (`write`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..config.identify import load_identify_config
+from ..config.paper import load_paper
+from ..errors import ConfigError
+from .study import StudySettings, study_path
+
+__all__ = ["settings_for"]
+
+
+def settings_for(study: str, configs: Path | str, data_root: Path | str, overrides=()) -> StudySettings:
+    """The study `study` of CONFIGS/identify.yaml, stored at DATA/identify/<study>.db."""
+    configs, data_root = Path(configs), Path(data_root).resolve()
+    cfg = load_identify_config(configs, overrides)
+    if study not in cfg.studies:
+        known = ", ".join(cfg.studies)
+        raise ConfigError(f"{configs / 'identify.yaml'}: no study {study!r}; studies: {known}")
+    space = cfg.studies[study]
+    storage = f"sqlite:///{study_path(data_root, study)}"
+    paper = load_paper(configs)
+    return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)

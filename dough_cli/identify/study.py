@@ -1,0 +1,130 @@
+"""A study of `dough identify`: Optuna's TPE sampler over a study's free parameters, each trial one
+evaluation of the targets (`targets.evaluate`), kept in SQLite so that the same command resumes it.
+
+The study lives at DATA/identify/<study>.db; every trial records each target's measurement and
+residual as user attributes, so `--show` prints the best trial's table without simulating anything.
+With one worker the sampler's seed fixes every trial's parameters (a study reruns trial for trial);
+with several, trials are proposed while others are still running, so which parameters are tried
+depends on timing (each trial's own evaluation stays deterministic).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..config.identify import IdentifyConfig, StudyConfig
+from ..config.paper import Paper
+from ..cpu import pinned_environ
+from ..errors import ConfigError, DataError
+from .targets import TargetResult, evaluate, objective
+
+STUDY_DIR = "identify"
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """Everything a worker process needs to run trials of one study."""
+
+    name: str
+    storage: str
+    seed: int
+    doughs: list[str]
+    space: StudyConfig
+    cfg: IdentifyConfig
+    paper: Paper
+    configs: Path
+    data_root: Path
+
+
+def study_path(data_root: Path | str, name: str) -> Path:
+    return Path(data_root) / STUDY_DIR / f"{name}.db"
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:  # pragma: no cover - optuna is a dependency; a broken install is the user's
+        raise ConfigError("dough identify needs optuna: pip install optuna") from None
+    optuna.logging.set_verbosity(logging.WARNING)
+    return optuna
+
+
+def _load(settings: StudySettings, create: bool):
+    optuna = _optuna()
+    sampler = optuna.samplers.TPESampler(seed=settings.seed, n_startup_trials=8)
+    if create:
+        return optuna.create_study(study_name=settings.name, storage=settings.storage, sampler=sampler,
+                                   direction="minimize", load_if_exists=True)  # fmt: skip
+    try:
+        return optuna.load_study(study_name=settings.name, storage=settings.storage, sampler=sampler)
+    except KeyError:
+        raise DataError(f"{settings.storage}: holds no study {settings.name!r}; run one first") from None
+
+
+def _suggest(trial, space: StudyConfig) -> dict[str, float]:
+    return {name: trial.suggest_float(name, p.low, p.high, log=p.log) for name, p in space.free.items()}
+
+
+def _objective(settings: StudySettings) -> Callable:
+    def run(trial) -> float:
+        params = _suggest(trial, settings.space)
+        results = evaluate(params, settings.doughs, settings.cfg, settings.paper, settings.configs,
+                           settings.data_root, settings.cfg.palpation.fit_seed)  # fmt: skip
+        trial.set_user_attr("targets", [asdict(r) for r in results])
+        return objective(results)
+
+    return run
+
+
+def _work(settings: StudySettings, n_trials: int) -> None:
+    """One worker: `n_trials` trials of the shared study (run in a spawned process for --workers)."""
+    _load(settings, create=True).optimize(_objective(settings), n_trials=n_trials)
+
+
+def run_study(settings: StudySettings, trials: int, workers: int = 1,
+              progress: Callable[[int, int], None] | None = None) -> None:  # fmt: skip
+    """Add `trials` trials to the study (made if new), on `workers` processes."""
+    Path(settings.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    study = _load(settings, create=True)
+    done = len(study.trials)
+    if workers == 1:
+        callbacks = [lambda s, t: progress(len(s.trials) - done, trials)] if progress else []
+        study.optimize(_objective(settings), n_trials=trials, callbacks=callbacks)
+        return
+    shares = [trials // workers + (i < trials % workers) for i in range(workers)]
+    context = multiprocessing.get_context("spawn")
+    with pinned_environ():
+        processes = [context.Process(target=_work, args=(settings, n)) for n in shares if n]
+        for p in processes:
+            p.start()
+    for p in processes:
+        p.join()
+    failed = [p.exitcode for p in processes if p.exitcode != 0]
+    if failed:
+        raise DataError(f"{settings.storage}: {len(failed)} of {len(processes)} workers failed; run it again")
+    if progress:
+        progress(trials, trials)
+
+
+@dataclass(frozen=True)
+class StudySummary:
+    trials: int
+    best_value: float
+    best_params: dict[str, float]
+    targets: list[TargetResult]
+    history: list[float]  # each finished trial's objective, in order
+
+
+def summarise(settings: StudySettings) -> StudySummary:
+    """The best trial of a finished (or running) study, read from its storage."""
+    study = _load(settings, create=False)
+    done = [t for t in study.trials if t.value is not None]
+    if not done:
+        raise DataError(f"{settings.storage}: study {settings.name!r} has no finished trial yet")
+    best = min(done, key=lambda t: t.value)
+    targets = [TargetResult(**r) for r in best.user_attrs.get("targets", [])]
+    return StudySummary(len(done), float(best.value), dict(best.params), targets, [t.value for t in done])

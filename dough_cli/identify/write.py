@@ -1,0 +1,73 @@
+"""What `dough identify` writes besides its study: the best parameters into the dough and band
+configs (`--write-configs`), and the figure of a study's search."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ..config.project import resolve_config
+from ..errors import ConfigError, DataError
+from ..runs import _git, write_atomic
+from .study import StudySummary
+
+
+def _set_field(text: str, section: str, field: str, value: float, path: Path) -> str:
+    """`text` (a YAML file) with `field:` under the top-level `section:` set to `value`, its comment
+    and layout kept."""
+    block = re.search(rf"^{re.escape(section)}:\s*(#.*)?\n((?:[ \t]+.*\n|\s*\n)*)", text, re.M)
+    if block is None:
+        raise DataError(f"{path}: no `{section}:` block to write {section}.{field} into")
+    body = block.group(2)
+    line = re.compile(rf"^([ \t]+{re.escape(field)}:[ \t]*)([^\s#]+)", re.M)
+    if not line.search(body):
+        raise DataError(f"{path}: no `{field}:` under `{section}:`; add it, then write again")
+    body = line.sub(lambda m: f"{m.group(1)}{value:.6g}", body, count=1)
+    return text[: block.start(2)] + body + text[block.end(2) :]
+
+
+def write_parameters(params: dict[str, float], doughs: list[str], configs: Path, force: bool) -> list[Path]:
+    """Write `params` into configs/doughs/<dough>.yaml (`material.*`, every dough of the study) and
+    configs/sim.yaml (`band.*`). A file git tracks (a committed config) is written only with
+    `force`. Returns the files written."""
+    targets: dict[Path, list[tuple[str, str, float]]] = {}
+    for name, value in params.items():
+        section, field = name.split(".", 1)
+        files = [resolve_config("doughs", d, configs) for d in doughs] if section == "material" else [
+            resolve_config("top", "sim", configs)]  # fmt: skip
+        for path in files:
+            targets.setdefault(path, []).append((section, field, value))
+    committed = [p for p in targets if _git("ls-files", "--error-unmatch", str(p.resolve())) is not None]
+    if committed and not force:
+        raise ConfigError(
+            f"{', '.join(map(str, committed))}: committed configs; pass --force to write the parameters "
+            "into them (git keeps what they were)"
+        )
+    for path, edits in targets.items():
+        text = path.read_text(encoding="utf-8")
+        for section, field, value in edits:
+            text = _set_field(text, section, field, value, path)
+        write_atomic(path, text)
+    return list(targets)
+
+
+def plot_search(summary: StudySummary, title: str, path: Path) -> Path:
+    """Each trial's objective and the best so far, against the trial number (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plots import save_figure
+
+    values = summary.history
+    best = [min(values[: i + 1]) for i in range(len(values))]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(range(1, len(values) + 1), values, "o", ms=3, color="tab:gray", label="trial")
+    ax.plot(range(1, len(values) + 1), best, "-", color="tab:blue", label="best so far")
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_xlabel("trial")
+    ax.set_ylabel("sum of squared residuals (1 = one target missed by its own size)")
+    ax.set_title(f"{title}: {summary.trials} trials, best {summary.best_value:.3g}")
+    ax.legend(loc="upper right")
+    return save_figure(fig, path)

@@ -1,0 +1,88 @@
+"""`dough identify` on a tiny config (few palpations, short collects, one trial at one goal): a study
+reruns trial for trial with one worker, resumes, shows, checks and writes configs."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from dough_cli.cli.app import app
+from dough_cli.identify import settings_for
+from dough_cli.identify.study import run_study
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = [
+    "palpation.repeats=2",
+    'exploration.collect_overrides=["protocol.initialisations=1", "protocol.rolls_per_init=4"]',
+    "trials.trials=1", "trials.min_reached=1", "trials.goals_in=[4]", "trials.conditions=[heuristic]",
+]  # fmt: skip
+runner = CliRunner()
+
+
+@pytest.fixture()
+def roots(tmp_path):
+    configs = tmp_path / "configs"
+    shutil.copytree(REPO / "configs", configs)
+    data = tmp_path / "data"
+    (data / "calibration").mkdir(parents=True)
+    shutil.copy(REPO / "data" / "calibration" / "force_model.json", data / "calibration")
+    return configs, data
+
+
+def _trials(settings):
+    import optuna
+
+    study = optuna.load_study(study_name=settings.name, storage=settings.storage)
+    return [(t.params, t.value, t.user_attrs["targets"]) for t in study.trials]
+
+
+def test_three_seeded_trials_with_one_worker_rerun_to_the_same_values(roots, tmp_path):
+    configs, data = roots
+    first = settings_for("A", configs, data, TINY)
+    run_study(first, 3)
+    other = tmp_path / "other"
+    shutil.copytree(data / "calibration", other / "calibration")
+    second = settings_for("A", configs, other, TINY)
+    run_study(second, 3)
+    a, b = _trials(first), _trials(second)
+    assert len(a) == 3 and a == b
+    assert {name for name in a[0][0]} == set(first.space.free)
+    assert all(value >= 0 for _, value, _ in a)
+    run_study(first, 1)  # the same command resumes the study
+    assert len(_trials(first)) == 4 and _trials(first)[:3] == a
+
+
+def test_show_check_and_write_configs(roots):
+    configs, data = roots
+    sets = [arg for s in TINY for arg in ("--set", s)]
+    base = ["identify", "--dough", "A", "--configs", str(configs), "--data", str(data), *sets]
+    ran = runner.invoke(app, [*base, "--trials", "2"])
+    assert ran.exit_code == 0, ran.output
+    shown = runner.invoke(app, [*base, "--show"])
+    assert shown.exit_code == 0, shown.output
+    assert "study A: 2 trials" in shown.output and "material.yield_strain" in shown.output
+    assert "Table I A" in shown.output and "exploration A reach" in shown.output
+    assert (data / "identify" / "A.png").stat().st_size > 0
+    checked = runner.invoke(app, [*base, "--check"])
+    assert checked.exit_code == 0, checked.output
+    assert "at the committed parameters (palpation seed 200)" in checked.output
+    assert "heuristic reaches 4 in" in checked.output
+    wrote = runner.invoke(app, [*base, "--show", "--write-configs"])
+    assert wrote.exit_code == 0, wrote.output
+    best = settings_for("A", configs, data, TINY)
+    material = yaml.safe_load((configs / "doughs" / "A.yaml").read_text())["material"]
+    from dough_cli.identify.study import summarise
+
+    for name, value in summarise(best).best_params.items():
+        assert material[name.split(".", 1)[1]] == pytest.approx(value, rel=1e-5), name
+    assert "# simulator only" in (configs / "doughs" / "A.yaml").read_text()  # comments kept
+
+
+def test_an_unknown_study_is_one_line(roots):
+    configs, data = roots
+    out = runner.invoke(app, ["identify", "--dough", "Z", "--configs", str(configs), "--data", str(data)])
+    assert out.exit_code == 2 and "no study 'Z'; studies: A, C, band" in out.stderr
