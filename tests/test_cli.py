@@ -34,7 +34,7 @@ def test_help_lists_the_commands_and_explains_every_option():
 
 def test_version():
     result = runner.invoke(app, ["--version"])
-    assert result.exit_code == 0 and result.stdout.strip() == "dough 0.1.0"
+    assert result.exit_code == 0 and result.stdout.startswith("dough 0.1.0")
 
 
 @pytest.fixture

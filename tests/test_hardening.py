@@ -31,7 +31,7 @@ from typer.testing import CliRunner
 from dough_cli import runs
 from dough_cli.cli.app import app
 from dough_cli.cli.common import handles_errors
-from dough_cli.config import DoughConfig, RollConfig, WorkspaceConfig, load_config, read_yaml
+from dough_cli.config import ActionBounds, DoughConfig, RollConfig, WorkspaceConfig, load_config, read_yaml
 from dough_cli.config.collect import load_collect_config
 from dough_cli.config.experiments import load_experiment
 from dough_cli.env import make_roll_env
@@ -170,8 +170,7 @@ def test_collect_refuses_endless_sessions_before_the_first_roll(tmp_path):
     err = one_line_error(cli("collect", "--dough", "A", "--data", str(data),
                              "--set", "protocol.rolls_per_init=100000000"), 2)  # fmt: skip
     assert "protocol.rolls_per_init: Input should be less than or equal to 10000" in err
-    big = ["--set", "protocol.initialisations=1000", "--set", "protocol.max_initialisations=null",
-           "--set", "protocol.rolls_per_init=1000"]  # fmt: skip
+    big = ["--set", "protocol.initialisations=1000", "--set", "protocol.rolls_per_init=1000"]
     err = one_line_error(cli("collect", "--dough", "A", "--data", str(data), *big), 2)
     assert "1000000 transitions; at most 100000" in err
     assert not data.exists()
@@ -238,7 +237,7 @@ def test_booleans_are_not_numbers(override, field):
         "dough.mass_kg=.nan",
         "workspace.size=[.inf, 0.3]",
         "bounds.delta_min=-.inf",
-        "protocol.restart.min_gain=.nan",
+        "protocol.restart.max_length=.nan",
     ],  # fmt: skip
 )
 def test_numbers_are_finite(override):
@@ -704,7 +703,10 @@ def test_committed_configs_and_data_still_load():
         assert cfg.protocol.total == 600
         assert len(read_transitions(DATA / "sim" / name / f"{name}-paper" / "transitions.csv")) == 600
         PolynomialDynamics.load(DATA / "models" / f"{name}.json")
-        load_collect_config(DATA / "sim" / name / f"{name}-paper" / "config.yaml", configs_dir=CONFIGS)
+        # What a replay reads of the session's resolved config: its dough, bounds and workspace.
+        recorded = read_yaml(DATA / "sim" / name / f"{name}-paper" / "config.yaml")
+        for part, model in (("dough", DoughConfig), ("bounds", ActionBounds), ("workspace", WorkspaceConfig)):
+            model.model_validate(recorded[part])
     for path in sorted((CONFIGS / "experiments").glob("*.yaml")):
         load_experiment(path, configs_dir=CONFIGS)
     load_calibration_config(CONFIGS)
@@ -776,3 +778,34 @@ def test_train_replaces_a_model_only_with_force_and_refuses_a_session_collected_
     assert f"{model}: a model is already there (with A.report.json); pass --force" in err
     assert (model.read_bytes(), model.with_suffix(".report.json").read_bytes()) == before
     assert cli("train", "--dough", "A", "--data", str(data), "--force").exit_code == 0
+
+
+# ============================================================================ option errors, one line
+@pytest.mark.parametrize(
+    "args, names",
+    [
+        (["collect", "--dough", "A", "--seed", "-1"], ("'--seed'", "greater than or equal to 0")),
+        (["collect", "--dough", "A", "--seed", "1.5"], ("'--seed'", "valid integer")),
+        (["compare", "fig2_planners", "--workers", "0"], ("'--workers'", "greater than or equal to 1")),
+        (["compare", "fig2_planners", "-x", "nonsense"], ("-x", "nonsense")),
+        (["train", "--dough", "A", "--kfold", "1"], ("'--kfold'", "greater than or equal to 2")),
+        (["train", "--dough", "A", "--max-rows", "0"], ("'--max-rows'", "greater than or equal to 1")),
+        (["roll", "--goal", "6in", "--stiffness", "-1"], ("'--stiffness'", "")),
+        (["replay", "A-paper", "--tolerance-mm", "nan"], ("'--tolerance-mm'", "")),
+        (["collect", "--dough", "A", "--bogus"], ("No such option: --bogus", "see dough collect --help")),
+        (["roll"], ("Missing option '--goal'", "see dough roll --help")),
+    ],
+)  # fmt: skip
+def test_an_option_error_is_one_line_with_exit_2_naming_the_option(args, names):
+    err = one_line_error(cli(*args), 2)
+    assert all(name in err for name in names), err
+    assert "Usage:" not in err and "╭" not in err
+
+
+def test_version_names_the_commit_libraries_and_pinned_kernels():
+    out = cli("--version")
+    assert out.exit_code == 0
+    first, libraries, kernels = out.stdout.splitlines()
+    assert first.startswith("dough 0.") and "(git " in first
+    assert "numpy " in libraries and "scipy " in libraries and "numba " in libraries
+    assert kernels.startswith("CPU kernels pinned: ")

@@ -3,14 +3,23 @@ of `COMMANDS`."""
 
 from __future__ import annotations
 
+import platform
 import re
+import sys
 
 import typer
+from typer.core import TyperGroup
 
 from .. import __version__
 from ..errors import EXIT_CODES
 from . import calibrate, collect, compare, identify, replay, report, rig, roll, train
 from .common import option
+
+try:  # typer vendors click from 0.2x on; older typers use click itself
+    from typer._click import exceptions as _usage
+except ImportError:  # pragma: no cover - older typers, which pyproject allows
+    from click import exceptions as _usage
+_NO_ARGS = getattr(_usage, "NoArgsIsHelpError", ())
 
 
 def _exit_codes() -> str:
@@ -26,7 +35,32 @@ def _exit_codes() -> str:
     return f"Exit codes: 0 ok, {listed}, 130 interrupted (Ctrl-C; SIGTERM 143, SIGHUP 129)."
 
 
+class _OneLineUsage(TyperGroup):
+    """The root command, with click's usage errors (an option's bad value or range, an unknown
+    option, a missing argument) as the one `error:` line, exit 2, every other error has, instead of
+    click's usage box."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except _usage.ClickException as exc:
+            if isinstance(exc, _NO_ARGS):  # `dough` alone: the help, as click shows it
+                exc.show()
+                sys.exit(exc.exit_code)
+            ctx = getattr(exc, "ctx", None)
+            where = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+            typer.echo(f"error: {' '.join(exc.format_message().split())}{where}", err=True)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            typer.echo("interrupted", err=True)
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
 app = typer.Typer(
+    cls=_OneLineUsage,
     name="dough",
     help="Roll elasto-plastic dough into a log of a goal length: simulator, data collection, learned "
     "dynamics and MPC (Matl & Bajcsy). Lengths are SI (metres) in configs and data.",
@@ -38,9 +72,26 @@ app = typer.Typer(
 
 
 def _print_version(value: bool) -> None:
-    if value:
-        typer.echo(f"dough {__version__}")
-        raise typer.Exit()
+    """The version and what a bug report needs: the commit, the numerical libraries and the pinned
+    CPU kernels (`cpu.pin_kernels`)."""
+    if not value:
+        return
+    import numba
+    import numpy
+    import scipy
+
+    from ..cpu import pinned_variables
+    from ..runs import git_state
+
+    commit, dirty = git_state()
+    changes = ", with local changes" if dirty is True else ""
+    state = "" if commit == "unknown" else f" (git {commit[:10]}{changes})"
+    typer.echo(f"dough {__version__}{state}")
+    typer.echo(f"Python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
+               f"numba {numba.__version__}")  # fmt: skip
+    pins = ", ".join(f"{k}={v}" for k, v in sorted(pinned_variables().items())) or "none"
+    typer.echo(f"CPU kernels pinned: {pins}")
+    raise typer.Exit()
 
 
 VersionOption = option(

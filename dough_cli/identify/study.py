@@ -19,7 +19,7 @@ from pathlib import Path
 from ..config.identify import IdentifyConfig, StudyConfig
 from ..config.paper import Paper
 from ..cpu import pinned_environ
-from ..errors import ConfigError, DataError
+from ..errors import ConfigError, DataError, DoughError
 from .targets import TargetResult, evaluate, objective
 
 STUDY_DIR = "identify"
@@ -82,7 +82,7 @@ def _objective(settings: StudySettings) -> Callable:
 
 def _work(settings: StudySettings, n_trials: int) -> None:
     """One worker: `n_trials` trials of the shared study (run in a spawned process for --workers)."""
-    _load(settings, create=True).optimize(_objective(settings), n_trials=n_trials)
+    _load(settings, create=True).optimize(_objective(settings), n_trials=n_trials, catch=(DoughError,))
 
 
 def run_study(settings: StudySettings, trials: int, workers: int = 1,
@@ -93,7 +93,8 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
     done = len(study.trials)
     if workers == 1:
         callbacks = [lambda s, t: progress(len(s.trials) - done, trials)] if progress else []
-        study.optimize(_objective(settings), n_trials=trials, callbacks=callbacks)
+        # A parameter set the simulation refuses (a DoughError) is a failed trial; the study goes on.
+        study.optimize(_objective(settings), n_trials=trials, callbacks=callbacks, catch=(DoughError,))
         return
     shares = [trials // workers + (i < trials % workers) for i in range(workers)]
     context = multiprocessing.get_context("spawn")

@@ -32,6 +32,7 @@ from ..config.experiments import CompareExperiment
 from ..config.identify import IdentifyConfig
 from ..config.paper import Paper
 from ..config.project import resolve_config
+from ..errors import DataError
 from ..experiments.plan import plan_trials, resolve_conditions
 from ..experiments.runner import run_trial
 from ..perception.features import extract_state
@@ -41,6 +42,7 @@ from ..units import METRES_PER
 
 INCH = METRES_PER["in"]
 Z95 = 1.96  # the normal quantile of a two-sided 95 % interval (20 palpations: close enough to t)
+UNMEASURED = 10.0  # the residual of a target the simulation could not even measure
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,11 @@ def palpation_targets(world: World, cfg: IdentifyConfig, paper: Paper, configs: 
     out = []
     for name, dough in world.doughs.items():
         want = paper.palpation.doughs[name].stiffness_n_per_mm
-        estimate = palpate_dough(calibration, dough, force_model, extract_state)
+        try:
+            estimate = palpate_dough(calibration, dough, force_model, extract_state)
+        except DataError as exc:  # no deflection within the press: a dough far stiffer than Table I's
+            out.append(TargetResult(f"Table I {name}", math.nan, f"{want:g} N/mm", UNMEASURED, str(exc)))
+            continue
         half = Z95 * estimate.std / math.sqrt(len(estimate.readings))
         error = estimate.mean / want - 1.0
         outside = max(0.0, abs(estimate.mean - want) - half) / (t.tolerance * want)
