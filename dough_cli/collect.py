@@ -45,6 +45,7 @@ from .perception.features import Perceiver
 from .planning import RandomPlanner
 from .policies import PlannerPolicy
 from .recording import EpisodeRecord, SessionReader, SessionWriter, find_session, session_path
+from .recording.schema import given_session
 from .runs import build_manifest, first_difference, resolved_config_dump
 from .types import DoughState
 
@@ -95,6 +96,15 @@ def load_session_config(directory: Path | str) -> CollectConfig:
     """The resolved config a session was recorded with (from its meta.json)."""
     reader = SessionReader(directory)
     source = f"{reader.directory}/meta.json config"
+    if reader.meta.get("kind") == "roll":
+        raise DataError(
+            f"{reader.directory}: a roll session (written by `dough roll`), not a collect session; "
+            "`dough collect --resume` cannot continue it (a roll is not resumed: run `dough roll` again)"
+        )
+    if "config" not in reader.meta:
+        raise DataError(
+            f"{source}: missing; not a session `dough collect` wrote, so it cannot be resumed or read as one"
+        )
     try:
         return CollectConfig.model_validate(reader.meta.get("config"))
     except ValidationError as exc:  # recorded by another version of the package
@@ -196,7 +206,7 @@ def collect(
     A new session refuses an existing folder; a resume refuses a config that differs from the
     recorded one."""
     started = time.perf_counter()
-    name = session or default_session_name(cfg)
+    name = default_session_name(cfg) if given_session(session) is None else session
     directory = session_path(data_root, cfg.backend.kind, cfg.dough.name, name)
     # The world first: if it cannot be built (a missing driver, an unreachable rig) nothing is written.
     world = (

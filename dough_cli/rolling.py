@@ -27,6 +27,8 @@ from .models.initial import ModelSpec, initial_model, stiffness_spec
 from .perception.features import extract_state
 from .policies import InitialModel, make_policy, needs_model
 from .recording import SessionWriter, check_name, session_path
+from .recording.schema import given_session
+from .recording.write import refuse_existing
 from .runs import build_manifest
 from .stiffness import ForceModel, load_calibration_config, palpate_dough
 from .units import short_repr, to_inches
@@ -81,7 +83,10 @@ def load_roll_job(
     `dry_run` it must be a rig file, run as a dry run); `options` are RollJob's other fields.
     ConfigError before any work when the goal cannot be rolled from a fresh ball in the workspace
     (`env.setup.check_goal_length`), the action bounds do not fit the workspace or the ball, or the
-    seed does not fit the 64-bit seed column of the session."""
+    seed does not fit the 64-bit seed column of the session, or the session name is empty."""
+    given_session(options.get("session"))
+    if options.get("model") == "":  # else it would quietly stand for the dough's own model
+        raise ConfigError("--model: empty; give a model's name or .json path, or leave the option out")
     dough_cfg = load_named(DoughConfig, "doughs", dough, configs_dir)
     bounds = load_named(ActionBounds, "top", "actions", configs_dir)
     workspace = load_named(WorkspaceConfig, "top", "workspace", configs_dir)
@@ -164,7 +169,11 @@ def roll(
     backend_kind = job.backend.kind
     parent = session_path(job.results_root, backend_kind, job.dough.name, "x").parent
     base = f"{job.dough.name}-{job.roll.planner.kind}-{job.goal_length * 1e3:.0f}mm-s{job.seed}"
-    session = _free_session_name(parent, base) if job.session is None else check_name("session", job.session)
+    if given_session(job.session) is None:
+        session = _free_session_name(parent, base)
+    else:
+        session = check_name("session", job.session)
+        refuse_existing(parent / session, "roll")  # before the world is built: nothing is rolled
     env = make_env(
         job.backend, job.dough, job.bounds, job.workspace, goal_length=job.goal_length, roll=job.roll
     )

@@ -38,8 +38,7 @@ def env():
 
 def test_gymnasiums_checker_passes():
     with warnings.catch_warnings():
-        # x_h, y_h are unbounded: a highest point past the workspace is observed before it ends the episode.
-        warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value")
+        warnings.simplefilter("error")  # the observation space is bounded by the workspace: no warning
         with make_roll_env(dough="A", goal="6in", configs=CONFIGS) as made:
             check_env(made, skip_render_check=True)
 

@@ -15,6 +15,7 @@ from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
 from ..interrupt import interruptible
 from ..recording.lock import report_to
+from ..recording.schema import given_session
 from . import common
 
 HELP = (
@@ -55,6 +56,9 @@ def command(
     configs: common.ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
 ) -> None:
+    given_session(session)
+    if resume is not None and not resume.strip():
+        raise ConfigError("--resume: empty; give the name or the folder of the session to continue")
     if resume is not None:
         options = {"--dough": dough, "--config": config, "--seed": seed, "--session": session,
                    "--set": overrides, "--backend": backend, "--dry-run": dry_run or None}  # fmt: skip
@@ -75,7 +79,7 @@ def command(
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + overrides)
         cfg = common.on_backend(cfg, rig, dry_run)
         data_root = data / DRY_RUN_FOLDER if dry_run else data
-        name = session or default_session_name(cfg)
+        name = default_session_name(cfg) if session is None else session
 
     with report_to(lambda line: typer.echo(line, err=True)), common.progress_bar() as bar:
         task = bar.add_task(f"{name}", total=cfg.protocol.total)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from ..backends.hardware.dry_run import require_rig
+from ..backends.hardware.dry_run import check_rig_overrides, require_rig
 from ..config.backend import BackendConfig, HardwareBackendConfig
 from ..config.project import load_named
 from ..interrupt import interruptible
@@ -41,8 +41,10 @@ OutOption = option(Path, "--out", metavar="PATH", help="Where the fitted world_f
 
 
 def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
-    """The rig file as a HardwareBackendConfig; ConfigError for another kind."""
-    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides or ()))
+    """The rig file as a HardwareBackendConfig; ConfigError for another kind, and for an override
+    written as if the rig file were another config's backend."""
+    overrides = check_rig_overrides(overrides)
+    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides))
     return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
 
 

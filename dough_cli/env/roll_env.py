@@ -1,7 +1,11 @@
 """The one episode loop's world: a Gymnasium environment over a backend, a perceiver, the workspace
 and (optionally) a goal.
 
-Observation: the perceived state [l, w, h, x_h, y_h] in metres. Action: (ell, delta) normalised to
+Observation: the perceived state [l, w, h, x_h, y_h] in metres, in a box with the workspace's bounds:
+(x_h, y_h) in the workspace, l, w, h in [0, its longest side] (no goal may be longer). A state can
+still be perceived outside that box, so an observation can lie outside the space: the one that ends
+an episode by leaving the workspace (left_workspace), and a log rolled longer than the longest side
+(past its goal's epsilon, or exploring without `restart.max_length`). Action: (ell, delta) normalised to
 the current state's own action box, u in [0, 1]^2 with 0 the box's low edge (ell = w, delta =
 delta_min) and 1 its high edge (ell = ell_max, delta = h - tip_clearance), as the planners already
 normalise; a `RollAction` in metres is taken as it is, so a planner's exact metres reach the
@@ -19,20 +23,23 @@ stream, whose first word is the backend's reset seed, and a policy stream, which
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+import numbers
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from ..backends.base import Backend, roll_motion, state_bounds
+from ..backends.base import Backend, check_action, roll_motion, state_bounds
 from ..config.collect import RestartRule
 from ..config.rig import ActionBounds, WorkspaceConfig
-from ..errors import HardwareError, OutOfOrderError, PerceptionError, SafetyError
+from ..errors import ActionError, ConfigError, HardwareError, OutOfOrderError, PerceptionError, SafetyError
 from ..perception.features import Features, Perceiver
 from ..planning.base import goal_distance
 from ..types import DoughState, RollAction, Transition
+from ..units import short_repr
 
 # Every reason an episode can end with, in one place: the environment decides all but `interrupted`
 # (a collect resume on a backend that cannot rewind). Terminal ones end the episode because the
@@ -55,7 +62,7 @@ ENDINGS: dict[str, str] = {
 }
 TRUNCATING = frozenset({"step_cap"})
 
-UNBOUNDED = np.inf
+RESET_OPTIONS = ("episode", "max_steps", "world_seed")
 
 
 def episode_streams(seed: int, episode: int | None = None) -> tuple[int, np.random.Generator]:
@@ -150,8 +157,11 @@ class DoughRollEnv(gym.Env):
             bounds, workspace, goal, self.epsilon, self.max_steps, stop_on_overshoot, restart
         )
         self.rules = self._rules  # this episode's (its step cap may be lower)
+        (x_lo, x_hi), (y_lo, y_hi), room = workspace.x_range, workspace.y_range, workspace.longest
         self.observation_space = gym.spaces.Box(
-            low=np.array([0.0, 0.0, 0.0, -UNBOUNDED, -UNBOUNDED]), high=UNBOUNDED, dtype=np.float64
+            low=np.array([0.0, 0.0, 0.0, x_lo, y_lo]),
+            high=np.array([room, room, room, x_hi, y_hi]),
+            dtype=np.float64,
         )
         self.action_space = gym.spaces.Box(low=0.0, high=1.0, shape=(2,), dtype=np.float64)
         self.frame = None  # the last depth frame the backend returned (DepthFrame)
@@ -168,18 +178,18 @@ class DoughRollEnv(gym.Env):
         """A fresh ball. options: "episode" (int, the episode's index in a seeded run; see the
         module docstring), "max_steps" (this episode's step cap, at most the env's), "world_seed"
         (reset the backend with exactly this seed, e.g. a recorded episode's, instead of deriving
-        it)."""
-        options = dict(options or {})
+        it). An option given as None is as if not given; any other name, or a value out of range, is
+        a ConfigError before anything is reset."""
+        episode, cap, world_seed = self._reset_options(options)
         super().reset(seed=seed)
         if seed is not None:
-            self.world_seed, self._np_random = episode_streams(seed, options.get("episode"))
+            self.world_seed, self._np_random = episode_streams(seed, episode)
         else:  # carry on from the generator the last seeded reset left
             self.world_seed = int(self.np_random.integers(2**32))
-        if options.get("world_seed") is not None:
-            self.world_seed = int(options["world_seed"])
+        if world_seed is not None:
+            self.world_seed = world_seed
         self.steps, self.end_reason, self._detail = 0, None, ""
-        cap = min(int(options.get("max_steps", self.max_steps)), self.max_steps)
-        self.rules = replace(self._rules, max_steps=cap)
+        self.rules = replace(self._rules, max_steps=min(cap, self.max_steps))
         self._perceiver = self._make_perceiver()
         self.features = None  # until this ball is seen: a lost ball leaves nothing to step from
         self.frame = self.backend.reset(self.world_seed)
@@ -197,6 +207,8 @@ class DoughRollEnv(gym.Env):
             raise OutOfOrderError(f"the episode has ended ({self.end_reason}); call reset() for a new one")
         state = self.state
         metres = action if isinstance(action, RollAction) else self.to_metres(action)
+        # refused before alpha is drawn, so a refused action leaves the episode's generator as it was
+        check_action(metres, state, self.bounds, self.action_slack)
         alpha = int(self.np_random.choice((-1, 1)))
         motion = roll_motion(state, metres, alpha, self.bounds, self.workspace, self.action_slack)
         t_start = self.frame.timestamp
@@ -238,13 +250,47 @@ class DoughRollEnv(gym.Env):
         return 0.0 if self.goal is None else -float(goal_distance(state.lwh, self.goal.lwh))
 
     def to_metres(self, u) -> RollAction:
-        """u in [0, 1]^2 (clipped) -> (ell, delta) in the current state's box, in metres."""
-        u = np.clip(np.asarray(u, dtype=float).reshape(2), 0.0, 1.0)
+        """u in [0, 1]^2 (clipped) -> (ell, delta) in the current state's box, in metres. ActionError
+        unless u is two finite numbers: clipping would read an infinite u as the box's edge."""
+        try:
+            raw = np.asarray(u, dtype=float).reshape(2)
+        except (TypeError, ValueError, OverflowError):
+            raw = None
+        if raw is None or not np.isfinite(raw).all():
+            raise ActionError(
+                f"action {short_repr(u)} is not two finite numbers (u_ell, u_delta): the action space is "
+                "[0, 1]^2 (a finite value outside it is clipped to its edge), or pass a RollAction in metres"
+            )
+        u = np.clip(raw, 0.0, 1.0)
         box = state_bounds(self.state, self.bounds)
         return RollAction(
             ell=float(box.ell_lo + (box.ell_hi - box.ell_lo) * u[0]),
             delta=float(box.delta_lo + (box.delta_hi - box.delta_lo) * u[1]),
         )
+
+    def _reset_options(self, options: Mapping[str, Any] | None) -> tuple[int | None, int, int | None]:
+        """(episode, step cap, world seed) of `reset`'s options, None where not given; ConfigError for
+        an unknown name or a value out of range."""
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            names = ", ".join(RESET_OPTIONS)
+            raise ConfigError(f"reset options {short_repr(options)} are not a dict; give a dict of {names}")
+        unknown = [short_repr(name) for name in options if name not in RESET_OPTIONS]
+        if unknown:
+            raise ConfigError(
+                f"reset option{'' if len(unknown) == 1 else 's'} {', '.join(unknown)} "
+                f"{'is' if len(unknown) == 1 else 'are'} unknown; the options are {', '.join(RESET_OPTIONS)}"
+            )
+        episode, cap, world_seed = (options.get(name) for name in RESET_OPTIONS)
+        return (
+            None if episode is None else _whole("episode", episode, 0, "the episode's index in a seeded run"),
+            self.max_steps if cap is None else _whole(
+                "max_steps", cap, 1,
+                "the episode's step cap", f" (one above the environment's {self.max_steps} is lowered to it)",
+            ),
+            None if world_seed is None else _whole("world_seed", world_seed, 0, "the backend's reset seed"),
+        )  # fmt: skip
 
     def _info(self) -> dict[str, Any]:
         info = {
@@ -255,3 +301,18 @@ class DoughRollEnv(gym.Env):
         if self.true_state and hasattr(self.backend, "ground_truth"):
             info["sim_true_state"] = self.backend.ground_truth()
         return info
+
+
+def _whole(name: str, value: object, least: int, what: str, note: str = "") -> int:
+    """`value` as an int if it is a whole number of at least `least` (an integral float too), else a
+    ConfigError naming the reset option `name`, `what` it is and its range, then `note`."""
+    whole = not isinstance(value, bool | np.bool_) and (
+        isinstance(value, numbers.Integral)
+        or (isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer())
+    )
+    if not whole or value < least:
+        raise ConfigError(
+            f"reset option {name} = {short_repr(value)}: {what} must be a whole number, at least "
+            f"{least}{note}"
+        )
+    return int(value)

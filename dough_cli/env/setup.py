@@ -10,6 +10,8 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from ..backends import Backend, make_backend
 from ..config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig, WorkspaceConfig
 from ..config.collect import RestartRule
@@ -31,6 +33,11 @@ def check_goal_length(
     length (its diameter: rolling only lengthens, so a ball already that long has overshot), and no
     longer than the workspace's longest side (the log must lie on the table). The one goal check:
     `dough roll`, `dough compare` and `gym.make` all call it before any work."""
+    if isinstance(goal_length, bool | np.bool_):  # float(True) would read a flag as a 1 m goal
+        raise ConfigError(
+            f"{what}: {short_repr(goal_length)} is a yes/no value, not a length; give one in metres "
+            '(0.1524) or as text with a unit ("6in", "15cm")'
+        )
     try:
         goal = float(goal_length)
     except (TypeError, ValueError):

@@ -7,11 +7,15 @@
         endings.csv      why each trial ended and how often its model was refitted, ENDING_COLUMNS
 
 A trial's rows go to steps.csv and endings.csv first and its trials.csv row last, each file flushed
-and fsynced: trials.csv is the commit record. On open, a cut-off last line is dropped, and so is
-every trial whose detail rows do not match its trials.csv row (the trial in flight when a run was
-killed); what remains is rewritten atomically in the canonical order (condition, goal, trial).
-Finishing a run rewrites the files in that order again, so the bytes do not depend on the order in
-which trials completed, i.e. on the executor.
+and fsynced: trials.csv is the commit record. A killed run therefore leaves two things only: a
+cut-off last line (text after a file's last newline) and the detail rows of the trial in flight,
+which has no trials.csv row. On open, both are dropped and what remains is rewritten atomically in
+the canonical order (condition, goal, trial). Finishing a run rewrites the files in that order
+again, so the bytes do not depend on the order in which trials completed, i.e. on the executor.
+
+Anything else that does not read back exactly as written (a line dough did not write, a line twice,
+a trial twice, a trial whose detail rows disagree with its trials.csv row) is no kill's doing: it is
+refused with a DataError naming the file and line, before anything in the folder is written.
 
 One writer at a time: `ResultStore.open` locks the folder (`recording.lock`, an OS file lock released
 however the process ends) until `close`; a second `dough compare` into the same folder is refused
@@ -33,6 +37,7 @@ from typing import Any, TextIO
 from ..errors import ConfigError, DataError, OutOfOrderError
 from ..recording.lock import FolderLock, acquire
 from ..runs import first_difference, write_atomic, write_json_atomic
+from ..units import short_repr
 
 TRIAL_COLUMNS = (
     "experiment", "condition", "dough", "model_init", "planner", "goal_in", "trial", "seed", "steps",
@@ -49,6 +54,14 @@ TIMING_COLUMNS = ("plan_time_mean_s", "plan_time_s")
 
 TRIALS_FILE, STEPS_FILE, ENDINGS_FILE, META_FILE = "trials.csv", "steps.csv", "endings.csv", "experiment.json"
 META_FORMAT = "dough-experiment/1"
+
+# The columns that are not text, by how `format_value` writes them.
+INT_COLUMNS = frozenset({"trial", "seed", "steps", "step", "refits"})
+BOOL_COLUMNS = frozenset({"reached"})
+NUMBER_COLUMNS = frozenset({
+    "goal_in", "final_l", "final_w", "final_h", "final_distance", "plan_time_mean_s", "l", "w", "h",
+    "ell", "delta", "alpha", "l_next", "w_next", "h_next", "plan_time_s",
+})  # fmt: skip
 
 # (condition, dough, goal_in as written, trial as written): one trial.
 TrialKey = tuple[str, str, str, str]
@@ -74,21 +87,87 @@ def _key(row: dict[str, str]) -> TrialKey:
     return (row["condition"], row["dough"], row["goal_in"], row["trial"])
 
 
-def _read_rows(path: Path, columns: Sequence[str]) -> list[dict[str, str]]:
-    """The complete rows of a results CSV; a cut-off last line (no newline, or too few fields) is
-    dropped: it is what a killed run leaves."""
+def _describe(key: TrialKey) -> str:
+    return f"trial (condition {key[0]}, dough {key[1]}, goal {key[2]} in, trial {key[3]})"
+
+
+def _written_int(value: str) -> bool:
+    """Whether `format_value` writes `value` for some int."""
+    try:
+        return str(int(value)) == value
+    except ValueError:  # not an integer, or past Python's 4300 digits
+        return False
+
+
+def _written_number(value: str) -> bool:
+    """Whether `format_value` writes `value` for some int or float."""
+    try:
+        return _written_int(value) or repr(float(value)) == value
+    except ValueError:
+        return False
+
+
+def _problem(line: str, columns: Sequence[str]) -> tuple[str, dict[str, str] | None]:
+    """(what is wrong with one line of a results CSV, "" if nothing; its row)."""
+    if not line:
+        return "is empty", None
+    try:
+        fields = next(csv.reader([line]))
+    except csv.Error as exc:
+        return f"is not a CSV row ({exc})", None
+    if len(fields) != len(columns):
+        return f"has {len(fields)} field{'s' * (len(fields) != 1)}, not {len(columns)}", None
+    if csv_line(fields) != line + "\n":
+        return f"is not a row as dough compare writes it: {short_repr(line, 60)}", None
+    for column, value in zip(columns, fields, strict=True):
+        if column in INT_COLUMNS and not _written_int(value):
+            return f"{column} is {short_repr(value)}, not an integer", None
+        if column in NUMBER_COLUMNS and not _written_number(value):
+            written = "as Python's repr writes it (0.05, 1e-05)"
+            return f"{column} is {short_repr(value)}, not a number {written}", None
+        if column in BOOL_COLUMNS and value not in ("true", "false"):
+            return f"{column} is {short_repr(value)}, not true or false", None
+    return "", dict(zip(columns, fields, strict=True))
+
+
+def _read_rows(path: Path, columns: Sequence[str]) -> list[tuple[int, dict[str, str]]]:
+    """(line number, row) of every complete line of a results CSV. The text after the last newline
+    is a line a killed run did not finish: left out (not even decoded: it may end inside a
+    character). Any complete line that is not a row exactly as `csv_line` writes it, or repeats
+    another, is a DataError naming the line."""
     if not path.is_file():
         return []
-    text = path.read_text(encoding="utf-8")
-    lines = list(csv.reader(io.StringIO(text[: text.rfind("\n") + 1])))  # up to the last newline
+    data = path.read_bytes()
+    complete = data[: data.rfind(b"\n") + 1]
+    fix = (
+        "dough compare did not write this line: remove it, or move "
+        f"{path.parent} aside to run its trials again"
+    )
+    header = DataError(
+        f"{path}: header is not {','.join(columns)}; these are not results of this version of "
+        "dough compare: move the folder away or use another --results"
+    )
+    try:
+        lines = complete.decode("utf-8").split("\n")[:-1]
+    except UnicodeDecodeError as exc:
+        n = complete.count(b"\n", 0, exc.start) + 1
+        if n == 1:
+            raise header from None
+        raise DataError(f"{path} line {n}: is not UTF-8 text; {fix}") from None
     if not lines:
         return []
-    if tuple(lines[0]) != tuple(columns):
-        raise DataError(
-            f"{path}: header is not {','.join(columns)}; these are not results of this version of "
-            "dough compare: move the folder away or use another --results"
-        )
-    return [dict(zip(columns, line, strict=True)) for line in lines[1:] if len(line) == len(columns)]
+    if lines[0] != ",".join(columns):
+        raise header
+    rows, first_seen = [], {}
+    for n, line in enumerate(lines[1:], start=2):
+        problem, row = _problem(line, columns)
+        if row is None:
+            raise DataError(f"{path} line {n}: {problem}; {fix}")
+        if line in first_seen:
+            raise DataError(f"{path} line {n}: repeats line {first_seen[line]} exactly; remove line {n}")
+        first_seen[line] = n
+        rows.append((n, row))
+    return rows
 
 
 class ResultStore(contextlib.AbstractContextManager):
@@ -101,7 +180,7 @@ class ResultStore(contextlib.AbstractContextManager):
         self.trials: dict[TrialKey, dict[str, str]] = {}
         self.steps: dict[TrialKey, list[dict[str, str]]] = {}
         self.endings: dict[TrialKey, dict[str, str]] = {}
-        self.dropped = 0
+        self.dropped = 0  # complete trials read but not kept: none, a folder holding one is refused
         self.warnings: list[str] = []
         self._handles: dict[str, TextIO] = {}
         self.lock: FolderLock | None = None
@@ -170,33 +249,68 @@ class ResultStore(contextlib.AbstractContextManager):
                 f"with (git {first.get('git_commit', '?')}, dirty {first.get('git_dirty', '?')}); "
                 "trials from both versions will be mixed unless you start a fresh --results folder"
             )
+        self._load()  # first: a folder it refuses is left exactly as it was
         meta["runs"] = [*meta.get("runs", []), {**manifest, "code_sha256": code}]
         write_json_atomic(meta_path, meta)
-        self._load()
         self.rewrite()
 
     def _load(self) -> None:
-        trials = _read_rows(self.directory / TRIALS_FILE, TRIAL_COLUMNS)
-        steps: dict[TrialKey, list[dict[str, str]]] = {}
-        for row in _read_rows(self.directory / STEPS_FILE, STEP_COLUMNS):
-            steps.setdefault(_key(row), []).append(row)
-        endings: dict[TrialKey, list[dict[str, str]]] = {}
-        for row in _read_rows(self.directory / ENDINGS_FILE, ENDING_COLUMNS):
-            endings.setdefault(_key(row), []).append(row)
-        for row in trials:
+        """Read the three files into `trials`, `steps` and `endings`; see the module docstring for
+        what is dropped and what is refused."""
+        trials_path, steps_path, endings_path = (
+            self.directory / f for f in (TRIALS_FILE, STEPS_FILE, ENDINGS_FILE)
+        )
+        trials = _read_rows(trials_path, TRIAL_COLUMNS)
+        steps: dict[TrialKey, list[tuple[int, dict[str, str]]]] = {}
+        for n, row in _read_rows(steps_path, STEP_COLUMNS):
+            steps.setdefault(_key(row), []).append((n, row))
+        endings: dict[TrialKey, list[tuple[int, dict[str, str]]]] = {}
+        for n, row in _read_rows(endings_path, ENDING_COLUMNS):
+            endings.setdefault(_key(row), []).append((n, row))
+        fix = f"move {self.directory} aside to run its trials again"
+        lines: dict[TrialKey, int] = {}
+        for n, row in trials:
             key = _key(row)
-            ok = (
-                key not in self.trials
-                and len(endings.get(key, ())) == 1
-                and str(len(steps.get(key, ()))) == row["steps"]
-            )
-            if not ok:
-                self.dropped += 1
-                continue
-            self.sort_key(key)  # a row of a condition or goal this config lacks is an error here
-            self.trials[key] = row
-            self.steps[key] = steps[key] if key in steps else []
-            self.endings[key] = endings[key][0]
+            if key in lines:
+                first = self.trials[key]
+                column = next(c for c in TRIAL_COLUMNS if first[c] != row[c])
+                raise DataError(
+                    f"{trials_path} line {n}: {_describe(key)} is also on line {lines[key]}, with other "
+                    f"values ({column} {short_repr(row[column])} here, {short_repr(first[column])} there); "
+                    f"remove the wrong line, or {fix}"
+                )
+            try:
+                self.sort_key(key)  # a row of a condition or goal this config lacks is an error here
+            except DataError as exc:
+                raise DataError(f"{trials_path} line {n}: {exc}") from None
+            lines[key], self.trials[key] = n, row
+        restore = f"restore the files as dough compare wrote them, or {fix}"
+        for key, row in self.trials.items():
+            mine = steps.get(key, [])
+            if str(len(mine)) != row["steps"]:
+                raise DataError(
+                    f"{trials_path} line {lines[key]}: {_describe(key)} has steps {row['steps']}, but "
+                    f"{steps_path} holds {len(mine)} rows of it; {restore}"
+                )
+            for i, (n, step) in enumerate(mine):
+                if step["step"] != str(i):
+                    raise DataError(
+                        f"{steps_path} line {n}: step {step['step']} of {_describe(key)} comes where step "
+                        f"{i} belongs; {restore}"
+                    )
+            ending = endings.get(key, [])
+            if not ending:
+                raise DataError(
+                    f"{trials_path} line {lines[key]}: {_describe(key)} has no row in {endings_path}; "
+                    f"{restore}"
+                )
+            if len(ending) > 1:
+                raise DataError(
+                    f"{endings_path} line {ending[1][0]}: a second ending of {_describe(key)} (the first is "
+                    f"on line {ending[0][0]}); remove the wrong line, or {fix}"
+                )
+            self.steps[key] = [step for _, step in mine]
+            self.endings[key] = ending[0][1]
 
     # ----------------------------------------------------------------------------------- writing
     def done(self, key: TrialKey) -> bool:

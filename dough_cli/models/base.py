@@ -8,13 +8,24 @@ next_state - state, as the paper does (Sec. IV-E), and `predict` returns the nex
 from __future__ import annotations
 
 import hashlib
+import itertools
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import DataError
 from ..units import short_repr
-from .io import INPUT_NAMES, JsonModel, failer, header, read_array
+from .io import INPUT_NAMES, OUTPUT_NAMES, JsonModel, failer, header, read_array
+
+# No roll changes a length of the dough by more than the workspace's side (the paper's 1 ft,
+# configs/workspace.yaml): a model that predicts more near its own training data is a damaged file or
+# a fit the data did not determine, and a planner chaining it overflows.
+MAX_CHANGE_M = 0.3048
+# The least half-width of the box a model is checked on: the planner's actions and the measured states
+# vary by far more than a millimetre around the training mean, so a model must hold up that far.
+MIN_BOX_M = 1e-3
+_BOX_STEPS = np.linspace(-1.0, 1.0, 5)
 
 
 @runtime_checkable
@@ -109,6 +120,31 @@ class ZooModel(JsonModel):
     def predict_delta(self, states, actions) -> np.ndarray:
         """Shape (N, 3): predicted change of (l, w, h) in metres."""
         return self.predict(states, actions) - np.asarray(states, dtype=float)
+
+    def check_predictions(self, fail: Callable[[str], DataError]) -> None:
+        """Raise `fail(problem)` unless the model predicts finite changes of (l, w, h) within
+        MAX_CHANGE_M on its training box: 5 points per input from input_mean - input_scale to
+        input_mean + input_scale (at least MIN_BOX_M either side), 3125 rows. A file can hold numbers
+        that each look physical and still make every planner's arithmetic overflow."""
+        half = np.maximum(self.input_scale_, MIN_BOX_M)
+        steps = np.array(list(itertools.product(_BOX_STEPS, repeat=len(INPUT_NAMES))))
+        grid = self.input_mean_ + steps * half
+        with np.errstate(all="ignore"):  # judged below, never shown as numpy warnings
+            change = self.predict_delta(grid[:, :3], grid[:, 3:])
+        finite = np.isfinite(change)
+        if finite.all() and np.abs(change).max() <= MAX_CHANGE_M:
+            return
+        if finite.all():
+            row, col = np.unravel_index(np.argmax(np.abs(change)), change.shape)
+            what = f"a change of {OUTPUT_NAMES[col][1:]} of {change[row, col]:+.3g} m"
+        else:
+            row, col = np.argwhere(~finite)[0]
+            what = f"no finite change of {OUTPUT_NAMES[col][1:]} (the arithmetic overflows)"
+        at = ", ".join(f"{name} = {v * 1e3:.1f} mm" for name, v in zip(INPUT_NAMES, grid[row], strict=True))
+        raise fail(
+            f"predicts {what} at {at}, near the inputs it was trained on: not a model of this dough, "
+            f"whose lengths change by less than {MAX_CHANGE_M:g} m (the workspace's side) in a roll"
+        )
 
 
 # The standardisation of the scikit-learn kinds, as their JSON holds it: field and shape.

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..policies import NO_MODEL, InitialModel
+from ..recording.schema import NAME_PATTERN
 from ..stiffness import estimated_stiffness
 from ..training import first_rows, load_training_set
 from .combine import BlendedDynamics, BoundedPredictor, beta_from_stiffness
@@ -47,6 +48,22 @@ def model_path(ref: str, data_root: Path | str) -> Path:
     return Path(ref) if ref.endswith(".json") else Path(data_root) / "models" / f"{ref}.json"
 
 
+def missing_model_error(ref: str, data_root: Path | str) -> DataError:
+    """Why the model `ref` (a name in DATA/models/ or a path) cannot be read: a folder, a file that is
+    not a .json model, or none there. Only a plain name gets the advice to train it, since
+    `dough train --dough NAME` writes DATA/models/NAME.json and nothing else."""
+    path, given = model_path(ref, data_root), Path(ref)
+    models = Path(data_root) / "models"
+    where = f"give a trained model's .json file or a name in {models}/"
+    if given.is_dir() or path.is_dir():
+        return DataError(f"{given if given.is_dir() else path}: a folder, not a model file; {where}")
+    if NAME_PATTERN.match(ref) and not ref.endswith(".json"):
+        return DataError(f"{path}: no trained model; train it first: dough train --dough {ref}")
+    if given.is_file():
+        return DataError(f"{given}: not a model file (a trained model is a .json file); {where}")
+    return DataError(f"{path}: model file not found; {where}")
+
+
 def initial_model(spec: ModelSpec, data_root: Path | str) -> InitialModel:
     """The InitialModel `spec` describes, its files read from `data_root`."""
     if spec.kind == "none":
@@ -62,7 +79,7 @@ def load_initial_model(ref: str, data_root: Path | str) -> InitialModel:
     sessions under `data_root`, else on the episode's rows alone."""
     path = model_path(ref, data_root)
     if not path.is_file():
-        raise DataError(f"{path}: no trained model; train it first: dough train --dough {path.stem}")
+        raise missing_model_error(ref, data_root)
     model, record = load_model_with_record(path)
     # A zoo model's file names the dough and the rows it was fitted on (A-gp.json: dough A, all
     # rows; A-n50.json: its first 50); the paper's files (A.json) are named after their dough.

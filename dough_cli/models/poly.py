@@ -164,4 +164,5 @@ class PolynomialDynamics(ZooModel):
         for key, arr in arrays.items():
             setattr(model, f"{key}_", arr)  # input_mean_, input_scale_, coef_, intercept_
         model.feature_names_, model.data_hash_, model.n_samples_ = names, digest, n
+        model.check_predictions(fail)
         return model

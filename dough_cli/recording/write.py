@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import time
 import weakref
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -44,29 +46,54 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+@contextmanager
+def _naming(path: Path | str) -> Iterator[None]:
+    """An OSError of writing an open file (a full disk, an I/O error) names no file; give it `path`,
+    so that the one line the user sees says which file could not be written."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or str(exc), os.fspath(path)) from None
+        raise
+
+
 def _truncate_partial(path: Path) -> bool:
     """Cut a file back to its last complete line; True if anything was cut."""
     data = path.read_bytes()
     if not data or data.endswith(b"\n"):
         return False
-    with open(path, "r+b") as f:
+    with _naming(path), open(path, "r+b") as f:
         f.truncate(data.rfind(b"\n") + 1)
         f.flush()
         os.fsync(f.fileno())
     return True
 
 
-def _exists_error(directory: Path) -> DataError:
+def refuse_existing(directory: Path, kind: str | None = None) -> None:
+    """DataError if the session folder `directory` is there: raw data is never overwritten. `kind` is
+    that of the session about to be made ("roll" for `dough roll`), which decides the advice."""
+    if directory.exists():
+        raise _exists_error(directory, kind)
+
+
+def _exists_error(directory: Path, kind: str | None = None) -> DataError:
     """`create` found the folder there: a finished or killed session, or one being written now."""
     holder = recorded_holder(directory)
     deadline = time.monotonic() + 0.5
     while holder is None and not (directory / META_FILE).exists() and time.monotonic() < deadline:
         time.sleep(0.02)  # made by a `create` that is running this moment: it locks the folder first
         holder = recorded_holder(directory)
+    roll = kind == "roll"  # a roll is one episode: it is never resumed, and its name is --session's
     if holder is not None:
         return DataError(
             f"{directory} already exists and {describe(holder)} is writing it now; wait for that run "
-            "to finish, or start another session with --session NAME or --seed N"
+            "to finish, or start another session with --session NAME" + ("" if roll else " or --seed N")
+        )
+    if roll:
+        return DataError(
+            f"{directory} already exists and a roll is not resumed; pick another --session NAME, or "
+            "remove or move that folder"
         )
     return DataError(
         f"{directory} already exists; continue it with `dough collect --resume {directory.name}` "
@@ -105,18 +132,19 @@ class SessionWriter:
         also when another process makes the same folder at the same moment. `argv` (default: this
         process's command line) names this writer to a refused second one."""
         directory = Path(directory)
-        if directory.exists():
-            raise _exists_error(directory)
+        kind = meta.get("kind")
+        refuse_existing(directory, kind)
         directory.parent.mkdir(parents=True, exist_ok=True)
         try:
             directory.mkdir()  # atomic: of two `create`s of one name exactly one gets here
         except FileExistsError:
-            raise _exists_error(directory) from None
+            raise _exists_error(directory, kind) from None
         lock = acquire(directory, argv=argv)
         try:
             (directory / FRAMES_DIR).mkdir()
             for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
-                with open(directory / name, "x", encoding="utf-8", newline="") as f:
+                path = directory / name
+                with _naming(path), open(path, "x", encoding="utf-8", newline="") as f:
                     f.write(",".join(header) + "\n")
                     f.flush()
                     os.fsync(f.fileno())
@@ -149,7 +177,8 @@ class SessionWriter:
                 if _truncate_partial(path):
                     repaired.append(name)
                 if path.stat().st_size == 0:  # killed while writing the header itself
-                    path.write_text(",".join(header) + "\n", encoding="utf-8")
+                    with _naming(path):
+                        path.write_text(",".join(header) + "\n", encoding="utf-8")
             recorded = read_transitions(directory / TRANSITIONS_FILE)
             read_episodes(directory / EPISODES_FILE)
             (directory / FRAMES_DIR).mkdir(exist_ok=True)
@@ -173,9 +202,10 @@ class SessionWriter:
 
     @staticmethod
     def _append(f, line: str) -> None:
-        f.write(line + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+        with _naming(f.name):
+            f.write(line + "\n")
+            f.flush()
+            os.fsync(f.fileno())
 
     def append(self, record: TransitionRecord) -> None:
         self._append(self._rows, record.to_line())

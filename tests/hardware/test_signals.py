@@ -140,7 +140,7 @@ def test_a_kill_mid_move_stops_the_arm_keeps_every_roll_and_resumes(tmp_path, si
         proc = start(
             log, "collect", "--dough", "A", "--backend", str(rig), "--configs", str(CONFIGS),
             "--data", str(data), "--session", "hw",
-            "--set", "protocol.initialisations=1", "--set", "protocol.rolls_per_init=3",
+            "--set", "protocol.initialisations=2", "--set", "protocol.rolls_per_init=3",
         )  # fmt: skip
         wait_until(lambda: rows_in(csv) >= 1, "a recorded roll", proc)
         moves = lines(log).count("moveL")
@@ -166,9 +166,11 @@ def test_a_kill_mid_move_stops_the_arm_keeps_every_roll_and_resumes(tmp_path, si
         rc, out, err = finish(resumed)
         assert rc == 0, err
     episodes = read_episodes(session / "episodes.csv")
-    assert episodes["reason"].tolist()[0] == "interrupted"  # the world cannot be rewound: a new ball
+    # The world cannot be rewound: the interrupted ball is one of the two, and the next is rolled.
+    assert episodes["reason"].tolist() == ["interrupted", "step_cap"]
     assert episodes["rolls"].tolist()[0] == len(kept)
-    assert len(read_transitions(csv)) == 3 and read_transitions(csv).iloc[: len(kept)].equals(kept)
+    rows = read_transitions(csv)
+    assert len(rows) == len(kept) + 3 and rows.iloc[: len(kept)].equals(kept)
     assert "interrupted" not in json.loads((session / "meta.json").read_text())
 
 

@@ -36,6 +36,27 @@ def require_rig(cfg: BackendConfig, refusal: str) -> HardwareBackendConfig:
     return cfg
 
 
+def _without_prefix(text: str) -> str:
+    """`hardware.arm.host=x` -> `arm.host=x`: the override with its first key dropped."""
+    return text.strip().split(".", 1)[1]
+
+
+def check_rig_overrides(overrides: list[str] | tuple[str, ...] | None) -> list[str]:
+    """The `--set`s of a `dough rig` command, where the rig file is the config itself: ConfigError for
+    a field written with a `backend.` or `hardware.` prefix, which names the path without it."""
+    overrides = list(overrides or ())
+    for text in overrides:
+        parts = parse_override(text)[0]
+        if parts[0] in ("backend", "hardware") and len(parts) > 1:
+            fixed = short_text(_without_prefix(text), 200)
+            raise ConfigError(
+                f"--set {short_repr(text)}: on dough rig the rig file is the config itself, so its fields "
+                f"have no prefix: write --set {fixed} (backend.{fixed} is for a rig file given as --backend "
+                "to another command)"
+            )
+    return overrides
+
+
 def load_backend(
     path: str | Path | BackendConfig,
     configs_dir: Path | str = Path("configs"),
@@ -76,9 +97,18 @@ def resolve_backend(
 
     ConfigError, one line naming the field and the fix, for `backend.…` where `own` has no backend
     to edit, for `--set backend=…` beside --backend, and for a field of the backend file given
-    without `backend.` (`arm.roll_speed=0.01` for a rig: write `backend.arm.roll_speed=0.01`)."""
+    without `backend.` (`arm.roll_speed=0.01` for a rig: write `backend.arm.roll_speed=0.01`) or
+    with `hardware.` in its place."""
     overrides = list(overrides or ())
     parsed = [(text, parse_override(text)[0]) for text in overrides]
+    for text, parts in parsed:
+        if parts[0] == "hardware" and len(parts) > 1 and "hardware" not in own.model_fields:
+            fixed = short_text("backend." + _without_prefix(text), 200)
+            rig = "" if backend is not None else "give the rig file with --backend rig and "
+            raise ConfigError(
+                f"--set {short_repr(text)}: a field of the backend file is set as backend.FIELD=VALUE; "
+                f"{rig}write --set {fixed}"
+            )
     if backend is None:
         for text, parts in parsed:
             if parts[0] == "backend" and "backend" not in own.model_fields:

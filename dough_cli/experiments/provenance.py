@@ -1,0 +1,61 @@
+"""Whether the results and data on disk still follow from their inputs, for `dough report` to warn:
+a result made from source with uncommitted changes (its manifest's `git_dirty`), or with a model or
+stiffness file that has changed or gone since (each experiment.json records the sha256 of every
+file its conditions read)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from ..models.initial import model_path
+
+
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _input_path(ref: str, data_root: Path) -> Path:
+    kind, _, name = ref.partition(":")
+    return data_root / "calibration" / name if kind == "stiffness" and name else model_path(ref, data_root)
+
+
+def stale_inputs(results: Path | str, data_root: Path | str) -> list[str]:
+    """One line per result or data file whose provenance is in doubt (empty when none is)."""
+    results, data_root = Path(results), Path(data_root)
+    lines: list[str] = []
+    for meta_path in sorted(results.glob("*/experiment.json")):
+        meta, folder = _json(meta_path), meta_path.parent
+        dirty = sum(run.get("git_dirty") is True for run in meta.get("runs", []))
+        if dirty:
+            lines.append(f"{folder}: {dirty} of its runs were made from source with uncommitted changes")
+        seen: set[str] = set()
+        for condition in meta.get("fingerprint", {}).get("conditions", []):
+            for ref, digest in condition.get("model_files_sha256", {}).items():
+                if ref in seen:
+                    continue
+                seen.add(ref)
+                path = _input_path(ref, data_root)
+                now = _sha256(path)
+                if now != digest:
+                    what = "is missing" if now is None else "has changed since"
+                    lines.append(f"{folder}: made with {path} (sha256 {digest[:12]}), which {what}: a stale "
+                                 f"result; run `dough compare {folder.name}` again")  # fmt: skip
+    manifests = [(p, _json(p).get("manifest", {})) for p in sorted(data_root.glob("models/*.report.json"))]
+    manifests += [(p, _json(p).get("manifest", {})) for p in sorted(data_root.glob("sim/*/*/meta.json"))]
+    for path, manifest in manifests:
+        if isinstance(manifest, dict) and manifest.get("git_dirty") is True:
+            lines.append(f"{path}: made from source with uncommitted changes")
+    return lines

@@ -1,0 +1,53 @@
+"""`dough report` warns about results whose inputs changed or that were made from dirty source."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from dough_cli.cli.app import app
+from dough_cli.experiments.provenance import stale_inputs
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _copy(tmp_path: Path) -> tuple[Path, Path]:
+    results, data = tmp_path / "results", tmp_path / "data"
+    shutil.copytree(REPO / "results" / "fig3b_stiffness_init", results / "fig3b_stiffness_init")
+    shutil.copytree(REPO / "data" / "calibration", data / "calibration")
+    (data / "models").mkdir(parents=True)
+    for name in ("A", "C"):
+        shutil.copy(REPO / "data" / "models" / f"{name}.json", data / "models")
+    meta = results / "fig3b_stiffness_init" / "experiment.json"
+    clean = json.loads(meta.read_text())
+    for run in clean["runs"]:
+        run["git_dirty"] = False
+    meta.write_text(json.dumps(clean))
+    return results, data
+
+
+def test_a_result_whose_inputs_are_as_recorded_has_no_warning(tmp_path):
+    results, data = _copy(tmp_path)
+    assert stale_inputs(results, data) == []
+
+
+def test_a_changed_model_a_missing_estimate_and_dirty_source_are_each_named(tmp_path):
+    results, data = _copy(tmp_path)
+    model = data / "models" / "C.json"
+    model.write_text(model.read_text().replace("}", " }", 1))  # the same model, other bytes
+    (data / "calibration" / "stiffness.json").unlink()
+    meta = results / "fig3b_stiffness_init" / "experiment.json"
+    dirty = json.loads(meta.read_text())
+    dirty["runs"][0]["git_dirty"] = True
+    meta.write_text(json.dumps(dirty))
+    lines = stale_inputs(results, data)
+    folder = results / "fig3b_stiffness_init"
+    assert f"{folder}: 1 of its runs were made from source with uncommitted changes" in lines
+    assert any(f"made with {model}" in line and "has changed since" in line for line in lines)
+    assert any("stiffness.json" in line and "is missing" in line for line in lines)
+    assert all("dough compare fig3b_stiffness_init" in line for line in lines[1:])
+    out = CliRunner().invoke(app, ["report", "--results", str(results), "--data", str(data)])
+    assert out.stderr.count("warning: ") == len(lines), out.stderr
