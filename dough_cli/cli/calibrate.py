@@ -34,6 +34,12 @@ ConfigOption = common.option(Path | None, "--config", "-c", metavar="PATH", help
     "(default: CONFIGS/calibration.yaml).")  # fmt: skip
 
 
+SetOption = common.set_option("--set palpation.repeats=20 or --set force.repeats=1")
+ConfigsOption = common.configs_option(
+    "DIR/calibration.yaml (with DIR/actions.yaml and DIR/workspace.yaml) and DIR/doughs/<--dough>.yaml"
+)
+
+
 @common.handles_errors
 @interruptible(
     then="what was being measured is not saved (a calibration is written when it finishes): run it again"
@@ -44,8 +50,8 @@ def command(
     config: ConfigOption = None,
     backend: common.BackendOption = None,
     dry_run: common.DryRunOption = False,
-    overrides: common.SetOption = None,
-    configs: common.ConfigsOption = Path("configs"),
+    overrides: SetOption = None,
+    configs: ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
 ) -> None:
     if force_model == bool(dough):

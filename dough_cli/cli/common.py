@@ -46,13 +46,22 @@ def option(kind: Any, *names: str, **settings: Any) -> Any:
     return Annotated[kind, typer.Option(*names, **settings)]
 
 
+def configs_option(reads: str) -> Any:
+    """The `--configs DIR` option of a command that reads `reads` (e.g. "DIR/roll/default.yaml")."""
+    return option(Path, "--configs", metavar="DIR", help=f"Folder of the named config files: reads {reads}.")
+
+
+def set_option(examples: str) -> Any:
+    """The `--set` option of a command, with `examples` of fields of its own config."""
+    return option(list[str] | None, "--set", metavar="KEY.PATH=VALUE", help=f"Override one config field, "
+                  f"e.g. {examples}; the value is read as YAML. Repeat for more fields.")  # fmt: skip
+
+
 ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: --dough A "
     "reads DIR/doughs/A.yaml and DIR/collect/A.yaml.")  # fmt: skip
 DataOption = option(Path, "--data", metavar="DIR", help="Data folder; sessions are written to "
     "DIR/<backend>/<dough>/<session>/.")  # fmt: skip
-SetOption = option(list[str] | None, "--set", metavar="KEY.PATH=VALUE", help="Override one config field, "
-    "e.g. --set protocol.rolls_per_init=50 or --set dough.water_g=10; the value is read as YAML. Repeat for "
-    "more fields.")  # fmt: skip
+SetOption = set_option("--set protocol.rolls_per_init=50 or --set dough.water_g=10")
 BackendOption = option(Path | None, "--backend", metavar="NAME|PATH", help="Backend file: a name in "
     "CONFIGS/backends/ (sim, replay, rig) or a path, in place of the config's (default: the "
     "simulator).")  # fmt: skip

@@ -11,7 +11,7 @@ from ..identify import settings_for
 from ..identify.study import run_study, summarise
 from ..identify.targets import TargetResult, evaluate, objective
 from ..identify.write import plot_search, write_parameters
-from .common import ConfigsOption, DataOption, SetOption, err_console, handles_errors, option, progress_bar
+from .common import DataOption, configs_option, err_console, handles_errors, option, progress_bar, set_option
 
 HELP = (
     "System identification of the simulator: an Optuna study (TPE, seeded) over the free parameters of "
@@ -35,6 +35,12 @@ ShowOption = option(bool, "--show", help="Print (and draw) the study as it is; r
 CheckOption = option(bool, "--check", help="Measure every target at the committed parameters; no study.")
 WriteOption = option(bool, "--write-configs", help="Write the best parameters into the dough/band configs.")
 ForceOption = option(bool, "--force", help="With --write-configs: also into committed config files.")
+
+
+SetOption = set_option("--set palpation.repeats=5 or --set trials.trials=2")
+ConfigsOption = configs_option(
+    "DIR/identify.yaml, DIR/paper.yaml, DIR/doughs/, DIR/collect/, DIR/experiments/ and DIR/sim.yaml"
+)
 
 
 def print_targets(results: list[TargetResult]) -> None:

@@ -12,7 +12,7 @@ from ..backends.hardware.dry_run import check_rig_overrides, require_rig
 from ..config.backend import BackendConfig, HardwareBackendConfig
 from ..config.project import load_named
 from ..interrupt import interruptible
-from .common import ConfigsOption, SetOption, handles_errors, option
+from .common import configs_option, handles_errors, option, set_option
 
 HELP = "The real rig (UR5, Robotiq 2F-85, SR305, Axia80): check the devices, calibrate the camera."
 
@@ -38,6 +38,10 @@ RigFileOption = option(Path, "--backend", metavar="PATH", help="The rig file (ki
     "configs/backends/rig.yaml; see docs/hardware.md.")  # fmt: skip
 RIG_FILE = Path("configs/backends/rig.yaml")
 OutOption = option(Path, "--out", metavar="PATH", help="Where the fitted world_from_camera is written.")
+
+
+SetOption = set_option("--set arm.host=192.168.1.10 or --set camera.serial=f0000000")
+ConfigsOption = configs_option("DIR/backends/<--backend>.yaml")
 
 
 def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:

@@ -68,6 +68,12 @@ def _print_step(step: StepRecord) -> None:
     )
 
 
+SetOption = common.set_option("--set horizon=5 or --set planner.xtol=0.001")
+ConfigsOption = common.configs_option(
+    "DIR/roll/<--config>.yaml, DIR/doughs/<--dough>.yaml, DIR/actions.yaml and DIR/workspace.yaml"
+)
+
+
 @common.handles_errors
 @interruptible
 def command(
@@ -83,8 +89,8 @@ def command(
     dry_run: common.DryRunOption = False,
     seed: SeedOption = 0,
     session: SessionOption = None,
-    overrides: common.SetOption = None,
-    configs: common.ConfigsOption = Path("configs"),
+    overrides: SetOption = None,
+    configs: ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
     results: ResultsOption = Path("results/rolls"),
 ) -> None:
