@@ -119,3 +119,13 @@ def test_the_paper_model_predicts_its_equation():
     features = np.stack([np.prod(z[:, list(m)], axis=1) for m in monomials], axis=1)
     expected = x[:, :3] + np.array(data["intercept"]) + features @ np.array(data["coef"]).T
     np.testing.assert_allclose(model.predict(x[:, :3], x[:, 3:]), expected, rtol=0, atol=1e-15)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_gaussian_process_that_cannot_plan_is_a_data_error_too(tmp_path):
+    data = json.loads((DATA / "models" / "A-gp.json").read_text())
+    data["alpha"] = [[a * 1e9 for a in row] for row in data["alpha"]]  # weights a fit never gives
+    path = tmp_path / "gp.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(DataError, match=rf"{path}: predicts a change of"):
+        load_model(path)

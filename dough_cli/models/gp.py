@@ -95,4 +95,5 @@ class GaussianProcessDynamics(StandardisedModel):
         m.noise_ = read_array(data, "noise_level", (3,), fail)
         if (m.length_scale_ <= 0).any() or (m.constant_ <= 0).any():
             raise fail("length_scale and constant must be positive")
+        m.check_predictions(fail)
         return m

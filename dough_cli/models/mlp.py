@@ -79,4 +79,5 @@ class MLPDynamics(StandardisedModel):
             width = wa.shape[1]
         if width != 3:
             raise fail(f"the last layer has {width} outputs, expected 3")
+        m.check_predictions(fail)
         return m
