@@ -139,12 +139,13 @@ check: install
 ZOO := poly3 gp mlp ensemble
 ROWS := 50 100 200 400
 models: install
+	rm -rf $(RESULTS)/models $(RESULTS)/learning_curve
 	for d in A C; do \
-		for m in $(ZOO); do $(DOUGH) train --dough $$d --model $$m --force || exit 1; done; \
-		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n --force || exit 1; done; \
+		for m in $(ZOO); do $(DOUGH) train --dough $$d --model $$m --data $(DATA) --force || exit 1; done; \
+		for n in $(ROWS); do $(DOUGH) train --dough $$d --max-rows $$n --data $(DATA) --force || exit 1; done; \
 	done
-	$(DOUGH) compare models learning_curve --executor $(EXECUTOR)
-	$(DOUGH) report
+	$(DOUGH) compare models learning_curve --executor $(EXECUTOR) --data $(DATA) --results $(RESULTS)
+	$(DOUGH) report --data $(DATA) --results $(RESULTS)
 
 # Each model-based claim on other data sets, after `make figures`: doughs A and C
 # collected again with collect seeds $(SPREAD_SEEDS), trained, fig2_planners, fig3a and fig3b run

@@ -34,12 +34,13 @@ from pydantic import BaseModel, ValidationError
 from ..config import DoughConfig
 from ..config.backend import SimBackendConfig
 from ..config.base import format_validation_error
+from ..config.paper import load_paper
 from ..config.planning import RollConfig
 from ..config.project import load_named
 from ..config.rig import ActionBounds
 from ..errors import DataError
 from ..geometry import goal_state
-from ..recording import read_meta
+from ..recording import load_sessions, read_meta
 from ..units import METRES_PER
 from .report_calibration import plot_force, table1, table1_doughs
 from .report_models import models_section
@@ -212,6 +213,31 @@ def _epsilon_column(factor: float, eps: float | None) -> str:
     return f"epsilon x {factor:g}" + ("" if eps is None else f" ({factor * eps * 1e3:.1f} mm)")
 
 
+def _exploration_reach(data_root: Path, configs: Path) -> list[str]:
+    """How far each dough's random exploration got, against the longest goal an experiment of the
+    paper sets that dough (configs/paper.yaml); [] without sessions."""
+    goals: dict[str, float] = {}
+    for experiment in load_paper(configs).experiments.values():
+        named = experiment.goals_in if isinstance(experiment.goals_in, dict) else {experiment.dough: max(
+            experiment.goals_in)}  # fmt: skip
+        for dough, goal in named.items():
+            goals[dough] = max(goals.get(dough, 0.0), goal)
+    lines = []
+    for dough, goal in sorted(goals.items()):
+        try:
+            rows = load_sessions(data_root, dough)
+        except DataError:
+            continue
+        longest = float(rows["l_next"].max())
+        if longest < goal * INCH:
+            lines.append(
+                f"- Random exploration of dough {dough} ({len(rows)} rolls) reaches {longest * 1e3:.0f} mm "
+                f"({longest / INCH:.1f} in), short of its longest goal, {goal:g} in: past that the model of "
+                f"{dough} extrapolates, and those rows are the least certain."
+            )
+    return lines
+
+
 def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: Path) -> list[str]:
     setups = [(s.backend, s.bounds) for s in settings.values() if s.backend is not None]
     if not setups:
@@ -241,10 +267,7 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
         "- The action space departs from the paper's in one bound: the fingertips stay "
         f"{clearance} above the table (delta <= h - {clearance}, not delta <= h). With the paper's "
         "bound, Powell pressed the ball flat into a disc that the band cannot roll (docs/method.md).",
-        "- Random exploration under that bound stalls early on the stiff dough C: most of its balls "
-        "are restarted before they become logs, far short of its 4 in goal (docs/simulator.md, "
-        '"With the camera and perception in the loop"), so the model of C extrapolates over most of '
-        "every C trial, and the rows for dough C are the least certain.",
+        *_exploration_reach(data_root, configs),
         f"- Every model-based row rests on one random exploration per dough (`dough collect`{seed}). "
         "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
         '("Other data sets") gives how far each claim moves.',
