@@ -158,11 +158,20 @@ def test_dough_replay_names_a_missing_frame(tmp_path):
     assert result.exit_code == 3 and "frames.every=1" in result.output
 
 
-def test_a_recorded_roll_a_hair_outside_the_state_perceived_again_still_replays():
-    # In the committed C-paper session perception reads one state again 0.05 mm lower than it was
-    # recorded, so its recorded press lies just past the re-perceived box: within the slack it is
-    # replayed; with no slack its initialisation ends there, reported as an ending, not a traceback.
-    session = Path(__file__).resolve().parents[1] / "data" / "sim" / "C" / "C-paper"
+def test_a_recorded_roll_a_hair_outside_the_state_perceived_again_still_replays(tmp_path):
+    # A recorded state 0.05 mm higher than its frame reads, with its press at the top of that
+    # state's box: the press lies just past the box of the state perceived again. Within the slack it
+    # is replayed; with no slack its initialisation ends there, reported as an ending, no traceback.
+    session = _record(tmp_path, every=1)
+    path = session / "transitions.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    header = lines[0].strip().split(",")
+    row = lines[2].rstrip("\n").split(",")
+    h = float(row[header.index("h")]) + 5e-5
+    row[header.index("h")] = repr(h)
+    row[header.index("delta")] = repr(h - BOUNDS.tip_clearance - 1e-7)
+    lines[2] = ",".join(row) + "\n"
+    path.write_text("".join(lines))
     assert replay_session(session).endings == ()
     strict = replay_session(session, action_slack=0.0)
-    assert strict.endings and all("does not fit the state perceived again" in e for e in strict.endings)
+    assert len(strict.endings) == 1 and "does not fit the state perceived again" in strict.endings[0]

@@ -33,9 +33,9 @@ def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
 
 
 def _copy_data(tmp_path: Path) -> Path:
-    """data/calibration, the sessions' meta.json (the
-    report reads their seeds) and the models' training reports (the Models section reads their
-    errors), not the rest."""
+    """data/calibration, the sessions' meta.json and transitions (the report reads their seeds and
+    how far they reached) and the models' training reports (the Models section reads their errors),
+    not the rest."""
     out = tmp_path / "data"
     shutil.copytree(DATA / "calibration", out / "calibration")
     (out / "models").mkdir()
@@ -45,6 +45,7 @@ def _copy_data(tmp_path: Path) -> Path:
         target = out / meta.relative_to(DATA)
         target.parent.mkdir(parents=True)
         shutil.copy(meta, target)
+        shutil.copy(meta.parent / "transitions.csv", target.parent)  # how far exploration reached
     return out
 
 

@@ -45,6 +45,5 @@ seed: 0
 protocol:
   initialisations: 4
   rolls_per_init: 150
-  max_initialisations: 40
-  restart: {window: 10, min_gain: 0.002, max_length: 0.3048}
+  restart: {max_length: 0.3048, progress: null}
 frames: {every: 1, crop: true, margin_px: 24}
