@@ -8,7 +8,8 @@ differs (or is missing on one side) and exits 1 if any does; 0 and one summary l
 
 What may differ and is ignored: the wall-clock columns of results CSVs (`*plan_time*`), the whole of
 timings.csv, the provenance keys of every manifest (git commit and dirty flag, creation time, host,
-platform, Python, command line, the source digest `code_sha256`), and the lock files. Frames are
+platform, Python, command line, the source digest `code_sha256`), the regeneration's own folder in
+the paths a file records, and the lock files. Frames are
 compared by their arrays (a .npz zip stores the time it was written).
 """
 
@@ -32,12 +33,14 @@ PROVENANCE = {"git_commit", "git_dirty", "created_utc", "host", "platform", "pyt
 IGNORED = {"timings.csv", ".lock"}
 
 
-def _without_provenance(value: Any) -> Any:
+def _without_provenance(value: Any, root: str) -> Any:
+    """`value` without its provenance keys, and with the regeneration's folder (`root/`) taken out of
+    the paths it records (a model's report names the file it was written to)."""
     if isinstance(value, dict):
-        return {k: _without_provenance(v) for k, v in value.items() if k not in PROVENANCE}
+        return {k: _without_provenance(v, root) for k, v in value.items() if k not in PROVENANCE}
     if isinstance(value, list):
-        return [_without_provenance(v) for v in value]
-    return value
+        return [_without_provenance(v, root) for v in value]
+    return value.replace(root, "") if isinstance(value, str) and root else value
 
 
 def _csv(path: Path) -> list[list[str]]:
@@ -54,14 +57,15 @@ def _npz(path: Path) -> dict[str, np.ndarray]:
         return {name: z[name] for name in z.files}
 
 
-def same(made: Path, committed: Path) -> bool:
-    """Whether two files agree in everything but what the module docstring lists."""
+def same(made: Path, committed: Path, root: str = "") -> bool:
+    """Whether two files agree in everything but what the module docstring lists; `root` is the
+    regeneration's folder as the made files' paths name it."""
     suffix = made.suffix
     if suffix == ".csv":
         return _csv(made) == _csv(committed)
     if suffix == ".json":
-        return _without_provenance(json.loads(made.read_text())) == _without_provenance(
-            json.loads(committed.read_text())
+        return _without_provenance(json.loads(made.read_text()), root) == _without_provenance(
+            json.loads(committed.read_text()), ""
         )
     if suffix == ".npz":
         a, b = _npz(made), _npz(committed)
@@ -82,7 +86,7 @@ def differences(made_root: Path, committed_root: Path) -> tuple[list[str], int]:
             compared += 1
             if not committed.is_file():
                 lines.append(f"{relative}: made, but not in the committed tree")
-            elif not same(made, committed):
+            elif not same(made, committed, f"{made_root.as_posix()}/"):
                 lines.append(f"{relative}: differs")
     for folder in sorted(folders):
         for committed in sorted((committed_root / folder).glob("*")):
