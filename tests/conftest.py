@@ -20,12 +20,29 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from typer.testing import CliRunner
 
 from dough_cli.backends.sim.render import HeightField
+from dough_cli.cli.app import app
 from dough_cli.config.collect import CollectConfig, load_collect_config
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = REPO_ROOT / "configs"
+
+
+def cli(*args: str):
+    """`dough ARGS...` in this process (typer's CliRunner), stdout and stderr apart."""
+    return CliRunner().invoke(app, [*args])
+
+
+def one_line_error(result, code: int) -> str:
+    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
+    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
+    assert "Traceback" not in result.output
+    assert len(result.stderr) < 600, result.stderr
+    return result.stderr
 
 
 @pytest.fixture

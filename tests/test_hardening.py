@@ -25,11 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import typer
-from conftest import CONFIGS, REPO_ROOT
+from conftest import CONFIGS, REPO_ROOT, cli, one_line_error
 from typer.testing import CliRunner
 
 from dough_cli import runs
-from dough_cli.cli.app import app
 from dough_cli.cli.common import handles_errors
 from dough_cli.config import ActionBounds, DoughConfig, RollConfig, WorkspaceConfig, load_config, read_yaml
 from dough_cli.config.collect import load_collect_config
@@ -45,19 +44,6 @@ from dough_cli.units import parse_length, short_repr
 
 runner = CliRunner()
 DATA = REPO_ROOT / "data"
-
-
-def cli(*args: str):
-    return runner.invoke(app, [*args])
-
-
-def one_line_error(result, code: int) -> str:
-    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
-    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
-    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
-    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
-    assert len(result.stderr) < 600, result.stderr
-    return result.stderr
 
 
 def leftovers(folder: Path) -> list[Path]:

@@ -10,11 +10,9 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import CONFIGS, REPO_ROOT, tiny_collect_config
-from typer.testing import CliRunner
+from conftest import CONFIGS, REPO_ROOT, cli, one_line_error, tiny_collect_config
 
 from dough_cli.backends.hardware.dry_run import check_rig_overrides
-from dough_cli.cli.app import app
 from dough_cli.cli.common import os_error_message
 from dough_cli.cli.rig import load_rig
 from dough_cli.collect import collect, load_session_config
@@ -30,23 +28,8 @@ from dough_cli.recording.schema import (
 )
 from dough_cli.types import DoughState, RollAction, Transition
 
-runner = CliRunner()
 DATA = REPO_ROOT / "data"
 RIG = CONFIGS / "backends" / "rig.yaml"
-
-
-def cli(*args: str):
-    return runner.invoke(app, [*args])
-
-
-def one_line_error(result, code: int) -> str:
-    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
-    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
-    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
-    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
-    assert "Traceback" not in result.output
-    assert len(result.stderr) < 600, result.stderr
-    return result.stderr
 
 
 def roll(results: Path, *args: str):

@@ -13,30 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO_ROOT
-from typer.testing import CliRunner
+from conftest import REPO_ROOT, cli, one_line_error
 
-from dough_cli.cli.app import app
 from dough_cli.errors import DataError
 from dough_cli.models import PolynomialDynamics, load_model
 
-runner = CliRunner()
 DATA = REPO_ROOT / "data"
 PAPER_MODEL = DATA / "models" / "A.json"
 COMMITTED = sorted(p for p in (DATA / "models").glob("*.json") if not p.name.endswith(".report.json"))
-
-
-def cli(*args: str):
-    return runner.invoke(app, [*args])
-
-
-def one_line_error(result, code: int) -> str:
-    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
-    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
-    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
-    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
-    assert len(result.stderr) < 600, result.stderr
-    return result.stderr
 
 
 def altered(tmp_path: Path, name: str, **fields) -> Path:

@@ -12,12 +12,10 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, cli, one_line_error
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from typer.testing import CliRunner
 
-from dough_cli.cli.app import app
 from dough_cli.errors import DataError
 from dough_cli.experiments.store import (
     ENDINGS_FILE,
@@ -28,24 +26,10 @@ from dough_cli.experiments.store import (
     ResultStore,
 )
 
-runner = CliRunner()
 FILES = (TRIALS_FILE, STEPS_FILE, ENDINGS_FILE, META_FILE)
 CONDITIONS = ("random", "heuristic")
 GOALS = ("2.0", "3.5")
 TRIALS = 3
-
-
-def cli(*args: str):
-    return runner.invoke(app, [*args])
-
-
-def one_line_error(result, code: int) -> str:
-    """The result is `error: ...` on one line of stderr with `code`, and no exception escaped."""
-    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
-    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
-    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, result.stderr
-    assert len(result.stderr) < 600, result.stderr
-    return result.stderr
 
 
 def sort_key(key):
