@@ -133,16 +133,18 @@ def test_rolls_at_the_top_lengthen_a_log_and_more_force_lengthens_it_more():
     assert gain[0.064, 0.5] < gain[0.064, 0.75] < gain[0.064, 1.0]  # so does a deeper press
 
 
-def test_pressing_the_ball_too_hard_squashes_it_into_a_slab():
+def test_pressing_the_ball_down_to_the_table_rolls_it_out_round():
+    """Fingertips at the table flatten the ball past what tips over, but the band's pull shears the
+    flat: the deepest press lengthens most and the log stays round, as the paper's heuristic found."""
     moderate, hard = ball("A"), ball("A")
-    dl, dw, _ = roll_at_top(moderate, 0.08, 0.75 * moderate.local_state()[2])
-    assert dl > 5e-3 and dl > dw  # lengthens
-    dl, dw, _ = roll_at_top(hard, 0.08, hard.local_state()[2])
-    assert dw > dl  # the width grows instead
+    dl_moderate, dw, _ = roll_at_top(moderate, 0.08, 0.75 * moderate.local_state()[2])
+    assert dl_moderate > 5e-3 and dl_moderate > dw  # lengthens
+    dl_hard, _, _ = roll_at_top(hard, 0.08, hard.local_state()[2])
+    assert dl_hard > dl_moderate
     for i in range(4):
         roll_at_top(hard, 0.08, hard.local_state()[2], 1 if i % 2 else -1)
-    _, w, h, *_ = hard.local_state()
-    assert w / h > 2.5
+    l, w, h, *_ = hard.local_state()
+    assert l > 2 * w and w / h < 1.3
 
 
 def test_soft_dough_lengthens_more_than_stiff_dough_per_identical_roll():
@@ -274,6 +276,22 @@ def test_the_roll_slab_split_follows_the_band_friction():
     log = ball("A")
     limits = [log.rolling_fraction(0.02, 0.02, theta) for theta in (0.1, 0.6, 1.2)]
     assert limits[0] >= limits[1] >= limits[2]  # a steeper wrap grips less per unit load
+
+
+def test_a_section_too_flat_to_tip_still_turns_by_plastic_shear():
+    """A flat past the tipping limit drags a rigid section; dough shears once the band's pull beats
+    the shear yield force of its flat, and then turns at most half as far as a rolling log."""
+    log = ball("A")
+    flat, height, theta, length = 0.04, 0.01, 0.6, 0.02
+    assert log.rolling_fraction(flat, height, theta) == 0.0  # rigid: does not tip
+    k_flat = log.sigma_y / math.sqrt(3.0) * flat * length  # N, the flat's shear yield force
+    grip = math.tanh(SIM.band.friction * theta) / math.tan(theta)
+    assert log.rolling_fraction(flat, height, theta, 0.9 * k_flat / grip, length) == 0.0
+    assert log.rolling_fraction(flat, height, theta, 10 * k_flat / grip, length) == pytest.approx(0.5)
+    weak, strong = (log.rolling_fraction(flat, height, theta, f * k_flat / grip, length) for f in (1.1, 1.3))
+    assert 0.0 < weak < strong < 0.5
+    round_log = log.rolling_fraction(0.002, height, theta, 10 * k_flat / grip, length)
+    assert round_log == 1.0  # a section that tips rolls fully, whatever the shear
 
 
 # ------------------------------------------------------------------------------- material

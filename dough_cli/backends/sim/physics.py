@@ -25,6 +25,7 @@ from .sums import areas
 
 GRAVITY = 9.81
 TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tipping limit
+SHEAR_TURN = 0.5  # a section that shears turns at half a rolling log's rate (simple shear's vorticity)
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
 
 
@@ -250,21 +251,33 @@ class DoughLog:
         self._changed()
 
     # ------------------------------------------------------------------ rolling
-    def rolling_fraction(self, flat: float, height: float, theta: float) -> float:
+    def rolling_fraction(
+        self, flat: float, height: float, theta: float, force: float = 0.0, length: float = 0.0
+    ) -> float:
         """Share of the hand's travel that turns the log (1 rolls, 0 drags a slab), from statics.
 
         The band is a belt over the dough: its spans leave the contact arc at angle theta, so the
         capstan law lets the leading span pull up to exp(2 mu theta) times the trailing one. The
-        horizontal pull (T1 - T2) cos(theta) at the height H must tip the section over the edge of
-        its flat on the table against the vertical load (T1 + T2) sin(theta) at half the flat:
-        rolling needs flat <= 2 H tanh(mu theta) / tan(theta) (-> 2 mu H for a flat, plate-like band).
+        horizontal pull P = F tanh(mu theta) / tan(theta) (F the band's vertical force) at the height H
+        must tip the section over the edge of its flat on the table against F at half the flat:
+        a rigid section rolls if flat <= 2 H tanh(mu theta) / tan(theta) (-> 2 mu H for a flat band).
+
+        Dough is not rigid: a section that sticks to the table and cannot tip still turns by plastic
+        shear once P exceeds the shear yield force of its flat, k flat L (k = sigma_y / sqrt 3, L the
+        axial `length` of the contact, m): it is rolled between band and table as clay is between two
+        hands. Simple shear turns the material at half the rate of a rolling log (its vorticity is
+        half the shear rate), so that mode turns at most half as far.
         """
         mu = self.band.friction
-        if theta < 1e-6:
-            limit = 2.0 * mu * height
-        else:
-            limit = 2.0 * height * math.tanh(mu * theta) / math.tan(theta)
-        return float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
+        grip = mu if theta < 1e-6 else math.tanh(mu * theta) / math.tan(theta)
+        limit = 2.0 * height * grip
+        tips = float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
+        pull = force * grip
+        if pull <= 0.0:
+            return tips
+        resist = self.sigma_y * self.flow_scale / math.sqrt(3.0) * flat * length
+        shears = SHEAR_TURN * float(np.clip((pull - resist) / (TIP_RAMP * pull), 0.0, 1.0))
+        return max(tips, shears)
 
     @keeps_interrupts
     def roll(
@@ -294,7 +307,9 @@ class DoughLog:
                 shares.append(contact.axial_share)
                 peak = max(peak, contact.force)
                 h_near = contact.near_height
-                rolls = self.rolling_fraction(contact.near_flat, h_near, contact.band_theta)
+                rolls = self.rolling_fraction(
+                    contact.near_flat, h_near, contact.band_theta, contact.force, contact.length
+                )
                 d_theta = sign * rolls * step / (2.0 * radius_roll)
                 self.theta += d_theta
                 turned += abs(d_theta)
