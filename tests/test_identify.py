@@ -53,7 +53,17 @@ def test_three_seeded_trials_with_one_worker_rerun_to_the_same_values(roots, tmp
     assert {name for name in a[0][0]} == set(first.space.free)
     assert all(value >= 0 for _, value, _ in a)
     run_study(first, 1)  # the same command resumes the study
-    assert len(_trials(first)) == 4 and _trials(first)[:3] == a
+    resumed = _trials(first)
+    assert len(resumed) == 4 and resumed[:3] == a
+    assert resumed[3][0] not in [params for params, _, _ in a]  # not the first startup point again
+
+
+def test_two_workers_try_different_parameters(roots):
+    configs, data = roots
+    settings = settings_for("C", configs, data, TINY)
+    run_study(settings, 2, workers=2)
+    (p0, *_), (p1, *_) = _trials(settings)
+    assert p0 != p1
 
 
 def test_show_check_and_write_configs(roots):

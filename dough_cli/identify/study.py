@@ -16,6 +16,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..config.identify import IdentifyConfig, StudyConfig
 from ..config.paper import Paper
 from ..cpu import pinned_environ
@@ -53,9 +55,12 @@ def _optuna():
     return optuna
 
 
-def _load(settings: StudySettings, create: bool):
+def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
+    """The study, with a sampler seeded by the study's seed and `stream`: (trials already run, worker).
+    A resumed study or a second worker seeded alike would propose the same startup points again."""
     optuna = _optuna()
-    sampler = optuna.samplers.TPESampler(seed=settings.seed, n_startup_trials=8)
+    seed = int(np.random.SeedSequence((settings.seed, *stream)).generate_state(1)[0])
+    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=8)
     if create:
         return optuna.create_study(study_name=settings.name, storage=settings.storage, sampler=sampler,
                                    direction="minimize", load_if_exists=True)  # fmt: skip
@@ -80,18 +85,19 @@ def _objective(settings: StudySettings) -> Callable:
     return run
 
 
-def _work(settings: StudySettings, n_trials: int) -> None:
+def _work(settings: StudySettings, n_trials: int, stream: tuple[int, int]) -> None:
     """One worker: `n_trials` trials of the shared study (run in a spawned process for --workers)."""
-    _load(settings, create=True).optimize(_objective(settings), n_trials=n_trials, catch=(DoughError,))
+    study = _load(settings, create=True, stream=stream)
+    study.optimize(_objective(settings), n_trials=n_trials, catch=(DoughError,))
 
 
 def run_study(settings: StudySettings, trials: int, workers: int = 1,
               progress: Callable[[int, int], None] | None = None) -> None:  # fmt: skip
     """Add `trials` trials to the study (made if new), on `workers` processes."""
     Path(settings.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-    study = _load(settings, create=True)
-    done = len(study.trials)
+    done = len(_load(settings, create=True).trials)
     if workers == 1:
+        study = _load(settings, create=True, stream=(done, 0))
         callbacks = [lambda s, t: progress(len(s.trials) - done, trials)] if progress else []
         # A parameter set the simulation refuses (a DoughError) is a failed trial; the study goes on.
         study.optimize(_objective(settings), n_trials=trials, callbacks=callbacks, catch=(DoughError,))
@@ -99,7 +105,7 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
     shares = [trials // workers + (i < trials % workers) for i in range(workers)]
     context = multiprocessing.get_context("spawn")
     with pinned_environ():
-        processes = [context.Process(target=_work, args=(settings, n)) for n in shares if n]
+        processes = [context.Process(target=_work, args=(settings, n, (done, i))) for i, n in enumerate(shares) if n]
         for p in processes:
             p.start()
     for p in processes:
