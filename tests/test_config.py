@@ -67,9 +67,9 @@ def test_an_override_can_swap_a_reference_or_inline_it(configs_dir):
     inline = load_collect_config(
         configs_dir / "collect" / "A.yaml",
         configs_dir=configs_dir,
-        overrides=["dough={name: X, water_g: 0, stiffness_n_per_mm: 1.0}"],
+        overrides=["dough={name: X, water_g: 0, mass_kg: 0.06}"],
     )
-    assert inline.dough == DoughConfig(name="X", water_g=0, stiffness_n_per_mm=1.0)
+    assert inline.dough == DoughConfig(name="X", water_g=0, mass_kg=0.06)
 
 
 @pytest.mark.parametrize(
@@ -85,7 +85,7 @@ def test_an_override_can_swap_a_reference_or_inline_it(configs_dir):
             "collect/A.yaml after --set",
             "protocol.rolls_per_init: Input should be",
         ),
-        (["dough.stiffness_n_per_mm=-1"], "doughs/A.yaml after --set", "stiffness_n_per_mm: Input should be"),
+        (["dough.material.design_stiffness_n_per_mm=-1"], "doughs/A.yaml after --set", "design_stiffness_n_per_mm: Input should be"),
         (
             ["frames.every=often"],
             "collect/A.yaml after --set",

@@ -219,7 +219,7 @@ def test_booleans_are_not_numbers(override, field):
 @pytest.mark.parametrize(
     "override",
     [
-        "dough.stiffness_n_per_mm=.inf",
+        "dough.material.design_stiffness_n_per_mm=.inf",
         "dough.mass_kg=.nan",
         "workspace.size=[.inf, 0.3]",
         "bounds.delta_min=-.inf",

@@ -35,11 +35,12 @@ def test_every_number_stands_in_its_sentence(paper):
         assert f"{dough.water_g:g}" in paper.palpation.sentence, name
 
 
-def test_the_dough_configs_carry_the_paper_s_water_and_stiffness(paper):
+def test_the_dough_configs_carry_the_paper_s_water_and_build_in_its_stiffness(paper):
+    """Each simulated dough is built to read Table I's stiffness (a fixed input, never fitted)."""
     for name, dough in paper.palpation.doughs.items():
         cfg = _yaml("doughs", f"{name}.yaml")
         assert cfg["water_g"] == dough.water_g, name
-        assert cfg["stiffness_n_per_mm"] == dough.stiffness_n_per_mm, name
+        assert cfg["material"]["design_stiffness_n_per_mm"] == dough.stiffness_n_per_mm, name
 
 
 def test_the_collect_configs_are_the_paper_s_exploration(paper):

@@ -14,9 +14,10 @@ import typer
 from conftest import CONFIGS, REPO_ROOT
 from typer.testing import CliRunner
 
+from dough_cli.config.paper import load_paper
 from dough_cli.errors import DataError
 from dough_cli.experiments.report import read_run_settings, recount, write_report
-from dough_cli.experiments.report_calibration import table1, table1_doughs
+from dough_cli.experiments.report_calibration import table1
 from dough_cli.stiffness import PalpationReading, StiffnessEstimate, save_estimate
 
 RESULTS, DATA = REPO_ROOT / "results", REPO_ROOT / "data"
@@ -85,25 +86,24 @@ def test_recount_moves_a_trial_to_its_first_step_within_the_looser_tolerance():
     assert recount(trials, steps, goals, {("x", "A"): 0.010}).steps_counted.tolist() == [2, 10]
 
 
-def test_table1_takes_water_and_the_papers_stiffness_from_the_dough_configs(tmp_path, configs_dir):
+def test_table1_takes_water_and_the_papers_stiffness_from_the_paper_file(tmp_path, configs_dir):
     path = tmp_path / "calibration" / "stiffness.json"
     for dough, k in (("C", 1.2), ("W2", 1.0), ("B", 0.8), ("W4", 0.6), ("A", 0.5)):
         save_estimate(path, dough, StiffnessEstimate((PalpationReading(0.002, 0.001, k, k),)))
-    df = table1(tmp_path, tmp_path / "out", table1_doughs(CONFIGS))
+    df = table1(tmp_path, tmp_path / "out", load_paper(CONFIGS))
     assert df.dough.tolist() == ["C", "W2", "B", "W4", "A"]  # by water, as in the paper's Table I
     assert df.water_g.tolist() == [1, 2, 3, 4, 5]
     assert df.loc[df.dough == "B", "error_percent"].item() == pytest.approx(100 * (0.8 - 0.85) / 0.85)
     assert (tmp_path / "out" / "table1_stiffness.csv").read_text().splitlines()[1].startswith("C,1,1.2300,")
     assert (tmp_path / "out" / "table1_stiffness.png").stat().st_size > 5000
-    b = configs_dir / "doughs" / "B.yaml"
-    b.write_text(b.read_text().replace("stiffness_n_per_mm: 0.85", "stiffness_n_per_mm: 0.8"))
-    df = table1(tmp_path, tmp_path / "out", table1_doughs(configs_dir))
+    paper = configs_dir / "paper.yaml"
+    paper.write_text(paper.read_text().replace("B: {water_g: 3, stiffness_n_per_mm: 0.85}",
+                                               "B: {water_g: 3, stiffness_n_per_mm: 0.8}"))  # fmt: skip
+    df = table1(tmp_path, tmp_path / "out", load_paper(configs_dir))
     assert df.loc[df.dough == "B", "paper_n_per_mm"].item() == 0.8
-    shutil.rmtree(configs_dir / "doughs")
-    (configs_dir / "doughs").mkdir()
-    (configs_dir / "doughs" / "Z.yaml").write_text("name: Z\nwater_g: 2.5\nstiffness_n_per_mm: 1.0\n")
-    with pytest.raises(DataError, match="calibrate-stiffness --dough Z"):
-        table1(tmp_path, tmp_path / "out", table1_doughs(configs_dir))
+    path.write_text(path.read_text().replace('"W4"', '"W9"'))
+    with pytest.raises(DataError, match="calibrate-stiffness --dough W4"):
+        table1(tmp_path, tmp_path / "out", load_paper(configs_dir))
 
 
 def test_write_report_reproduces_the_committed_report(tmp_path):

@@ -1,10 +1,10 @@
 # Table I dough W4: 50 g of Play-Doh kneaded with 4 g of water (paper Sec. V-C, Table I).
 name: W4
 water_g: 4
-stiffness_n_per_mm: 0.67      # proxy stiffness the paper measured by palpation
 mass_kg: 0.05
 density_kg_m3: 1400.0       # student measurements of Play-Doh: 1250-1530 kg/m^3
 material:                   # simulator only; sources in docs/simulator.md
+  design_stiffness_n_per_mm: 0.67   # what palpation reads: Table I's value (configs/paper.yaml), fixed
   yield_strain: 0.03
   contact_factor: 2.0
   palpation_factor: 0.580

@@ -9,6 +9,7 @@ import typer
 from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
 from ..config import DoughConfig
 from ..config.calibration import CalibrationConfig
+from ..config.paper import load_paper
 from ..config.project import load_named
 from ..errors import ConfigError
 from ..interrupt import interruptible
@@ -81,11 +82,13 @@ def command(
         return
     doughs = [(name, load_named(DoughConfig, "doughs", name, configs)) for name in dough]  # all checked first
     model = ForceModel.load(out_dir / "force_model.json")
+    table1 = load_paper(configs).palpation.doughs
     for name, dough_cfg in doughs:
-        _palpate(cfg, name, dough_cfg, model, out_dir)
+        paper = f"; the paper: {table1[name].stiffness_n_per_mm:g} N/mm" if name in table1 else ""
+        _palpate(cfg, name, dough_cfg, model, out_dir, paper)
 
 
-def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path) -> None:
+def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path, paper: str) -> None:
     with common.progress_bar() as bar:
         task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
         estimate, saved = palpate_and_save(
@@ -93,7 +96,7 @@ def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir
         )
     typer.echo(
         f"dough {dough}: stiffness {estimate.mean:.3f} +/- {estimate.std:.3f} N/mm (mean +/- std of "
-        f"{len(estimate.readings)} palpations; configured {dough_cfg.stiffness_n_per_mm:.2f} N/mm) -> {saved}"
+        f"{len(estimate.readings)} palpations{paper}) -> {saved}"
     )
     for r in estimate.readings:
         typer.echo(

@@ -1,4 +1,4 @@
-"""A dough: what the paper measured of it (water, proxy stiffness, mass) and the simulator's material."""
+"""A dough: its water and mass, and the simulator's material (the paper's Table I is in configs/paper.yaml)."""
 
 from __future__ import annotations
 
@@ -15,9 +15,6 @@ class DoughConfig(Frozen):
 
     name: str = Field(..., min_length=1, max_length=100, description="dough label, e.g. A")
     water_g: float = Field(..., ge=0, le=1000, description="water kneaded into the portion (g; at most 1 kg)")
-    stiffness_n_per_mm: float = Field(
-        ..., gt=0, le=1000, description="proxy stiffness the paper measured (N/mm; Table I: 0.5 to 1.3)"
-    )
     mass_kg: float = Field(
         0.05, ge=0.001, le=10, description="portion mass (kg); the paper used 50 g (1 g to 10 kg)"
     )

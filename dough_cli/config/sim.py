@@ -10,10 +10,15 @@ from .base import Fraction, Frozen, Metres, MetresOrZero, NonNegative, Positive,
 class MaterialConfig(Frozen):
     """Elasto-viscoplastic dough: elastic to a yield strain, then Herschel-Bulkley flow.
 
-    The yield stress is not a free parameter: it follows from the dough's proxy stiffness (see
-    `docs/simulator.md`, "Yield stress from the proxy stiffness").
+    The yield stress is not a free parameter: it follows from the proxy stiffness the simulated dough
+    is built to read (see `docs/simulator.md`, "Yield stress from the proxy stiffness").
     """
 
+    design_stiffness_n_per_mm: float = Field(
+        0.85, gt=0, le=1000,
+        description="the proxy stiffness (N/mm) palpation of this simulated dough is built to read; with "
+        "palpation_factor it sets the yield stress. Fixed at Table I's value, never fitted",
+    )  # fmt: skip
     yield_strain: float = Field(0.03, gt=0, lt=0.5, description="sigma_y / E: the springback share")
     contact_factor: Positive = Field(2.0, description="c_p: mean contact pressure / yield stress")
     palpation_factor: Share = Field(

@@ -3,9 +3,8 @@
 
 Where every number of the report comes from:
 
-- the paper's own numbers: CLAIMS below (each claim's percentage as the paper prints it), labelled
-  "paper" in the report, and Table I's water and proxy stiffness, the `water_g` and
-  `stiffness_n_per_mm` of every dough in CONFIGS/doughs/ (ordered by water);
+- the paper's own numbers: CONFIGS/paper.yaml (each claim's percentage as the paper prints it, Table
+  I's water and proxy stiffness), labelled "paper" in the report;
 - the simulator's: RESULTS/<experiment>/trials.csv and steps.csv, DATA/calibration/ (force data and
   model, stiffness.json), and the settings each experiment ran with, RESULTS/<experiment>/
   experiment.json (goal tolerance epsilon, step caps, the doughs' volumes, the sub-step, the
@@ -42,7 +41,7 @@ from ..errors import DataError
 from ..geometry import goal_state
 from ..recording import load_sessions, read_meta
 from ..units import METRES_PER
-from .report_calibration import plot_force, table1, table1_doughs
+from .report_calibration import plot_force, table1
 from .report_models import models_section
 from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
@@ -323,7 +322,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
                 f"{'yes' if wins == len(means) else 'no'} |"
             )
     try:
-        tab = table1(data_root, results / "table1_stiffness", table1_doughs(configs))
+        tab = table1(data_root, results / "table1_stiffness", load_paper(configs))
         for r in tab.itertuples():
             ok = abs(r.error_percent) <= TABLE1_TOLERANCE_PERCENT
             within = f"{TABLE1_TOLERANCE_PERCENT:g} %"

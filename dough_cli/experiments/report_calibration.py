@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from pathlib import Path
 
 import matplotlib
@@ -13,9 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from ..config import DoughConfig  # noqa: E402
 from ..config.backend import SimBackendConfig  # noqa: E402
-from ..config.project import available_names, load_named  # noqa: E402
+from ..config.paper import Paper  # noqa: E402
 from ..errors import DataError  # noqa: E402
 from ..plots import save_figure  # noqa: E402
 from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
@@ -51,36 +49,27 @@ def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
     return save_figure(fig, out_dir / "fig5_force.png")
 
 
-def table1_doughs(configs: Path) -> list[DoughConfig]:
-    """The doughs of Table I: every file in CONFIGS/doughs/, from the least water to the most."""
-    doughs = [load_named(DoughConfig, "doughs", name, configs) for name in available_names("doughs", configs)]
-    return sorted(doughs, key=lambda d: (d.water_g, d.name))
-
-
-def table1(data_root: Path, out_dir: Path, doughs: Iterable[DoughConfig]) -> pd.DataFrame:
-    """Water vs palpated stiffness against the paper's Table I (the doughs' configured water and
-    stiffness); CSV and PNG in out_dir."""
-    doughs = list(doughs)
+def table1(data_root: Path, out_dir: Path, paper: Paper) -> pd.DataFrame:
+    """Water vs palpated stiffness against the paper's Table I (configs/paper.yaml), from the least
+    water to the most; CSV and PNG in out_dir."""
+    doughs = sorted(paper.palpation.doughs.items(), key=lambda item: (item[1].water_g, item[0]))
     estimates = read_estimates(data_root / "calibration" / "stiffness.json")
     rows = []
-    for dough in doughs:
-        e = estimates.get(dough.name)
+    for name, dough in doughs:
+        e = estimates.get(name)
         if e is None:
-            raise DataError(
-                f"no palpation of dough {dough.name}; run dough calibrate-stiffness --dough {dough.name}"
-            )
-        paper = dough.stiffness_n_per_mm
+            raise DataError(f"no palpation of dough {name}; run dough calibrate-stiffness --dough {name}")
+        want = dough.stiffness_n_per_mm
         rows.append({
-            "dough": dough.name, "water_g": dough.water_g, "paper_n_per_mm": paper,
+            "dough": name, "water_g": dough.water_g, "paper_n_per_mm": want,
             "estimate_n_per_mm": e["mean_n_per_mm"], "std_n_per_mm": e["std_n_per_mm"], "n": e["n"],
-            "error_percent": 100 * (e["mean_n_per_mm"] - paper) / paper,
+            "error_percent": 100 * (e["mean_n_per_mm"] - want) / want,
         })  # fmt: skip
     df = pd.DataFrame(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = df.assign(water_g=[f"{w:g}" for w in df.water_g])  # 1, not 1.0000: grams as configured
     written.to_csv(out_dir / "table1_stiffness.csv", index=False, float_format="%.4f")
-    masses = {d.mass_kg for d in doughs}
-    portion = f"{1e3 * masses.pop():g} g" if len(masses) == 1 else "the portion"
+    portion = f"{paper.palpation.dough_mass_g:g} g"
     fig, ax = plt.subplots(figsize=(5.5, 4), dpi=110)
     ax.plot(df.water_g, df.paper_n_per_mm, "s--", color="k", label="paper (real rig)")
     ax.errorbar(

@@ -80,9 +80,7 @@ def palpate_once(backend: Backend, force_model: ForceModel, perceive: Callable[[
 ESTIMATES_FORMAT = "dough-stiffness-estimates"
 
 
-def save_estimate(
-    path: Path | str, dough: str, estimate: StiffnessEstimate, extra: dict | None = None
-) -> Path:
+def save_estimate(path: Path | str, dough: str, estimate: StiffnessEstimate) -> Path:
     """Merge one dough's palpation result into the estimates file (one JSON object per dough)."""
     path = Path(path)
     data = read_estimates(path) if path.is_file() else {}
@@ -91,7 +89,6 @@ def save_estimate(
         "std_n_per_mm": estimate.std,
         "n": len(estimate.readings),
         "readings": [r.__dict__ for r in estimate.readings],
-        **(extra or {}),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, {"format": ESTIMATES_FORMAT, "doughs": data})
@@ -137,8 +134,7 @@ def palpate_and_save(cfg: CalibrationConfig, dough: DoughConfig, force_model: Fo
     """Palpate `dough` (`palpate_dough`, perception fitting each frame) and merge the estimate into
     OUT_DIR/stiffness.json; returns it and the file."""
     estimate = palpate_dough(cfg, dough, force_model, extract_state, progress)
-    extra = {"configured_n_per_mm": dough.stiffness_n_per_mm}
-    return estimate, save_estimate(Path(out_dir) / "stiffness.json", dough.name, estimate, extra)
+    return estimate, save_estimate(Path(out_dir) / "stiffness.json", dough.name, estimate)
 
 
 def palpate_dough(cfg: CalibrationConfig, dough: DoughConfig, force_model: ForceModel,

@@ -57,10 +57,10 @@ class DoughLog:
         radius = dough.ball_radius_m
         self.volume0 = dough.volume_m3
         # A rigid-plastic ball squeezed between flats needs F = c_p sigma_y pi R0 e; simulated
-        # palpation reads kappa times that, so the paper's proxy stiffness k (a palpation reading)
+        # palpation reads kappa times that, so the proxy stiffness k it is built to read (Table I's)
         # fixes the yield stress: sigma_y = k / (kappa c_p pi R0).
         self.sigma_y = (
-            dough.stiffness_n_per_mm * 1e3 / (mat.palpation_factor * mat.contact_factor * math.pi * radius)
+            mat.design_stiffness_n_per_mm * 1e3 / (mat.palpation_factor * mat.contact_factor * math.pi * radius)
         )
         self.flow_scale = 1.0
         n, k = numerics.n_slices, numerics.n_angles

@@ -21,7 +21,7 @@ def warm_up() -> float:
     it took."""
     start = time.perf_counter()
     band, numerics = BandConfig(), SimNumerics(n_slices=16, n_angles=16)
-    log = cylinder_log(DoughConfig(name="warm-up", water_g=0.0, stiffness_n_per_mm=1.0), band, numerics, 0.06)
+    log = cylinder_log(DoughConfig(name="warm-up", water_g=0.0), band, numerics, 0.06)
     _, _, height, s_h, _ = log.local_state()
     log.roll(s_h, 0.4 * height, 0.06, 1, 0.01, 0.03)  # deep enough to cut
     log.top_profiles(1e-3)
