@@ -89,11 +89,11 @@ DOUGH := $(BIN)/dough
 TIMED = TIMINGS_FILE=$(RESULTS)/timings.csv $(BIN)/python scripts/timed.py $(subst fig-,,$@) --
 EXPERIMENTS := fig2_planners fig3a_fixed_vs_iterative fig3b_stiffness_init fig4_actions
 FIGURE_STEPS := fig-collect-A fig-collect-C fig-train-A fig-train-C fig-force fig-palpate \
-	fig-trials fig-report
+	fig-identify-A fig-identify-C fig-trials fig-report
 FIGURE_OUTPUTS := $(DATA)/sim/A/A-paper $(DATA)/sim/C/C-paper $(DATA)/calibration \
 	$(foreach d,A C,$(DATA)/models/$(d).json $(DATA)/models/$(d).report.json) \
 	$(foreach e,$(EXPERIMENTS) fig5_force table1_stiffness,$(RESULTS)/$(e)) \
-	$(RESULTS)/REPORT.md $(RESULTS)/timings.csv
+	$(foreach d,A C,$(DATA)/identify/$(d).check.json) $(RESULTS)/REPORT.md $(RESULTS)/timings.csv
 .PHONY: $(FIGURE_STEPS) check
 
 figures: install
@@ -116,7 +116,12 @@ fig-palpate: fig-force
 	$(TIMED) $(DOUGH) calibrate-stiffness --dough C --dough W2 --dough B --dough W4 --dough A --data $(DATA)
 fig-trials: fig-palpate fig-train-A fig-train-C
 	$(TIMED) $(DOUGH) compare $(EXPERIMENTS) --executor $(EXECUTOR) --data $(DATA) --results $(RESULTS)
-fig-report: fig-trials
+# The identification's targets measured at the committed parameters, for the report's section.
+fig-identify-A: fig-force
+	$(TIMED) $(DOUGH) identify --dough A --check --data $(DATA)
+fig-identify-C: fig-force
+	$(TIMED) $(DOUGH) identify --dough C --check --data $(DATA)
+fig-report: fig-trials fig-identify-A fig-identify-C
 	$(TIMED) $(DOUGH) report --data $(DATA) --results $(RESULTS)
 
 # `make figures` again into build/check, compared file by file with the committed data/ and results/

@@ -35,3 +35,7 @@ studies:
     free:
       band.stiffness_n_per_m: {low: 150.0, high: 450.0, log: true, why: "two sewn elastic bands, unmeasured"}
       band.friction: {low: 0.4, high: 2.0, why: "rubber on dough"}
+between:                    # B, W2 and W4 have no study: their material is linear in water between C (1 g)
+  doughs: [W2, B, W4]       # and A (5 g), written with A's or C's --write-configs; their Table I is a prediction
+  ends: [C, A]
+  fields: [yield_strain, static_fraction, flow_index, table_friction_factor, palpation_factor]

@@ -90,9 +90,24 @@ claims:
     sentence: On average, initializing the model via stiffness estimations improved performance by $39.6\%$.
     percent: 39.6
 fig4_trends:
-  A: >-
-    For dough A, while the fixed model has the robot repeatedly performing a shallow roll with low
-    $\ell$, the iterative model pulls the action space towards higher values for $\ell$.
-  C: >-
-    For dough C, the iterative model applied either high $\ell$ and low $\delta$ actions or low $\ell$
-    and maximum $\delta$ actions, resulting in high variance between the different rollouts.
+  # Fig. 4 draws the actions of Fig. 3(a)'s rollouts: the fixed (red) and the iterative (yellow) model.
+  # Each dough's sentence names a trend; `higher` and `modes` are its labels, judged by
+  # dough_cli/experiments/trends.py against the state's action box (configs/actions.yaml): low and
+  # high are below and above the box's middle, max is within delta_min of the box's upper end.
+  experiment: fig3a_fixed_vs_iterative
+  doughs:
+    A:
+      sentence: >-
+        For dough A, while the fixed model has the robot repeatedly performing a shallow roll with low
+        $\ell$, the iterative model pulls the action space towards higher values for $\ell$.
+      higher: {action: ell, condition: iterative, than: fixed, than_level: low}
+    C:
+      sentence: >-
+        For dough C, the iterative model applied either high $\ell$ and low $\delta$ actions or low $\ell$
+        and maximum $\delta$ actions, resulting in high variance between the different rollouts.
+      modes:
+        condition: iterative
+        of: [{ell: high, delta: low}, {ell: low, delta: max}]
+# Not the paper's: how `dough report` judges our numbers against it (dough_cli/experiments/verdicts.py).
+report:
+  as_the_paper_share: 0.75  # a dough agrees where it keeps the paper's sign on this share of the data sets

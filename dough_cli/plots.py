@@ -230,7 +230,7 @@ def episode_figure(
     first_features, last_features: perception's result on the frames (None: perceived here, each
     against a table plane fitted to that frame).
     """
-    fig = plt.figure(figsize=(13, 6.2), dpi=110, layout="constrained")
+    fig = plt.figure(figsize=(12.4, 6.2), dpi=110, layout="constrained")  # at most 2:1
     grid = fig.add_gridspec(2, 3, width_ratios=[1.3, 1, 1])
     ax_state = fig.add_subplot(grid[0, 0])
     ax_act = fig.add_subplot(grid[1, 0], sharex=ax_state)
@@ -242,7 +242,8 @@ def episode_figure(
     for j, name in enumerate("lwh"):
         ax_state.plot(steps, arr[:, j], "o-", ms=3, color=colours[name], label=name)
         ax_state.axhline(goal.lwh[j] / INCH, ls="--", lw=1, color=colours[name])
-    ax_state.set_ylabel("size (in); dashed: goal")
+    ax_state.set_ylabel("size, dashed: goal (in)")
+    ax_state.tick_params(labelbottom=False)  # the steps are read off the actions below
     ax_state.legend(loc="center right", fontsize=8)
     ax_state.set_title(f"state against the goal (epsilon = {epsilon / INCH:.2f} in)", fontsize=9)
     if actions:
@@ -252,7 +253,7 @@ def episode_figure(
         ax_act.stairs(act[:, 1], edges, label="delta (press depth)", lw=1.5, baseline=None)
         ax_act.legend(fontsize=8)
     ax_act.set_ylabel("action (mm)")
-    ax_act.set_xlabel("step")
+    ax_act.set_xlabel("step (count)")
     for ax in (ax_state, ax_act):
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)

@@ -28,10 +28,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dough_cli.experiments.report import CLAIMS
+from dough_cli.config.paper import load_paper
+from dough_cli.experiments.report import paper_claims
 from dough_cli.experiments.spread import OVERALL, claim_values, format_value, write_spread
 
 ROOT = Path(__file__).resolve().parents[1]
+CLAIMS = paper_claims(load_paper(ROOT / "configs"))
 EXPERIMENTS = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
 DOUGH_CLI = Path(sys.executable).parent / "dough"
 

@@ -85,7 +85,11 @@ def test_an_override_can_swap_a_reference_or_inline_it(configs_dir):
             "collect/A.yaml after --set",
             "protocol.rolls_per_init: Input should be",
         ),
-        (["dough.material.design_stiffness_n_per_mm=-1"], "doughs/A.yaml after --set", "design_stiffness_n_per_mm: Input should be"),
+        (
+            ["dough.material.design_stiffness_n_per_mm=-1"],
+            "doughs/A.yaml after --set",
+            "design_stiffness_n_per_mm: Input should be",
+        ),
         (
             ["frames.every=often"],
             "collect/A.yaml after --set",

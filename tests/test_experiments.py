@@ -347,7 +347,7 @@ def test_percent_fewer_steps_matches_a_hand_computation():
 
 def test_figures_and_the_actions_table_are_written(serial_run, tmp_path):
     import matplotlib.pyplot as plt
-    from matplotlib.container import BarContainer
+    from matplotlib.container import BarContainer, ErrorbarContainer
 
     from dough_cli.experiments.figures import actions_figure, ci_whiskers, compare_figure
     from dough_cli.experiments.tables import read_steps
@@ -355,8 +355,8 @@ def test_figures_and_the_actions_table_are_written(serial_run, tmp_path):
     def _whiskers(ax):
         """(bar x, whisker bottom, whisker top) of every bar drawn on `ax`, in drawing order."""
         out = []
-        for bars in (c for c in ax.containers if isinstance(c, BarContainer)):
-            for segment in bars.errorbar.lines[2][0].get_segments():
+        for bars in (c for c in ax.containers if isinstance(c, ErrorbarContainer)):
+            for segment in bars.lines[2][0].get_segments():
                 out.append((segment[0, 0], segment[:, 1].min(), segment[:, 1].max()))
         return np.array(out)
 
@@ -369,8 +369,13 @@ def test_figures_and_the_actions_table_are_written(serial_run, tmp_path):
     summary = pd.read_csv(out.directory / "summary.csv")
     fig = compare_figure(experiment, summary, trials, steps)
     bars = fig.axes[0]
-    heights = [p.get_height() for c in bars.containers if isinstance(c, BarContainer) for p in c.patches]
-    np.testing.assert_allclose(heights, summary["mean_steps"])
+    # A bar is its reached share (solid) with the failed trials' share (hatched) on top: together the mean.
+    tops: dict[float, float] = {}
+    for c in (c for c in bars.containers if isinstance(c, BarContainer)):
+        for p in c.patches:
+            x = round(p.get_x(), 9)
+            tops[x] = max(tops.get(x, 0.0), p.get_y() + p.get_height())
+    np.testing.assert_allclose(list(tops.values()), summary["mean_steps"])
     drawn = _whiskers(bars)
     below, above = ci_whiskers(summary)
     np.testing.assert_allclose(drawn[:, 1], summary["mean_steps"] - below)
@@ -388,17 +393,21 @@ def test_figures_and_the_actions_table_are_written(serial_run, tmp_path):
     np.testing.assert_allclose(_whiskers(fig.axes[0])[:, 1:], [[0.0, 4.0]] * len(wide))
     plt.close(fig)
     results = out.directory.parent
-    cfg = ActionsExperiment(kind="actions", name="acts", doughs=["A"], bins=4, include_failed=True,
+    cfg = ActionsExperiment(kind="actions", name="acts", doughs=["A"], bins=4,
                             series=[{"source": "tiny", "condition": "powell"}])  # fmt: skip
     made = run_actions(cfg, results)
     assert made.figure.read_bytes()[:4] == b"\x89PNG"
-    # The actions figure: the mean ell and delta per bin (mm) at the bins' centres.
+    # The actions figure: the mean ell and delta per bin (mm) at the bins' centres, a line per outcome.
     fig = actions_figure(cfg, made.trends)
     for ax, name in zip(fig.axes[:2], ("ell", "delta"), strict=True):
-        (line,) = [line for line in ax.get_lines() if line.get_label() == "tiny/powell"]
-        x, y = line.get_data()
-        np.testing.assert_allclose(x, (made.trends["progress_lo"] + made.trends["progress_hi"]) / 2)
-        np.testing.assert_allclose(y, made.trends[f"{name}_mean"] * 1e3)
+        for reached, outcome in ((True, "reached"), (False, "not reached")):
+            drawn = [line for line in ax.get_lines() if line.get_label() == f"tiny/powell: {outcome}"]
+            t = made.trends[made.trends.reached == reached]
+            assert len(drawn) == (not t.empty)
+            for line in drawn:
+                x, y = line.get_data()
+                np.testing.assert_allclose(x, (t["progress_lo"] + t["progress_hi"]) / 2)
+                np.testing.assert_allclose(y, t[f"{name}_mean"] * 1e3)
     plt.close(fig)
     trends = pd.read_csv(made.table)
     steps = pd.read_csv(out.directory / "steps.csv")

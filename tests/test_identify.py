@@ -90,6 +90,24 @@ def test_show_check_and_write_configs(roots):
     for name, value in summarise(best).best_params.items():
         assert material[name.split(".", 1)[1]] == pytest.approx(value, rel=1e-5), name
     assert "# simulator only" in (configs / "doughs" / "A.yaml").read_text()  # comments kept
+    assert f"wrote {configs / 'doughs' / 'B.yaml'}" in wrote.output.replace("\n", "")
+
+
+def test_the_doughs_between_follow_the_identified_ones_linearly_in_water():
+    """B, W2 and W4 have no study: the committed configs hold their material as the linear
+    interpolation in water between C's and A's, as `--write-configs` writes it."""
+    from dough_cli.config import DoughConfig
+    from dough_cli.config.identify import load_identify_config
+    from dough_cli.config.project import load_named
+
+    between = load_identify_config(REPO / "configs").between
+    lo, hi = (load_named(DoughConfig, "doughs", name, REPO / "configs") for name in between.ends)
+    for name in between.doughs:
+        dough = load_named(DoughConfig, "doughs", name, REPO / "configs")
+        share = (dough.water_g - lo.water_g) / (hi.water_g - lo.water_g)
+        for field in between.fields:
+            want = (1 - share) * getattr(lo.material, field) + share * getattr(hi.material, field)
+            assert getattr(dough.material, field) == pytest.approx(want, rel=1e-5), (name, field)
 
 
 def test_an_unknown_study_is_one_line(roots):

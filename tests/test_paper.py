@@ -3,6 +3,7 @@ reproduce the paper agree with it (a number changed on one side only fails here)
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -73,3 +74,33 @@ def test_the_experiment_configs_run_the_paper_s_goals_trials_and_horizons(paper)
                 experiment.cem.iterations,
                 experiment.cem.smoothing,
             )
+
+
+# The paper's LaTeX source, where this machine holds it (not part of the repository).
+PAPER_SOURCE = Path(os.environ.get("DOUGH_PAPER_SOURCE", "/work/shared/000_15e62d6268a90e5e.txt"))
+WORD = {"low": "low", "high": "high", "max": "maximum"}
+SYMBOL = {"ell": r"$\ell$", "delta": r"$\delta$"}
+
+
+def test_each_fig4_label_stands_in_its_sentence(paper):
+    """The conditions, levels and actions each Fig. 4 trend is judged by are the words of its sentence."""
+    for dough, trend in paper.fig4_trends.doughs.items():
+        assert f"For dough {dough}," in trend.sentence
+        if trend.higher is not None:
+            rule = trend.higher
+            for phrase in (f"{rule.than} model", f"{rule.condition} model",
+                           f"{WORD[rule.than_level]} {SYMBOL[rule.action]}",
+                           f"higher values for {SYMBOL[rule.action]}"):  # fmt: skip
+                assert phrase in trend.sentence, (dough, phrase)
+        if trend.modes is not None:
+            assert f"{trend.modes.condition} model" in trend.sentence, dough
+            for mode in trend.modes.of:
+                phrase = f"{WORD[mode.ell]} {SYMBOL['ell']} and {WORD[mode.delta]} {SYMBOL['delta']}"
+                assert phrase in " ".join(trend.sentence.split()), (dough, phrase)
+
+
+@pytest.mark.skipif(not PAPER_SOURCE.is_file(), reason=f"the paper's source is not at {PAPER_SOURCE}")
+def test_the_fig4_sentences_stand_in_the_paper_s_text(paper):
+    text = " ".join(PAPER_SOURCE.read_text().split())
+    for dough, trend in paper.fig4_trends.doughs.items():
+        assert " ".join(trend.sentence.split()) in text, dough

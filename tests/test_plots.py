@@ -127,8 +127,10 @@ def test_the_episode_figure_has_whole_step_ticks_and_both_frames_as_height_maps(
         lo, hi = ax.get_xlim()
         ticks = [t for t in ax.get_xticks() if lo <= t <= hi]
         assert len(ticks) >= 2 and all(float(t).is_integer() for t in ticks)
-        labels = [t.get_text().replace("\N{MINUS SIGN}", "-") for t in ax.get_xticklabels() if t.get_text()]
-        assert labels and all(label.lstrip("-").isdigit() for label in labels), labels
+    # The steps are labelled once, under the actions.
+    assert not any(t.get_visible() and t.get_text() for t in ax_state.get_xticklabels())
+    labels = [t.get_text().replace("\N{MINUS SIGN}", "-") for t in ax_act.get_xticklabels() if t.get_text()]
+    assert labels and all(label.lstrip("-").isdigit() for label in labels), labels
     # Each action spans its step: from state k to state k + 1.
     (ell,) = [p for p in ax_act.patches if p.get_label().startswith("ell")]
     np.testing.assert_allclose(ell.get_data().edges, [0, 1, 2])

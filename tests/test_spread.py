@@ -7,10 +7,11 @@ import shutil
 
 import pandas as pd
 import pytest
-from conftest import REPO_ROOT
+from conftest import CONFIGS, REPO_ROOT
 
+from dough_cli.config.paper import load_paper
 from dough_cli.errors import DataError
-from dough_cli.experiments.report import CLAIMS
+from dough_cli.experiments.report import paper_claims
 from dough_cli.experiments.spread import (
     OVERALL,
     POWELL_VS_CEM,
@@ -22,6 +23,7 @@ from dough_cli.experiments.spread import (
     write_spread,
 )
 
+CLAIMS = paper_claims(load_paper(CONFIGS))
 RESULTS = REPO_ROOT / "results"
 EXPERIMENTS = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_init")
 

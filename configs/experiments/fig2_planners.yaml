@@ -3,7 +3,7 @@
 # Run: dough compare fig2_planners [--executor process]. Results: results/fig2_planners/.
 kind: compare
 name: fig2_planners
-description: "Steps to the goal on dough A (model f_A) for four action-selection methods (paper Fig. 2)"
+description: "Steps to the goal on dough A (model f_A) for each action-selection method (paper Fig. 2)"
 seed: 2
 trials: 6
 roll:

@@ -5,7 +5,7 @@
 # Run: dough compare learning_curve --executor process. Results: results/learning_curve/.
 kind: compare
 name: learning_curve
-description: "Steps to 6 in (dough C: 4 in; its random rolls never passed 3.7 in) against the random rolls poly2 was trained on (50 to 600), Powell and CEM, doughs A and C, refit every 10 steps"
+description: "Steps to the goal against the random rolls poly2 was trained on, Powell and CEM, doughs A and C, refitted in the loop"
 seed: 17
 trials: 4
 roll:

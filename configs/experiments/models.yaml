@@ -5,7 +5,7 @@
 # Run: dough compare models --executor process. Results: results/models/.
 kind: compare
 name: models
-description: "Steps to 6 in (dough C: 4 in; its random rolls never passed 3.7 in) for each dynamics model (poly2, poly3, GP, MLP, bootstrap ensemble), own and other dough's data, Powell and CEM, fixed model"
+description: "Steps to the goal for each dynamics model (poly2, poly3, GP, MLP, bootstrap ensemble), own and other dough's data, Powell and CEM, fixed model"
 seed: 16
 trials: 3
 roll:

@@ -2,7 +2,7 @@
 # Not a figure of the paper. Run: dough compare planners_6in --executor process
 kind: compare
 name: planners_6in
-description: "Every planner to 6 in on doughs A and C with their own model, 3 seeds (issue: learn and act)"
+description: "Every planner to the goal on doughs A and C with their own model (the learn-and-act check)"
 seed: 7
 trials: 3
 roll:

@@ -10,7 +10,7 @@ import typer
 from ..identify import settings_for
 from ..identify.study import run_study, summarise
 from ..identify.targets import TargetResult, evaluate, objective
-from ..identify.write import plot_search, write_parameters
+from ..identify.write import plot_search, write_between, write_check, write_parameters
 from .common import DataOption, configs_option, err_console, handles_errors, option, progress_bar, set_option
 
 HELP = (
@@ -73,6 +73,7 @@ def command(
         seed = settings.cfg.palpation.check_seed
         typer.echo(f"study {study} at the committed parameters (palpation seed {seed}):")
         print_targets(results)
+        typer.echo(f"wrote {write_check(settings.data_root, study, seed, results)}")
         return
     if not show:
         with progress_bar() as bar:
@@ -90,5 +91,9 @@ def command(
         "sqlite:///")).with_suffix(".png"))  # fmt: skip
     typer.echo(f"figure: {figure}")
     if write_configs:
-        for path in write_parameters(summary.best_params, settings.doughs, settings.configs, force):
+        written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)
+        between = settings.cfg.between
+        if between is not None and set(between.ends) & set(settings.doughs):
+            written += write_between(between, settings.configs, force)
+        for path in written:
             typer.echo(f"wrote {path}")

@@ -1,4 +1,4 @@
-"""A dough: its water and mass, and the simulator's material (the paper's Table I is in configs/paper.yaml)."""
+"""A dough: its water and mass, and the simulator's material (Table I is in configs/paper.yaml)."""
 
 from __future__ import annotations
 

@@ -170,7 +170,8 @@ class ActionSeries(Frozen):
 
 
 class ActionsExperiment(Frozen):
-    """Mean ell and delta (+- 1 std over trials) against percent of steps to the goal (paper Fig. 4)."""
+    """Mean ell and delta (+- 1 std over trials) against progress, the percent of each trial's steps
+    (paper Fig. 4); every trial, reached and not reached apart."""
 
     kind: Literal["actions"]
     name: str = Field(..., pattern=NAME_PATTERN)
@@ -179,10 +180,7 @@ class ActionsExperiment(Frozen):
         ..., min_length=1, max_length=MAX_CONDITIONS, description="one column of panels per dough"
     )
     series: list[ActionSeries] = Field(..., min_length=1, max_length=MAX_CONDITIONS)
-    bins: int = Field(10, ge=2, le=100, description="bins of percent of steps to the goal")
-    include_failed: bool = Field(
-        False, description="also use trials that never reached the goal (progress then runs to the cap)"
-    )
+    bins: int = Field(10, ge=2, le=100, description="bins of progress (percent of each trial's steps)")
     title: str | None = None
 
 

@@ -69,12 +69,21 @@ class TrialsTarget(Frozen):
     goals_in: list[float] | None = Field(None, description="a subset of the experiment's goals; null: all")
 
 
+class Between(Frozen):
+    """Doughs no study fits: their material follows from two identified doughs, linear in water."""
+
+    doughs: list[str] = Field(..., min_length=1)
+    ends: tuple[str, str] = Field(..., description="the identified doughs on either side, by water")
+    fields: list[str] = Field(..., min_length=1, description="the material fields interpolated")
+
+
 class IdentifyConfig(Frozen):
     seed: Seed = Field(0, description="the sampler's seed (Optuna's TPE)")
     palpation: PalpationTarget = Field(default_factory=PalpationTarget)
     exploration: ExplorationTarget
     trials: TrialsTarget = Field(default_factory=TrialsTarget)
     studies: dict[str, StudyConfig] = Field(..., min_length=1)
+    between: Between | None = None
 
 
 def load_identify_config(configs_dir: Path | str, overrides=()) -> IdentifyConfig:

@@ -5,8 +5,9 @@ against the paper's text."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .base import Frozen, load_config
 
@@ -70,13 +71,70 @@ class Claim(Frozen):
     every_goal: bool = False
 
 
+Action = Literal["ell", "delta"]
+# Where an action sits in the state's action box (dough_cli/experiments/trends.py gives the thresholds).
+Level = Literal["low", "high", "max"]
+
+
+class ActionMode(Frozen):
+    """One kind of action the paper names, as the level of each of its two parts."""
+
+    ell: Level
+    delta: Level
+
+
+class HigherAction(Frozen):
+    """`condition` chose higher `action` than `than`, whose `action` sat at `than_level`."""
+
+    action: Action
+    condition: str
+    than: str
+    than_level: Level
+
+
+class ActionModes(Frozen):
+    """`condition`'s rollouts each kept to one of the modes `of`."""
+
+    condition: str
+    of: list[ActionMode] = Field(min_length=1)
+
+
+class Fig4Trend(Frozen):
+    """What one dough's sentence of Fig. 4 says: a `higher` action or a set of `modes` (one of the two)."""
+
+    sentence: str
+    higher: HigherAction | None = None
+    modes: ActionModes | None = None
+
+    @model_validator(mode="after")
+    def _one_trend(self) -> Fig4Trend:
+        if (self.higher is None) == (self.modes is None):
+            raise ValueError("give exactly one of higher and modes")
+        return self
+
+
+class Fig4Trends(Frozen):
+    """Fig. 4's trends: the rollouts of `experiment` per dough."""
+
+    experiment: str
+    doughs: dict[str, Fig4Trend] = Field(min_length=1)
+
+
+class ReportSettings(Frozen):
+    """Not the paper's: how the report judges our numbers against it."""
+
+    as_the_paper_share: float = Field(gt=0.5, le=1)  # of the data sets run; above 1/2, so that a
+    # dough cannot both keep the paper's sign and the opposite one
+
+
 class Paper(Frozen):
     palpation: Palpation
     exploration: Exploration
     workspace: Workspace
     experiments: dict[str, Experiment]
     claims: dict[str, Claim]
-    fig4_trends: dict[str, str]
+    fig4_trends: Fig4Trends
+    report: ReportSettings
 
 
 def load_paper(configs_dir: Path | str) -> Paper:

@@ -1,9 +1,10 @@
 """Paper Fig. 4: the actions chosen over the course of a rollout, from earlier experiments' steps.csv.
 
-Progress of step k of a trial that took N steps is 100 (k + 0.5) / N % (the middle of its share of
-the rollout), binned into `bins` equal bins over 0-100 %. Each trial is first averaged within a bin,
-then the bin's mean and standard deviation are taken over trials, so a long rollout does not
-outweigh a short one.
+Step k of a trial that took N steps sits at progress (k + 0.5) / N of that trial's own rollout (the
+middle of its share of it), binned into `bins` equal bins; a trial stopped at the step cap spans the
+bins as a reached one does. Every trial counts, reached and not reached binned apart, as
+`trends.binned` bins the report's table. Each trial is first averaged within a bin, then the bin's
+mean and standard deviation are taken over trials, so a long rollout does not outweigh a short one.
 """
 
 from __future__ import annotations
@@ -20,37 +21,37 @@ from ..runs import write_atomic
 from .tables import read_steps, read_trials
 
 TREND_COLUMNS = (
-    "series", "source", "condition", "dough", "bin", "progress_lo", "progress_hi", "n_trials",
+    "series", "source", "condition", "dough", "reached", "bin", "progress_lo", "progress_hi", "n_trials",
     "ell_mean", "ell_std", "delta_mean", "delta_std",
 )  # fmt: skip
 TRIAL_ID = ["condition", "dough", "goal_in", "trial"]
+GROUP = ["condition", "dough", "reached", "bin"]
 
 
-def action_trends(
-    steps: pd.DataFrame, trials: pd.DataFrame, bins: int = 10, include_failed: bool = False
-) -> pd.DataFrame:
-    """Per (condition, dough) and progress bin: n_trials, mean and std (over trials, ddof 0) of ell
-    and delta in metres. `steps`: steps.csv rows; `trials`: trials.csv rows (for `reached`)."""
-    keep = trials if include_failed else trials[trials["reached"].astype(bool)]
-    rows = steps.merge(keep[TRIAL_ID], on=TRIAL_ID, how="inner")
+def action_trends(steps: pd.DataFrame, trials: pd.DataFrame, bins: int = 10) -> pd.DataFrame:
+    """Per (condition, dough, reached, progress bin): n_trials, mean and std (over trials, ddof 0) of
+    ell and delta in metres. Every trial of `trials` (trials.csv rows, for `reached`) with steps in
+    `steps` (steps.csv rows) counts."""
+    rows = steps.merge(trials[[*TRIAL_ID, "reached"]], on=TRIAL_ID, how="inner")
     if rows.empty:
         return pd.DataFrame(
             {"condition": pd.Series(dtype=str), "dough": pd.Series(dtype=str),
-             "bin": pd.Series(dtype=int), "n_trials": pd.Series(dtype=int),
+             "reached": pd.Series(dtype=bool), "bin": pd.Series(dtype=int), "n_trials": pd.Series(dtype=int),
              **{c: pd.Series(dtype=float) for c in ("ell_mean", "ell_std", "delta_mean", "delta_std")}}
         )  # fmt: skip
-    n = rows.groupby(TRIAL_ID)["step"].transform("size")
-    progress = 100.0 * (rows["step"] + 0.5) / n
-    rows = rows.assign(bin=np.minimum((progress / 100.0 * bins).astype(int), bins - 1))
-    per_trial = rows.groupby([*TRIAL_ID, "bin"], as_index=False)[["ell", "delta"]].mean()
-    out = per_trial.groupby(["condition", "dough", "bin"], as_index=False, sort=True).agg(
+    # The same progress and bin, to the last float, as trends.binned gives the report's table.
+    n = rows.groupby(TRIAL_ID)["step"].transform("size").to_numpy(float)
+    progress = (rows["step"].to_numpy(float) + 0.5) / n
+    rows = rows.assign(reached=rows["reached"].astype(bool),
+                       bin=np.minimum((progress * bins).astype(int), bins - 1))  # fmt: skip
+    per_trial = rows.groupby([*TRIAL_ID, "reached", "bin"], as_index=False)[["ell", "delta"]].mean()
+    return per_trial.groupby(GROUP, as_index=False, sort=True).agg(
         n_trials=("ell", "size"),
         ell_mean=("ell", "mean"),
         ell_std=("ell", lambda v: float(np.std(v))),
         delta_mean=("delta", "mean"),
         delta_std=("delta", lambda v: float(np.std(v))),
     )
-    return out
 
 
 @dataclass(frozen=True)
@@ -58,16 +59,18 @@ class ActionsResult:
     table: Path
     figure: Path
     trends: pd.DataFrame
+    counts: dict[tuple[str, str, bool], int]  # (series label, dough, reached) -> trials of trials.csv
 
 
 def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") -> ActionsResult:
-    """Read each series' source experiment, write RESULTS/<name>/actions.csv and <name>.png."""
+    """Read each series' source experiment, write RESULTS/<name>/actions.csv and <name>.png. The
+    figure's counts: (series label, dough, reached) -> trials of trials.csv."""
     from ..plots import save_figure
     from .figures import actions_figure, series_label
 
     results_root = Path(results_root)
     frames = []
-    counts: dict[tuple[str, str], tuple[int, int]] = {}
+    counts: dict[tuple[str, str, bool], int] = {}
     for i, s in enumerate(cfg.series):
         source = results_root / s.source
         try:
@@ -80,17 +83,17 @@ def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") ->
                 f"{', '.join(dict.fromkeys(trials['condition']))})"
             )
         picked = [t[(t.condition == s.condition) & t.dough.isin(cfg.doughs)] for t in (steps, trials)]
-        trend = action_trends(*picked, bins=cfg.bins, include_failed=cfg.include_failed)
+        trend = action_trends(*picked, bins=cfg.bins)
         label = series_label(s)
         for dough in cfg.doughs:
-            of_dough = picked[1][picked[1].dough == dough]
-            used = len(of_dough) if cfg.include_failed else int(of_dough["reached"].astype(bool).sum())
-            counts[(label, dough)] = (used, len(of_dough))
+            reached = picked[1].loc[picked[1].dough == dough, "reached"].astype(bool)
+            for outcome in (True, False):
+                counts[(label, dough, outcome)] = int((reached == outcome).sum())
         trend.insert(0, "series", label)
         trend.insert(1, "source", s.source)
         frames.append(trend)
     trends = pd.concat(frames, ignore_index=True)
-    trends = trends.astype({"bin": int, "n_trials": int, "ell_mean": float, "ell_std": float,
+    trends = trends.astype({"reached": bool, "bin": int, "n_trials": int, "ell_mean": float, "ell_std": float,
                             "delta_mean": float, "delta_std": float})  # fmt: skip
     trends["progress_lo"] = 100.0 * trends["bin"] / cfg.bins
     trends["progress_hi"] = 100.0 * (trends["bin"] + 1) / cfg.bins
@@ -98,6 +101,8 @@ def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") ->
     directory = results_root / cfg.name
     directory.mkdir(parents=True, exist_ok=True)
     table = directory / "actions.csv"
-    write_atomic(table, trends.to_csv(index=False, lineterminator="\n"))
+    # Spelled true/false as trials.csv spells them, so both files read back with the same options.
+    written = trends.assign(reached=trends["reached"].map({True: "true", False: "false"}))
+    write_atomic(table, written.to_csv(index=False, lineterminator="\n"))
     figure = save_figure(actions_figure(cfg, trends, counts), directory / f"{cfg.name}.png")
-    return ActionsResult(table, figure, trends)
+    return ActionsResult(table, figure, trends, counts)

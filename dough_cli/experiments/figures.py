@@ -1,13 +1,17 @@
 """The experiments' figures, drawn like the paper's (matplotlib, Agg backend only).
 
-- compare experiments: grouped bars of steps to the goal (mean, 95 % CI cut to [0, the step cap])
-  per goal or dough and method, with n reached / n over any bar that had failures, and optionally
-  an example state progression per method (paper Figs. 2 and 3);
-- the actions experiment: mean ell and delta with a +-1 std band against percent of steps to the
-  goal, one column per dough (paper Fig. 4).
+- compare experiments: bars of steps to the goal per goal or dough and method (paper Figs. 2 and
+  3). A bar is the mean over trials with a failed trial counted as the step cap; the part of it
+  that the failed trials make up is hatched, the 95 % CI is cut to [0, the cap], and k/n over each
+  bar counts the trials that reached the goal. An experiment with more methods than a reader can
+  tell apart in one legend is drawn as small multiples, one panel per dough and planner. An
+  example state progression per method can go beside the bars;
+- the actions experiment: mean ell and delta with a +-1 std band against progress (percent of each
+  trial's steps), one column per dough, reached and not reached trials apart (paper Fig. 4).
 
 `compare_figure` and `actions_figure` return the matplotlib Figure (tests check what is drawn);
-`plots.save_figure` saves it as a PNG.
+`plots.save_figure` saves it as a PNG. Every figure keeps to at most 2:1, its legends inside the
+canvas (constrained layout), at most MAX_SERIES series per axes and a trial count in every panel.
 """
 
 from __future__ import annotations
@@ -20,13 +24,22 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from ..config.experiments import ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
 
 INCH = METRES_PER["in"]
+MAX_SERIES = 8  # series per axes whose colours a reader still tells apart
+MAX_ASPECT = 2.0  # width : height of any figure
+FAILED_HATCH = "////"
+FAILED_LABEL = "hatched: failed trials' share (each counted as the cap)"
+CI_LABEL = "95 % CI (Student t), cut to [0, cap]"
+COUNT_LABEL = "k/n over a bar: trials reached / run"
+STEPS_LABEL = "steps to the goal (count)"
 
 
 def _colours(labels: list[str], given: dict[str, str]) -> dict[str, str]:
@@ -38,12 +51,15 @@ def series_label(series: ActionSeries) -> str:
     return series.label or f"{series.source}/{series.condition}"
 
 
-def _group_label(dough: str, goal: float, one_dough: bool, one_goal_per_dough: bool) -> str:
-    if one_dough:
-        return f"{goal:g} in"
-    if one_goal_per_dough:
-        return f"dough {dough}\n({goal:g} in)"
-    return f"{dough}, {goal:g} in"
+def figure_size(width: float, height: float) -> tuple[float, float]:
+    """(width, height) in inches, the height raised where needed to keep to MAX_ASPECT."""
+    return width, max(height, width / MAX_ASPECT)
+
+
+def trial_count(n: pd.Series | np.ndarray, unit: str, what: str = "trials") -> str:
+    """'n = 6 trials per bar', or 'n = 3 to 6 trials per bar' where the counts differ."""
+    lo, hi = int(np.min(n)), int(np.max(n))
+    return f"n = {lo} {what} per {unit}" if lo == hi else f"n = {lo} to {hi} {what} per {unit}"
 
 
 def ci_whiskers(summary: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -59,43 +75,105 @@ def ci_whiskers(summary: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(mean - low, 0.0), np.maximum(high - mean, 0.0)
 
 
-def _bars(ax, summary: pd.DataFrame, colours: dict[str, str]) -> None:
-    groups = list(dict.fromkeys(zip(summary["dough"], summary["goal_in"], strict=True)))
-    labels = list(dict.fromkeys(summary["condition"]))
-    doughs = {d for d, _ in groups}
-    one_goal_per_dough = len(groups) == len(doughs)
-    width = 0.8 / len(labels)
-    x = np.arange(len(groups))
-    top = 0.0
-    for j, label in enumerate(labels):
-        rows = summary[summary["condition"] == label].set_index(["dough", "goal_in"])
-        present = [g for g in groups if g in rows.index]
-        xs = np.array([x[groups.index(g)] for g in present]) + (j - (len(labels) - 1) / 2) * width
-        picked = rows.loc[present]
-        means = picked["mean_steps"].to_numpy(float)
-        below, above = ci_whiskers(picked)
-        ax.bar(xs, means, width * 0.95, yerr=np.stack([below, above]), capsize=3, color=colours[label],
-               label=label, edgecolor="black", linewidth=0.5, error_kw={"elinewidth": 1})  # fmt: skip
-        for xi, g, m, c in zip(xs, present, means, above, strict=True):
-            n, reached = int(rows.loc[g, "n"]), int(rows.loc[g, "reached"])
-            top = max(top, m + c)
-            if reached < n:
-                ax.text(xi, m + c, f"{reached}/{n}", ha="center", va="bottom", fontsize=7)
-    ax.set_xticks(x, [_group_label(d, g, len(doughs) == 1, one_goal_per_dough) for d, g in groups])
-    ax.set_xlabel("goal length" if len(doughs) == 1 else "dough (goal length)")
-    ax.set_ylabel("steps to reach the goal")
-    # Headroom above the tallest bar for the n/N notes and the legend row.
-    ax.set_ylim(0, top * 1.25 if top > 0 else 1)
-    n_trials = summary["n"].max()
-    caps = sorted(set(summary["max_steps"]))
-    ax.set_title(
-        f"mean of {n_trials} trials per bar, 95 % CI (Student t, cut to [0, cap])\n"
-        f"a failed trial counts as the cap ({', '.join(map(str, caps))} steps); n/N = reached",
-        fontsize=8,
-    )
-    ax.legend(fontsize=8, frameon=False, ncol=len(labels), loc="upper center")
+def failed_share(summary: pd.DataFrame) -> np.ndarray:
+    """Steps (len(summary),) of each row's mean_steps that its failed trials make up: each failed
+    trial enters the mean with the cap, so (n - reached) * max_steps / n, at most the mean."""
+    n = summary["n"].to_numpy(float)
+    failed = n - summary["reached"].to_numpy(float)
+    share = failed * summary["max_steps"].to_numpy(float) / np.maximum(n, 1.0)
+    return np.minimum(share, summary["mean_steps"].to_numpy(float))
+
+
+def _planner_token(condition: str, planner: str) -> str | None:
+    """The '-'-separated part of a condition label that names its planner (any case), if any."""
+    parts = condition.split("-")
+    return next((p for p in reversed(parts) if p.lower() == str(planner).lower()), None)
+
+
+def bar_layout(summary: pd.DataFrame) -> pd.DataFrame:
+    """`summary` with the columns panel, group (the x tick) and series (the colour) of each bar.
+
+    Up to MAX_SERIES conditions: one panel, a group per (dough, goal), a series per condition.
+    More: a panel per (dough, goal, planner) and, within it, the condition label less its planner
+    split at its first '-' into group and series ("poly2-own-Powell": panel Powell, group poly2,
+    series own), or one series where that still leaves too many."""
+    conditions = list(dict.fromkeys(summary["condition"]))
+    out = summary.copy()
+    if len(conditions) <= MAX_SERIES:
+        pairs = list(zip(out["dough"], out["goal_in"], strict=True))
+        one_dough = len({d for d, _ in pairs}) == 1
+        out["panel"] = ""
+        out["group"] = [f"{g:g}" if one_dough else f"dough {d}\n({g:g} in)" for d, g in pairs]
+        out["series"] = out["condition"]
+        return out
+    tokens = [_planner_token(c, p) for c, p in zip(out["condition"], out["planner"], strict=True)]
+    planners = [t or str(p) for t, p in zip(tokens, out["planner"], strict=True)]
+    rest = [
+        "-".join(x for x in c.split("-") if x != t) or c
+        for c, t in zip(out["condition"], tokens, strict=True)
+    ]
+    out["panel"] = [f"dough {d}, goal {g:g} in, {p}" for d, g, p in
+                    zip(out["dough"], out["goal_in"], planners, strict=True)]  # fmt: skip
+    out["group"] = [r.split("-", 1)[0] for r in rest]
+    out["series"] = [r.split("-", 1)[1] if "-" in r else "" for r in rest]
+    if out.groupby("panel")["series"].nunique().max() > MAX_SERIES:
+        out["group"], out["series"] = rest, ""
+    return out
+
+
+def _bar_panel(ax, rows: pd.DataFrame, colours: dict[str, str], counts_font: float) -> None:
+    """Grouped bars of `rows` (a bar_layout panel) on `ax`: each bar's reached share solid, its
+    failed share hatched, the CI whisker cut to the cap and k/n over it."""
+    groups = list(dict.fromkeys(rows["group"]))
+    series = list(dict.fromkeys(rows["series"]))
+    width = 0.8 / len(series)
+    xs = np.array([groups.index(g) for g in rows["group"]], float)
+    xs += (np.array([series.index(s) for s in rows["series"]]) - (len(series) - 1) / 2) * width
+    means = rows["mean_steps"].to_numpy(float)
+    failed = failed_share(rows)
+    for s in series:
+        pick = (rows["series"] == s).to_numpy()
+        ax.bar(xs[pick], (means - failed)[pick], width * 0.95, color=colours[s], label=s or "mean",
+               edgecolor="black", linewidth=0.5)  # fmt: skip
+    faces = [to_rgba(colours[s], 0.35) for s in rows["series"]]
+    ax.bar(xs, failed, width * 0.95, bottom=means - failed, color=faces, hatch=FAILED_HATCH,
+           edgecolor="black", linewidth=0.5, label=FAILED_LABEL)  # fmt: skip
+    below, above = ci_whiskers(rows)
+    ax.errorbar(xs, means, yerr=np.stack([below, above]), fmt="none", ecolor="black", elinewidth=1,
+                capsize=3, label=CI_LABEL)  # fmt: skip
+    for x, top, r in zip(xs, means + above, rows.itertuples(), strict=True):
+        ax.text(x, top, f"{int(r.reached)}/{int(r.n)}", ha="center", va="bottom", fontsize=counts_font)
+    for cap in sorted(set(rows["max_steps"])):
+        ax.axhline(cap, ls=":", lw=1, color="0.35", label=f"step cap: {cap:g} steps", zorder=0)
+    ax.set_xticks(range(len(groups)), groups)
+    ax.set_ylim(0, float(rows["max_steps"].max()) * 1.12)  # room for k/n over a bar at the cap
     ax.grid(axis="y", alpha=0.3)
     ax.set_axisbelow(True)
+
+
+def _legend_handles(colours: dict[str, str], caps: list[float]) -> tuple[list, list[str]]:
+    handles = [Patch(facecolor=c, edgecolor="black", linewidth=0.5) for c in colours.values()]
+    labels = [s or "steps of the trials that reached the goal" for s in colours]
+    handles += [Patch(facecolor="0.85", edgecolor="black", hatch=FAILED_HATCH, linewidth=0.5),
+                Line2D([], [], color="black", marker="_", ms=8, lw=1),
+                *[Line2D([], [], color="0.35", ls=":", lw=1) for _ in caps],
+                Line2D([], [], ls="none")]  # fmt: skip
+    labels += [FAILED_LABEL, CI_LABEL, *[f"step cap: {c:g} steps" for c in caps], COUNT_LABEL]
+    return handles, labels
+
+
+def figure_legend(fig: Figure, handles: list, labels: list[str], fontsize: float = 8):
+    """One legend under the figure's panels, in as many columns as fit the canvas: a legend wider
+    than the figure is cut off at both edges."""
+    renderer = fig.canvas.get_renderer()
+    width = fig.bbox.width * 0.98
+    for ncol in range(len(labels), 0, -1):
+        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize,
+                            frameon=False)  # fmt: skip
+        if ncol == 1 or legend.get_window_extent(renderer).width <= width:
+            return legend
+        legend.remove()
+    return None
 
 
 def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, colours) -> None:
@@ -106,78 +184,129 @@ def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, 
                      (steps.goal_in == goal_in) & (steps.trial == 0)].sort_values("step")  # fmt: skip
         lengths = [t.final_l] if rows.empty else [*rows["l"], rows["l_next"].iloc[-1]]
         end = "" if t.reached else " (not reached)"
-        ax.plot(np.arange(len(lengths)), np.array(lengths) / INCH, "o-", ms=3, lw=1.2,
+        ax.plot(np.arange(len(lengths)), np.array(lengths) / INCH, "o-", ms=2.5, lw=1.2,
                 color=colours[t.condition], label=f"{t.condition}: {t.steps} steps{end}")  # fmt: skip
     ax.axhline(goal_in, ls="--", color="black", lw=1, label=f"goal {goal_in:g} in")
-    ax.set_xlabel("step")
+    ax.set_xlabel("step (count)")
     ax.set_ylabel("dough length l (in)")
-    ax.set_title(f"example: trial 0 of each method, goal {goal_in:g} in", fontsize=8)
-    ax.legend(fontsize=7, frameon=False)
+    ax.set_title(f"example: trial 0 of each method, goal {goal_in:g} in (n = 1 trial per line)", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
 
 
 def compare_figure(
     cfg: CompareExperiment, summary: pd.DataFrame, trials: pd.DataFrame, steps: pd.DataFrame
 ) -> Figure:
-    """The experiment's figure: bars (and the progression panel if the config asks for it), the bars
-    on the first axes."""
-    labels = list(dict.fromkeys(summary["condition"]))
-    colours = _colours(labels, cfg.figure.colors)
+    """The experiment's figure: bar panels (see `bar_layout`), first in fig.axes, then the
+    progression panel if the config asks for it; one legend for the figure, under the panels."""
+    layout = bar_layout(summary)
+    series = list(dict.fromkeys(layout["series"]))
+    colours = _colours(series, cfg.figure.colors)
+    panels = list(dict.fromkeys(layout["panel"]))
     goal = cfg.figure.progression_goal_in
-    groups = len(set(zip(summary["dough"], summary["goal_in"], strict=True)))
-    if goal is None:
-        fig, ax = plt.subplots(figsize=(max(5.5, 1.0 + 0.45 * groups * len(labels)), 4.4), dpi=120)
+    per_panel = int(layout.groupby("panel").size().max())
+    if panels == [""]:
+        if goal is None:
+            size = figure_size(min(max(6.4, 1.6 + 0.32 * per_panel), 10.0), 4.8)
+            fig, ax = plt.subplots(figsize=size, dpi=120, layout="constrained")
+        else:
+            fig, (ax, ax2) = plt.subplots(1, 2, figsize=figure_size(11.0, 5.6), dpi=120,
+                                          width_ratios=[1.5, 1], layout="constrained")  # fmt: skip
+        axes = np.array([[ax]])
+        cells = {"": ax}
     else:
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.4), dpi=120, width_ratios=[1.5, 1])
-        _progression(ax2, steps, trials, goal, colours)
-    _bars(ax, summary, colours)
+        rows_of = list(dict.fromkeys(p.rsplit(", ", 1)[0] for p in panels))
+        cols_of = list(dict.fromkeys(p.rsplit(", ", 1)[1] for p in panels))
+        width = 0.8 + len(cols_of) * max(3.4, 0.6 + 0.3 * per_panel)
+        fig, axes = plt.subplots(len(rows_of), len(cols_of), squeeze=False, sharey=True, dpi=120,
+                                 figsize=figure_size(width, 1.8 + 2.9 * len(rows_of)),
+                                 layout="constrained")  # fmt: skip
+        cells = {f"{r}, {c}": axes[i, j] for i, r in enumerate(rows_of) for j, c in enumerate(cols_of)}
+        for key, ax in cells.items():
+            if key not in panels:
+                ax.set_axis_off()
+    one_dough = summary["dough"].nunique() == 1
+    for key in panels:
+        ax, rows = cells[key], layout[layout["panel"] == key]
+        _bar_panel(ax, rows, colours, 7 if per_panel <= 12 else 6.5)
+        head = f"{key}: " if key else ""
+        ax.set_title(f"{head}{trial_count(rows['n'], 'bar')}", fontsize=9)
+        ax.set_ylabel(STEPS_LABEL)
+        if key:
+            ax.set_xlabel("condition (label less the planner)")
+            ax.tick_params(axis="x", labelsize=7)
+        else:
+            ax.set_xlabel("goal length (in)" if one_dough else "dough (goal length, in)")
+    if goal is not None:
+        _progression(ax2, steps, trials, goal, _colours(list(dict.fromkeys(summary["condition"])),
+                                                        cfg.figure.colors))  # fmt: skip
+    handles, labels = _legend_handles(colours, sorted(set(summary["max_steps"])))
+    figure_legend(fig, handles, labels)
     title = cfg.figure.title or cfg.description or cfg.name
-    fig.suptitle(textwrap.fill(title, width=int(fig.get_figwidth() * 11)), fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(textwrap.fill(title, width=int(fig.get_figwidth() * 12)), fontsize=10)
     return fig
 
 
+# (reached, legend word, line style, marker, band alpha): the trials that never reached the goal are
+# drawn as plainly as the rest, yet told apart at a glance and never hiding a reached line's band.
+OUTCOMES = ((True, "reached", "-", "o", 0.2), (False, "not reached", "--", None, 0.08))
+
+
 def actions_figure(
-    cfg: ActionsExperiment, trends: pd.DataFrame, counts: dict[tuple[str, str], tuple[int, int]] | None = None
+    cfg: ActionsExperiment, trends: pd.DataFrame, counts: dict[tuple[str, str, bool], int] | None = None
 ) -> Figure:
-    """Rows ell and delta (mm), one column per dough, a line and a +-1 std band per series.
-    counts: (series, dough) -> (trials drawn, trials run), noted in each column's legend."""
+    """Rows ell and delta (mm), one column per dough; per series a line and a +-1 std band for the
+    trials that reached the goal (solid) and for those that did not (dashed, same colour, fainter
+    band). Each panel's legend gives the trials each line averages. counts: (series, dough,
+    reached) -> trials run; None: the most trials in any bin of the line."""
     series = list(dict.fromkeys(map(series_label, cfg.series)))
     colours = _colours(series, {series_label(s): s.color for s in cfg.series if s.color})
-    fig, axes = plt.subplots(2, len(cfg.doughs), figsize=(4.6 * len(cfg.doughs), 6.6), dpi=120, squeeze=False,
-                             sharex=True, sharey="row")  # fmt: skip
+    size = figure_size(0.6 + 4.4 * len(cfg.doughs), 8.0)
+    fig, axes = plt.subplots(2, len(cfg.doughs), figsize=size, dpi=120, squeeze=False, sharex=True,
+                             sharey="row", layout="constrained")  # fmt: skip
     for col, dough in enumerate(cfg.doughs):
+        # The legend goes under the column's panels: inside one, two entries per series cover lines.
+        handles, names, totals = [], [], []
+        for label in series:
+            of = trends[(trends.series == label) & (trends.dough == dough)]
+            n = {}
+            for reached, *_ in OUTCOMES:
+                t = of[of.reached == reached]
+                if counts is not None:
+                    n[reached] = counts.get((label, dough, reached), 0)
+                else:
+                    n[reached] = int(t["n_trials"].max()) if len(t) else 0
+            totals.append(sum(n.values()))
+            # Every line, drawn or not: one missing for want of trials says so here.
+            for reached, outcome, style, marker, _ in OUTCOMES:
+                handles.append(Line2D([], [], color=colours[label], ls=style, marker=marker, ms=3))
+                names.append(f"{label}: {outcome} (n = {n[reached]} of {totals[-1]})")
         for row, (name, what) in enumerate(
-            (("ell", "gripper throw ell (mm)"), ("delta", "depth delta (mm)"))
+            (("ell", "gripper throw ell (mm)"), ("delta", "press depth delta (mm)"))
         ):
             ax = axes[row, col]
             for label in series:
-                t = trends[(trends.series == label) & (trends.dough == dough)].sort_values("bin")
-                if t.empty:
-                    continue
-                centre = ((t["progress_lo"] + t["progress_hi"]) / 2).to_numpy(float)
-                mean = t[f"{name}_mean"].to_numpy(float) * 1e3
-                std = t[f"{name}_std"].to_numpy(float) * 1e3
-                ax.plot(centre, mean, "o-", ms=3, color=colours[label], label=label)
-                ax.fill_between(centre, mean - std, mean + std, color=colours[label], alpha=0.2, lw=0)
+                of = trends[(trends.series == label) & (trends.dough == dough)]
+                for reached, outcome, style, marker, band in OUTCOMES:
+                    t = of[of.reached == reached].sort_values("bin")
+                    if t.empty:
+                        continue
+                    centre = ((t["progress_lo"] + t["progress_hi"]) / 2).to_numpy(float)
+                    mean = t[f"{name}_mean"].to_numpy(float) * 1e3
+                    std = t[f"{name}_std"].to_numpy(float) * 1e3
+                    ax.plot(centre, mean, ls=style, marker=marker, ms=3, color=colours[label],
+                            label=f"{label}: {outcome}")  # fmt: skip
+                    ax.fill_between(centre, mean - std, mean + std, color=colours[label], alpha=band, lw=0)
             ax.set_xlim(0, 100)
             ax.grid(alpha=0.3)
-            if col == 0:
-                ax.set_ylabel(what)
+            ax.set_ylabel(what)
             if row == 0:
-                ax.set_title(f"dough {dough}", fontsize=10)
+                ax.set_title(f"dough {dough} ({trial_count(np.array(totals), 'series')})", fontsize=10)
             else:
-                ax.set_xlabel("% of steps to goal")
-        # One legend per dough, under its column: how many trials each line averages differs by dough.
-        handles = [Line2D([], [], color=colours[label], marker="o", ms=3) for label in series]
-        names = [
-            label + (f" ({counts[(label, dough)][0]} of {counts[(label, dough)][1]} trials)"
-                     if counts and (label, dough) in counts else "")
-            for label in series
-        ]  # fmt: skip
-        axes[-1, col].legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=8,
-                             frameon=False)  # fmt: skip
-    which = "all trials" if cfg.include_failed else "trials that reached the goal"
-    fig.suptitle((cfg.title or cfg.description or cfg.name) + f"\nmean ± 1 std over {which}", fontsize=10)
-    fig.tight_layout()
+                ax.set_xlabel("progress (% of the trial's steps)")
+                ax.legend(handles, names, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15),
+                          frameon=False)  # fmt: skip
+    fig.suptitle((cfg.title or cfg.description or cfg.name)
+                 + "\nmean ± 1 std over all trials, reached (solid) and not reached (dashed) apart",
+                 fontsize=10)  # fmt: skip
     return fig

@@ -33,7 +33,8 @@ from pydantic import BaseModel, ValidationError
 from ..config import DoughConfig
 from ..config.backend import SimBackendConfig
 from ..config.base import format_validation_error
-from ..config.paper import load_paper
+from ..config.identify import load_identify_config
+from ..config.paper import Paper, load_paper
 from ..config.planning import RollConfig
 from ..config.project import load_named
 from ..config.rig import ActionBounds
@@ -42,10 +43,12 @@ from ..geometry import goal_state
 from ..recording import load_sessions, read_meta
 from ..units import METRES_PER
 from .report_calibration import plot_force, table1
+from .report_identify import identification_section
 from .report_models import models_section
 from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
 from .tables import (
+    CI,
     FAILED_TRIALS_RULE,
     PercentComparison,
     md_header,
@@ -54,13 +57,14 @@ from .tables import (
     read_fingerprint,
     read_trials,
 )
+from .trends import fig4_section
+from .verdicts import survival_section
 
 M = TypeVar("M", bound=BaseModel)
 
 INCH = METRES_PER["in"]
 REPORT_FILE = "REPORT.md"
 EPSILON_FACTORS = (1.0, 1.5, 2.0)  # the looser tolerances the claims are recounted under
-TABLE1_TOLERANCE_PERCENT = 15.0  # a Table I row "matches" when the simulator is within this of the paper
 
 
 @dataclass(frozen=True)
@@ -78,17 +82,26 @@ class Claim:
         return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
 
-# The paper's claims (Sec. VI) with its numbers as printed: the only results typed in here (the two
-# constants above are the report's own choices, not results).
-CLAIMS = (
-    Claim("heuristic vs random (fewer steps)", "27.6 +/- 6.1 %", "fig2_planners", "heuristic", "random",
-          27.6),
-    Claim("CEM vs heuristic", "33.4 +/- 18 %", "fig2_planners", "CEM", "heuristic", 33.4),
-    Claim("Powell vs heuristic", "63.1 +/- 18.3 %", "fig2_planners", "Powell", "heuristic", 63.1),
-    Claim("iterative vs fixed model", "45.8 %", "fig3a_fixed_vs_iterative", "iterative", "fixed", 45.8),
-    Claim("stiffness init vs incorrect init", "39.6 %", "fig3b_stiffness_init", "stiffness", "incorrect",
-          39.6),
-)  # fmt: skip
+# The paper's claims (Sec. VI): (key in configs/paper.yaml's claims, text, experiment, better, baseline).
+# The paper's numbers come from that file (`paper_claims`).
+CLAIM_SPECS = (
+    ("heuristic_vs_random", "heuristic vs random (fewer steps)", "fig2_planners", "heuristic", "random"),
+    ("cem_vs_heuristic", "CEM vs heuristic", "fig2_planners", "CEM", "heuristic"),
+    ("powell_vs_heuristic", "Powell vs heuristic", "fig2_planners", "Powell", "heuristic"),
+    ("iterative_vs_fixed", "iterative vs fixed model", "fig3a_fixed_vs_iterative", "iterative", "fixed"),
+    ("stiffness_init", "stiffness init vs incorrect init", "fig3b_stiffness_init", "stiffness", "incorrect"),
+)
+
+
+def paper_claims(paper: Paper) -> tuple[Claim, ...]:
+    """The report's claims, each with the paper's percentage (and +/-) as configs/paper.yaml has it."""
+    claims = []
+    for key, text, experiment, better, baseline in CLAIM_SPECS:
+        stated = paper.claims[key]
+        spread = "" if stated.plus_minus is None else f" +/- {stated.plus_minus:g}"
+        paper_text = f"{stated.percent:g}{spread} %"
+        claims.append(Claim(text, paper_text, experiment, better, baseline, stated.percent))
+    return tuple(claims)
 
 
 # ------------------------------------------------------------------------------------ what was run
@@ -252,17 +265,12 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
     return [
         "- The dough is a reduced-order slice model, not a continuum.",
         f"- A roll is integrated in sub-steps of at most {substep} degrees of log rotation, on {angles} "
-        "polar angles. There, halving the sub-step or doubling the angles or the slices moves the mean "
-        "lengthening of one roll from 256 random starts by under 3 % on both doughs; the answer still "
-        "creeps up by about 2 % with each halving of the sub-step, so finer integration would roll both "
-        'doughs somewhat further (docs/simulator.md, "Discretisation").',
-        "- Its force scale (yield stress and band stiffness together) is set so that simulated "
-        "palpation returns the paper's Table I, and the Table I rows above are that check read back. "
-        "No planner's result was used to set it.",
-        "- The table grip that makes progress die off was set once, against the stall the paper "
-        "observed in its random exploration.",
-        f"- The camera's {tilt} degree tilt hides the far end of a log, so perception reads l about 2 mm "
-        "short.",
+        "polar angles, converged but not exactly: finer integration rolls both doughs somewhat further "
+        '(docs/simulator.md, "Discretisation", measures by how much).',
+        "- Its least-known parameters were identified against the paper's planner-free observations "
+        "only (`dough identify`; its targets and residuals are listed above): every claim is held out.",
+        f"- The camera's {tilt} degree tilt hides the far end of a log, so perception reads l short "
+        '(docs/simulator.md, "With the camera and perception in the loop").',
         "- The action space departs from the paper's in one bound: the fingertips stay "
         f"{clearance} above the table (delta <= h - {clearance}, not delta <= h). With the paper's "
         "bound, Powell pressed the ball flat into a disc that the band cannot roll (docs/method.md).",
@@ -279,15 +287,17 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
     run is listed as such; missing force data is a DataError."""
     results, data_root, configs = Path(results), Path(data_root), Path(configs)
     plot_force(data_root, results / "fig5_force", configs)
+    paper = load_paper(configs)
+    claims = paper_claims(paper)
     experiments = [
         name
-        for name in dict.fromkeys(c.experiment for c in CLAIMS)
+        for name in dict.fromkeys(c.experiment for c in claims)
         if (results / name / TRIALS_FILE).is_file()
     ]
     settings = {name: read_run_settings(results / name) for name in experiments}
     trials_of = {name: read_trials(results / name) for name in experiments}
     rows, per_dough, sens = [], [], []
-    for claim in CLAIMS:
+    for claim in claims:
         directory = results / claim.experiment
         if claim.experiment not in trials_of:
             rows.append(f"| {claim.text} | {claim.paper} | not run ({directory} missing) | | |")
@@ -322,10 +332,11 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
                 f"{'yes' if wins == len(means) else 'no'} |"
             )
     try:
-        tab = table1(data_root, results / "table1_stiffness", load_paper(configs))
+        tab = table1(data_root, results / "table1_stiffness", paper)
+        tolerance = 100 * load_identify_config(configs).palpation.tolerance  # identification's own
         for r in tab.itertuples():
-            ok = abs(r.error_percent) <= TABLE1_TOLERANCE_PERCENT
-            within = f"{TABLE1_TOLERANCE_PERCENT:g} %"
+            ok = abs(r.error_percent) <= tolerance
+            within = f"{tolerance:g} %"
             rows.append(
                 f"| Table I stiffness, {r.water_g:g} g water ({r.dough}) | {r.paper_n_per_mm:.2f} N/mm | "
                 f"{r.estimate_n_per_mm:.2f} +/- {r.std_n_per_mm:.2f} N/mm ({r.error_percent:+.0f} %) | | "
@@ -339,21 +350,24 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         "",
         "Generated by `make figures` (`dough report`) from the files under "
         "`results/` and `data/`. Positive percentages mean the first method needed fewer steps. "
-        f"{FAILED_TRIALS_RULE} Brackets: 95 % bootstrap interval over trials. {epsilon_sentence}",
+        f"{FAILED_TRIALS_RULE} Brackets: {CI} bootstrap interval over trials. {epsilon_sentence}",
         "",
         "## The paper's claims",
         "",
         *md_header(
-            "claim", "paper", "simulator (95 % CI)", "success rate (better / baseline)", "direction matches"
+            "claim", "paper", f"simulator ({CI} CI)", "success rate (better / baseline)", "direction matches"
         ),
         *rows,
         "",
         "## Per dough",
         "",
-        *md_header("claim", "dough", "simulator (95 % CI)"),
+        *md_header("claim", "dough", f"simulator ({CI} CI)"),
         *per_dough,
         "",
-        *spread_section(results, CLAIMS),
+        *identification_section(data_root),
+        *spread_section(results, claims),
+        *survival_section(results, claims, trials_of, paper.report.as_the_paper_share),
+        *fig4_section(results, configs),
         "## Sensitivity to epsilon",
         "",
         "Recounted from the recorded steps: a trial counts as reached at the first step within the "

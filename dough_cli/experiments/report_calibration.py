@@ -11,12 +11,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from ..config.backend import SimBackendConfig  # noqa: E402
 from ..config.paper import Paper  # noqa: E402
 from ..errors import DataError  # noqa: E402
 from ..plots import save_figure  # noqa: E402
 from ..stiffness import ForceModel, load_calibration_config, read_estimates, read_force_data  # noqa: E402
+from .figures import trial_count  # noqa: E402
 
 
 def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
@@ -30,7 +32,13 @@ def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
         if isinstance(backend, SimBackendConfig)
         else "rigid hemisphere"
     )
-    fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
+    return save_figure(force_figure(df, model, indenter), out_dir / "fig5_force.png")
+
+
+def force_figure(df: pd.DataFrame, model: ForceModel, indenter: str) -> Figure:
+    """Force (N) against indentation depth (mm): per stretch state ell, the mean measured force at
+    each depth (dots) and the fitted model (a line of the same colour); `indenter` names the tool."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110, layout="constrained")
     for ell, group in df.groupby("ell"):
         means = group.groupby("delta")["force"].mean()
         line = ax.plot(means.index * 1e3, means.values, "o", ms=4, label=f"ell = {ell * 1e3:.0f} mm")[0]
@@ -40,13 +48,12 @@ def plot_force(data_root: Path, out_dir: Path, configs: Path) -> Path:
     ax.set_ylabel("force F (N)")
     ax.set_title(
         f"band on the {indenter}\n"
-        f"dots measured, lines F = h(ell, delta): fit RMSE {model.rmse_:.2f} N "
-        f"over {model.n_samples_} presses",
+        f"dots: mean measured force, lines: fit F = h(ell, delta), RMSE {model.rmse_:.2f} N "
+        f"over n = {model.n_samples_} presses",
         fontsize=9,
     )
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return save_figure(fig, out_dir / "fig5_force.png")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
 
 
 def table1(data_root: Path, out_dir: Path, paper: Paper) -> pd.DataFrame:
@@ -70,15 +77,26 @@ def table1(data_root: Path, out_dir: Path, paper: Paper) -> pd.DataFrame:
     written = df.assign(water_g=[f"{w:g}" for w in df.water_g])  # 1, not 1.0000: grams as configured
     written.to_csv(out_dir / "table1_stiffness.csv", index=False, float_format="%.4f")
     portion = f"{paper.palpation.dough_mass_g:g} g"
-    fig, ax = plt.subplots(figsize=(5.5, 4), dpi=110)
+    save_figure(table1_figure(df, portion), out_dir / "table1_stiffness.png")
+    return df
+
+
+def table1_figure(df: pd.DataFrame, portion: str) -> Figure:
+    """Proxy stiffness (N/mm) against the water kneaded into `portion` of dough (g): the paper's
+    values and the simulator's palpations (mean +- std over df.n palpations per dough), from the
+    rows `table1` returns."""
+    fig, ax = plt.subplots(figsize=(6.0, 4.4), dpi=110, layout="constrained")
     ax.plot(df.water_g, df.paper_n_per_mm, "s--", color="k", label="paper (real rig)")
     ax.errorbar(
-        df.water_g, df.estimate_n_per_mm, yerr=df.std_n_per_mm, fmt="o-", capsize=3, label="simulator"
-    )
-    ax.set_xlabel(f"water kneaded into {portion} (g)")
+        df.water_g, df.estimate_n_per_mm, yerr=df.std_n_per_mm, fmt="o-", capsize=3,
+        label="simulator (mean +- std)",
+    )  # fmt: skip
+    for r in df.itertuples():
+        ax.annotate(r.dough, (r.water_g, r.estimate_n_per_mm), textcoords="offset points", xytext=(6, 4),
+                    fontsize=8)  # fmt: skip
+    ax.set_xlabel(f"water kneaded into {portion} of dough (g)")
     ax.set_ylabel("proxy stiffness (N/mm)")
-    ax.set_title("Table I: palpated stiffness (mean +/- std)", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, out_dir / "table1_stiffness.png")
-    return df
+    count = trial_count(df.n, "dough", "palpations")
+    ax.set_title(f"Table I: palpated stiffness per dough, {count}", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    return fig

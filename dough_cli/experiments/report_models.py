@@ -10,20 +10,19 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ..plots import save_figure  # noqa: E402
-from .tables import md_header, md_row  # noqa: E402
+from .figure_rolls import rolls_figure  # noqa: E402
+from .tables import CI, md_header, md_row  # noqa: E402
 
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
-STEPS = "steps to goal [95 % CI]"
+STEPS = f"steps to goal [{CI} CI]"
 ERRORS = ("one-step RMSE l", "10-step MAE l")
 
 
 def _ci(row) -> str:
-    """mean steps [95 % Student-t interval, cut to 0..max_steps] over trials."""
+    """mean steps [Student-t interval, cut to 0..max_steps] over trials."""
     half = 0.0 if pd.isna(row.ci95_steps) else float(row.ci95_steps)
     lo, hi = max(0.0, row.mean_steps - half), min(float(row.max_steps), row.mean_steps + half)
     return f"{row.mean_steps:.1f} [{lo:.1f}, {hi:.1f}]"
@@ -58,8 +57,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
         "",
         "From `make models`: the dynamics models of `dough_cli.models` in the MPC loop "
         "(configs/experiments/models.yaml, learning_curve.yaml). Steps: mean over trials to the goal "
-        "(dough A 6 in, C 4 in) "
-        "[95 % Student-t interval, cut to 0..max_steps]; a failed trial counts as max_steps. "
+        f"[{CI} Student-t interval, cut to 0..max_steps]; a failed trial counts as max_steps. "
         "Plan time: mean wall-clock seconds per planning step. Model errors (mm, change of l): "
         "one-step RMSE over folds of initialisations and 10-step MAE on held-out initialisations, "
         "from `dough train`, of the model on the dough it was trained on (for `other` rows, the other "
@@ -98,7 +96,6 @@ def models_section(results: Path, data_root: Path) -> list[str]:
             rows=s.condition.str.extract(r"^n(\d+)-")[0].astype(int),
             planner_label=s.condition.str.rsplit("-", n=1).str[1],
         )
-        fig, ax = plt.subplots(figsize=(6, 4))
         for (dough, planner), g in lc.groupby(["dough", "planner_label"]):
             g = g.sort_values("rows")
             for r in g.itertuples():
@@ -106,26 +103,20 @@ def models_section(results: Path, data_root: Path) -> list[str]:
                     md_row(f"{dough} ({r.goal_in:g} in)", r.rows, planner, _ci(r), f"{r.success_rate:.0%}",
                            *_train_errors(data_root, r))
                 )  # fmt: skip
-            half = np.nan_to_num(g.ci95_steps.to_numpy(float))
-            ax.errorbar(g.rows, g.mean_steps, yerr=half, marker="o", capsize=3, label=f"{dough}, {planner}")
             full = g.iloc[-1]
             head = f"- Learning curve, dough {dough}, {planner}:"
             if full.success_rate == 0:
-                notes.append(f"{head} not even {full.rows} rolls reach the goal (refit every 10 steps).")
+                notes.append(f"{head} not even {full.rows} rolls reach the goal.")
                 continue
             top = full.mean_steps + (0.0 if pd.isna(full.ci95_steps) else full.ci95_steps)
             enough = next(
                 r for r in g.itertuples() if r.mean_steps <= top and r.success_rate >= full.success_rate
             )  # the full data's own row qualifies, so there always is one
             notes.append(
-                f"{head} {enough.rows} random rolls are enough (mean steps within the 95 % interval "
+                f"{head} {enough.rows} random rolls are enough (mean steps within the {CI} interval "
                 f"of {full.rows} rolls', success {enough.success_rate:.0%})."
             )
-        ax.set_xlabel("random rolls the model was trained on")
-        ax.set_ylabel("steps to the goal (failed = cap)")
-        ax.legend()
-        fig.tight_layout()
-        save_figure(fig, results / "learning_curve" / "steps_vs_rolls.png", dpi=120)
+        save_figure(rolls_figure(s), results / "learning_curve" / "steps_vs_rolls.png", dpi=120)
         out.append("")
     if notes:
         out += ["Closing note (computed from the tables above):", "", *notes, ""]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..config.experiments import NO_MODEL
 from ..errors import DataError
 from ..runs import atomic_file, build_manifest, write_json_atomic
 from .store import TRIALS_FILE
@@ -115,6 +116,12 @@ def format_value(value: float, unit: str) -> str:
     return f"{value:+.1f} %" if unit == PERCENT else f"{value:g} {unit}"
 
 
+def uses_model(trials: pd.DataFrame, better: str, baseline: str) -> bool:
+    """Whether either condition of a claim plans with a learned model (so the data set matters)."""
+    pair = trials[trials.condition.isin([better, baseline])]
+    return bool((pair["model_init"].astype(str) != NO_MODEL).any())
+
+
 def spread_section(results: Path | str, claims) -> list[str]:
     """Markdown lines: each claim on the committed data set (RESULTS, collect seed 0) and on every
     seed of RESULTS/spread, their range, and on how many data sets it holds as the paper has it (the
@@ -126,6 +133,9 @@ def spread_section(results: Path | str, claims) -> list[str]:
     current = claim_values(results, claims)
     seeds = sorted(int(s) for s in table.seed.unique())
     paper = {c.text: c.paper_percent for c in claims}
+    folders = {c: Path(results) / c.experiment for c in claims}
+    ran = {c: d for c, d in folders.items() if (d / TRIALS_FILE).is_file()}
+    model_free = {c.text for c, d in ran.items() if not uses_model(read_trials(d), c.better, c.baseline)}
     lines = [
         "## Spread over data sets",
         "",
@@ -149,6 +159,8 @@ def spread_section(results: Path | str, claims) -> list[str]:
             holds = sum(c == goals for c in known)
             span = f"{min(known):g} to {max(known):g} {unit}"
         values = (format_value(c, unit) for c in cells)
-        lines.append(md_row(text, dough, *values, span, f"{holds} of {len(known)}"))
+        # Neither condition uses a model: every data set gives the same trials, one measurement.
+        count = "one measurement (no model)" if text in model_free else f"{holds} of {len(known)}"
+        lines.append(md_row(text, dough, *values, span, count))
     lines.append("")
     return lines

@@ -33,6 +33,10 @@ SUMMARY_FILE = "summary.csv"
 README_FILE = "README.md"
 CELL = ("condition", "dough", "goal_in")  # one bar: a method on a dough at a goal
 
+CONFIDENCE_PERCENT = 95  # every interval of the tables and the report
+CI = f"{CONFIDENCE_PERCENT} %"
+_TAIL = (100 - CONFIDENCE_PERCENT) / 2  # percent in each tail
+
 FAILED_TRIALS_RULE = (
     "A trial that did not reach the goal (step cap, overshoot, no feasible action, out of the "
     "workspace, dough lost from view) enters mean_steps, ci95_steps and every percentage with its "
@@ -48,7 +52,7 @@ SUMMARY_COLUMNS = (
 )  # fmt: skip
 
 
-def t_half_width(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> float:
+def t_half_width(values: Sequence[float] | np.ndarray, confidence: float = CONFIDENCE_PERCENT / 100) -> float:
     """Half-width of the Student-t confidence interval of the mean; nan for fewer than 2 values."""
     x = np.asarray(values, dtype=float)
     if x.size < 2:
@@ -256,7 +260,7 @@ def percent_fewer_steps(
         ]
     )
     boot = _bootstrap([(x_cells[k], y_cells[k]) for k in keys], n_boot, np.random.default_rng(seed))
-    lo, hi = np.percentile(boot, [2.5, 97.5])
+    lo, hi = np.percentile(boot, [_TAIL, 100 - _TAIL])
     values = per_group["percent"].to_numpy(float)
     mean, n_groups = float(values.mean()), len(keys)
     return PercentComparison(

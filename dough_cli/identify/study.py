@@ -105,7 +105,9 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
     shares = [trials // workers + (i < trials % workers) for i in range(workers)]
     context = multiprocessing.get_context("spawn")
     with pinned_environ():
-        processes = [context.Process(target=_work, args=(settings, n, (done, i))) for i, n in enumerate(shares) if n]
+        processes = [
+            context.Process(target=_work, args=(settings, n, (done, i))) for i, n in enumerate(shares) if n
+        ]
         for p in processes:
             p.start()
     for p in processes:

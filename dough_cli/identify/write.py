@@ -6,10 +6,26 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ..config.project import resolve_config
+from ..config import DoughConfig
+from ..config.identify import Between
+from ..config.project import load_named, resolve_config
 from ..errors import ConfigError, DataError
-from ..runs import _git, write_atomic
+from ..experiments.report_identify import CHECK_FORMAT, check_path
+from ..runs import _git, build_manifest, write_atomic, write_json_atomic
 from .study import StudySummary
+from .targets import TargetResult
+
+
+def write_check(data_root: Path, study: str, seed: int, results: list[TargetResult]) -> Path:
+    """What `dough identify --check` measured, for the report: DATA/identify/<study>.check.json."""
+    path = check_path(data_root, study)
+    targets = [{"name": r.name, "measured": r.measured, "wanted": r.wanted, "residual": r.residual,
+                "met": r.met, "detail": r.detail} for r in results]  # fmt: skip
+    record = {"format": CHECK_FORMAT, "study": study, "palpation_seed": seed, "targets": targets,
+              "manifest": build_manifest(None)}  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, record)
+    return path
 
 
 def _set_field(text: str, section: str, field: str, value: float, path: Path) -> str:
@@ -49,6 +65,24 @@ def write_parameters(params: dict[str, float], doughs: list[str], configs: Path,
             text = _set_field(text, section, field, value, path)
         write_atomic(path, text)
     return list(targets)
+
+
+def write_between(between: Between, configs: Path, force: bool) -> list[Path]:
+    """Write the material `fields` of the doughs `between` the two identified `ends`, each linear in
+    its water between theirs (as the ends' files now hold them). Returns the files written."""
+    lo, hi = (load_named(DoughConfig, "doughs", name, configs) for name in between.ends)
+    written = []
+    for name in between.doughs:
+        dough = load_named(DoughConfig, "doughs", name, configs)
+        share = (dough.water_g - lo.water_g) / (hi.water_g - lo.water_g)
+        if not 0.0 <= share <= 1.0:
+            raise ConfigError(
+                f"dough {name}: its water {dough.water_g:g} g is not between {lo.name}'s and {hi.name}'s"
+            )
+        params = {f"material.{f}": (1 - share) * getattr(lo.material, f) + share * getattr(hi.material, f)
+                  for f in between.fields}  # fmt: skip
+        written += write_parameters(params, [name], configs, force)
+    return written
 
 
 def plot_search(summary: StudySummary, title: str, path: Path) -> Path:

@@ -59,9 +59,8 @@ class DoughLog:
         # A rigid-plastic ball squeezed between flats needs F = c_p sigma_y pi R0 e; simulated
         # palpation reads kappa times that, so the proxy stiffness k it is built to read (Table I's)
         # fixes the yield stress: sigma_y = k / (kappa c_p pi R0).
-        self.sigma_y = (
-            mat.design_stiffness_n_per_mm * 1e3 / (mat.palpation_factor * mat.contact_factor * math.pi * radius)
-        )
+        k_proxy = mat.design_stiffness_n_per_mm * 1e3  # N/m
+        self.sigma_y = k_proxy / (mat.palpation_factor * mat.contact_factor * math.pi * radius)
         self.flow_scale = 1.0
         n, k = numerics.n_slices, numerics.n_angles
         edges = np.linspace(-radius, radius, n + 1)
@@ -256,17 +255,14 @@ class DoughLog:
     ) -> float:
         """Share of the hand's travel that turns the log (1 rolls, 0 drags a slab), from statics.
 
-        The band is a belt over the dough: its spans leave the contact arc at angle theta, so the
-        capstan law lets the leading span pull up to exp(2 mu theta) times the trailing one. The
-        horizontal pull P = F tanh(mu theta) / tan(theta) (F the band's vertical force) at the height H
-        must tip the section over the edge of its flat on the table against F at half the flat:
-        a rigid section rolls if flat <= 2 H tanh(mu theta) / tan(theta) (-> 2 mu H for a flat band).
-
-        Dough is not rigid: a section that sticks to the table and cannot tip still turns by plastic
-        shear once P exceeds the shear yield force of its flat, k flat L (k = sigma_y / sqrt 3, L the
-        axial `length` of the contact, m): it is rolled between band and table as clay is between two
-        hands. Simple shear turns the material at half the rate of a rolling log (its vorticity is
-        half the shear rate), so that mode turns at most half as far.
+        The band is a belt over the dough: by the capstan law its leading span pulls up to
+        exp(2 mu theta) times the trailing one, a horizontal pull P = F tanh(mu theta) / tan(theta)
+        (F the band's vertical force) at the height H. Tipping the section over the edge of its flat
+        against F needs flat <= 2 H tanh(mu theta) / tan(theta) (-> 2 mu H for a flat band).
+        Dough is not rigid: a section stuck to the table that cannot tip still turns by plastic shear
+        once P beats the shear yield force of its flat, k flat L (k = sigma_y / sqrt 3, L the contact's
+        axial `length`, m), rolled as clay is between two hands; simple shear turns the material at
+        half a rolling log's rate (its vorticity is half the shear rate).
         """
         mu = self.band.friction
         grip = mu if theta < 1e-6 else math.tanh(mu * theta) / math.tan(theta)
