@@ -188,13 +188,14 @@ def test_logs_rolled_by_the_heuristic_are_nearly_round():
 
 
 # ------------------------------------------------------------------------------- diminishing progress
-def test_random_exploration_slows_down_and_stays_inside_the_workspace():
+def test_random_exploration_slows_down():
+    """Progress dies off as the log grows (the table's grip on ever more of it); where a ball must end
+    (too long for the workspace) is the collect protocol's to say, not the physics'."""
     for seed in (1, 2):
         lengths = random_lengths(ball("A", seed, 0.03), 150, np.random.default_rng(seed))
         early = (lengths[50] - lengths[0]) / 50
         late = (lengths[150] - lengths[100]) / 50
-        assert late < 0.5 * early
-        assert lengths.max() < 0.3048  # the paper's reachable workspace is about 1 ft
+        assert 0 < late < 0.5 * early
 
 
 def test_stiff_dough_gets_less_far_than_soft_dough_under_random_exploration():

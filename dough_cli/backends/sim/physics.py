@@ -268,11 +268,8 @@ class DoughLog:
         grip = mu if theta < 1e-6 else math.tanh(mu * theta) / math.tan(theta)
         limit = 2.0 * height * grip
         tips = float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
-        pull = force * grip
-        if pull <= 0.0:
-            return tips
-        resist = self.sigma_y * self.flow_scale / math.sqrt(3.0) * flat * length
-        shears = SHEAR_TURN * float(np.clip((pull - resist) / (TIP_RAMP * pull), 0.0, 1.0))
+        pull, resist = force * grip, self.sigma_y * self.flow_scale / math.sqrt(3.0) * flat * length
+        shears = 0.0 if pull <= 0 else SHEAR_TURN * float(np.clip((pull - resist) / (TIP_RAMP * pull), 0, 1))
         return max(tips, shears)
 
     @keeps_interrupts
@@ -312,7 +309,7 @@ class DoughLog:
                 # The band slides over a slab that does not tip: once it stops cutting (and its arc has
                 # settled), every further sub-step would repeat this one.
                 still = rolls == 0.0 and contact.plastic.size == 0 and contact.settled
-        self.settle()
+        self.settle(alpha)  # the last leg turns the log the way alpha does
         self.remesh()
         return RollReport(peak, turned, float(np.mean(shares)) if shares else 0.0, substeps)
 
@@ -321,11 +318,13 @@ class DoughLog:
         centre_height = -(self.r * sn).min(axis=1)
         return float(np.dot(self._area * self.ds, centre_height))
 
-    def settle(self) -> None:
-        """After release gravity rolls the log to the nearest stable orientation."""
+    def settle(self, turning: float = 1.0) -> None:
+        """After release gravity rolls the log to the nearest stable orientation, trying first the way
+        it was `turning` (a log let go on a crest rolls on): a roll and its mirror settle alike."""
         e0 = self._potential(self.theta)
         step = math.radians(self.numerics.settle_step_deg)
-        for sign in (1.0, -1.0):
+        first = math.copysign(1.0, turning)
+        for sign in (first, -first):
             theta, energy = self.theta, e0
             while True:
                 e1 = self._potential(theta + sign * step)
