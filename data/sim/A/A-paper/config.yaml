@@ -1,11 +1,11 @@
 dough:
   name: A
   water_g: 5.0
-  stiffness_n_per_mm: 0.49
   mass_kg: 0.05
   density_kg_m3: 1400.0
-  material: {yield_strain: 0.03, contact_factor: 2.0, palpation_factor: 0.58, static_fraction: 0.3,
-    flow_index: 0.3, rate_ref: 0.1, table_friction: 0.5, table_friction_factor: 0.7}
+  material: {design_stiffness_n_per_mm: 0.49, yield_strain: 0.0461153, contact_factor: 2.0,
+    palpation_factor: 0.945157, static_fraction: 0.752995, flow_index: 0.324292, rate_ref: 0.1,
+    table_friction: 0.5, table_friction_factor: 0.879635}
 bounds: {ell_max: 0.08, delta_min: 0.005, tip_clearance: 0.005}
 workspace:
   table_z: 0.0
