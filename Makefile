@@ -154,7 +154,7 @@ models: install
 
 # Each model-based claim on other data sets, after `make figures`: doughs A and C
 # collected again with collect seeds $(SPREAD_SEEDS), trained, fig2_planners, fig3a and fig3b run
-# again with the same trial seeds (about 3 minutes a seed on 2 cores), then REPORT.md with its
+# again with the same trial seeds (about 2.5 minutes a seed on 2 cores), then REPORT.md with its
 # "Spread over data sets" section (results/spread/claims.csv). The work folder is emptied first,
 # so a data set made by older code is never read back.
 SPREAD_SEEDS ?= 1 2 3

@@ -39,6 +39,7 @@ from dough_cli.config import (
 )
 from dough_cli.config.planning import PowellPlannerConfig
 from dough_cli.env import make_env
+from dough_cli.errors import DataError
 from dough_cli.experiments.plan import trial_seed
 from dough_cli.loop import run_episode
 from dough_cli.models import PolynomialDynamics
@@ -185,12 +186,21 @@ def coverage(results: list[dict], c_data: TrainingSet, labels: list[str]) -> Non
     print("|---|---|")
     for label in labels:
         predicted = []
+        refused = 0
         for res in (r for r in results if r["label"] == label):
-            model = PolynomialDynamics.from_dict(res["model"])
+            try:
+                model = PolynomialDynamics.from_dict(res["model"])
+            except DataError:  # the plausibility check a model file gets at load
+                refused += 1
+                continue
             dl = (model.predict(trials.states, trials.actions)[:, 0] - trials.states[:, 0]) * 1e3
             predicted.append((dl[near].mean(), dl[~near].mean()))
+        note = f" ({refused} implausible models left out)" if refused else ""
+        if not predicted:
+            print(f"| {label} | every last model implausible{note} |")
+            continue
         at_max, shorter = np.mean(predicted, axis=0)
-        print(f"| {label} | {at_max:.2f} / {shorter:.2f} |")
+        print(f"| {label} | {at_max:.2f} / {shorter:.2f}{note} |")
 
 
 if __name__ == "__main__":

@@ -272,8 +272,8 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
         f"- The camera's {tilt} degree tilt hides the far end of a log, so perception reads l short "
         '(docs/simulator.md, "With the camera and perception in the loop").',
         "- The action space departs from the paper's in one bound: the fingertips stay "
-        f"{clearance} above the table (delta <= h - {clearance}, not delta <= h). With the paper's "
-        "bound, Powell pressed the ball flat into a disc that the band cannot roll (docs/method.md).",
+        f"{clearance} above the table (delta <= h - {clearance}, not delta <= h), so that a roll never "
+        "drags them along it (docs/method.md).",
         *_exploration_reach(data_root, configs),
         f"- Every model-based row rests on one random exploration per dough (`dough collect`{seed}). "
         "`scripts/realisations.py` runs the claims again on other collect seeds; docs/simulator.md "
