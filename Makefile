@@ -127,12 +127,14 @@ fig-report: fig-trials fig-identify-A fig-identify-C
 # `make figures` again into build/check, compared file by file with the committed data/ and results/
 # (scripts/check_outputs.py): one line per file that differs, ignoring the wall-clock columns and the
 # manifests' provenance (commit, time, host, platform, Python, command line). The committed results of
-# `make models` and `make spread` are copied in first, as the report reads them.
+# `make models` and `make spread` are copied in first, as the report reads them, and the records of
+# `dough identify`'s studies, which no make target remakes.
 CHECK := build/check
 check: install
 	rm -rf $(CHECK)
-	mkdir -p $(CHECK)/data/models $(CHECK)/results
+	mkdir -p $(CHECK)/data/models $(CHECK)/data/identify $(CHECK)/results
 	cp -R results/models results/learning_curve results/spread $(CHECK)/results/
+	cp data/identify/*.db data/identify/*.png $(CHECK)/data/identify/
 	cp $(filter-out data/models/A.json data/models/A.report.json data/models/C.json \
 		data/models/C.report.json,$(wildcard data/models/*.json)) $(CHECK)/data/models/
 	$(MAKE) --no-print-directory figures DATA=$(CHECK)/data RESULTS=$(CHECK)/results

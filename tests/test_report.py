@@ -34,11 +34,14 @@ def _copy_results(tmp_path: Path, experiments=COMMITTED) -> Path:
 
 
 def _copy_data(tmp_path: Path) -> Path:
-    """data/calibration, the sessions' meta.json and transitions (the report reads their seeds and
-    how far they reached) and the models' training reports (the Models section reads their errors),
-    not the rest."""
+    """data/calibration, the identification's checks, the sessions' meta.json and transitions (the
+    report reads their seeds and how far they reached) and the models' training reports (the Models
+    section reads their errors), not the rest."""
     out = tmp_path / "data"
     shutil.copytree(DATA / "calibration", out / "calibration")
+    (out / "identify").mkdir()
+    for check in DATA.glob("identify/*.check.json"):
+        shutil.copy(check, out / "identify" / check.name)
     (out / "models").mkdir()
     for report in DATA.glob("models/*.report.json"):
         shutil.copy(report, out / "models" / report.name)

@@ -47,13 +47,14 @@ def _claims_and_departures(report: Path) -> tuple[list[str], list[str]]:
 
 def _unmoved(before: list[str], after: list[str]) -> list[tuple[str, str]]:
     """(line, number) for each number that stayed the same, matching the lines and their numbers by
-    position (the alterations keep every row and bullet, so both reports have the same shape)."""
+    position (the alterations keep every row and bullet, so both reports have the same shape; a
+    line whose count of numbers changed, e.g. a verdict that now names its interval, has moved)."""
     assert len(before) == len(after), (before, after)
     same = []
     for b, a in zip(before, after, strict=True):
         nb, na = NUMBER.findall(b), NUMBER.findall(a)
-        assert len(nb) == len(na), (b, a)
-        same += [(b, x) for x, y in zip(nb, na, strict=True) if x == y]
+        if len(nb) == len(na):
+            same += [(b, x) for x, y in zip(nb, na, strict=True) if x == y]
     return same
 
 

@@ -171,19 +171,21 @@ def test_the_committed_claims_get_a_verdict_each(committed):
     heuristic = _row(lines, "heuristic vs random (fewer steps)")
     assert heuristic[4] == "one measurement (no model)"  # its data sets only repeat it
     assert "data sets" in _row(lines, "CEM vs heuristic")[4]
-    assert _row(lines, "iterative vs fixed model")[-1].startswith("mixed: C (")
+    verdict = _row(lines, "iterative vs fixed model")[-1]
+    assert verdict.startswith("mixed: the pooled interval holds 0; C (opposite: ")  # A as the paper
     assert "(5 goals)" in heuristic[3]
     assert survival_section(RESULTS, CLAIMS, committed, share) == lines  # deterministic
 
 
 def test_the_configured_share_decides_a_dough_on_three_of_four_data_sets(committed):
-    """fig3b's dough C keeps the paper's sign on 3 of the 4 data sets."""
+    """fig3a's dough C goes against the paper on 3 of the 4 data sets: opposite at a share of 3/4,
+    mixed where all four must agree."""
     at = {s: survival_section(RESULTS, CLAIMS, committed, s) for s in (0.75, 1.0)}
-    rows = {s: [line for line in lines if line.startswith("| stiffness init vs incorrect init | C |")]
+    rows = {s: [line for line in lines if line.startswith("| iterative vs fixed model | C |")]
             for s, lines in at.items()}  # fmt: skip
-    assert rows[0.75][0].endswith("| 3 of 4 data sets | as the paper |")
-    assert rows[1.0][0].endswith("| 3 of 4 data sets | mixed |")
-    assert _row(at[1.0], "stiffness init vs incorrect init")[-1].startswith("mixed: C (")
+    assert rows[0.75][0].endswith("| 1 of 4 data sets | opposite |")
+    assert rows[1.0][0].endswith("| 1 of 4 data sets | mixed |")
+    assert "C (mixed: " in _row(at[1.0], "iterative vs fixed model")[-1]
 
 
 def _made_up(tmp_path, steps_a_x, steps_b_x):

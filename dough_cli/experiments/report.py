@@ -308,7 +308,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
                 for c in (claim.better, claim.baseline)}  # fmt: skip
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
-        match = ("yes" if clear else "yes, but the CI includes 0") if same_sign else "no"
+        match = ("yes" if clear else "yes, but the CI includes zero") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
         rows.append(md_row(claim.text, claim.paper, _fmt_pct(cmp), rates, match))
         for dough in dict.fromkeys(trials.dough):
