@@ -120,9 +120,9 @@ def test_observe_after_execute_sees_the_dough_as_execute_left_it(make):
         check_frame(seen)
         assert seen.timestamp == after.timestamp  # no time passes by looking
         rolled, looked = extract_state(after), extract_state(seen)
-        # The same dough, through camera noise at most (h, a maximum, is the noisiest: ~0.4 mm),
-        # while the roll itself moved it by several millimetres.
-        np.testing.assert_allclose(looked.lwh, rolled.lwh, atol=1e-3)
+        # The same dough, through camera noise at most (l and w are read at the dough's steep edges,
+        # to about 1.5 mm frame to frame; h, a maximum, to ~0.4 mm), while the roll moved it by more.
+        np.testing.assert_allclose(looked.lwh, rolled.lwh, atol=2e-3)
         assert np.abs(rolled.lwh - extract_state(before).lwh).max() > 3e-3
 
 
