@@ -38,8 +38,9 @@ class MaterialConfig(Frozen):
 class BandConfig(Frozen):
     """The elastic band between the fingertips."""
 
-    # 150 N/m (the prototype's guess) / palpation_factor: Table I sets the force scale of band and
-    # dough together, and rolling depends only on their ratio (docs/simulator.md, "Force scale").
+    # 150 N/m (the prototype's guess) / 0.580 (a palpation calibration): Table I sets the force scale
+    # of band and dough together, and rolling depends on their ratio (docs/simulator.md, "Force scale");
+    # the band study of `dough identify` found no better value.
     stiffness_n_per_m: Positive = Field(258.6, description="axial stiffness k_b of the band (N/m)")
     rest_length: Metres = Field(0.030, description="unstretched band length (m)")
     width: Metres = Field(0.020, description="band width along the log axis (m)")
