@@ -133,9 +133,10 @@ def spread_section(results: Path | str, claims) -> list[str]:
     current = claim_values(results, claims)
     seeds = sorted(int(s) for s in table.seed.unique())
     paper = {c.text: c.paper_percent for c in claims}
-    folders = {c: Path(results) / c.experiment for c in claims}
-    ran = {c: d for c, d in folders.items() if (d / TRIALS_FILE).is_file()}
-    model_free = {c.text for c, d in ran.items() if not uses_model(read_trials(d), c.better, c.baseline)}
+    folders = {c.experiment: Path(results) / c.experiment for c in claims}  # claims share experiments
+    trials = {e: read_trials(d) for e, d in folders.items() if (d / TRIALS_FILE).is_file()}
+    ran = [c for c in claims if c.experiment in trials]
+    model_free = {c.text for c in ran if not uses_model(trials[c.experiment], c.better, c.baseline)}
     lines = [
         "## Spread over data sets",
         "",
