@@ -2,7 +2,7 @@
 # (tests/test_config.py keeps this file equal to the code's defaults). Every field is documented in
 # docs/simulator.md. scripts/sim_study.py and the physics tests read this file; a command does not,
 # so to run with other values give them in the config's backend block or with --set, e.g.
-#   dough collect --dough A --set backend.numerics.max_rotation_per_substep_deg=15
+#   dough collect --dough A --set backend.numerics.max_rotation_per_substep_deg=3.75
 kind: sim
 band:
   stiffness_n_per_m: 258.6
@@ -12,7 +12,7 @@ band:
 numerics:
   n_slices: 96
   n_angles: 96
-  max_rotation_per_substep_deg: 30.0
+  max_rotation_per_substep_deg: 7.5
   heightmap_resolution: 0.0007
   balance_tol: 1.0e-9
   balance_steps: 100

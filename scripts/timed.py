@@ -3,9 +3,11 @@ the environment variable TIMINGS_FILE names).
 
     python scripts/timed.py STEP -- COMMAND [ARGS...]
 
-Columns: step, wall_s, cpu_s (user + system of the command and its children), exit code, and the
-host's core count. `make figures` wraps every step in it, so the timings of the last run live in
-one generated file instead of in prose. Steps run in parallel append whole lines, which O_APPEND
+Columns: step, wall_s, cpu_s (user + system of the command and its children), exit code, the
+host's core count, and peak_rss_mb: the resident memory of the largest single process the step ran
+(the kernel's ru_maxrss over the command and every descendant it waited for; a step's processes that
+ran side by side are not added up). `make figures` wraps every step in it, so the timings of the
+last run live in one generated file instead of in prose. Steps run in parallel append whole lines, which O_APPEND
 writes keep apart.
 """
 
@@ -19,7 +21,7 @@ import time
 from pathlib import Path
 
 TIMINGS = Path(os.environ.get("TIMINGS_FILE", "results/timings.csv"))
-HEADER = "step,wall_s,cpu_s,exit_code,cores\n"
+HEADER = "step,wall_s,cpu_s,exit_code,cores,peak_rss_mb\n"
 
 
 def main(argv: list[str]) -> int:
@@ -33,12 +35,13 @@ def main(argv: list[str]) -> int:
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    peak_mb = after.ru_maxrss / 1024  # Linux gives kibibytes
     TIMINGS.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(TIMINGS, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         if os.fstat(fd).st_size == 0:
             os.write(fd, HEADER.encode())
-        os.write(fd, f"{step},{wall:.1f},{cpu:.1f},{code},{os.cpu_count()}\n".encode())
+        os.write(fd, f"{step},{wall:.1f},{cpu:.1f},{code},{os.cpu_count()},{peak_mb:.0f}\n".encode())
     finally:
         os.close(fd)
     return code

@@ -56,7 +56,7 @@ class SimNumerics(Frozen):
 
     n_slices: int = Field(96, ge=16, le=1024)
     n_angles: int = Field(96, ge=16, le=512)
-    max_rotation_per_substep_deg: float = Field(30.0, gt=0, le=90)
+    max_rotation_per_substep_deg: float = Field(7.5, gt=0, le=90)
     heightmap_resolution: float = Field(
         0.0007,
         ge=0.0001,
