@@ -7,8 +7,8 @@ Columns: step, wall_s, cpu_s (user + system of the command and its children), ex
 host's core count, and peak_rss_mb: the resident memory of the largest single process the step ran
 (the kernel's ru_maxrss over the command and every descendant it waited for; a step's processes that
 ran side by side are not added up). `make figures` wraps every step in it, so the timings of the
-last run live in one generated file instead of in prose. Steps run in parallel append whole lines, which O_APPEND
-writes keep apart.
+last run live in one generated file instead of in prose. Steps run in parallel append whole lines,
+which O_APPEND writes keep apart.
 """
 
 from __future__ import annotations
