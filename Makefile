@@ -54,7 +54,7 @@ docs: $(DOCS_STAMP)
 	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/mkdocs build --strict --site-dir build/site
 	grep -q 'dough calibrate-stiffness' build/site/cli/index.html
 
-# The roll (and the plan) timed against BENCH_BASE, a pinned commit checked out beside this tree with
+# The roll, the plan and the start-up timed against BENCH_BASE, a pinned commit checked out beside this tree with
 # git worktree (made once under build/bench/), both in the same run and on the same venv.
 BENCH_BASE ?= ef4e07e
 BENCH_TREE := build/bench/$(BENCH_BASE)
@@ -62,6 +62,7 @@ bench: install
 	@test -d $(BENCH_TREE)/dough_cli || { git worktree prune && git worktree add --detach $(BENCH_TREE) $(BENCH_BASE); }
 	$(BIN)/python scripts/bench_roll.py --against $(BENCH_TREE)
 	$(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE)
+	$(BIN)/python scripts/bench_startup.py --against $(BENCH_TREE)
 
 # The simulator's physics with numba's JIT off (the same source run as Python; tests/test_sim_nojit.py),
 # also part of `make test`.

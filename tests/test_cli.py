@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 import typer
 from conftest import CONFIGS
 from typer.testing import CliRunner
 
+import dough_cli.collect as collect_module
 from dough_cli.cli import app as app_module
-from dough_cli.cli import collect as collect_module
 from dough_cli.errors import ConfigError, DataError
 
 runner = CliRunner()
@@ -30,6 +33,39 @@ def test_help_lists_the_commands_and_explains_every_option():
     assert all(p.help for p in command.params), [p.name for p in command.params if not p.help]
     shown = runner.invoke(app, ["collect", "--help"])
     assert shown.exit_code == 0 and "--resume" in shown.stdout and "byte-identical" in shown.stdout
+
+
+def test_help_loads_no_numerical_library():
+    """`dough --help` and every command's --help import only what parsing needs: each command loads
+    its library when it runs (pydantic is not in the list: typer itself loads it for some options)."""
+    heavy = (
+        "numpy",
+        "pandas",
+        "scipy",
+        "sklearn",
+        "matplotlib",
+        "numba",
+        "yaml",
+        "optuna",
+        "dough_cli.config",
+    )
+    probe = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from dough_cli.cli.app import app\n"
+        "for args in (['--help'], *[[c.name, '--help'] for c in app.registered_commands]):\n"
+        "    assert CliRunner().invoke(app, args).exit_code == 0, args\n"
+        f"print(' '.join(m for m in {heavy!r} if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == []
+
+
+def test_the_train_help_lists_every_model_kind():
+    from dough_cli.cli import train
+    from dough_cli.models import MODEL_KINDS
+
+    assert train.MODEL_KINDS == MODEL_KINDS
 
 
 def test_version():

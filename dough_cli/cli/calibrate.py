@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
-from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
-from ..config import DoughConfig
-from ..config.calibration import CalibrationConfig
-from ..config.paper import load_paper
-from ..config.project import load_named
 from ..errors import ConfigError
 from ..interrupt import interruptible
-from ..runs import build_manifest
-from ..stiffness import ForceModel, fit_force_model, load_calibration_config, palpate_and_save
 from . import common
+
+if TYPE_CHECKING:
+    from ..config.dough import DoughConfig
+    from ..stiffness import ForceModel
 
 HELP = (
     "Stiffness by palpation (paper Sec. IV-G).\n\n"
@@ -57,6 +55,14 @@ def command(
 ) -> None:
     if force_model == bool(dough):
         raise ConfigError("give exactly one of --force-model (fit the force model) or --dough NAME (palpate)")
+    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..config.calibration import CalibrationConfig
+    from ..config.dough import DoughConfig
+    from ..config.paper import load_paper
+    from ..config.project import load_named
+    from ..runs import build_manifest
+    from ..stiffness import ForceModel, fit_force_model, load_calibration_config
+
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, CalibrationConfig)
     cfg = common.on_backend(load_calibration_config(configs, config, overrides), rig, dry_run)
     out_dir = (data / DRY_RUN_FOLDER if dry_run else data) / "calibration"
@@ -89,6 +95,8 @@ def command(
 
 
 def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir: Path, paper: str) -> None:
+    from ..stiffness import palpate_and_save
+
     with common.progress_bar() as bar:
         task = bar.add_task(f"palpating {dough}", total=cfg.palpation.repeats)
         estimate, saved = palpate_and_save(

@@ -8,14 +8,8 @@ from pathlib import Path
 
 import typer
 
-from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
-from ..collect import CollectProgress, collect, default_session_name, resume_target
-from ..config.collect import CollectConfig, load_collect_config
-from ..config.project import available_names, resolve_config
 from ..errors import ConfigError
 from ..interrupt import interruptible
-from ..recording.lock import report_to
-from ..recording.schema import given_session
 from . import common
 
 HELP = (
@@ -56,6 +50,13 @@ def command(
     configs: common.ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
 ) -> None:
+    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..collect import CollectProgress, collect, default_session_name, resume_target
+    from ..config.collect import CollectConfig, load_collect_config
+    from ..config.project import available_names, resolve_config
+    from ..recording.lock import report_to
+    from ..recording.schema import given_session
+
     given_session(session)
     if resume is not None and not resume.strip():
         raise ConfigError("--resume: empty; give the name or the folder of the session to continue")

@@ -7,20 +7,23 @@ import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
-from pydantic import BaseModel
 from rich import progress
 from rich.console import Console
 
-from ..config.backend import BackendConfig
 from ..errors import ConfigError, DataError, DoughError
 from ..interrupt import by, exit_code
 from ..units import short_text
 
+if TYPE_CHECKING:
+    from pydantic import BaseModel
+
+    from ..config.backend import BackendConfig
+
 F = TypeVar("F", bound=Callable[..., object])
-C = TypeVar("C", bound=BaseModel)
+C = TypeVar("C", bound="BaseModel")
 
 # Progress and diagnostics go to stderr so stdout carries only results (summary lines, tables).
 err_console = Console(stderr=True)

@@ -6,18 +6,17 @@ import contextlib
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
-from ..config.experiments import ActionsExperiment, load_experiment
-from ..config.project import resolve_config
 from ..errors import ConfigError
-from ..experiments.runner import TrialResult, run_experiments, write_outputs
-from ..experiments.tables import FAILED_TRIALS_RULE
+from ..experiments import FAILED_TRIALS_RULE
 from ..interrupt import interruptible
-from ..recording.lock import LOCK_FILE, acquire, report_to
 from .common import handles_errors, interrupted, option, progress_bar
+
+if TYPE_CHECKING:
+    from ..experiments.runner import TrialResult
 
 HELP = (
     "Run an experiment of the paper (Sec. VI): every condition x goal x trial of an experiment file "
@@ -84,6 +83,10 @@ def command(
     data: DataOption = Path("data"),
     results: ResultsOption = Path("results"),
 ) -> None:
+    from ..config.experiments import ActionsExperiment, load_experiment
+    from ..config.project import resolve_config
+    from ..recording.lock import report_to
+
     loaded = []
     for name in config:
         path = resolve_config("experiments", name, configs)
@@ -115,6 +118,8 @@ def command(
 def _holding(folders: Iterable[Path]) -> Iterator[None]:
     """Lock each folder (made if missing, removed again if it is still empty at the end) until the
     block ends; the results store inside takes the same locks again (re-entrant in one process)."""
+    from ..recording.lock import acquire
+
     with contextlib.ExitStack() as stack:
         for folder in folders:
             if not folder.exists():
@@ -126,6 +131,8 @@ def _holding(folders: Iterable[Path]) -> Iterator[None]:
 
 def _remove_if_empty(folder: Path) -> None:
     """Remove `folder` if it holds nothing but its (released) lock file."""
+    from ..recording.lock import LOCK_FILE
+
     with contextlib.suppress(OSError):
         if {p.name for p in folder.iterdir()} <= {LOCK_FILE}:
             (folder / LOCK_FILE).unlink(missing_ok=True)
@@ -133,6 +140,8 @@ def _remove_if_empty(folder: Path) -> None:
 
 
 def _run_trials(runs, configs, data, results, executor, workers, address, trials) -> None:
+    from ..experiments.runner import run_experiments, write_outputs
+
     names = ", ".join(cfg.name for cfg, _ in runs)
     with progress_bar() as bar:
         task = bar.add_task(names, total=None)

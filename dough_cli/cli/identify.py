@@ -4,14 +4,14 @@ observations (thin: parse, call `identify`)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
-from ..identify import settings_for
-from ..identify.study import run_study, summarise
-from ..identify.targets import TargetResult, evaluate, objective
-from ..identify.write import plot_search, write_between, write_check, write_parameters
 from .common import DataOption, configs_option, err_console, handles_errors, option, progress_bar, set_option
+
+if TYPE_CHECKING:
+    from ..identify.targets import TargetResult
 
 HELP = (
     "System identification of the simulator: an Optuna study (TPE, seeded) over the free parameters of "
@@ -44,6 +44,8 @@ ConfigsOption = configs_option(
 
 
 def print_targets(results: list[TargetResult]) -> None:
+    from ..identify.targets import objective
+
     typer.echo(f"  {'target':30s} {'measured':>9s}  {'wanted':44s} {'residual':>8s}  detail")
     for r in results:
         mark = "met" if r.met else "MISSED"
@@ -65,6 +67,11 @@ def command(
     data: DataOption = Path("data"),
     overrides: SetOption = None,
 ) -> None:
+    from ..identify import settings_for
+    from ..identify.study import run_study, summarise
+    from ..identify.targets import evaluate
+    from ..identify.write import plot_search, write_between, write_check, write_parameters
+
     settings = settings_for(study, configs, data, overrides or ())
     if check:
         with err_console.status(f"measuring the targets of study {study} at the committed parameters ..."):

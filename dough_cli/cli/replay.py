@@ -8,8 +8,6 @@ from typing import Annotated
 import typer
 
 from ..errors import ConfigError, ReplayDivergenceError
-from ..replaying import replay_session
-from ..types import STATE_FIELDS
 from .common import DataOption, err_console, handles_errors, option
 
 HELP = (
@@ -57,6 +55,9 @@ def command(
     figure: FigureOption = None,
     data: DataOption = Path("data"),
 ) -> None:
+    from ..replaying import replay_session
+    from ..types import STATE_FIELDS
+
     if figure is not None:  # before the replay, which takes a while
         check_figure_path(figure)
     with err_console.status(f"replaying {session} ..."):

@@ -16,7 +16,7 @@ HELP = (
     "Every simulator number is read from files: RESULTS/<experiment>/trials.csv, steps.csv and "
     "experiment.json (the epsilon, step caps and doughs each experiment ran with), "
     "DATA/calibration/ (force data, force model, stiffness.json) and the collect seeds of "
-    "DATA/sim/; Table I's water and paper stiffness are those of CONFIGS/doughs/*.yaml. An "
+    "DATA/sim/; Table I's water and paper stiffness are those of CONFIGS/paper.yaml. An "
     "experiment not yet run is listed as such; run `dough compare` first for its rows."
 )
 
@@ -26,9 +26,9 @@ ResultsOption = option(Path, "--results", metavar="DIR", help="Results folder: r
 DataOption = option(Path, "--data", metavar="DIR", help="Data folder: DIR/calibration/ (dough "
     "calibrate-stiffness's force data, force model and stiffness.json) and the sessions under "
     "DIR/sim/.")  # fmt: skip
-ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: doughs/ "
-    "(Table I), calibration.yaml (the indenter), and roll/default.yaml (epsilon) and actions.yaml where no "
-    "experiment has been run.")  # fmt: skip
+ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the named config files: paper.yaml "
+    "(the paper's numbers, Table I among them), calibration.yaml (the indenter), and roll/default.yaml "
+    "(epsilon) and actions.yaml where no experiment has been run.")  # fmt: skip
 
 
 @handles_errors

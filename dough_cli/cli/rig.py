@@ -5,14 +5,15 @@ from __future__ import annotations
 
 from contextlib import closing
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
-from ..backends.hardware.dry_run import check_rig_overrides, require_rig
-from ..config.backend import BackendConfig, HardwareBackendConfig
-from ..config.project import load_named
 from ..interrupt import interruptible
 from .common import configs_option, handles_errors, option, set_option
+
+if TYPE_CHECKING:
+    from ..config.backend import HardwareBackendConfig
 
 HELP = "The real rig (UR5, Robotiq 2F-85, SR305, Axia80): check the devices, calibrate the camera."
 
@@ -47,6 +48,10 @@ ConfigsOption = configs_option("DIR/backends/<--backend>.yaml")
 def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
     """The rig file as a HardwareBackendConfig; ConfigError for another kind, and for an override
     written as if the rig file were another config's backend."""
+    from ..backends.hardware.dry_run import check_rig_overrides, require_rig
+    from ..config.backend import BackendConfig
+    from ..config.project import load_named
+
     overrides = check_rig_overrides(overrides)
     cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides))
     return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")

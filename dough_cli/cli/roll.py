@@ -4,20 +4,16 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import typer
 
-from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
-from ..config.planning import RollConfig, load_roll_config
-from ..config.project import resolve_config
 from ..interrupt import interruptible
-from ..loop import StepRecord
-from ..policies import needs_model
-from ..recording.lock import report_to
-from ..rolling import load_roll_job, roll
 from ..units import parse_length, to_inches
 from . import common
+
+if TYPE_CHECKING:
+    from ..loop import StepRecord
 
 HELP = (
     "Roll a fresh dough ball towards a log of --goal length with MPC (paper Sec. IV-F): observe, "
@@ -94,6 +90,13 @@ def command(
     data: common.DataOption = Path("data"),
     results: ResultsOption = Path("results/rolls"),
 ) -> None:
+    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..config.planning import RollConfig, load_roll_config
+    from ..config.project import resolve_config
+    from ..policies import needs_model
+    from ..recording.lock import report_to
+    from ..rolling import load_roll_job, roll
+
     goal_length = parse_length(goal, "--goal")
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, RollConfig)
     roll_path = config if config is not None else resolve_config("roll", "default", configs)

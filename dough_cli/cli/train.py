@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from ..errors import ConfigError
-from ..models import MODEL_KINDS
-from ..recording import check_name
-from ..runs import build_manifest
-from ..training import TrainReport, train
 from .common import DataOption, err_console, handles_errors, option
+
+if TYPE_CHECKING:
+    from ..training import TrainReport
+
+# The zoo's kinds as --help lists them (loading the zoo would load scikit-learn and numba before any
+# command runs); tests/test_cli.py keeps this equal to models.MODEL_KINDS.
+MODEL_KINDS = ("poly2", "poly3", "gp", "mlp", "ensemble")
 
 DIVERGED_M = 1.0  # a mean error over a metre, on a table a third of that, means the chain ran away
 
@@ -56,6 +60,10 @@ def command(
     max_rows: RowsOption = None,
     force: ForceOption = False,
 ) -> None:
+    from ..recording.schema import check_name
+    from ..runs import build_manifest
+    from ..training import train
+
     check_name("dough", dough)
     fit = functools.partial(train, dough, data, output, degree=degree, kfold=kfold, seed=seed, force=force)
     if model is None and max_rows is None:

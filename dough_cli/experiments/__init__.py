@@ -19,11 +19,19 @@ _EXPORTS = {
     ),
     "store": ("STEP_COLUMNS", "TIMING_COLUMNS", "TRIAL_COLUMNS"),
     "tables": (
-        "FAILED_TRIALS_RULE", "PercentComparison", "add_counted_steps", "percent_fewer_steps", "read_steps",
+        "PercentComparison", "add_counted_steps", "percent_fewer_steps", "read_steps",
         "read_trials", "summarise", "t_half_width",
     ),
     "report": ("write_report",),
 }  # fmt: skip
+# How the tables count a trial that failed; here, not in tables.py, so `dough compare --help` can
+# say it without loading pandas.
+FAILED_TRIALS_RULE = (
+    "A trial that did not reach the goal (step cap, overshoot, no feasible action, out of the "
+    "workspace, dough lost from view) enters mean_steps, ci95_steps and every percentage with its "
+    "condition's step cap (max_steps), not with the step it stopped at; success_rate counts such "
+    "trials and mean_steps_reached averages the reached trials alone."
+)
 _SOURCES = {name: module for module, names in _EXPORTS.items() for name in names}
 
 if TYPE_CHECKING:
@@ -34,7 +42,6 @@ if TYPE_CHECKING:
     from .runner import ExperimentRun, TrialResult, run_experiment, run_experiments, run_trial, write_outputs
     from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
     from .tables import (
-        FAILED_TRIALS_RULE,
         PercentComparison,
         add_counted_steps,
         percent_fewer_steps,

@@ -42,6 +42,7 @@ from ..errors import DataError
 from ..geometry import goal_state
 from ..recording import load_sessions, read_meta
 from ..units import METRES_PER
+from . import FAILED_TRIALS_RULE
 from .report_calibration import plot_force, table1
 from .report_identify import identification_section
 from .report_models import models_section
@@ -49,7 +50,6 @@ from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
 from .tables import (
     CI,
-    FAILED_TRIALS_RULE,
     PercentComparison,
     md_header,
     md_row,

@@ -21,6 +21,7 @@ import pandas as pd
 
 from ..errors import DataError
 from ..runs import write_atomic
+from . import FAILED_TRIALS_RULE
 from .store import (
     META_FILE,
     STEP_COLUMNS,
@@ -36,14 +37,6 @@ CELL = ("condition", "dough", "goal_in")  # one bar: a method on a dough at a go
 CONFIDENCE_PERCENT = 95  # every interval of the tables and the report
 CI = f"{CONFIDENCE_PERCENT} %"
 _TAIL = (100 - CONFIDENCE_PERCENT) / 2  # percent in each tail
-
-FAILED_TRIALS_RULE = (
-    "A trial that did not reach the goal (step cap, overshoot, no feasible action, out of the "
-    "workspace, dough lost from view) enters mean_steps, ci95_steps and every percentage with its "
-    "condition's step cap "
-    "(max_steps), not with the step it stopped at; success_rate counts such trials and "
-    "mean_steps_reached averages the reached trials alone."
-)
 
 SUMMARY_COLUMNS = (
     "experiment", "condition", "dough", "model_init", "planner", "goal_in", "n", "reached",

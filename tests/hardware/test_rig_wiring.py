@@ -9,10 +9,10 @@ import re
 import pytest
 from typer.testing import CliRunner
 
+import dough_cli.collect as collect_module
+import dough_cli.rolling as roll_module
+import dough_cli.stiffness as calibrate_module
 from dough_cli.cli import app as app_module
-from dough_cli.cli import calibrate as calibrate_module
-from dough_cli.cli import collect as collect_module
-from dough_cli.cli import roll as roll_module
 from dough_cli.config.backend import HardwareBackendConfig
 from dough_cli.errors import ConfigError, DataError
 
@@ -33,7 +33,8 @@ def invoke(command: str, *args: str, data=None):
 
 @pytest.fixture
 def handed(monkeypatch):
-    """Stand in for the library calls, to see the config each command hands them."""
+    """Stand in for the library calls (each command imports its library when it runs), to see the
+    config each command hands them."""
     seen: list = []
 
     def stop(cfg):
