@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from dough_cli.cli.app import app
 from dough_cli.identify import settings_for
 from dough_cli.identify.study import run_study
+from dough_cli.identify.targets import progress_shortfall
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = [
@@ -108,6 +109,15 @@ def test_the_doughs_between_follow_the_identified_ones_linearly_in_water():
         for field in between.fields:
             want = (1 - share) * getattr(lo.material, field) + share * getattr(hi.material, field)
             assert getattr(dough.material, field) == pytest.approx(want, rel=1e-5), (name, field)
+
+
+@pytest.mark.parametrize(
+    ("first", "last", "residual"),
+    [(3e-3, 1e-3, 0.0), (3e-3, -1e-3, 1 / 3), (1e-3, 3e-3, 2 / 3), (0.0, 1e-3, 1.0), (-1e-3, -2e-3, 1.0),
+     (0.0, 0.0, 0.0), (-1e-3, 1e-3, 2.0)],
+)  # fmt: skip
+def test_the_progress_residual_is_bounded_whatever_the_first_rolls_did(first, last, residual):
+    assert progress_shortfall(first, last) == pytest.approx(residual)
 
 
 def test_an_unknown_study_is_one_line(roots):

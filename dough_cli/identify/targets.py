@@ -109,6 +109,15 @@ def palpation_targets(world: World, cfg: IdentifyConfig, paper: Paper, configs: 
     return out
 
 
+def progress_shortfall(first: float, last: float) -> float:
+    """Residual of "still lengthening (last > 0), more slowly than at first (last < first)" for the
+    mean gains a roll (m) over a ball's first and last rolls: 0 when met, else how far each part is
+    missed over the larger of the two rates, so at most 2 (a ball that never lengthened at first
+    does not divide by zero)."""
+    scale = max(abs(first), abs(last), 1e-12)
+    return (max(0.0, -last) + max(0.0, last - first)) / scale
+
+
 def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> tuple[list[TargetResult], dict]:
     """The paper's random exploration of each dough, as `dough collect` runs it (frames off). Also
     returns each dough's mean gain in l per roll (m), for the comparison of the doughs."""
@@ -137,10 +146,9 @@ def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> tup
             early.append(float((ball["l_next"] - ball["l"]).iloc[:k].mean()))
             late.append(float((ball["l_next"] - ball["l"]).iloc[-k:].mean()))
         first, last = float(np.mean(early)), float(np.mean(late))
-        # Still lengthening (last > 0), and more slowly than at first (last < first).
-        shortfall = max(0.0, -last) / max(first, 1e-9) + max(0.0, last - first) / max(first, 1e-9)
         out.append(TargetResult(
-            f"exploration {name} progress", last * 1e3, "0 < last < first (mm a roll)", shortfall,
+            f"exploration {name} progress", last * 1e3, "0 < last < first (mm a roll)",
+            progress_shortfall(first, last),
             f"first {first * 1e3:.2f}, last {last * 1e3:.2f} mm a roll",
         ))  # fmt: skip
     if {"A", "C"} <= rates.keys():
