@@ -3,7 +3,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install install-hardware test lint docs bench figures models spread clean
+.PHONY: install install-hardware test test-distributed lint docs bench figures models spread clean
 
 install: $(STAMP)
 
@@ -38,6 +38,17 @@ $(HW_STAMP): $(STAMP)
 
 test: install-hardware
 	$(BIN)/python -m pytest
+
+# The Ray executor (tests marked `distributed`, which `make test` leaves out): installs the
+# `distributed` extra (Ray), then runs the executor on a local cluster and on a two-node cluster with
+# token authentication that the test starts on this machine and stops again (tests/ray_cluster.py).
+DIST_STAMP := $(VENV)/.installed-distributed
+$(DIST_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-compile --no-build-isolation -e '.[dev,distributed]'
+	touch $(DIST_STAMP)
+
+test-distributed: $(DIST_STAMP)
+	$(BIN)/python -m pytest -m distributed
 
 lint: install
 	$(BIN)/ruff check dough_cli tests scripts

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import subprocess
 import sys
 import time
 
@@ -14,6 +16,7 @@ import pytest
 import typer
 import yaml
 from conftest import CONFIGS, tiny_collect_config
+from ray_cluster import two_node_cluster
 from scipy import stats
 from typer.testing import CliRunner
 
@@ -135,8 +138,8 @@ def test_experiments_sharing_one_pool_write_what_each_writes_alone(serial_run, d
         run_experiments(together[:1] * 2, configs_dir=CONFIGS, data_root=data_root, results_root=tmp_path)
 
 
+@pytest.mark.distributed
 def test_the_ray_executor_writes_the_same_files_as_serial(serial_run, data_root, tmp_path):
-    pytest.importorskip("ray")  # the `distributed` extra
     path, first = serial_run
     started = time.perf_counter()
     out = run(path, tmp_path / "results", data_root, executor="ray", workers=2)
@@ -144,6 +147,38 @@ def test_the_ray_executor_writes_the_same_files_as_serial(serial_run, data_root,
     assert out.executed == 4
     for name in FILES:
         assert deterministic_text(out.directory / name) == deterministic_text(first.directory / name), name
+
+
+@pytest.mark.distributed
+def test_a_two_node_cluster_with_token_authentication_writes_the_same_files_as_serial(
+    serial_run, data_root, tmp_path
+):
+    """`dough compare --executor ray --address` as a cluster's client: refused with one line under a
+    wrong token, and with the cluster's token, trials on both nodes (one CPU each) give the serial
+    run's files. Each client is a process of its own, as Ray loads a token once per process."""
+    path, first = serial_run
+    results = tmp_path / "results"
+    with two_node_cluster() as (address, env):
+
+        def compare(token: str) -> subprocess.CompletedProcess:
+            argv = ["compare", str(path), "--executor", "ray", "--address", address, "--configs",
+                    str(CONFIGS), "--data", str(data_root), "--results", str(results)]  # fmt: skip
+            return subprocess.run(
+                [sys.executable, "-c", "from dough_cli.cli.entry import main; main()", *argv],
+                env={**os.environ, **env, "RAY_AUTH_TOKEN": token}, capture_output=True, text=True,
+            )  # fmt: skip
+
+        refused = compare("0" * 64)
+        assert refused.returncode == 2, refused.stderr
+        assert "error: --executor ray: cannot start or reach the Ray cluster" in refused.stderr
+        assert "token" in refused.stderr and "Traceback" not in refused.stderr
+        trials = results / "tiny" / "trials.csv"
+        assert not trials.exists() or len(trials.read_text().splitlines()) <= 1  # no trial ran
+        done = compare(env["RAY_AUTH_TOKEN"])
+        assert done.returncode == 0, done.stderr
+    assert "tiny: 4 trials run" in done.stdout
+    for name in FILES:
+        assert deterministic_text(results / "tiny" / name) == deterministic_text(first.directory / name), name
 
 
 def test_a_rerun_skips_finished_trials_and_more_trials_extend_them(serial_run, data_root, tmp_path):
@@ -317,6 +352,7 @@ def test_the_bootstrap_is_exactly_the_plain_rng_choice_resampling(cells):
     if cells == "sizes differ":
         trials = trials.drop(index=trials.index[-1])
     result = percent_fewer_steps(trials, better="X", baseline="Y", by=["goal_in"], n_boot=300, seed=4)
+
     def cell(condition, goal):
         rows = trials[(trials.condition == condition) & (trials.goal_in == goal)]
         return rows["steps_counted"].to_numpy(float)
