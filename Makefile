@@ -166,15 +166,18 @@ models: install
 	$(DOUGH) compare models learning_curve --executor $(EXECUTOR) --data $(DATA) --results $(RESULTS)
 	$(DOUGH) report --data $(DATA) --results $(RESULTS)
 
-# Each model-based claim on other data sets, after `make figures`: doughs A and C
-# collected again with collect seeds $(SPREAD_SEEDS), trained, fig2_planners, fig3a and fig3b run
-# again with the same trial seeds (about 2.5 minutes a seed on 2 cores), then REPORT.md with its
-# "Spread over data sets" section (results/spread/claims.csv). The work folder is emptied first,
-# so a data set made by older code is never read back.
-SPREAD_SEEDS ?= 1 2 3
+# Each model-based claim on other data sets, after `make figures`: SEEDS data sets per dough in all,
+# the committed one and doughs A and C collected again with collect seeds 1 to SEEDS - 1, trained,
+# fig2_planners, fig3a and fig3b run again with the same trial seeds (about 4.5 minutes a seed on 2
+# cores; the experiments on EXECUTOR, e.g. EXECUTOR=ray RAY_ADDRESS=HEAD:6379 for a Ray cluster),
+# then REPORT.md with its "Spread over data sets" section (results/spread/claims.csv). The work
+# folder is emptied first, so a data set made by older code is never read back.
+SEEDS ?= 4
+RAY_ADDRESS ?=
 spread: install
 	rm -rf build/realisations
-	$(BIN)/python scripts/realisations.py --seeds $(SPREAD_SEEDS) --executor $(EXECUTOR)
+	$(BIN)/python scripts/realisations.py --data-sets $(SEEDS) --executor $(EXECUTOR) \
+		$(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
 	$(DOUGH) report
 
 clean:

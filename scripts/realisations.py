@@ -1,7 +1,7 @@
 """How much of each claim is the data set: the paper's claims again on other random explorations.
 
-    .venv/bin/python scripts/realisations.py [--seeds 1 2 3] [--work build/realisations]
-                                             [--executor process]
+    .venv/bin/python scripts/realisations.py [--data-sets 4 | --seeds 1 2 3] [--work build/realisations]
+                                             [--executor process|serial|ray [--address ADDR]]
 
 `make figures` draws one random exploration per dough (`dough collect` seed 0), trains one model on
 each, and every model-based trial inherits those two data sets. Here each seed collects doughs A
@@ -12,8 +12,10 @@ that only the data differ. Column 0 is the committed results/. Prints one markdo
 claim of results/REPORT.md, overall and per dough, per seed, and writes the same numbers for the
 other seeds to results/spread/claims.csv (`--write`), which `dough report` shows beside the
 committed data set ("Spread over data sets"); `make spread` runs both, from an empty work folder.
-About 3.5 minutes per seed on 2 cores; a seed whose results are complete in the work folder is
-read back, not run again.
+`--data-sets N` is the committed data set and seeds 1 to N - 1. The experiments of each seed run on
+`--executor` (`ray` with `--address`: a Ray cluster, docs/commands.md); the collects and the
+training run here, one seed after another. About 4.5 minutes per seed on 2 cores; a seed whose
+results are complete in the work folder is read back, not run again.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ def _dough(*args: str) -> None:
     subprocess.run([str(DOUGH_CLI), *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 
 
-def realise(seed: int, work: Path, executor: str) -> Path:
+def realise(seed: int, work: Path, executor: str, address: str | None = None) -> Path:
     """Collect, train and run every experiment for one collect seed; the results folder."""
     data, results = work / f"seed{seed}" / "data", work / f"seed{seed}" / "results"
     if not (data / "calibration").is_dir():
@@ -64,7 +66,9 @@ def realise(seed: int, work: Path, executor: str) -> Path:
                 str(data),
             )
             _dough("train", "--dough", dough, "--data", str(data))
-    _dough("compare", *EXPERIMENTS, "--executor", executor, "--data", str(data), "--results", str(results))
+    where = ["--address", address] if address else []
+    _dough("compare", *EXPERIMENTS, "--executor", executor, *where, "--data", str(data), "--results",
+           str(results))  # fmt: skip
     return results
 
 
@@ -79,9 +83,13 @@ def claim_rows(values: list[tuple[str, str, float, str]]) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    sets = parser.add_mutually_exclusive_group()
+    sets.add_argument("--seeds", type=int, nargs="+", help="collect seeds of the other data sets")
+    sets.add_argument("--data-sets", type=int, default=4, help="data sets in all: the committed one "
+                      "and seeds 1 to N - 1 (default 4)")  # fmt: skip
     parser.add_argument("--work", type=Path, default=ROOT / "build" / "realisations")
-    parser.add_argument("--executor", default="process", choices=("serial", "process"))
+    parser.add_argument("--executor", default="process", choices=("serial", "process", "ray"))
+    parser.add_argument("--address", help="with --executor ray: the cluster (default: a local one)")
     parser.add_argument(
         "--write",
         type=Path,
@@ -89,12 +97,18 @@ def main(argv: list[str] | None = None) -> None:
         help="where claims.csv goes (default results/spread)",
     )
     args = parser.parse_args(argv)
+    if args.seeds is None:
+        if args.data_sets < 2:
+            parser.error("--data-sets counts the committed data set too: give 2 or more")
+        args.seeds = list(range(1, args.data_sets))
+    if args.address and args.executor != "ray":
+        parser.error("--address goes with --executor ray")
     if 0 in args.seeds:
         parser.error("seed 0 is the committed data set (column 0); pick other seeds")
     values = {0: claim_values(ROOT / "results", CLAIMS)}
     for seed in args.seeds:
         print(f"seed {seed}: collecting, training, running the experiments ...", file=sys.stderr, flush=True)
-        values[seed] = claim_values(realise(seed, args.work, args.executor), CLAIMS)
+        values[seed] = claim_values(realise(seed, args.work, args.executor, args.address), CLAIMS)
     others = {seed: v for seed, v in values.items() if seed != 0}
     print(f"wrote {write_spread(args.write, others)}", file=sys.stderr)
     columns = {seed: claim_rows(v) for seed, v in values.items()}
