@@ -16,7 +16,7 @@ backend:
   kind: sim
   band: {stiffness_n_per_m: 258.6, rest_length: 0.03, width: 0.02, friction: 1.2,
     edge_radius: 0.005}
-  numerics: {n_slices: 96, n_angles: 96, max_rotation_per_substep_deg: 30.0, heightmap_resolution: 0.0007,
+  numerics: {n_slices: 96, n_angles: 96, max_rotation_per_substep_deg: 7.5, heightmap_resolution: 0.0007,
     balance_tol: 1.0e-09, balance_steps: 100, plastic_min: 1.0e-07, flat_tol: 0.0003,
     min_squeeze: 0.02, radius_cap: 10.0, wall_slope: 1000.0, min_span: 0.001, max_cut_share: 0.5,
     min_radius: 2.0e-05, remesh_ratio: 1.6, settle_step_deg: 3.0}
