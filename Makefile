@@ -174,7 +174,7 @@ models: install
 # folder is emptied first, so a data set made by older code is never read back.
 SEEDS ?= 4
 RAY_ADDRESS ?=
-spread: install
+spread: $(if $(filter ray,$(EXECUTOR)),$(DIST_STAMP),install)  # Ray's extra when it runs on Ray
 	rm -rf build/realisations
 	$(BIN)/python scripts/realisations.py --data-sets $(SEEDS) --executor $(EXECUTOR) \
 		$(if $(RAY_ADDRESS),--address $(RAY_ADDRESS))
