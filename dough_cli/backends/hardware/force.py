@@ -37,7 +37,9 @@ class Axia80:
             sensor_host=cfg.host,
             rdt_port=cfg.rdt_port,
             http_port=cfg.http_port,
-            receive_timeout=min(cfg.timeout, 0.1),
+            # The client faults for good (FAIL_STOP) on a gap in the stream longer than this: the
+            # config's deadline for each sample, not the SDK's 0.1 s, which a busy host can miss.
+            receive_timeout=cfg.timeout,
             configuration_connect_timeout=cfg.timeout,
             configuration_timeout=cfg.timeout,
             recovery_policy=netft.RecoveryPolicy.FAIL_STOP,
