@@ -12,7 +12,7 @@ from typer.core import TyperGroup
 
 from .. import __version__
 from ..errors import EXIT_CODES
-from . import calibrate, collect, compare, identify, replay, report, rig, roll, train
+from . import calibrate, collect, compare, identify, replay, report, rig, roll, train, view
 from .common import option
 
 try:  # typer vendors click from 0.2x on; older typers use click itself
@@ -105,7 +105,8 @@ def _root(version: VersionOption = False) -> None:
 
 
 COMMANDS = {"collect": collect, "train": train, "roll": roll, "calibrate-stiffness": calibrate,
-            "compare": compare, "replay": replay, "report": report, "identify": identify}  # fmt: skip
+            "compare": compare, "replay": replay, "report": report, "identify": identify,
+            "view": view}  # fmt: skip
 for _name, _module in COMMANDS.items():
     app.command(_name, help=_module.HELP)(_module.command)
 app.add_typer(rig.app, name="rig", help=rig.HELP)

@@ -1,0 +1,34 @@
+"""A recorded session in the Rerun viewer: what the robot saw and did at every step (`scene` lists
+the entities). `session` reads a session folder into steps (no Rerun needed), `scene` logs them,
+`output` writes them to an .rrd file or sends them to a viewer. Rerun is the optional `viz` extra:
+only `scene` and `output` use it, through the module `output.import_rerun` hands them."""
+
+from .output import (
+    INSTALL,
+    NO_DISPLAY,
+    RECORDING_FILE,
+    Shown,
+    has_display,
+    import_rerun,
+    save_view,
+    spawn_view,
+    view_session,
+)
+from .scene import TIMELINE
+from .session import SessionView, ViewStep, read_session_view
+
+__all__ = [
+    "INSTALL",
+    "NO_DISPLAY",
+    "RECORDING_FILE",
+    "TIMELINE",
+    "SessionView",
+    "Shown",
+    "ViewStep",
+    "has_display",
+    "import_rerun",
+    "read_session_view",
+    "save_view",
+    "spawn_view",
+    "view_session",
+]

@@ -1,0 +1,115 @@
+"""Where a session's recording goes: an .rrd file (written whole or not at all) or a Rerun viewer
+this process spawns (or one already listening on Rerun's port)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+from ..errors import ConfigError
+from .scene import log_session
+from .session import SessionView, read_session_view
+
+INSTALL = "pip install -e '.[viz]'"
+APPLICATION = "dough"
+RECORDING_FILE = "view.rrd"
+NO_DISPLAY = (
+    "no display to open the viewer on; write the recording with --save FILE and open it with rerun FILE"
+)
+
+
+def import_rerun() -> ModuleType:
+    """The rerun module; ConfigError saying how to install it where it is missing."""
+    try:
+        import rerun
+    except ImportError:
+        raise ConfigError(f"the viewer needs rerun-sdk, which is not installed: {INSTALL}") from None
+    return rerun
+
+
+def has_display(environ: Mapping[str, str] = os.environ, platform: str = sys.platform) -> bool:
+    """Whether a viewer window can open: on Linux (and the other X11 or Wayland systems) only with
+    DISPLAY or WAYLAND_DISPLAY set; macOS and Windows always have one."""
+    if platform.startswith(("darwin", "win")):
+        return True
+    return bool(environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY"))
+
+
+def check_output_path(path: Path, option: str = "--save") -> None:
+    """ConfigError naming what is in the way of writing a file at `path`: it is a folder, or one of
+    its parents is a file."""
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder; give the path of an .rrd file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{option} {path}: {parent} is a file, not a folder; give another path")
+            return
+
+
+@dataclass(frozen=True)
+class Shown:
+    """What went where: the session's view, and the file written (None: sent to a viewer)."""
+
+    view: SessionView
+    path: Path | None
+
+
+def _stream(rr: ModuleType, view: SessionView):
+    rec = rr.RecordingStream(APPLICATION, recording_id=f"{view.directory.resolve()}", send_properties=False)
+    rec.set_log_time_enabled(False)  # the step timeline only: the same session gives the same views
+    return rec
+
+
+def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None] = lambda _: None) -> Shown:
+    """Write the recording of `view` to `path` (.rrd); it replaces `path` only once complete."""
+    rr = import_rerun()
+    path = Path(path)
+    check_output_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec = _stream(rr, view)
+    try:
+        rec.save(tmp)
+        log_session(rr, rec, view, on_step)
+        rec.flush()
+        rec.disconnect()
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return Shown(view, path)
+
+
+def spawn_view(view: SessionView, on_step: Callable[[int], None] = lambda _: None) -> Shown:
+    """Send the recording of `view` to a Rerun viewer: one already listening on Rerun's port, or a
+    new one. ConfigError where there is no display to open it on."""
+    rr = import_rerun()
+    if not has_display():
+        raise ConfigError(NO_DISPLAY)
+    rec = _stream(rr, view)
+    rec.spawn()
+    log_session(rr, rec, view, on_step)
+    rec.flush()
+    return Shown(view, None)
+
+
+def view_session(
+    ref: str | Path, data_root: Path | str = "data", save: Path | None = None,
+    on_step: Callable[[int], None] = lambda _: None,
+) -> Shown:  # fmt: skip
+    """`dough view`: the session `ref` (a folder, or its name under `data_root`) to the file `save`,
+    or to a viewer when `save` is None. Rerun is checked for first, before the session is read."""
+    import_rerun()
+    if save is None and not has_display():
+        raise ConfigError(NO_DISPLAY)
+    if save is not None:
+        check_output_path(save)
+    view = read_session_view(ref, data_root)
+    return spawn_view(view, on_step) if save is None else save_view(view, save, on_step)

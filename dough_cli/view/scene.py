@@ -1,0 +1,129 @@
+"""One session, logged to a Rerun recording on the `step` timeline (step i: the i-th state of the
+session, initialisations one after another). World frame, metres, z up from the table.
+
+    world/camera              the camera's pose and pinhole (per frame: a cropped frame has its own)
+    world/camera/depth        the depth frame (DepthImage)
+    world/dough/points        the dough's points, the table removed, coloured by height above it
+    world/dough/rectangle     the perceived minimum-area rectangle on the table plane
+    world/dough/highest_point the highest point (x_h, y_h) at height h
+    world/roll_path           the hand's path for the roll taken from this state
+    state/{l,w,h}/perceived   the recorded state (m), with state/{l,w,h}/goal beside it on a roll
+    action/{ell,delta,alpha}  the roll taken from this state (m; alpha +1 or -1)
+    log                       where each initialisation starts and why it ended; frames perception
+                              could not read
+
+Every frame is read again with the table plane it was recorded with, so the points, rectangle and
+highest point drawn are exactly the ones the recorded state came from.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..backends.base import roll_motion
+from ..errors import ActionError, DataError, PerceptionError
+from ..perception.features import Features, extract_features
+from ..recording import load_frame
+from ..types import DepthFrame
+from .session import SessionView, ViewStep
+
+TIMELINE = "step"
+STATE_NAMES = ("l", "w", "h")
+ACTION_NAMES = ("ell", "delta", "alpha")
+_HIGHEST_COLOUR = (230, 60, 40)
+_RECTANGLE_COLOUR = (250, 200, 40)
+_PATH_COLOUR = (60, 160, 250)
+
+
+def _height_colours(heights: np.ndarray) -> np.ndarray:
+    """Shape (N, 3) uint8: viridis over 0 .. the highest of `heights` (N,) (m)."""
+    from matplotlib import colormaps
+
+    top = max(float(heights.max()), 1e-6) if heights.size else 1.0
+    return (colormaps["viridis"](np.clip(heights / top, 0.0, 1.0))[:, :3] * 255).astype(np.uint8)
+
+
+def _log_frame(rr: Any, rec: Any, frame: DepthFrame, found: Features | None) -> None:
+    k, pose = frame.intrinsics, np.asarray(frame.world_from_camera, dtype=float)
+    rec.log("world/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
+    # Rerun puts pixel centres at half-integers, this package at integers (cx = 319.5 on 640 px).
+    rec.log("world/camera", rr.Pinhole(
+        focal_length=(k.fx, k.fy), principal_point=(k.cx + 0.5, k.cy + 0.5), resolution=(k.width, k.height),
+        camera_xyz=rr.ViewCoordinates.RDF,
+    ))  # fmt: skip
+    rec.log("world/camera/depth", rr.DepthImage(frame.depth, meter=1.0 / frame.depth_scale))
+    if found is None:
+        return
+    colours = _height_colours(found.heights)
+    rec.log("world/dough/points", rr.Points3D(found.points, colors=colours, radii=0.0006))
+    rectangle = np.vstack([found.corners, found.corners[:1]])
+    rec.log("world/dough/rectangle", rr.LineStrips3D([rectangle], colors=[_RECTANGLE_COLOUR], radii=0.0005))
+    rec.log("world/dough/highest_point", rr.Points3D([found.highest_point], colors=[_HIGHEST_COLOUR],
+                                                     radii=0.002))  # fmt: skip
+
+
+def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
+    if step.state is not None:
+        for name in STATE_NAMES:
+            rec.log(f"state/{name}/perceived", rr.Scalars(getattr(step.state, name)))
+    if view.goal is not None:
+        for name, value in zip(STATE_NAMES, view.goal, strict=True):
+            rec.log(f"state/{name}/goal", rr.Scalars(value))
+    if step.action is None or step.state is None:
+        rec.log("world/roll_path", rr.Clear(recursive=False))
+        return
+    rec.log("action/ell", rr.Scalars(step.action.ell))
+    rec.log("action/delta", rr.Scalars(step.action.delta))
+    rec.log("action/alpha", rr.Scalars(float(step.alpha)))
+    if view.bounds is not None and view.workspace is not None:
+        try:
+            motion = roll_motion(step.state, step.action, step.alpha, view.bounds, view.workspace)
+        except ActionError:  # a roll outside its state's box was never executed as recorded
+            return
+        rec.log("world/roll_path", rr.LineStrips3D([motion.waypoints()], colors=[_PATH_COLOUR], radii=0.0008))
+
+
+def _log_styles(rr: Any, rec: Any, view: SessionView) -> None:
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for name in STATE_NAMES:
+        rec.log(f"state/{name}/perceived", rr.SeriesLines(names=f"{name} perceived (m)"), static=True)
+        if view.goal is not None:
+            rec.log(f"state/{name}/goal", rr.SeriesLines(names=f"{name} goal (m)", colors=[(150, 150, 150)]),
+                    static=True)  # fmt: skip
+    for name, unit in zip(ACTION_NAMES, ("m", "m", "+1 or -1"), strict=True):
+        rec.log(f"action/{name}", rr.SeriesPoints(names=f"{name} ({unit})"), static=True)
+
+
+def log_session(
+    rr: Any, rec: Any, view: SessionView, on_step: Callable[[int], None] = lambda _: None
+) -> None:
+    """Log every step of `view` to the recording stream `rec` of the rerun module `rr`. `on_step`
+    hears the index of each step logged."""
+    _log_styles(rr, rec, view)
+    for i, step in enumerate(view.steps):
+        rec.set_time(TIMELINE, sequence=i)
+        if step.step == 0:
+            rec.log("log", rr.TextLog(f"initialisation {step.episode} starts"))
+        if step.frame is not None:
+            try:
+                frame = load_frame(step.frame)
+            except DataError as exc:  # one damaged frame: show the rest of the session
+                rec.log("log", rr.TextLog(str(exc), level=rr.TextLogLevel.WARN))
+            else:
+                try:
+                    found = extract_features(frame)
+                except PerceptionError as exc:
+                    rec.log("log", rr.TextLog(f"frame {step.frame.name}: {exc}", level=rr.TextLogLevel.WARN))
+                    found = None
+                _log_frame(rr, rec, frame, found)
+        else:  # no frame kept of this state: the last frame's dough would pass for this one's
+            rec.log("world/dough", rr.Clear(recursive=True))
+            rec.log("world/camera/depth", rr.Clear(recursive=False))
+        _log_state(rr, rec, view, step)
+        last = i + 1 == len(view.steps) or view.steps[i + 1].episode != step.episode
+        if last and step.episode in view.endings:
+            rec.log("log", rr.TextLog(f"initialisation {step.episode} ended: {view.endings[step.episode]}"))
+        on_step(i)

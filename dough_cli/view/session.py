@@ -1,0 +1,118 @@
+"""A recorded session as the viewer's steps: every state of every initialisation, in order, with the
+roll taken from it and the frame it was read from where the session kept one. Only what the session
+holds is used: a session that kept the first and last frames of an episode has states without a
+frame in between, and a collect session has no goal."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..config import ActionBounds, WorkspaceConfig
+from ..config.base import read_yaml, validate
+from ..errors import DataError
+from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session
+from ..types import STATE_FIELDS, DoughState, RollAction
+
+_FRAME_NAME = re.compile(r"e([0-9]{3,})_s([0-9]{3,})\.npz")
+
+
+@dataclass(frozen=True)
+class ViewStep:
+    """State `step` of initialisation `episode` (m): the roll taken from it (None after the last
+    roll), its direction alpha (+1 or -1; 0 with no roll) and the frame it was read from (None where
+    the session kept none)."""
+
+    episode: int
+    step: int
+    state: DoughState | None
+    action: RollAction | None
+    alpha: int
+    frame: Path | None
+
+
+@dataclass(frozen=True)
+class SessionView:
+    """What the viewer shows of one session folder. goal: the goal (l, w, h) of a roll (m; None for a
+    collect session). bounds, workspace: the session's rig settings, None where its config.yaml
+    lacks them (then no roll path is drawn). endings: initialisation -> why it ended."""
+
+    directory: Path
+    name: str
+    steps: tuple[ViewStep, ...]
+    goal: tuple[float, float, float] | None
+    bounds: ActionBounds | None
+    workspace: WorkspaceConfig | None
+    endings: dict[int, str]
+
+    @property
+    def frames(self) -> int:
+        return sum(s.frame is not None for s in self.steps)
+
+
+def _goal(meta: dict[str, Any], where: Path) -> tuple[float, float, float] | None:
+    goal = meta.get("goal")
+    if goal is None:
+        return None
+    try:
+        values = tuple(float(goal[k]) for k in ("l", "w", "h"))
+    except (TypeError, KeyError, ValueError):
+        raise DataError(f"{where}: goal must hold numbers l, w and h (m); the file is damaged") from None
+    return values  # type: ignore[return-value]
+
+
+def _rig(directory: Path) -> tuple[ActionBounds | None, WorkspaceConfig | None]:
+    path = directory / CONFIG_FILE
+    if not path.is_file():
+        return None, None
+    config = read_yaml(path)
+    parts = []
+    for field, model in (("bounds", ActionBounds), ("workspace", WorkspaceConfig)):
+        section = config.get(field)
+        parts.append(validate(model, section, f"{path}: {field}") if isinstance(section, dict) else None)
+    return parts[0], parts[1]
+
+
+def _frames(reader: SessionReader) -> dict[tuple[int, int], Path]:
+    found = {}
+    for path in reader.frame_paths():
+        match = _FRAME_NAME.fullmatch(path.name)
+        if match:
+            found[(int(match[1]), int(match[2]))] = path
+    return found
+
+
+def read_session_view(ref: str | Path, data_root: Path | str = "data") -> SessionView:
+    """The session `ref` (a folder, or its name under `data_root`, as `dough replay` finds it) as
+    steps. A cut-off last row (a killed writer) is left out; DataError for a folder that is not a
+    session or holds neither a roll nor a frame."""
+    directory = find_session(data_root, str(ref))
+    reader = SessionReader(directory)
+    rows = reader.transitions(allow_partial=True)
+    endings = {}
+    if (directory / EPISODES_FILE).is_file():
+        endings = {int(r.episode): str(r.reason) for r in reader.episodes().itertuples()}
+    states: dict[tuple[int, int], tuple[DoughState, RollAction | None, int]] = {}
+    for episode, group in rows.groupby("episode", sort=True):
+        group = group.sort_values("step")
+        for r in group.itertuples():
+            state = DoughState(*(float(getattr(r, n)) for n in STATE_FIELDS))
+            action = RollAction(float(r.ell), float(r.delta))
+            states[(int(episode), int(r.step))] = (state, action, int(r.alpha))
+        last = group.iloc[-1]
+        after = DoughState(*(float(last[f"{n}_next"]) for n in STATE_FIELDS))
+        states[(int(episode), int(last["step"]) + 1)] = (after, None, 0)
+    frames = _frames(reader)
+    keys = sorted(set(states) | set(frames))
+    if not keys:
+        raise DataError(f"{directory}: the session holds no rolls and no frames; there is nothing to show")
+    steps = tuple(
+        ViewStep(e, s, *(states.get((e, s)) or (None, None, 0)), frame=frames.get((e, s))) for e, s in keys
+    )
+    bounds, workspace = _rig(directory)
+    return SessionView(
+        directory=directory, name=str(reader.meta.get("session", directory.name)), steps=steps,
+        goal=_goal(reader.meta, directory / "meta.json"), bounds=bounds, workspace=workspace, endings=endings,
+    )  # fmt: skip

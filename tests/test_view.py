@@ -1,0 +1,130 @@
+"""`dough view`: a recorded session as a Rerun recording, read back through Rerun's own reader; and the
+one-line errors of a missing session, a missing display and a missing viz extra."""
+
+from __future__ import annotations
+
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import cli, one_line_error, tiny_collect_config
+
+from dough_cli.collect import collect
+from dough_cli.recording import load_frame, read_transitions
+from dough_cli.view import NO_DISPLAY, has_display, read_session_view
+
+FRAME_ENTITIES = ("/world/camera/depth", "/world/dough/points", "/world/dough/rectangle",
+                  "/world/dough/highest_point")  # fmt: skip
+STATE_ENTITIES = tuple(f"/state/{n}/perceived" for n in ("l", "w", "h"))
+ACTION_ENTITIES = tuple(f"/action/{n}" for n in ("ell", "delta", "alpha"))
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    """A collect session of 2 initialisations x 5 rolls with every frame (12 frames)."""
+    root = tmp_path_factory.mktemp("data")
+    return collect(tiny_collect_config("A", "frames.every=1"), data_root=root, session="viewed").directory
+
+
+@pytest.fixture
+def no_display(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+
+
+def _read_back(path: Path) -> dict[str, dict[int, dict]]:
+    """entity path -> step -> {component column: value} of every row on the step timeline, through
+    Rerun's own reader (rerun.chunk.RrdReader)."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, dict[int, dict]] = defaultdict(dict)
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch().to_pydict()
+        for i, step in enumerate(batch["step"]):
+            cells = {k: v[i] for k, v in batch.items() if ":" in k and v[i] is not None}
+            rows[chunk.entity_path][step] = rows[chunk.entity_path].get(step, {}) | cells
+    return rows
+
+
+def test_the_session_reads_as_one_step_per_state(session):
+    view = read_session_view(session)
+    rows = read_transitions(session / "transitions.csv")
+    assert len(view.steps) == len(rows) + 2 == view.frames == 12
+    assert [(s.episode, s.step) for s in view.steps[:7]] == [(0, k) for k in range(6)] + [(1, 0)]
+    assert view.steps[5].action is None and view.steps[4].action.ell == rows["ell"].iloc[4]
+    assert view.goal is None and set(view.endings) == {0, 1}
+
+
+def test_a_saved_recording_holds_every_step_of_the_session(session, tmp_path):
+    pytest.importorskip("rerun")
+    out = tmp_path / "rec" / "viewed.rrd"
+    result = cli("view", str(session), "--save", str(out))
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == (
+        f"{out}: 12 steps (12 with a frame) of session viewed; open it with: rerun {out}"
+    )
+    back = _read_back(out)
+    steps = list(range(12))
+    for entity in (*FRAME_ENTITIES, *STATE_ENTITIES, "/world/camera"):
+        assert sorted(back[entity]) == steps, entity
+    # A roll from every state but each initialisation's last (steps 5 and 11).
+    rolled = [k for k in steps if k not in (5, 11)]
+    for entity in (*ACTION_ENTITIES, "/world/roll_path"):
+        assert sorted(k for k, cells in back[entity].items() if "Clear:is_recursive" not in cells) == rolled
+    rows = read_transitions(session / "transitions.csv")
+    assert [back["/state/l/perceived"][k]["Scalars:scalars"][0] for k in range(5)] == list(rows["l"][:5])
+    assert [back["/action/alpha"][k]["Scalars:scalars"][0] for k in range(5)] == list(rows["alpha"][:5])
+    # The depth image is the frame's own pixels, and the highest point lies at the recorded (x_h, y_h).
+    frame = load_frame(session / "frames" / "e001_s002.npz")
+    depth = back["/world/camera/depth"][8]
+    pixels = np.asarray(depth["DepthImage:buffer"][0], dtype=np.uint8).view(np.uint16)
+    assert np.array_equal(pixels, frame.depth.ravel())
+    top = back["/world/dough/highest_point"][8]["Points3D:positions"][0]
+    row = rows[(rows.episode == 1) & (rows.step == 2)].iloc[0]
+    assert top[:2] == pytest.approx([row.x_h, row.y_h], abs=1e-6)
+
+
+def test_the_goal_is_drawn_beside_the_state_of_a_roll(session, tmp_path):
+    pytest.importorskip("rerun")
+    from dough_cli.view import save_view
+
+    view = read_session_view(session)
+    goal = (0.15, 0.02, 0.02)
+    out = save_view(type(view)(**{**view.__dict__, "goal": goal}), tmp_path / "goal.rrd").path
+    back = _read_back(out)
+    assert sorted(back["/state/l/goal"]) == list(range(12))
+    assert back["/state/w/goal"][3]["Scalars:scalars"] == [goal[1]]
+
+
+def test_without_a_display_the_viewer_is_refused_in_one_line(session, no_display):
+    pytest.importorskip("rerun")
+    result = cli("view", str(session))
+    assert one_line_error(result, 2) == f"error: {NO_DISPLAY}\n"
+
+
+def test_a_missing_session_is_one_error_line(tmp_path):
+    pytest.importorskip("rerun")
+    error = one_line_error(cli("view", "nothing-here", "--data", str(tmp_path), "--save", "x.rrd"), 3)
+    assert "no session 'nothing-here'" in error
+
+
+def test_a_folder_as_save_is_refused(session, tmp_path):
+    pytest.importorskip("rerun")
+    assert "is a folder" in one_line_error(cli("view", str(session), "--save", str(tmp_path)), 2)
+
+
+def test_without_rerun_the_error_says_how_to_install_it(session, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "rerun", None)
+    error = one_line_error(cli("view", str(session), "--save", str(tmp_path / "x.rrd")), 2)
+    assert "pip install -e '.[viz]'" in error and not (tmp_path / "x.rrd").exists()
+
+
+def test_a_display_is_there_on_linux_only_with_x11_or_wayland():
+    assert not has_display({}, "linux")
+    assert has_display({"DISPLAY": ":0"}, "linux") and has_display({"WAYLAND_DISPLAY": "wayland-0"}, "linux")
+    assert has_display({}, "darwin") and has_display({}, "win32")
