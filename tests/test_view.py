@@ -128,3 +128,28 @@ def test_a_display_is_there_on_linux_only_with_x11_or_wayland():
     assert not has_display({}, "linux")
     assert has_display({"DISPLAY": ":0"}, "linux") and has_display({"WAYLAND_DISPLAY": "wayland-0"}, "linux")
     assert has_display({}, "darwin") and has_display({}, "win32")
+
+
+def test_a_roll_viewed_live_without_a_display_saves_its_recording(tmp_path, no_display):
+    pytest.importorskip("rerun")
+    result = cli("roll", "--goal", "6in", "--planner", "random", "--set", "max_steps=2", "--view", "live",
+                 "--results", str(tmp_path))  # fmt: skip
+    assert result.exit_code == 0, result.output
+    session = next(tmp_path.glob("sim/A/*"))
+    saved = session / "view.rrd"
+    assert result.stderr.splitlines() == [
+        f"no display to open the viewer on; saving the recording instead: rerun {saved}"
+    ]
+    assert result.stdout.splitlines()[-1] == f"view: {saved}"
+    back = _read_back(saved)
+    frames = sorted(session.glob("frames/*.npz"))
+    assert len(frames) == 3  # the fresh ball and the two rolls: every frame, not the first and last only
+    for entity in (*FRAME_ENTITIES, *STATE_ENTITIES, "/state/l/goal"):
+        assert sorted(back[entity]) == [0, 1, 2], entity
+
+
+def test_without_rerun_a_viewed_roll_is_refused_before_it_rolls(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "rerun", None)
+    result = cli("roll", "--goal", "6in", "--planner", "random", "--view", "save", "--results", str(tmp_path))
+    assert "pip install -e '.[viz]'" in one_line_error(result, 2)
+    assert list(tmp_path.iterdir()) == []

@@ -49,6 +49,7 @@ def command(
     overrides: common.SetOption = None,
     configs: common.ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
+    view: common.ViewOption = "off",
 ) -> None:
     from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
     from ..collect import CollectProgress, collect, default_session_name, resume_target
@@ -56,8 +57,10 @@ def command(
     from ..config.project import available_names, resolve_config
     from ..recording.lock import report_to
     from ..recording.schema import given_session
+    from ..view import check_view_mode, show_run
 
     given_session(session)
+    check_view_mode(view)  # before the rolls: a missing viz extra must not cost a session
     if resume is not None and not resume.strip():
         raise ConfigError("--resume: empty; give the name or the folder of the session to continue")
     if resume is not None:
@@ -104,3 +107,6 @@ def command(
         f"{result.transitions} transitions ({result.added} new) in {len(result.episodes)} initialisations "
         f"-> {result.directory} [{result.elapsed_s:.1f} s; endings: {endings or 'none'}]{repaired}"
     )
+    shown = show_run(result.directory, view, note=lambda line: typer.echo(line, err=True))
+    if shown is not None:
+        typer.echo(f"view: {shown.path}" if shown.path is not None else "view: sent to the Rerun viewer")

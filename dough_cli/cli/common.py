@@ -7,7 +7,7 @@ import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 import typer
 from rich import progress
@@ -72,6 +72,11 @@ DryRunOption = option(bool, "--dry-run", help="With a rig file as --backend: sim
     "the rig commands of every step after the same checks; connects to nothing. What it writes goes under a "
     "dry-run/ folder.")  # fmt: skip
 SeedOption = option(int | None, "--seed", min=0, help="The run's one seed (replaces the config's `seed`).")
+ViewKind = Literal["live", "save", "off"]
+ViewOption = option(ViewKind, "--view", help="Show the session in the Rerun viewer once the run ends: live "
+    "(spawns a viewer, or saves where there is no display), save (writes <session>/view.rrd; open it with "
+    "`rerun FILE` or `dough view SESSION`), off. Live and save keep every frame. Needs the viz extra: "
+    "pip install -e '.[viz]'.")  # fmt: skip
 
 
 def on_backend(cfg: C, rig: BackendConfig | None, dry_run: bool) -> C:

@@ -20,9 +20,9 @@ HELP = (
     "plan with the model, execute the first action, record; refit the model every T steps on its "
     "training data plus this episode's rows (weighted 10x) unless --no-refit.\n\n"
     "Prints one line per step and a summary; writes the episode as a session under "
-    "RESULTS/<backend>/<dough>/<session>/ (transitions.csv, meta.json, first/last frames) with "
-    "episode.png beside it. Defaults: dough A, model A, the simulator, planner and settings from "
-    "CONFIGS/roll/default.yaml.\n\n"
+    "RESULTS/<backend>/<dough>/<session>/ (transitions.csv, meta.json, first/last frames; every frame and "
+    "view.rrd with --view save) with episode.png beside it. Defaults: dough A, model A, the simulator, "
+    "planner and settings from CONFIGS/roll/default.yaml.\n\n"
     "Ctrl-C stops the episode (exit 130; SIGTERM 143, SIGHUP 129; on the rig the arm is stopped first) "
     "with every executed step in the session's transitions.csv; a roll is not resumed: run it again."
 )
@@ -89,22 +89,28 @@ def command(
     configs: ConfigsOption = Path("configs"),
     data: common.DataOption = Path("data"),
     results: ResultsOption = Path("results/rolls"),
+    view: common.ViewOption = "off",
 ) -> None:
     from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..config.collect import FramePolicy
     from ..config.planning import RollConfig, load_roll_config
     from ..config.project import resolve_config
     from ..policies import needs_model
     from ..recording.lock import report_to
     from ..rolling import load_roll_job, roll
+    from ..view import check_view_mode, show_run
 
     goal_length = parse_length(goal, "--goal")
+    check_view_mode(view)  # before the episode: a missing viz extra must not cost a roll
+    # The view shows every step's frame, so a viewed roll keeps them all, not the first and last only.
+    kept = {} if view == "off" else {"frames": FramePolicy(every=1)}
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, RollConfig)
     roll_path = config if config is not None else resolve_config("roll", "default", configs)
     job = load_roll_job(
         goal_length=goal_length, dough=dough, roll=load_roll_config(roll_path, planner, refit, overrides),
         backend=rig, dry_run=dry_run, configs_dir=configs, seed=seed, data_root=data,
         results_root=results / DRY_RUN_FOLDER if dry_run else results,
-        session=session, init=init, model=model, stiffness=stiffness,
+        session=session, init=init, model=model, stiffness=stiffness, **kept,
     )  # fmt: skip
     r_cfg = job.roll
     mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
@@ -142,3 +148,6 @@ def command(
         f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(r_cfg.epsilon):.2f} in)"
     )
     typer.echo(f"session: {outcome.directory}  figure: {outcome.figure}")
+    shown = show_run(outcome.directory, view, note=lambda line: typer.echo(line, err=True))
+    if shown is not None:
+        typer.echo(f"view: {shown.path}" if shown.path is not None else "view: sent to the Rerun viewer")

@@ -113,3 +113,31 @@ def view_session(
         check_output_path(save)
     view = read_session_view(ref, data_root)
     return spawn_view(view, on_step) if save is None else save_view(view, save, on_step)
+
+
+VIEW_MODES = ("live", "save", "off")
+
+
+def check_view_mode(mode: str) -> None:
+    """Before a run that is to be viewed: rerun-sdk must be there (ConfigError otherwise), so that the
+    run is not made first and its view refused after."""
+    if mode not in VIEW_MODES:
+        raise ConfigError(f"--view {mode!r}: must be one of {', '.join(VIEW_MODES)}")
+    if mode != "off":
+        import_rerun()
+
+
+def show_run(directory: Path, mode: str, note: Callable[[str], None] = lambda _: None) -> Shown | None:
+    """The `--view` of `roll` and `collect`, once the session in `directory` is complete: off (None),
+    save (`<directory>/view.rrd`) or live (a viewer; where there is no display, `note` says so in one
+    line and the recording is saved instead)."""
+    check_view_mode(mode)
+    if mode == "off":
+        return None
+    view = read_session_view(directory)
+    if mode == "live":
+        if has_display():
+            return spawn_view(view)
+        saved = directory / RECORDING_FILE
+        note(f"no display to open the viewer on; saving the recording instead: rerun {saved}")
+    return save_view(view, directory / RECORDING_FILE)
