@@ -12,6 +12,7 @@ nav:
   - Commands: commands.md
   - Configuration: configuration.md
   - Data layout: data.md
+  - Viewing a session: view.md
   - Method: method.md
   - The simulator: simulator.md
   - Simulator studies: studies.md
