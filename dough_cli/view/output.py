@@ -61,8 +61,11 @@ class Shown:
 
 
 def _stream(rr: ModuleType, view: SessionView):
-    rec = rr.RecordingStream(APPLICATION, recording_id=f"{view.directory.resolve()}", send_properties=False)
-    rec.set_log_time_enabled(False)  # the step timeline only: the same session gives the same views
+    # A fresh recording id each time: viewing a session twice in one viewer shows two recordings
+    # instead of every step logged twice into one.
+    rec = rr.RecordingStream(APPLICATION)
+    rec.send_recording_name(view.name)
+    rec.set_log_time_enabled(False)  # the step timeline only: wall-clock logging time says nothing here
     return rec
 
 
