@@ -14,6 +14,7 @@ import typer
 from conftest import CONFIGS, REPO_ROOT
 from typer.testing import CliRunner
 
+from dough_cli.config.backend import SimBackendConfig
 from dough_cli.config.paper import load_paper
 from dough_cli.errors import DataError
 from dough_cli.experiments.report import read_run_settings, recount, write_report
@@ -152,7 +153,9 @@ def test_without_experiments_the_report_takes_the_configured_epsilon(tmp_path, c
     text = report.read_text()
     assert "| Powell vs heuristic | 63.1 +/- 18.3 % | not run (" in text
     assert "| Table I stiffness, 3 g water (B) | 0.85 N/mm |" in text
-    assert "sub-steps of at most 30 degrees" in text and "on 96 polar angles" in text
+    numerics = SimBackendConfig().numerics  # the simulator every command runs with
+    assert f"sub-steps of at most {numerics.max_rotation_per_substep_deg:g} degrees" in text
+    assert f"on {numerics.n_angles} polar angles" in text
     assert "fingertips stay 5 mm above" in text
 
 
@@ -172,7 +175,7 @@ def test_report_help_explains_every_option():
     assert {opt for p in command.params for opt in p.opts} == {"--results", "--data", "--configs"}
     assert all(p.help for p in command.params), [p.name for p in command.params if not p.help]
     shown = runner.invoke(app, ["report", "--help"])
-    assert shown.exit_code == 0 and "REPORT.md" in shown.stdout and "CONFIGS/doughs" in shown.stdout
+    assert shown.exit_code == 0 and "REPORT.md" in shown.stdout and "CONFIGS/paper.yaml" in shown.stdout
 
 
 def test_dough_report_writes_the_report_and_fails_in_one_line(tmp_path):

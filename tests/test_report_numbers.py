@@ -61,8 +61,9 @@ def _unmoved(before: list[str], after: list[str]) -> list[tuple[str, str]]:
 # ------------------------------------------------------------------------------------ the inputs changed
 def _alter_trials(directory: Path, drop_goal: bool, powell_wins: bool | None) -> None:
     """Each condition's first trial toggled (reached <-> not, at half the cap), the better half of
-    the conditions' steps cut by a tenth; for fig2 its longest goal dropped and Powell made to win
-    on every goal (`powell_wins`) or on none."""
+    the conditions' steps cut by a fifth (a tenth can leave a percentage the same to its printed
+    digit); for fig2 its longest goal dropped and Powell made to win on every goal (`powell_wins`) or
+    on none."""
     trials = pd.read_csv(directory / "trials.csv", keep_default_na=False)
     steps = pd.read_csv(directory / "steps.csv", keep_default_na=False)
     reached = trials["reached"].astype(str).str.lower().eq("true")
@@ -73,7 +74,7 @@ def _alter_trials(directory: Path, drop_goal: bool, powell_wins: bool | None) ->
         reached[first] = not reached[first]
         if i % 2:
             cut = (trials.condition == condition) & reached
-            trials.loc[cut, "steps"] = (trials.loc[cut, "steps"] * 0.9).round().clip(lower=1).astype(int)
+            trials.loc[cut, "steps"] = (trials.loc[cut, "steps"] * 0.8).round().clip(lower=1).astype(int)
     if drop_goal:
         longest = trials["goal_in"].max()
         keep = trials.goal_in != longest

@@ -238,12 +238,12 @@ SETTINGS = [
     ("radius_cap", 0.5, True, 0.4, 0.07, 1.0),
     ("radius_cap", 100.0, True, 0.4, 0.07, 1.0),
     ("min_squeeze", 0.9, True, 0.2, 0.07, 0.02),
-    ("min_squeeze", 0.002, False, 0.0, 0.1, 0.02),  # nor did the configured floor
+    ("min_squeeze", 0.002, False, 0.0, 0.08, 0.02),  # nor did the configured floor
     ("balance_tol", 0.02, True, 0.4, 0.07, 0.02),
     ("balance_steps", 0, True, 0.2, 0.07, 0.02),  # the bracket's interpolation alone
     ("plastic_min", 1e-3, True, 0.4, 0.07, 0.02),
     ("wall_slope", 1.0, False, 0.4, 0.07, 0.003),  # the band's spans end the arc before its wall
-    ("min_span", 0.02, True, 0.4, 0.06, 0.02),
+    ("min_span", 0.03, True, 0.4, 0.06, 0.02),
 ]
 
 

@@ -27,8 +27,8 @@ from dough_cli.experiments.survival import (
     trial_endings,
     wilson,
 )
-from dough_cli.experiments.tables import add_counted_steps, read_trials
-from dough_cli.experiments.verdicts import survival_section
+from dough_cli.experiments.tables import PercentComparison, add_counted_steps, read_trials
+from dough_cli.experiments.verdicts import Comparison, Judged, survival_section
 
 CLAIMS = paper_claims(load_paper(CONFIGS))
 
@@ -165,27 +165,27 @@ def test_the_committed_claims_get_a_verdict_each(committed):
     share = load_paper(CONFIGS).report.as_the_paper_share
     lines = survival_section(RESULTS, CLAIMS, committed, share)
     assert lines[0] == "## Steps to the goal as time to an event"
+    data_sets = 1 + pd.read_csv(RESULTS / "spread" / "claims.csv").seed.nunique()
     for claim in CLAIMS:
         row = _row(lines, claim.text)
-        assert row[1] == claim.paper and row[-1].rstrip(" |")
+        assert row[1] == claim.paper
+        assert row[-1].rstrip(" |").startswith(("as the paper", "mixed: ", "opposite: ")), row[-1]
     heuristic = _row(lines, "heuristic vs random (fewer steps)")
     assert heuristic[4] == "one measurement (no model)"  # its data sets only repeat it
-    assert "data sets" in _row(lines, "CEM vs heuristic")[4]
-    verdict = _row(lines, "iterative vs fixed model")[-1]
-    assert verdict.startswith("mixed: the pooled interval holds 0; C (opposite: ")  # A as the paper
+    assert f"{data_sets} data sets)" in _row(lines, "CEM vs heuristic")[4]
     assert "(5 goals)" in heuristic[3]
     assert survival_section(RESULTS, CLAIMS, committed, share) == lines  # deterministic
 
 
-def test_the_configured_share_decides_a_dough_on_three_of_four_data_sets(committed):
-    """fig3a's dough C goes against the paper on 3 of the 4 data sets: opposite at a share of 3/4,
-    mixed where all four must agree."""
-    at = {s: survival_section(RESULTS, CLAIMS, committed, s) for s in (0.75, 1.0)}
-    rows = {s: [line for line in lines if line.startswith("| iterative vs fixed model | C |")]
-            for s, lines in at.items()}  # fmt: skip
-    assert rows[0.75][0].endswith("| 1 of 4 data sets | opposite |")
-    assert rows[1.0][0].endswith("| 1 of 4 data sets | mixed |")
-    assert "C (mixed: " in _row(at[1.0], "iterative vs fixed model")[-1]
+@pytest.mark.parametrize(("share", "verdict"), [(0.75, "opposite"), (1.0, "mixed")])
+def test_the_configured_share_decides_a_dough_against_the_paper_on_three_of_four_data_sets(share, verdict):
+    """A dough whose interval lies against the paper and whose claim goes against it on 3 of its 4
+    data sets: opposite where 3/4 of them must agree, mixed where all four must."""
+    claim = Comparison("x vs y", "10 %", "e", "x", "y", ("goal_in",), sign=1)
+    cmp = PercentComparison("x", "y", -20.0, -35.0, -5.0, float("nan"), 1, pd.DataFrame())
+    judged = Judged("C", cmp, [-20.0, -8.0, -3.0, 4.0], goals=1, uses_model=True, share=share)
+    assert judged.sign_count(claim) == "1 of 4 data sets"
+    assert judged.verdict(claim) == verdict
 
 
 def _made_up(tmp_path, steps_a_x, steps_b_x):

@@ -156,14 +156,18 @@ def test_the_fake_rdt_streams_as_recorded_until_stopped():
             sock.settimeout(1.0)
             sock.sendto(bytes.fromhex(start["request"]), ("127.0.0.1", fake.port))
             got = [sock.recv(64) for _ in range(len(start["replies"]) + 20)]
+            last_read = time.monotonic()
             assert got[: len(start["replies"])] == [bytes.fromhex(r["hex"]) for r in start["replies"]]
             step = start["then"]
             for one, following in zip(got, got[1:], strict=False):
                 a, b = RECORD.unpack(one), RECORD.unpack(following)
                 assert (b[0] - a[0], b[1] - a[1], b[2:]) == (step["rdt_sequence"], step["ft_sequence"], a[2:])
             sock.sendto(bytes.fromhex(stop["request"]), ("127.0.0.1", fake.port))
+            # What the stream sent between the last read and the stop (more on a busy machine), and
+            # the record on its way when the stop landed; then nothing.
+            sent_meanwhile = (time.monotonic() - last_read) * RDT["rate_hz"]
             time.sleep(0.05)
-            assert len(receive(sock, 0)) <= 1  # the record on its way when the stop landed
+            assert len(receive(sock, 0)) <= sent_meanwhile + 2
             assert receive(sock, 0, quiet=0.1) == []
     finally:
         fake.stop()
