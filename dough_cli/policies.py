@@ -17,7 +17,7 @@ from .config.planning import RollConfig
 from .config.rig import ActionBounds
 from .errors import ConfigError
 from .models import Predictor
-from .planning import BasePlanner, make_planner, planner_class
+from .planning import BasePlanner, PlanResult, make_planner, planner_class
 from .training import TrainingSet, fit_model
 from .types import DoughState, RollAction, Transition
 
@@ -76,7 +76,8 @@ class PlannerPolicy:
     """A planner as a policy. With `refit`, the paper's iterative model: after every T executed
     rolls the model is refitted on `initial.offline` (weights `initial.offline_weight`, or 1) and
     the episode's rolls (weight `refit.weight`). `model` is the model in use now, `refits` how many
-    refits this episode made."""
+    refits this episode made, `last_plan` the planner's last result (its actions and the states its
+    model predicts after them; None before the first `act`)."""
 
     def __init__(
         self, planner: BasePlanner, initial: InitialModel = NO_MODEL, refit: RefitSchedule | None = None
@@ -90,12 +91,15 @@ class PlannerPolicy:
         self.model = self.initial.model
         self.refits = 0
         self._previous: list[RollAction] | None = None
+        self.last_plan: PlanResult | None = None
         self._on_policy: list[Transition] = []
 
     def act(self, state: DoughState) -> RollAction:
-        plan = self.planner.plan(state, self.goal, self.model, self.rng, self._previous)
-        self._previous = plan
-        return plan[0]
+        # solve, not plan: plan is solve's actions, and the rest of the result (the predicted states)
+        # is what a roll records of the plan
+        self.last_plan = self.planner.solve(state, self.goal, self.model, self.rng, self._previous)
+        self._previous = list(self.last_plan.actions)
+        return self._previous[0]
 
     def observe(self, transition: Transition) -> bool:
         self._on_policy.append(transition)

@@ -18,15 +18,16 @@ from .config.base import MAX_SEED
 from .config.collect import FramePolicy
 from .config.planning import RollConfig
 from .config.project import load_named
-from .env import SessionRecorder, make_env
+from .env import SessionRecorder, TruthRecorder, make_env
 from .env.setup import check_goal_length, check_rig
 from .errors import ConfigError
 from .interrupt import signal_name, signal_of
 from .loop import Episode, StepRecord, raise_on_fault, run_episode
 from .models.initial import ModelSpec, initial_model, stiffness_spec
 from .perception.features import extract_state
-from .policies import InitialModel, make_policy, needs_model
+from .policies import InitialModel, PlannerPolicy, make_policy, needs_model
 from .recording import SessionWriter, check_name, session_path
+from .recording.roll_records import RollRecords
 from .recording.schema import given_session
 from .recording.write import refuse_existing
 from .runs import build_manifest
@@ -148,6 +149,28 @@ def _free_session_name(root: Path, base: str) -> str:
     return name
 
 
+def _recording_steps(
+    records: RollRecords, policy: PlannerPolicy, on_step: Callable[[StepRecord], None] | None
+) -> Callable[[StepRecord], None]:
+    """`on_step`, after the step's plan (a planner with a model) and a refit due after it have gone
+    to `records`."""
+    offline = 0 if policy.initial.offline is None else len(policy.initial.offline)
+    refits = [policy.refits]
+
+    def recorded(step: StepRecord) -> None:
+        plan = policy.last_plan  # the plan this step executed the first action of
+        if policy.planner.needs_model and plan is not None:
+            records.plan(step.step, plan.actions, plan.predicted)
+        if step.refit_after and policy.schedule is not None:
+            # the refit's on-policy rows are every roll so far: the first step + 1 of transitions.csv
+            refitted, refits[0] = policy.refits > refits[0], policy.refits
+            records.refit(step.step, refitted, offline, step.step + 1, policy.schedule.weight)
+        if on_step is not None:
+            on_step(step)
+
+    return recorded
+
+
 def roll(
     job: RollJob,
     initial: InitialModel | None = None,
@@ -156,11 +179,14 @@ def roll(
     note: Callable[[str], None] = lambda _: None,
     on_start: Callable[[str, Path], None] = lambda label, directory: None,
     argv: list[str] | None = None,
+    records: bool = True,
 ) -> RollOutcome:
     """Run the episode (the initial model from `choose_initial_model` unless given), write
     `<results>/<backend>/<dough>/<session>/` (meta.json, config.yaml, transitions.csv as it goes,
-    episodes.csv, first and last frames, episode.png) and return what happened. `on_start` hears
-    the initial model's label and the session's folder before the first roll."""
+    episodes.csv, first and last frames, episode.png; with `records`, also what the viewer shows of
+    the plans, refits and true states: recording.roll_records) and return what happened. The
+    session's other files are the same bytes with or without `records`. `on_start` hears the
+    initial model's label and the session's folder before the first roll."""
     from .plots import plot_episode  # here, not at the top: `dough compare` workers never draw
 
     if initial is None:
@@ -175,8 +201,9 @@ def roll(
         session = check_name("session", job.session)
         refuse_existing(parent / session, "roll")  # before the world is built: nothing is rolled
     env = make_env(
-        job.backend, job.dough, job.bounds, job.workspace, goal_length=job.goal_length, roll=job.roll
-    )
+        job.backend, job.dough, job.bounds, job.workspace, goal_length=job.goal_length, roll=job.roll,
+        true_state=records,
+    )  # fmt: skip
     goal = env.goal
     meta = {
         "kind": "roll", "session": session, "dough": job.dough.name, "backend": backend_kind,
@@ -186,13 +213,20 @@ def roll(
     }  # fmt: skip
     directory = parent / session
     on_start(initial.label, directory)
-    with env, SessionWriter.create(directory, meta, job.resolved(initial.label)) as writer:
+    with (
+        env,
+        SessionWriter.create(directory, meta, job.resolved(initial.label)) as writer,
+        RollRecords(directory) as extra,  # it makes no file until it is given a row
+    ):
         recorder = SessionRecorder(
             env, writer, session=session, dough=job.dough.name, backend=backend_kind, frames=job.frames,
             ends=True,
         )  # fmt: skip
+        world, stepped = recorder, on_step
+        if records:
+            world, stepped = TruthRecorder(recorder, extra.state), _recording_steps(extra, policy, on_step)
         try:
-            episode = run_episode(recorder, policy, seed=job.seed, on_step=on_step)
+            episode = run_episode(world, policy, seed=job.seed, on_step=stepped)
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which
             writer.update_meta(status="interrupted", interrupted=signal_name(signal_of(exc)))
             raise

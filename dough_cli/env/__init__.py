@@ -8,7 +8,7 @@ obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
 import gymnasium as gym
 
-from .recorder import SessionRecorder, frame_to_keep
+from .recorder import SessionRecorder, TruthRecorder, frame_to_keep
 from .roll_env import ENDINGS, DoughRollEnv
 from .setup import make_env, make_roll_env
 
@@ -22,6 +22,7 @@ __all__ = [
     "ENV_ID",
     "DoughRollEnv",
     "SessionRecorder",
+    "TruthRecorder",
     "frame_to_keep",
     "make_env",
     "make_roll_env",

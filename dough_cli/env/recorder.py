@@ -7,6 +7,7 @@ Whatever acts in the env, our policies or any Gymnasium agent, is recorded the s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import gymnasium as gym
@@ -15,7 +16,7 @@ from ..config.collect import FramePolicy
 from ..errors import DataError, PerceptionError
 from ..perception.features import Features
 from ..recording import EpisodeRecord, SessionWriter, TransitionRecord, crop_frame
-from ..types import DepthFrame
+from ..types import DepthFrame, DoughState
 
 
 def frame_to_keep(frame: DepthFrame, policy: FramePolicy, features: Features | None) -> DepthFrame:
@@ -133,3 +134,32 @@ class SessionRecorder(gym.Wrapper):
         self.writer.append_episode(record)
         self.ended.append(record)
         self._episode = None
+
+
+class TruthRecorder(gym.Wrapper):
+    """Hands `write(step, perceived, true)` every state the episode records (the fresh ball's and
+    the state after each executed roll, step 0, 1, ...) with the simulator's true state beside it.
+    The wrapped env must put the truth in its info (`DoughRollEnv(true_state=True)`); where the
+    backend reveals none (the rig, a replay) nothing is handed on."""
+
+    def __init__(self, env: gym.Env, write: Callable[[int, DoughState, DoughState], None]) -> None:
+        super().__init__(env)
+        self.write, self._step = write, 0
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._step = 0
+        self._hand_on(info)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if info["transition"] is not None:  # a state of the episode's record: its truth beside it
+            self._step += 1
+            self._hand_on(info)
+        return obs, reward, terminated, truncated, info
+
+    def _hand_on(self, info) -> None:
+        true = info.get("sim_true_state")
+        if true is not None:
+            self.write(self._step, info["state"], true)

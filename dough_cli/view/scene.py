@@ -12,6 +12,15 @@ session, initialisations one after another). World frame, metres, z up from the 
     log                       where each initialisation starts and why it ended; frames perception
                               could not read
 
+and where a roll recorded them (recording.roll_records):
+
+    state/{l,w,h}/plan/sNNN   the states the planner's model predicted, from state NNN on, for the
+                              sequence it chose there: a line over steps NNN .. NNN + H, beside
+                              what then happened (perceived)
+    state/{l,w,h}/true        the simulator's true state
+    world/dough/true_highest_point  the true highest point (x_h, y_h) at height h
+    model/refit               the model refitted after the roll that led to this state
+
 Every frame is read again with the table plane it was recorded with, so the points, rectangle and
 highest point drawn are exactly the ones the recorded state came from.
 """
@@ -36,6 +45,13 @@ ACTION_NAMES = ("ell", "delta", "alpha")
 _HIGHEST_COLOUR = (230, 60, 40)
 _RECTANGLE_COLOUR = (250, 200, 40)
 _PATH_COLOUR = (60, 160, 250)
+_PLAN_COLOUR = (240, 140, 40, 160)
+_TRUE_COLOUR = (40, 180, 90)
+
+
+def plan_entity(name: str, index: int) -> str:
+    """The entity of the predicted `name` (l, w or h) of the plan made at view step `index`."""
+    return f"state/{name}/plan/s{index:03d}"
 
 
 def _height_colours(heights: np.ndarray) -> np.ndarray:
@@ -86,8 +102,47 @@ def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
         rec.log("world/roll_path", rr.LineStrips3D([motion.waypoints()], colors=[_PATH_COLOUR], radii=0.0008))
 
 
+def _log_records(rr: Any, rec: Any, view: SessionView, index: int) -> None:
+    """What a roll recorded of view step `index` beyond its session: the true state, the plan made
+    there (logged along the steps it predicts, not at `index` only) and a refit before it."""
+    step = view.steps[index]
+    if step.true is not None:
+        for name in STATE_NAMES:
+            rec.log(f"state/{name}/true", rr.Scalars(getattr(step.true, name)))
+        top = (step.true.x_h, step.true.y_h, step.true.h)
+        rec.log("world/dough/true_highest_point", rr.Points3D([top], colors=[_TRUE_COLOUR], radii=0.002))
+    if step.plan is not None and step.state is not None:
+        # from the state it was made in, then the state predicted after each planned roll
+        steps = rr.TimeColumn(TIMELINE, sequence=range(index, index + len(step.plan) + 1))
+        for column, name in enumerate(STATE_NAMES, start=2):
+            values = [getattr(step.state, name), *step.plan[:, column]]
+            rec.send_columns(
+                plan_entity(name, index), indexes=[steps], columns=rr.Scalars.columns(scalars=values)
+            )
+    before = view.steps[index - 1] if index > 0 else None
+    if before is not None and before.refit is not None and before.episode == step.episode:
+        r = before.refit
+        text = (
+            f"model refitted after roll {before.step + 1}: {r.offline_rows} offline rows and this roll's "
+            f"first {r.on_policy_rows} (weight {r.weight:g})"
+            if r.refitted
+            else f"refit due after roll {before.step + 1} skipped: too few rows; the model is kept"
+        )
+        rec.log("model/refit", rr.TextLog(text))
+
+
 def _log_styles(rr: Any, rec: Any, view: SessionView) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for name in STATE_NAMES:
+        if any(s.true is not None for s in view.steps):
+            rec.log(f"state/{name}/true", rr.SeriesLines(names=f"{name} true (m)", colors=[_TRUE_COLOUR]),
+                    static=True)  # fmt: skip
+        for index, step in enumerate(view.steps):
+            if step.plan is not None:
+                style = rr.SeriesLines(
+                    names=f"{name} planned at step {index} (m)", colors=[_PLAN_COLOUR], widths=1.0
+                )
+                rec.log(plan_entity(name, index), style, static=True)
     for name in STATE_NAMES:
         rec.log(f"state/{name}/perceived", rr.SeriesLines(names=f"{name} perceived (m)"), static=True)
         if view.goal is not None:
@@ -123,6 +178,7 @@ def log_session(
             rec.log("world/dough", rr.Clear(recursive=True))
             rec.log("world/camera/depth", rr.Clear(recursive=False))
         _log_state(rr, rec, view, step)
+        _log_records(rr, rec, view, i)
         last = i + 1 == len(view.steps) or view.steps[i + 1].episode != step.episode
         if last and step.episode in view.endings:
             rec.log("log", rr.TextLog(f"initialisation {step.episode} ended: {view.endings[step.episode]}"))

@@ -1,29 +1,46 @@
 """A recorded session as the viewer's steps: every state of every initialisation, in order, with the
 roll taken from it and the frame it was read from where the session kept one. Only what the session
 holds is used: a session that kept the first and last frames of an episode has states without a
-frame in between, and a collect session has no goal."""
+frame in between, a collect session has no goal, and only a roll recorded with its plans, refits
+and true states (recording.roll_records) has those."""
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..config import ActionBounds, WorkspaceConfig
 from ..config.base import read_yaml, validate
 from ..errors import DataError
 from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session
+from ..recording.roll_records import PLANS_FILE, REFITS_FILE, TRUTH_FILE, read_roll_records
 from ..types import STATE_FIELDS, DoughState, RollAction
 
 _FRAME_NAME = re.compile(r"e([0-9]{3,})_s([0-9]{3,})\.npz")
 
 
 @dataclass(frozen=True)
+class Refit:
+    """A refit due after a roll: whether it fitted (False: too few rows, the model was kept), and the
+    rows of the model's offline data and of the session's own rolls (weighted `weight`) it used."""
+
+    refitted: bool
+    offline_rows: int
+    on_policy_rows: int
+    weight: float
+
+
+@dataclass(frozen=True)
 class ViewStep:
     """State `step` of initialisation `episode` (m): the roll taken from it (None after the last
     roll), its direction alpha (+1 or -1; 0 with no roll) and the frame it was read from (None where
-    the session kept none)."""
+    the session kept none). Where the session recorded them: `plan`, the planner's sequence from
+    this state, (H, 5) rows of ell, delta and the predicted l, w, h after that action (m); `true`,
+    the simulator's true state; `refit`, the refit due after the roll from this state."""
 
     episode: int
     step: int
@@ -31,6 +48,9 @@ class ViewStep:
     action: RollAction | None
     alpha: int
     frame: Path | None
+    plan: np.ndarray | None = field(default=None, compare=False)
+    true: DoughState | None = None
+    refit: Refit | None = None
 
 
 @dataclass(frozen=True)
@@ -69,9 +89,9 @@ def _rig(directory: Path) -> tuple[ActionBounds | None, WorkspaceConfig | None]:
         return None, None
     config = read_yaml(path)
     parts = []
-    for field, model in (("bounds", ActionBounds), ("workspace", WorkspaceConfig)):
-        section = config.get(field)
-        parts.append(validate(model, section, f"{path}: {field}") if isinstance(section, dict) else None)
+    for part, model in (("bounds", ActionBounds), ("workspace", WorkspaceConfig)):
+        section = config.get(part)
+        parts.append(validate(model, section, f"{path}: {part}") if isinstance(section, dict) else None)
     return parts[0], parts[1]
 
 
@@ -82,6 +102,29 @@ def _frames(reader: SessionReader) -> dict[tuple[int, int], Path]:
         if match:
             found[(int(match[1]), int(match[2]))] = path
     return found
+
+
+def _records(directory: Path) -> tuple[dict, dict, dict]:
+    """(episode, step) -> plan (H, 5), true state and refit, of the files the session has."""
+    plans, truth, refits = {}, {}, {}
+    rows = read_roll_records(directory, PLANS_FILE)
+    if rows is not None:
+        for key, group in rows.groupby(["episode", "step"], sort=True):
+            ordered = group.sort_values("k")
+            plans[(int(key[0]), int(key[1]))] = ordered[["ell", "delta", "l", "w", "h"]].to_numpy()
+    rows = read_roll_records(directory, TRUTH_FILE)
+    if rows is not None:
+        true = [f"{name}_true" for name in STATE_FIELDS]
+        for r in rows.itertuples(index=False):
+            truth[(int(r.episode), int(r.step))] = DoughState(*(float(getattr(r, c)) for c in true))
+    rows = read_roll_records(directory, REFITS_FILE)
+    if rows is not None:
+        for r in rows.itertuples(index=False):
+            refit = Refit(
+                bool(r.refitted), int(r.offline_rows), int(r.on_policy_rows), float(r.on_policy_weight)
+            )
+            refits[(int(r.episode), int(r.step))] = refit
+    return plans, truth, refits
 
 
 def read_session_view(ref: str | Path, data_root: Path | str = "data") -> SessionView:
@@ -108,9 +151,12 @@ def read_session_view(ref: str | Path, data_root: Path | str = "data") -> Sessio
     keys = sorted(set(states) | set(frames))
     if not keys:
         raise DataError(f"{directory}: the session holds no rolls and no frames; there is nothing to show")
+    plans, truth, refits = _records(directory)
     steps = tuple(
-        ViewStep(e, s, *(states.get((e, s)) or (None, None, 0)), frame=frames.get((e, s))) for e, s in keys
-    )
+        ViewStep(e, s, *(states.get((e, s)) or (None, None, 0)), frame=frames.get((e, s)),
+                 plan=plans.get((e, s)), true=truth.get((e, s)), refit=refits.get((e, s)))
+        for e, s in keys
+    )  # fmt: skip
     bounds, workspace = _rig(directory)
     return SessionView(
         directory=directory, name=str(reader.meta.get("session", directory.name)), steps=steps,

@@ -1,0 +1,122 @@
+"""What a roll records for the viewer beside its session: the plans, the refits and, on the
+simulator, the true state. Each goes to a CSV of its own, so that transitions.csv, episodes.csv,
+meta.json and the frames are the same bytes with or without them:
+
+    plans.csv    episode, step, k, ell, delta, l, w, h: the sequence the planner chose from state
+                 `step` (k = 1..H; k = 1 was executed) and the state its model predicts after each
+                 action, every H rows of one plan written at once
+    refits.csv   episode, step, refitted, offline_rows, on_policy_rows, on_policy_weight: a refit
+                 due after roll `step` (0-based, as transitions.csv counts), whether it fitted (0: too
+                 few rows, the model is kept) and the rows it was fitted on: that many rows of the
+                 model's offline data and this roll's first `on_policy_rows` rows of transitions.csv
+    truth.csv    episode, step, l, w, h, x_h, y_h, l_true, ..., y_h_true: each recorded state as
+                 perceived and the simulator's true state beside it
+
+Written as the session's own CSVs are (floats as repr, every write flushed and fsynced), each file
+made with its first row: a roll whose planner uses no model has no plans.csv, a roll without refits
+no refits.csv, a roll off the simulator no truth.csv.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+import pandas as pd
+
+from ..errors import DataError
+from ..types import STATE_FIELDS, DoughState, RollAction
+from .read import _float, _int, _read_lines
+from .schema import format_float
+from .write import _naming
+
+PLANS_FILE = "plans.csv"
+REFITS_FILE = "refits.csv"
+TRUTH_FILE = "truth.csv"
+PLAN_COLUMNS = ("episode", "step", "k", "ell", "delta", "l", "w", "h")
+REFIT_COLUMNS = ("episode", "step", "refitted", "offline_rows", "on_policy_rows", "on_policy_weight")
+TRUTH_COLUMNS = ("episode", "step", *STATE_FIELDS, *(f"{name}_true" for name in STATE_FIELDS))
+_INTS = {PLANS_FILE: 3, REFITS_FILE: 5, TRUTH_FILE: 2}  # the leading integer columns of each file
+
+
+class _Lines:
+    """One CSV, made (never overwritten) with its header at the first write."""
+
+    def __init__(self, path: Path, header: Sequence[str]):
+        self.path, self.header = path, header
+        self._file: IO[str] | None = None
+
+    def write(self, lines: list[str]) -> None:
+        with _naming(self.path):
+            if self._file is None:
+                self._file = open(self.path, "x", encoding="utf-8", newline="")
+                lines = [",".join(self.header), *lines]
+            self._file.write("".join(f"{line}\n" for line in lines))
+            self._file.flush()
+            os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+
+
+class RollRecords:
+    """Appends the plans, refits and true states of episode `episode` to the files of the session
+    folder `directory` (see the module docstring)."""
+
+    def __init__(self, directory: Path | str, episode: int = 0):
+        directory = Path(directory)
+        self.episode = episode
+        self._plans = _Lines(directory / PLANS_FILE, PLAN_COLUMNS)
+        self._refits = _Lines(directory / REFITS_FILE, REFIT_COLUMNS)
+        self._truth = _Lines(directory / TRUTH_FILE, TRUTH_COLUMNS)
+
+    def _line(self, step: int, ints: Sequence[int], floats: Sequence[float]) -> str:
+        return ",".join([str(self.episode), str(step), *map(str, ints), *map(format_float, floats)])
+
+    def plan(self, step: int, actions: Sequence[RollAction], predicted: np.ndarray) -> None:
+        """The plan made from state `step`: its actions (m) and the (H, 3) states (m) predicted after them."""
+        self._plans.write([
+            self._line(step, [k], [a.ell, a.delta, *s])
+            for k, (a, s) in enumerate(zip(actions, np.asarray(predicted, float), strict=True), start=1)
+        ])  # fmt: skip
+
+    def refit(self, step: int, refitted: bool, offline_rows: int, on_policy_rows: int, weight: float) -> None:
+        self._refits.write([self._line(step, [int(refitted), offline_rows, on_policy_rows], [weight])])
+
+    def state(self, step: int, perceived: DoughState, true: DoughState) -> None:
+        self._truth.write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
+
+    def close(self) -> None:
+        for part in (self._plans, self._refits, self._truth):
+            part.close()
+
+    def __enter__(self) -> RollRecords:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_roll_records(directory: Path | str, name: str) -> pd.DataFrame | None:
+    """The rows of `name` (PLANS_FILE, REFITS_FILE or TRUTH_FILE) in the session folder `directory`,
+    None where the session has no such file; a cut-off last line (a killed writer) is left out.
+    DataError naming the row for a field that does not read as its column's number."""
+    columns = {PLANS_FILE: PLAN_COLUMNS, REFITS_FILE: REFIT_COLUMNS, TRUTH_FILE: TRUTH_COLUMNS}[name]
+    path = Path(directory) / name
+    if not path.is_file():
+        return None
+    lines, _ = _read_lines(path, columns)
+    ints = _INTS[name]
+    rows = []
+    for n, line in enumerate(lines, start=1):
+        fields = line.split(",")
+        values = [_int(t) for t in fields[:ints]] + [_float(t) for t in fields[ints:]]
+        if len(fields) != len(columns) or any(v is None for v in values):
+            raise DataError(f"{path}: row {n} (line {n + 1}) does not read as {','.join(columns)}")
+        rows.append(values)
+    frame = pd.DataFrame(rows, columns=list(columns))
+    return frame.astype({c: "int64" if i < ints else "float64" for i, c in enumerate(columns)})
