@@ -36,7 +36,14 @@ $(HW_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet --no-compile --no-build-isolation -e '.[dev,hardware]'
 	touch $(HW_STAMP)
 
-test: install-hardware
+# Rerun (the `viz` extra, with pyarrow): `make test` installs it too, so the tests of `dough view`
+# read recordings back through Rerun's own reader.
+VIZ_STAMP := $(VENV)/.installed-viz
+$(VIZ_STAMP): $(HW_STAMP)
+	$(BIN)/python -m pip install --quiet --no-compile --no-build-isolation -e '.[dev,hardware,viz]'
+	touch $(VIZ_STAMP)
+
+test: install-hardware $(VIZ_STAMP)
 	$(BIN)/python -m pytest
 
 # The Ray executor (tests marked `distributed`, which `make test` leaves out): installs the

@@ -175,7 +175,8 @@ def log_session(
                     found = None
                 _log_frame(rr, rec, frame, found)
         else:  # no frame kept of this state: the last frame's dough would pass for this one's
-            rec.log("world/dough", rr.Clear(recursive=True))
+            for name in ("points", "rectangle", "highest_point", "true_highest_point"):
+                rec.log(f"world/dough/{name}", rr.Clear(recursive=False))  # a truth is logged again below
             rec.log("world/camera/depth", rr.Clear(recursive=False))
         _log_state(rr, rec, view, step)
         _log_records(rr, rec, view, i)
