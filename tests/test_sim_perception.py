@@ -1,4 +1,4 @@
-"""Perception on the simulator's own frames against its ground truth (issue: within 3 mm)."""
+"""Perception on the simulator's own frames against its ground truth: within 3 mm on average."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def test_simulator_frames_match_the_ground_truth():
     errs = np.concatenate([_errors("A", range(3), 8), _errors("C", range(3), 8)])
     mean_abs = np.abs(errs).mean(axis=0)
     # The 15 degree camera tilt hides the far end of a log and its steep flanks: perception reads
-    # short by ~2 mm on average, and up to ~6.5 mm on the worst frames (docs/simulator.md).
+    # short by ~2 mm on average, and up to ~6 mm on the worst frames (docs/simulator.md).
     assert (mean_abs < 3 * MM).all(), f"mean |error| l, w, h = {np.round(mean_abs / MM, 2)} mm"
     assert np.abs(errs).max() < 7 * MM, f"worst error {np.abs(errs).max() / MM:.2f} mm"
     assert np.abs(errs[:, 2]).max() < 3 * MM  # the height is seen directly
