@@ -21,7 +21,7 @@ import yaml
 from pydantic import BaseModel
 
 from . import __version__
-from .errors import DataError
+from .errors import ConfigError, DataError
 
 UNKNOWN = "unknown"
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -87,6 +87,22 @@ def first_difference(old: Any, new: Any, where: str = "") -> str | None:
 def resolved_config_dump(model: BaseModel) -> str:
     """The model as YAML with every default filled in; loading it back gives an equal model."""
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
+
+
+def check_output_path(path: Path, option: str, kind: str) -> None:
+    """ConfigError naming what is in the way of writing the file `path` that `option` gave (`kind`,
+    e.g. "a .png file"): the path is a folder, or one of its parents is a file (the OS would say only
+    "File exists" or "Not a directory", and only once the work is done)."""
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder; give the path of {kind}")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(
+                    f"{option} {path}: {parent} is a file, not a folder; move that file away or give "
+                    f"another {option}"
+                )
+            return
 
 
 @contextmanager

@@ -57,7 +57,7 @@ def command(
     from ..config.project import available_names, resolve_config
     from ..recording.lock import report_to
     from ..recording.schema import given_session
-    from ..view import check_view_mode, show_run
+    from ..view import check_view_mode
 
     given_session(session)
     check_view_mode(view)  # before the rolls: a missing viz extra must not cost a session
@@ -107,6 +107,4 @@ def command(
         f"{result.transitions} transitions ({result.added} new) in {len(result.episodes)} initialisations "
         f"-> {result.directory} [{result.elapsed_s:.1f} s; endings: {endings or 'none'}]{repaired}"
     )
-    shown = show_run(result.directory, view, note=lambda line: typer.echo(line, err=True))
-    if shown is not None:
-        typer.echo(f"view: {shown.path}" if shown.path is not None else "view: sent to the Rerun viewer")
+    common.show_view(result.directory, view)

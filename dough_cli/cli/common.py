@@ -79,6 +79,15 @@ ViewOption = option(ViewKind, "--view", help="Show the session in the Rerun view
     "pip install -e '.[viz]'.")  # fmt: skip
 
 
+def show_view(directory: Path, mode: str) -> None:
+    """The `--view` of a finished run (`view.show_run`), and one line saying where it went."""
+    from ..view import show_run
+
+    shown = show_run(directory, mode, note=lambda line: typer.echo(line, err=True))
+    if shown is not None:
+        typer.echo(f"view: {shown.path}" if shown.path is not None else "view: sent to the Rerun viewer")
+
+
 def on_backend(cfg: C, rig: BackendConfig | None, dry_run: bool) -> C:
     """`cfg` with the backend file of --backend (as `resolve_backend` read it) in place of its own;
     ConfigError for --dry-run without one."""

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ..errors import ConfigError, ReplayDivergenceError
+from ..errors import ReplayDivergenceError
 from .common import DataOption, err_console, handles_errors, option
 
 HELP = (
@@ -32,21 +32,6 @@ FigureOption = option(Path | None, "--figure", metavar="PATH", help="Where to dr
     "deviation (default: results/replay/<session>.png).")  # fmt: skip
 
 
-def check_figure_path(path: Path) -> None:
-    """ConfigError naming what is in the way of writing the figure at `path`: the path is a folder,
-    or one of its parents is a file (the OS says only "File exists" or "Not a directory")."""
-    if path.is_dir():
-        raise ConfigError(f"--figure {path}: is a folder; give the path of a .png file")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError(
-                    f"--figure {path}: {parent} is a file, not a folder; move that file away or give "
-                    "another --figure"
-                )
-            return
-
-
 @handles_errors
 def command(
     session: SessionArgument,
@@ -56,10 +41,11 @@ def command(
     data: DataOption = Path("data"),
 ) -> None:
     from ..replaying import replay_session
+    from ..runs import check_output_path
     from ..types import STATE_FIELDS
 
     if figure is not None:  # before the replay, which takes a while
-        check_figure_path(figure)
+        check_output_path(figure, "--figure", "a .png file")
     with err_console.status(f"replaying {session} ..."):
         report = replay_session(session, data, action_slack=tolerance_mm * 1e-3)
     typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
@@ -81,7 +67,7 @@ def command(
 
     worst = report.largest
     path = figure if figure is not None else Path("results") / "replay" / f"{report.directory.name}.png"
-    check_figure_path(path)
+    check_output_path(path, "--figure", "a .png file")
     recorded = report.recorded_state(worst)
     plot_frame_check(
         path, report.frame_of(worst), recorded, worst.features,

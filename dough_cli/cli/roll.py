@@ -99,7 +99,7 @@ def command(
     from ..policies import needs_model
     from ..recording.lock import report_to
     from ..rolling import load_roll_job, roll
-    from ..view import check_view_mode, show_run
+    from ..view import check_view_mode
 
     goal_length = parse_length(goal, "--goal")
     check_view_mode(view)  # before the episode: a missing viz extra must not cost a roll
@@ -149,6 +149,4 @@ def command(
         f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(r_cfg.epsilon):.2f} in)"
     )
     typer.echo(f"session: {outcome.directory}  figure: {outcome.figure}")
-    shown = show_run(outcome.directory, view, note=lambda line: typer.echo(line, err=True))
-    if shown is not None:
-        typer.echo(f"view: {shown.path}" if shown.path is not None else "view: sent to the Rerun viewer")
+    common.show_view(outcome.directory, view)

@@ -11,7 +11,7 @@ import typer
 from .common import DataOption, err_console, handles_errors, option
 
 HELP = (
-    "Show a recorded session (of collect, roll or compare --view save) in the Rerun viewer, step by "
+    "Show a recorded session (of collect or roll) in the Rerun viewer, step by "
     "step: the depth frame, the dough's points in the world frame with the table removed, the "
     "perceived minimum-area rectangle and highest point, the roll's path, the state l, w, h beside the "
     "goal, and the action ell, delta, alpha.\n\n"

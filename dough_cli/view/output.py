@@ -12,6 +12,7 @@ from pathlib import Path
 from types import ModuleType
 
 from ..errors import ConfigError
+from ..runs import check_output_path
 from .scene import log_session
 from .session import SessionView, read_session_view
 
@@ -40,18 +41,6 @@ def has_display(environ: Mapping[str, str] = os.environ, platform: str = sys.pla
     return bool(environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY"))
 
 
-def check_output_path(path: Path, option: str = "--save") -> None:
-    """ConfigError naming what is in the way of writing a file at `path`: it is a folder, or one of
-    its parents is a file."""
-    if path.is_dir():
-        raise ConfigError(f"{option} {path}: is a folder; give the path of an .rrd file")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError(f"{option} {path}: {parent} is a file, not a folder; give another path")
-            return
-
-
 @dataclass(frozen=True)
 class Shown:
     """What went where: the session's view, and the file written (None: sent to a viewer)."""
@@ -73,7 +62,7 @@ def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None
     """Write the recording of `view` to `path` (.rrd); it replaces `path` only once complete."""
     rr = import_rerun()
     path = Path(path)
-    check_output_path(path)
+    check_output_path(path, "--save", "an .rrd file")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     rec = _stream(rr, view)
@@ -113,7 +102,7 @@ def view_session(
     if save is None and not has_display():
         raise ConfigError(NO_DISPLAY)
     if save is not None:
-        check_output_path(save)
+        check_output_path(save, "--save", "an .rrd file")
     view = read_session_view(ref, data_root)
     return spawn_view(view, on_step) if save is None else save_view(view, save, on_step)
 
