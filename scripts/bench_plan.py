@@ -46,7 +46,6 @@ def worker(args: argparse.Namespace) -> dict:
     the baseline's): only names both have are used."""
     import numpy as np
 
-    from dough_cli.config import ActionBounds, DoughConfig, load_config
     from dough_cli.geometry import goal_state
     from dough_cli.models import PolynomialDynamics
     from dough_cli.planning import CEMPlanner, PowellPlanner
@@ -55,13 +54,12 @@ def worker(args: argparse.Namespace) -> dict:
     from dough_cli.units import parse_length
 
     model = PolynomialDynamics.load(args.model)
-    dough = load_config(DoughConfig, args.configs / "doughs" / f"{args.model.stem}.yaml")
-    bounds = load_config(ActionBounds, args.configs / "actions.yaml")
     data = load_training_set(args.data, args.model.stem)
     rng = np.random.default_rng(args.seed)
     rows = rng.choice(len(data), size=min(args.states, len(data)), replace=False)
-    goals = [goal_state(parse_length(f"{g}in"), dough.volume_m3) for g in (2, 4, 6, 8, 10)]
-    common = {"ell_max": bounds.ell_max, "delta_min": bounds.delta_min, "tip_clearance": bounds.tip_clearance}
+    problem = json.loads(args.problem)  # this checkout's dough volume and bounds: one problem, both sides
+    goals = [goal_state(parse_length(f"{g}in"), problem["volume_m3"]) for g in (2, 4, 6, 8, 10)]
+    common = {k: problem[k] for k in ("ell_max", "delta_min", "tip_clearance")}
     planners = {
         "powell": PowellPlanner(**common, horizon=args.horizon, gamma=0.9),
         "cem": CEMPlanner(**common, horizon=args.horizon, gamma=0.9),
@@ -85,6 +83,17 @@ def worker(args: argparse.Namespace) -> dict:
     return out
 
 
+def problem(args: argparse.Namespace) -> str:
+    """The dough's volume and the action bounds, read from --configs with this checkout's schema, as
+    the JSON a worker takes: the baseline's config schema may differ, the problem must not."""
+    from dough_cli.config import ActionBounds, DoughConfig, load_config
+
+    dough = load_config(DoughConfig, args.configs / "doughs" / f"{args.model.stem}.yaml")
+    bounds = load_config(ActionBounds, args.configs / "actions.yaml")
+    return json.dumps({"volume_m3": dough.volume_m3, "ell_max": bounds.ell_max, "delta_min": bounds.delta_min,
+                       "tip_clearance": bounds.tip_clearance})  # fmt: skip
+
+
 def run_side(code: Path, args: argparse.Namespace) -> dict:
     """`worker` in a process of its own on the dough_cli of `code`, pinned as this checkout pins."""
     from dough_cli.cpu import pinned_variables
@@ -94,6 +103,7 @@ def run_side(code: Path, args: argparse.Namespace) -> dict:
         sys.executable, str(Path(__file__).resolve()), "--worker", "--model", str(args.model),
         "--data", str(args.data), "--configs", str(args.configs), "--states", str(args.states),
         "--horizon", str(args.horizon), "--seed", str(args.seed), "--repeats", str(args.repeats),
+        "--problem", args.problem,
     ]  # fmt: skip
     done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     if done.returncode != 0:
@@ -114,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="plans per state, the best one timed")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--problem", help=argparse.SUPPRESS)  # the worker's: see `problem`
     args = parser.parse_args(argv)
     if args.worker:
         import dough_cli
@@ -123,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
+    args.problem = problem(args)  # read once, handed to every worker
     base = args.against.resolve() if args.against else baseline_worktree(args.baseline)
     sides = {"this checkout": ROOT, f"baseline {base.name}": base}
     rounds: dict[str, list[dict]] = {name: [] for name in sides}
