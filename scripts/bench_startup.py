@@ -51,7 +51,7 @@ def wall_s(argv: list[str], tree: Path | None) -> float:
     if tree is not None:
         env["PYTHONPATH"] = str(tree)
     start = time.perf_counter()
-    subprocess.run(argv, env=env, cwd=tree or ROOT, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(argv, env=env, cwd=tree or ROOT, check=True, stdout=subprocess.DEVNULL, timeout=120)
     return time.perf_counter() - start
 
 

@@ -76,7 +76,9 @@ def two_node_cluster(token: str | None = None) -> Iterator[tuple[str, dict[str, 
         ))  # fmt: skip
         deadline = time.monotonic() + START_S
         while True:  # the head answers once its GCS is up
-            probe = subprocess.run([ray, "status", "--address", address], env=node_env, capture_output=True)
+            probe = subprocess.run(
+                [ray, "status", "--address", address], env=node_env, capture_output=True, timeout=60
+            )
             if probe.returncode == 0:
                 break
             if time.monotonic() > deadline or nodes[0].poll() is not None:

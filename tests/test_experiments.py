@@ -166,6 +166,7 @@ def test_a_two_node_cluster_with_token_authentication_writes_the_same_files_as_s
             return subprocess.run(
                 [sys.executable, "-c", "from dough_cli.cli.entry import main; main()", *argv],
                 env={**os.environ, **env, "RAY_AUTH_TOKEN": token}, capture_output=True, text=True,
+                timeout=600,
             )  # fmt: skip
 
         refused = compare("0" * 64)
