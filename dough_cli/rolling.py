@@ -224,7 +224,8 @@ def roll(
         )  # fmt: skip
         world, stepped = recorder, on_step
         if records:
-            world, stepped = TruthRecorder(recorder, extra.state), _recording_steps(extra, policy, on_step)
+            world = TruthRecorder(recorder, extra.state, extra.rig)
+            stepped = _recording_steps(extra, policy, on_step)
         try:
             episode = run_episode(world, policy, seed=job.seed, on_step=stepped)
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which

@@ -141,3 +141,46 @@ def test_the_view_shows_the_plans_the_truth_and_the_refit(rolled, tmp_path):
     entities = {c.entity_path for c in RrdReader(bare).stream().to_chunks()}
     assert "/state/l/perceived" in entities
     assert not [e for e in entities if "/plan/" in e or e.endswith("/true") or e.startswith("/model")]
+
+
+def test_a_dry_run_records_each_roll_s_moves_and_gripper_and_the_view_draws_them(tmp_path):
+    from dough_cli.backends.hardware import plan as rig_plan
+    from dough_cli.backends.hardware.dry_run import load_backend
+    from dough_cli.recording.roll_records import RIG_FILE
+
+    cfg = load_roll_config(CONFIGS / "roll" / "default.yaml", "heuristic", False, ["max_steps=3"])
+    rig = load_backend(Path("rig"), CONFIGS, dry_run=True)
+    job = load_roll_job(goal_length=0.2, roll=cfg, configs_dir=CONFIGS, data_root=REPO_ROOT / "data",
+                        results_root=tmp_path, session="dry", backend=None)  # fmt: skip
+    job = type(job)(**{**job.__dict__, "backend": rig})
+    outcome = roll(job, choose_initial_model(job))
+    directory = outcome.directory
+    assert not (directory / TRUTH_FILE).exists()  # the rig reveals no true state
+    moves = read_roll_records(directory, RIG_FILE)
+    rows = read_transitions(directory / "transitions.csv")
+    labels = ("above", "near", "down", "out", "back", "return", "up", "clear", "park")
+    assert list(moves["step"].unique()) == list(range(len(rows))) == [0, 1, 2]
+    for step, group in moves.groupby("step"):
+        r = rows.iloc[step]
+        assert tuple(group["label"]) == labels and list(group["k"]) == list(range(1, 10))
+        down = group[group["label"] == "down"].iloc[0]
+        # the fingertips go down to z_h - delta above the table, at the perceived highest point
+        assert down["z"] == pytest.approx(job.workspace.table_z + r.h - r.delta, abs=1e-12)
+        assert (down["x"], down["y"]) == pytest.approx((r.x_h, r.y_h), abs=1e-12)
+        assert set(group["gripper_requested"]) == {rig_plan.gripper_position(r.ell, rig.gripper.table)}
+        assert group["x_actual"].isna().all() and group["gripper_position"].isna().all()  # nothing moved
+    view = read_session_view(directory)
+    assert [s.rig is not None for s in view.steps] == [True, True, True, False]
+    assert view.steps[1].rig.labels == labels
+    pytest.importorskip("rerun")
+    from rerun.chunk import RrdReader
+
+    from dough_cli.view import save_view
+
+    out = save_view(view, tmp_path / "dry.rrd").path
+    steps: dict[str, set[int]] = {}
+    for chunk in RrdReader(out).stream().to_chunks():
+        if not chunk.is_static:
+            steps.setdefault(chunk.entity_path, set()).update(chunk.to_record_batch().to_pydict()["step"])
+    assert steps["/rig/gripper/requested"] == {0, 1, 2} and {0, 1, 2} <= steps["/world/roll_path"]
+    assert "/rig/gripper/position" not in steps  # a dry run reaches nothing

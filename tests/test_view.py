@@ -78,6 +78,10 @@ def test_a_saved_recording_holds_every_step_of_the_session(session, tmp_path):
         assert sorted(k for k, cells in back[entity].items() if "Clear:is_recursive" not in cells) == rolled
     rows = read_transitions(session / "transitions.csv")
     assert [back["/state/l/perceived"][k]["Scalars:scalars"][0] for k in range(5)] == list(rows["l"][:5])
+    # the layout goes with the recording: the viewer opens it as laid out (view/layout.py)
+    from rerun.chunk import RrdReader
+
+    assert [b.application_id for b in RrdReader(out).blueprints()] == ["dough"]
     assert [back["/action/alpha"][k]["Scalars:scalars"][0] for k in range(5)] == list(rows["alpha"][:5])
     # The depth image is the frame's own pixels, and the highest point lies at the recorded (x_h, y_h).
     frame = load_frame(session / "frames" / "e001_s002.npz")

@@ -13,7 +13,7 @@ import typer
 from ..errors import ConfigError
 from ..experiments import FAILED_TRIALS_RULE
 from ..interrupt import interruptible
-from .common import handles_errors, interrupted, option, progress_bar
+from .common import ViewKind, handles_errors, interrupted, option, progress_bar
 
 if TYPE_CHECKING:
     from ..experiments.runner import TrialResult
@@ -58,6 +58,11 @@ TrialsOption = option(int | None, "--trials", "-n", min=1, help="Trials per cond
 DataOption = option(Path, "--data", metavar="DIR", help="Data folder: trained models in DIR/models/, the "
     "collected sessions refits use, DIR/calibration/stiffness.json.")  # fmt: skip
 ResultsOption = option(Path, "--results", metavar="DIR", help="Results go to DIR/<experiment>/.")
+CompareViewOption = option(ViewKind, "--view", help="Once the trials are done, roll trial 0 of each "
+    "condition at its first goal again as a session of its own, with every frame, in "
+    "RESULTS/<experiment>/views/, and show it in the Rerun viewer: live (a viewer, or saved where there "
+    "is no display), save (each session's view.rrd), off. The simulator only. Needs the viz extra: "
+    "pip install -e '.[viz]'.")  # fmt: skip
 
 
 def _print_summary(summary) -> None:
@@ -82,6 +87,7 @@ def command(
     configs: ConfigsOption = Path("configs"),
     data: DataOption = Path("data"),
     results: ResultsOption = Path("results"),
+    view: CompareViewOption = "off",
 ) -> None:
     from ..config.experiments import ActionsExperiment, load_experiment
     from ..config.project import resolve_config
@@ -92,6 +98,13 @@ def command(
         path = resolve_config("experiments", name, configs)
         loaded.append((path, load_experiment(path, configs_dir=configs, overrides=overrides or [])))
     runs = [(cfg, str(path)) for path, cfg in loaded if not isinstance(cfg, ActionsExperiment)]
+    if view != "off":  # before any trial: a missing viz extra or a rig must not cost a run
+        from ..experiments.views import view_specs
+        from ..view import check_view_mode
+
+        check_view_mode(view)
+        for cfg, source in runs:
+            view_specs(cfg, source=source, configs_dir=configs, data_root=data)
     drawings = [(path, cfg) for path, cfg in loaded if isinstance(cfg, ActionsExperiment)]
     if not runs:
         given = {"--executor": executor != "serial", "--workers": workers, "--address": address,
@@ -106,12 +119,28 @@ def command(
     with report_to(lambda line: typer.echo(line, err=True)), _holding(folders):
         if runs:
             _run_trials(runs, configs, data, results, executor, workers, address, trials)
+            _show_views(runs, view, configs, data, results)
         if drawings:
             from ..experiments.actions import run_actions  # pandas tables: only where they are drawn
 
             for _, cfg in drawings:
                 out = run_actions(cfg, results)
                 typer.echo(f"{cfg.name}: {len(out.trends)} bins -> {out.table}  figure: {out.figure}")
+
+
+def _show_views(runs, mode, configs, data, results) -> None:
+    if mode == "off":
+        return
+    from ..experiments.views import view_trials
+
+    for cfg, source in runs:
+        shown = view_trials(
+            cfg, mode, source=source, configs_dir=configs, data_root=data, results_root=results,
+            note=lambda line: typer.echo(line, err=True),
+        )  # fmt: skip
+        for v in shown:
+            where = v.recording if v.recording is not None else "sent to the Rerun viewer"
+            typer.echo(f"view: {cfg.name} {v.condition}: {where}")
 
 
 @contextlib.contextmanager

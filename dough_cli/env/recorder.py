@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import gymnasium as gym
 
@@ -138,13 +139,18 @@ class SessionRecorder(gym.Wrapper):
 
 class TruthRecorder(gym.Wrapper):
     """Hands `write(step, perceived, true)` every state the episode records (the fresh ball's and
-    the state after each executed roll, step 0, 1, ...) with the simulator's true state beside it.
-    The wrapped env must put the truth in its info (`DoughRollEnv(true_state=True)`); where the
-    backend reveals none (the rig, a replay) nothing is handed on."""
+    the state after each executed roll, step 0, 1, ...) with the simulator's true state beside it,
+    and `rig(step, reading)` what the rig reported of each executed roll (step 0, 1, ... as
+    transitions.csv counts them). The wrapped env must put them in its info
+    (`DoughRollEnv(true_state=True)`); where the backend reveals neither (a replay) nothing is
+    handed on."""
 
-    def __init__(self, env: gym.Env, write: Callable[[int, DoughState, DoughState], None]) -> None:
+    def __init__(
+        self, env: gym.Env, write: Callable[[int, DoughState, DoughState], None],
+        rig: Callable[[int, Any], None] = lambda step, reading: None,
+    ) -> None:  # fmt: skip
         super().__init__(env)
-        self.write, self._step = write, 0
+        self.write, self.rig, self._step = write, rig, 0
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -155,6 +161,9 @@ class TruthRecorder(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if info["transition"] is not None:  # a state of the episode's record: its truth beside it
+            reading = info.get("rig_reading")
+            if reading is not None:
+                self.rig(self._step, reading)
             self._step += 1
             self._hand_on(info)
         return obs, reward, terminated, truncated, info

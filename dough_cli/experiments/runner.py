@@ -69,7 +69,7 @@ def trial_model(spec: ModelSpec, data_root: str) -> InitialModel:
     return _cached_initial_model(spec, data_root, stamp)
 
 
-def _one_blas_thread():
+def one_blas_thread():
     try:
         from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
     except ImportError:  # pragma: no cover - scikit-learn always brings it
@@ -85,7 +85,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     )
     # One BLAS thread in every executor: N workers x N BLAS threads would oversubscribe the cores,
     # and one setting everywhere keeps the arithmetic, and so the results, the same on each executor.
-    with _one_blas_thread(), env:
+    with one_blas_thread(), env:
         episode = run_episode(env, policy, seed=spec.seed)
     raise_on_fault(episode, "the trials finished before it are in the results folder")
     r = episode.result

@@ -11,10 +11,16 @@ meta.json and the frames are the same bytes with or without them:
                  model's offline data and this roll's first `on_policy_rows` rows of transitions.csv
     truth.csv    episode, step, l, w, h, x_h, y_h, l_true, ..., y_h_true: each recorded state as
                  perceived and the simulator's true state beside it
+    rig.csv      episode, step, k, label, x, y, z, x_actual, y_actual, z_actual, gripper_requested,
+                 gripper_position, gripper_object: move k (1..K) of roll `step` on the rig or its dry
+                 run (backends.hardware.RigReading): its waypoint label, the TCP position sent and
+                 the one the arm reported after the move (m; nan in a dry run), and the gripper's
+                 requested and reached position (0-255) and OBJ flag, the same on each row of a
+                 roll (reached and OBJ empty in a dry run)
 
 Written as the session's own CSVs are (floats as repr, every write flushed and fsynced), each file
 made with its first row: a roll whose planner uses no model has no plans.csv, a roll without refits
-no refits.csv, a roll off the simulator no truth.csv.
+no refits.csv, a roll off the simulator no truth.csv, a roll off the rig no rig.csv.
 """
 
 from __future__ import annotations
@@ -39,7 +45,19 @@ TRUTH_FILE = "truth.csv"
 PLAN_COLUMNS = ("episode", "step", "k", "ell", "delta", "l", "w", "h")
 REFIT_COLUMNS = ("episode", "step", "refitted", "offline_rows", "on_policy_rows", "on_policy_weight")
 TRUTH_COLUMNS = ("episode", "step", *STATE_FIELDS, *(f"{name}_true" for name in STATE_FIELDS))
-_INTS = {PLANS_FILE: 3, REFITS_FILE: 5, TRUTH_FILE: 2}  # the leading integer columns of each file
+RIG_FILE = "rig.csv"
+RIG_COLUMNS = (
+    "episode", "step", "k", "label", "x", "y", "z", "x_actual", "y_actual", "z_actual", "gripper_requested",
+    "gripper_position", "gripper_object",
+)  # fmt: skip
+# Each file's columns and what each holds: i an integer, f a float, s text, o an integer or empty.
+_FILES = {
+    PLANS_FILE: (PLAN_COLUMNS, "iiifffff"),
+    REFITS_FILE: (REFIT_COLUMNS, "iiiiif"),
+    TRUTH_FILE: (TRUTH_COLUMNS, "ii" + "f" * 2 * len(STATE_FIELDS)),
+    RIG_FILE: (RIG_COLUMNS, "iiisffffffioo"),
+}
+_DTYPES = {"i": "int64", "f": "float64", "s": "object", "o": "Int64"}
 
 
 class _Lines:
@@ -73,6 +91,7 @@ class RollRecords:
         self._plans = _Lines(directory / PLANS_FILE, PLAN_COLUMNS)
         self._refits = _Lines(directory / REFITS_FILE, REFIT_COLUMNS)
         self._truth = _Lines(directory / TRUTH_FILE, TRUTH_COLUMNS)
+        self._rig = _Lines(directory / RIG_FILE, RIG_COLUMNS)
 
     def _line(self, step: int, ints: Sequence[int], floats: Sequence[float]) -> str:
         return ",".join([str(self.episode), str(step), *map(str, ints), *map(format_float, floats)])
@@ -90,8 +109,19 @@ class RollRecords:
     def state(self, step: int, perceived: DoughState, true: DoughState) -> None:
         self._truth.write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
 
+    def rig(self, step: int, reading) -> None:
+        """What the rig reported of roll `step` (a backends.hardware.RigReading)."""
+        gripper = ",".join(
+            "" if v is None else str(v) for v in (reading.requested, reading.position, reading.object)
+        )
+        self._rig.write([
+            f"{self.episode},{step},{k},{label},{','.join(map(format_float, (*sent, *got)))},{gripper}"
+            for k, (label, sent, got) in enumerate(zip(reading.labels, reading.commanded, reading.actual,
+                                                       strict=True), start=1)
+        ])  # fmt: skip
+
     def close(self) -> None:
-        for part in (self._plans, self._refits, self._truth):
+        for part in (self._plans, self._refits, self._truth, self._rig):
             part.close()
 
     def __enter__(self) -> RollRecords:
@@ -102,21 +132,21 @@ class RollRecords:
 
 
 def read_roll_records(directory: Path | str, name: str) -> pd.DataFrame | None:
-    """The rows of `name` (PLANS_FILE, REFITS_FILE or TRUTH_FILE) in the session folder `directory`,
-    None where the session has no such file; a cut-off last line (a killed writer) is left out.
-    DataError naming the row for a field that does not read as its column's number."""
-    columns = {PLANS_FILE: PLAN_COLUMNS, REFITS_FILE: REFIT_COLUMNS, TRUTH_FILE: TRUTH_COLUMNS}[name]
+    """The rows of `name` (PLANS_FILE, REFITS_FILE, TRUTH_FILE or RIG_FILE) in the session folder
+    `directory`, None where the session has no such file; a cut-off last line (a killed writer) is
+    left out. DataError naming the row for a field that does not read as its column's kind."""
+    columns, kinds = _FILES[name]
     path = Path(directory) / name
     if not path.is_file():
         return None
     lines, _ = _read_lines(path, columns)
-    ints = _INTS[name]
+    read = {"i": _int, "f": _float, "s": lambda t: t or None, "o": lambda t: pd.NA if t == "" else _int(t)}
     rows = []
     for n, line in enumerate(lines, start=1):
         fields = line.split(",")
-        values = [_int(t) for t in fields[:ints]] + [_float(t) for t in fields[ints:]]
+        values = [read[kind](t) for kind, t in zip(kinds, fields, strict=False)]
         if len(fields) != len(columns) or any(v is None for v in values):
             raise DataError(f"{path}: row {n} (line {n + 1}) does not read as {','.join(columns)}")
         rows.append(values)
     frame = pd.DataFrame(rows, columns=list(columns))
-    return frame.astype({c: "int64" if i < ints else "float64" for i, c in enumerate(columns)})
+    return frame.astype({c: _DTYPES[kind] for c, kind in zip(columns, kinds, strict=True)})

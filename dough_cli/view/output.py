@@ -13,6 +13,7 @@ from types import ModuleType
 
 from ..errors import ConfigError
 from ..runs import check_output_path
+from .layout import session_layout
 from .scene import log_session
 from .session import SessionView, read_session_view
 
@@ -67,7 +68,7 @@ def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None
     tmp = path.with_name(f".{path.name}.tmp")
     rec = _stream(rr, view)
     try:
-        rec.save(tmp)
+        rec.save(tmp, default_blueprint=session_layout(rr.blueprint, view))
         log_session(rr, rec, view, on_step)
         rec.flush()
         rec.disconnect()
@@ -86,7 +87,7 @@ def spawn_view(view: SessionView, on_step: Callable[[int], None] = lambda _: Non
     if not has_display():
         raise ConfigError(NO_DISPLAY)
     rec = _stream(rr, view)
-    rec.spawn()
+    rec.spawn(default_blueprint=session_layout(rr.blueprint, view))
     log_session(rr, rec, view, on_step)
     rec.flush()
     return Shown(view, None)

@@ -6,7 +6,8 @@ session, initialisations one after another). World frame, metres, z up from the 
     world/dough/points        the dough's points, the table removed, coloured by height above it
     world/dough/rectangle     the perceived minimum-area rectangle on the table plane
     world/dough/highest_point the highest point (x_h, y_h) at height h
-    world/roll_path           the hand's path for the roll taken from this state
+    world/roll_path           the hand's path for the roll taken from this state (on the rig: the
+                              TCP positions sent, park to park)
     state/{l,w,h}/perceived   the recorded state (m), with state/{l,w,h}/goal beside it on a roll
     action/{ell,delta,alpha}  the roll taken from this state (m; alpha +1 or -1)
     log                       where each initialisation starts and why it ended; frames perception
@@ -20,6 +21,9 @@ and where a roll recorded them (recording.roll_records):
     state/{l,w,h}/true        the simulator's true state
     world/dough/true_highest_point  the true highest point (x_h, y_h) at height h
     model/refit               the model refitted after the roll that led to this state
+    world/tcp_actual          on the rig: where the arm reported the TCP after each move
+    rig/gripper/{requested,position}  on the rig: the gripper position asked for the band length
+                              and (not in a dry run) the one it reached (0-255)
 
 Every frame is read again with the table plane it was recorded with, so the points, rectangle and
 highest point drawn are exactly the ones the recorded state came from.
@@ -70,7 +74,12 @@ def _log_frame(rr: Any, rec: Any, frame: DepthFrame, found: Features | None) -> 
         focal_length=(k.fx, k.fy), principal_point=(k.cx + 0.5, k.cy + 0.5), resolution=(k.width, k.height),
         camera_xyz=rr.ViewCoordinates.RDF,
     ))  # fmt: skip
-    rec.log("world/camera/depth", rr.DepthImage(frame.depth, meter=1.0 / frame.depth_scale))
+    # the colours span the frame's own depths: over Rerun's default range a table and a dough a few
+    # centimetres above it are one colour
+    valid = frame.depth[frame.depth > 0]
+    span = (float(valid.min()), float(valid.max())) if valid.size else None
+    depth = rr.DepthImage(frame.depth, meter=1.0 / frame.depth_scale, colormap="viridis", depth_range=span)
+    rec.log("world/camera/depth", depth)
     if found is None:
         return
     colours = _height_colours(found.heights)
@@ -90,16 +99,32 @@ def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
             rec.log(f"state/{name}/goal", rr.Scalars(value))
     if step.action is None or step.state is None:
         rec.log("world/roll_path", rr.Clear(recursive=False))
+        rec.log("world/tcp_actual", rr.Clear(recursive=False))
         return
     rec.log("action/ell", rr.Scalars(step.action.ell))
     rec.log("action/delta", rr.Scalars(step.action.delta))
     rec.log("action/alpha", rr.Scalars(float(step.alpha)))
-    if view.bounds is not None and view.workspace is not None:
+    if step.rig is not None:
+        _log_rig(rr, rec, step.rig)
+    elif view.bounds is not None and view.workspace is not None:
         try:
             motion = roll_motion(step.state, step.action, step.alpha, view.bounds, view.workspace)
         except ActionError:  # a roll outside its state's box was never executed as recorded
             return
         rec.log("world/roll_path", rr.LineStrips3D([motion.waypoints()], colors=[_PATH_COLOUR], radii=0.0008))
+
+
+def _log_rig(rr: Any, rec: Any, reading) -> None:
+    """The roll as the rig ran it: the TCP positions sent and reached, the gripper's position."""
+    rec.log("world/roll_path", rr.LineStrips3D([reading.commanded], colors=[_PATH_COLOUR], radii=0.0008))
+    if np.isfinite(reading.actual).all():
+        rec.log("world/tcp_actual", rr.Points3D(reading.actual, colors=[_TRUE_COLOUR], radii=0.0015,
+                                                labels=list(reading.labels)))  # fmt: skip
+    else:  # a dry run moves nothing
+        rec.log("world/tcp_actual", rr.Clear(recursive=False))
+    rec.log("rig/gripper/requested", rr.Scalars(float(reading.requested)))
+    if reading.position is not None:
+        rec.log("rig/gripper/position", rr.Scalars(float(reading.position)))
 
 
 def _log_records(rr: Any, rec: Any, view: SessionView, index: int) -> None:
@@ -150,6 +175,11 @@ def _log_styles(rr: Any, rec: Any, view: SessionView) -> None:
                     static=True)  # fmt: skip
     for name, unit in zip(ACTION_NAMES, ("m", "m", "+1 or -1"), strict=True):
         rec.log(f"action/{name}", rr.SeriesPoints(names=f"{name} ({unit})"), static=True)
+    readings = [s.rig for s in view.steps if s.rig is not None]
+    if readings:
+        rec.log("rig/gripper/requested", rr.SeriesPoints(names="gripper requested (0-255)"), static=True)
+    if any(r.position is not None for r in readings):  # a dry run reaches no position
+        rec.log("rig/gripper/position", rr.SeriesPoints(names="gripper position (0-255)"), static=True)
 
 
 def log_session(

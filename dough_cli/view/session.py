@@ -12,12 +12,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
+from ..backends.hardware.readings import RigReading
 from ..config import ActionBounds, WorkspaceConfig
 from ..config.base import read_yaml, validate
 from ..errors import DataError
 from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session
-from ..recording.roll_records import PLANS_FILE, REFITS_FILE, TRUTH_FILE, read_roll_records
+from ..recording.roll_records import PLANS_FILE, REFITS_FILE, RIG_FILE, TRUTH_FILE, read_roll_records
 from ..types import STATE_FIELDS, DoughState, RollAction
 
 _FRAME_NAME = re.compile(r"e([0-9]{3,})_s([0-9]{3,})\.npz")
@@ -40,7 +42,8 @@ class ViewStep:
     roll), its direction alpha (+1 or -1; 0 with no roll) and the frame it was read from (None where
     the session kept none). Where the session recorded them: `plan`, the planner's sequence from
     this state, (H, 5) rows of ell, delta and the predicted l, w, h after that action (m); `true`,
-    the simulator's true state; `refit`, the refit due after the roll from this state."""
+    the simulator's true state; `refit`, the refit due after the roll from this state; `rig`, what
+    the rig (or its dry run) reported of the roll from this state."""
 
     episode: int
     step: int
@@ -51,6 +54,7 @@ class ViewStep:
     plan: np.ndarray | None = field(default=None, compare=False)
     true: DoughState | None = None
     refit: Refit | None = None
+    rig: RigReading | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,25 @@ def _frames(reader: SessionReader) -> dict[tuple[int, int], Path]:
     return found
 
 
+def _rig_readings(directory: Path) -> dict[tuple[int, int], RigReading]:
+    """(episode, step) -> what the rig reported of the roll from that state, where rig.csv has it."""
+    rows = read_roll_records(directory, RIG_FILE)
+    if rows is None:
+        return {}
+    readings = {}
+    for key, group in rows.groupby(["episode", "step"], sort=True):
+        g = group.sort_values("k")
+        first = g.iloc[0]
+        readings[(int(key[0]), int(key[1]))] = RigReading(
+            labels=tuple(g["label"]), commanded=g[["x", "y", "z"]].to_numpy(float),
+            actual=g[["x_actual", "y_actual", "z_actual"]].to_numpy(float),
+            requested=int(first["gripper_requested"]),
+            position=None if pd.isna(first["gripper_position"]) else int(first["gripper_position"]),
+            object=None if pd.isna(first["gripper_object"]) else int(first["gripper_object"]),
+        )  # fmt: skip
+    return readings
+
+
 def _records(directory: Path) -> tuple[dict, dict, dict]:
     """(episode, step) -> plan (H, 5), true state and refit, of the files the session has."""
     plans, truth, refits = {}, {}, {}
@@ -152,9 +175,11 @@ def read_session_view(ref: str | Path, data_root: Path | str = "data") -> Sessio
     if not keys:
         raise DataError(f"{directory}: the session holds no rolls and no frames; there is nothing to show")
     plans, truth, refits = _records(directory)
+    rig = _rig_readings(directory)
     steps = tuple(
         ViewStep(e, s, *(states.get((e, s)) or (None, None, 0)), frame=frames.get((e, s)),
-                 plan=plans.get((e, s)), true=truth.get((e, s)), refit=refits.get((e, s)))
+                 plan=plans.get((e, s)), true=truth.get((e, s)), refit=refits.get((e, s)),
+                 rig=rig.get((e, s)))
         for e, s in keys
     )  # fmt: skip
     bounds, workspace = _rig(directory)

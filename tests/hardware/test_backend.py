@@ -140,6 +140,22 @@ def test_the_rig_rolls_the_fake_world_through_the_real_clients(rig):
         np.testing.assert_allclose(r.robot.pose[:3], r.cfg.arm.park)  # out of view for the next frame
 
 
+def test_a_roll_reports_where_the_arm_and_the_gripper_got_to(rig):
+    r = rig()
+    with r.backend() as backend:
+        frame = backend.reset(0)
+        assert backend.rig_reading() is None  # no roll yet
+        motion = first_roll(backend, frame)
+        backend.execute(motion)
+        reading = backend.rig_reading()
+    assert reading.labels[0] == "above" and reading.labels[-1] == "park"
+    assert reading.requested == rig_plan.gripper_position(motion.action.ell, r.cfg.gripper.table)
+    # the fake URCap walks POS to the request; the fake arm reports each target once it is there
+    assert reading.position == reading.requested and reading.object == 3
+    np.testing.assert_allclose(reading.actual, [t[:3] for t in r.robot.targets[-len(reading.labels):]])
+    np.testing.assert_allclose(reading.actual, reading.commanded, atol=1e-12)
+
+
 def test_the_indenter_press_biases_reads_and_lifts(rig):
     r = rig()
     r.rdt.force_of = lambda: r.rdt_force() + np.array([0.0, 0.0, -0.5])  # a load at rest: the bias takes it

@@ -268,12 +268,15 @@ class UR5Arm:
 
     def run(
         self, waypoints: Sequence[Waypoint], at: dict[str, Callable[[], None]] | None = None,
-        guard: Callable[[], None] | None = None,
+        guard: Callable[[], None] | None = None, moved: Callable[[Waypoint], None] | None = None,
     ) -> None:  # fmt: skip
-        """The moves in order; after the move labelled k, `at[k]()` runs (a frame, a force reading,
-        a bias) with the arm at rest there, after `settle_time`."""
+        """The moves in order; `moved(w)` hears each one as it ends; after the move labelled k,
+        `at[k]()` runs (a frame, a force reading, a bias) with the arm at rest there, after
+        `settle_time`."""
         for w in waypoints:
             self.move(w, guard if w.label == "down" else None)
+            if moved is not None:
+                moved(w)
             if at and w.label in at:
                 time.sleep(self.cfg.settle_time)
                 at[w.label]()

@@ -34,6 +34,7 @@ from ..base import Lifecycle, check_action
 from . import plan as rig_plan
 from .dry_run import DryRunLog
 from .plan import RigPlan
+from .readings import RigReading
 
 MAX_TABLE_TILT = np.radians(2.0)  # the camera's table must be this level in the base frame
 
@@ -130,6 +131,8 @@ class HardwareBackend(Lifecycle):
         else:
             self._devices = devices if devices is not None else connect_rig(cfg)
         self._frame: DepthFrame | None = None
+        self._reading: RigReading | None = None  # of the last roll
+        self._gripper_status = None  # the gripper's, once its last move ended (the rig only)
         # the dry run's TCP: it starts parked, and every plan leaves it at its last waypoint
         self._dry_pose = np.array([*cfg.arm.park, *rig_plan.tool_rotvec(0.0, cfg.arm.tool_orientation)])
 
@@ -138,7 +141,7 @@ class HardwareBackend(Lifecycle):
         """Park the arm out of view, have a fresh ball placed (the operator), look. The seed only
         matters to the dry run's simulator: a real ball is what the operator puts down."""
         self._check_open()
-        self._frame = None
+        self._frame, self._reading = None, None
         self._go_park()
         self._operator(
             f"place a fresh ball of dough {self.dough.name} near the workspace centre "
@@ -165,9 +168,24 @@ class HardwareBackend(Lifecycle):
                     f"roll waypoint {w.label} ({w.position[0]:.3f}, {w.position[1]:.3f}) m leaves the "
                     f"workspace {self.workspace.describe()}; re-centre the dough"
                 )
-        self._send(plan)
+        self._reading = None
+        actual: list = []
+        self._send(plan, moved=lambda w: actual.append(self._devices.arm.tcp_pose()[:3]))
         self._frame = self._sim.execute(motion) if self._sim is not None else self._capture_after("roll")
+        gripper = self._gripper_status
+        self._reading = RigReading(
+            labels=tuple(w.label for w in plan.waypoints),
+            commanded=np.array([w.position for w in plan.waypoints], dtype=float),
+            actual=np.array(actual, dtype=float) if actual else np.full((len(plan.waypoints), 3), np.nan),
+            requested=plan.gripper_position,
+            position=None if gripper is None else gripper.pos,
+            object=None if gripper is None else gripper.obj,
+        )  # fmt: skip
         return self._frame
+
+    def rig_reading(self) -> RigReading | None:
+        """What the rig reported of the last roll (None before one, or after a reset)."""
+        return self._reading
 
     def close(self) -> None:
         if self._closed:
@@ -236,8 +254,12 @@ class HardwareBackend(Lifecycle):
         return readings[0]
 
     # ------------------------------------------------------------------ the rig's commands
-    def _send(self, plan: RigPlan, at: dict | None = None, guard: Callable[[], None] | None = None) -> None:
-        """Check `plan` from where the arm is, then (rig) gripper and arm, or (dry run) print it."""
+    def _send(
+        self, plan: RigPlan, at: dict | None = None, guard: Callable[[], None] | None = None,
+        moved: Callable | None = None,
+    ) -> None:  # fmt: skip
+        """Check `plan` from where the arm is, then (rig) gripper and arm, or (dry run) print it;
+        `moved` (the rig only) hears each move as it ends."""
         arm_cfg = self.cfg.arm
         start = self._dry_pose if self._sim is not None else self._devices.arm.tcp_pose()
         rig_plan.check_path(
@@ -251,9 +273,10 @@ class HardwareBackend(Lifecycle):
         else:
             arm = self._devices.arm
             arm.check_poses(plan.waypoints)
+            self._gripper_status = None
             if plan.gripper_position >= 0:
-                self._devices.gripper.move(plan.gripper_position)
-            arm.run(plan.waypoints, at=at, guard=guard)
+                self._gripper_status = self._devices.gripper.move(plan.gripper_position)
+            arm.run(plan.waypoints, at=at, guard=guard, moved=moved)
         self._dry_pose = np.asarray(plan.waypoints[-1].pose, dtype=float)
 
     def _go_park(self) -> None:

@@ -1,0 +1,77 @@
+"""`dough compare --view`: trial 0 of each condition rolled again as a session of its own, the trial
+step for step, and its recording read back through Rerun's reader."""
+
+from __future__ import annotations
+
+import shutil
+
+import pandas as pd
+import pytest
+import typer
+from conftest import CONFIGS, tiny_collect_config
+from test_experiments import TINY, run, write_yaml
+from typer.testing import CliRunner
+
+from dough_cli.cli import compare as compare_cli
+from dough_cli.collect import collect
+from dough_cli.config.backend import ReplayBackendConfig
+from dough_cli.config.experiments import load_experiment
+from dough_cli.errors import ConfigError
+from dough_cli.experiments.views import view_specs
+from dough_cli.recording import read_transitions
+from dough_cli.training import train
+from dough_cli.view import read_session_view
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    """The tiny experiment's trials, run once (model A from a small collect)."""
+    root = tmp_path_factory.mktemp("view")
+    data = root / "data"
+    collect(tiny_collect_config("A", "protocol.rolls_per_init=20", "frames.every=0"), data_root=data)
+    train("A", data, kfold=3)
+    path = write_yaml(root / "tiny.yaml", TINY)
+    return path, run(path, root / "results", data).directory, data
+
+
+def _app():
+    app = typer.Typer()
+    app.command()(compare_cli.command)
+    return app
+
+
+def test_each_condition_is_viewed_by_its_trial_0_rolled_again_step_for_step(done, tmp_path):
+    pytest.importorskip("rerun")
+    path, trials_dir, data = done
+    results = tmp_path / "results"
+    shutil.copytree(trials_dir, results / "tiny")  # every trial done: the command only views
+    args = [str(path), "--data", str(data), "--results", str(results), "--configs", str(CONFIGS)]
+    args += ["--view", "save"]
+    first = CliRunner().invoke(_app(), args)
+    assert first.exit_code == 0, first.output
+    assert "0 trials run, 4 already done" in first.output
+    steps = pd.read_csv(trials_dir / "steps.csv", float_precision="round_trip")
+    for condition in ("random", "powell"):
+        session = results / "tiny" / "views" / "sim" / "A" / f"{condition}-3in-t0"
+        assert f"view: tiny {condition}: {session / 'view.rrd'}" in first.output
+        assert f"rolling {condition} (dough A, 3 in, trial 0) again" in first.output
+        rolled = read_transitions(session / "transitions.csv")
+        trial = steps[(steps["condition"] == condition) & (steps["trial"] == 0)]
+        assert len(rolled) == len(trial) > 0
+        for column in ("ell", "delta", "l", "w", "h", "l_next", "w_next", "h_next"):
+            assert list(rolled[column]) == list(trial[column]), (condition, column)
+        view = read_session_view(session)
+        assert view.frames == len(view.steps) == len(trial) + 1  # every frame kept
+        assert (session / "view.rrd").stat().st_size > 0
+    # A second view finds the sessions and rolls nothing again.
+    again = CliRunner().invoke(_app(), args)
+    assert again.exit_code == 0, again.output
+    assert "again to view it" not in again.output and again.output.count("view: tiny") == 2
+
+
+def test_a_view_of_a_backend_other_than_the_simulator_is_refused_before_any_trial(done, tmp_path):
+    path, _, data = done
+    cfg = load_experiment(path, configs_dir=CONFIGS)
+    replay = cfg.model_copy(update={"backend": ReplayBackendConfig(session=tmp_path)})
+    with pytest.raises(ConfigError, match="rolls one trial per condition again, on backend replay"):
+        view_specs(replay, source=str(path), configs_dir=CONFIGS, data_root=data)
