@@ -80,6 +80,8 @@ bench: install
 	@test -d $(BENCH_TREE)/dough_cli || { git worktree prune && git worktree add --detach $(BENCH_TREE) $(BENCH_BASE); }
 	$(BIN)/python scripts/bench_roll.py --against $(BENCH_TREE)
 	$(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE)
+	for m in gp mlp; do $(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE) --model data/models/A-$$m.json \
+		--states 5 --rounds 1 --repeats 1 || exit 1; done
 	$(BIN)/python scripts/bench_startup.py --against $(BENCH_TREE)
 
 # The simulator's physics with numba's JIT off (the same source run as Python; tests/test_sim_nojit.py),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import pickle
 import warnings
 from pathlib import Path
 from types import ModuleType
@@ -36,7 +37,7 @@ def jit(func=None, *, depends: tuple[ModuleType, ...] = ()):
         return functools.partial(jit, depends=depends)
     global _warned_uncached
     try:
-        return _stale_with(numba.njit(cache=True, error_model="numpy")(func), depends)
+        return _forgiving(_stale_with(numba.njit(cache=True, error_model="numpy")(func), depends))
     except RuntimeError as err:  # "cannot cache function ...: no locator available"
         if not _warned_uncached:  # one warning for the process, not one per kernel
             _warned_uncached = True
@@ -58,6 +59,27 @@ def _stale_with(dispatcher, depends: tuple[ModuleType, ...]):
     if depends and hasattr(index, "_source_stamp"):
         sources = tuple(hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest() for m in depends)
         index._source_stamp = (index._source_stamp, sources)
+    return dispatcher
+
+
+def _forgiving(dispatcher):
+    """`dispatcher` reading a cache index it cannot unpickle as an empty one (so it compiles and
+    writes its own) instead of failing. numba unpickles an index's signatures before it checks its
+    freshness stamp; one written by other code of this package (a signature naming a class this
+    checkout lacks: another branch, an older or newer release) would raise AttributeError or
+    ImportError on every call."""
+    index = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    load = getattr(index, "_load_index", None)
+    if load is None:
+        return dispatcher
+
+    def load_or_empty():
+        try:
+            return load()
+        except (AttributeError, ImportError, EOFError, ValueError, pickle.UnpicklingError):
+            return {}
+
+    index._load_index = load_or_empty
     return dispatcher
 
 

@@ -1,17 +1,20 @@
 """Time whole plans, Powell's and CEM's, of this checkout against a pinned commit's, in the same run.
 
     .venv/bin/python scripts/bench_plan.py [--against build/bench/ef4e07e] [--states 20] [--rounds 3]
+        [--model data/models/A-gp.json]
 
 The baseline is a commit checked out beside this one with `git worktree`: `--against` names its
 folder (`make bench` makes build/bench/$(BENCH_BASE)); without it, build/bench/<--baseline> is made
 on first use. Its numba cache is kept there. Each side plans in its own process, with this
-checkout's pinned numpy and OpenBLAS kernels, from the same states: the model's own training
-states (data/sim/<dough>), the paper's goals of 2 to 10 in, H = 10. One plan of each planner is made
-before the clock starts (it loads or compiles the kernels). The rounds alternate the two sides, so
-both see the same load on a shared machine; each state's time is the best of `--repeats` plans, a
-round's the median over the states, and the result the median over the rounds. It prints the
-medians, the ratio this checkout / baseline, whether Powell stays within LIMIT of the baseline,
-and how the two sides' Powell objectives compare. Not a test: timings depend on the machine.
+checkout's pinned numpy and OpenBLAS kernels, from the same states: the model's own training states
+(data/sim/<dough>), the paper's goals of 2 to 10 in, H = 10. A model of the zoo (A-gp.json,
+A-mlp.json, ...) plans clipped, as the MPC loop plans with it (BoundedPredictor). One plan of each
+planner is made before the clock starts (it loads or compiles the kernels). The rounds alternate the
+two sides, so both see the same load on a shared machine; each state's time is the best of
+`--repeats` plans, a round's the median over the states, and the result the median over the rounds.
+It prints the medians, the ratio this checkout / baseline, whether Powell stays within LIMIT of the
+baseline, and how the two sides' Powell objectives compare.
+Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -47,14 +50,17 @@ def worker(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from dough_cli.geometry import goal_state
-    from dough_cli.models import PolynomialDynamics
+    from dough_cli.models import BoundedPredictor, load_model
     from dough_cli.planning import CEMPlanner, PowellPlanner
     from dough_cli.training import load_training_set
     from dough_cli.types import DoughState
     from dough_cli.units import parse_length
 
-    model = PolynomialDynamics.load(args.model)
-    data = load_training_set(args.data, args.model.stem)
+    dough, _, kind = args.model.stem.partition("-")
+    model = load_model(args.model)
+    if kind:  # a zoo model: clipped in the MPC loop (the paper's A.json and C.json are not)
+        model = BoundedPredictor(model)
+    data = load_training_set(args.data, dough)
     rng = np.random.default_rng(args.seed)
     rows = rng.choice(len(data), size=min(args.states, len(data)), replace=False)
     problem = json.loads(args.problem)  # this checkout's dough volume and bounds: one problem, both sides
@@ -88,7 +94,7 @@ def problem(args: argparse.Namespace) -> str:
     the JSON a worker takes: the baseline's config schema may differ, the problem must not."""
     from dough_cli.config import ActionBounds, DoughConfig, load_config
 
-    dough = load_config(DoughConfig, args.configs / "doughs" / f"{args.model.stem}.yaml")
+    dough = load_config(DoughConfig, args.configs / "doughs" / f"{args.model.stem.partition('-')[0]}.yaml")
     bounds = load_config(ActionBounds, args.configs / "actions.yaml")
     return json.dumps({"volume_m3": dough.volume_m3, "ell_max": bounds.ell_max, "delta_min": bounds.delta_min,
                        "tip_clearance": bounds.tip_clearance})  # fmt: skip

@@ -132,7 +132,46 @@ def test_bounded_predictor_clips_runaways_only():
     assert bounded.predict(huge, a[:1]).max() <= 10.0
     wild = np.concatenate([huge, a[:1]], axis=1)
     np.testing.assert_array_equal(predict_with(form_of(bounded), wild), bounded.predict(huge, a[:1]))
-    assert form_of(BoundedPredictor(MLPDynamics())) is None  # no kernel form: planners call its predict
+
+
+def _sklearn_next(model, x: np.ndarray) -> np.ndarray:
+    """The next states scikit-learn's own fitted regressors predict for rows x (N, 5)."""
+    z = (x - model.input_mean_) / model.input_scale_
+    if isinstance(model, GaussianProcessDynamics):
+        y = np.stack([reg.predict(z) for reg in model.sklearn_], axis=1)
+    else:
+        y = model.sklearn_.predict(z)
+    return x[:, :3] + model.output_mean_ + model.output_scale_ * y
+
+
+@pytest.mark.parametrize("kind", ["gp", "mlp"])
+def test_the_gp_and_the_mlp_plan_in_compiled_code_as_scikit_learn_predicts(kind, monkeypatch):
+    from dough_cli.planning import CEMPlanner, PowellPlanner
+    from dough_cli.types import DoughState
+
+    s, a, s1 = _data()
+    model = (GaussianProcessDynamics(seed=0) if kind == "gp" else MLPDynamics(seed=1)).fit(s, a, s1)
+    bounded = BoundedPredictor(model)  # as the MPC loop plans with a zoo model
+    assert form_of(bounded).bound == 10.0
+    x = np.concatenate([s, a], axis=1)
+    np.testing.assert_allclose(model.predict(s, a), _sklearn_next(model, x), rtol=0, atol=1e-12)
+
+    def in_python(*args):
+        raise AssertionError("a plan called the model's predict: Python per evaluation")
+
+    monkeypatch.setattr(model, "predict", in_python)
+    monkeypatch.setattr(bounded, "predict", in_python)
+    state = DoughState(l=0.08, w=0.035, h=0.03, x_h=0.0, y_h=0.0)
+    goal = DoughState(l=0.18, w=0.02, h=0.02, x_h=0.0, y_h=0.0)
+    planners = (PowellPlanner(0.08, 0.005, horizon=4),
+                CEMPlanner(0.08, 0.005, horizon=4, n_samples=20, n_elites=4))  # fmt: skip
+    for planner in planners:
+        plan = planner.solve(state, goal, bounded, np.random.default_rng(0))
+        # the states the plan predicts are scikit-learn's, rolled on one action after the other
+        here = np.array(state.lwh)
+        for action, predicted in zip(plan.actions, plan.predicted, strict=True):
+            here = _sklearn_next(model, np.array([[*here, action.ell, action.delta]]))[0]
+            np.testing.assert_allclose(predicted, here, rtol=0, atol=1e-11)
 
 
 def test_models_section_only_with_its_results(tmp_path):

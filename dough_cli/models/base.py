@@ -14,9 +14,11 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..compiled import f64
 from ..errors import DataError
 from ..units import short_repr
 from .io import INPUT_NAMES, OUTPUT_NAMES, JsonModel, failer, header, read_array
+from .kernel import predict_with
 
 # No roll changes a length of the dough by more than the workspace's side (the paper's 1 ft,
 # configs/workspace.yaml): a model that predicts more near its own training data is a damaged file or
@@ -162,13 +164,21 @@ class StandardisedModel(ZooModel):
     def __init__(self, seed: int = 0):
         self.seed = int(seed)
 
-    def _inputs(self, states, actions) -> np.ndarray:
-        return (model_inputs(states, actions) - self.input_mean_) / self.input_scale_
+    def kernel_form(self) -> tuple:
+        """The kind's kernel form (models/kernel.py): what it predicts with, here and in the planners."""
+        raise NotImplementedError
 
     def predict(self, states, actions) -> np.ndarray:
-        """Shape (N, 3): predicted next (l, w, h) in metres."""
-        s = np.asarray(states, dtype=float)
-        return s + self.predict_delta(s, actions)
+        """Shape (N, 3): predicted next (l, w, h) in metres, by the kernel form's evaluation."""
+        self._require_fitted()
+        return predict_with(self.kernel_form(), model_inputs(states, actions))
+
+    def _scales(self) -> dict[str, Any]:
+        """The standardisation, as a kernel form holds it (unclipped)."""
+        return {
+            "bound": 0.0, "input_mean": f64(self.input_mean_), "input_scale": f64(self.input_scale_),
+            "output_mean": f64(self.output_mean_), "output_scale": f64(self.output_scale_),
+        }  # fmt: skip
 
     def _fit_common(self, states, actions, next_states, sample_weight) -> tuple[np.ndarray, np.ndarray]:
         if sample_weight is not None:

@@ -1,8 +1,8 @@
 """`gp`: one Gaussian process per output of the standardised change of state (scikit-learn), kernel
 ConstantKernel * RBF with one length scale per standardised input + WhiteKernel; saved as the fitted
 hyper-parameters, the standardised training inputs and the dual weights `alpha_` (JSON, kind "gp"),
-and predicted by our own evaluation of that kernel, tested against scikit-learn's predict
-(tests/test_models.py)."""
+and predicted by our own evaluation of that kernel (models/kernel.py, compiled, the planners' too),
+tested against scikit-learn's predict (tests/test_models.py)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import f64
 from ..errors import DataError
 from .base import StandardisedModel
 from .io import OUTPUT_NAMES, read_array
+from .kernel import GPForm
 
 MAX_GP_ROWS = 5000  # a GP's fit is cubic in its rows: past this it takes minutes and gigabytes
 GP_HYPER_ROWS = 200  # rows the GP's hyper-parameters are fitted on (all rows give its weights)
@@ -63,17 +65,13 @@ class GaussianProcessDynamics(StandardisedModel):
         self.alpha_ = np.array([np.asarray(gp.alpha_, dtype=float).reshape(-1) for gp in self.sklearn_])
         return self
 
-    def predict_delta(self, states, actions) -> np.ndarray:
+    def kernel_form(self) -> GPForm:
         self._require_fitted()
-        z = self._inputs(states, actions)
-        out = np.empty((z.shape[0], len(OUTPUT_NAMES)))
-        for j in range(len(OUTPUT_NAMES)):
-            a = z / self.length_scale_[j]
-            b = self.x_train_ / self.length_scale_[j]
-            d2 = (a * a).sum(1)[:, None] - 2.0 * (a @ b.T) + (b * b).sum(1)[None, :]
-            k = self.constant_[j] * np.exp(-0.5 * np.maximum(d2, 0.0))
-            out[:, j] = k @ self.alpha_[j]
-        return out * self.output_scale_ + self.output_mean_
+        inverse = f64(1.0 / self.length_scale_)
+        return GPForm(
+            **self._scales(), scaled_train=f64(self.x_train_.T[None] * inverse[:, :, None]),
+            inverse_length_scale=inverse, constant=f64(self.constant_), alpha=f64(self.alpha_),
+        )  # fmt: skip
 
     def _numbers(self) -> dict[str, Any]:
         return {

@@ -1,4 +1,4 @@
-"""The one evaluation of the polynomial models, in numba-compatible Python: `next_states`.
+"""The one evaluation of every model kind, in numba-compatible Python: `evaluate_rows`.
 
 `PolynomialDynamics.predict` runs it compiled on a batch of rows; the planners' rollout
 (planning/rollout.py) compiles it into their loops, on one row or on K candidate sequences. A
@@ -22,15 +22,31 @@ from feature 0 upwards, then adds the intercept, then the state. `combine_into` 
 the predictions of models evaluated one by one, with the same operations: it is what the blend, the
 ensemble and the clip predict with, so a mixture gives the same floats as its kernel form, and a
 mixture of models without one (two GPs) is still a mixture.
+
+The scikit-learn kinds have forms of their own, named tuples (`GPForm`, `MLPForm`) of their fitted
+numbers on standardised inputs z = (x - input_mean) / input_scale, each predicting the next state
+x[:3] + output_mean + output_scale * f(z), clipped as above where bound > 0:
+
+    GP    f_j(z) = sum_n constant[j] * exp(-d2_jn / 2) * alpha[j, n], summed from row 0 up, where
+                   d2_jn = sum_i (z_i v_ji - x_train[n, i] v_ji)^2 from input 0 up, v_ji =
+                   1 / length_scale[j, i]; the form holds v and x_train[n, i] v_ji, (3, 5, N)
+    MLP   h = z, then h_k = tanh(sum_m h_m W[m, k] + b[k]) through each hidden layer (the sum from
+          m = 0 up, then the bias) and the same without tanh for the last; the form holds each W
+          transposed, (out, in), so that unit k's weights are contiguous
+
+`evaluate_rows` picks the evaluation by the form's type, in compiled code and in Python alike.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
+import math
+from collections import namedtuple
 
 import numpy as np
-from numba.extending import register_jitable
+from numba import types
+from numba.extending import overload, register_jitable
 
 from ..compiled import f64, jit, keeps_interrupts
 
@@ -99,9 +115,91 @@ def next_states(form, x, out):
         _finish(out, r, divisor, bound)
 
 
+GPForm = namedtuple(
+    "GPForm",
+    "bound input_mean input_scale output_mean output_scale scaled_train inverse_length_scale constant alpha",
+)
+MLPForm = namedtuple("MLPForm", "bound input_mean input_scale output_mean output_scale weights biases width")
+
+
+@register_jitable
+def _standardised(x, r, mean, scale, z):
+    for i in range(N_INPUTS):
+        z[i] = (x[r, i] - mean[i]) / scale[i]
+
+
+@register_jitable
+def gp_next_states(form, x, out):
+    """out (N, 3): the GP form's next (l, w, h) of each row of x (N, 5), in metres."""
+    z = np.empty(N_INPUTS)
+    scaled, inverse, constant, alpha = form.scaled_train, form.inverse_length_scale, form.constant, form.alpha
+    d2 = np.empty(scaled.shape[2])
+    for r in range(x.shape[0]):
+        _standardised(x, r, form.input_mean, form.input_scale, z)
+        for j in range(3):
+            # the distances first, over the training rows (contiguous: LLVM vectorises this loop)
+            d2[:] = 0.0
+            for i in range(N_INPUTS):
+                zi = z[i] * inverse[j, i]
+                row = scaled[j, i]
+                for n in range(d2.shape[0]):
+                    t = zi - row[n]
+                    d2[n] = d2[n] + t * t
+            acc = 0.0
+            for n in range(d2.shape[0]):
+                acc = acc + constant[j] * math.exp(-0.5 * d2[n]) * alpha[j, n]
+            out[r, j] = x[r, j] + (form.output_mean[j] + form.output_scale[j] * acc)
+        _finish(out, r, 1.0, form.bound)
+
+
+@register_jitable
+def mlp_next_states(form, x, out):
+    """out (N, 3): the MLP form's next (l, w, h) of each row of x (N, 5), in metres."""
+    h, g = np.empty(form.width), np.empty(form.width)
+    last = len(form.weights) - 1
+    for r in range(x.shape[0]):
+        _standardised(x, r, form.input_mean, form.input_scale, h)
+        for layer in range(last + 1):
+            w, b = form.weights[layer], form.biases[layer]  # w (out, in): row k is unit k's weights
+            for k in range(w.shape[0]):
+                wk = w[k]
+                acc = h[0] * wk[0]
+                for m in range(1, w.shape[1]):
+                    acc = acc + h[m] * wk[m]
+                acc = acc + b[k]
+                g[k] = math.tanh(acc) if layer < last else acc
+            h, g = g, h
+        for j in range(3):
+            out[r, j] = x[r, j] + (form.output_mean[j] + form.output_scale[j] * h[j])
+        _finish(out, r, 1.0, form.bound)
+
+
+def evaluate_rows(form, x, out):
+    """out (N, 3): the next (l, w, h) of each row (l, w, h, ell, delta) of x (N, 5) under any kernel
+    form, in metres. Here, with the JIT off; in compiled code, the overload below."""
+    if isinstance(form, GPForm):
+        gp_next_states(form, x, out)
+    elif isinstance(form, MLPForm):
+        mlp_next_states(form, x, out)
+    else:
+        next_states(form, x, out)
+
+
+@overload(evaluate_rows)
+def _evaluate_rows_compiled(form, x, out):
+    kind = getattr(form, "instance_class", None) if isinstance(form, types.BaseNamedTuple) else None
+    if kind is GPForm:
+        return lambda form, x, out: gp_next_states(form, x, out)
+    if kind is MLPForm:
+        return lambda form, x, out: mlp_next_states(form, x, out)
+    if isinstance(form, types.BaseTuple):
+        return lambda form, x, out: next_states(form, x, out)
+    return None
+
+
 @jit
 def _next_states(form, x, out):
-    next_states(form, x, out)
+    evaluate_rows(form, x, out)
 
 
 @jit
@@ -140,7 +238,10 @@ def polynomial_form(mean, scale, degree: int, coef, intercept) -> tuple:
 
 
 def _single(form) -> bool:
-    return form is not None and form[0].shape == (1,) and form[0][0] == 1.0 and form[1:3] == (1.0, 0.0)
+    """Whether `form` is one polynomial, unweighted and unclipped."""
+    return (
+        type(form) is tuple and form[0].shape == (1,) and form[0][0] == 1.0 and form[1:3] == (1.0, 0.0)
+    )
 
 
 def mixture_form(forms: list, weights, divisor: float = 1.0) -> tuple | None:
@@ -154,6 +255,8 @@ def mixture_form(forms: list, weights, divisor: float = 1.0) -> tuple | None:
 
 def bounded_form(form: tuple | None, bound: float) -> tuple | None:
     """`form` with its next states clipped to [0, bound]; None where it has no form or a bound."""
+    if isinstance(form, (GPForm, MLPForm)):
+        return form._replace(bound=float(bound)) if form.bound == 0.0 else None
     if form is None or form[2] != 0.0:
         return None
     return (form[0], form[1], float(bound), *form[3:])

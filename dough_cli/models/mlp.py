@@ -1,6 +1,7 @@
 """`mlp`: scikit-learn's `MLPRegressor` (tanh, L-BFGS) on standardised inputs and outputs; saved as
-its weights and biases (JSON, kind "mlp"), and predicted by our own forward pass of them, tested
-against scikit-learn's predict (tests/test_models.py)."""
+its weights and biases (JSON, kind "mlp"), and predicted by our own forward pass of them
+(models/kernel.py, compiled, the planners' too), tested against scikit-learn's predict
+(tests/test_models.py)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import f64
 from .base import StandardisedModel
 from .io import read_array
+from .kernel import MLPForm
 
 
 class MLPDynamics(StandardisedModel):
@@ -42,18 +45,13 @@ class MLPDynamics(StandardisedModel):
         self.sklearn_ = net  # for tests; never saved
         return self
 
-    def _forward(self, z: np.ndarray) -> np.ndarray:
-        h = z
-        last = len(self.coefs_) - 1
-        for i, (w, b) in enumerate(zip(self.coefs_, self.intercepts_, strict=True)):
-            h = h @ w + b
-            if i < last:
-                h = np.tanh(h)
-        return h
-
-    def predict_delta(self, states, actions) -> np.ndarray:
+    def kernel_form(self) -> MLPForm:
         self._require_fitted()
-        return self._forward(self._inputs(states, actions)) * self.output_scale_ + self.output_mean_
+        return MLPForm(
+            **self._scales(), weights=tuple(f64(w.T) for w in self.coefs_),
+            biases=tuple(f64(b) for b in self.intercepts_),
+            width=max(5, *(w.shape[1] for w in self.coefs_)),
+        )  # fmt: skip
 
     def _numbers(self) -> dict[str, Any]:
         return {

@@ -27,8 +27,8 @@ PLANNERS: dict[str, type[BasePlanner]] = {
 def warm_up() -> None:
     """Load (or compile) the planners' kernels now, so that the first plan is not the slow one: a
     Powell and a CEM plan on a model with a kernel form, and a Powell plan on a clipped one known
-    only by its predict (as a GP or an MLP is: the interpreted rollout calls the compiled box and
-    projection on array views, the clip calls the kernel's mixture)."""
+    only by its predict (as a blend of two GPs is: the interpreted rollout calls the compiled box
+    and projection on array views, the clip calls the kernel's mixture)."""
     from types import SimpleNamespace
 
     import numpy as np

@@ -10,10 +10,10 @@ The paper writes r(s_{t+n}, a_{t+n}); scoring the state an action leads to is th
 which the first action matters at all (r(s_t) is the same for every plan).
 
 Both are written once, in numba-compatible Python (`roll_into`, `sequence_cost`): a model with a
-kernel form (models/kernel.py: the polynomials, their blends and ensembles, clipped or not) rolls
-in compiled code, inside CEM's batches and inside Powell's optimiser; any other Predictor (the GP,
-the MLP, a test's toy model) runs the same source in the interpreter, its `predict` called once per
-step on all K sequences.
+kernel form (models/kernel.py: the polynomials, their blends and ensembles, the GP and the MLP,
+clipped or not) rolls in compiled code, inside CEM's batches and inside Powell's optimiser; any
+other Predictor (a blend of two GPs, a test's toy model) runs the same source in the interpreter,
+its `predict` called once per step on all K sequences.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from numba.extending import overload, register_jitable
 
 from ..compiled import f64, jit, keeps_interrupts
 from ..models import kernel
-from ..models.kernel import form_of, next_states
+from ..models.kernel import evaluate_rows, form_of
 from . import bounded_powell
 
 # Predicted sizes are clipped to at least this (m): a model extrapolating past its data can predict a
@@ -87,15 +87,19 @@ def _project_into(predicted, out):
 
 
 def predict_rows(model, x, out):
-    """out (K, 3) = the model's next states for the input rows x (K, 5). Here, for any Predictor;
-    in compiled code, for a kernel form (the overload below)."""
-    out[:] = model.predict(x[:, :3], x[:, 3:])
+    """out (K, 3) = the model's next states for the input rows x (K, 5): a kernel form's evaluation,
+    or any other Predictor's `predict`. Here, with the JIT off; in compiled code, for a kernel form
+    (the overload below)."""
+    if isinstance(model, tuple):
+        evaluate_rows(model, x, out)
+    else:
+        out[:] = model.predict(x[:, :3], x[:, 3:])
 
 
 @overload(predict_rows)
 def _predict_rows_compiled(model, x, out):
     if isinstance(model, types.BaseTuple):
-        return lambda model, x, out: next_states(model, x, out)
+        return lambda model, x, out: evaluate_rows(model, x, out)
     return None
 
 
