@@ -83,6 +83,7 @@ bench: install
 	for m in gp mlp; do $(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE) --model data/models/A-$$m.json \
 		--states 5 --rounds 1 --repeats 1 || exit 1; done
 	$(BIN)/python scripts/bench_startup.py --against $(BENCH_TREE)
+	$(BIN)/python scripts/bench_trials.py --against $(BENCH_TREE)
 
 # The simulator's physics with numba's JIT off (the same source run as Python; tests/test_sim_nojit.py),
 # also part of `make test`.
