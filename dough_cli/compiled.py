@@ -1,8 +1,8 @@
 """The one way dough compiles its hot loops: numba's njit, cached on disk where numba can, and what
 calling compiled code from Python needs (one array type, Ctrl-C kept).
 
-The simulator's physics (backends/sim/), the polynomial models (models/kernel.py) and the planners'
-rollout and Powell (planning/rollout.py, planning/bounded_powell.py) are compiled with it. No
+The simulator's physics (backends/sim/), every model kind's prediction (models/kernel.py) and the
+planners' rollout and Powell (planning/rollout.py, planning/bounded_powell.py) are compiled with it. No
 fastmath: LLVM keeps every IEEE operation as written, so the floats are those of the source's
 operations in the source's order. NUMBA_DISABLE_JIT=1 runs the same source as Python.
 """
@@ -76,7 +76,7 @@ def _forgiving(dispatcher):
     def load_or_empty():
         try:
             return load()
-        except (AttributeError, ImportError, EOFError, ValueError, pickle.UnpicklingError):
+        except (AttributeError, ImportError, EOFError, TypeError, ValueError, pickle.UnpicklingError):
             return {}
 
     index._load_index = load_or_empty

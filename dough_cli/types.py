@@ -159,3 +159,22 @@ class EpisodeResult:
     plan_times_s: tuple[float, ...] = field(default_factory=tuple)
     reason: str = ""
     detail: str = ""  # for left_workspace and unsafe: where, and what the safety check said
+
+
+@dataclass(frozen=True)
+class RigReading:
+    """What the rig (or its dry run) reports of one roll, for the session's rig.csv and the viewer:
+    its moves in order, `labels` (K,) and `commanded` (K, 3), the TCP positions sent (m, base frame
+    = world frame); `actual` (K, 3), the TCP position the arm reported once each move ended (NaN in
+    a dry run, which moves nothing, and for the moves a fault cut off). The gripper: `requested`
+    (0-255) for the band length, and on the rig where it stopped (`position`, 0-255) and its object
+    flag (`object`, OBJ 0-3); None in a dry run. The Axia80 sits under the indenter, not under the
+    dough: a roll has no force reading (the indenter presses of `dough calibrate-stiffness
+    --force-model` read it)."""
+
+    labels: tuple[str, ...]
+    commanded: np.ndarray
+    actual: np.ndarray
+    requested: int
+    position: int | None = None
+    object: int | None = None

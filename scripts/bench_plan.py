@@ -50,17 +50,16 @@ def worker(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from dough_cli.geometry import goal_state
-    from dough_cli.models import BoundedPredictor, load_model
+    from dough_cli.models import BoundedPredictor, load_model_with_record
     from dough_cli.planning import CEMPlanner, PowellPlanner
     from dough_cli.training import load_training_set
     from dough_cli.types import DoughState
     from dough_cli.units import parse_length
 
-    dough, _, kind = args.model.stem.partition("-")
-    model = load_model(args.model)
-    if kind:  # a zoo model: clipped in the MPC loop (the paper's A.json and C.json are not)
+    model, record = load_model_with_record(args.model)
+    if record:  # a zoo model: clipped in the MPC loop, as models.initial clips it (A.json is not)
         model = BoundedPredictor(model)
-    data = load_training_set(args.data, dough)
+    data = load_training_set(args.data, str(record.get("dough") or args.model.stem))
     rng = np.random.default_rng(args.seed)
     rows = rng.choice(len(data), size=min(args.states, len(data)), replace=False)
     problem = json.loads(args.problem)  # this checkout's dough volume and bounds: one problem, both sides

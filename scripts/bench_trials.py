@@ -5,13 +5,13 @@
 
 Each tree runs the trials of the experiments that `make figures` runs, `--trials` per condition and
 goal (the first ones of the files' own seeds), in a process of its own with PYTHONPATH at that tree,
-its own configs and data (the models each tree's `make figures` trained), and this checkout's
-pinned numpy and OpenBLAS kernels; one untimed trial first loads the compiled kernels and the
-models. A trial is timed by the process's CPU clock around the tree's own `run_trial` (one BLAS
-thread, as every executor runs it): the simulator, rendering, perception, planning and refits, as
-a trial of `dough compare` spends them. The two trees' doughs were identified apart, so the step
-mix differs too: it is printed beside the CPU-ms per step of each planner. Not a test: timings
-depend on the machine.
+its own configs and data (the models each tree's `make figures` trained), and this checkout's pinned
+numpy and OpenBLAS kernels; one untimed trial of each planner and model first loads the compiled
+kernels and the models. A trial is timed by the process's CPU clock around the tree's own
+`run_trial` (one BLAS thread, as every executor runs it): the simulator, rendering, perception,
+planning and refits, as a trial of `dough compare` spends them. The two trees' doughs were
+identified apart, so the step mix differs too: it is printed beside the CPU-ms per step of each
+planner. Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -45,7 +45,14 @@ def worker(args: argparse.Namespace) -> dict:
             cfg, source=str(path), configs_dir=tree / "configs", data_root=tree / "data"
         )
         specs += plan_trials(cfg, conditions, tree / "data", args.trials)
-    run_trial(specs[0])  # loads (or compiles) the kernels and the models before the clock starts
+    # One untimed trial of each planner and model first: it loads (or compiles) the planner's
+    # kernels and the model before the clock starts, as a long `dough compare` has them loaded.
+    warmed = set()
+    for spec in specs:
+        group = (spec.roll.planner.kind, spec.model)
+        if group not in warmed:
+            warmed.add(group)
+            run_trial(spec)
     steps: dict[str, int] = defaultdict(int)
     cpu: dict[str, float] = defaultdict(float)
     for spec in specs:
@@ -65,7 +72,10 @@ def run_side(tree: Path, args: argparse.Namespace) -> dict:
     env = {**os.environ, **pinned_variables(), "PYTHONPATH": str(tree)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--trials", str(args.trials),
            "--experiments", *args.experiments]  # fmt: skip
-    done = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, timeout=args.timeout)
+    try:
+        done = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, timeout=args.timeout)
+    except subprocess.TimeoutExpired:
+        raise SystemExit(f"error: the trials of {tree} took over --timeout {args.timeout:g} s") from None
     if done.returncode != 0:
         raise SystemExit(f"error: the trials failed on {tree}:\n{done.stderr[-3000:]}")
     out = json.loads(done.stdout.strip().splitlines()[-1])

@@ -53,7 +53,7 @@ def test_each_condition_is_viewed_by_its_trial_0_rolled_again_step_for_step(done
     steps = pd.read_csv(trials_dir / "steps.csv", float_precision="round_trip")
     for condition in ("random", "powell"):
         session = results / "tiny" / "views" / "sim" / "A" / f"{condition}-3in-t0"
-        assert f"view: tiny {condition}: {session / 'view.rrd'}" in first.output
+        assert f"view: tiny {condition} (dough A): {session / 'view.rrd'}" in first.output
         assert f"rolling {condition} (dough A, 3 in, trial 0) again" in first.output
         rolled = read_transitions(session / "transitions.csv")
         trial = steps[(steps["condition"] == condition) & (steps["trial"] == 0)]
@@ -73,5 +73,5 @@ def test_a_view_of_a_backend_other_than_the_simulator_is_refused_before_any_tria
     path, _, data = done
     cfg = load_experiment(path, configs_dir=CONFIGS)
     replay = cfg.model_copy(update={"backend": ReplayBackendConfig(session=tmp_path)})
-    with pytest.raises(ConfigError, match="rolls one trial per condition again, on backend replay"):
+    with pytest.raises(ConfigError, match="backend replay: --view rolls trial 0 of each condition again"):
         view_specs(replay, source=str(path), configs_dir=CONFIGS, data_root=data)

@@ -184,3 +184,31 @@ def test_a_dry_run_records_each_roll_s_moves_and_gripper_and_the_view_draws_them
             steps.setdefault(chunk.entity_path, set()).update(chunk.to_record_batch().to_pydict()["step"])
     assert steps["/rig/gripper/requested"] == {0, 1, 2} and {0, 1, 2} <= steps["/world/roll_path"]
     assert "/rig/gripper/position" not in steps  # a dry run reaches nothing
+
+
+def test_a_roll_a_fault_cut_short_is_handed_on_under_the_step_it_would_have_had():
+    import gymnasium as gym
+
+    from dough_cli.env import TruthRecorder
+
+    class Faulting(gym.Env):
+        """Two rolls: the first recorded, the second cut short by a fault (no transition)."""
+
+        observation_space = gym.spaces.Box(0.0, 1.0, (1,))
+        action_space = gym.spaces.Box(0.0, 1.0, (1,))
+
+        def reset(self, *, seed=None, options=None):
+            self.n = 0
+            return np.zeros(1), {}
+
+        def step(self, action):
+            self.n += 1
+            info = {"transition": object() if self.n == 1 else None, "rig_reading": f"roll {self.n}"}
+            return np.zeros(1), 0.0, self.n == 2, False, info
+
+    handed: list = []
+    env = TruthRecorder(Faulting(), lambda *a: None, lambda step, reading: handed.append((step, reading)))
+    env.reset()
+    env.step(np.zeros(1))
+    env.step(np.zeros(1))
+    assert handed == [(0, "roll 1"), (1, "roll 2")]

@@ -108,7 +108,7 @@ def command(
     drawings = [(path, cfg) for path, cfg in loaded if isinstance(cfg, ActionsExperiment)]
     if not runs:
         given = {"--executor": executor != "serial", "--workers": workers, "--address": address,
-                 "--trials": trials}  # fmt: skip
+                 "--trials": trials, "--view": view != "off"}  # fmt: skip
         used = [flag for flag, value in given.items() if value]
         if used:
             paths = ", ".join(str(path) for path, _ in drawings)
@@ -140,7 +140,7 @@ def _show_views(runs, mode, configs, data, results) -> None:
         )  # fmt: skip
         for v in shown:
             where = v.recording if v.recording is not None else "sent to the Rerun viewer"
-            typer.echo(f"view: {cfg.name} {v.condition}: {where}")
+            typer.echo(f"view: {cfg.name} {v.condition} (dough {v.dough}): {where}")
 
 
 @contextlib.contextmanager

@@ -140,8 +140,9 @@ class SessionRecorder(gym.Wrapper):
 class TruthRecorder(gym.Wrapper):
     """Hands `write(step, perceived, true)` every state the episode records (the fresh ball's and
     the state after each executed roll, step 0, 1, ...) with the simulator's true state beside it,
-    and `rig(step, reading)` what the rig reported of each executed roll (step 0, 1, ... as
-    transitions.csv counts them). The wrapped env must put them in its info
+    and `rig(step, reading)` what the rig reported of each roll it began (step 0, 1, ... as
+    transitions.csv counts them; a roll a fault cut short, which transitions.csv has no row of,
+    under the step it would have had). The wrapped env must put them in its info
     (`DoughRollEnv(true_state=True)`); where the backend reveals neither (a replay) nothing is
     handed on."""
 
@@ -160,10 +161,10 @@ class TruthRecorder(gym.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        reading = info.get("rig_reading")
+        if reading is not None:
+            self.rig(self._step, reading)
         if info["transition"] is not None:  # a state of the episode's record: its truth beside it
-            reading = info.get("rig_reading")
-            if reading is not None:
-                self.rig(self._step, reading)
             self._step += 1
             self._hand_on(info)
         return obs, reward, terminated, truncated, info

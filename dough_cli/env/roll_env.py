@@ -127,9 +127,9 @@ class DoughRollEnv(gym.Env):
     perceiver: makes the perceiver of each episode (`Perceiver`, one per episode so the table plane
     is carried over frame to frame; anything with its `features(frame)` will do).
     true_state: put the simulator's ground truth in `info["sim_true_state"]` (sim only), and after
-    each executed roll on the rig (or its dry run) what the rig reported of it in
-    `info["rig_reading"]` (backends.hardware.RigReading); for the viewer, tests and reports, never
-    for planning.
+    each roll the rig (or its dry run) began, one a fault cut short included, what the rig reported
+    of it in `info["rig_reading"]` (types.RigReading); for the viewer, tests and reports, never for
+    planning.
     action_slack: how far (m) an action may lie outside the perceived state's box; 0 but for a
     replay, whose recorded actions fit the state as perception read it then.
 
@@ -233,8 +233,10 @@ class DoughRollEnv(gym.Env):
                 self._lengths.append(features.state.l)
                 self.end_reason, self._detail = self.rules.ending(features.state, self.steps, self._lengths)
         info = {**self._info(), "transition": transition, "action_m": (metres.ell, metres.delta)}
-        if self.true_state and transition is not None and hasattr(self.backend, "rig_reading"):
-            info["rig_reading"] = self.backend.rig_reading()
+        if self.true_state and hasattr(self.backend, "rig_reading"):
+            reading = self.backend.rig_reading()  # a roll a fault cut short has one too
+            if reading is not None:
+                info["rig_reading"] = reading
         terminated = self.end_reason is not None and self.end_reason not in TRUNCATING
         truncated = self.end_reason in TRUNCATING
         return self.state.as_array(), self.reward(self.state), terminated, truncated, info

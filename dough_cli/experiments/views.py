@@ -33,6 +33,7 @@ class TrialView:
     """The session of one viewed trial and where its recording went (None: sent to a viewer)."""
 
     condition: str
+    dough: str
     session: Path
     recording: Path | None
 
@@ -44,8 +45,8 @@ def view_specs(
     other than the simulator: viewing rolls the trial again, which on a rig means another ball."""
     if cfg.backend.kind != "sim":
         raise ConfigError(
-            f"{source}: --view rolls one trial per condition again, on backend {cfg.backend.kind} that is "
-            "another run of the rig; view its trials with dough roll --view instead"
+            f"{source}: backend {cfg.backend.kind}: --view rolls trial 0 of each condition again, which only "
+            "the simulator repeats exactly; drop --view (a rig's roll is viewed with dough roll --view save)"
         )
     conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
     return [s for s in plan_trials(cfg, conditions, data_root, 1) if s.goal_index == 0]
@@ -60,7 +61,7 @@ def _result(directory: Path) -> dict | None:
     return meta.get("result") if meta.get("status") == "complete" else None
 
 
-def _check_against_trial(spec: TrialSpec, directory: Path, result: dict, trials) -> None:
+def _check_against_trial(spec: TrialSpec, directory: Path, result: dict, trials, trials_csv: Path) -> None:
     """DataError unless the session rolled as the trial's row of trials.csv says it did."""
     steps, final_l = int(result["steps"]), float(result["final_state"][0])
     row = trials[
@@ -68,7 +69,11 @@ def _check_against_trial(spec: TrialSpec, directory: Path, result: dict, trials)
         & (trials["goal_in"] == float(spec.goal_in)) & (trials["trial"] == spec.trial)
     ]  # fmt: skip
     if row.empty:
-        return
+        raise DataError(
+            f"{trials_csv}: no row of {spec.condition} (dough {spec.dough.name}, "
+            f"{spec.goal_in:g} in, trial {spec.trial}) to check its view against; run "
+            "compare again without --view to finish its trials"
+        )
     want_steps, want_l = int(row["steps"].iloc[0]), float(row["final_l"].iloc[0])
     if steps != want_steps or not math.isclose(final_l, want_l, rel_tol=1e-9, abs_tol=1e-12):
         raise DataError(
@@ -99,7 +104,12 @@ def view_trials(
         return []
     results_dir = Path(results_root) / cfg.name
     trials_csv = results_dir / "trials.csv"
-    trials = read_trials(results_dir) if trials_csv.is_file() else None
+    if not trials_csv.is_file():
+        raise DataError(
+            f"{trials_csv}: not found; --view checks each viewed trial against it, so the "
+            "experiment's trials must run first"
+        )
+    trials = read_trials(results_dir)
     views = []
     for spec in view_specs(cfg, source=source, configs_dir=configs_dir, data_root=data_root):
         session = f"{spec.condition}-{spec.goal_in:g}in-t{spec.trial}"
@@ -123,8 +133,8 @@ def view_trials(
             with one_blas_thread():
                 roll(job, trial_model(spec.model, spec.data_root))
             result = _result(directory)
-        if trials is not None:
-            _check_against_trial(spec, directory, result, trials)
+        _check_against_trial(spec, directory, result, trials, trials_csv)
         shown = show_run(directory, mode, note=note)
-        views.append(TrialView(spec.condition, directory, shown.path if shown is not None else None))
+        recording = shown.path if shown is not None else None
+        views.append(TrialView(spec.condition, spec.dough.name, directory, recording))
     return views

@@ -155,7 +155,8 @@ _SCALES = {"input_mean": (5,), "input_scale": (5,), "output_mean": (3,), "output
 
 class StandardisedModel(ZooModel):
     """What the scikit-learn kinds (GP, MLP) share: a seed, standardised inputs and outputs, the
-    fit's bookkeeping, predict from their predict_delta, and the common fields of their JSON."""
+    fit's bookkeeping, predict through the kind's kernel form (predict_delta follows from it), and
+    the common fields of their JSON."""
 
     _learned = "input_mean_"
     EQUATION = ""  # how a reader evaluates the kind's file, written into it

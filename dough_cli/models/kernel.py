@@ -1,8 +1,8 @@
 """The one evaluation of every model kind, in numba-compatible Python: `evaluate_rows`.
 
-`PolynomialDynamics.predict` runs it compiled on a batch of rows; the planners' rollout
+Every model's own `predict` runs it compiled on a batch of rows; the planners' rollout
 (planning/rollout.py) compiles it into their loops, on one row or on K candidate sequences. A
-model's *kernel form* is the tuple of arrays it evaluates:
+polynomial model's *kernel form* is the tuple of arrays it evaluates:
 
     (weights (C,), divisor, bound, mean (C, 5), scale (C, 5), monomials (M, D), coef (C, 3, 5 + M),
      intercept (C, 3))
@@ -239,9 +239,7 @@ def polynomial_form(mean, scale, degree: int, coef, intercept) -> tuple:
 
 def _single(form) -> bool:
     """Whether `form` is one polynomial, unweighted and unclipped."""
-    return (
-        type(form) is tuple and form[0].shape == (1,) and form[0][0] == 1.0 and form[1:3] == (1.0, 0.0)
-    )
+    return type(form) is tuple and form[0].shape == (1,) and form[0][0] == 1.0 and form[1:3] == (1.0, 0.0)
 
 
 def mixture_form(forms: list, weights, divisor: float = 1.0) -> tuple | None:
@@ -263,6 +261,7 @@ def bounded_form(form: tuple | None, bound: float) -> tuple | None:
 
 
 def form_of(model) -> tuple | None:
-    """The model's kernel form, or None where it has none (any Predictor that only has `predict`)."""
+    """The model's kernel form, or None where it has none (any Predictor that only has `predict`).
+    DataError for a zoo model that is not fitted: it has no numbers to form."""
     method = getattr(model, "kernel_form", None)
     return None if method is None else method()

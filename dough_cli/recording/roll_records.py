@@ -13,7 +13,7 @@ meta.json and the frames are the same bytes with or without them:
                  perceived and the simulator's true state beside it
     rig.csv      episode, step, k, label, x, y, z, x_actual, y_actual, z_actual, gripper_requested,
                  gripper_position, gripper_object: move k (1..K) of roll `step` on the rig or its dry
-                 run (backends.hardware.RigReading): its waypoint label, the TCP position sent and
+                 run (types.RigReading): its waypoint label, the TCP position sent and
                  the one the arm reported after the move (m; nan in a dry run), and the gripper's
                  requested and reached position (0-255) and OBJ flag, the same on each row of a
                  roll (reached and OBJ empty in a dry run)
@@ -110,7 +110,7 @@ class RollRecords:
         self._truth.write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
 
     def rig(self, step: int, reading) -> None:
-        """What the rig reported of roll `step` (a backends.hardware.RigReading)."""
+        """What the rig reported of roll `step` (a types.RigReading)."""
         gripper = ",".join(
             "" if v is None else str(v) for v in (reading.requested, reading.position, reading.object)
         )

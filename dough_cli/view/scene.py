@@ -21,7 +21,8 @@ and where a roll recorded them (recording.roll_records):
     state/{l,w,h}/true        the simulator's true state
     world/dough/true_highest_point  the true highest point (x_h, y_h) at height h
     model/refit               the model refitted after the roll that led to this state
-    world/tcp_actual          on the rig: where the arm reported the TCP after each move
+    world/tcp_actual          on the rig: where the arm reported the TCP after each move (on the
+                              last state, a roll a fault cut short, as far as it got)
     rig/gripper/{requested,position}  on the rig: the gripper position asked for the band length
                               and (not in a dry run) the one it reached (0-255)
 
@@ -97,19 +98,22 @@ def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
     if view.goal is not None:
         for name, value in zip(STATE_NAMES, view.goal, strict=True):
             rec.log(f"state/{name}/goal", rr.Scalars(value))
-    if step.action is None or step.state is None:
-        rec.log("world/roll_path", rr.Clear(recursive=False))
+    if step.rig is not None:  # on the last state too: a roll a fault cut short has no next state
+        _log_rig(rr, rec, step.rig)
+    else:
         rec.log("world/tcp_actual", rr.Clear(recursive=False))
+    if step.action is None or step.state is None:
+        if step.rig is None:
+            rec.log("world/roll_path", rr.Clear(recursive=False))
         return
     rec.log("action/ell", rr.Scalars(step.action.ell))
     rec.log("action/delta", rr.Scalars(step.action.delta))
     rec.log("action/alpha", rr.Scalars(float(step.alpha)))
-    if step.rig is not None:
-        _log_rig(rr, rec, step.rig)
-    elif view.bounds is not None and view.workspace is not None:
+    if step.rig is None and view.bounds is not None and view.workspace is not None:
         try:
             motion = roll_motion(step.state, step.action, step.alpha, view.bounds, view.workspace)
         except ActionError:  # a roll outside its state's box was never executed as recorded
+            rec.log("world/roll_path", rr.Clear(recursive=False))
             return
         rec.log("world/roll_path", rr.LineStrips3D([motion.waypoints()], colors=[_PATH_COLOUR], radii=0.0008))
 
@@ -117,10 +121,12 @@ def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
 def _log_rig(rr: Any, rec: Any, reading) -> None:
     """The roll as the rig ran it: the TCP positions sent and reached, the gripper's position."""
     rec.log("world/roll_path", rr.LineStrips3D([reading.commanded], colors=[_PATH_COLOUR], radii=0.0008))
-    if np.isfinite(reading.actual).all():
-        rec.log("world/tcp_actual", rr.Points3D(reading.actual, colors=[_TRUE_COLOUR], radii=0.0015,
-                                                labels=list(reading.labels)))  # fmt: skip
-    else:  # a dry run moves nothing
+    reached = np.isfinite(reading.actual).all(axis=1)  # a dry run reaches nothing, a fault only so far
+    if reached.any():
+        labels = [label for label, done in zip(reading.labels, reached, strict=True) if done]
+        rec.log("world/tcp_actual", rr.Points3D(reading.actual[reached], colors=[_TRUE_COLOUR], radii=0.0015,
+                                                labels=labels))  # fmt: skip
+    else:
         rec.log("world/tcp_actual", rr.Clear(recursive=False))
     rec.log("rig/gripper/requested", rr.Scalars(float(reading.requested)))
     if reading.position is not None:

@@ -14,13 +14,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..backends.hardware.readings import RigReading
 from ..config import ActionBounds, WorkspaceConfig
 from ..config.base import read_yaml, validate
 from ..errors import DataError
 from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session
 from ..recording.roll_records import PLANS_FILE, REFITS_FILE, RIG_FILE, TRUTH_FILE, read_roll_records
-from ..types import STATE_FIELDS, DoughState, RollAction
+from ..types import STATE_FIELDS, DoughState, RigReading, RollAction
 
 _FRAME_NAME = re.compile(r"e([0-9]{3,})_s([0-9]{3,})\.npz")
 

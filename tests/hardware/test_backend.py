@@ -156,6 +156,21 @@ def test_a_roll_reports_where_the_arm_and_the_gripper_got_to(rig):
     np.testing.assert_allclose(reading.actual, reading.commanded, atol=1e-12)
 
 
+def test_a_roll_a_protective_stop_cuts_short_reports_how_far_it_got(rig):
+    r = rig()
+    with r.backend() as backend:
+        frame = backend.execute(first_roll(backend, backend.reset(0)))
+        labels = backend.rig_reading().labels
+        r.robot.protective_on_move = len(r.robot.targets) + labels.index("out") + 1  # the next roll's out
+        with pytest.raises(HardwareError, match="protective stop during the out move"):
+            backend.execute(first_roll(backend, frame))
+        reading = backend.rig_reading()
+    k = reading.labels.index("out")
+    assert np.isfinite(reading.actual[:k]).all() and np.isnan(reading.actual[k:]).all()
+    np.testing.assert_allclose(reading.actual[:k], reading.commanded[:k], atol=1e-12)
+    assert reading.position == reading.requested  # the gripper had moved before the arm did
+
+
 def test_the_indenter_press_biases_reads_and_lifts(rig):
     r = rig()
     r.rdt.force_of = lambda: r.rdt_force() + np.array([0.0, 0.0, -0.5])  # a load at rest: the bias takes it

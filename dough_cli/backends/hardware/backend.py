@@ -29,12 +29,11 @@ from ...errors import ConfigError, HardwareError, OutOfOrderError, PerceptionErr
 from ...perception.features import extract_features
 from ...perception.params import DEFAULT_PARAMS
 from ...perception.table import fit_frame_plane
-from ...types import DepthFrame, RollMotion
+from ...types import DepthFrame, RigReading, RollMotion
 from ..base import Lifecycle, check_action
 from . import plan as rig_plan
 from .dry_run import DryRunLog
 from .plan import RigPlan
-from .readings import RigReading
 
 MAX_TABLE_TILT = np.radians(2.0)  # the camera's table must be this level in the base frame
 
@@ -133,6 +132,7 @@ class HardwareBackend(Lifecycle):
         self._frame: DepthFrame | None = None
         self._reading: RigReading | None = None  # of the last roll
         self._gripper_status = None  # the gripper's, once its last move ended (the rig only)
+        self._sent = False  # whether the last plan got past its checks to the devices
         # the dry run's TCP: it starts parked, and every plan leaves it at its last waypoint
         self._dry_pose = np.array([*cfg.arm.park, *rig_plan.tool_rotvec(0.0, cfg.arm.tool_orientation)])
 
@@ -159,6 +159,7 @@ class HardwareBackend(Lifecycle):
 
     def execute(self, motion: RollMotion) -> DepthFrame:
         self._started(self._frame)
+        self._reading, self._sent = None, False
         check_action(motion.action, motion.state, self.bounds)
         direction = self._direction(motion)
         plan = rig_plan.roll_plan(motion, direction, self.cfg.arm, self.cfg.gripper, self.workspace.table_z)
@@ -168,24 +169,33 @@ class HardwareBackend(Lifecycle):
                     f"roll waypoint {w.label} ({w.position[0]:.3f}, {w.position[1]:.3f}) m leaves the "
                     f"workspace {self.workspace.describe()}; re-centre the dough"
                 )
-        self._reading = None
         actual: list = []
-        self._send(plan, moved=lambda w: actual.append(self._devices.arm.tcp_pose()[:3]))
-        self._frame = self._sim.execute(motion) if self._sim is not None else self._capture_after("roll")
-        gripper = self._gripper_status
-        self._reading = RigReading(
-            labels=tuple(w.label for w in plan.waypoints),
-            commanded=np.array([w.position for w in plan.waypoints], dtype=float),
-            actual=np.array(actual, dtype=float) if actual else np.full((len(plan.waypoints), 3), np.nan),
-            requested=plan.gripper_position,
-            position=None if gripper is None else gripper.pos,
-            object=None if gripper is None else gripper.obj,
-        )  # fmt: skip
+        try:
+            self._send(plan, moved=lambda w: actual.append(self._devices.arm.tcp_pose()[:3]))
+            self._frame = self._sim.execute(motion) if self._sim is not None else self._capture_after("roll")
+        finally:  # a roll a fault cut short is read too: where the arm got to matters most then
+            if self._sent:
+                self._reading = self._read(plan, actual)
         return self._frame
 
     def rig_reading(self) -> RigReading | None:
-        """What the rig reported of the last roll (None before one, or after a reset)."""
+        """What the rig reported of the last roll that sent anything, a roll a fault cut short
+        included (None before one, after a reset, or after a roll refused before it moved)."""
         return self._reading
+
+    def _read(self, plan: RigPlan, actual: list) -> RigReading:
+        """The reading of `plan` as far as it ran: the TCP reported after each move that ended (NaN
+        for the rest, and throughout a dry run) and the gripper's status after its move."""
+        reached = np.full((len(plan.waypoints), 3), np.nan)
+        if actual:
+            reached[: len(actual)] = np.asarray(actual, dtype=float)
+        gripper = self._gripper_status
+        return RigReading(
+            labels=tuple(w.label for w in plan.waypoints),
+            commanded=np.array([w.position for w in plan.waypoints], dtype=float), actual=reached,
+            requested=plan.gripper_position, position=None if gripper is None else gripper.pos,
+            object=None if gripper is None else gripper.obj,
+        )  # fmt: skip
 
     def close(self) -> None:
         if self._closed:
@@ -270,10 +280,11 @@ class HardwareBackend(Lifecycle):
                 self._note(f"dry run: {line}")
             self._note("dry run: (the controller's isPoseWithinSafetyLimits is asked on the rig only)")
             self._dry_log.add(start, plan)
+            self._sent = True
         else:
             arm = self._devices.arm
             arm.check_poses(plan.waypoints)
-            self._gripper_status = None
+            self._gripper_status, self._sent = None, True  # from here on the rig may move
             if plan.gripper_position >= 0:
                 self._gripper_status = self._devices.gripper.move(plan.gripper_position)
             arm.run(plan.waypoints, at=at, guard=guard, moved=moved)
