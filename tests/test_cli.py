@@ -35,6 +35,14 @@ def test_help_lists_the_commands_and_explains_every_option():
     assert shown.exit_code == 0 and "--resume" in shown.stdout and "byte-identical" in shown.stdout
 
 
+@pytest.mark.parametrize("name", ["roll", "collect", "compare", "view"])
+def test_help_shows_the_extra_to_install_with_its_brackets(name):
+    # rich reads "[viz]" in a help text as markup and drops it unless it is escaped
+    shown = runner.invoke(app, [name, "--help"], env={"COLUMNS": "250"})
+    words = " ".join(shown.stdout.replace("\u2502", " ").split())  # the words, over wrapped lines
+    assert shown.exit_code == 0 and "pip install -e '.[viz]'" in words
+
+
 def test_help_loads_no_numerical_library():
     """`dough --help` and every command's --help import only what parsing needs: each command loads
     its library when it runs (pydantic is not in the list: typer itself loads it for some options)."""

@@ -62,7 +62,7 @@ CompareViewOption = option(ViewKind, "--view", help="Once the trials are done, r
     "condition at its first goal again as a session of its own, with every frame, in "
     "RESULTS/<experiment>/views/, and show it in the Rerun viewer: live (a viewer, or saved where there "
     "is no display), save (each session's view.rrd), off. The simulator only. Needs the viz extra: "
-    "pip install -e '.[viz]'.")  # fmt: skip
+    "pip install -e '.\\[viz]'.")  # fmt: skip
 
 
 def _print_summary(summary) -> None:

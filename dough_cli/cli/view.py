@@ -17,7 +17,7 @@ HELP = (
     "goal, and the action ell, delta, alpha.\n\n"
     "Without --save it spawns a viewer (or sends to one already running); on a machine without a "
     "display it says so and stops: write the recording with --save FILE and open it with `rerun FILE` "
-    "where there is one. Needs the viz extra: pip install -e '.[viz]'."
+    "where there is one. Needs the viz extra: pip install -e '.\\[viz]'."
 )
 
 SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
