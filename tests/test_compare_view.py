@@ -8,7 +8,7 @@ import shutil
 import pandas as pd
 import pytest
 import typer
-from conftest import CONFIGS, tiny_collect_config
+from conftest import CONFIGS, one_line_error, tiny_collect_config
 from test_experiments import TINY, run, write_yaml
 from typer.testing import CliRunner
 
@@ -67,6 +67,12 @@ def test_each_condition_is_viewed_by_its_trial_0_rolled_again_step_for_step(done
     again = CliRunner().invoke(_app(), args)
     assert again.exit_code == 0, again.output
     assert "again to view it" not in again.output and again.output.count("view: tiny") == 2
+    # A damaged view session is one error line naming its meta.json, not a session rolled over it.
+    meta = results / "tiny" / "views" / "sim" / "A" / "powell-3in-t0" / "meta.json"
+    meta.write_text("{not json")
+    damaged = CliRunner().invoke(_app(), args)
+    assert f"{meta}: not valid JSON" in one_line_error(damaged, 3)
+    assert meta.read_text() == "{not json"
 
 
 def test_a_view_of_a_backend_other_than_the_simulator_is_refused_before_any_trial(done, tmp_path):

@@ -82,6 +82,7 @@ def test_a_saved_recording_holds_every_step_of_the_session(session, tmp_path):
     from rerun.chunk import RrdReader
 
     assert [b.application_id for b in RrdReader(out).blueprints()] == ["dough"]
+    assert not [e for e in back if e.startswith(("/world/tcp_actual", "/rig"))]  # a simulated session
     assert [back["/action/alpha"][k]["Scalars:scalars"][0] for k in range(5)] == list(rows["alpha"][:5])
     # The depth image is the frame's own pixels, and the highest point lies at the recorded (x_h, y_h).
     frame = load_frame(session / "frames" / "e001_s002.npz")

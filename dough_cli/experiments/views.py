@@ -12,7 +12,6 @@ shown again, not rolled again.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ from pathlib import Path
 from ..config.collect import FramePolicy
 from ..config.experiments import CompareExperiment
 from ..errors import ConfigError, DataError
+from ..recording import META_FILE, read_meta
 from ..units import METRES_PER
 from .plan import TrialSpec, plan_trials, resolve_conditions
 from .tables import read_trials
@@ -53,11 +53,11 @@ def view_specs(
 
 
 def _result(directory: Path) -> dict | None:
-    """The `result` of a complete session's meta.json; None for no session or an incomplete one."""
-    try:
-        meta = json.loads((directory / "meta.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    """The `result` of a complete session's meta.json; None for no session or an incomplete one
+    (DataError for a damaged meta.json)."""
+    if not (directory / META_FILE).is_file():
         return None
+    meta = read_meta(directory)
     return meta.get("result") if meta.get("status") == "complete" else None
 
 

@@ -6,7 +6,7 @@
         transitions.csv    one row per roll, columns `COLUMNS`, SI units (m, s)
         episodes.csv       one row per initialisation: its seed, rolls, and why it ended
         frames/e<EEE>_s<SSS>.npz   depth frame SSS of initialisation EEE (frame k: the state of step k)
-        plans.csv, refits.csv, truth.csv   a roll's records for the viewer (`roll_records`)
+        plans.csv, refits.csv, truth.csv, rig.csv   a roll's records for the viewer (`roll_records`)
 
 Crash safety: every CSV row is flushed and fsynced as it is written, so a process killed at any
 moment leaves every completed row on disk and at most one cut-off last line, which `SessionWriter.

@@ -36,7 +36,7 @@ def session_layout(rrb: Any, view: SessionView) -> Any:
         rrb.TimeSeriesView(name="action", origin="/action", plot_legend=rrb.PlotLegend("RightTop")),
     ]
     shares = [3, 3, 3, 2]
-    if any(s.rig is not None for s in view.steps):
+    if view.has_rig:
         legend = rrb.PlotLegend("RightTop")
         plots.append(rrb.TimeSeriesView(name="gripper", origin="/rig", plot_legend=legend))
         shares.append(2)

@@ -100,7 +100,7 @@ def _log_state(rr: Any, rec: Any, view: SessionView, step: ViewStep) -> None:
             rec.log(f"state/{name}/goal", rr.Scalars(value))
     if step.rig is not None:  # on the last state too: a roll a fault cut short has no next state
         _log_rig(rr, rec, step.rig)
-    else:
+    elif view.has_rig:  # a step without a reading of a session with some: not the last one's points
         rec.log("world/tcp_actual", rr.Clear(recursive=False))
     if step.action is None or step.state is None:
         if step.rig is None:
@@ -181,10 +181,9 @@ def _log_styles(rr: Any, rec: Any, view: SessionView) -> None:
                     static=True)  # fmt: skip
     for name, unit in zip(ACTION_NAMES, ("m", "m", "+1 or -1"), strict=True):
         rec.log(f"action/{name}", rr.SeriesPoints(names=f"{name} ({unit})"), static=True)
-    readings = [s.rig for s in view.steps if s.rig is not None]
-    if readings:
+    if view.has_rig:
         rec.log("rig/gripper/requested", rr.SeriesPoints(names="gripper requested (0-255)"), static=True)
-    if any(r.position is not None for r in readings):  # a dry run reaches no position
+    if any(s.rig is not None and s.rig.position is not None for s in view.steps):  # a dry run reaches none
         rec.log("rig/gripper/position", rr.SeriesPoints(names="gripper position (0-255)"), static=True)
 
 

@@ -6,6 +6,7 @@ and true states (recording.roll_records) has those."""
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,6 +74,11 @@ class SessionView:
     @property
     def frames(self) -> int:
         return sum(s.frame is not None for s in self.steps)
+
+    @functools.cached_property
+    def has_rig(self) -> bool:
+        """Whether any step has what the rig reported of its roll (rig.csv)."""
+        return any(s.rig is not None for s in self.steps)
 
 
 def _goal(meta: dict[str, Any], where: Path) -> tuple[float, float, float] | None:
