@@ -29,6 +29,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT = 1.5  # Powell's plan may take at most this many times the baseline's
+WORKER_TIMEOUT = 1800  # s one side's plans may take (a GP plan of the baseline takes about a second)
 PLANNERS = ("powell", "cem")
 
 
@@ -39,7 +40,7 @@ def baseline_worktree(commit: str) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         subprocess.run(
             ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), commit],
-            check=True, capture_output=True, text=True,
+            check=True, capture_output=True, text=True, timeout=120,
         )  # fmt: skip
     return path
 
@@ -110,7 +111,10 @@ def run_side(code: Path, args: argparse.Namespace) -> dict:
         "--horizon", str(args.horizon), "--seed", str(args.seed), "--repeats", str(args.repeats),
         "--problem", args.problem,
     ]  # fmt: skip
-    done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    try:
+        done = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=WORKER_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        raise SystemExit(f"error: the benchmark on {code} took over {WORKER_TIMEOUT} s") from None
     if done.returncode != 0:
         raise SystemExit(f"error: the benchmark failed on {code}:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])

@@ -26,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("physics", "render", "perception", "total")
 ROLLS_PER_BALL = 12
+WORKER_TIMEOUT = 1800  # s one tree's rolls may take
 
 
 def worker(args) -> int:
@@ -85,7 +86,10 @@ def run_tree(tree: Path, args) -> dict[str, list[float]]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--tree", str(tree),
            "--rolls", str(args.rolls), "--dough", args.dough, "--seed", str(args.seed)]  # fmt: skip
-    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    try:
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=WORKER_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        sys.exit(f"bench_roll: the rolls in {tree} took over {WORKER_TIMEOUT} s")
     if out.returncode != 0:
         sys.exit(f"bench_roll: the rolls in {tree} failed:\n{out.stderr[-3000:]}")
     times = json.loads(out.stdout.strip().splitlines()[-1])

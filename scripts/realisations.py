@@ -40,8 +40,17 @@ EXPERIMENTS = ("fig2_planners", "fig3a_fixed_vs_iterative", "fig3b_stiffness_ini
 DOUGH_CLI = Path(sys.executable).parent / "dough"
 
 
+# s one command of a data set may take: the experiments of one data set take minutes on 2 cores
+COMMAND_TIMEOUT = 6 * 3600
+
+
 def _dough(*args: str) -> None:
-    subprocess.run([str(DOUGH_CLI), *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    try:
+        subprocess.run(
+            [str(DOUGH_CLI), *args], check=True, cwd=ROOT, stdout=subprocess.DEVNULL, timeout=COMMAND_TIMEOUT
+        )
+    except subprocess.TimeoutExpired:
+        raise SystemExit(f"error: dough {' '.join(args)} took over {COMMAND_TIMEOUT} s") from None
 
 
 def realise(seed: int, work: Path, executor: str, address: str | None = None) -> Path:
