@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from dough_cli import compiled
-from dough_cli.backends.sim import band, contact, flow, resistance, section, sums, warm
+from dough_cli.backends.sim import band, contact, flow, physics, press, resistance, section, sums, warm
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
 from dough_cli.config import DoughConfig, SimBackendConfig, load_config
 
@@ -35,7 +35,7 @@ def dough(name: str) -> DoughConfig:
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
     """Every compiled function of the simulator, by module.name."""
     out = {}
-    for module in (band, contact, flow, resistance, section, sums):
+    for module in (band, contact, flow, press, resistance, section, sums):
         for name, value in vars(module).items():
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ == module.__name__:
                 out[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = value
@@ -55,8 +55,7 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
     log.top_profiles(SIM.numerics.heightmap_resolution)
     log.press(log.local_state()[3], 0.2 * log.local_state()[2], 0.05, 0.1, iterations=3)
     assert {name: len(k.signatures) for name, k in kernels().items()} == before
-    called_from_python = ("section.lab", "section.cut", "section.near", "section.flat_widths",
-                          "contact.solve_press", "flow.end_stress", "flow.two_end_share", "sums.areas",
+    called_from_python = ("press.press_log", "section.lab", "section.flat_widths", "sums.areas",
                           "band._band_over")  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 
@@ -100,16 +99,16 @@ def test_a_fresh_process_loads_the_compiled_press_from_the_cache():
     probe = (
         "from dough_cli.cpu import pin_kernels\n"
         "pin_kernels()\n"
-        "from dough_cli.backends.sim import contact, section, warm\n"
+        "from dough_cli.backends.sim import press, section, warm\n"
         "warm.warm_up()\n"
-        "for kernel in (contact.solve_press, section.cut, section.lab, section.near):\n"
+        "for kernel in (press.press_log, section.lab, section.flat_widths):\n"
         "    stats = kernel.stats\n"
         "    print(sum(stats.cache_misses.values()), sum(stats.cache_hits.values()))\n"
     )
     run = [sys.executable, "-c", probe]
     out = subprocess.run(run, capture_output=True, text=True, timeout=120, env={**os.environ}, check=True)
     counts = [tuple(int(x) for x in line.split()) for line in out.stdout.splitlines()]
-    assert counts == [(0, 1)] * 4  # each kernel loaded once from the cache, none compiled
+    assert counts == [(0, 1)] * 3  # each kernel loaded once from the cache, none compiled
 
 
 def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):
@@ -129,10 +128,10 @@ def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):
 
     log = cylinder_log(dough("A"), SIM.band, SIM.numerics, 0.1)
     _, _, height, s_h, _ = log.local_state()
-    monkeypatch.setattr(contact, "solve_press", interrupted)
+    monkeypatch.setattr(physics, "press_log", interrupted)
     with pytest.raises(KeyboardInterrupt):
         log.roll(s_h, 0.5 * height, 0.06, 1, SIM.press_speed, SIM.roll_speed)
-    monkeypatch.setattr(contact, "solve_press", broken)
+    monkeypatch.setattr(physics, "press_log", broken)
     with pytest.raises(SystemError, match="a real fault"):
         log.roll(s_h, 0.5 * height, 0.06, 1, SIM.press_speed, SIM.roll_speed)
 

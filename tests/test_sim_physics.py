@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dough_cli.backends.sim.band import arc_drop, band_over, membrane_radius
+from dough_cli.backends.sim.band import arc_drop, band_over, next_radius
 from dough_cli.backends.sim.flow import axial_share, friction_offset
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, load_config
@@ -247,9 +247,10 @@ def test_band_pulls_harder_when_longer_or_higher_and_not_at_all_when_slack():
 
 
 def test_membrane_radius_is_laplaces_law_and_the_arc_follows_it():
-    assert membrane_radius(6.0, 0.02, 10e3, cap=1.0) == pytest.approx(0.03)
-    assert membrane_radius(6.0, 0.02, 1.0, cap=0.2) == 0.2
-    assert membrane_radius(0.0, 0.02, 10e3, cap=0.2) is None
+    assert next_radius(6.0, 0.02, 10e3, 1.0, 0.5) == pytest.approx(0.03)
+    assert next_radius(6.0, 0.02, 1.0, 0.2, 0.5) == 0.2
+    assert next_radius(0.0, 0.02, 10e3, 0.2, 0.05) == 0.05  # no tension: the radius is kept
+    assert next_radius(6.0, 0.02, 0.0, 0.2, 0.05) == 0.05  # no pressure: likewise
     for t in (0.0, 0.003, 0.01, -0.02):
         assert arc_drop(t, 0.03, SIM.numerics.wall_slope) == pytest.approx(0.03 - math.sqrt(0.03**2 - t**2))
     beyond = arc_drop(0.031, 0.03, SIM.numerics.wall_slope)  # past the radius: down the wall

@@ -15,7 +15,7 @@ import pytest
 
 from dough_cli.backends import make_backend
 from dough_cli.backends.base import roll_motion
-from dough_cli.backends.sim import sums
+from dough_cli.backends.sim import section, sums
 from dough_cli.backends.sim.contact import Contact, solve_contact
 from dough_cli.backends.sim.indenter import indenter_force
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
@@ -179,7 +179,10 @@ def lowered_round_slice(lower: float) -> tuple[np.ndarray, np.ndarray]:
     log.theta = 1e-3  # a boundary point just above the horizontal, as a turning log has them
     t, z = log.lab(slice(0, 1))
     before = log.r[0].copy()
-    log._cut(np.array([0]), z - lower, np.zeros(1), np.ones(1))  # alpha 1: nothing refills the sides
+    guards = (log.numerics.max_cut_share, log.numerics.min_radius)
+    # alpha 1: nothing refills the sides
+    section.cut(log.r, log.ds, log._area, np.array([0]), z - lower, np.zeros(1), np.ones(1), *log._trig(True),
+                log.dphi, guards)  # fmt: skip
     return before, log.r[0]
 
 

@@ -127,9 +127,12 @@ def band_over(
     return BandState(*(float(x) for x in out))
 
 
-def membrane_radius(tension: float, width: float, pressure: float, cap: float) -> float | None:
-    """Laplace's law R = T / (b p) (m), capped: a taut band on weak dough is flat (R -> cap).
-    None where there is no tension or no pressure (keep the previous radius)."""
+@jit
+def next_radius(tension, width, pressure, cap, radius):
+    """The membrane radius (m) for the next sub-step: Laplace's law R = T / (b p) (T the tension N, b
+    the band's `width` m, p the mean contact pressure Pa), capped at `cap` (a taut band on weak dough
+    is flat); this sub-step's `radius` where there is no tension or no pressure."""
     if tension <= 0.0 or pressure <= 0.0:
-        return None
-    return min(tension / (width * pressure), cap)
+        return radius
+    out = min(tension / (width * pressure), cap)
+    return out if out != 0.0 else radius

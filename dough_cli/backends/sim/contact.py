@@ -26,7 +26,7 @@ from ...compiled import f64, from_kernel, jit
 from ...config import BandConfig, MaterialConfig, SimNumerics
 from . import band as band_module
 from . import resistance as resistance_module
-from .band import arc_drop, band_force, membrane_radius, span_runs
+from .band import arc_drop, band_force, next_radius, span_runs
 from .resistance import resistance
 
 N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to the top
@@ -66,6 +66,32 @@ class Contact:
     near_flat: float = field(default=0.0)
     settled: bool = field(default=False)
 
+    @classmethod
+    def of_balance(cls, balance: tuple, next_radius: float, settled: bool) -> Contact:
+        """The contact of `solve_press`'s answer (found), handing on `next_radius` (m)."""
+        _, force, apex, theta, tension, _, length, *arrays = balance
+        indent, chord, squeezed, pressure, cut, allow, plastic = map(from_kernel, arrays)
+        return cls(
+            force=force, apex=apex, band_theta=theta, tension=tension, next_radius=next_radius,
+            plastic=plastic, allow_top=allow, cut_bottom=cut, chord=chord, thickness=squeezed,
+            pressure=pressure, indent=indent, length=length, settled=settled,
+        )  # fmt: skip
+
+
+def solver_args(band: BandConfig, material: MaterialConfig, sigma_f: float, numerics: SimNumerics) -> tuple:
+    """solve_press's (fractions, band, dough, balance, plastic_min) for this band, dough and flow
+    stress scale sigma_f (Pa)."""
+    mu = 0.5 * (material.table_friction + band.friction)
+    return (
+        _FRACTIONS,
+        (band.width, band.edge_radius, band.stiffness_n_per_m, band.rest_length,
+         float(numerics.min_span), float(numerics.wall_slope)),
+        (material.yield_strain, material.contact_factor, float(sigma_f), material.static_fraction,
+         material.rate_ref, material.flow_index, mu, band.width, float(numerics.min_squeeze)),
+        (float(numerics.balance_tol), int(numerics.balance_steps)),
+        float(numerics.plastic_min),
+    )  # fmt: skip
+
 
 def solve_contact(
     t: np.ndarray,
@@ -87,25 +113,15 @@ def solve_contact(
     band cannot touch the dough."""
     z_f, ell, dt = press
     radius, cap, centre = arc
-    mu = 0.5 * (material.table_friction + band.friction)
-    found, force, apex, theta, tension, mean_p, length, *arrays = solve_press(
-        f64(t), f64(z), f64(rel), f64(ds), float(z_f), float(ell), float(dt), float(radius), _FRACTIONS,
-        (band.width, band.edge_radius, band.stiffness_n_per_m, band.rest_length,
-         float(numerics.min_span), float(numerics.wall_slope)),
-        (material.yield_strain, material.contact_factor, float(sigma_f), material.static_fraction,
-         material.rate_ref, material.flow_index, mu, band.width, float(numerics.min_squeeze)),
-        (float(numerics.balance_tol), int(numerics.balance_steps)), float(numerics.plastic_min),
-        float(centre),
+    balance = solve_press(
+        f64(t), f64(z), f64(rel), f64(ds), float(z_f), float(ell), float(dt), float(radius),
+        *solver_args(band, material, sigma_f, numerics), float(centre),
     )  # fmt: skip
+    found, tension, mean_p = balance[0], balance[4], balance[5]
     if not found:
         return None
-    indent, chord, squeezed, pressure, cut, allow, plastic = map(from_kernel, arrays)
-    next_radius = membrane_radius(tension, band.width, mean_p, cap) or radius
-    return Contact(
-        force=force, apex=apex, band_theta=theta, tension=tension, next_radius=next_radius,
-        plastic=plastic, allow_top=allow, cut_bottom=cut, chord=chord, thickness=squeezed,
-        pressure=pressure, indent=indent, length=length, settled=abs(next_radius - radius) <= 0.01 * radius,
-    )  # fmt: skip
+    new_radius = next_radius(tension, band.width, mean_p, cap, radius)
+    return Contact.of_balance(balance, new_radius, abs(new_radius - radius) <= 0.01 * radius)
 
 
 @jit

@@ -19,14 +19,19 @@ import numpy as np
 from ...compiled import f64, from_kernel, keeps_interrupts
 from ...config import BandConfig, DoughConfig, SimNumerics
 from . import section
-from .contact import Contact, solve_contact
-from .flow import end_stress, two_end_share
+from .contact import Contact, solver_args
+from .press import press_log
 from .sums import areas
 
 GRAVITY = 9.81
 TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tipping limit
 SHEAR_TURN = 0.5  # a section that shears turns at half a rolling log's rate (simple shear's vorticity)
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
+
+
+def _unit(x: float) -> float:
+    """x clipped to [0, 1] (nan stays nan), as np.clip does it, without its cost on a scalar."""
+    return min(max(x, 0.0), 1.0)
 
 
 @dataclass(frozen=True)
@@ -79,7 +84,7 @@ class DoughLog:
         self.r = r
         self._area = self.area(r)
         self._s: np.ndarray | None = None
-        self._trig_at: tuple[float, np.ndarray, np.ndarray] | None = None  # (theta, cos psi, sin psi)
+        self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -125,14 +130,16 @@ class DoughLog:
         s = self.s_centers()
         return np.concatenate([[s[0] - self.ds[0] / 2], s + self.ds / 2])
 
-    def _trig(self, theta: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """cos and sin of the lab angles psi = phi + theta, shapes (K,): kept for the last theta (a
-        press asks three times for the same one). Callers must not write to them."""
+    def _trig(self, lateral: bool = False, theta: float | None = None) -> tuple[np.ndarray, ...]:
+        """cos and sin of the lab angles psi = phi + theta, shapes (K,), and with `lateral` the free
+        boundary's weights |cos psi|^p (section.cut): kept for the last theta (a sub-step asks
+        several times for the same one). Callers must not write to them."""
         theta = self.theta if theta is None else theta
         if self._trig_at is None or self._trig_at[0] != theta:
             psi = self.phi + theta
-            self._trig_at = (theta, np.cos(psi), np.sin(psi))
-        return self._trig_at[1], self._trig_at[2]
+            cs = np.cos(psi)
+            self._trig_at = (theta, cs, np.sin(psi), np.abs(cs) ** LATERAL_POWER)
+        return self._trig_at[1:] if lateral else self._trig_at[1:3]
 
     @keeps_interrupts
     def lab(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
@@ -168,10 +175,11 @@ class DoughLog:
     @keeps_interrupts
     def press(self, s_band: float, z_f: float, ell: float, dt: float, iterations: int = 1) -> Contact | None:
         """One quasi-static press of the band centred at s_band with fingertips at height z_f (m) for
-        dt (s): solve the force balance, cut the plastic part of the indentation, redistribute it.
+        dt (s): solve the force balance (`iterations` times, each with the membrane radius the one
+        before handed on), cut the plastic part of the indentation, redistribute it (press.py).
         Returns the contact (with the height and bottom flat under the band after the cut), or None
         where the band does not touch the dough."""
-        band = self.band
+        band, mat, numerics = self.band, self.dough.material, self.numerics
         s = self.s_centers()
         reach = band.width / 2 + 2.5 * band.edge_radius
         i0, i1 = (int(i) for i in np.searchsorted(s, [s_band - reach, s_band + reach]))
@@ -179,28 +187,29 @@ class DoughLog:
             return None
         idx = slice(i0, i1)
         rel = s[idx] - s_band
-        t, z = self.lab(idx)
-        cap = self.numerics.radius_cap * self.dough.ball_radius_m
+        cap = numerics.radius_cap * self.dough.ball_radius_m
         centre = self.arc_centre(idx)
-        contact = None
-        for _ in range(iterations):
-            arc = (min(self.band_radius, cap), cap, centre)
-            contact = solve_contact(
-                t, z, rel, self.ds[idx], (z_f, ell, dt), arc, band, self.dough.material,
-                self.sigma_y * self.flow_scale, self.numerics,
-            )  # fmt: skip
-            if contact is None:
-                return None
-            self.band_radius = contact.next_radius
-        assert contact is not None
-        plastic = contact.plastic
-        if plastic.size:
-            alpha = self._axial_share(idx, contact)
-            contact.axial_share = float(np.mean(alpha))
-            self._cut(i0 + plastic, contact.allow_top[plastic], contact.cut_bottom[plastic], alpha)
-        contact.near_height, contact.near_flat = section.near(
-            self.r, i0, f64(rel), band.width / 2, *self._trig(), float(self.numerics.flat_tol)
-        )
+        sigma_f = self.sigma_y * self.flow_scale
+        # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
+        # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
+        share = (mat.table_friction, self.dough.density_kg_m3 * GRAVITY,
+                 mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
+                 mat.table_friction_factor > 0,
+                 0.5 * (mat.table_friction + band.friction))  # fmt: skip
+        guards = (float(numerics.max_cut_share), float(numerics.min_radius))
+        # The kernel cuts these in place: they must be the arrays themselves.
+        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
+        found, self.band_radius, settled, balance, axial, height, flat = press_log(
+            (self.r, self.ds, self._area, f64(self._strip)), i0, f64(rel), self._trig(True),
+            (float(z_f), float(ell), float(dt)), (float(self.band_radius), cap, centre), int(iterations),
+            solver_args(band, mat, sigma_f, numerics), share, (self.dphi, guards), float(numerics.flat_tol),
+        )  # fmt: skip
+        if not found:
+            return None
+        contact = Contact.of_balance(balance, self.band_radius, settled)
+        if contact.plastic.size:
+            self._changed()
+        contact.axial_share, contact.near_height, contact.near_flat = axial, height, flat
         return contact
 
     def arc_centre(self, idx: slice) -> float:
@@ -212,42 +221,6 @@ class DoughLog:
         t_c = (r * r * r) @ cs * (self.dphi / 3.0) / area
         weight = area * self.ds[idx]
         return float(np.dot(weight, t_c) / weight.sum())
-
-    def _axial_share(self, idx: slice, contact: Contact) -> np.ndarray:
-        """Least-resistance axial share per plastic slice, both ends of the patch averaged.
-
-        Each end of the patch must slide the log beyond it along the table: Coulomb friction on its
-        weight plus the shear of its contact strip where the dough sticks (friction factor m: shear
-        m k, k = sigma_y / sqrt(3) the dough's shear yield stress), over the section it pushes with.
-        """
-        mat, band = self.dough.material, self.band
-        plastic = contact.plastic
-        mu = 0.5 * (mat.table_friction + band.friction)
-        weight = self.dough.density_kg_m3 * GRAVITY
-        stick = mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0)
-        back = end_stress(
-            self._area, self.ds, f64(self._strip), idx.start + plastic, mat.table_friction, weight, stick,
-            mat.table_friction_factor > 0,
-        )  # fmt: skip
-        chord, thickness, pressure = (f64(contact.chord[plastic]), f64(contact.thickness[plastic]),
-                                      f64(contact.pressure[plastic]))  # fmt: skip
-        return two_end_share(float(contact.length), chord, thickness, pressure, back, float(mu))
-
-    def _cut(
-        self, rows: np.ndarray, allow_top: np.ndarray, cut_bottom: np.ndarray, alpha: np.ndarray
-    ) -> None:
-        """Cut slices `rows` down to `allow_top` (m, per boundary point, rest frame) and up from
-        `cut_bottom` (m); alpha of the cut area goes along the axis (ds grows), the rest fills the
-        free sides. rows: (p,); allow_top: (p, K); cut_bottom, alpha: (p,)."""
-        cs, sn = self._trig()
-        # The kernel writes into these: they must be the arrays themselves.
-        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
-        guards = (float(self.numerics.max_cut_share), float(self.numerics.min_radius))
-        section.cut(
-            self.r, self.ds, self._area, np.asarray(rows, np.int64), f64(allow_top), f64(cut_bottom),
-            f64(alpha), cs, sn, np.abs(cs) ** LATERAL_POWER, self.dphi, guards,
-        )  # fmt: skip
-        self._changed()
 
     # ------------------------------------------------------------------ rolling
     def rolling_fraction(
@@ -267,9 +240,9 @@ class DoughLog:
         mu = self.band.friction
         grip = mu if theta < 1e-6 else math.tanh(mu * theta) / math.tan(theta)
         limit = 2.0 * height * grip
-        tips = float(np.clip((limit - flat) / (TIP_RAMP * limit), 0.0, 1.0))
+        tips = _unit((limit - flat) / (TIP_RAMP * limit))
         pull, resist = force * grip, self.sigma_y * self.flow_scale / math.sqrt(3.0) * flat * length
-        shears = 0.0 if pull <= 0 else SHEAR_TURN * float(np.clip((pull - resist) / (TIP_RAMP * pull), 0, 1))
+        shears = 0.0 if pull <= 0 else SHEAR_TURN * _unit((pull - resist) / (TIP_RAMP * pull))
         return max(tips, shears)
 
     @keeps_interrupts
@@ -314,7 +287,7 @@ class DoughLog:
         return RollReport(peak, turned, float(np.mean(shares)) if shares else 0.0, substeps)
 
     def _potential(self, theta: float) -> float:
-        _, sn = self._trig(theta)
+        _, sn = self._trig(theta=theta)
         centre_height = -(self.r * sn).min(axis=1)
         return float(np.dot(self._area * self.ds, centre_height))
 
