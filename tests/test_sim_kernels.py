@@ -17,9 +17,24 @@ import numpy as np
 import pytest
 
 from dough_cli import compiled
-from dough_cli.backends.sim import band, contact, flow, physics, press, resistance, section, sums, warm
+from dough_cli.backends import make_backend
+from dough_cli.backends.base import roll_motion
+from dough_cli.backends.sim import (
+    band,
+    contact,
+    flow,
+    physics,
+    press,
+    render,
+    resistance,
+    section,
+    sums,
+    warm,
+)
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
-from dough_cli.config import DoughConfig, SimBackendConfig, load_config
+from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
+from dough_cli.perception.features import Perceiver
+from dough_cli.types import RollAction
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 SIM = load_config(SimBackendConfig, CONFIGS / "sim.yaml")
@@ -35,7 +50,7 @@ def dough(name: str) -> DoughConfig:
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
     """Every compiled function of the simulator, by module.name."""
     out = {}
-    for module in (band, contact, flow, press, resistance, section, sums):
+    for module in (band, contact, flow, press, render, resistance, section, sums):
         for name, value in vars(module).items():
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ == module.__name__:
                 out[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = value
@@ -48,15 +63,21 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
     add no signature, and each kernel Python calls has exactly one."""
     warm.warm_up()
     before = {name: len(k.signatures) for name, k in kernels().items()}
+    bounds = load_config(ActionBounds, CONFIGS / "actions.yaml")
+    workspace = load_config(WorkspaceConfig, CONFIGS / "workspace.yaml")
+    with make_backend(SIM, dough("C"), bounds, workspace) as backend:
+        state = Perceiver()(backend.reset(1))
+        for alpha in (1, -1):
+            action = RollAction(ell=0.07, delta=0.5 * state.h)
+            backend.execute(roll_motion(state, action, alpha, bounds, workspace, slack=1e-6))
+        backend.press_indenter(0.06, 0.004)
     log = DoughLog(dough("C"), SIM.band, SIM.numerics, np.random.default_rng(1), 0.03)
-    for alpha in (1, -1):
-        _, _, h, s_h, _ = log.local_state()
-        log.roll(s_h, 0.5 * h, 0.07, alpha, SIM.press_speed, SIM.roll_speed)
-    log.top_profiles(SIM.numerics.heightmap_resolution)
     log.press(log.local_state()[3], 0.2 * log.local_state()[2], 0.05, 0.1, iterations=3)
     assert {name: len(k.signatures) for name, k in kernels().items()} == before
-    called_from_python = ("press.press_log", "section.lab", "section.flat_widths", "sums.areas",
-                          "band._band_over")  # fmt: skip
+    called_from_python = (
+        "press.press_log", "section.lab", "section.flat_widths", "section.upper_profiles", "sums.areas",
+        "band._band_over", "render._sensor_raw", "render._bracket",
+    )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 
 

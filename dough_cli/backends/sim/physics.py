@@ -336,20 +336,8 @@ class DoughLog:
         times), so no grid bin under a long edge stays empty: a flat, wide section has long edges,
         and holes there would render as stripes."""
         t, z = self.lab()
-        n, k = t.shape
-        dt, dz = np.roll(t, -1, 1) - t, np.roll(z, -1, 1) - z
-        counts = np.maximum(np.ceil(np.abs(dt) / (0.5 * res)).astype(int), upsample).ravel()
-        edge = np.repeat(np.arange(n * k), counts)
-        start = np.repeat(np.cumsum(counts) - counts, counts)
-        frac = (np.arange(edge.size) - start) / np.repeat(counts, counts)
-        t2 = t.ravel()[edge] + dt.ravel()[edge] * frac
-        z2 = z.ravel()[edge] + dz.ravel()[edge] * frac
         t_max = float(np.abs(t).max()) + res
-        nb = int(2 * t_max / res) + 1
-        b = np.clip(((t2 + t_max) / res).astype(int), 0, nb - 1)
-        prof = np.zeros(n * nb)
-        np.maximum.at(prof, (edge // k) * nb + b, z2)  # a flat index: 5x faster than a (row, bin) pair
-        return prof.reshape(n, nb), t_max
+        return from_kernel(section.upper_profiles(t, z, float(res), int(upsample), t_max)), t_max
 
 
 def cylinder_log(

@@ -12,7 +12,7 @@ The sensor model on top of the geometry follows the SR305 (Z16, 0.125 mm depth u
   of objects), outside [min_range, max_range], and at a random `invalid_fraction` of the pixels.
 
 Speed: what is fixed for a camera (rays, the table's depth and noise level) is computed once; a frame
-only marches the rays that can meet the dough, in blocks so that rays stop once they hit.
+only marches the rays that can meet the dough, each until it hits.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtri
 
+from ...compiled import jit, keeps_interrupts
 from ...config.camera import CameraConfig
 from ...errors import ConfigError
 from ...perception.camera import intrinsics, invert_rigid, pixel_rays, project, transform, world_from_camera
@@ -33,7 +34,6 @@ _UINT16_MAX = 65535
 # five times faster than drawing float normals, exact to 1.5e-5 sigma in the body, tails cut at 4.3 sigma.
 _NOISE_LEVELS = 65536
 _MARCH_STEP_CELLS = 0.5  # horizontal spacing of samples along a ray, in height-field cells
-_MARCH_BLOCK = 8  # samples per vectorised block; rays that hit drop out between blocks
 _CULL_BLOCK_CELLS = 4  # blocks of cells whose projected boxes select the rays worth casting
 _REFINE_STEPS = 2  # regula-falsi steps on the bilinear surface after the bracket is found
 
@@ -113,6 +113,7 @@ class DepthRenderer:
         """Shape (H, W) float32: the noiseless depth of the bare table (m); inf where not seen."""
         return self._table_depth.copy()
 
+    @keeps_interrupts
     def render(
         self, field: HeightField | None, rng: np.random.Generator, timestamp: float = 0.0
     ) -> DepthFrame:
@@ -121,24 +122,12 @@ class DepthRenderer:
         cam = self.camera
         hits = self._cast(field) if field is not None else None
         levels = rng.integers(0, _NOISE_LEVELS, size=self._table_depth.size, dtype=np.uint16)
-        # depth = true depth + N(0, 1) quantile x std, built in the noise buffer: the table first,
-        # then the pixels that see dough, each with the same float32 operations as the table's.
-        depth = np.take(self._quantiles, levels).reshape(self._table_depth.shape)
-        depth *= self._table_std
-        depth += self._table_depth
-        steep = None
-        if hits is not None:
-            pix, hit_depth, steep = hits
-            noise = self._quantiles[levels[pix]] * (self._noise_coef * hit_depth * hit_depth)
-            depth.flat[pix] = noise + hit_depth
-            steep = pix[steep]
-        bad = ~(depth >= cam.min_range) | (depth > cam.max_range)
-        depth *= np.float32(1.0 / cam.depth_scale)
-        depth += np.float32(0.5)  # round to the nearest depth unit when truncating below
-        depth[bad] = 0.0
-        raw = depth.astype(np.uint16)
-        if steep is not None and steep.size:
-            raw.flat[steep] = 0
+        pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_PIXELS)
+        raw = _sensor_raw(
+            levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
+            self._noise_coef, *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
+        ).reshape(self._table_depth.shape)  # fmt: skip
+        raw.flat[pix[steep]] = 0
         n_drop = rng.binomial(raw.size, cam.invalid_fraction) if cam.invalid_fraction > 0 else 0
         if n_drop:
             raw.flat[rng.integers(0, raw.size, size=n_drop)] = 0
@@ -231,6 +220,30 @@ class DepthRenderer:
         return (rr + cv) * intr.width + (cc + cu)
 
 
+_NO_PIXELS, _NO_DEPTHS = np.empty(0, np.intp), np.empty(0, np.float32)
+
+
+@jit
+def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, noise_coef, lo, hi, per_unit):
+    """The sensor's uint16 frame, flat (H W,): the true depth (the table's, table_depth; at the
+    pixels `pix` that see dough, hit_depth) plus N(0, 1) quantile x std (noise_coef depth^2 where
+    dough is seen, table_std elsewhere), 0 outside [lo, hi] (m), else rounded to `per_unit` depth
+    units per metre; all in float32, in the order the operations are written. levels: (H W,) uint16
+    indices into `quantiles`."""
+    depth = np.empty(levels.size, np.float32)
+    for i in range(levels.size):
+        depth[i] = quantiles[levels[i]] * table_std[i] + table_depth[i]
+    for j in range(pix.size):
+        d = hit_depth[j]
+        depth[pix[j]] = quantiles[levels[pix[j]]] * (noise_coef * d * d) + d
+    raw = np.empty(levels.size, np.uint16)
+    half = np.float32(0.5)  # round to the nearest depth unit when truncating below
+    for i in range(levels.size):
+        d = depth[i]
+        raw[i] = 0 if not d >= lo or d > hi else np.uint16(d * per_unit + half)
+    return raw
+
+
 def _block_max(z: np.ndarray) -> np.ndarray:
     """Highest bilinear surface point in each block of _CULL_BLOCK_CELLS^2 cell squares: block
     (I, J) holds the squares between cell centres (i, j) and (i + 1, j + 1) with i // b = I,
@@ -270,21 +283,21 @@ def _bilinear(zf: np.ndarray, nx: int, ny: int, gx: np.ndarray, gy: np.ndarray, 
 
 
 def _quads(z: np.ndarray) -> np.ndarray:
-    """Shape (ny * nx,) complex128: the four corners (z[i, j], z[i, j+1], z[i+1, j], z[i+1, j+1])
-    of every cell square packed in 16 bytes, so that one gather fetches all four (zero past the edge)."""
+    """Shape (ny * nx, 4) float32: the four corners (z[i, j], z[i, j+1], z[i+1, j], z[i+1, j+1]) of
+    every cell square, side by side (zero past the edge), so that a sample reads one row."""
     ny, nx = z.shape
     padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)
     padded[:ny, :nx] = z
-    quads = np.stack([padded[:-1, :-1], padded[:-1, 1:], padded[1:, :-1], padded[1:, 1:]], axis=-1)
-    return quads.view(np.complex128).reshape(-1)
+    corners = (padded[:-1, :-1], padded[:-1, 1:], padded[1:, :-1], padded[1:, 1:])
+    return np.stack(corners, axis=-1).reshape(-1, 4)
 
 
 def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.ndarray]:
     """First crossing of each ray with the surface in [t_in, t_out]: t (NaN where the ray reaches
     the table) and the surface slope there (m per cell).
 
-    Samples at most half a cell apart, in float32 and in blocks: rays leave once they are below the
-    surface or past t_out. Each bracket is then refined in float64 on the exact bilinear surface."""
+    Samples at most half a cell apart, in float32, compiled: a ray stops at its first sample below
+    the surface or at t_out. Each bracket is then refined in float64 on the exact bilinear surface."""
     ny, nx = z.shape
     quads = _quads(z)
     f32 = np.float32
@@ -294,42 +307,8 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
     gx_a, gx_d = (gx0 + t_in * sx).astype(f32), (dt * sx).astype(f32)
     gy_a, gy_d = (gy0 + t_in * sy).astype(f32), (dt * sy).astype(f32)
     gh_a, gh_d = (gh0 + t_in * dz).astype(f32), (dt * dz).astype(f32)
-    last = (n - 1).astype(f32)
-    t_hit = np.full(t_in.size, np.nan)
-    k_hit = np.zeros(t_in.size, dtype=np.intp)
-    f_lo = np.zeros(t_in.size, dtype=f32)
-    f_hi = np.zeros(t_in.size, dtype=f32)
-    f_last = np.full(t_in.size, np.inf, dtype=f32)  # ray height minus surface at the previous sample
-    active = np.arange(t_in.size)
-    ks = np.arange(_MARCH_BLOCK, dtype=f32)
-    for k0 in range(0, int(n.max()), _MARCH_BLOCK):
-        k = np.minimum(k0 + ks[None, :], last[active, None])
-        gx = gx_a[active, None] + gx_d[active, None] * k
-        gy = gy_a[active, None] + gy_d[active, None] * k
-        x_floor, y_floor = np.floor(gx), np.floor(gy)
-        corners = quads[y_floor.astype(np.intp) * nx + x_floor.astype(np.intp)].view(f32)
-        gx -= x_floor
-        gy -= y_floor
-        corners = corners.reshape(*gx.shape, 4)
-        near = corners[..., 0] + (corners[..., 1] - corners[..., 0]) * gx
-        far = corners[..., 2] + (corners[..., 3] - corners[..., 2]) * gx
-        f = gh_a[active, None] + gh_d[active, None] * k
-        f -= near + (far - near) * gy
-        below = f < 0
-        any_hit = below.any(axis=1)
-        rows = np.flatnonzero(any_hit)
-        if rows.size:
-            j = np.argmax(below[rows], axis=1)
-            idx = active[rows]
-            k_hit[idx] = k0 + j
-            f_hi[idx] = f[rows, j]
-            f_lo[idx] = np.where(j > 0, f[rows, np.maximum(j - 1, 0)], f_last[idx])
-            t_hit[idx] = 0.0
-        f_last[active] = f[:, -1]
-        going = ~any_hit & (k0 + _MARCH_BLOCK < n[active])
-        active = active[going]
-        if active.size == 0:
-            break
+    hit, k_hit, f_lo, f_hi = _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
+    t_hit = np.where(hit, 0.0, np.nan)
     found = np.flatnonzero(np.isfinite(t_hit))
     slope = np.zeros(t_in.size)
     if found.size:
@@ -342,6 +321,39 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
         gx, gy = gx0 + th * sx[found], gy0 + th * sy[found]
         _, slope[found] = _bilinear(z.ravel(), nx, ny, gx, gy, with_slope=True)
     return t_hit, slope
+
+
+@jit
+def _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
+    """March each ray i over its samples k = 0 .. n_i - 1, at grid (gx_a + k gx_d, gy_a + k gy_d) and
+    height gh_a + k gh_d (float32, (R,) each), to the first sample below the bilinear surface whose
+    cells' corners are `quads` ((ny nx, 4) float32, _quads'; a flat cell index below
+    zero counts from the end, as numpy's indexing does). Returns per ray whether it hit, the hit
+    sample, the ray's height above the surface at the sample before it (inf for the first) and at
+    the hit (float32)."""
+    rays = gx_a.size
+    hit, k_hit = np.zeros(rays, np.bool_), np.zeros(rays, np.intp)
+    f_lo, f_hi = np.zeros(rays, np.float32), np.zeros(rays, np.float32)
+    cells = quads.shape[0]
+    for i in range(rays):
+        f_prev = np.float32(np.inf)
+        for k_int in range(n[i]):
+            k = np.float32(k_int)
+            gx, gy = gx_a[i] + gx_d[i] * k, gy_a[i] + gy_d[i] * k
+            x_floor, y_floor = np.floor(gx), np.floor(gy)
+            cell = np.intp(y_floor) * nx + np.intp(x_floor)
+            if cell < 0:
+                cell += cells
+            gx, gy = gx - x_floor, gy - y_floor
+            near = quads[cell, 0] + (quads[cell, 1] - quads[cell, 0]) * gx
+            far = quads[cell, 2] + (quads[cell, 3] - quads[cell, 2]) * gx
+            f = gh_a[i] + gh_d[i] * k
+            f -= near + (far - near) * gy
+            if f < 0:
+                hit[i], k_hit[i], f_lo[i], f_hi[i] = True, k_int, f_prev, f
+                break
+            f_prev = f
+    return hit, k_hit, f_lo, f_hi
 
 
 def _regula_falsi(zf, nx, ny, t_lo, t_hi, f_lo, f_hi, gx0, gy0, gh0, sx, sy, dz) -> np.ndarray:

@@ -71,6 +71,29 @@ def flat_widths(t, z, flat_tol):
 
 
 @jit
+def upper_profiles(t, z, res, upsample, t_max):
+    """Each slice's upper surface on the lateral grid of bins res (m) wide from -t_max to t_max: the
+    highest point of its boundary in each bin, 0 where none falls, shape (m, nb) (m). t, z: (m, K)
+    the lab boundary (m). Each edge of the boundary polygon is sampled at least every res / 2 (and
+    `upsample` times), so that no bin under a long edge stays empty."""
+    m, n_k = t.shape
+    nb = int(2 * t_max / res) + 1
+    prof = np.zeros((m, nb))
+    for i in range(m):
+        for k in range(n_k):
+            nxt = (k + 1) % n_k
+            d_t, d_z = t[i, nxt] - t[i, k], z[i, nxt] - z[i, k]
+            count = max(int(np.ceil(abs(d_t) / (0.5 * res))), upsample)
+            for j in range(count):
+                frac = j / count
+                t2, z2 = t[i, k] + d_t * frac, z[i, k] + d_z * frac
+                b = min(max(int((t2 + t_max) / res), 0), nb - 1)
+                if z2 > prof[i, b]:  # np.maximum's choice, also between 0.0 and -0.0
+                    prof[i, b] = z2
+    return prof
+
+
+@jit
 def near(r, i0, rel, half_width, cs, sn, flat_tol):
     """The height (m) and widest bottom flat (m) of the slices right under the band, |rel| <=
     half_width (the nearest slice where none is). r: (n, K) radii (m); rel: (m,) axial offsets (m)

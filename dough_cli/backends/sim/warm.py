@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from ...config import BandConfig, DoughConfig, SimNumerics
+from ...config.camera import CameraConfig
 from .indenter import indenter_force
 from .physics import cylinder_log
+from .render import DepthRenderer, HeightField
 
 
 def warm_up() -> float:
@@ -26,4 +30,9 @@ def warm_up() -> float:
     log.roll(s_h, 0.4 * height, 0.06, 1, 0.01, 0.03)  # deep enough to cut
     log.top_profiles(1e-3)
     indenter_force(band, 0.015, 0.06, 0.002, numerics.min_span)
+    camera = CameraConfig()
+    bump = HeightField(
+        z=np.full((5, 5), 0.01), x0=camera.look_at[0] - 0.002, y0=camera.look_at[1] - 0.002, res=1e-3
+    )
+    DepthRenderer(camera, camera.look_at[2]).render(bump, np.random.default_rng(0))  # the rays, the noise
     return time.perf_counter() - start
