@@ -72,8 +72,9 @@ docs: $(DOCS_STAMP)
 	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/mkdocs build --strict --site-dir build/site
 	grep -q 'dough calibrate-stiffness' build/site/cli/index.html
 
-# The roll, the plan and the start-up timed against BENCH_BASE, a pinned commit checked out beside this tree with
-# git worktree (made once under build/bench/), both in the same run and on the same venv.
+# The roll, the plan, the start-up, the trials, make spread and make models timed against BENCH_BASE, a
+# pinned commit checked out beside this tree with git worktree (made once under build/bench/), both in
+# the same run and on the same venv (about 35 minutes on 2 cores).
 BENCH_BASE ?= ef4e07e
 BENCH_TREE := build/bench/$(BENCH_BASE)
 bench: install
@@ -84,6 +85,7 @@ bench: install
 		--states 5 --rounds 1 --repeats 1 || exit 1; done
 	$(BIN)/python scripts/bench_startup.py --against $(BENCH_TREE)
 	$(BIN)/python scripts/bench_trials.py --against $(BENCH_TREE)
+	$(BIN)/python scripts/bench_make.py --against $(BENCH_TREE)
 
 # The simulator's physics with numba's JIT off (the same source run as Python; tests/test_sim_nojit.py),
 # also part of `make test`.

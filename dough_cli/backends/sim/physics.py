@@ -85,6 +85,7 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
+        self._press_at: tuple | None = None  # what press_log's settings depend on, and the settings
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -179,7 +180,7 @@ class DoughLog:
         before handed on), cut the plastic part of the indentation, redistribute it (press.py).
         Returns the contact (with the height and bottom flat under the band after the cut), or None
         where the band does not touch the dough."""
-        band, mat, numerics = self.band, self.dough.material, self.numerics
+        band = self.band
         s = self.s_centers()
         reach = band.width / 2 + 2.5 * band.edge_radius
         i0, i1 = (int(i) for i in np.searchsorted(s, [s_band - reach, s_band + reach]))
@@ -187,22 +188,14 @@ class DoughLog:
             return None
         idx = slice(i0, i1)
         rel = s[idx] - s_band
-        cap = numerics.radius_cap * self.dough.ball_radius_m
         centre = self.arc_centre(idx)
-        sigma_f = self.sigma_y * self.flow_scale
-        # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
-        # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
-        share = (mat.table_friction, self.dough.density_kg_m3 * GRAVITY,
-                 mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
-                 mat.table_friction_factor > 0,
-                 0.5 * (mat.table_friction + band.friction))  # fmt: skip
-        guards = (float(numerics.max_cut_share), float(numerics.min_radius))
+        cap, solver, share, cut, flat_tol = self._press_args()
         # The kernel cuts these in place: they must be the arrays themselves.
         self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
         found, self.band_radius, settled, balance, axial, height, flat = press_log(
             (self.r, self.ds, self._area, f64(self._strip)), i0, f64(rel), self._trig(True),
             (float(z_f), float(ell), float(dt)), (float(self.band_radius), cap, centre), int(iterations),
-            solver_args(band, mat, sigma_f, numerics), share, (self.dphi, guards), float(numerics.flat_tol),
+            solver, share, cut, flat_tol,
         )  # fmt: skip
         if not found:
             return None
@@ -211,6 +204,25 @@ class DoughLog:
             self._changed()
         contact.axial_share, contact.near_height, contact.near_flat = axial, height, flat
         return contact
+
+    def _press_args(self) -> tuple:
+        """press_log's settings for this dough, band, numerics and flow scale: kept while they are
+        the same (a roll sets flow_scale once and presses dozens of times)."""
+        key = (self.flow_scale, self.dough, self.band, self.numerics)
+        if self._press_at is None or any(a is not b for a, b in zip(self._press_at[0], key, strict=True)):
+            band, mat, numerics = self.band, self.dough.material, self.numerics
+            # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
+            # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
+            share = (mat.table_friction, self.dough.density_kg_m3 * GRAVITY,
+                     mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
+                     mat.table_friction_factor > 0, 0.5 * (mat.table_friction + band.friction))  # fmt: skip
+            guards = (float(numerics.max_cut_share), float(numerics.min_radius))
+            self._press_at = (
+                key, numerics.radius_cap * self.dough.ball_radius_m,
+                solver_args(band, mat, self.sigma_y * self.flow_scale, numerics), share, (self.dphi, guards),
+                float(numerics.flat_tol),
+            )  # fmt: skip
+        return self._press_at[1:]
 
     def arc_centre(self, idx: slice) -> float:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,
