@@ -8,7 +8,8 @@ on the same venv, one tree after the other.
   set is timed: `--seeds 1`, its work folder and claims in a scratch folder.
 - models: the tree's own `make models` recipe (train the zoo and the learning curve's models, `dough
   compare models learning_curve`, `dough report`), run by make in a scratch copy of the tree's
-  Makefile, configs/, data/ and results/, so that neither checkout changes.
+  Makefile, configs/, data/ and results/ as `make figures` leaves them (its A.json and C.json, no
+  zoo and no trials of it), so that neither checkout changes and neither reads finished work back.
 
 Each tree's package comes first on PYTHONPATH, and its `dough` is a script in the scratch folder
 (build/bench/make/) that calls the entry point the tree's pyproject.toml names. Before the clock
@@ -34,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRATCH = ROOT / "build" / "bench" / "make"
 TARGETS = ("spread", "models")
 TIMEOUT = 3600  # s one target of one tree may take
+FIGURE_MODELS = {f"{dough}{end}" for dough in "AC" for end in (".json", ".report.json")}
 # The tree's realisations.py, its `dough` replaced by the scratch folder's (argv: script, dough, args...).
 SPREAD = (
     "import importlib.util, sys\n"
@@ -52,7 +54,12 @@ def dough_script(tree: Path, folder: Path) -> Path:
     module, func = scripts["dough"].split(":")
     path = folder / "bin" / "dough"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(f"#!{sys.executable}\nimport sys\nfrom {module} import {func}\nsys.exit({func}())\n")
+    # The guard, as pip's console scripts have it: the process pool's spawned workers import the
+    # parent's main module, and without it each would run the command again.
+    path.write_text(
+        f"#!{sys.executable}\nimport sys\nfrom {module} import {func}\n\n"
+        f"if __name__ == '__main__':\n    sys.exit({func}())\n"
+    )
     path.chmod(0o755)
     return path
 
@@ -104,6 +111,13 @@ def run_tree(tree: Path, label: str, targets: tuple[str, ...]) -> dict[str, tupl
         shutil.copy2(tree / "Makefile", copy / "Makefile")
         for part in ("configs", "data", "results"):
             shutil.copytree(tree / part, copy / part)
+        # From what `make figures` leaves: its two models, no zoo, no trials of the zoo (a recipe
+        # that keeps finished trials would read them back instead of running them).
+        for path in (copy / "data" / "models").iterdir():
+            if path.name not in FIGURE_MODELS:
+                path.unlink()
+        for part in ("models", "learning_curve"):
+            shutil.rmtree(copy / "results" / part, ignore_errors=True)
         venv = Path(sys.prefix)
         # -o: the venv is this one, installed already; make must not install the tree into it.
         cmd = ["make", "--no-print-directory", "-o", str(venv / ".installed"), "models", f"VENV={venv}",
