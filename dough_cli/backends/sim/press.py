@@ -1,8 +1,8 @@
 """One press of the band on the log, compiled whole: the force balance on the slices the band
 reaches (contact.solve_press), iterated on the membrane radius; the axial share of what yields
 (flow.py); the cut (section.cut); and the height and flat right under the band after it.
-`DoughLog.press` calls it once a press, so that a sub-step of a roll is one call into compiled code
-and not a dozen. The parts it joins, and their equations, are documented where they are.
+`DoughLog.press` calls it once a press: a sub-step of a roll is one call into compiled code, with
+no Python between its parts. The parts, and their equations, are documented where they are.
 """
 
 from __future__ import annotations
