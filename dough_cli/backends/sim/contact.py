@@ -10,10 +10,10 @@ a. The dough pushes back with F_dough(a) (resistance.py), falling with a.
 
 A bracket of apex heights between the fingertips and the top is tried from the top down; the root
 is interpolated, and refined by Illinois secant steps (at most `balance_steps`) until the forces
-agree to `balance_tol` of the band force (SimNumerics). R uses the tension and mean pressure of the previous sub-step (it changes
-slowly) and the solved contact hands on the next value. The arc is centred on the lateral centroid
-of the slices the band reaches (DoughLog.arc_centre): on a top cut flat to microns the highest point
-is ill-conditioned.
+agree to `balance_tol` of the band force (SimNumerics). R uses the tension and mean pressure of the
+previous sub-step (it changes slowly) and the solved contact hands on the next value. The arc is
+centred on the lateral centroid of the slices the band reaches (DoughLog.arc_centre): on a top cut
+flat to microns the highest point is ill-conditioned.
 """
 
 from __future__ import annotations
@@ -209,8 +209,10 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     # Bracket the balance: the gap F_band - F_dough rises with the apex height (the band pulls
     # harder, the dough pushes back less), so the bracket is the pair of neighbouring candidates
     # where the gap turns positive, j the first positive one. A press indents the top, so that pair
-    # is mostly the highest: the candidates are tried from the top down, which finds the same pair
-    # in two evaluations where from the bottom up it takes six.
+    # is mostly the highest: the candidates are tried from the top down, in two evaluations where
+    # from the bottom up it takes five or six. The pair is the same either way unless the gap falls
+    # between two candidates a fifth of the range apart, which its small jumps (a point entering
+    # the contact) do not.
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
     for c in range(fractions.size - 1, -1, -1):
         a = lo + (z_top - lo) * fractions[c]
