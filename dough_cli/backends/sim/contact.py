@@ -8,12 +8,12 @@ fingertip at the steepest elevation (band.py). The band's length gives T = k_b (
 angles the force it puts on the dough, F_band(a) = T (sin theta_left + sin theta_right), rising with
 a. The dough pushes back with F_dough(a) (resistance.py), falling with a.
 
-A bracket of apex heights between the fingertips and the top is tried from the top down; the root
-is interpolated, and refined by Illinois secant steps (at most `balance_steps`) until the forces
-agree to `balance_tol` of the band force (SimNumerics). R uses the tension and mean pressure of the
-previous sub-step (it changes slowly) and the solved contact hands on the next value. The arc is
-centred on the lateral centroid of the slices the band reaches (DoughLog.arc_centre): on a top cut
-flat to microns the highest point is ill-conditioned.
+A bracket of apex heights is tried from the fingertips up; the root is interpolated, and refined by
+Illinois secant steps (at most `balance_steps`) until the forces agree to `balance_tol` of the band
+force (SimNumerics). R uses the tension and mean pressure of the previous sub-step (it changes
+slowly) and the solved contact hands on the next value. The arc is centred on the lateral centroid
+of the slices the band reaches (DoughLog.arc_centre): on a top cut flat to microns the highest point
+is ill-conditioned.
 """
 
 from __future__ import annotations
@@ -206,22 +206,17 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     slices = (np.empty((m, nc)), tt, np.empty(m), edge, e_y, height_dt, floor, ds)
     e, chord, squeezed, pressure = out = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
 
-    # Bracket the balance: the gap F_band - F_dough rises with the apex height (the band pulls
-    # harder, the dough pushes back less), so the bracket is the pair of neighbouring candidates
-    # where the gap turns positive, j the first positive one. A press indents the top, so that pair
-    # is mostly the highest: the candidates are tried from the top down, in two evaluations where
-    # from the bottom up it takes five or six. The pair is the same either way unless the gap falls
-    # between two candidates a fifth of the range apart, which its small jumps (a point entering
-    # the contact) do not.
+    # Bracket the balance: the gap F_band - F_dough rises with the apex height, so the first
+    # candidate with a positive gap ends it.
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
-    for c in range(fractions.size - 1, -1, -1):
+    for c in range(fractions.size):
         a = lo + (z_top - lo) * fractions[c]
         force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
         g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
-        if not g > 0.0:
-            a0, g0 = a, g
+        if g > 0.0:
+            j, a1, g1 = c, a, g
             break
-        j, a1, g1 = c, a, g
+        a0, g0 = a, g
     if j < 0:
         return _missed(cols)
     apex = lo + (z_top - lo) * fractions[0]
