@@ -1,5 +1,5 @@
-"""Time `make spread` and `make models` in this tree against another commit's, each tree's own recipe
-on the same venv, one tree after the other.
+"""Time `make spread`'s work for one data set and `make models` in this tree against another
+commit's, on the same venv, one tree after the other.
 
     .venv/bin/python scripts/bench_make.py --against TREE [--targets spread models]
 
@@ -15,7 +15,8 @@ Each tree's package comes first on PYTHONPATH, and its `dough` is a script in th
 (build/bench/make/) that calls the entry point the tree's pyproject.toml names. Before the clock
 starts, the warm-up commands of the tree's own `make install` load (or compile) its kernels. Prints
 the wall-clock and CPU seconds of each target per tree and the ratios this tree / TREE (of the
-time: below 1 is faster). About 25 minutes on 2 cores. Not a test: timings depend on the machine.
+time: below 1 is faster). This tree runs first, then TREE, each once: about 25 minutes on 2 cores.
+Not a test: timings depend on the machine.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import os
 import re
 import resource
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -35,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRATCH = ROOT / "build" / "bench" / "make"
 TARGETS = ("spread", "models")
 TIMEOUT = 3600  # s one target of one tree may take
+NEEDED = ("dough_cli", "Makefile", "pyproject.toml", "configs", "data", "results", "scripts/realisations.py")
 FIGURE_MODELS = {f"{dough}{end}" for dough in "AC" for end in (".json", ".report.json")}
 # The tree's realisations.py, its `dough` replaced by the scratch folder's (argv: script, dough, args...).
 SPREAD = (
@@ -50,8 +53,15 @@ SPREAD = (
 
 def dough_script(tree: Path, folder: Path) -> Path:
     """A `dough` in `folder` that runs the entry point of `tree`'s pyproject.toml on this venv."""
-    scripts = tomllib.loads((tree / "pyproject.toml").read_text())["project"]["scripts"]
-    module, func = scripts["dough"].split(":")
+    entry = (
+        tomllib.loads((tree / "pyproject.toml").read_text())
+        .get("project", {})
+        .get("scripts", {})
+        .get("dough")
+    )
+    if entry is None:
+        sys.exit(f"bench_make: {tree}/pyproject.toml names no `dough` script under [project.scripts]")
+    module, func = entry.split(":")
     path = folder / "bin" / "dough"
     path.parent.mkdir(parents=True, exist_ok=True)
     # The guard, as pip's console scripts have it: the process pool's spawned workers import the
@@ -64,25 +74,47 @@ def dough_script(tree: Path, folder: Path) -> Path:
     return path
 
 
-def warm_up(tree: Path, env: dict[str, str]) -> None:
+def run(name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path, timeout: float) -> None:
+    """Run `cmd` (output to `log`) in a process group of its own, so that a timeout or Ctrl-C also
+    ends the commands and pool workers it started; a failure is one line naming `name` and `log`."""
+    with log.open("w") as out:
+        proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=out, stderr=out, start_new_session=True)
+        try:
+            code = proc.wait(timeout=timeout)
+        except (subprocess.TimeoutExpired, KeyboardInterrupt) as stop:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait()
+            why = (
+                f"ran past {timeout:.0f} s"
+                if isinstance(stop, subprocess.TimeoutExpired)
+                else "was interrupted"
+            )
+            sys.exit(f"bench_make: {name} {why}; its output is in {log}")
+    if code:
+        sys.exit(f"bench_make: {name} failed (exit {code}); its output is in {log}")
+
+
+def warm_up(tree: Path, env: dict[str, str], folder: Path) -> None:
     """Run the kernel warm-ups of the tree's `make install` (its `$(BIN)/python -c '...warm_up()'`)."""
-    for code in re.findall(r"\$\(BIN\)/python -c '([^']*warm_up\(\)[^']*)'", (tree / "Makefile").read_text()):
-        subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, check=True, timeout=600)
+    for i, code in enumerate(
+        re.findall(r"\$\(BIN\)/python -c '([^']*warm_up\(\)[^']*)'", (tree / "Makefile").read_text())
+    ):
+        run(
+            f"the warm-up of {tree}",
+            [sys.executable, "-c", code],
+            env,
+            tree,
+            folder / f"warm-up-{i}.log",
+            600,
+        )
 
 
 def timed(name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path) -> tuple[float, float]:
-    """Run `cmd`, the target `name` (its output to `log`); its wall-clock and CPU seconds, children
-    included."""
+    """Run `cmd`, the target `name`; its wall-clock and CPU seconds, children included."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    with log.open("w") as out:
-        try:
-            done = subprocess.run(cmd, env=env, cwd=cwd, stdout=out, stderr=out, timeout=TIMEOUT)
-        except subprocess.TimeoutExpired:
-            sys.exit(f"bench_make: {name} ran past {TIMEOUT} s; its output is in {log}")
+    run(name, cmd, env, cwd, log, TIMEOUT)
     wall = time.perf_counter() - start
-    if done.returncode:
-        sys.exit(f"bench_make: {name} failed (exit {done.returncode}); its output is in {log}")
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -94,9 +126,11 @@ def run_tree(tree: Path, label: str, targets: tuple[str, ...]) -> dict[str, tupl
     folder.mkdir(parents=True)
     from dough_cli.cpu import pinned_variables
 
-    env = {**os.environ, **pinned_variables(), "PYTHONPATH": str(tree)}
+    # Without make's own variables: a `make bench DATA=...` must not reach the inner `make models`.
+    inherited = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    env = {**inherited, **pinned_variables(), "PYTHONPATH": str(tree)}
     dough = dough_script(tree, folder)
-    warm_up(tree, env)
+    warm_up(tree, env, folder)
     times = {}
     if "spread" in targets:
         print(f"{label}: make spread, one data set ...", file=sys.stderr, flush=True)
@@ -115,7 +149,7 @@ def run_tree(tree: Path, label: str, targets: tuple[str, ...]) -> dict[str, tupl
         # that keeps finished trials would read them back instead of running them).
         for path in (copy / "data" / "models").iterdir():
             if path.name not in FIGURE_MODELS:
-                path.unlink()
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
         for part in ("models", "learning_curve"):
             shutil.rmtree(copy / "results" / part, ignore_errors=True)
         venv = Path(sys.prefix)
@@ -132,8 +166,14 @@ def main() -> None:
     parser.add_argument("--targets", nargs="+", choices=TARGETS, default=list(TARGETS))
     args = parser.parse_args()
     against = args.against.resolve()
-    if not (against / "dough_cli").is_dir():
-        sys.exit(f"bench_make: {against} has no dough_cli/; give a checkout of the commit to compare with")
+    for tree in (ROOT, against):
+        missing = [p for p in NEEDED if not (tree / p).exists()]
+        if missing:
+            sys.exit(
+                f"bench_make: {tree} has no {', '.join(missing)}; give a checkout of the commit to compare"
+            )
+    if shutil.which("make") is None:
+        sys.exit("bench_make: make is not on PATH; install it (apt install make)")
     targets = tuple(args.targets)
     ours = run_tree(ROOT, "this-tree", targets)
     theirs = run_tree(against, against.name, targets)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 from conftest import box_field
 
 from dough_cli.backends.sim.render import DepthRenderer, HeightField
 from dough_cli.config import CameraConfig
+from dough_cli.cpu import cpu_has
 from dough_cli.errors import ConfigError
 from dough_cli.perception.camera import deproject, invert_rigid, pixel_rays, project, transform
 
@@ -165,3 +168,33 @@ def test_height_field_checks_its_input():
 def test_a_depth_range_that_does_not_fit_uint16_is_refused():
     with pytest.raises(ConfigError, match="uint16"):
         DepthRenderer(CameraConfig(max_range=9.0), table_z=0.0)
+
+
+# The sha256 of the frames of `golden_frames`, as this renderer made them on an x86-64 CPU with
+# AVX2 + FMA (numpy's and OpenBLAS's kernels pinned as `dough` pins them).
+GOLDEN_FRAMES = "728660fdd88c6cac4983a2199b5ba631a106580be50c189e89d06da9e1aeb9bd"
+
+
+def golden_frames() -> bytes:
+    """Ten frames with a fixed rng: a ball under the camera's look-at point, a ball the left image
+    edge cuts through (rays whose cells lie off the grid), and eight of a wide low slab; their
+    uint16 bytes."""
+    cam = CameraConfig()
+    renderer = DepthRenderer(cam, table_z=0.0)
+    rng = np.random.default_rng(12)
+    x, y = cam.look_at[0], cam.look_at[1]
+    pose = renderer.world_from_camera
+    ray = pixel_rays(renderer.intrinsics)[240, 2] @ pose[:3, :3].T  # the left edge, mid-height
+    edge = pose[:3, 3] + ray * (-pose[2, 3] / ray[2])
+    # Many dough pixels: a change in the last bits of a depth shows where it crosses a depth unit.
+    slab = HeightField(z=np.full((120, 120), 0.004), x0=x - 0.06, y0=y - 0.06, res=0.001)
+    fields = (ball_field(x, y, 0.022), ball_field(edge[0], edge[1], 0.02), *(slab,) * 8)
+    return b"".join(renderer.render(field, rng).depth.tobytes() for field in fields)
+
+
+@pytest.mark.skipif(not cpu_has("avx2", "fma"), reason="the golden frames were made with AVX2 + FMA kernels")
+def test_fixed_fields_render_the_golden_bytes():
+    """The frame's float32 arithmetic, ray march, noise, range and rounding, bit for bit: a change of
+    any of them (a float64 where the sensor model computes in float32, another first hit) changes
+    these bytes."""
+    assert hashlib.sha256(golden_frames()).hexdigest() == GOLDEN_FRAMES

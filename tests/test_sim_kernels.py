@@ -6,6 +6,7 @@ test_sim_press.py.)"""
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 import subprocess
 import sys
@@ -81,17 +82,29 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
     assert all(before[name] == 1 for name in called_from_python)
 
 
+def called_kernels(func, seen=None) -> set:
+    """The kernels `func` calls, directly or through others, by name (`solve_press`) or through a
+    module (`section.cut`)."""
+    seen = set() if seen is None else seen
+    names = func.__code__.co_names
+    for value in (func.__globals__.get(n) for n in names):
+        candidates = [value]
+        if inspect.ismodule(value):  # module.attribute: the attribute's name is in co_names too
+            candidates = [getattr(value, n, None) for n in names]
+        for callee in candidates:
+            if isinstance(callee, numba.core.registry.CPUDispatcher) and callee not in seen:
+                seen.add(callee)
+                called_kernels(callee.py_func, seen)
+    return seen
+
+
 @pytest.mark.skipif(NO_CACHE, reason="no on-disk cache")
 def test_a_kernel_that_calls_another_files_kernel_is_stale_when_that_file_changes():
     """numba checks only a kernel's own file before it loads the kernel from its cache, and a callee
     from another file is compiled into it: each such file must be in its `depends`."""
     for name, kernel in kernels().items():
         func = kernel.py_func
-        callees = {
-            value.__module__
-            for value in (func.__globals__.get(n) for n in func.__code__.co_names)
-            if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ != func.__module__
-        }
+        callees = {callee.__module__ for callee in called_kernels(func)} - {func.__module__}
         stamp = kernel._cache._cache_file._source_stamp
         stamped = set(stamp[1]) if isinstance(stamp, tuple) else set()
         for module in callees:
@@ -122,14 +135,16 @@ def test_a_fresh_process_loads_the_compiled_press_from_the_cache():
         "pin_kernels()\n"
         "from dough_cli.backends.sim import press, section, warm\n"
         "warm.warm_up()\n"
-        "for kernel in (press.press_log, section.lab, section.flat_widths):\n"
+        "from dough_cli.backends.sim import render\n"
+        "for kernel in (press.press_log, section.lab, section.flat_widths, section.upper_profiles,\n"
+        "               render._bracket, render._sensor_raw):\n"
         "    stats = kernel.stats\n"
         "    print(sum(stats.cache_misses.values()), sum(stats.cache_hits.values()))\n"
     )
     run = [sys.executable, "-c", probe]
     out = subprocess.run(run, capture_output=True, text=True, timeout=120, env={**os.environ}, check=True)
     counts = [tuple(int(x) for x in line.split()) for line in out.stdout.splitlines()]
-    assert counts == [(0, 1)] * 3  # each kernel loaded once from the cache, none compiled
+    assert counts == [(0, 1)] * 6  # each kernel loaded once from the cache, none compiled
 
 
 def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):

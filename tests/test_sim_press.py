@@ -16,7 +16,7 @@ import pytest
 from dough_cli.backends import make_backend
 from dough_cli.backends.base import roll_motion
 from dough_cli.backends.sim import section, sums
-from dough_cli.backends.sim.contact import Contact, solve_contact
+from dough_cli.backends.sim.contact import Contact
 from dough_cli.backends.sim.indenter import indenter_force
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
@@ -45,16 +45,11 @@ def press_rows(log: DoughLog, s_band: float) -> tuple[slice, np.ndarray]:
 
 
 def solve(log: DoughLog, s_band: float, z_f: float, ell: float, dt: float, numerics=None) -> Contact | None:
-    """The force balance DoughLog.press solves first, without cutting anything."""
-    numerics = numerics or log.numerics
-    idx, rel = press_rows(log, s_band)
-    if rel.size == 0:
-        return None
-    t, z = log.lab(idx)
-    cap = numerics.radius_cap * log.dough.ball_radius_m
-    arc = (min(log.band_radius, cap), cap, log.arc_centre(idx))
-    return solve_contact(t, z, rel, log.ds[idx], (z_f, ell, dt), arc, log.band, log.dough.material,
-                         log.sigma_y * log.flow_scale, numerics)  # fmt: skip
+    """The force balance DoughLog.press solves, on a copy of the log (its cut is the copy's):
+    the contact's balance fields are those of the log as it is."""
+    log = copy.deepcopy(log)
+    log.numerics = numerics or log.numerics
+    return log.press(s_band, z_f, ell, dt)
 
 
 def dough_force(log: DoughLog, s_band: float, contact: Contact) -> float:

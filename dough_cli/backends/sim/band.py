@@ -135,4 +135,4 @@ def next_radius(tension, width, pressure, cap, radius):
     if tension <= 0.0 or pressure <= 0.0:
         return radius
     out = min(tension / (width * pressure), cap)
-    return out if out != 0.0 else radius
+    return out if out != 0.0 else radius  # an underflow to 0 keeps this sub-step's radius

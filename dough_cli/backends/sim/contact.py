@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...compiled import f64, from_kernel, jit
+from ...compiled import from_kernel, jit
 from ...config import BandConfig, MaterialConfig, SimNumerics
 from . import band as band_module
 from . import resistance as resistance_module
-from .band import arc_drop, band_force, next_radius, span_runs
+from .band import arc_drop, band_force, span_runs
 from .resistance import resistance
 
 N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to the top
@@ -93,37 +93,6 @@ def solver_args(band: BandConfig, material: MaterialConfig, sigma_f: float, nume
     )  # fmt: skip
 
 
-def solve_contact(
-    t: np.ndarray,
-    z: np.ndarray,
-    rel: np.ndarray,
-    ds: np.ndarray,
-    press: tuple[float, float, float],
-    arc: tuple[float, float, float],
-    band: BandConfig,
-    material: MaterialConfig,
-    sigma_f: float,
-    numerics: SimNumerics,
-) -> Contact | None:
-    """Force balance of the band on the m slices whose lab boundary is t, z ((m, K), m), at axial
-    offsets rel (m,) (m) from the band's centre, of thicknesses ds (m,) (m). press = (z_f, ell, dt):
-    fingertip height (m), fingertip distance (m), the sub-step (s); arc = (radius, cap, centre): this
-    sub-step's membrane radius (m, capped already), the cap on the next one (m), the lateral t (m)
-    the arc is centred on. sigma_f: the flow stress scale sigma_y * flow_scale (Pa). None where the
-    band cannot touch the dough."""
-    z_f, ell, dt = press
-    radius, cap, centre = arc
-    balance = solve_press(
-        f64(t), f64(z), f64(rel), f64(ds), float(z_f), float(ell), float(dt), float(radius),
-        *solver_args(band, material, sigma_f, numerics), float(centre),
-    )  # fmt: skip
-    found, tension, mean_p = balance[0], balance[4], balance[5]
-    if not found:
-        return None
-    new_radius = next_radius(tension, band.width, mean_p, cap, radius)
-    return Contact.of_balance(balance, new_radius, abs(new_radius - radius) <= 0.01 * radius)
-
-
 @jit
 def _missed(cols):
     """solve_press's answer where the band cannot touch the dough (the same types as a contact)."""
@@ -142,7 +111,10 @@ def _row_max(a, i):
 
 @jit(depends=(band_module, resistance_module))
 def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre):
-    """The force balance of one press (arguments as `solve_contact`'s, unpacked).
+    """The force balance of one press on the m slices whose lab boundary is t, z ((m, K), m), at
+    axial offsets rel (m,) (m) from the band's centre, of thicknesses ds (m,) (m): fingertips at
+    height z_f (m), ell (m) apart, for the sub-step dt (s), under an arc of `radius` (m, capped
+    already) centred on the lateral t `centre` (m).
 
     fractions: (c,) the bracket's apex heights as shares of [lo, z_top]. band = (width, edge_radius,
     stiffness N/m, rest_length, min_span, wall_slope), dough = (yield_strain, contact_factor,

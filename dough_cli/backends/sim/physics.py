@@ -29,6 +29,12 @@ SHEAR_TURN = 0.5  # a section that shears turns at half a rolling log's rate (si
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
 
 
+def _same(key: tuple, other: tuple) -> bool:
+    """Whether two (sigma_y, flow_scale, dough, band, numerics) keys are the same: the numbers equal,
+    the (frozen) configs the same objects."""
+    return key[:2] == other[:2] and all(a is b for a, b in zip(key[2:], other[2:], strict=True))
+
+
 def _unit(x: float) -> float:
     """x clipped to [0, 1] (nan stays nan), as np.clip does it, without its cost on a scalar."""
     return min(max(x, 0.0), 1.0)
@@ -180,6 +186,8 @@ class DoughLog:
         before handed on), cut the plastic part of the indentation, redistribute it (press.py).
         Returns the contact (with the height and bottom flat under the band after the cut), or None
         where the band does not touch the dough."""
+        if iterations < 1:
+            raise ValueError(f"press needs iterations >= 1, got {iterations}")
         band = self.band
         s = self.s_centers()
         reach = band.width / 2 + 2.5 * band.edge_radius
@@ -206,10 +214,10 @@ class DoughLog:
         return contact
 
     def _press_args(self) -> tuple:
-        """press_log's settings for this dough, band, numerics and flow scale: kept while they are
+        """press_log's settings for this dough, band, numerics and flow stress: kept while they are
         the same (a roll sets flow_scale once and presses dozens of times)."""
-        key = (self.flow_scale, self.dough, self.band, self.numerics)
-        if self._press_at is None or any(a is not b for a, b in zip(self._press_at[0], key, strict=True)):
+        key = (self.sigma_y, self.flow_scale, self.dough, self.band, self.numerics)
+        if self._press_at is None or not _same(self._press_at[0], key):
             band, mat, numerics = self.band, self.dough.material, self.numerics
             # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
             # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
@@ -341,6 +349,7 @@ class DoughLog:
         self._changed()
 
     # ------------------------------------------------------------------ for rendering
+    @keeps_interrupts
     def top_profiles(self, res: float, upsample: int = 4) -> tuple[np.ndarray, float]:
         """Upper surface per slice on a lateral grid: heights (n, nb) (m), and the grid's half-width.
 

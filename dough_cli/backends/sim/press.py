@@ -26,8 +26,8 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     from the band's centre; trig = (cos psi, sin psi, |cos psi|^p), each (K,): the lab angles and the
     free boundary's weights (section.cut). press = (z_f, ell, dt) (m, m, s); arc = (radius, cap,
     centre): the membrane radius carried over (m), its cap (m) and the lateral t (m) the arc is
-    centred on. The force balance is solved `iterations` times, each with the radius the previous
-    one handed on. solver = (fractions, band, dough, balance, plastic_min), contact.solve_press's
+    centred on. The force balance is solved `iterations` (>= 1) times, each with the radius the
+    previous one handed on. solver = (fractions, band, dough, balance, plastic_min), contact.solve_press's
     arguments of the same names. share = (table friction, weight N/m^3, sticking shear Pa, whether
     the dough sticks, contact friction mu) for the axial share (flow.py); cut_args =
     (dphi rad, guards) for section.cut; flat_tol (m) for section.near.

@@ -122,7 +122,7 @@ class DepthRenderer:
         cam = self.camera
         hits = self._cast(field) if field is not None else None
         levels = rng.integers(0, _NOISE_LEVELS, size=self._table_depth.size, dtype=np.uint16)
-        pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_PIXELS)
+        pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_STEEP)
         raw = _sensor_raw(
             levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
             self._noise_coef, *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
@@ -220,7 +220,7 @@ class DepthRenderer:
         return (rr + cv) * intr.width + (cc + cu)
 
 
-_NO_PIXELS, _NO_DEPTHS = np.empty(0, np.intp), np.empty(0, np.float32)
+_NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32), np.empty(0, bool)
 
 
 @jit
@@ -308,8 +308,8 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
     gy_a, gy_d = (gy0 + t_in * sy).astype(f32), (dt * sy).astype(f32)
     gh_a, gh_d = (gh0 + t_in * dz).astype(f32), (dt * dz).astype(f32)
     hit, k_hit, f_lo, f_hi = _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
-    t_hit = np.where(hit, 0.0, np.nan)
-    found = np.flatnonzero(np.isfinite(t_hit))
+    t_hit = np.full(t_in.size, np.nan)
+    found = np.flatnonzero(hit)
     slope = np.zeros(t_in.size)
     if found.size:
         k = k_hit[found]

@@ -88,7 +88,7 @@ def upper_profiles(t, z, res, upsample, t_max):
                 frac = j / count
                 t2, z2 = t[i, k] + d_t * frac, z[i, k] + d_z * frac
                 b = min(max(int((t2 + t_max) / res), 0), nb - 1)
-                if z2 > prof[i, b]:  # np.maximum's choice, also between 0.0 and -0.0
+                if z2 > prof[i, b]:  # a bin keeps its highest point (lab heights are finite, >= +0.0)
                     prof[i, b] = z2
     return prof
 
