@@ -29,12 +29,6 @@ SHEAR_TURN = 0.5  # a section that shears turns at half a rolling log's rate (si
 LATERAL_POWER = 2.0  # sideways flow fills the free boundary with weight |cos psi|^p
 
 
-def _same(key: tuple, other: tuple) -> bool:
-    """Whether two (sigma_y, flow_scale, dough, band, numerics) keys are the same: the numbers equal,
-    the (frozen) configs the same objects."""
-    return key[:2] == other[:2] and all(a is b for a, b in zip(key[2:], other[2:], strict=True))
-
-
 def _unit(x: float) -> float:
     """x clipped to [0, 1] (nan stays nan), as np.clip does it, without its cost on a scalar."""
     return min(max(x, 0.0), 1.0)
@@ -91,7 +85,6 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
-        self._press_at: tuple | None = None  # what press_log's settings depend on, and the settings
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -214,23 +207,20 @@ class DoughLog:
         return contact
 
     def _press_args(self) -> tuple:
-        """press_log's settings for this dough, band, numerics and flow stress: kept while they are
-        the same (a roll sets flow_scale once and presses dozens of times)."""
-        key = (self.sigma_y, self.flow_scale, self.dough, self.band, self.numerics)
-        if self._press_at is None or not _same(self._press_at[0], key):
-            band, mat, numerics = self.band, self.dough.material, self.numerics
-            # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
-            # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
-            share = (mat.table_friction, self.dough.density_kg_m3 * GRAVITY,
-                     mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
-                     mat.table_friction_factor > 0, 0.5 * (mat.table_friction + band.friction))  # fmt: skip
-            guards = (float(numerics.max_cut_share), float(numerics.min_radius))
-            self._press_at = (
-                key, numerics.radius_cap * self.dough.ball_radius_m,
-                solver_args(band, mat, self.sigma_y * self.flow_scale, numerics), share, (self.dphi, guards),
-                float(numerics.flat_tol),
-            )  # fmt: skip
-        return self._press_at[1:]
+        """press_log's (cap, solver, share, cut, flat_tol) for this dough, band, numerics and flow
+        stress."""
+        band, mat, numerics = self.band, self.dough.material, self.numerics
+        # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
+        # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
+        share = (mat.table_friction, self.dough.density_kg_m3 * GRAVITY,
+                 mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
+                 mat.table_friction_factor > 0)  # fmt: skip
+        guards = (float(numerics.max_cut_share), float(numerics.min_radius))
+        return (
+            numerics.radius_cap * self.dough.ball_radius_m,
+            solver_args(band, mat, self.sigma_y * self.flow_scale, numerics), share, (self.dphi, guards),
+            float(numerics.flat_tol),
+        )  # fmt: skip
 
     def arc_centre(self, idx: slice) -> float:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,

@@ -27,13 +27,15 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     free boundary's weights (section.cut). press = (z_f, ell, dt) (m, m, s); arc = (radius, cap,
     centre): the membrane radius carried over (m), its cap (m) and the lateral t (m) the arc is
     centred on. The force balance is solved `iterations` (>= 1) times, each with the radius the
-    previous one handed on. solver = (fractions, band, dough, balance, plastic_min), contact.solve_press's
-    arguments of the same names. share = (table friction, weight N/m^3, sticking shear Pa, whether
-    the dough sticks, contact friction mu) for the axial share (flow.py); cut_args =
-    (dphi rad, guards) for section.cut; flat_tol (m) for section.near.
+    previous one handed on. solver = (fractions, band, dough, balance, plastic_min):
+    contact.solve_press's arguments of the same names. share = (table friction, weight N/m^3,
+    sticking shear Pa, whether the dough sticks) for the axial share (flow.py), which takes the
+    contact friction mu from `dough`. cut_args = (dphi rad, guards) for section.cut; flat_tol (m)
+    for section.near.
 
-    Returns (found, radius, settled, balance, axial_share, near_height, near_flat): found is False where the
-    band does not touch the dough (nothing is cut; radius is what the iterations before handed on).
+    Returns (found, radius, settled, balance, axial_share, near_height, near_flat): found is False
+    where the band does not touch the dough (nothing is cut; radius is what the iterations before
+    handed on).
     radius: the membrane radius for the next sub-step (m); settled: whether it changed by under 1 %
     in the last iteration (the arc has converged); balance: solve_press's answer of the last
     iteration; axial_share: the mean axial share of the yielding slices (0 where none yields);
@@ -63,9 +65,10 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     plastic = res[13]
     axial = 0.0
     if plastic.size:
-        friction, weight, stick, sticks, mu = share
+        friction, weight, stick, sticks = share
         rows = plastic + i0
         back = end_stress(area, ds, strip, rows, friction, weight, stick, sticks)
+        mu = dough[6]  # the contact friction, as the balance uses it
         alpha = two_end_share(res[6], res[8][plastic], res[9][plastic], res[10][plastic], back, mu)
         axial = pairwise_sum(alpha, 0, alpha.size) / alpha.size
         dphi, guards = cut_args

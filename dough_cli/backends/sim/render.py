@@ -282,16 +282,6 @@ def _bilinear(zf: np.ndarray, nx: int, ny: int, gx: np.ndarray, gy: np.ndarray, 
     return height, np.hypot(gradx, grady)
 
 
-def _quads(z: np.ndarray) -> np.ndarray:
-    """Shape (ny * nx, 4) float32: the four corners (z[i, j], z[i, j+1], z[i+1, j], z[i+1, j+1]) of
-    every cell square, side by side (zero past the edge), so that a sample reads one row."""
-    ny, nx = z.shape
-    padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)
-    padded[:ny, :nx] = z
-    corners = (padded[:-1, :-1], padded[:-1, 1:], padded[1:, :-1], padded[1:, 1:])
-    return np.stack(corners, axis=-1).reshape(-1, 4)
-
-
 def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.ndarray]:
     """First crossing of each ray with the surface in [t_in, t_out]: t (NaN where the ray reaches
     the table) and the surface slope there (m per cell).
@@ -299,7 +289,8 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
     Samples at most half a cell apart, in float32, compiled: a ray stops at its first sample below
     the surface or at t_out. Each bracket is then refined in float64 on the exact bilinear surface."""
     ny, nx = z.shape
-    quads = _quads(z)
+    padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
+    padded[:ny, :nx] = z
     f32 = np.float32
     n = np.maximum(np.ceil((t_out - t_in) * np.hypot(sx, sy) / _MARCH_STEP_CELLS).astype(np.intp) + 1, 2)
     dt = (t_out - t_in) / (n - 1)
@@ -307,7 +298,7 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
     gx_a, gx_d = (gx0 + t_in * sx).astype(f32), (dt * sx).astype(f32)
     gy_a, gy_d = (gy0 + t_in * sy).astype(f32), (dt * sy).astype(f32)
     gh_a, gh_d = (gh0 + t_in * dz).astype(f32), (dt * dz).astype(f32)
-    hit, k_hit, f_lo, f_hi = _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
+    hit, k_hit, f_lo, f_hi = _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
     t_hit = np.full(t_in.size, np.nan)
     found = np.flatnonzero(hit)
     slope = np.zeros(t_in.size)
@@ -324,17 +315,18 @@ def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.nd
 
 
 @jit
-def _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
+def _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
     """March each ray i over its samples k = 0 .. n_i - 1, at grid (gx_a + k gx_d, gy_a + k gy_d) and
-    height gh_a + k gh_d (float32, (R,) each), to the first sample below the bilinear surface whose
-    cells' corners are `quads` ((ny nx, 4) float32, _quads'; a flat cell index below
-    zero counts from the end, as numpy's indexing does). Returns per ray whether it hit, the hit
-    sample, the ray's height above the surface at the sample before it (inf for the first) and at
-    the hit (float32)."""
+    height gh_a + k gh_d (float32, (R,) each), to the first sample below the bilinear surface of
+    `padded` ((ny + 1, nx + 1) float32: the grid's heights, zero in its last row and column). A
+    sample's cell is its flat index row nx + column, one below zero counting from the end of the
+    ny nx cells, as numpy's indexing does. Returns per ray whether it hit, the hit sample, the ray's
+    height above the surface at the sample before it (inf for the first) and at the hit (float32)."""
     rays = gx_a.size
     hit, k_hit = np.zeros(rays, np.bool_), np.zeros(rays, np.intp)
     f_lo, f_hi = np.zeros(rays, np.float32), np.zeros(rays, np.float32)
-    cells = quads.shape[0]
+    ny, nx = padded.shape[0] - 1, padded.shape[1] - 1
+    cells = ny * nx
     for i in range(rays):
         f_prev = np.float32(np.inf)
         for k_int in range(n[i]):
@@ -344,9 +336,12 @@ def _bracket(quads, nx, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
             cell = np.intp(y_floor) * nx + np.intp(x_floor)
             if cell < 0:
                 cell += cells
+            row, col = cell // nx, cell % nx
+            z00, z01 = padded[row, col], padded[row, col + 1]
+            z10, z11 = padded[row + 1, col], padded[row + 1, col + 1]
             gx, gy = gx - x_floor, gy - y_floor
-            near = quads[cell, 0] + (quads[cell, 1] - quads[cell, 0]) * gx
-            far = quads[cell, 2] + (quads[cell, 3] - quads[cell, 2]) * gx
+            near = z00 + (z01 - z00) * gx
+            far = z10 + (z11 - z10) * gx
             f = gh_a[i] + gh_d[i] * k
             f -= near + (far - near) * gy
             if f < 0:
