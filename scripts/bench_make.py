@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRATCH = ROOT / "build" / "bench" / "make"
 TARGETS = ("spread", "models")
 TIMEOUT = 3600  # s one target of one tree may take
+STOP_GRACE = 30  # s a stopped command has to end before it is killed
 NEEDED = ("dough_cli", "Makefile", "pyproject.toml", "configs", "data", "results", "scripts/realisations.py")
 FIGURE_MODELS = {f"{dough}{end}" for dough in "AC" for end in (".json", ".report.json")}
 # The tree's realisations.py, its `dough` replaced by the scratch folder's (argv: script, dough, args...).
@@ -74,6 +75,20 @@ def dough_script(tree: Path, folder: Path) -> Path:
     return path
 
 
+def stop_group(proc: subprocess.Popen) -> None:
+    """End `proc` and its process group: SIGTERM, then SIGKILL after STOP_GRACE seconds."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=STOP_GRACE)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def run(name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path, timeout: float) -> None:
     """Run `cmd` (output to `log`) in a process group of its own, so that a timeout or Ctrl-C also
     ends the commands and pool workers it started; a failure is one line naming `name` and `log`."""
@@ -82,8 +97,7 @@ def run(name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path, ti
         try:
             code = proc.wait(timeout=timeout)
         except (subprocess.TimeoutExpired, KeyboardInterrupt) as stop:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait()
+            stop_group(proc)
             why = (
                 f"ran past {timeout:.0f} s"
                 if isinstance(stop, subprocess.TimeoutExpired)
