@@ -59,7 +59,7 @@ def _stream(rr: ModuleType, view: SessionView):
     return rec
 
 
-def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None] = lambda _: None) -> Shown:
+def save_view(view: SessionView, path: Path | str) -> Shown:
     """Write the recording of `view` to `path` (.rrd); it replaces `path` only once complete."""
     rr = import_rerun()
     path = Path(path)
@@ -69,7 +69,7 @@ def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None
     rec = _stream(rr, view)
     try:
         rec.save(tmp, default_blueprint=session_layout(rr.blueprint, view))
-        log_session(rr, rec, view, on_step)
+        log_session(rr, rec, view)
         rec.flush()
         rec.disconnect()
         os.replace(tmp, path)
@@ -80,7 +80,7 @@ def save_view(view: SessionView, path: Path | str, on_step: Callable[[int], None
     return Shown(view, path)
 
 
-def spawn_view(view: SessionView, on_step: Callable[[int], None] = lambda _: None) -> Shown:
+def spawn_view(view: SessionView) -> Shown:
     """Send the recording of `view` to a Rerun viewer: one already listening on Rerun's port, or a
     new one. ConfigError where there is no display to open it on."""
     rr = import_rerun()
@@ -88,24 +88,21 @@ def spawn_view(view: SessionView, on_step: Callable[[int], None] = lambda _: Non
         raise ConfigError(NO_DISPLAY)
     rec = _stream(rr, view)
     rec.spawn(default_blueprint=session_layout(rr.blueprint, view))
-    log_session(rr, rec, view, on_step)
+    log_session(rr, rec, view)
     rec.flush()
     return Shown(view, None)
 
 
-def view_session(
-    ref: str | Path, data_root: Path | str = "data", save: Path | None = None,
-    on_step: Callable[[int], None] = lambda _: None,
-) -> Shown:  # fmt: skip
+def view_session(ref: str | Path, data_root: Path | str = "data", save: Path | None = None) -> Shown:
     """`dough view`: the session `ref` (a folder, or its name under `data_root`) to the file `save`,
     or to a viewer when `save` is None. Rerun is checked for first, before the session is read."""
     import_rerun()
-    if save is None and not has_display():
-        raise ConfigError(NO_DISPLAY)
     if save is not None:
         check_output_path(save, "--save", "an .rrd file")
+    elif not has_display():
+        raise ConfigError(NO_DISPLAY)
     view = read_session_view(ref, data_root)
-    return spawn_view(view, on_step) if save is None else save_view(view, save, on_step)
+    return spawn_view(view) if save is None else save_view(view, save)
 
 
 VIEW_MODES = ("live", "save", "off")

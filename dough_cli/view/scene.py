@@ -32,7 +32,6 @@ highest point drawn are exactly the ones the recorded state came from.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -187,11 +186,8 @@ def _log_styles(rr: Any, rec: Any, view: SessionView) -> None:
         rec.log("rig/gripper/position", rr.SeriesPoints(names="gripper position (0-255)"), static=True)
 
 
-def log_session(
-    rr: Any, rec: Any, view: SessionView, on_step: Callable[[int], None] = lambda _: None
-) -> None:
-    """Log every step of `view` to the recording stream `rec` of the rerun module `rr`. `on_step`
-    hears the index of each step logged."""
+def log_session(rr: Any, rec: Any, view: SessionView) -> None:
+    """Log every step of `view` to the recording stream `rec` of the rerun module `rr`."""
     _log_styles(rr, rec, view)
     for i, step in enumerate(view.steps):
         rec.set_time(TIMELINE, sequence=i)
@@ -218,4 +214,3 @@ def log_session(
         last = i + 1 == len(view.steps) or view.steps[i + 1].episode != step.episode
         if last and step.episode in view.endings:
             rec.log("log", rr.TextLog(f"initialisation {step.episode} ended: {view.endings[step.episode]}"))
-        on_step(i)
