@@ -70,25 +70,21 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
         raise DataError(f"{settings.storage}: holds no study {settings.name!r}; run one first") from None
 
 
-def _suggest(trial, space: StudyConfig) -> dict[str, float]:
-    return {name: trial.suggest_float(name, p.low, p.high, log=p.log) for name, p in space.free.items()}
+def _work(settings: StudySettings, n_trials: int, stream: tuple[int, int], callbacks=()) -> None:
+    """One worker: `n_trials` trials of the shared study (in a spawned process for --workers),
+    `callbacks` called after each as optuna calls them."""
 
-
-def _objective(settings: StudySettings) -> Callable:
     def run(trial) -> float:
-        params = _suggest(trial, settings.space)
+        space = settings.space.free
+        params = {name: trial.suggest_float(name, p.low, p.high, log=p.log) for name, p in space.items()}
         results = evaluate(params, settings.doughs, settings.cfg, settings.paper, settings.configs,
                            settings.data_root, settings.cfg.palpation.fit_seed)  # fmt: skip
         trial.set_user_attr("targets", [asdict(r) for r in results])
         return objective(results)
 
-    return run
-
-
-def _work(settings: StudySettings, n_trials: int, stream: tuple[int, int]) -> None:
-    """One worker: `n_trials` trials of the shared study (run in a spawned process for --workers)."""
     study = _load(settings, create=True, stream=stream)
-    study.optimize(_objective(settings), n_trials=n_trials, catch=(DoughError,))
+    # A parameter set the simulation refuses (a DoughError) is a failed trial; the study goes on.
+    study.optimize(run, n_trials=n_trials, callbacks=list(callbacks), catch=(DoughError,))
 
 
 def run_study(settings: StudySettings, trials: int, workers: int = 1,
@@ -97,10 +93,8 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
     Path(settings.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
     done = len(_load(settings, create=True).trials)
     if workers == 1:
-        study = _load(settings, create=True, stream=(done, 0))
         callbacks = [lambda s, t: progress(len(s.trials) - done, trials)] if progress else []
-        # A parameter set the simulation refuses (a DoughError) is a failed trial; the study goes on.
-        study.optimize(_objective(settings), n_trials=trials, callbacks=callbacks, catch=(DoughError,))
+        _work(settings, trials, (done, 0), callbacks)
         return
     shares = [trials // workers + (i < trials % workers) for i in range(workers)]
     context = multiprocessing.get_context("spawn")

@@ -118,9 +118,9 @@ def progress_shortfall(first: float, last: float) -> float:
     return (max(0.0, -last) + max(0.0, last - first)) / scale
 
 
-def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> tuple[list[TargetResult], dict]:
-    """The paper's random exploration of each dough, as `dough collect` runs it (frames off). Also
-    returns each dough's mean gain in l per roll (m), for the comparison of the doughs."""
+def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> list[TargetResult]:
+    """The paper's random exploration of each dough, as `dough collect` runs it (frames off), and A's
+    and C's mean gains in l per roll (m) compared."""
     out, rates = [], {}
     for name, dough in world.doughs.items():
         if name not in cfg.exploration.reach_in:
@@ -157,7 +157,7 @@ def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> tup
             "C slower to roll than A", c * 1e3, f"< {a * 1e3:.2f} mm a roll (A's)",
             max(0.0, c - a) / max(a, 1e-9),
         ))  # fmt: skip
-    return out, rates
+    return out
 
 
 def trial_targets(world: World, cfg: IdentifyConfig, configs: Path, data_root: Path) -> list[TargetResult]:
@@ -179,13 +179,11 @@ def trial_targets(world: World, cfg: IdentifyConfig, configs: Path, data_root: P
     for spec in specs:
         key = (spec.condition, float(spec.goal_in))
         reached[key] = reached.get(key, 0) + bool(run_trial(spec).trial["reached"])
-    out = []
-    for (condition, goal), n in reached.items():
-        out.append(TargetResult(
-            f"{condition} reaches {goal:g} in", n, f">= {t.min_reached} of {t.trials}",
-            max(0, t.min_reached - n) / t.min_reached,
-        ))  # fmt: skip
-    return out
+    wanted = f">= {t.min_reached} of {t.trials}"
+    return [
+        TargetResult(f"{condition} reaches {goal:g} in", n, wanted, max(0, t.min_reached - n) / t.min_reached)
+        for (condition, goal), n in reached.items()
+    ]
 
 
 def evaluate(params: dict[str, float], doughs: list[str], cfg: IdentifyConfig, paper: Paper, configs: Path,
@@ -200,7 +198,7 @@ def evaluate(params: dict[str, float], doughs: list[str], cfg: IdentifyConfig, p
     else:
         force_model = ForceModel.load(data_root / "calibration" / "force_model.json")
     results = palpation_targets(world, cfg, paper, configs, palpation_seed, force_model)
-    results += exploration_targets(world, cfg, configs)[0]
+    results += exploration_targets(world, cfg, configs)
     return results + trial_targets(world, cfg, configs, data_root)
 
 
