@@ -143,7 +143,7 @@ def extract_features(
         plane = table
     else:
         plane = fit_frame_plane(raw, scale, intr, pose, params, rng)
-    rows, cols, depth, height, points = _dough_points(raw, scale, intr, pose, plane, params)
+    rows, cols, depth, heights, points = _dough_points(raw, scale, intr, pose, plane, params)
     if rows.size == 0:
         raise PerceptionError(
             "no dough above the table in this frame (empty scene): put the dough on the table inside "
@@ -155,19 +155,17 @@ def extract_features(
             "the dough touches the image border (part of it is out of view): move it towards the "
             "centre of the workspace or widen the camera's view"
         )
-    d = depth.astype(float)
-    heights = height.astype(float)
 
     axes = _plane_axes(plane.normal)
     origin = plane.offset * plane.normal
     length, width, centre, angle, corners_2d = min_area_rectangle((points - origin) @ axes.T)
     # Each point stands for a pixel's footprint on the dough, not a dimensionless sample: the
     # rectangle through the outermost pixel centres is short by half a footprint at each side.
-    footprint = float(np.median(d)) / intr.fx
+    footprint = float(np.median(depth)) / intr.fx
     length, width = length + footprint, width + footprint
     corners_2d = _grow_rectangle(corners_2d, centre, footprint / 2)
     corners = origin + corners_2d @ axes
-    h, top_idx, best = _highest(rows, cols, heights, d, plane, params)
+    h, top_idx, best = _highest(rows, cols, heights, depth, plane, params)
     # The plateau's centre: the middle of its minimum-area rectangle. Its extreme points are what
     # fix it, not how densely each part is seen (the far end of a ridge gets fewer, noisier pixels).
     if params.top_point == "plateau_centre":
@@ -206,9 +204,9 @@ def _candidates(raw, scale, intr, pose, plane: TablePlane, params):
 
 
 def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
-    """Rows (N,), columns (N,), depth (N,) and height above the plane (N,) (float32, m), and world
-    points (N, 3) of the dough: pixels above the table margin that form groups of at least
-    min_cluster_px.
+    """Rows (N,), columns (N,), depth (N,) and height above the plane (N,) (m, float32 values as
+    float64), and world points (N, 3) of the dough: pixels above the table margin that form groups
+    of at least min_cluster_px.
 
     Two image neighbours are in one group when both stand clearly above the table (link_height
     margins), or when they are close in space (link_px pixel footprints at their depth). A table
@@ -243,7 +241,7 @@ def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
     # than with directed=False, which first adds the graph to its transpose.
     _, labels = connected_components(graph, directed=True, connection="weak")
     keep = np.bincount(labels)[labels] >= params.min_cluster_px
-    return rows[keep], cols[keep], depth[keep], height[keep], points[keep]
+    return rows[keep], cols[keep], d[keep], height[keep].astype(float), points[keep]
 
 
 def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[float, np.ndarray, int]:

@@ -132,11 +132,11 @@ def fit_plane(
     medians = np.partition(residuals, half, axis=0)[half]
     best = int(np.argmin(medians))
     normal, offset = normals[best], float(offsets[best])
-    for _ in range(2):
+    for refits in range(3):  # two refits; the third pass measures the noise and inliers of the second
         scaled = np.abs(points @ normal - offset) * weight
         noise = max(_MAD_TO_STD * float(np.median(scaled)), params.min_noise)
         inliers = scaled < params.plane_inlier_k * noise
-        if inliers.sum() < 3:
+        if refits == 2 or inliers.sum() < 3:
             break
         chosen = points[inliers]
         centre = chosen.mean(axis=0)
@@ -144,9 +144,7 @@ def fit_plane(
         _, vectors = np.linalg.eigh(spread.T @ spread)  # least-squares normal: smallest eigenvector
         normal = vectors[:, 0]
         offset = float(normal @ centre)
-    scaled = np.abs(points @ normal - offset) * weight
-    noise = max(_MAD_TO_STD * float(np.median(scaled)), params.min_noise)
-    return normal, offset, noise, scaled < params.plane_inlier_k * noise
+    return normal, offset, noise, inliers
 
 
 def fit_frame_plane(raw, depth_scale, intr, pose, params, rng) -> TablePlane:
