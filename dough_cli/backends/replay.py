@@ -62,17 +62,16 @@ class ReplayBackend(Lifecycle):
         return self._frame(self._started(self._episode), self._step)
 
     def execute(self, motion: RollMotion) -> DepthFrame:
-        episode, here = self._recorded()
+        episode, rec = self._recorded()
         # Whether an action fits is judged against the state as it was recorded: perception reading
         # the recorded frame again may see it a hair apart, and the recording knows what fitted.
-        recorded = motion.state if here.empty else transition_from_row(here.iloc[0]).state
+        recorded = motion.state if rec is None else transition_from_row(rec).state
         check_action(motion.action, recorded, self.bounds)
-        if here.empty:
+        if rec is None:
             raise ReplayDivergenceError(
                 f"{self.directory}: initialisation {episode} has no roll {self._step} recorded; the "
                 "replay ran past the end of the recording"
             )
-        rec = here.iloc[0]
         asked = motion.action
         if abs(rec["ell"] - asked.ell) > MATCH_TOLERANCE or abs(rec["delta"] - asked.delta) > MATCH_TOLERANCE:
             raise ReplayDivergenceError(
@@ -87,10 +86,9 @@ class ReplayBackend(Lifecycle):
     # ------------------------------------------------------------------ replay only
     def recorded_action(self) -> tuple[float, float, int]:
         """(ell, delta, alpha) recorded at the current step, so a caller can follow the recording."""
-        episode, rows = self._recorded()
-        if rows.empty:
+        episode, row = self._recorded()
+        if row is None:
             raise ReplayDivergenceError(f"{self.directory}: no roll {self._step} in initialisation {episode}")
-        row = rows.iloc[0]
         return float(row["ell"]), float(row["delta"]), int(row["alpha"])
 
     # ------------------------------------------------------------------ internals
@@ -103,7 +101,8 @@ class ReplayBackend(Lifecycle):
         return load_frame(path)
 
     def _recorded(self):
-        """(the current initialisation, its rows recorded at the current step: one, or none)."""
+        """(the current initialisation, its row recorded at the current step or None)."""
         episode = self._started(self._episode)
         rows = self._rows
-        return episode, rows[(rows["episode"] == episode) & (rows["step"] == self._step)]
+        here = rows[(rows["episode"] == episode) & (rows["step"] == self._step)]
+        return episode, None if here.empty else here.iloc[0]
