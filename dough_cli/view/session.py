@@ -18,7 +18,7 @@ import pandas as pd
 from ..config import ActionBounds, WorkspaceConfig
 from ..config.base import read_yaml, validate
 from ..errors import DataError
-from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session
+from ..recording import CONFIG_FILE, EPISODES_FILE, SessionReader, find_session, transition_from_row
 from ..recording.roll_records import PLANS_FILE, REFITS_FILE, RIG_FILE, TRUTH_FILE, read_roll_records
 from ..types import STATE_FIELDS, DoughState, RigReading, RollAction
 
@@ -167,14 +167,10 @@ def read_session_view(ref: str | Path, data_root: Path | str = "data") -> Sessio
         endings = {int(r.episode): str(r.reason) for r in reader.episodes().itertuples()}
     states: dict[tuple[int, int], tuple[DoughState, RollAction | None, int]] = {}
     for episode, group in rows.groupby("episode", sort=True):
-        group = group.sort_values("step")
-        for r in group.itertuples():
-            state = DoughState(*(float(getattr(r, n)) for n in STATE_FIELDS))
-            action = RollAction(float(r.ell), float(r.delta))
-            states[(int(episode), int(r.step))] = (state, action, int(r.alpha))
-        last = group.iloc[-1]
-        after = DoughState(*(float(last[f"{n}_next"]) for n in STATE_FIELDS))
-        states[(int(episode), int(last["step"]) + 1)] = (after, None, 0)
+        for r in group.sort_values("step").to_dict("records"):
+            roll = transition_from_row(r)
+            states[(int(episode), int(r["step"]))] = (roll.state, roll.action, roll.alpha)
+        states[(int(episode), int(r["step"]) + 1)] = (roll.next_state, None, 0)  # after the last roll
     frames = _frames(reader)
     keys = sorted(set(states) | set(frames))
     if not keys:
