@@ -8,7 +8,7 @@ from pathlib import Path
 from ..config.identify import load_identify_config
 from ..config.paper import load_paper
 from ..errors import ConfigError
-from .study import StudySettings, study_path
+from .study import STUDY_DIR, StudySettings
 
 __all__ = ["settings_for"]
 
@@ -21,6 +21,6 @@ def settings_for(study: str, configs: Path | str, data_root: Path | str, overrid
         known = ", ".join(cfg.studies)
         raise ConfigError(f"{configs / 'identify.yaml'}: no study {study!r}; studies: {known}")
     space = cfg.studies[study]
-    storage = f"sqlite:///{study_path(data_root, study)}"
+    storage = f"sqlite:///{data_root / STUDY_DIR / f'{study}.db'}"
     paper = load_paper(configs)
     return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)

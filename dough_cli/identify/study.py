@@ -42,10 +42,6 @@ class StudySettings:
     data_root: Path
 
 
-def study_path(data_root: Path | str, name: str) -> Path:
-    return Path(data_root) / STUDY_DIR / f"{name}.db"
-
-
 def _optuna():
     try:
         import optuna
