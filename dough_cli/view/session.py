@@ -86,10 +86,9 @@ def _goal(meta: dict[str, Any], where: Path) -> tuple[float, float, float] | Non
     if goal is None:
         return None
     try:
-        values = tuple(float(goal[k]) for k in ("l", "w", "h"))
+        return tuple(float(goal[k]) for k in ("l", "w", "h"))  # type: ignore[return-value]
     except (TypeError, KeyError, ValueError):
         raise DataError(f"{where}: goal must hold numbers l, w and h (m); the file is damaged") from None
-    return values  # type: ignore[return-value]
 
 
 def _rig(directory: Path) -> tuple[ActionBounds | None, WorkspaceConfig | None]:
@@ -107,8 +106,7 @@ def _rig(directory: Path) -> tuple[ActionBounds | None, WorkspaceConfig | None]:
 def _frames(reader: SessionReader) -> dict[tuple[int, int], Path]:
     found = {}
     for path in reader.frame_paths():
-        match = _FRAME_NAME.fullmatch(path.name)
-        if match:
+        if match := _FRAME_NAME.fullmatch(path.name):
             found[(int(match[1]), int(match[2]))] = path
     return found
 
