@@ -85,18 +85,17 @@ def extract_state(
     return extract_features(frame, params, rng).state
 
 
+@dataclass(eq=False)
 class Perceiver:
     """Featurises the frames of one episode, in order, from a camera that stays where it is: the
     table plane fitted to the first frame is carried over to each next one while it still fits
     (a refit otherwise), so the state's h is measured from one table all episode. Make one per
     episode: the same frames then always give the same states, however episodes are scheduled."""
 
-    def __init__(self, params: PerceptionParams = DEFAULT_PARAMS) -> None:
-        self.params = params
-        self.table: TablePlane | None = None
+    table: TablePlane | None = None
 
     def features(self, frame: DepthFrame) -> Features:
-        found = extract_features(frame, self.params, table=self.table)
+        found = extract_features(frame, table=self.table)
         self.table = found.plane
         return found
 
