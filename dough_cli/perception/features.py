@@ -45,11 +45,9 @@ from .params import DEFAULT_PARAMS, PerceptionParams
 from .table import TablePlane, fit_frame_plane, plane_still_fits
 
 __all__ = [
-    "DEFAULT_PARAMS",
     "Features",
     "PerceptionParams",
     "Perceiver",
-    "TablePlane",
     "extract_features",
     "extract_state",
 ]
