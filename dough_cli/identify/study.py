@@ -67,8 +67,8 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
 
 
 def _work(settings: StudySettings, n_trials: int, stream: tuple[int, int], callbacks=()) -> None:
-    """One worker: `n_trials` trials of the shared study (in a spawned process for --workers),
-    `callbacks` called after each as optuna calls them."""
+    """One worker: `n_trials` trials of the shared study (in a spawned process for --workers), each
+    followed by optuna's `callbacks`."""
 
     def run(trial) -> float:
         space = settings.space.free
