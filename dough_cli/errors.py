@@ -40,30 +40,21 @@ class SafetyError(DoughError, exit_code=6):
     """A motion would leave the configured workspace envelope; nothing was moved."""
 
 
-class HardwareError(DoughError, exit_code=7):
-    """The rig (arm, gripper, camera, force sensor) could not be reached or reported a fault."""
-
-
 class OutOfOrderError(DoughError, exit_code=1):
     """A backend or environment was used out of order: closed, not reset yet, or stepped after its
     episode ended. Nothing was moved."""
+
+
+class HardwareError(DoughError, exit_code=7):
+    """The rig (arm, gripper, camera, force sensor) could not be reached or reported a fault."""
 
 
 class ReplayDivergenceError(DoughError, exit_code=8):
     """A replayed session was asked for an action it did not record."""
 
 
+# Built when this module loads: the classes above, in their order (a subclass defined elsewhere keeps
+# its parent's code and is not listed).
 EXIT_CODES: dict[str, int] = {
-    cls.__name__: cls.exit_code
-    for cls in (
-        DoughError,
-        ConfigError,
-        DataError,
-        PerceptionError,
-        ActionError,
-        SafetyError,
-        OutOfOrderError,
-        HardwareError,
-        ReplayDivergenceError,
-    )
+    cls.__name__: cls.exit_code for cls in (DoughError, *DoughError.__subclasses__())
 }

@@ -70,18 +70,17 @@ def build_manifest(seed: int | None, argv: list[str] | tuple[str, ...] | None = 
 def first_difference(old: Any, new: Any, where: str = "") -> str | None:
     """The dotted path of the first place two JSON-like values differ, None if equal."""
     if isinstance(old, dict) and isinstance(new, dict):
-        for k in sorted(set(old) | set(new), key=str):
-            found = first_difference(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
-            if found:
-                return found
-        return None
-    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
-        for i, (a, b) in enumerate(zip(old, new, strict=True)):
-            found = first_difference(a, b, f"{where}[{i}]")
-            if found:
-                return found
-        return None
-    return None if old == new else (where or "(top level)")
+        keys = sorted(set(old) | set(new), key=str)
+        pairs = [(old.get(k), new.get(k), f"{where}.{k}" if where else str(k)) for k in keys]
+    elif isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        pairs = [(a, b, f"{where}[{i}]") for i, (a, b) in enumerate(zip(old, new, strict=True))]
+    else:
+        return None if old == new else (where or "(top level)")
+    for a, b, inner in pairs:
+        found = first_difference(a, b, inner)
+        if found:
+            return found
+    return None
 
 
 def resolved_config_dump(model: BaseModel) -> str:
