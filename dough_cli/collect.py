@@ -26,6 +26,7 @@ on other backends the world cannot be rewound, so it ends as "interrupted" and t
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -137,32 +138,40 @@ class _Collector:
         if self.progress is not None:
             self.progress(CollectProgress(self.done, self.total, episode, state))
 
+    def _count(self, episode: int, step: StepRecord) -> None:
+        self.done += 1
+        self._report(episode, step.transition.next_state)
+
+    def _ended(self, record: EpisodeRecord) -> None:
+        self.episodes.append(record)
+        # The progress bar counts the most a session can hold; a ball that ended early gives up the
+        # rolls it did not make.
+        self.total -= self.cfg.protocol.rolls_per_init - record.rolls
+
     def pending_rows(self) -> tuple[int, list[str]]:
         """On resume: (first initialisation to run, recorded rows of it that a re-run must match)."""
         rows, lines = self.writer.recorded, self.writer.recorded_lines()
-        self.episodes = [EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)]
         per_episode = rows["episode"].value_counts()
-        first = len(self.episodes)
-        for record in self.episodes:
+        for record in (EpisodeRecord(*r) for r in self.writer.recorded_episodes().itertuples(index=False)):
             if per_episode.get(record.episode, 0) != record.rolls:
                 raise DataError(
                     f"{self.writer.directory}: episodes.csv says initialisation {record.episode} has "
                     f"{record.rolls} rolls, transitions.csv holds {per_episode.get(record.episode, 0)}; "
                     "the session is inconsistent, start a new one"
                 )
+            self._ended(record)
+        first = len(self.episodes)
         if (rows["episode"] > first).any():
             raise DataError(f"{self.writer.directory}: transitions.csv has rows past initialisation {first}")
         unfinished = rows[rows["episode"] == first]
         self.done = len(rows) - len(unfinished)
-        self.total -= sum(self.cfg.protocol.rolls_per_init - record.rolls for record in self.episodes)
         if len(unfinished) and self.cfg.backend.kind not in REWINDABLE_BACKENDS:
             seed, l_start = int(unfinished["seed"].iloc[0]), float(unfinished["l"].iloc[0])
             l_end = float(unfinished["l_next"].iloc[-1])
             record = EpisodeRecord(first, seed, len(unfinished), "interrupted", l_start, l_end)
             self.writer.append_episode(record)
-            self.episodes.append(record)
+            self._ended(record)
             self.done += len(unfinished)
-            self.total -= self.cfg.protocol.rolls_per_init - record.rolls
             return first + 1, []
         return first, lines[self.done :]
 
@@ -170,22 +179,12 @@ class _Collector:
         self._report(first, None)
         self.recorder.expect(replay)
         for episode in range(first, self.cfg.protocol.initialisations):
-            self.run_episode(episode)
-            self.episodes.append(self.recorder.ended[-1])
-            # The progress bar counts the most a session can hold; a ball that ended early gives
-            # up the rolls it did not make.
-            self.total -= self.cfg.protocol.rolls_per_init - self.episodes[-1].rolls
-
-    def run_episode(self, episode: int) -> None:
-        def count(step: StepRecord) -> None:
-            self.done += 1
-            self._report(episode, step.transition.next_state)
-
-        run = run_episode(
-            self.recorder, self.policy, seed=self.cfg.seed, episode=episode,
-            max_steps=self.cfg.protocol.rolls_per_init, on_step=count,
-        )  # fmt: skip
-        raise_on_fault(run, f"every completed roll is in {self.writer.directory}; fix it, then --resume")
+            run = run_episode(
+                self.recorder, self.policy, seed=self.cfg.seed, episode=episode,
+                max_steps=self.cfg.protocol.rolls_per_init, on_step=functools.partial(self._count, episode),
+            )  # fmt: skip
+            raise_on_fault(run, f"every completed roll is in {self.writer.directory}; fix it, then --resume")
+            self._ended(self.recorder.ended[-1])
 
 
 def collect(
@@ -230,13 +229,12 @@ def collect(
                 stopped_by = signal_name(signal_of(exc))
                 raise
             finally:
-                on_disk = len(writer.recorded_lines())
+                endings = writer.recorded_episodes()["reason"].tolist()
                 writer.meta.pop("interrupted", None)
                 writer.update_meta(
-                    status="complete" if len(writer.recorded_episodes()) >= cfg.protocol.initialisations
-                    else "incomplete",
-                    transitions=on_disk,
-                    episodes=writer.recorded_episodes()["reason"].tolist(),
+                    status="complete" if len(endings) >= cfg.protocol.initialisations else "incomplete",
+                    transitions=len(writer.recorded_lines()),
+                    episodes=endings,
                     **({"interrupted": stopped_by} if stopped_by else {}),
                 )
     finally:

@@ -51,7 +51,6 @@ def refit(
     offline: TrainingSet | None,
     on_policy: list[Transition],
     weight: float,
-    degree: int = 2,
     offline_weight: np.ndarray | None = None,
 ):
     """Fit a fresh model on offline rows (weight 1, or `offline_weight`) and on-policy rows (weight
@@ -69,7 +68,7 @@ def refit(
     n_off = 0 if offline is None else len(offline)
     off_w = np.ones(n_off) if offline_weight is None else np.asarray(offline_weight, float)
     weights = np.concatenate([off_w, np.full(len(on), float(weight))])
-    return fit_model(data, degree, weights)
+    return fit_model(data, sample_weight=weights)
 
 
 class PlannerPolicy:

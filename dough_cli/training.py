@@ -16,7 +16,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .errors import DataError
 from .models import OUTPUT_NAMES, PolynomialDynamics, make_model
@@ -42,19 +41,6 @@ class TrainingSet:
     def __len__(self) -> int:
         return int(self.states.shape[0])
 
-    @classmethod
-    def from_frame(cls, df: pd.DataFrame) -> TrainingSet:
-        if df.empty:
-            raise DataError("training data: no transitions; collect some first (dough collect)")
-        groups = (df["session"].astype(str) + "/" + df["episode"].astype(str)).to_numpy()
-        return cls(
-            states=df[["l", "w", "h"]].to_numpy(float),
-            actions=df[["ell", "delta"]].to_numpy(float),
-            next_states=df[["l_next", "w_next", "h_next"]].to_numpy(float),
-            groups=groups,
-            steps=df["step"].to_numpy(int),
-        )
-
     def take(self, mask: np.ndarray) -> TrainingSet:
         return TrainingSet(*(getattr(self, f.name)[mask] for f in fields(self)))
 
@@ -65,7 +51,16 @@ class TrainingSet:
 
 def load_training_set(data_root: Path | str, dough: str) -> TrainingSet:
     """Every collected transition of `dough` under `data_root` (any backend)."""
-    return TrainingSet.from_frame(load_sessions(data_root, dough))
+    df = load_sessions(data_root, dough)
+    if df.empty:
+        raise DataError("training data: no transitions; collect some first (dough collect)")
+    return TrainingSet(
+        states=df[["l", "w", "h"]].to_numpy(float),
+        actions=df[["ell", "delta"]].to_numpy(float),
+        next_states=df[["l_next", "w_next", "h_next"]].to_numpy(float),
+        groups=(df["session"].astype(str) + "/" + df["episode"].astype(str)).to_numpy(),
+        steps=df["step"].to_numpy(int),
+    )
 
 
 def fit_model(
@@ -78,9 +73,8 @@ def fit_model(
 ):
     """A PolynomialDynamics of `degree` (the paper's, and what MPC refits), or with `model` the zoo
     model of that name (dough_cli.models: poly2, poly3, gp, mlp, ensemble), fitted on `data`."""
-    if model is None:
-        return PolynomialDynamics(degree).fit(data.states, data.actions, data.next_states, sample_weight)
-    return make_model(model, seed).fit(data.states, data.actions, data.next_states, sample_weight)
+    fresh = PolynomialDynamics(degree) if model is None else make_model(model, seed)
+    return fresh.fit(data.states, data.actions, data.next_states, sample_weight)
 
 
 def first_rows(data: TrainingSet, n: int) -> TrainingSet:

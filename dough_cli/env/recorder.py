@@ -43,20 +43,19 @@ class SessionRecorder(gym.Wrapper):
     """Writes the episodes of the wrapped `DoughRollEnv` into an open session (`SessionWriter`).
 
     Episode k of the session is the one reset with options {"episode": k} (else they are counted
-    from `first_episode`). frames: which frames to keep (`every`, `crop`, `margin_px`); with
+    from 0). frames: which frames to keep (`every`, `crop`, `margin_px`); with
     `ends`, the first and last frame of each episode are kept too (what `dough roll` stores).
     `expect(lines)` makes the next episode check its rows against lines already on disk instead of
     writing them (a collect resume re-running an interrupted initialisation)."""
 
     def __init__(self, env: gym.Env, writer: SessionWriter, *, session: str, dough: str, backend: str,
-                 frames: FramePolicy | None = None, ends: bool = False,
-                 first_episode: int = 0) -> None:  # fmt: skip
+                 frames: FramePolicy | None = None, ends: bool = False) -> None:  # fmt: skip
         super().__init__(env)
         self.writer, self.session, self.dough, self.backend_kind = writer, session, dough, backend
         self.frames, self.ends = frames or FramePolicy(), ends
         self.added = 0  # rows written (not checked) by this recorder
         self.ended: list[EpisodeRecord] = []  # the episodes.csv rows it wrote
-        self._next = first_episode
+        self._next = 0
         self._expected: list[str] = []
         self._episode: int | None = None
         self._step = 0

@@ -60,12 +60,12 @@ def check_goal_length(
     return goal
 
 
-def check_rig(bounds: ActionBounds, workspace: WorkspaceConfig, dough: DoughConfig | None = None) -> None:
-    """ConfigError unless the action bounds fit the workspace and, given `dough`, a fresh ball of it
+def check_rig(bounds: ActionBounds, workspace: WorkspaceConfig, dough: DoughConfig) -> None:
+    """ConfigError unless the action bounds fit the workspace and a fresh ball of `dough`
     (`config.rig.rig_problem`)."""
-    problem = rig_problem(bounds, workspace, None if dough is None else dough.ball_diameter_m)
+    problem = rig_problem(bounds, workspace, dough.ball_diameter_m)
     if problem is not None:
-        raise ConfigError(problem + ("" if dough is None else f" (dough {dough.name})"))
+        raise ConfigError(f"{problem} (dough {dough.name})")
 
 
 def make_env(backend: BackendConfig | Backend, dough: DoughConfig, bounds: ActionBounds,
