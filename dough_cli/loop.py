@@ -26,8 +26,6 @@ class Policy(Protocol):
     alpha); `act` returns the next roll in metres; `observe` sees each executed transition and says
     whether the policy refitted its model after it."""
 
-    name: str
-
     def reset(self, goal: DoughState | None, rng: np.random.Generator) -> None: ...
 
     def act(self, state: DoughState) -> RollAction: ...

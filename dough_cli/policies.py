@@ -65,8 +65,7 @@ def refit(
     data = on if offline is None else offline.concat(on)
     if len(data) < MIN_REFIT_ROWS:
         return None
-    n_off = 0 if offline is None else len(offline)
-    off_w = np.ones(n_off) if offline_weight is None else np.asarray(offline_weight, float)
+    off_w = np.ones(len(data) - len(on)) if offline_weight is None else np.asarray(offline_weight, float)
     weights = np.concatenate([off_w, np.full(len(on), float(weight))])
     return fit_model(data, sample_weight=weights)
 
@@ -82,7 +81,6 @@ class PlannerPolicy:
         self, planner: BasePlanner, initial: InitialModel = NO_MODEL, refit: RefitSchedule | None = None
     ):
         self.planner, self.initial, self.schedule = planner, initial, refit
-        self.name = planner.name
         self.reset(None, np.random.default_rng(0))
 
     def reset(self, goal: DoughState | None, rng: np.random.Generator) -> None:

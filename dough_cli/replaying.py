@@ -54,8 +54,6 @@ class _Perceptions(gym.Wrapper):
 class RecordedActions:
     """The policy of a replay: the recorded (ell, delta) of one episode, in order."""
 
-    name = "recorded"
-
     def __init__(self, rows: pd.DataFrame) -> None:
         self.actions = [RollAction(float(e), float(d)) for e, d in zip(rows.ell, rows.delta, strict=True)]
         self.reset(None, None)
