@@ -103,12 +103,6 @@ def interrupted(exc: BaseException, rest: str) -> typer.Exit:
     return typer.Exit(code=exit_code(exc))
 
 
-def fail(exc: DoughError) -> typer.Exit:
-    """Print `error: <message>` on stderr and return the Exit carrying the error's exit code."""
-    typer.echo(f"error: {exc}", err=True)
-    return typer.Exit(code=exc.exit_code)
-
-
 # What to do about the file-system errors a run meets most (errno -> advice after the OS's reason).
 _OS_ADVICE = {
     errno.ENOSPC: "free some space or write elsewhere (--data, --results, --output), and rerun",
@@ -149,10 +143,12 @@ def handles_errors(command: F) -> F:
         try:
             return command(*args, **kwargs)
         except DoughError as exc:
-            raise fail(exc) from None
+            error = exc
         except OSError as exc:
-            raise fail(FileSystemError(os_error_message(exc))) from None
+            error = FileSystemError(os_error_message(exc))
         except MemoryError:
-            raise fail(DoughError("out of memory; ask for less (fewer trials, rolls or frames)")) from None
+            error = DoughError("out of memory; ask for less (fewer trials, rolls or frames)")
+        typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(code=error.exit_code)
 
     return wrapper  # type: ignore[return-value]

@@ -87,15 +87,15 @@ def command(
             task = bar.add_task(f"identify {study}", total=trials)
             run_study(settings, trials, workers, lambda done, total: bar.update(task, completed=done))
     summary = summarise(settings)
-    typer.echo(f"study {study}: {summary.trials} trials in {settings.storage.removeprefix('sqlite:///')}")
+    database = Path(settings.storage.removeprefix("sqlite:///"))
+    typer.echo(f"study {study}: {summary.trials} trials in {database}")
     typer.echo("best parameters:")
     for name, value in summary.best_params.items():
         p = settings.space.free[name]
         bounds = f"[{p.low:g}, {p.high:g}]{' log' if p.log else ''}"
         typer.echo(f"  {name:34s} {value:10.5g}   in {bounds}  {p.why}")
     print_targets(summary.targets)
-    figure = plot_search(summary, f"dough identify --dough {study}", Path(settings.storage.removeprefix(
-        "sqlite:///")).with_suffix(".png"))  # fmt: skip
+    figure = plot_search(summary, f"dough identify --dough {study}", database.with_suffix(".png"))
     typer.echo(f"figure: {figure}")
     if write_configs:
         written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)

@@ -10,6 +10,7 @@ is not 1), and every message shows at most `units.SHOWN_CHARS` of a value.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import types
 from pathlib import Path
 from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
@@ -47,24 +48,20 @@ def _numeric_only(annotation: Any) -> bool:
     origin = get_origin(annotation)
     if origin is Annotated:
         return _numeric_only(get_args(annotation)[0])
-    if origin in (Union, types.UnionType):
-        args = [a for a in get_args(annotation) if a is not type(None)]
-        return bool(args) and all(_numeric_only(a) for a in args)
-    if origin in (tuple, list):
-        args = [a for a in get_args(annotation) if a is not Ellipsis]
+    if origin in (Union, types.UnionType, tuple, list):
+        # Optional's None and a variable-length tuple's Ellipsis say nothing of the numbers held.
+        args = [a for a in get_args(annotation) if a is not type(None) and a is not Ellipsis]
         return bool(args) and all(_numeric_only(a) for a in args)
     return annotation in (int, float)
 
 
+@dataclasses.dataclass(frozen=True, slots=True)
 class _Boolean:
     """Stands in for a boolean given for a number, so that the field's own validation fails at the
     field's own location: "protocol.rolls_per_init: Input should be a valid integer (got true, a
     boolean)". It has no __int__, __float__ or __index__ that pydantic could convert it with."""
 
-    __slots__ = ("value",)
-
-    def __init__(self, value: bool):
-        self.value = value
+    value: bool
 
     def __repr__(self) -> str:
         return f"{str(self.value).lower()}, a boolean"
@@ -303,26 +300,22 @@ def _walk(model: type[BaseModel] | None, loc: tuple) -> tuple[Any, list[bool]]:
     return node, [*tags, False][: len(loc)]
 
 
-def field_path(model: type[BaseModel] | None, loc: tuple) -> str:
-    """`loc` as the dotted path a user writes in a file or after --set: without the tags of
-    discriminated unions (`backend.hardware.arm.host` is `backend.arm.host`)."""
-    _, tags = _walk(model, loc)
-    return ".".join(short_text(str(p), 40) for p, tag in zip(loc, tags, strict=True) if not tag)
-
-
 def format_validation_error(source: str, exc: ValidationError, model: type[BaseModel] | None = None) -> str:
     """One line: the file, the first bad field as a dotted path, what was wrong (for an unknown field,
     the fields allowed there), and how many more problems there are."""
     errors = exc.errors()
     first = errors[0]
-    loc = field_path(model, tuple(first["loc"]))
+    holder, tags = _walk(model, tuple(first["loc"]))
+    # The dotted path a user writes in a file or after --set: without the tags of discriminated
+    # unions (`backend.hardware.arm.host` is `backend.arm.host`).
+    loc = ".".join(short_text(str(p), 40) for p, tag in zip(first["loc"], tags, strict=True) if not tag)
     msg = first["msg"]
     if first["type"] == "value_error" and msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]  # our validators' own words need no prefix
     msg = short_text(msg, 3 * SHOWN)
     if first["type"] == "extra_forbidden":
         # The fields the model accepts at the mapping that holds the unknown one (none if unknown).
-        allowed = sorted(getattr(_walk(model, tuple(first["loc"]))[0], "model_fields", None) or ())
+        allowed = sorted(getattr(holder, "model_fields", None) or ())
         msg = "unknown field" + (f"; allowed: {', '.join(allowed)}" if allowed else " (check its spelling)")
     elif first["type"] == "missing":
         msg = "field required"

@@ -127,9 +127,5 @@ def load_collect_config(
     `configs_dir`, and apply `--set key.path=value` overrides (also into the referenced files, e.g.
     `dough.material.yield_strain=0.04`). Errors name the file and the field."""
     return load_composed(
-        CollectConfig,
-        Path(path),
-        configs_dir=Path(configs_dir),
-        references=COLLECT_REFERENCES,
-        overrides=overrides,
+        CollectConfig, path, configs_dir=configs_dir, references=COLLECT_REFERENCES, overrides=overrides
     )

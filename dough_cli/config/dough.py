@@ -24,7 +24,7 @@ class DoughConfig(Frozen):
         le=10000,
         description="Play-Doh density; student measurements give 1250-1530 kg/m^3 (100 to 10000)",
     )
-    material: MaterialConfig = Field(default_factory=lambda: MaterialConfig())
+    material: MaterialConfig = Field(default_factory=MaterialConfig)
 
     @property
     def volume_m3(self) -> float:

@@ -99,9 +99,9 @@ def _split_overrides(
 
 def load_composed(
     model: type[M],
-    path: Path,
+    path: Path | str,
     *,
-    configs_dir: Path,
+    configs_dir: Path | str,
     references: dict[str, tuple[str, type[BaseModel]]],
     overrides: list[str] | tuple[str, ...] = (),
 ) -> M:
