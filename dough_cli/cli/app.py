@@ -110,8 +110,3 @@ COMMANDS = {"collect": collect, "train": train, "roll": roll, "calibrate-stiffne
 for _name, _module in COMMANDS.items():
     app.command(_name, help=_module.HELP)(_module.command)
 app.add_typer(rig.app, name="rig", help=rig.HELP)
-
-
-def main() -> None:
-    """Console-script entry point (`dough`)."""
-    app(prog_name="dough")

@@ -11,6 +11,6 @@ def main() -> None:
     from ..cpu import pin_kernels
 
     pin_kernels()
-    from .app import main as run
+    from .app import app
 
-    run()
+    app(prog_name="dough")
