@@ -9,15 +9,13 @@ dough file's `water_g`, `--set dough=B` swaps the reference.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from pydantic import BaseModel
 
 from ..errors import ConfigError
 from ..units import short_repr, short_text
-from .base import apply_overrides, is_file, parse_override, read_yaml, validate
-
-M = TypeVar("M", bound=BaseModel)
+from .base import M, apply_overrides, is_file, parse_override, read_yaml, validate
 
 DEFAULT_CONFIGS_DIR = Path("configs")
 
@@ -26,11 +24,6 @@ REFERENCE_KINDS: dict[str, str] = {
     **{kind: kind for kind in ("doughs", "collect", "roll", "experiments", "backends")},
     "top": "",
 }
-
-
-def looks_like_path(ref: str) -> bool:
-    """A reference ending in .yaml/.yml or holding a separator is a path; anything else a name."""
-    return ref.endswith((".yaml", ".yml")) or "/" in ref or "\\" in ref
 
 
 def available_names(kind: str, configs_dir: Path | str = DEFAULT_CONFIGS_DIR) -> list[str]:
@@ -48,7 +41,7 @@ def resolve_config(
     if kind not in REFERENCE_KINDS:
         raise ValueError(f"unknown config kind {kind!r}")
     prefix = f"{where}: " if where else ""
-    if looks_like_path(ref):
+    if ref.endswith((".yaml", ".yml")) or "/" in ref or "\\" in ref:  # a path; anything else a name
         path = Path(ref)
         if not is_file(path):
             raise ConfigError(f"{prefix}config file {short_text(str(path), 200)} not found; check the path")
