@@ -351,10 +351,10 @@ def load_config(model: type[M], path: Path | str, overrides: list[str] | tuple[s
 
 def as_read_now(model: type[BaseModel] | Any, recorded: Any) -> Any:
     """`recorded` (a config as a run wrote it into its meta.json) read by the current `model` (a
-    class, or a TypeAdapter of a union) and written out again. A field added to the model since the
-    run, at its default, is then filled in, so a comparison with the current config shows only what
-    really differs. A value the model cannot read is returned as it is (it will differ)."""
-    adapter = model if isinstance(model, TypeAdapter) else TypeAdapter(model)
+    class, or a union such as `BackendConfig`) and written out again. A field added to the model
+    since the run, at its default, is then filled in, so a comparison with the current config shows
+    only what really differs. A value the model cannot read is returned as it is (it will differ)."""
+    adapter = TypeAdapter(model)
     try:
         return adapter.dump_python(adapter.validate_python(recorded), mode="json")
     except (ValidationError, TypeError, ValueError):
