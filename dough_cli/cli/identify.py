@@ -74,10 +74,10 @@ def command(
 
     settings = settings_for(study, configs, data, overrides or ())
     if check:
+        seed = settings.cfg.palpation.check_seed
         with err_console.status(f"measuring the targets of study {study} at the committed parameters ..."):
             results = evaluate({}, settings.doughs, settings.cfg, settings.paper, settings.configs,
-                               settings.data_root, settings.cfg.palpation.check_seed)  # fmt: skip
-        seed = settings.cfg.palpation.check_seed
+                               settings.data_root, seed)  # fmt: skip
         typer.echo(f"study {study} at the committed parameters (palpation seed {seed}):")
         print_targets(results)
         typer.echo(f"wrote {write_check(settings.data_root, study, seed, results)}")
