@@ -310,8 +310,8 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
     # unions (`backend.hardware.arm.host` is `backend.arm.host`).
     loc = ".".join(short_text(str(p), 40) for p, tag in zip(first["loc"], tags, strict=True) if not tag)
     msg = first["msg"]
-    if first["type"] == "value_error" and msg.startswith("Value error, "):
-        msg = msg[len("Value error, ") :]  # our validators' own words need no prefix
+    if first["type"] == "value_error":
+        msg = msg.removeprefix("Value error, ")  # our validators' own words need no prefix
     msg = short_text(msg, 3 * SHOWN)
     if first["type"] == "extra_forbidden":
         # The fields the model accepts at the mapping that holds the unknown one (none if unknown).
