@@ -33,14 +33,15 @@ BASES = {
 MEMBER_KINDS = {"polynomial": PolynomialDynamics, "gp": GaussianProcessDynamics, "mlp": MLPDynamics}
 
 
-def member_from_dict(data: Any, source: str):
-    """A single (non-ensemble) model from its JSON dict, dispatching on `kind`."""
+def member_from_dict(data: Any, source: str, kinds: dict[str, type] = MEMBER_KINDS):
+    """A model of one of `kinds` (default: the single, non-ensemble ones) from its JSON dict,
+    dispatching on `kind`."""
     fail = failer(source)
     check_header(data, fail)
     kind = data.get("kind")
-    if kind not in MEMBER_KINDS:
-        raise fail(f"kind {short_repr(kind)} is not one of {', '.join(MEMBER_KINDS)}")
-    return MEMBER_KINDS[kind].from_dict(data, source=source)
+    if kind not in kinds:
+        raise fail(f"kind {short_repr(kind)} is not one of {', '.join(kinds)}")
+    return kinds[kind].from_dict(data, source=source)
 
 
 class BootstrapEnsemble(ZooModel):

@@ -7,9 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..units import short_repr
 from .ensemble import BASES, MEMBER_KINDS, BootstrapEnsemble, member_from_dict
-from .io import check_header, failer, read_model_file
+from .io import read_model_file
 from .poly import PolynomialDynamics
 
 MODEL_KINDS = ("poly2", "poly3", "gp", "mlp", "ensemble")
@@ -36,24 +35,10 @@ def model_name(model) -> str:
     return model.kind
 
 
-def model_from_dict(data: Any, source: str = "model"):
-    """Any zoo model from its JSON dict, dispatching on `kind`; DataError names `source`."""
-    if isinstance(data, dict) and data.get("kind") == "polynomial":
-        return PolynomialDynamics.from_dict(data, source=source)  # its own messages, field by field
-    fail = failer(source)
-    check_header(data, fail)
-    if data.get("kind") == "ensemble":
-        return BootstrapEnsemble.from_dict(data, source=source)
-    if data.get("kind") not in MEMBER_KINDS:
-        kinds = ", ".join([*MEMBER_KINDS, "ensemble"])
-        raise fail(f"kind {short_repr(data.get('kind'))} is not one of {kinds}")
-    return member_from_dict(data, source=source)
-
-
 def load_model_with_record(path: Path | str) -> tuple[Any, dict]:
     """(model, its file's `training` record: {dough, rows} where `dough train` wrote one, else {})."""
     data = read_model_file(Path(path))
-    model = model_from_dict(data, source=str(path))
+    model = member_from_dict(data, str(path), {**MEMBER_KINDS, "ensemble": BootstrapEnsemble})
     record = data.get("training") if isinstance(data, dict) else None
     return model, record if isinstance(record, dict) else {}
 

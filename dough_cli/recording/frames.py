@@ -4,6 +4,7 @@ data is decompressed; see `load_frame`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 import zipfile
 import zlib
@@ -30,15 +31,9 @@ def crop_frame(frame: DepthFrame, u0: int, v0: int, u1: int, v1: int) -> DepthFr
     u1, v1 = min(k.width, int(u1)), min(k.height, int(v1))
     if u1 <= u0 or v1 <= v0:
         raise ValueError(f"empty crop [{u0}:{u1}] x [{v0}:{v1}] of a {k.width}x{k.height} frame")
-    cropped = CameraIntrinsics(width=u1 - u0, height=v1 - v0, fx=k.fx, fy=k.fy, cx=k.cx - u0, cy=k.cy - v0)
-    return DepthFrame(
-        depth=np.ascontiguousarray(frame.depth[v0:v1, u0:u1]),
-        depth_scale=frame.depth_scale,
-        intrinsics=cropped,
-        world_from_camera=frame.world_from_camera,
-        timestamp=frame.timestamp,
-        table=frame.table,
-    )
+    cropped = dataclasses.replace(k, width=u1 - u0, height=v1 - v0, cx=k.cx - u0, cy=k.cy - v0)
+    depth = np.ascontiguousarray(frame.depth[v0:v1, u0:u1])
+    return dataclasses.replace(frame, depth=depth, intrinsics=cropped)
 
 
 def save_frame(path: Path | str, frame: DepthFrame) -> Path:

@@ -25,7 +25,6 @@ no refits.csv, a roll off the simulator no truth.csv, a roll off the rig no rig.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
@@ -37,7 +36,7 @@ from ..errors import DataError
 from ..types import STATE_FIELDS, DoughState, RollAction
 from .read import _float, _int, _read_lines
 from .schema import format_float
-from .write import _naming
+from .write import _write_synced
 
 PLANS_FILE = "plans.csv"
 REFITS_FILE = "refits.csv"
@@ -68,13 +67,10 @@ class _Lines:
         self._file: IO[str] | None = None
 
     def write(self, lines: list[str]) -> None:
-        with _naming(self.path):
-            if self._file is None:
-                self._file = open(self.path, "x", encoding="utf-8", newline="")
-                lines = [",".join(self.header), *lines]
-            self._file.write("".join(f"{line}\n" for line in lines))
-            self._file.flush()
-            os.fsync(self._file.fileno())
+        if self._file is None:
+            self._file = open(self.path, "x", encoding="utf-8", newline="")
+            lines = [",".join(self.header), *lines]
+        _write_synced(self._file, "".join(f"{line}\n" for line in lines))
 
     def close(self) -> None:
         if self._file is not None:

@@ -8,7 +8,7 @@ import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import pandas as pd
 
@@ -56,6 +56,14 @@ def _naming(path: Path | str) -> Iterator[None]:
         if exc.filename is None and exc.errno is not None:
             raise OSError(exc.errno, exc.strerror or str(exc), os.fspath(path)) from None
         raise
+
+
+def _write_synced(f: IO[str], text: str) -> None:
+    """Write `text` to the open file `f` and make it durable (flush + fsync) before returning."""
+    with _naming(f.name):
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _truncate_partial(path: Path) -> bool:
@@ -143,11 +151,8 @@ class SessionWriter:
         try:
             (directory / FRAMES_DIR).mkdir()
             for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
-                path = directory / name
-                with _naming(path), open(path, "x", encoding="utf-8", newline="") as f:
-                    f.write(",".join(header) + "\n")
-                    f.flush()
-                    os.fsync(f.fileno())
+                with open(directory / name, "x", encoding="utf-8", newline="") as f:
+                    _write_synced(f, ",".join(header) + "\n")
             if config_yaml is not None:
                 write_atomic(directory / CONFIG_FILE, config_yaml)
             meta = {"format": FORMAT, **meta}
@@ -200,18 +205,11 @@ class SessionWriter:
         self.meta = {**self.meta, **changes}
         write_json_atomic(self.directory / META_FILE, self.meta)
 
-    @staticmethod
-    def _append(f, line: str) -> None:
-        with _naming(f.name):
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-
     def append(self, record: TransitionRecord) -> None:
-        self._append(self._rows, record.to_line())
+        _write_synced(self._rows, record.to_line() + "\n")
 
     def append_episode(self, record: EpisodeRecord) -> None:
-        self._append(self._episodes, record.to_line())
+        _write_synced(self._episodes, record.to_line() + "\n")
 
     def save_frame(self, episode: int, step: int, frame: DepthFrame) -> Path:
         return save_frame(frame_path(self.directory, episode, step), frame)
