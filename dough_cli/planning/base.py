@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ActionError, ConfigError
 from ..models import Predictor
 from ..types import ActionBoundsBox, DoughState, RollAction
-from .rollout import discounted_objective, predicted_bounds, rollout
+from .rollout import discounted_objective, rollout
 
 
 def action_box(
@@ -128,13 +128,10 @@ class BasePlanner(ABC):
             raise ConfigError(f"planner {self.name} needs a dynamics model; pass one (--model FILE.json)")
         return model
 
-    def _box(self, state: DoughState) -> ActionBoundsBox:
-        """The state's action box, or ActionError when it allows no roll."""
-        return feasible_box(state, self.ell_max, self.delta_min, self.tip_clearance)
-
-    def _bounds(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """lo, hi (K, 2) of predicted states (K, 3)."""
-        return predicted_bounds(states, self.ell_max, self.delta_min, self.tip_clearance)
+    def _box(self, state: DoughState) -> tuple[np.ndarray, np.ndarray]:
+        """lo, hi (2,) = (ell, delta) of the state's action box, or ActionError when it allows no roll."""
+        box = feasible_box(state, self.ell_max, self.delta_min, self.tip_clearance)
+        return np.array([box.ell_lo, box.delta_lo]), np.array([box.ell_hi, box.delta_hi])
 
     def _rollout(self, model, lwh: np.ndarray, raw: np.ndarray, normalised: bool = False):
         """`rollout` of raw (K, H, 2) from the state (l, w, h) `lwh`, in this planner's bounds."""

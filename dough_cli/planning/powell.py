@@ -26,7 +26,7 @@ from ..types import RollAction
 from . import bounded_powell, rollout
 from .base import BasePlanner, PlanResult, shift_plan, to_actions
 from .heuristic import heuristic_actions
-from .rollout import discount_weights, evaluate, sequence_task
+from .rollout import discount_weights, evaluate, predicted_bounds, sequence_task
 
 
 @jit(depends=(rollout, bounded_powell, kernel))
@@ -64,7 +64,8 @@ class PowellPlanner(BasePlanner):
     def _to_unit(self, model, state, sequence: np.ndarray) -> np.ndarray:
         """(H, 2) metres -> (H, 2) in [0, 1] of each predicted state's box, rolling `sequence` forward."""
         actions, states = self._rollout(model, state.lwh, sequence[None])
-        lo, hi = self._bounds(np.concatenate([state.lwh.reshape(1, 3), states[0, :-1]]))
+        before = np.concatenate([state.lwh.reshape(1, 3), states[0, :-1]])
+        lo, hi = predicted_bounds(before, self.ell_max, self.delta_min, self.tip_clearance)
         width = hi - lo
         # a collapsed box (width 0) has one action; any u maps onto it, so take the middle.
         return np.where(width > 0, (actions[0] - lo) / np.where(width > 0, width, 1.0), 0.5)

@@ -19,9 +19,7 @@ class RandomPlanner(BasePlanner):
         super().__init__(ell_max, delta_min, horizon=1, gamma=1.0, tip_clearance=tip_clearance)
 
     def solve(self, state, goal, model, rng: np.random.Generator, previous=None) -> PlanResult:
-        box = self._box(state)
+        lo, hi = self._box(state)
         u = rng.random(2)
-        lo = np.array([box.ell_lo, box.delta_lo])
-        hi = np.array([box.ell_hi, box.delta_hi])
         action = lo + u * (hi - lo)
         return self._single_action_result(state, goal, model, action)

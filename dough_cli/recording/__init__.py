@@ -16,21 +16,14 @@ numbers always give the same bytes.
 """
 
 from .frames import crop_frame, frame_path, load_frame, save_frame
-from .lock import LOCK_FILE, FolderLock
+from .lock import LOCK_FILE
 from .read import SessionReader, load_sessions, read_episodes, read_meta, read_transitions
 from .schema import (
     COLUMNS,
     CONFIG_FILE,
     EPISODE_COLUMNS,
     EPISODES_FILE,
-    FLOAT_COLUMNS,
-    FORMAT,
-    FRAME_FORMAT,
-    FRAMES_DIR,
-    INT_COLUMNS,
     META_FILE,
-    POSITIVE_COLUMNS,
-    TEXT_COLUMNS,
     TRANSITIONS_FILE,
     EpisodeRecord,
     TransitionRecord,
@@ -47,18 +40,10 @@ __all__ = [
     "CONFIG_FILE",
     "EPISODE_COLUMNS",
     "EPISODES_FILE",
-    "FLOAT_COLUMNS",
-    "FORMAT",
-    "FRAME_FORMAT",
-    "FRAMES_DIR",
-    "INT_COLUMNS",
     "LOCK_FILE",
     "META_FILE",
-    "POSITIVE_COLUMNS",
-    "TEXT_COLUMNS",
     "TRANSITIONS_FILE",
     "EpisodeRecord",
-    "FolderLock",
     "SessionReader",
     "SessionWriter",
     "TransitionRecord",
