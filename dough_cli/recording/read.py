@@ -254,14 +254,12 @@ class SessionReader:
         return load_frame(frame_path(self.directory, episode, step))
 
 
-def load_sessions(
-    root: Path | str, dough: str, *, backend: str | None = None, allow_partial: bool = False
-) -> pd.DataFrame:
-    """Every session of `dough` under `<root>/<backend or any>/<dough>/`, concatenated in sorted
+def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
+    """Every session of `dough` under `<root>/<any backend>/<dough>/`, concatenated in sorted
     folder order (so the result is deterministic). Raises DataError when there is none, and when two
     sessions hold the same transitions but for their names (the same collect run twice): fitting
     both would count every roll twice and let the k-fold error see its own training rows."""
-    pattern = f"{backend or '*'}/{dough}/*/{TRANSITIONS_FILE}"
+    pattern = f"*/{dough}/*/{TRANSITIONS_FILE}"
     paths = sorted(Path(root).glob(pattern))
     if not paths:
         raise DataError(
@@ -270,7 +268,7 @@ def load_sessions(
         )
     frames, seen = [], {}
     for path in paths:
-        frame = read_transitions(path, allow_partial=allow_partial)
+        frame = read_transitions(path)
         rows = pd.util.hash_pandas_object(frame.drop(columns="session"), index=False).to_numpy()
         digest = hashlib.sha256(rows.tobytes()).hexdigest()
         if digest in seen:

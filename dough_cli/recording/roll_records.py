@@ -82,42 +82,39 @@ class RollRecords:
     folder `directory` (see the module docstring)."""
 
     def __init__(self, directory: Path | str, episode: int = 0):
-        directory = Path(directory)
         self.episode = episode
-        self._plans = _Lines(directory / PLANS_FILE, PLAN_COLUMNS)
-        self._refits = _Lines(directory / REFITS_FILE, REFIT_COLUMNS)
-        self._truth = _Lines(directory / TRUTH_FILE, TRUTH_COLUMNS)
-        self._rig = _Lines(directory / RIG_FILE, RIG_COLUMNS)
+        self._files = {name: _Lines(Path(directory) / name, columns) for name, (columns, _) in _FILES.items()}
 
     def _line(self, step: int, ints: Sequence[int], floats: Sequence[float]) -> str:
         return ",".join([str(self.episode), str(step), *map(str, ints), *map(format_float, floats)])
 
     def plan(self, step: int, actions: Sequence[RollAction], predicted: np.ndarray) -> None:
         """The plan made from state `step`: its actions (m) and the (H, 3) states (m) predicted after them."""
-        self._plans.write([
+        self._files[PLANS_FILE].write([
             self._line(step, [k], [a.ell, a.delta, *s])
             for k, (a, s) in enumerate(zip(actions, np.asarray(predicted, float), strict=True), start=1)
         ])  # fmt: skip
 
     def refit(self, step: int, refitted: bool, offline_rows: int, on_policy_rows: int, weight: float) -> None:
-        self._refits.write([self._line(step, [int(refitted), offline_rows, on_policy_rows], [weight])])
+        line = self._line(step, [int(refitted), offline_rows, on_policy_rows], [weight])
+        self._files[REFITS_FILE].write([line])
 
     def state(self, step: int, perceived: DoughState, true: DoughState) -> None:
-        self._truth.write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
+        self._files[TRUTH_FILE].write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
 
     def rig(self, step: int, reading) -> None:
         """What the rig reported of roll `step` (a types.RigReading)."""
         gripper = ",".join(
             "" if v is None else str(v) for v in (reading.requested, reading.position, reading.object)
         )
-        self._rig.write([
+        self._files[RIG_FILE].write([
             f"{self.episode},{step},{k},{label},{','.join(map(format_float, (*sent, *got)))},{gripper}"
             for k, (label, sent, got) in enumerate(zip(reading.labels, reading.commanded, reading.actual,
                                                        strict=True), start=1)
         ])  # fmt: skip
 
     def close(self) -> None:
-        for part in (self._plans, self._refits, self._truth, self._rig):
+        for part in self._files.values():
             part.close()
 
     def __enter__(self) -> RollRecords:

@@ -51,11 +51,11 @@ def check_name(what: str, name: str) -> str:
     return name
 
 
-def given_session(session: str | None, option: str = "--session") -> str | None:
+def given_session(session: str | None) -> str | None:
     """`session` as the option gave it, None where it was left out; an empty (or blank) one is refused,
     so that `--session ""` cannot quietly stand for the default name."""
     if session is not None and not session.strip():
-        raise ConfigError(f"{option}: empty; give a name or leave the option out")
+        raise ConfigError("--session: empty; give a name or leave the option out")
     return session
 
 

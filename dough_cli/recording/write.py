@@ -129,16 +129,10 @@ class SessionWriter:
 
     @classmethod
     def create(
-        cls,
-        directory: Path | str,
-        meta: dict[str, Any],
-        config_yaml: str | None = None,
-        *,
-        argv: list[str] | None = None,
+        cls, directory: Path | str, meta: dict[str, Any], config_yaml: str | None = None
     ) -> SessionWriter:
         """Make the session folder and lock it; refuse if it exists (raw data is never overwritten),
-        also when another process makes the same folder at the same moment. `argv` (default: this
-        process's command line) names this writer to a refused second one."""
+        also when another process makes the same folder at the same moment."""
         directory = Path(directory)
         kind = meta.get("kind")
         refuse_existing(directory, kind)
@@ -147,7 +141,7 @@ class SessionWriter:
             directory.mkdir()  # atomic: of two `create`s of one name exactly one gets here
         except FileExistsError:
             raise _exists_error(directory, kind) from None
-        lock = acquire(directory, argv=argv)
+        lock = acquire(directory)
         try:
             (directory / FRAMES_DIR).mkdir()
             for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
@@ -165,13 +159,13 @@ class SessionWriter:
             raise
 
     @classmethod
-    def resume(cls, directory: Path | str, *, argv: list[str] | None = None) -> SessionWriter:
+    def resume(cls, directory: Path | str) -> SessionWriter:
         """Lock the session (DataError naming the holder's pid if another process writes it), then
         cut off a half-written last line, validate what is left (kept as `recorded`), append after
         it. `repaired` lists the files that were cut."""
         directory = Path(directory)
         read_meta(directory)  # not a session folder: say so before making a lock file in it
-        lock = acquire(directory, argv=argv)
+        lock = acquire(directory)
         try:
             meta = read_meta(directory)  # again: the last writer may have changed it before it let go
             repaired = []
