@@ -139,7 +139,7 @@ class PolynomialDynamics(ZooModel):
         names = feature_names(degree)
         if data["feature_names"] != names:
             raise fail(f"feature_names do not match a degree-{degree} model of {list(INPUT_NAMES)}")
-        arrays = {}
+        model = cls(degree=degree)
         shapes = {"input_mean": (5,), "input_scale": (5,), "coef": (3, len(names)), "intercept": (3,)}
         for key, shape in shapes.items():
             arr = read_array(data, key, shape, fail)
@@ -148,10 +148,10 @@ class PolynomialDynamics(ZooModel):
                 raise fail(
                     f"{key} holds {worst:.3g} m, beyond the physical range (+-{MAX_MODEL_VALUE_M:g} m)"
                 )
-            arrays[key] = arr
-        if (arrays["input_scale"] <= 0).any():
+            setattr(model, f"{key}_", arr)  # input_mean_, input_scale_, coef_, intercept_
+        if (model.input_scale_ <= 0).any():
             raise fail("input_scale must be positive")
-        if (arrays["input_mean"] <= 0).any():
+        if (model.input_mean_ <= 0).any():
             raise fail("input_mean must be positive: the inputs are lengths")
         n = data["n_samples"]
         if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 10**12:
@@ -159,10 +159,6 @@ class PolynomialDynamics(ZooModel):
         digest = data["data_hash"]
         if not isinstance(digest, str) or not digest.startswith("sha256:") or len(digest) > 100:
             raise fail("data_hash must be a 'sha256:...' string")
-
-        model = cls(degree=degree)
-        for key, arr in arrays.items():
-            setattr(model, f"{key}_", arr)  # input_mean_, input_scale_, coef_, intercept_
         model.feature_names_, model.data_hash_, model.n_samples_ = names, digest, n
         model.check_predictions(fail)
         return model

@@ -116,14 +116,14 @@ class SessionWriter:
     It holds the folder's lock (`recording.lock`) from `create`/`resume` to `close`: a second writer
     of the same session, in another process, is refused with the holder's pid."""
 
-    def __init__(self, directory: Path, meta: dict[str, Any], lock: FolderLock | None = None):
+    def __init__(self, directory: Path, meta: dict[str, Any], lock: FolderLock):
         self.directory = Path(directory)
         self.meta = meta
         self.repaired: list[str] = []  # files `resume` cut back to their last complete line
         self.recorded = pd.DataFrame(columns=list(COLUMNS))  # the validated rows `resume` found
         self.lock = lock
         # A writer that is dropped without `close` still unlocks when it is collected (or at exit).
-        self._unlock = weakref.finalize(self, lock.release) if lock is not None else None
+        self._unlock = weakref.finalize(self, lock.release)
         self._rows = open(self.directory / TRANSITIONS_FILE, "a", encoding="utf-8", newline="")
         self._episodes = open(self.directory / EPISODES_FILE, "a", encoding="utf-8", newline="")
 
@@ -212,8 +212,7 @@ class SessionWriter:
         """Close the files and release the lock; the last thing a writer does (idempotent)."""
         self._rows.close()
         self._episodes.close()
-        if self._unlock is not None:
-            self._unlock()
+        self._unlock()
 
     def __enter__(self) -> SessionWriter:
         return self
