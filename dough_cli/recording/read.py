@@ -199,13 +199,11 @@ def read_episodes(path: Path | str) -> pd.DataFrame:
                 f"{path}: row {n}: {short_repr(line)} does not read as {','.join(EPISODE_COLUMNS)} "
                 f"(non-negative integers, a reason, lengths in (0, {MAX_LENGTH_M:g}] m or empty)"
             )
-        episode, seed, rolls = ints
-        l_start, l_end = lengths
-        if episode != n - 1:
+        if ints[0] != n - 1:
             raise DataError(
-                f"{path}: row {n}, column episode: {episode}, expected {n - 1} (episodes in order)"
+                f"{path}: row {n}, column episode: {ints[0]}, expected {n - 1} (episodes in order)"
             )
-        rows.append((episode, seed, rolls, fields[3], l_start, l_end))
+        rows.append((*ints, fields[3], *lengths))
     return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS)).astype(
         {
             "episode": "int64",

@@ -114,13 +114,10 @@ class TransitionRecord:
     def to_line(self) -> str:
         """The CSV line without its newline."""
         t = self.transition
-        s, n, a = t.state, t.next_state, t.action
-        floats = (s.l, s.w, s.h, s.x_h, s.y_h, a.ell, a.delta)
-        floats_next = (n.l, n.w, n.h, n.x_h, n.y_h, t.t_start, t.t_end)
+        before = (*t.state.as_array(), *t.action.as_array())
+        after = (*t.next_state.as_array(), t.t_start, t.t_end)
         fields = [self.session, str(self.episode), str(self.step), self.dough, self.backend, str(self.seed)]
-        fields += (
-            [format_float(v) for v in floats] + [str(int(t.alpha))] + [format_float(v) for v in floats_next]
-        )
+        fields += [*map(format_float, before), str(int(t.alpha)), *map(format_float, after)]
         return ",".join(fields)
 
 
