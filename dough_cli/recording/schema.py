@@ -135,12 +135,8 @@ class EpisodeRecord:
     l_end: float
 
     def to_line(self) -> str:
-        def f(x: float) -> str:
-            return "" if math.isnan(x) else format_float(x)
-
-        return ",".join(
-            [str(self.episode), str(self.seed), str(self.rolls), self.reason, f(self.l_start), f(self.l_end)]
-        )
+        lengths = ("" if math.isnan(x) else format_float(x) for x in (self.l_start, self.l_end))
+        return ",".join([str(self.episode), str(self.seed), str(self.rolls), self.reason, *lengths])
 
 
 def transition_from_row(row: pd.Series | dict[str, Any]) -> Transition:
