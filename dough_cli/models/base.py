@@ -109,8 +109,8 @@ def _standardise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ZooModel(JsonModel):
-    """What every kind of the zoo shares: the check that it is fitted, and the change of state its
-    next states imply."""
+    """What every kind of the zoo shares: the check that it is fitted, predict through the kind's
+    kernel form, and the change of state its next states imply."""
 
     kind = ""
     _learned = ""  # an attribute that fit and from_dict set: the model is fitted once it has one
@@ -118,6 +118,15 @@ class ZooModel(JsonModel):
     def _require_fitted(self) -> None:
         if not hasattr(self, self._learned):
             raise DataError("dynamics model is not fitted; train one (dough train) or load a model file")
+
+    def kernel_form(self) -> tuple | None:
+        """The kind's kernel form (models/kernel.py): what it predicts with, here and in the planners."""
+        raise NotImplementedError
+
+    def predict(self, states, actions) -> np.ndarray:
+        """Shape (N, 3): predicted next (l, w, h) in metres for states (N, 3), actions (N, 2), by the
+        kernel form's evaluation (DataError where the model is not fitted)."""
+        return predict_with(self.kernel_form(), model_inputs(states, actions))
 
     def predict_delta(self, states, actions) -> np.ndarray:
         """Shape (N, 3): predicted change of (l, w, h) in metres."""
@@ -155,8 +164,7 @@ _SCALES = {"input_mean": (5,), "input_scale": (5,), "output_mean": (3,), "output
 
 class StandardisedModel(ZooModel):
     """What the scikit-learn kinds (GP, MLP) share: a seed, standardised inputs and outputs, the
-    fit's bookkeeping, predict through the kind's kernel form (predict_delta follows from it), and
-    the common fields of their JSON."""
+    fit's bookkeeping, and the common fields of their JSON."""
 
     _learned = "input_mean_"
     EQUATION = ""  # how a reader evaluates the kind's file, written into it
@@ -164,15 +172,6 @@ class StandardisedModel(ZooModel):
 
     def __init__(self, seed: int = 0):
         self.seed = int(seed)
-
-    def kernel_form(self) -> tuple:
-        """The kind's kernel form (models/kernel.py): what it predicts with, here and in the planners."""
-        raise NotImplementedError
-
-    def predict(self, states, actions) -> np.ndarray:
-        """Shape (N, 3): predicted next (l, w, h) in metres, by the kernel form's evaluation."""
-        self._require_fitted()
-        return predict_with(self.kernel_form(), model_inputs(states, actions))
 
     def _scales(self) -> dict[str, Any]:
         """The standardisation, as a kernel form holds it (unclipped)."""

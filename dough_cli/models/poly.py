@@ -21,9 +21,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..units import MAX_LENGTH_M, short_repr
-from .base import ZooModel, check_training_arrays, model_inputs, training_data_hash
+from .base import ZooModel, check_training_arrays, training_data_hash
 from .io import INPUT_NAMES, MODEL_FORMAT, MODEL_VERSION, OUTPUT_NAMES, check_header, failer, read_array
-from .kernel import polynomial_form, predict_with
+from .kernel import polynomial_form
 
 # The physical range of a model's numbers, in metres: the means and scales of lengths on a table-top
 # rig, and the terms of a roll's change of (l, w, h). A larger coefficient is no measurement but a
@@ -97,10 +97,6 @@ class PolynomialDynamics(ZooModel):
         """The model as the compiled kernel's arrays (models/kernel.py)."""
         self._require_fitted()
         return polynomial_form(self.input_mean_, self.input_scale_, self.degree, self.coef_, self.intercept_)
-
-    def predict(self, states, actions) -> np.ndarray:
-        """Shape (N, 3): predicted next (l, w, h) in metres for states (N, 3), actions (N, 2)."""
-        return predict_with(self.kernel_form(), model_inputs(states, actions))
 
     def to_dict(self) -> dict[str, Any]:
         self._require_fitted()
