@@ -67,7 +67,7 @@ class ArmState:
 def build_receive(cfg: ArmConfig, slack: float | None = None):
     """The SDK's receive interface for `cfg.host`, after the probe, under the watchdog (the
     probe's timeout plus `slack` s, default WATCHDOG_SLACK)."""
-    receive_mod = sdk.rtde_receive()
+    receive_mod = sdk.rtde("rtde_receive")
     rtde_probe.read_controller(cfg.host, cfg.connect_timeout)
     seconds = cfg.connect_timeout + (WATCHDOG_SLACK if slack is None else slack)
     return _construct(
@@ -79,7 +79,7 @@ def build_receive(cfg: ArmConfig, slack: float | None = None):
 def build_control(cfg: ArmConfig):
     """The SDK's control interface for `cfg.host` (it uploads its script and starts it), after
     probing the dashboard and that the robot is running with normal safety, under the watchdog."""
-    control_mod, _ = sdk.rtde()
+    control_mod = sdk.rtde("rtde_control")
     state = rtde_probe.read_controller(cfg.host, cfg.connect_timeout)
     if state.robot_mode != rtde_probe.RUNNING:
         raise HardwareError(
@@ -255,8 +255,7 @@ class UR5Arm:
             raise
         self._check_safe(f"at the end of the {w.label} move")
         if not self._at(w):
-            p = self.tcp_pose()
-            miss = float(np.linalg.norm(p[:3] - np.asarray(w.pose[:3])))
+            miss = float(np.linalg.norm(self.tcp_pose()[:3] - np.asarray(w.pose[:3])))
             raise self._fault(
                 f"the {w.label} move ended {miss * 1e3:.1f} mm from its target; check for an obstacle or "
                 "a stop on the pendant"

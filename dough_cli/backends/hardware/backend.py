@@ -16,6 +16,7 @@ length (plan.roll_direction), not along world x as the simulator does.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,10 +51,8 @@ class RigDevices:
     def close(self) -> None:
         for device in (self.camera, self.gripper, self.force, self.arm):
             if device is not None:
-                try:
+                with contextlib.suppress(Exception):  # closing everything that was opened matters more
                     device.close()
-                except Exception:  # noqa: BLE001 - closing everything that was opened matters more
-                    pass
 
 
 def connect_rig(cfg: HardwareBackendConfig) -> RigDevices:

@@ -18,7 +18,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -122,14 +122,14 @@ def check_rig(cfg: HardwareBackendConfig, *, receive_factory: Callable | None = 
     # The arm in a child process: ur-rtde's constructor holds the GIL while it connects, so a
     # controller that answers the probe and then goes silent would stall every thread here. The
     # child is forked before this process starts a thread of its own, and runs only the arm.
-    jobs: list[tuple[str, _InChild | _InThread]] = [
-        ("arm", _InChild(f"arm {cfg.arm.host}", lambda: _arm(cfg, receive_factory))),
-        ("gripper", _InThread(f"gripper {cfg.gripper.host}:{cfg.gripper.port}", lambda: _gripper(cfg))),
-        ("camera", _InThread("camera", lambda: _camera(cfg))),
+    jobs: list[_InChild | _InThread] = [
+        _InChild("arm", f"arm {cfg.arm.host}", lambda: _arm(cfg, receive_factory)),
+        _InThread("gripper", f"gripper {cfg.gripper.host}:{cfg.gripper.port}", lambda: _gripper(cfg)),
+        _InThread("camera", "camera", lambda: _camera(cfg)),
     ]
     if cfg.force is not None:
-        jobs.append(("force", _InThread(f"force sensor {cfg.force.host}", lambda: _force(cfg))))
-    reports = [job.report(device, t0 + limits[device], limits[device]) for device, job in jobs]
+        jobs.append(_InThread("force", f"force sensor {cfg.force.host}", lambda: _force(cfg)))
+    reports = [job.report(t0 + limits[job.device], limits[job.device]) for job in jobs]
     reports.append(_outcome("config", lambda: _offline(cfg)))
     return reports
 
@@ -162,40 +162,41 @@ def _late(where: str, seconds: float) -> str:
 class _InThread:
     """A check in a daemon thread, given up at its deadline."""
 
-    def __init__(self, where: str, run: Callable[[], str]) -> None:
-        self.where, self.box = where, {}
+    def __init__(self, device: str, where: str, run: Callable[[], str]) -> None:
+        self.device, self.where, self.box = device, where, {}
         self.thread = threading.Thread(target=self._run, args=(run,), name=f"check {where}", daemon=True)
         self.thread.start()
 
     def _run(self, run: Callable[[], str]) -> None:
         try:
-            self.box["report"] = _outcome("", run)
+            self.box["report"] = _outcome(self.device, run)
         except BaseException as exc:  # noqa: BLE001 - raised again in the caller's thread
             self.box["error"] = exc
 
-    def report(self, device: str, until: float, seconds: float) -> DeviceReport:
+    def report(self, until: float, seconds: float) -> DeviceReport:
         self.thread.join(max(until - time.monotonic(), 0.0))
         if self.thread.is_alive():
-            return DeviceReport(device, False, _late(self.where, seconds), HardwareError.exit_code)
+            return DeviceReport(self.device, False, _late(self.where, seconds), HardwareError.exit_code)
         if "error" in self.box:
             raise self.box["error"]  # a bug, with its traceback
-        return replace(self.box["report"], device=device)
+        return self.box["report"]
 
 
 class _InChild:
     """A check in a forked child process, killed at its deadline. The child's stdout and stderr go
     to a file: the watchdog's `error:` line (a constructor that never returned) is read from it."""
 
-    def __init__(self, where: str, run: Callable[[], str]) -> None:
+    def __init__(self, device: str, where: str, run: Callable[[], str]) -> None:
         ctx = multiprocessing.get_context("fork")
-        self.where = where
+        self.device, self.where = device, where
         self.output = tempfile.TemporaryFile()
         self.answer, sender = ctx.Pipe(duplex=False)
-        self.process = ctx.Process(target=_child, args=(run, sender, self.output.fileno()), daemon=True)
+        args = (device, run, sender, self.output.fileno())
+        self.process = ctx.Process(target=_child, args=args, daemon=True)
         self.process.start()
         sender.close()
 
-    def report(self, device: str, until: float, seconds: float) -> DeviceReport:
+    def report(self, until: float, seconds: float) -> DeviceReport:
         got = None
         try:
             if self.answer.poll(max(until - time.monotonic(), 0.0)):
@@ -208,20 +209,20 @@ class _InChild:
             self.process.join(5)
             self.answer.close()
         if got is not None:
-            return replace(got, device=device)
+            return got
         self.output.seek(0)
         said = [line[len("error: ") :] for line in self.output.read().decode("utf-8", "replace").splitlines()
                 if line.startswith("error: ")]  # fmt: skip
         text = said[-1] if said else _late(self.where, seconds)
-        return DeviceReport(device, False, text, HardwareError.exit_code)
+        return DeviceReport(self.device, False, text, HardwareError.exit_code)
 
 
-def _child(run: Callable[[], str], sender, output: int) -> None:
+def _child(device: str, run: Callable[[], str], sender, output: int) -> None:
     os.dup2(output, 1)
     os.dup2(output, 2)
     try:
-        sender.send(_outcome("", run))
+        sender.send(_outcome(device, run))
     except Exception as exc:  # noqa: BLE001 - a bug: its line is all the parent gets
-        sender.send(DeviceReport("", False, f"{type(exc).__name__}: {exc}", 1))
+        sender.send(DeviceReport(device, False, f"{type(exc).__name__}: {exc}", 1))
     finally:
         sender.close()

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel
 
-from ...config.backend import BackendConfig, HardwareBackendConfig, ReplayBackendConfig, SimBackendConfig
+from ...config.backend import BackendConfig, HardwareBackendConfig
 from ...config.base import parse_override
 from ...config.project import load_named
 from ...errors import ConfigError
@@ -25,7 +25,6 @@ from . import plan as rig_plan
 from .plan import RigPlan
 
 DRY_RUN_FOLDER = "dry-run"  # the sessions of a dry run go under <data or results>/dry-run/
-LOADED = (SimBackendConfig, ReplayBackendConfig, HardwareBackendConfig)
 SHOWN_COMMANDS = 6  # distinct gripper lines written out in the summary; the rest are counted
 
 
@@ -67,7 +66,7 @@ def load_backend(
     terms (`arm.roll_speed=0.01`), or a backend config `resolve_backend` already loaded, as it is.
     With `dry_run` it must be a rig file (kind: hardware), returned with `dry_run` set.
     ConfigError otherwise."""
-    if isinstance(path, LOADED):
+    if isinstance(path, BaseModel):
         if overrides:
             raise ValueError("overrides are applied while a backend file is read, not to a loaded one")
         cfg, name = path, "the backend"

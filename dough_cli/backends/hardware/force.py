@@ -9,6 +9,7 @@ the sign that makes pressing positive.
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -130,7 +131,5 @@ class Axia80:
         )
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing: nothing left to report to
             self._client.stop()
-        except Exception:  # noqa: BLE001 - closing: nothing left to report to
-            pass

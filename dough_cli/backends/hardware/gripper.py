@@ -17,6 +17,7 @@ band length is mapped through the rig's table (plan.py).
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import time
 from dataclasses import dataclass
@@ -238,7 +239,5 @@ class RobotiqGripper:
         return final
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(OSError):
             self._sock.close()
-        except OSError:
-            pass

@@ -166,11 +166,6 @@ def tool_rotvec(direction: float, tool_orientation) -> tuple[float, float, float
     return (float(rx), float(ry), float(rz))
 
 
-def _pose(point, rotvec) -> tuple[float, float, float, float, float, float]:
-    x, y, z = (float(v) for v in point)
-    return (x, y, z, *rotvec)
-
-
 def roll_plan(
     motion: RollMotion, direction: float, arm: ArmConfig, gripper: GripperConfig, table_z: float
 ) -> RigPlan:
@@ -212,7 +207,7 @@ def _plan(kind: str, ell: float, gripper: GripperConfig, direction: float, rot, 
         ell=ell,
         gripper_position=gripper_position(ell, gripper.table),
         direction=direction,
-        waypoints=tuple(Waypoint(label, _pose(p, rot), v, a) for label, p, (v, a) in steps),
+        waypoints=tuple(Waypoint(label, (*map(float, p), *rot), v, a) for label, p, (v, a) in steps),
     )
 
 

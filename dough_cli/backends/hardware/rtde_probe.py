@@ -191,14 +191,12 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0, device: 
         data = _expect(link, "U")
         if data[0] != recipe:
             raise HardwareError(f"{device}: RTDE data package of recipe {data[0]}, expected {recipe}")
-        fmt = ">" + "".join(FORMATS[t] for t in types)
-        flat = struct.unpack(fmt, data[1 : 1 + struct.calcsize(fmt)])
-        values, i = {}, 0
+        values, offset = {}, 1
         for name, kind in zip(names, types, strict=True):
-            width = struct.calcsize(">" + FORMATS[kind])
-            count = width // struct.calcsize(">" + FORMATS[kind][-1])
-            values[name] = flat[i] if count == 1 else tuple(flat[i : i + count])
-            i += count
+            fmt = ">" + FORMATS[kind]
+            value = struct.unpack_from(fmt, data, offset)
+            values[name] = value[0] if len(value) == 1 else value
+            offset += struct.calcsize(fmt)
         with contextlib.suppress(HardwareError):
             link.send(_package("P"))
         return ControllerState(version=version, values=values)  # type: ignore[arg-type]

@@ -35,13 +35,9 @@ def _module(name: str, device: str, package: str) -> ModuleType:
         raise _missing(device, package, exc) from None
 
 
-def rtde() -> tuple[ModuleType, ModuleType]:
-    """(rtde_control, rtde_receive) of ur-rtde 1.6.5."""
-    return _module("rtde_control", "arm", "ur-rtde"), _module("rtde_receive", "arm", "ur-rtde")
-
-
-def rtde_receive() -> ModuleType:
-    return _module("rtde_receive", "arm", "ur-rtde")
+def rtde(name: str) -> ModuleType:
+    """`rtde_control` or `rtde_receive` of ur-rtde 1.6.5."""
+    return _module(name, "arm", "ur-rtde")
 
 
 def netft() -> ModuleType:
