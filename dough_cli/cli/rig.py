@@ -48,12 +48,9 @@ ConfigsOption = configs_option("DIR/backends/<--backend>.yaml")
 def load_rig(backend: Path, overrides: list[str] | None, configs: Path) -> HardwareBackendConfig:
     """The rig file as a HardwareBackendConfig; ConfigError for another kind, and for an override
     written as if the rig file were another config's backend."""
-    from ..backends.hardware.dry_run import check_rig_overrides, require_rig
-    from ..config.backend import BackendConfig
-    from ..config.project import load_named
+    from ..backends.hardware.dry_run import check_rig_overrides, load_backend, require_rig
 
-    overrides = check_rig_overrides(overrides)
-    cfg = load_named(BackendConfig, "backends", backend, configs, tuple(overrides))
+    cfg = load_backend(backend, configs, overrides=check_rig_overrides(overrides))
     return require_rig(cfg, f"{backend}: kind: {cfg.kind}; dough rig needs a rig file (kind: hardware)")
 
 

@@ -130,8 +130,7 @@ class GripperConfig(Frozen):
     @field_validator("table")
     @classmethod
     def _monotone(cls, table: tuple[tuple[float, int], ...]) -> tuple[tuple[float, int], ...]:
-        ells = [e for e, _ in table]
-        positions = [p for _, p in table]
+        ells, positions = zip(*table, strict=True)
         if any(e <= 0 for e in ells) or any(b <= a for a, b in zip(ells, ells[1:], strict=False)):
             raise ValueError("band lengths must be positive and strictly increasing")
         if any(not 0 <= p <= 255 for p in positions):
