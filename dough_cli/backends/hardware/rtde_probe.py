@@ -164,10 +164,10 @@ def _expect(link: _Link, kind: str) -> bytes:
             )
 
 
-def read_controller(host: str, timeout: float, frequency: float = 10.0, device: str = "") -> ControllerState:
+def read_controller(host: str, timeout: float, frequency: float = 10.0) -> ControllerState:
     """One RTDE data package of VARIABLES from the controller at `host`, every exchange within
-    `timeout` (s) in all. HardwareError naming `device` (default "arm HOST") otherwise."""
-    device = device or f"arm {host}"
+    `timeout` (s) in all. HardwareError naming "arm HOST" otherwise."""
+    device = f"arm {host}"
     with contextlib.closing(_Link(host, RTDE_PORT, timeout, device, "RTDE handshake")) as link:
         link.send(_package("V", struct.pack(">H", 2)))
         if not struct.unpack(">B", _expect(link, "V")[:1])[0]:
@@ -202,10 +202,10 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0, device: 
         return ControllerState(version=version, values=values)  # type: ignore[arg-type]
 
 
-def dashboard_hello(host: str, timeout: float, device: str = "") -> str:
+def dashboard_hello(host: str, timeout: float) -> str:
     """The dashboard server's answer to `PolyscopeVersion` (port 29999), within `timeout` (s)."""
-    device = device or f"arm {host}"
-    with contextlib.closing(_Link(host, DASHBOARD_PORT, timeout, device, "dashboard greeting")) as link:
+    link = _Link(host, DASHBOARD_PORT, timeout, f"arm {host}", "dashboard greeting")
+    with contextlib.closing(link):
         link.line()  # "Connected: Universal Robots Dashboard Server"
         link.what = "dashboard's PolyscopeVersion"
         link.send(b"PolyscopeVersion\n")
