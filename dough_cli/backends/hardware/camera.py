@@ -96,8 +96,8 @@ class RealSenseCamera:
             "camera.serial in the rig file"
         )
 
-    def _chain(self, cfg: RealSenseConfig) -> list:
-        rs, f = self._rs, cfg.filters
+    def _chain(self) -> list:
+        rs, f = self._rs, self.cfg.filters
         threshold = rs.threshold_filter()
         threshold.set_option(rs.option.min_distance, f.threshold_min)
         threshold.set_option(rs.option.max_distance, f.threshold_max)
@@ -139,7 +139,7 @@ class RealSenseCamera:
     def capture(self) -> DepthFrame:
         """One observation: `frames_per_observation` frames through the filter chain, the last
         kept, as a DepthFrame in the world frame (uint16 depth, the device's depth scale)."""
-        chain = self._chain(self.cfg)
+        chain = self._chain()
         for _ in range(self.cfg.frames_per_observation):
             frame = self._wait()
             for f in chain:
