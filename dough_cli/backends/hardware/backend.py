@@ -26,7 +26,7 @@ import numpy as np
 from ...config import ActionBounds, DoughConfig, WorkspaceConfig
 from ...config.backend import HardwareBackendConfig
 from ...config.rig_hardware import OperatorConfig
-from ...errors import ConfigError, HardwareError, OutOfOrderError, PerceptionError, SafetyError
+from ...errors import ConfigError, HardwareError, PerceptionError, SafetyError
 from ...perception.features import extract_features
 from ...perception.params import DEFAULT_PARAMS
 from ...perception.table import fit_frame_plane
@@ -160,7 +160,7 @@ class HardwareBackend(Lifecycle):
         self._started(self._frame)
         self._reading, self._sent = None, False
         check_action(motion.action, motion.state, self.bounds)
-        direction = self._direction(motion)
+        direction = self._direction()
         plan = rig_plan.roll_plan(motion, direction, self.cfg.arm, self.cfg.gripper, self.workspace.table_z)
         for w in plan.waypoints:
             if w.label in ("down", "out", "back", "return") and not self.workspace.contains(*w.position[:2]):
@@ -214,7 +214,7 @@ class HardwareBackend(Lifecycle):
         self._started(self._frame)
         if not self.workspace.contains(x, y):
             raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
-        top = self.workspace.table_z + self._perceived(self._frame).state.h
+        top = self.workspace.table_z + extract_features(self._frame).state.h
         z_above = max(z_tip, top) + self.cfg.arm.safe_height
         plan = rig_plan.press_plan(
             "palpate", x, y, z_tip, z_above, ell, self.cfg.arm, self.cfg.gripper, park=True
@@ -314,16 +314,11 @@ class HardwareBackend(Lifecycle):
             ) from None
 
     # ------------------------------------------------------------------ perception on our frames
-    def _perceived(self, frame: DepthFrame | None):
-        if frame is None:
-            raise OutOfOrderError("the hardware backend has no frame yet: call reset(seed) first")
-        return extract_features(frame)
-
-    def _direction(self, motion: RollMotion) -> float:
+    def _direction(self) -> float:
         """Across the perceived log axis of the last frame (rad from world x); world x for a ball
         or a frame perception cannot read."""
         try:
-            found = self._perceived(self._frame)
+            found = extract_features(self._frame)
         except PerceptionError:
             return 0.0
         state = found.state
