@@ -199,13 +199,11 @@ def read_episodes(path: Path | str) -> pd.DataFrame:
                 f"{path}: row {n}: {short_repr(line)} does not read as {','.join(EPISODE_COLUMNS)} "
                 f"(non-negative integers, a reason, lengths in (0, {MAX_LENGTH_M:g}] m or empty)"
             )
-        episode, seed, rolls = ints
-        l_start, l_end = lengths
-        if episode != n - 1:
+        if ints[0] != n - 1:
             raise DataError(
-                f"{path}: row {n}, column episode: {episode}, expected {n - 1} (episodes in order)"
+                f"{path}: row {n}, column episode: {ints[0]}, expected {n - 1} (episodes in order)"
             )
-        rows.append((episode, seed, rolls, fields[3], l_start, l_end))
+        rows.append((*ints, fields[3], *lengths))
     return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS)).astype(
         {
             "episode": "int64",
@@ -254,14 +252,12 @@ class SessionReader:
         return load_frame(frame_path(self.directory, episode, step))
 
 
-def load_sessions(
-    root: Path | str, dough: str, *, backend: str | None = None, allow_partial: bool = False
-) -> pd.DataFrame:
-    """Every session of `dough` under `<root>/<backend or any>/<dough>/`, concatenated in sorted
+def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
+    """Every session of `dough` under `<root>/<any backend>/<dough>/`, concatenated in sorted
     folder order (so the result is deterministic). Raises DataError when there is none, and when two
     sessions hold the same transitions but for their names (the same collect run twice): fitting
     both would count every roll twice and let the k-fold error see its own training rows."""
-    pattern = f"{backend or '*'}/{dough}/*/{TRANSITIONS_FILE}"
+    pattern = f"*/{dough}/*/{TRANSITIONS_FILE}"
     paths = sorted(Path(root).glob(pattern))
     if not paths:
         raise DataError(
@@ -270,7 +266,7 @@ def load_sessions(
         )
     frames, seen = [], {}
     for path in paths:
-        frame = read_transitions(path, allow_partial=allow_partial)
+        frame = read_transitions(path)
         rows = pd.util.hash_pandas_object(frame.drop(columns="session"), index=False).to_numpy()
         digest = hashlib.sha256(rows.tobytes()).hexdigest()
         if digest in seen:

@@ -51,11 +51,11 @@ def check_name(what: str, name: str) -> str:
     return name
 
 
-def given_session(session: str | None, option: str = "--session") -> str | None:
+def given_session(session: str | None) -> str | None:
     """`session` as the option gave it, None where it was left out; an empty (or blank) one is refused,
     so that `--session ""` cannot quietly stand for the default name."""
     if session is not None and not session.strip():
-        raise ConfigError(f"{option}: empty; give a name or leave the option out")
+        raise ConfigError("--session: empty; give a name or leave the option out")
     return session
 
 
@@ -114,13 +114,10 @@ class TransitionRecord:
     def to_line(self) -> str:
         """The CSV line without its newline."""
         t = self.transition
-        s, n, a = t.state, t.next_state, t.action
-        floats = (s.l, s.w, s.h, s.x_h, s.y_h, a.ell, a.delta)
-        floats_next = (n.l, n.w, n.h, n.x_h, n.y_h, t.t_start, t.t_end)
+        before = (*t.state.as_array(), *t.action.as_array())
+        after = (*t.next_state.as_array(), t.t_start, t.t_end)
         fields = [self.session, str(self.episode), str(self.step), self.dough, self.backend, str(self.seed)]
-        fields += (
-            [format_float(v) for v in floats] + [str(int(t.alpha))] + [format_float(v) for v in floats_next]
-        )
+        fields += [*map(format_float, before), str(int(t.alpha)), *map(format_float, after)]
         return ",".join(fields)
 
 
@@ -138,12 +135,8 @@ class EpisodeRecord:
     l_end: float
 
     def to_line(self) -> str:
-        def f(x: float) -> str:
-            return "" if math.isnan(x) else format_float(x)
-
-        return ",".join(
-            [str(self.episode), str(self.seed), str(self.rolls), self.reason, f(self.l_start), f(self.l_end)]
-        )
+        lengths = ("" if math.isnan(x) else format_float(x) for x in (self.l_start, self.l_end))
+        return ",".join([str(self.episode), str(self.seed), str(self.rolls), self.reason, *lengths])
 
 
 def transition_from_row(row: pd.Series | dict[str, Any]) -> Transition:

@@ -8,7 +8,7 @@ import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import pandas as pd
 
@@ -56,6 +56,14 @@ def _naming(path: Path | str) -> Iterator[None]:
         if exc.filename is None and exc.errno is not None:
             raise OSError(exc.errno, exc.strerror or str(exc), os.fspath(path)) from None
         raise
+
+
+def _write_synced(f: IO[str], text: str) -> None:
+    """Write `text` to the open file `f` and make it durable (flush + fsync) before returning."""
+    with _naming(f.name):
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _truncate_partial(path: Path) -> bool:
@@ -108,29 +116,23 @@ class SessionWriter:
     It holds the folder's lock (`recording.lock`) from `create`/`resume` to `close`: a second writer
     of the same session, in another process, is refused with the holder's pid."""
 
-    def __init__(self, directory: Path, meta: dict[str, Any], lock: FolderLock | None = None):
+    def __init__(self, directory: Path, meta: dict[str, Any], lock: FolderLock):
         self.directory = Path(directory)
         self.meta = meta
         self.repaired: list[str] = []  # files `resume` cut back to their last complete line
         self.recorded = pd.DataFrame(columns=list(COLUMNS))  # the validated rows `resume` found
         self.lock = lock
         # A writer that is dropped without `close` still unlocks when it is collected (or at exit).
-        self._unlock = weakref.finalize(self, lock.release) if lock is not None else None
+        self._unlock = weakref.finalize(self, lock.release)
         self._rows = open(self.directory / TRANSITIONS_FILE, "a", encoding="utf-8", newline="")
         self._episodes = open(self.directory / EPISODES_FILE, "a", encoding="utf-8", newline="")
 
     @classmethod
     def create(
-        cls,
-        directory: Path | str,
-        meta: dict[str, Any],
-        config_yaml: str | None = None,
-        *,
-        argv: list[str] | None = None,
+        cls, directory: Path | str, meta: dict[str, Any], config_yaml: str | None = None
     ) -> SessionWriter:
         """Make the session folder and lock it; refuse if it exists (raw data is never overwritten),
-        also when another process makes the same folder at the same moment. `argv` (default: this
-        process's command line) names this writer to a refused second one."""
+        also when another process makes the same folder at the same moment."""
         directory = Path(directory)
         kind = meta.get("kind")
         refuse_existing(directory, kind)
@@ -139,15 +141,12 @@ class SessionWriter:
             directory.mkdir()  # atomic: of two `create`s of one name exactly one gets here
         except FileExistsError:
             raise _exists_error(directory, kind) from None
-        lock = acquire(directory, argv=argv)
+        lock = acquire(directory)
         try:
             (directory / FRAMES_DIR).mkdir()
             for name, header in ((TRANSITIONS_FILE, COLUMNS), (EPISODES_FILE, EPISODE_COLUMNS)):
-                path = directory / name
-                with _naming(path), open(path, "x", encoding="utf-8", newline="") as f:
-                    f.write(",".join(header) + "\n")
-                    f.flush()
-                    os.fsync(f.fileno())
+                with open(directory / name, "x", encoding="utf-8", newline="") as f:
+                    _write_synced(f, ",".join(header) + "\n")
             if config_yaml is not None:
                 write_atomic(directory / CONFIG_FILE, config_yaml)
             meta = {"format": FORMAT, **meta}
@@ -160,13 +159,13 @@ class SessionWriter:
             raise
 
     @classmethod
-    def resume(cls, directory: Path | str, *, argv: list[str] | None = None) -> SessionWriter:
+    def resume(cls, directory: Path | str) -> SessionWriter:
         """Lock the session (DataError naming the holder's pid if another process writes it), then
         cut off a half-written last line, validate what is left (kept as `recorded`), append after
         it. `repaired` lists the files that were cut."""
         directory = Path(directory)
         read_meta(directory)  # not a session folder: say so before making a lock file in it
-        lock = acquire(directory, argv=argv)
+        lock = acquire(directory)
         try:
             meta = read_meta(directory)  # again: the last writer may have changed it before it let go
             repaired = []
@@ -200,18 +199,11 @@ class SessionWriter:
         self.meta = {**self.meta, **changes}
         write_json_atomic(self.directory / META_FILE, self.meta)
 
-    @staticmethod
-    def _append(f, line: str) -> None:
-        with _naming(f.name):
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-
     def append(self, record: TransitionRecord) -> None:
-        self._append(self._rows, record.to_line())
+        _write_synced(self._rows, record.to_line() + "\n")
 
     def append_episode(self, record: EpisodeRecord) -> None:
-        self._append(self._episodes, record.to_line())
+        _write_synced(self._episodes, record.to_line() + "\n")
 
     def save_frame(self, episode: int, step: int, frame: DepthFrame) -> Path:
         return save_frame(frame_path(self.directory, episode, step), frame)
@@ -220,8 +212,7 @@ class SessionWriter:
         """Close the files and release the lock; the last thing a writer does (idempotent)."""
         self._rows.close()
         self._episodes.close()
-        if self._unlock is not None:
-            self._unlock()
+        self._unlock()
 
     def __enter__(self) -> SessionWriter:
         return self
