@@ -190,15 +190,11 @@ def _raw_depth_panel(ax, frame: DepthFrame, title: str, reason: str) -> None:
     depth = frame.depth_m()
     if np.isfinite(depth).any():
         ax.imshow(depth, cmap="viridis_r")
-    ax.text(0.5, 0.5, "perception failed:\n" + _wrap(reason, 40), transform=ax.transAxes, ha="center",
+    ax.text(0.5, 0.5, "perception failed:\n" + textwrap.fill(reason, 40), transform=ax.transAxes, ha="center",
             va="center", fontsize=8, color="black", bbox={"facecolor": "white", "alpha": 0.8})  # fmt: skip
     ax.set_title(f"{title} (raw depth)", fontsize=9)
     ax.set_xticks([])
     ax.set_yticks([])
-
-
-def _wrap(text: str, width: int) -> str:
-    return "\n".join(textwrap.wrap(text, width))
 
 
 def _perceive(frame: DepthFrame, features: Features | None) -> Features | None:
