@@ -19,12 +19,12 @@ from ..config.experiments import ActionsExperiment
 from ..errors import DataError
 from ..runs import write_atomic
 from .tables import read_steps, read_trials
+from .trends import trial_bins
 
 TREND_COLUMNS = (
     "series", "source", "condition", "dough", "reached", "bin", "progress_lo", "progress_hi", "n_trials",
     "ell_mean", "ell_std", "delta_mean", "delta_std",
 )  # fmt: skip
-TRIAL_ID = ["condition", "dough", "goal_in", "trial"]
 GROUP = ["condition", "dough", "reached", "bin"]
 
 
@@ -32,19 +32,13 @@ def action_trends(steps: pd.DataFrame, trials: pd.DataFrame, bins: int = 10) -> 
     """Per (condition, dough, reached, progress bin): n_trials, mean and std (over trials, ddof 0) of
     ell and delta in metres. Every trial of `trials` (trials.csv rows, for `reached`) with steps in
     `steps` (steps.csv rows) counts."""
-    rows = steps.merge(trials[[*TRIAL_ID, "reached"]], on=TRIAL_ID, how="inner")
-    if rows.empty:
+    per_trial = trial_bins(steps, trials.assign(reached=trials["reached"].astype(bool)), bins)
+    if per_trial.empty:
         return pd.DataFrame(
             {"condition": pd.Series(dtype=str), "dough": pd.Series(dtype=str),
              "reached": pd.Series(dtype=bool), "bin": pd.Series(dtype=int), "n_trials": pd.Series(dtype=int),
              **{c: pd.Series(dtype=float) for c in ("ell_mean", "ell_std", "delta_mean", "delta_std")}}
         )  # fmt: skip
-    # The same progress and bin, to the last float, as trends.binned gives the report's table.
-    n = rows.groupby(TRIAL_ID)["step"].transform("size").to_numpy(float)
-    progress = (rows["step"].to_numpy(float) + 0.5) / n
-    rows = rows.assign(reached=rows["reached"].astype(bool),
-                       bin=np.minimum((progress * bins).astype(int), bins - 1))  # fmt: skip
-    per_trial = rows.groupby([*TRIAL_ID, "reached", "bin"], as_index=False)[["ell", "delta"]].mean()
     return per_trial.groupby(GROUP, as_index=False, sort=True).agg(
         n_trials=("ell", "size"),
         ell_mean=("ell", "mean"),

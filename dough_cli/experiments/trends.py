@@ -154,14 +154,20 @@ def bootstrap_difference(
 
 
 # ------------------------------------------------------------------------------------ binned
-def binned(steps: pd.DataFrame, trials: pd.DataFrame, bins: int) -> pd.DataFrame:
-    """Per (dough, condition, reached, bin of progress): n_trials and the mean over those trials of
-    each trial's mean ell and delta within the bin (m). Every trial counts, reached or not."""
+def trial_bins(steps: pd.DataFrame, trials: pd.DataFrame, bins: int) -> pd.DataFrame:
+    """Per trial of `trials` with steps and bin of progress (`bins` equal bins): its `reached` and
+    its mean ell and delta within the bin (m); the report's table and Fig. 4 both bin these."""
     rows = steps.merge(trials[[*TRIAL_ID, "reached"]], on=TRIAL_ID, how="inner")
     n = rows.groupby(TRIAL_ID)["step"].transform("size").to_numpy(float)
     progress = (rows["step"].to_numpy(float) + 0.5) / n
     rows = rows.assign(bin=np.minimum((progress * bins).astype(int), bins - 1))
-    within = rows.groupby([*TRIAL_ID, "reached", "bin"], as_index=False)[list(ACTIONS)].mean()
+    return rows.groupby([*TRIAL_ID, "reached", "bin"], as_index=False)[list(ACTIONS)].mean()
+
+
+def binned(steps: pd.DataFrame, trials: pd.DataFrame, bins: int) -> pd.DataFrame:
+    """Per (dough, condition, reached, bin of progress): n_trials and the mean over those trials of
+    each trial's mean ell and delta within the bin (m). Every trial counts, reached or not."""
+    within = trial_bins(steps, trials, bins)
     return within.groupby(["dough", "condition", "reached", "bin"], as_index=False, sort=True).agg(
         n_trials=("ell", "size"), ell=("ell", "mean"), delta=("delta", "mean")
     )
