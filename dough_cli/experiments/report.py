@@ -58,7 +58,7 @@ from .tables import (
     read_trials,
 )
 from .trends import fig4_section
-from .verdicts import survival_section
+from .verdicts import pct, survival_section
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -196,10 +196,6 @@ def _goals(trials: pd.DataFrame, volume_m3: Mapping[str, float]) -> dict[tuple[s
 
 
 # ------------------------------------------------------------------------------------ the report
-def _fmt_pct(c: PercentComparison) -> str:
-    return f"{c.percent:+.1f} % [{c.ci_low:+.1f}, {c.ci_high:+.1f}]"
-
-
 def _mm(value: float) -> str:
     return f"{value * 1e3:.1f} mm"
 
@@ -310,11 +306,11 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         match = ("yes" if clear else "yes, but the CI includes zero") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
-        rows.append(md_row(claim.text, claim.paper, _fmt_pct(cmp), rates, match))
+        rows.append(md_row(claim.text, claim.paper, pct(cmp), rates, match))
         for dough in dict.fromkeys(trials.dough):
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
-                per_dough.append(md_row(claim.text, dough, _fmt_pct(claim.compare(sub))))
+                per_dough.append(md_row(claim.text, dough, pct(claim.compare(sub))))
         steps = pd.read_csv(directory / STEPS_FILE)
         goals = _goals(trials, run.volume_m3)
         row = [claim.text]

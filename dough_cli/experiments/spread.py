@@ -76,32 +76,27 @@ def write_spread(
     return path
 
 
-def _read_claims(path: Path, what: str, remedy: str) -> pd.DataFrame:
-    """A claims table in write_spread's format at `path`; a DataError naming it, `what` it should be
-    and the `remedy`, where it cannot be read or lacks a column."""
-    try:
-        table = pd.read_csv(path, keep_default_na=False)
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not {what} ({exc}); {remedy}") from exc
-    missing = set(COLUMNS) - set(table.columns)
-    if missing:
-        raise DataError(f"{path}: missing column(s) {sorted(missing)}; {remedy}")
-    return table
-
-
-def _claim_value(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
+def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
     """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent)."""
     hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
     return float(hit.value.iloc[0]) if len(hit) else float("nan")
 
 
 def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
-    """The spread table of RESULTS/spread and its manifest, or None where `make spread` has not run."""
+    """The spread table of RESULTS/spread and its manifest, or None where `make spread` has not run;
+    a DataError naming the table where it cannot be read or lacks a column."""
     directory = Path(results) / SPREAD_DIR
     path = directory / SPREAD_FILE
     if not path.is_file():
         return None
-    table = _read_claims(path, "a spread table", "run `make spread` again")
+    remedy = "run `make spread` again"
+    try:
+        table = pd.read_csv(path, keep_default_na=False)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a spread table ({exc}); {remedy}") from exc
+    missing = set(COLUMNS) - set(table.columns)
+    if missing:
+        raise DataError(f"{path}: missing column(s) {sorted(missing)}; {remedy}")
     try:
         manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
     except (OSError, ValueError):
@@ -149,7 +144,7 @@ def spread_section(results: Path | str, claims) -> list[str]:
         *md_header("claim", "dough", "seed 0", *(f"seed {s}" for s in seeds), "range", "as the paper on"),
     ]
     for text, dough, value, unit in current:
-        cells = [value] + [_claim_value(table, s, text, dough) for s in seeds]
+        cells = [value] + [claim_value(table, s, text, dough) for s in seeds]
         known = [c for c in cells if c == c]
         if unit == PERCENT:
             sign = paper.get(text)

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .spread import OVERALL, POWELL_VS_CEM, read_spread, uses_model
+from .spread import OVERALL, POWELL_VS_CEM, claim_value, read_spread, uses_model
 from .survival import (
     OTHER,
     at_risk_to_cap,
@@ -72,7 +72,7 @@ def comparisons(claims) -> list[Comparison]:
     return out
 
 
-def _pct(c: PercentComparison) -> str:
+def pct(c: PercentComparison) -> str:
     return f"{c.percent:+.1f} % [{c.ci_low:+.1f}, {c.ci_high:+.1f}]"
 
 
@@ -129,14 +129,6 @@ class Judged:
         return "mixed"
 
 
-def _spread_values(table: pd.DataFrame | None, seeds: list[int], text: str, dough: str) -> list[float]:
-    """The claim's value on each seed of RESULTS/spread that holds it."""
-    if table is None:
-        return []
-    hits = (table[(table.seed == s) & (table.claim == text) & (table.dough == dough)] for s in seeds)
-    return [float(h.value.iloc[0]) for h in hits if len(h)]
-
-
 def _judge(c: Comparison, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
     """OVERALL and then each dough of `trials`, judged."""
     table, seeds = spread if spread is not None else (None, [])
@@ -149,7 +141,8 @@ def _judge(c: Comparison, trials: pd.DataFrame, spread, share: float) -> list[Ju
         cmp = percent_fewer_steps(sub, c.better, c.baseline, by=c.by)
         wins, goals = _wins(sub, c)
         here = float(wins) if c.every_goal else cmp.percent
-        values = [here, *(_spread_values(table, seeds, c.text, dough) if with_model else [])]
+        on_seeds = [claim_value(table, s, c.text, dough) for s in seeds] if with_model else []
+        values = [here, *(v for v in on_seeds if v == v)]  # the seeds of RESULTS/spread that hold it
         out.append(Judged(dough, cmp, values, goals, with_model, share))
     if len(doughs) == 1:  # the one dough is the pool
         out.append(replace(out[0], dough=doughs[0]))
@@ -168,7 +161,7 @@ def _claim_verdict(c: Comparison, judged: list[Judged]) -> str:
         if side > 0
         else ["the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"]
     )
-    why += [f"{d.dough} ({d.verdict(c)}: {_pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
+    why += [f"{d.dough} ({d.verdict(c)}: {pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
             for d in doughs if d.verdict(c) != "as the paper"]  # fmt: skip
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
 
@@ -250,11 +243,11 @@ def survival_section(
         for label in (c.better, c.baseline):
             t = trials[trials.condition == label]
             reached.append(_share(*_incidence(t).at(int(t.max_steps.max()))))
-        ours = _pct(pooled.cmp) + (f", {pooled.values[0]:g} of {pooled.goals} goals" if c.every_goal else "")
+        ours = pct(pooled.cmp) + (f", {pooled.values[0]:g} of {pooled.goals} goals" if c.every_goal else "")
         rows.append(md_row(c.text, c.paper, ours, _over_goals(pooled.cmp), _over_data_sets(c, pooled),
                            " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)))  # fmt: skip
         for j in judged[1:]:
-            per_dough.append(md_row(c.text, j.dough, _pct(j.cmp), j.sign_count(c), j.verdict(c)))
+            per_dough.append(md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)))
     if not rows:
         return []
     return [
