@@ -272,10 +272,8 @@ def actions_figure(
             n = {}
             for reached, *_ in OUTCOMES:
                 t = of[of.reached == reached]
-                if counts is not None:
-                    n[reached] = counts.get((label, dough, reached), 0)
-                else:
-                    n[reached] = int(t["n_trials"].max()) if len(t) else 0
+                most = int(t["n_trials"].max()) if len(t) else 0
+                n[reached] = most if counts is None else counts.get((label, dough, reached), 0)
             totals.append(sum(n.values()))
             # Every line, drawn or not: one missing for want of trials says so here.
             for reached, outcome, style, marker, _ in OUTCOMES:

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import pandas as pd  # noqa: E402
 
 from ..plots import save_figure  # noqa: E402
-from .figure_rolls import rolls_figure  # noqa: E402
+from .figure_rolls import rolls_figure, rolls_table  # noqa: E402
 from .tables import CI, md_header, md_row  # noqa: E402
 
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
@@ -92,29 +92,25 @@ def models_section(results: Path, data_root: Path) -> list[str]:
     if "learning_curve" in have:
         s = pd.read_csv(results / "learning_curve" / "summary.csv")
         out += md_header("dough (goal)", "random rolls trained on", "planner", STEPS, "success", *ERRORS)
-        lc = s.assign(
-            rows=s.condition.str.extract(r"^n(\d+)-")[0].astype(int),
-            planner_label=s.condition.str.rsplit("-", n=1).str[1],
-        )
-        for (dough, planner), g in lc.groupby(["dough", "planner_label"]):
-            g = g.sort_values("rows")
+        for (dough, planner), g in rolls_table(s).groupby(["dough", "planner_label"]):
+            g = g.sort_values("rolls")
             for r in g.itertuples():
                 out.append(
-                    md_row(f"{dough} ({r.goal_in:g} in)", r.rows, planner, _ci(r), f"{r.success_rate:.0%}",
+                    md_row(f"{dough} ({r.goal_in:g} in)", r.rolls, planner, _ci(r), f"{r.success_rate:.0%}",
                            *_train_errors(data_root, r))
                 )  # fmt: skip
             full = g.iloc[-1]
             head = f"- Learning curve, dough {dough}, {planner}:"
             if full.success_rate == 0:
-                notes.append(f"{head} not even {full.rows} rolls reach the goal.")
+                notes.append(f"{head} not even {full.rolls} rolls reach the goal.")
                 continue
             top = full.mean_steps + (0.0 if pd.isna(full.ci95_steps) else full.ci95_steps)
             enough = next(
                 r for r in g.itertuples() if r.mean_steps <= top and r.success_rate >= full.success_rate
             )  # the full data's own row qualifies, so there always is one
             notes.append(
-                f"{head} {enough.rows} random rolls are enough (mean steps within the {CI} interval "
-                f"of {full.rows} rolls', success {enough.success_rate:.0%})."
+                f"{head} {enough.rolls} random rolls are enough (mean steps within the {CI} interval "
+                f"of {full.rolls} rolls', success {enough.success_rate:.0%})."
             )
         save_figure(rolls_figure(s), results / "learning_curve" / "steps_vs_rolls.png", dpi=120)
         out.append("")

@@ -70,10 +70,8 @@ def trial_model(spec: ModelSpec, data_root: str) -> InitialModel:
 
 
 def one_blas_thread():
-    try:
-        from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
-    except ImportError:  # pragma: no cover - scikit-learn always brings it
-        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
+
     return threadpool_limits(limits=1)
 
 
