@@ -89,22 +89,16 @@ def dough_window(features: Features) -> tuple[float, float, float, float]:
     return lo[0] - margin, hi[0] + margin, lo[1] - margin, hi[1] + margin
 
 
-def height_map(
-    frame: DepthFrame,
-    plane: TablePlane,
-    window: tuple[float, float, float, float],
-    cell: float | None = None,
-) -> HeightMap:
-    """The frame's heights above `plane` on a grid over `window` (x_lo, x_hi, y_lo, y_hi; m). cell:
-    the grid's side (m); None: 2 pixel footprints at the median depth of the pixels inside."""
+def height_map(frame: DepthFrame, plane: TablePlane, window: tuple[float, float, float, float]) -> HeightMap:
+    """The frame's heights above `plane` on a grid over `window` (x_lo, x_hi, y_lo, y_hi; m), its
+    cells 2 pixel footprints wide at the median depth of the pixels inside."""
     points, height = pixel_heights(frame, plane)
     x_lo, x_hi, y_lo, y_hi = window
     inside = (points[:, 0] >= x_lo) & (points[:, 0] < x_hi) & (points[:, 1] >= y_lo) & (points[:, 1] < y_hi)
     points, height = points[inside], height[inside]
-    if cell is None:
-        pose = np.asarray(frame.world_from_camera, dtype=float)
-        depth = (points - pose[:3, 3]) @ pose[:3, 2] if points.size else np.array([0.5])
-        cell = _CELL_PER_PIXEL * float(np.median(depth)) / frame.intrinsics.fx
+    pose = np.asarray(frame.world_from_camera, dtype=float)
+    depth = (points - pose[:3, 3]) @ pose[:3, 2] if points.size else np.array([0.5])
+    cell = _CELL_PER_PIXEL * float(np.median(depth)) / frame.intrinsics.fx
     nx = max(1, int(np.ceil((x_hi - x_lo) / cell)))
     ny = max(1, int(np.ceil((y_hi - y_lo) / cell)))
     ix = np.minimum(((points[:, 0] - x_lo) / cell).astype(int), nx - 1)
@@ -151,7 +145,6 @@ def plot_perceived_frame(
     *,
     title: str = "",
     vmax_mm: float | None = None,
-    colorbar: bool = True,
 ) -> HeightMap | None:
     """Draw `frame` on `ax` as perceived: its height map above the table plane (mm), cropped to the
     dough, the perceived rectangle (red outline) and highest point (red +), axes in world mm.
@@ -170,8 +163,7 @@ def plot_perceived_frame(
     cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
     image = ax.imshow(hmap.heights_mm, origin="lower", extent=hmap.extent, cmap=cmap, vmin=0.0,
                       vmax=max(top, 1.0), interpolation="nearest")  # fmt: skip
-    if colorbar:
-        ax.figure.colorbar(image, ax=ax, shrink=0.85, label="height above the table (mm)")
+    ax.figure.colorbar(image, ax=ax, shrink=0.85, label="height above the table (mm)")
     state = features.state
     ax.plot(*_closed(features.corners), "-", color=PERCEIVED_COLOUR, lw=1.5,
             label=f"perceived rectangle: {state.l * MM:.0f} x {state.w * MM:.0f} mm")  # fmt: skip

@@ -28,7 +28,6 @@ from ..runs import build_manifest
 from ..units import METRES_PER
 from .executors import check_executor, execute
 from .plan import (
-    ResolvedCondition,
     TrialSpec,
     caps_of,
     fingerprint,
@@ -130,7 +129,6 @@ class ExperimentRun:
     executed: int  # trials run by this call
     skipped: int  # trials already on disk
     dropped: int  # partial trials of an earlier, killed run that were run again
-    conditions: tuple[ResolvedCondition, ...]
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
@@ -151,7 +149,6 @@ def expected_cost(spec: TrialSpec) -> float:
 class _Pending:
     """One experiment of a run: its plan, its open results folder, and the trials still to do."""
 
-    conditions: list[ResolvedCondition]
     n_trials: int  # per goal
     specs: list[TrialSpec]
     store: ResultStore
@@ -203,7 +200,7 @@ def run_experiments(
                                  code=code_digest(), read_now=fingerprint_as_read_now)
             )  # fmt: skip
             todo = [s for s in specs if not store.done(s.key)]
-            pending[cfg.name] = _Pending(conditions, n_trials, specs, store, todo)
+            pending[cfg.name] = _Pending(n_trials, specs, store, todo)
         return _run_pending(pending, executor, workers, address, progress)
 
 
@@ -241,7 +238,7 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
         runs.append(
             ExperimentRun(directory=p.store.directory, total=len(p.specs), executed=executed,
                           skipped=len(p.specs) - len(p.todo), dropped=p.store.dropped,
-                          conditions=tuple(p.conditions), warnings=tuple(warnings))
+                          warnings=tuple(warnings))
         )  # fmt: skip
     return runs
 
