@@ -28,7 +28,7 @@ from dough_cli.experiments.survival import (
     wilson,
 )
 from dough_cli.experiments.tables import PercentComparison, add_counted_steps, read_trials
-from dough_cli.experiments.verdicts import Comparison, Judged, survival_section
+from dough_cli.experiments.verdicts import Judged, survival_section
 
 CLAIMS = paper_claims(load_paper(CONFIGS))
 
@@ -181,7 +181,7 @@ def test_the_committed_claims_get_a_verdict_each(committed):
 def test_the_configured_share_decides_a_dough_against_the_paper_on_three_of_four_data_sets(share, verdict):
     """A dough whose interval lies against the paper and whose claim goes against it on 3 of its 4
     data sets: opposite where 3/4 of them must agree, mixed where all four must."""
-    claim = Comparison("x vs y", "10 %", "e", "x", "y", ("goal_in",), sign=1)
+    claim = Claim("x vs y", "10 %", "e", "x", "y", 10.0, ("goal_in",))
     cmp = PercentComparison("x", "y", -20.0, -35.0, -5.0, float("nan"), 1, pd.DataFrame())
     judged = Judged("C", cmp, [-20.0, -8.0, -3.0, 4.0], goals=1, uses_model=True, share=share)
     assert judged.sign_count(claim) == "1 of 4 data sets"

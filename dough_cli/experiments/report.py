@@ -48,15 +48,7 @@ from .report_identify import identification_section
 from .report_models import models_section
 from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
-from .tables import (
-    CI,
-    PercentComparison,
-    md_header,
-    md_row,
-    percent_fewer_steps,
-    read_fingerprint,
-    read_trials,
-)
+from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_trials
 from .trends import fig4_section
 from .verdicts import pct, survival_section
 
@@ -65,21 +57,6 @@ M = TypeVar("M", bound=BaseModel)
 INCH = METRES_PER["in"]
 REPORT_FILE = "REPORT.md"
 EPSILON_FACTORS = (1.0, 1.5, 2.0)  # the looser tolerances the claims are recounted under
-
-
-@dataclass(frozen=True)
-class Claim:
-    text: str
-    paper: str
-    experiment: str
-    better: str
-    baseline: str
-    paper_percent: float | None
-    by: tuple[str, ...] = ("dough", "goal_in")  # the cells paired: each goal of each dough
-
-    def compare(self, trials: pd.DataFrame) -> PercentComparison:
-        """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
-        return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
 
 # The paper's claims (Sec. VI): (key in configs/paper.yaml's claims, text, experiment, better, baseline).

@@ -261,6 +261,31 @@ def percent_fewer_steps(
     )
 
 
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper: two conditions of one experiment compared, as the paper states it
+    (`paper`; `paper_percent`, None for none); `every_goal`: the paper says `better` took fewer
+    steps on every goal."""
+
+    text: str
+    paper: str
+    experiment: str
+    better: str
+    baseline: str
+    paper_percent: float | None
+    by: tuple[str, ...] = ("dough", "goal_in")  # the cells paired: each goal of each dough
+    every_goal: bool = False
+
+    @property
+    def sign(self) -> int:
+        """The sign the paper gives `better`'s advantage."""
+        return 1 if self.paper_percent is None or self.paper_percent > 0 else -1
+
+    def compare(self, trials: pd.DataFrame) -> PercentComparison:
+        """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
+        return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
+
+
 def readme_text(name: str, description: str) -> str:
     return f"""# {name}
 

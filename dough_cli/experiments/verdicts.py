@@ -19,7 +19,7 @@ is judged on its one measurement, not on a count over data sets that can only re
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -35,40 +35,18 @@ from .survival import (
     stratified_logrank,
     trial_endings,
 )
-from .tables import PercentComparison, md_header, md_row, percent_fewer_steps
+from .tables import Claim, PercentComparison, md_header, md_row, percent_fewer_steps
 
 STEP_FRACTIONS = (0.25, 0.5, 1.0)  # of the cap: the steps the cumulative incidence is read at
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """Two conditions of one experiment compared as a claim of the paper does: `sign` is the sign
-    the paper gives `better`'s advantage; `every_goal`: the paper says it holds on every goal."""
-
-    text: str
-    paper: str
-    experiment: str
-    better: str
-    baseline: str
-    by: tuple[str, ...]
-    sign: int
-    every_goal: bool = False
-
-
-def comparisons(claims) -> list[Comparison]:
-    """The report's CLAIMS as Comparisons, and Powell against CEM, which the paper states for every
-    goal of fig2 (the spread table's POWELL_VS_CEM)."""
-    out = [
-        Comparison(
-            c.text, c.paper, c.experiment, c.better, c.baseline, tuple(c.by), 1 if c.paper_percent > 0 else -1
-        )
-        for c in claims
-    ]
+def comparisons(claims: Sequence[Claim]) -> list[Claim]:
+    """The report's claims, and Powell against CEM, which the paper states for every goal of fig2
+    (the spread table's POWELL_VS_CEM)."""
+    out = list(claims)
     fig2 = next((c for c in out if {c.better, c.baseline} == {"Powell", "heuristic"}), None)
     if fig2 is not None:
-        out.append(
-            Comparison(POWELL_VS_CEM, "every goal", fig2.experiment, "Powell", "CEM", fig2.by, 1, True)
-        )
+        out.append(Claim(POWELL_VS_CEM, "every goal", fig2.experiment, "Powell", "CEM", None, fig2.by, True))
     return out
 
 
@@ -84,7 +62,7 @@ def _incidence(trials: pd.DataFrame):
     return cumulative_incidence(trials["steps"].to_numpy(), trials["event"].to_numpy())
 
 
-def _wins(trials: pd.DataFrame, c: Comparison) -> tuple[int, int]:
+def _wins(trials: pd.DataFrame, c: Claim) -> tuple[int, int]:
     """On how many of the goals `better` took fewer counted steps on average, of how many."""
     means = trials.groupby([*c.by, "condition"])["steps_counted"].mean().unstack("condition")
     means = means[[c.better, c.baseline]].dropna()
@@ -102,25 +80,25 @@ class Judged:
     uses_model: bool
     share: float  # the verdict's threshold
 
-    def kept(self, c: Comparison) -> int:
+    def kept(self, c: Claim) -> int:
         """On how many data sets the claim holds as the paper has it (every_goal: on every goal)."""
         return sum(v == self.goals if c.every_goal else v * c.sign > 0 for v in self.values)
 
-    def opposed(self, c: Comparison) -> int:
+    def opposed(self, c: Claim) -> int:
         """On how many data sets the opposite holds (every_goal: `baseline` fewer steps on every goal)."""
         return sum(v == 0 if c.every_goal else v * c.sign < 0 for v in self.values)
 
-    def clear(self, c: Comparison) -> int:
+    def clear(self, c: Claim) -> int:
         """+1: the interval lies on the paper's side of 0, -1: on the other, 0: it holds 0."""
         lo, hi = self.cmp.ci_low * c.sign, self.cmp.ci_high * c.sign
         return 1 if lo > 0 else -1 if hi < 0 else 0
 
-    def sign_count(self, c: Comparison) -> str:
+    def sign_count(self, c: Claim) -> str:
         if not self.uses_model:
             return "one measurement (no model)"
         return f"{self.kept(c)} of {len(self.values)} data sets"
 
-    def verdict(self, c: Comparison) -> str:
+    def verdict(self, c: Claim) -> str:
         side, n = self.clear(c), len(self.values)
         if side > 0 and self.kept(c) >= self.share * n:
             return "as the paper"
@@ -129,7 +107,7 @@ class Judged:
         return "mixed"
 
 
-def _judge(c: Comparison, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
+def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
     """OVERALL and then each dough of `trials`, judged."""
     table, seeds = spread if spread is not None else (None, [])
     pair = trials[trials.condition.isin([c.better, c.baseline])]
@@ -149,7 +127,7 @@ def _judge(c: Comparison, trials: pd.DataFrame, spread, share: float) -> list[Ju
     return out
 
 
-def _claim_verdict(c: Comparison, judged: list[Judged]) -> str:
+def _claim_verdict(c: Claim, judged: list[Judged]) -> str:
     """The pooled claim's verdict; where it is not "as the paper", what falls short, by dough."""
     pooled, doughs = judged[0], judged[1:]
     side = pooled.clear(c)
@@ -166,7 +144,7 @@ def _claim_verdict(c: Comparison, judged: list[Judged]) -> str:
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
 
 
-def _over_data_sets(c: Comparison, j: Judged) -> str:
+def _over_data_sets(c: Claim, j: Judged) -> str:
     if not j.uses_model:
         return "one measurement (no model)"
     v, n = np.asarray(j.values), len(j.values)
@@ -182,7 +160,7 @@ def _over_goals(cmp: PercentComparison) -> str:
     return f"{p.mean():+.1f}{sd} % ({p.size} goals)"
 
 
-def _logrank(c: Comparison, trials: pd.DataFrame) -> str:
+def _logrank(c: Claim, trials: pd.DataFrame) -> str:
     strata = []
     for _, cell in trials[trials.condition.isin([c.better, c.baseline])].groupby(list(c.by)):
         x, y = cell[cell.condition == c.better], cell[cell.condition == c.baseline]
