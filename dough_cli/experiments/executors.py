@@ -229,12 +229,9 @@ def _ray(ray, specs: Sequence[S], run: Callable[[S], R], workers: int | None, ad
     if not ray.is_initialized():
         # Ray's workers are started by its raylets, not by this process: the pin goes in as their
         # runtime environment (it assumes the cluster's CPUs are x86-64 like this one).
-        pinned = {"env_vars": pinned_variables()}
+        cluster = {"address": address} if address is not None else {"num_cpus": workers}
         try:
-            if address is not None:
-                ray.init(address=address, runtime_env=pinned)
-            else:
-                ray.init(num_cpus=workers, runtime_env=pinned)
+            ray.init(**cluster, runtime_env={"env_vars": pinned_variables()})
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = f"the Ray cluster at {address}" if address else "a local Ray cluster"
             raise ConfigError(f"--executor ray: cannot start or reach {where} ({exc})") from None

@@ -212,7 +212,6 @@ def compare_figure(
         else:
             fig, (ax, ax2) = plt.subplots(1, 2, figsize=figure_size(11.0, 5.6), dpi=120,
                                           width_ratios=[1.5, 1], layout="constrained")  # fmt: skip
-        axes = np.array([[ax]])
         cells = {"": ax}
     else:
         rows_of = list(dict.fromkeys(p.rsplit(", ", 1)[0] for p in panels))

@@ -35,7 +35,7 @@ from .survival import (
     stratified_logrank,
     trial_endings,
 )
-from .tables import Claim, PercentComparison, md_header, md_row, percent_fewer_steps
+from .tables import Claim, PercentComparison, md_header, md_row
 
 STEP_FRACTIONS = (0.25, 0.5, 1.0)  # of the cap: the steps the cumulative incidence is read at
 
@@ -116,7 +116,7 @@ def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]
     out = []
     for dough in [OVERALL, *doughs] if len(doughs) > 1 else [OVERALL]:
         sub = pair if dough == OVERALL else pair[pair.dough == dough]
-        cmp = percent_fewer_steps(sub, c.better, c.baseline, by=c.by)
+        cmp = c.compare(sub)
         wins, goals = _wins(sub, c)
         here = float(wins) if c.every_goal else cmp.percent
         on_seeds = [claim_value(table, s, c.text, dough) for s in seeds] if with_model else []
