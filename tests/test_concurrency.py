@@ -27,7 +27,7 @@ from dough_cli.collect import collect
 from dough_cli.config.collect import load_collect_config
 from dough_cli.config.experiments import load_experiment
 from dough_cli.errors import ConfigError, DataError
-from dough_cli.experiments import run_experiment
+from dough_cli.experiments import run_experiments
 from dough_cli.experiments.executors import RemoteTraceback, WorkerDied, execute
 from dough_cli.experiments.store import ResultStore, deterministic_text
 from dough_cli.recording import (
@@ -326,8 +326,8 @@ def experiment(tmp_path_factory) -> tuple[Path, Path]:
     path = base / "tiny.yaml"
     path.write_text(yaml.safe_dump(EXPERIMENT, sort_keys=False))
     cfg = load_experiment(path, configs_dir=CONFIGS)
-    out = run_experiment(
-        cfg, source=str(path), configs_dir=CONFIGS, data_root=base / "data", results_root=base / "results"
+    (out,) = run_experiments(
+        [(cfg, str(path))], configs_dir=CONFIGS, data_root=base / "data", results_root=base / "results"
     )
     assert out.executed == 8
     return path, out.directory

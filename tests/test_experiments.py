@@ -31,7 +31,6 @@ from dough_cli.experiments import (
     percent_fewer_steps,
     read_trials,
     run_actions,
-    run_experiment,
     run_experiments,
     summarise,
     trial_seed,
@@ -74,8 +73,8 @@ def write_yaml(path, data):
 
 def run(path, results, data_root, **kw):
     cfg = load_experiment(path, configs_dir=CONFIGS)
-    out = run_experiment(
-        cfg, source=str(path), configs_dir=CONFIGS, data_root=data_root, results_root=results, **kw
+    (out,) = run_experiments(
+        [(cfg, str(path))], configs_dir=CONFIGS, data_root=data_root, results_root=results, **kw
     )
     write_outputs(cfg, out.directory)
     return out
@@ -262,8 +261,8 @@ def test_a_bad_field_names_the_file_and_the_field(tmp_path, data_root):
     bad_roll = write_yaml(tmp_path / "bad_roll.yaml", {**TINY, "roll": {"overrides": {"horizon": 0}}})
     cfg = load_experiment(bad_roll, configs_dir=CONFIGS)
     with pytest.raises(ConfigError) as err:
-        run_experiment(cfg, source=str(bad_roll), configs_dir=CONFIGS, data_root=data_root,
-                       results_root=tmp_path / "r")  # fmt: skip
+        run_experiments([(cfg, str(bad_roll))], configs_dir=CONFIGS, data_root=data_root,
+                        results_root=tmp_path / "r")  # fmt: skip
     assert str(bad_roll) in str(err.value) and "horizon" in str(err.value)
 
 

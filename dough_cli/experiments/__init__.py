@@ -15,7 +15,7 @@ _EXPORTS = {
     "executors": ("EXECUTORS", "execute"),
     "plan": ("TrialSpec", "plan_trials", "resolve_conditions", "trial_seed"),
     "runner": (
-        "ExperimentRun", "TrialResult", "run_experiment", "run_experiments", "run_trial", "write_outputs",
+        "ExperimentRun", "TrialResult", "run_experiments", "run_trial", "write_outputs",
     ),
     "store": ("STEP_COLUMNS", "TIMING_COLUMNS", "TRIAL_COLUMNS"),
     "tables": (
@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from .executors import EXECUTORS, execute
     from .plan import TrialSpec, plan_trials, resolve_conditions, trial_seed
     from .report import write_report
-    from .runner import ExperimentRun, TrialResult, run_experiment, run_experiments, run_trial, write_outputs
+    from .runner import ExperimentRun, TrialResult, run_experiments, run_trial, write_outputs
     from .store import STEP_COLUMNS, TIMING_COLUMNS, TRIAL_COLUMNS
     from .tables import (
         PercentComparison,
@@ -64,6 +64,6 @@ __all__ = [
     "EXECUTORS", "FAILED_TRIALS_RULE", "STEP_COLUMNS", "TIMING_COLUMNS", "TRIAL_COLUMNS", "ActionsResult",
     "ExperimentRun", "PercentComparison", "TrialResult", "TrialSpec", "action_trends", "add_counted_steps",
     "execute", "percent_fewer_steps", "plan_trials", "read_steps", "read_trials", "resolve_conditions",
-    "run_actions", "run_experiment", "run_experiments", "run_trial", "summarise", "t_half_width",
+    "run_actions", "run_experiments", "run_trial", "summarise", "t_half_width",
     "trial_seed", "write_outputs", "write_report",
 ]  # fmt: skip

@@ -243,11 +243,6 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
     return runs
 
 
-def run_experiment(cfg: CompareExperiment, *, source: str, **options) -> ExperimentRun:
-    """`run_experiments` for one experiment file; the same keyword options."""
-    return run_experiments([(cfg, source)], **options)[0]
-
-
 def write_outputs(cfg: CompareExperiment, directory: Path | str):
     """summary.csv, README.md and the figure from what `directory` holds; (summary path, summary,
     figure path or None when no trial has finished yet)."""
