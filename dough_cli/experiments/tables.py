@@ -175,12 +175,6 @@ class PercentComparison:
     n_groups: int
     per_group: pd.DataFrame
 
-    def __str__(self) -> str:
-        return (
-            f"{self.better} took {self.percent:.1f} % fewer steps than {self.baseline} "
-            f"(95 % CI {self.ci_low:.1f} to {self.ci_high:.1f} %; over {self.n_groups} groups)"
-        )
-
 
 def _percent_fewer(x_mean, y_mean):
     """100 (mean_Y - mean_X) / mean_Y: how many % fewer steps X took (floats or arrays)."""
