@@ -84,15 +84,6 @@ def read_fingerprint(directory: Path | str) -> dict:
     return fingerprint
 
 
-def read_caps(directory: Path | str) -> dict[str, int]:
-    """`<condition>/<dough>` -> max_steps, from the experiment.json the runner wrote."""
-    caps = read_fingerprint(directory).get("caps")
-    if not isinstance(caps, dict):
-        path = Path(directory) / META_FILE
-        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
-    return {str(k): int(v) for k, v in caps.items()}
-
-
 def add_counted_steps(trials: pd.DataFrame, caps: Mapping[str, int] | int) -> pd.DataFrame:
     """A copy with `max_steps` and `steps_counted` (= steps if reached, else max_steps). `caps` is one
     cap for every condition, or `<condition>/<dough>` -> cap."""
@@ -111,10 +102,15 @@ def add_counted_steps(trials: pd.DataFrame, caps: Mapping[str, int] | int) -> pd
 
 
 def read_trials(directory: Path | str) -> pd.DataFrame:
-    """trials.csv with `max_steps` and `steps_counted` added (see the module docstring)."""
+    """trials.csv with `max_steps` and `steps_counted` added (see the module docstring), the caps
+    (`<condition>/<dough>` -> max_steps) from the experiment.json the runner wrote."""
     directory = Path(directory)
     df = _read_csv(directory / TRIALS_FILE, TRIAL_COLUMNS, "trials")
-    return add_counted_steps(df, read_caps(directory))
+    caps = read_fingerprint(directory).get("caps")
+    if not isinstance(caps, dict):
+        path = directory / META_FILE
+        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
+    return add_counted_steps(df, {str(k): int(v) for k, v in caps.items()})
 
 
 def read_steps(directory: Path | str) -> pd.DataFrame:
