@@ -212,7 +212,6 @@ def compare_figure(
         else:
             fig, (ax, ax2) = plt.subplots(1, 2, figsize=figure_size(11.0, 5.6), dpi=120,
                                           width_ratios=[1.5, 1], layout="constrained")  # fmt: skip
-        axes = np.array([[ax]])
         cells = {"": ax}
     else:
         rows_of = list(dict.fromkeys(p.rsplit(", ", 1)[0] for p in panels))
@@ -272,10 +271,8 @@ def actions_figure(
             n = {}
             for reached, *_ in OUTCOMES:
                 t = of[of.reached == reached]
-                if counts is not None:
-                    n[reached] = counts.get((label, dough, reached), 0)
-                else:
-                    n[reached] = int(t["n_trials"].max()) if len(t) else 0
+                most = int(t["n_trials"].max()) if len(t) else 0
+                n[reached] = most if counts is None else counts.get((label, dough, reached), 0)
             totals.append(sum(n.values()))
             # Every line, drawn or not: one missing for want of trials says so here.
             for reached, outcome, style, marker, _ in OUTCOMES:

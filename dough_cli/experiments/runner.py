@@ -28,7 +28,6 @@ from ..runs import build_manifest
 from ..units import METRES_PER
 from .executors import check_executor, execute
 from .plan import (
-    ResolvedCondition,
     TrialSpec,
     caps_of,
     fingerprint,
@@ -70,10 +69,8 @@ def trial_model(spec: ModelSpec, data_root: str) -> InitialModel:
 
 
 def one_blas_thread():
-    try:
-        from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
-    except ImportError:  # pragma: no cover - scikit-learn always brings it
-        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
+
     return threadpool_limits(limits=1)
 
 
@@ -132,7 +129,6 @@ class ExperimentRun:
     executed: int  # trials run by this call
     skipped: int  # trials already on disk
     dropped: int  # partial trials of an earlier, killed run that were run again
-    conditions: tuple[ResolvedCondition, ...]
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
@@ -153,7 +149,6 @@ def expected_cost(spec: TrialSpec) -> float:
 class _Pending:
     """One experiment of a run: its plan, its open results folder, and the trials still to do."""
 
-    conditions: list[ResolvedCondition]
     n_trials: int  # per goal
     specs: list[TrialSpec]
     store: ResultStore
@@ -205,7 +200,7 @@ def run_experiments(
                                  code=code_digest(), read_now=fingerprint_as_read_now)
             )  # fmt: skip
             todo = [s for s in specs if not store.done(s.key)]
-            pending[cfg.name] = _Pending(conditions, n_trials, specs, store, todo)
+            pending[cfg.name] = _Pending(n_trials, specs, store, todo)
         return _run_pending(pending, executor, workers, address, progress)
 
 
@@ -243,14 +238,9 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
         runs.append(
             ExperimentRun(directory=p.store.directory, total=len(p.specs), executed=executed,
                           skipped=len(p.specs) - len(p.todo), dropped=p.store.dropped,
-                          conditions=tuple(p.conditions), warnings=tuple(warnings))
+                          warnings=tuple(warnings))
         )  # fmt: skip
     return runs
-
-
-def run_experiment(cfg: CompareExperiment, *, source: str, **options) -> ExperimentRun:
-    """`run_experiments` for one experiment file; the same keyword options."""
-    return run_experiments([(cfg, source)], **options)[0]
 
 
 def write_outputs(cfg: CompareExperiment, directory: Path | str):

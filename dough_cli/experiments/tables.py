@@ -84,15 +84,6 @@ def read_fingerprint(directory: Path | str) -> dict:
     return fingerprint
 
 
-def read_caps(directory: Path | str) -> dict[str, int]:
-    """`<condition>/<dough>` -> max_steps, from the experiment.json the runner wrote."""
-    caps = read_fingerprint(directory).get("caps")
-    if not isinstance(caps, dict):
-        path = Path(directory) / META_FILE
-        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
-    return {str(k): int(v) for k, v in caps.items()}
-
-
 def add_counted_steps(trials: pd.DataFrame, caps: Mapping[str, int] | int) -> pd.DataFrame:
     """A copy with `max_steps` and `steps_counted` (= steps if reached, else max_steps). `caps` is one
     cap for every condition, or `<condition>/<dough>` -> cap."""
@@ -111,10 +102,15 @@ def add_counted_steps(trials: pd.DataFrame, caps: Mapping[str, int] | int) -> pd
 
 
 def read_trials(directory: Path | str) -> pd.DataFrame:
-    """trials.csv with `max_steps` and `steps_counted` added (see the module docstring)."""
+    """trials.csv with `max_steps` and `steps_counted` added (see the module docstring), the caps
+    (`<condition>/<dough>` -> max_steps) from the experiment.json the runner wrote."""
     directory = Path(directory)
     df = _read_csv(directory / TRIALS_FILE, TRIAL_COLUMNS, "trials")
-    return add_counted_steps(df, read_caps(directory))
+    caps = read_fingerprint(directory).get("caps")
+    if not isinstance(caps, dict):
+        path = directory / META_FILE
+        raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
+    return add_counted_steps(df, {str(k): int(v) for k, v in caps.items()})
 
 
 def read_steps(directory: Path | str) -> pd.DataFrame:
@@ -174,12 +170,6 @@ class PercentComparison:
     t_half_width: float
     n_groups: int
     per_group: pd.DataFrame
-
-    def __str__(self) -> str:
-        return (
-            f"{self.better} took {self.percent:.1f} % fewer steps than {self.baseline} "
-            f"(95 % CI {self.ci_low:.1f} to {self.ci_high:.1f} %; over {self.n_groups} groups)"
-        )
 
 
 def _percent_fewer(x_mean, y_mean):
@@ -259,6 +249,31 @@ def percent_fewer_steps(
     return PercentComparison(
         better, baseline, mean, float(lo), float(hi), t_half_width(values), n_groups, per_group
     )
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper: two conditions of one experiment compared, as the paper states it
+    (`paper`; `paper_percent`, None for none); `every_goal`: the paper says `better` took fewer
+    steps on every goal."""
+
+    text: str
+    paper: str
+    experiment: str
+    better: str
+    baseline: str
+    paper_percent: float | None
+    by: tuple[str, ...] = ("dough", "goal_in")  # the cells paired: each goal of each dough
+    every_goal: bool = False
+
+    @property
+    def sign(self) -> int:
+        """The sign the paper gives `better`'s advantage."""
+        return 1 if self.paper_percent is None or self.paper_percent > 0 else -1
+
+    def compare(self, trials: pd.DataFrame) -> PercentComparison:
+        """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
+        return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
 
 def readme_text(name: str, description: str) -> str:
