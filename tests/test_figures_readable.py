@@ -19,6 +19,7 @@ from PIL import Image  # noqa: E402
 
 from dough_cli.config.experiments import load_experiment  # noqa: E402
 from dough_cli.config.paper import load_paper  # noqa: E402
+from dough_cli.errors import ConfigError  # noqa: E402
 from dough_cli.experiments.actions import run_actions  # noqa: E402
 from dough_cli.experiments.figure_rolls import rolls_figure  # noqa: E402
 from dough_cli.experiments.figures import (  # noqa: E402
@@ -191,3 +192,12 @@ def test_the_episode_and_frame_check_figures_are_readable(tmp_path):
     check_readable(fig, tmp_path, "episode", counts=False)
     fig = plots.frame_check_figure(first, states[0], None, title="largest deviation")
     check_readable(fig, tmp_path, "frame_check", counts=False)
+
+
+def test_a_progression_panel_is_refused_for_more_conditions_than_one_bar_panel_holds():
+    """More conditions than MAX_SERIES are drawn as a grid of bar panels, with no place for the
+    progression beside it: refused when the config loads, before any trial runs."""
+    with pytest.raises(ConfigError, match="progression_goal_in: the progression panel .* has 40") as caught:
+        load_experiment(ROOT / "configs/experiments/models.yaml", configs_dir=ROOT / "configs",
+                        overrides=["figure.progression_goal_in=6"])  # fmt: skip
+    assert "\n" not in str(caught.value)

@@ -30,6 +30,7 @@ MAX_TRIALS = 1000  # per condition and goal
 MAX_CONDITIONS = 100
 MAX_GOALS = 20  # per condition
 MAX_PLANNED_TRIALS = 100_000  # conditions x goals x trials of one experiment
+MAX_SERIES = 8  # conditions one bar panel of the figure shows, in colours a reader still tells apart
 
 # Labels and names end up in folder names and CSV fields: keep them plain.
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$"
@@ -157,6 +158,14 @@ class CompareExperiment(Frozen):
         goal = self.figure.progression_goal_in
         if goal is not None and not any(goal in c.goals_in for c in self.conditions):
             raise ValueError(f"figure.progression_goal_in {goal} is not a goal of any condition")
+        if goal is not None and len(self.conditions) > MAX_SERIES:
+            # More conditions than one panel holds are drawn as a grid of panels (one per dough,
+            # goal and planner), which has no place for the progression beside it.
+            raise ValueError(
+                f"figure.progression_goal_in: the progression panel goes beside a figure of one bar "
+                f"panel, at most {MAX_SERIES} conditions, and this experiment has {len(self.conditions)}; "
+                "leave progression_goal_in out or split the conditions into two experiments"
+            )
         return self
 
 

@@ -29,11 +29,10 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from ..config.experiments import ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
+from ..config.experiments import MAX_SERIES, ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
 
 INCH = METRES_PER["in"]
-MAX_SERIES = 8  # series per axes whose colours a reader still tells apart
 MAX_ASPECT = 2.0  # width : height of any figure
 FAILED_HATCH = "////"
 FAILED_LABEL = "hatched: failed trials' share (each counted as the cap)"
