@@ -74,10 +74,10 @@ def command(
 
     settings = settings_for(study, configs, data, overrides or ())
     if check:
+        seed = settings.cfg.palpation.check_seed
         with err_console.status(f"measuring the targets of study {study} at the committed parameters ..."):
             results = evaluate({}, settings.doughs, settings.cfg, settings.paper, settings.configs,
-                               settings.data_root, settings.cfg.palpation.check_seed)  # fmt: skip
-        seed = settings.cfg.palpation.check_seed
+                               settings.data_root, seed)  # fmt: skip
         typer.echo(f"study {study} at the committed parameters (palpation seed {seed}):")
         print_targets(results)
         typer.echo(f"wrote {write_check(settings.data_root, study, seed, results)}")
@@ -87,15 +87,15 @@ def command(
             task = bar.add_task(f"identify {study}", total=trials)
             run_study(settings, trials, workers, lambda done, total: bar.update(task, completed=done))
     summary = summarise(settings)
-    typer.echo(f"study {study}: {summary.trials} trials in {settings.storage.removeprefix('sqlite:///')}")
+    database = Path(settings.storage.removeprefix("sqlite:///"))
+    typer.echo(f"study {study}: {summary.trials} trials in {database}")
     typer.echo("best parameters:")
     for name, value in summary.best_params.items():
         p = settings.space.free[name]
         bounds = f"[{p.low:g}, {p.high:g}]{' log' if p.log else ''}"
         typer.echo(f"  {name:34s} {value:10.5g}   in {bounds}  {p.why}")
     print_targets(summary.targets)
-    figure = plot_search(summary, f"dough identify --dough {study}", Path(settings.storage.removeprefix(
-        "sqlite:///")).with_suffix(".png"))  # fmt: skip
+    figure = plot_search(summary, f"dough identify --dough {study}", database.with_suffix(".png"))
     typer.echo(f"figure: {figure}")
     if write_configs:
         written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)

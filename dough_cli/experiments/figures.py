@@ -29,11 +29,10 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from ..config.experiments import ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
+from ..config.experiments import MAX_SERIES, ActionSeries, ActionsExperiment, CompareExperiment  # noqa: E402
 from ..units import METRES_PER  # noqa: E402
 
 INCH = METRES_PER["in"]
-MAX_SERIES = 8  # series per axes whose colours a reader still tells apart
 MAX_ASPECT = 2.0  # width : height of any figure
 FAILED_HATCH = "////"
 FAILED_LABEL = "hatched: failed trials' share (each counted as the cap)"
@@ -212,7 +211,6 @@ def compare_figure(
         else:
             fig, (ax, ax2) = plt.subplots(1, 2, figsize=figure_size(11.0, 5.6), dpi=120,
                                           width_ratios=[1.5, 1], layout="constrained")  # fmt: skip
-        axes = np.array([[ax]])
         cells = {"": ax}
     else:
         rows_of = list(dict.fromkeys(p.rsplit(", ", 1)[0] for p in panels))
@@ -272,10 +270,8 @@ def actions_figure(
             n = {}
             for reached, *_ in OUTCOMES:
                 t = of[of.reached == reached]
-                if counts is not None:
-                    n[reached] = counts.get((label, dough, reached), 0)
-                else:
-                    n[reached] = int(t["n_trials"].max()) if len(t) else 0
+                most = int(t["n_trials"].max()) if len(t) else 0
+                n[reached] = most if counts is None else counts.get((label, dough, reached), 0)
             totals.append(sum(n.values()))
             # Every line, drawn or not: one missing for want of trials says so here.
             for reached, outcome, style, marker, _ in OUTCOMES:

@@ -48,38 +48,15 @@ from .report_identify import identification_section
 from .report_models import models_section
 from .spread import spread_section
 from .store import META_FILE, STEPS_FILE, TRIALS_FILE
-from .tables import (
-    CI,
-    PercentComparison,
-    md_header,
-    md_row,
-    percent_fewer_steps,
-    read_fingerprint,
-    read_trials,
-)
+from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_trials
 from .trends import fig4_section
-from .verdicts import survival_section
+from .verdicts import pct, survival_section
 
 M = TypeVar("M", bound=BaseModel)
 
 INCH = METRES_PER["in"]
 REPORT_FILE = "REPORT.md"
 EPSILON_FACTORS = (1.0, 1.5, 2.0)  # the looser tolerances the claims are recounted under
-
-
-@dataclass(frozen=True)
-class Claim:
-    text: str
-    paper: str
-    experiment: str
-    better: str
-    baseline: str
-    paper_percent: float | None
-    by: tuple[str, ...] = ("dough", "goal_in")  # the cells paired: each goal of each dough
-
-    def compare(self, trials: pd.DataFrame) -> PercentComparison:
-        """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
-        return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
 
 # The paper's claims (Sec. VI): (key in configs/paper.yaml's claims, text, experiment, better, baseline).
@@ -196,10 +173,6 @@ def _goals(trials: pd.DataFrame, volume_m3: Mapping[str, float]) -> dict[tuple[s
 
 
 # ------------------------------------------------------------------------------------ the report
-def _fmt_pct(c: PercentComparison) -> str:
-    return f"{c.percent:+.1f} % [{c.ci_low:+.1f}, {c.ci_high:+.1f}]"
-
-
 def _mm(value: float) -> str:
     return f"{value * 1e3:.1f} mm"
 
@@ -310,11 +283,11 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         match = ("yes" if clear else "yes, but the CI includes zero") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
-        rows.append(md_row(claim.text, claim.paper, _fmt_pct(cmp), rates, match))
+        rows.append(md_row(claim.text, claim.paper, pct(cmp), rates, match))
         for dough in dict.fromkeys(trials.dough):
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
-                per_dough.append(md_row(claim.text, dough, _fmt_pct(claim.compare(sub))))
+                per_dough.append(md_row(claim.text, dough, pct(claim.compare(sub))))
         steps = pd.read_csv(directory / STEPS_FILE)
         goals = _goals(trials, run.volume_m3)
         row = [claim.text]

@@ -25,7 +25,6 @@ no refits.csv, a roll off the simulator no truth.csv, a roll off the rig no rig.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
@@ -37,7 +36,7 @@ from ..errors import DataError
 from ..types import STATE_FIELDS, DoughState, RollAction
 from .read import _float, _int, _read_lines
 from .schema import format_float
-from .write import _naming
+from .write import _write_synced
 
 PLANS_FILE = "plans.csv"
 REFITS_FILE = "refits.csv"
@@ -68,13 +67,10 @@ class _Lines:
         self._file: IO[str] | None = None
 
     def write(self, lines: list[str]) -> None:
-        with _naming(self.path):
-            if self._file is None:
-                self._file = open(self.path, "x", encoding="utf-8", newline="")
-                lines = [",".join(self.header), *lines]
-            self._file.write("".join(f"{line}\n" for line in lines))
-            self._file.flush()
-            os.fsync(self._file.fileno())
+        if self._file is None:
+            self._file = open(self.path, "x", encoding="utf-8", newline="")
+            lines = [",".join(self.header), *lines]
+        _write_synced(self._file, "".join(f"{line}\n" for line in lines))
 
     def close(self) -> None:
         if self._file is not None:
@@ -86,42 +82,39 @@ class RollRecords:
     folder `directory` (see the module docstring)."""
 
     def __init__(self, directory: Path | str, episode: int = 0):
-        directory = Path(directory)
         self.episode = episode
-        self._plans = _Lines(directory / PLANS_FILE, PLAN_COLUMNS)
-        self._refits = _Lines(directory / REFITS_FILE, REFIT_COLUMNS)
-        self._truth = _Lines(directory / TRUTH_FILE, TRUTH_COLUMNS)
-        self._rig = _Lines(directory / RIG_FILE, RIG_COLUMNS)
+        self._files = {name: _Lines(Path(directory) / name, columns) for name, (columns, _) in _FILES.items()}
 
     def _line(self, step: int, ints: Sequence[int], floats: Sequence[float]) -> str:
         return ",".join([str(self.episode), str(step), *map(str, ints), *map(format_float, floats)])
 
     def plan(self, step: int, actions: Sequence[RollAction], predicted: np.ndarray) -> None:
         """The plan made from state `step`: its actions (m) and the (H, 3) states (m) predicted after them."""
-        self._plans.write([
+        self._files[PLANS_FILE].write([
             self._line(step, [k], [a.ell, a.delta, *s])
             for k, (a, s) in enumerate(zip(actions, np.asarray(predicted, float), strict=True), start=1)
         ])  # fmt: skip
 
     def refit(self, step: int, refitted: bool, offline_rows: int, on_policy_rows: int, weight: float) -> None:
-        self._refits.write([self._line(step, [int(refitted), offline_rows, on_policy_rows], [weight])])
+        line = self._line(step, [int(refitted), offline_rows, on_policy_rows], [weight])
+        self._files[REFITS_FILE].write([line])
 
     def state(self, step: int, perceived: DoughState, true: DoughState) -> None:
-        self._truth.write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
+        self._files[TRUTH_FILE].write([self._line(step, [], [*perceived.as_array(), *true.as_array()])])
 
     def rig(self, step: int, reading) -> None:
         """What the rig reported of roll `step` (a types.RigReading)."""
         gripper = ",".join(
             "" if v is None else str(v) for v in (reading.requested, reading.position, reading.object)
         )
-        self._rig.write([
+        self._files[RIG_FILE].write([
             f"{self.episode},{step},{k},{label},{','.join(map(format_float, (*sent, *got)))},{gripper}"
             for k, (label, sent, got) in enumerate(zip(reading.labels, reading.commanded, reading.actual,
                                                        strict=True), start=1)
         ])  # fmt: skip
 
     def close(self) -> None:
-        for part in (self._plans, self._refits, self._truth, self._rig):
+        for part in self._files.values():
             part.close()
 
     def __enter__(self) -> RollRecords:
