@@ -102,7 +102,7 @@ def refused(folder: Path, match: str) -> str:
 def test_the_written_folder_reads_back_exactly_and_is_left_as_it_was(folder):
     before = contents(folder)
     with open_store(folder) as store:
-        assert len(store.trials) == len(CONDITIONS) * len(GOALS) * TRIALS and store.dropped == 0
+        assert len(store.trials) == len(CONDITIONS) * len(GOALS) * TRIALS
     after = contents(folder)
     assert {n: after[n] for n in FILES[:3]} == {n: before[n] for n in FILES[:3]}
 
@@ -114,7 +114,7 @@ def test_a_cut_off_last_line_is_still_repaired(folder):
     last = text[-1]
     (folder / TRIALS_FILE).write_text("".join(text[:-1]) + last[: len(last) // 2])
     with open_store(folder) as store:
-        assert len(store.trials) == len(text) - 2 and store.dropped == 0 and store.warnings == []
+        assert len(store.trials) == len(text) - 2 and store.warnings == []
         fields = last.rstrip("\n").split(",")
         key = tuple(fields[TRIAL_COLUMNS.index(c)] for c in ("condition", "dough", "goal_in", "trial"))
         assert not store.done(key)

@@ -196,9 +196,8 @@ def _run_trials(runs, configs, data, results, executor, workers, address, trials
         for warning in run.warnings:
             typer.echo(f"warning: {warning}", err=True)
         summary_path, summary, figure = write_outputs(cfg, run.directory)
-        dropped = f", {run.dropped} cut-off trials of a killed run redone" if run.dropped else ""
         typer.echo(
-            f"{cfg.name}: {run.executed} trials run, {run.skipped} already done{dropped} ({executor}) -> "
+            f"{cfg.name}: {run.executed} trials run, {run.skipped} already done ({executor}) -> "
             f"{run.directory}"
         )
         _print_summary(summary)

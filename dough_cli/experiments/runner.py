@@ -128,7 +128,6 @@ class ExperimentRun:
     total: int  # trials in the plan
     executed: int  # trials run by this call
     skipped: int  # trials already on disk
-    dropped: int  # partial trials of an earlier, killed run that were run again
     warnings: tuple[str, ...] = ()  # e.g. the code changed since the folder's first trials
 
 
@@ -237,8 +236,7 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
         executed = sum(1 for s in p.todo if p.store.done(s.key))
         runs.append(
             ExperimentRun(directory=p.store.directory, total=len(p.specs), executed=executed,
-                          skipped=len(p.specs) - len(p.todo), dropped=p.store.dropped,
-                          warnings=tuple(warnings))
+                          skipped=len(p.specs) - len(p.todo), warnings=tuple(warnings))
         )  # fmt: skip
     return runs
 

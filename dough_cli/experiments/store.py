@@ -180,7 +180,6 @@ class ResultStore(contextlib.AbstractContextManager):
         self.trials: dict[TrialKey, dict[str, str]] = {}
         self.steps: dict[TrialKey, list[dict[str, str]]] = {}
         self.endings: dict[TrialKey, dict[str, str]] = {}
-        self.dropped = 0  # complete trials read but not kept: none, a folder holding one is refused
         self.warnings: list[str] = []
         self._handles: dict[str, TextIO] = {}
         self.lock: FolderLock | None = None
