@@ -229,11 +229,12 @@ def collect(
                 stopped_by = signal_name(signal_of(exc))
                 raise
             finally:
+                on_disk = len(writer.recorded_lines())
                 endings = writer.recorded_episodes()["reason"].tolist()
                 writer.meta.pop("interrupted", None)
                 writer.update_meta(
                     status="complete" if len(endings) >= cfg.protocol.initialisations else "incomplete",
-                    transitions=len(writer.recorded_lines()),
+                    transitions=on_disk,
                     episodes=endings,
                     **({"interrupted": stopped_by} if stopped_by else {}),
                 )

@@ -196,3 +196,26 @@ def test_models_section_only_with_its_results(tmp_path):
     assert "## Models" in text and "17.0 [15.0, 19.0]" in text
     assert "poly2 wins" in text and "600 random rolls are enough" in text and "success 100%" in text
     assert (tmp_path / "learning_curve" / "steps_vs_rolls.png").is_file()
+
+
+def test_a_learning_curve_to_two_goals_is_judged_per_goal(tmp_path):
+    """Each goal's curve ends at its own full data: 50 rolls are enough for 6 in, only 600 for 8 in."""
+    from dough_cli.experiments.report_models import models_section
+
+    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
+    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
+    (tmp_path / "learning_curve").mkdir()
+    (tmp_path / "learning_curve" / "summary.csv").write_text(
+        cols
+        + "learning_curve,n50-CEM,A,A-n50,cem,8.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003\n"
+        + "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
+        + "learning_curve,n600-CEM,A,A,cem,8.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
+        + "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
+    )
+    notes = [line for line in models_section(tmp_path, tmp_path) if line.startswith("- Learning curve")]
+    assert notes == [
+        "- Learning curve, dough A (6 in), CEM: 50 random rolls are enough (mean steps within the 95 % "
+        "interval of 600 rolls', success 100%).",
+        "- Learning curve, dough A (8 in), CEM: 600 random rolls are enough (mean steps within the 95 % "
+        "interval of 600 rolls', success 100%).",
+    ]

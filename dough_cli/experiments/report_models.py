@@ -92,15 +92,18 @@ def models_section(results: Path, data_root: Path) -> list[str]:
     if "learning_curve" in have:
         s = pd.read_csv(results / "learning_curve" / "summary.csv")
         out += md_header("dough (goal)", "random rolls trained on", "planner", STEPS, "success", *ERRORS)
-        for (dough, planner), g in rolls_table(s).groupby(["dough", "planner_label"]):
-            g = g.sort_values("rolls")
+        table = rolls_table(s)  # by dough, goal, planner and rolls
+        goals = table.groupby("dough")["goal_in"].nunique()
+        for (dough, goal, planner), g in table.groupby(["dough", "goal_in", "planner_label"], sort=False):
             for r in g.itertuples():
                 out.append(
                     md_row(f"{dough} ({r.goal_in:g} in)", r.rolls, planner, _ci(r), f"{r.success_rate:.0%}",
                            *_train_errors(data_root, r))
                 )  # fmt: skip
             full = g.iloc[-1]
-            head = f"- Learning curve, dough {dough}, {planner}:"
+            # A dough run to several goals has a curve per goal: its last row is the full data's.
+            where = f"dough {dough} ({goal:g} in)" if goals[dough] > 1 else f"dough {dough}"
+            head = f"- Learning curve, {where}, {planner}:"
             if full.success_rate == 0:
                 notes.append(f"{head} not even {full.rolls} rolls reach the goal.")
                 continue
