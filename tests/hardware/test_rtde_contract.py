@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from dough_cli.backends.hardware import rtde_probe
+from dough_cli.errors import HardwareError
 
 from .fakes import rtde_server
 
@@ -135,3 +136,42 @@ def test_the_probe_speaks_to_a_real_controllers_bytes():
     assert state.values["actual_TCP_pose"] == pytest.approx(tuple(values["actual_TCP_pose"]))
     assert state.robot_mode == values["robot_mode"] and state.safety_mode == values["safety_mode"]
     assert "PolyScope controller 3.15.7.106331, robot mode RUNNING, safety mode NORMAL" in state.describe()
+
+
+def _cut_short(controller: bytes, cut: int) -> bytes:
+    """`controller`'s packages with the data package ('U') `cut` bytes short, its size field to match."""
+    out = b""
+    for kind, package in packages(controller):
+        if kind == "U":
+            package = struct.pack(">H", len(package) - cut) + package[2:-cut]
+        out += package
+    return out
+
+
+def test_a_data_package_cut_short_is_a_hardware_error_naming_the_arm():
+    server = socket.socket()
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind((REPLAY_HOST, rtde_probe.RTDE_PORT))
+    server.listen(1)
+
+    def serve() -> None:
+        conn, _ = server.accept()
+        with conn:
+            conn.settimeout(2)
+            for step in FIXTURE["handshake"]:
+                if step["client"]:
+                    read_package(conn)
+                controller = raw(step["controller"])
+                conn.sendall(_cut_short(controller, 8))
+                if "U" in dict(packages(controller)):
+                    return  # the probe stops at the package cut short: no pause follows
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        cut_short = rf"arm {REPLAY_HOST}: RTDE package 'U' of \d+ bytes, expected at least"
+        with pytest.raises(HardwareError, match=cut_short):
+            rtde_probe.read_controller(REPLAY_HOST, 2.0, frequency=FIXTURE["recipe"]["frequency"])
+    finally:
+        thread.join(3)
+        server.close()

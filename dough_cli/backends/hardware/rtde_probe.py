@@ -147,8 +147,10 @@ def _package(kind: str, payload: bytes = b"") -> bytes:
     return struct.pack(">HB", 3 + len(payload), ord(kind)) + payload
 
 
-def _expect(link: _Link, kind: str) -> bytes:
-    """The payload of the next package of `kind`, skipping text messages."""
+def _expect(link: _Link, kind: str, least: int = 1) -> bytes:
+    """The payload of the next package of `kind`, skipping text messages; a payload shorter than
+    `least` bytes is a HardwareError (a package cut short would fail to unpack without a word on
+    which device sent it)."""
     while True:
         size, got = struct.unpack(">HB", link.read(3))
         if size < 3:
@@ -157,6 +159,11 @@ def _expect(link: _Link, kind: str) -> bytes:
             )
         payload = link.read(size - 3)
         if chr(got) == kind:
+            if len(payload) < least:
+                raise HardwareError(
+                    f"{link.device}: RTDE package {kind!r} of {len(payload)} bytes, expected at least "
+                    f"{least}; is this a UR controller?"
+                )
             return payload
         if chr(got) != "M":
             raise HardwareError(
@@ -173,7 +180,7 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0) -> Contr
         if not struct.unpack(">B", _expect(link, "V")[:1])[0]:
             raise HardwareError(f"{device}: the controller refused RTDE protocol version 2; update PolyScope")
         link.send(_package("v"))
-        version = tuple(int(v) for v in struct.unpack(">IIII", _expect(link, "v")[:16]))
+        version = tuple(int(v) for v in struct.unpack(">IIII", _expect(link, "v", 16)[:16]))
         names = list(VARIABLES)
         link.send(_package("O", struct.pack(">d", frequency) + ",".join(names).encode()))
         answer = _expect(link, "O")
@@ -188,7 +195,7 @@ def read_controller(host: str, timeout: float, frequency: float = 10.0) -> Contr
             raise HardwareError(
                 f"{device}: the controller refused to start RTDE output; another client may hold it"
             )
-        data = _expect(link, "U")
+        data = _expect(link, "U", 1 + sum(struct.calcsize(">" + FORMATS[kind]) for kind in types))
         if data[0] != recipe:
             raise HardwareError(f"{device}: RTDE data package of recipe {data[0]}, expected {recipe}")
         values, offset = {}, 1
