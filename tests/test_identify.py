@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import one_line_error
 from typer.testing import CliRunner
 
 from dough_cli.cli.app import app
@@ -124,3 +125,19 @@ def test_an_unknown_study_is_one_line(roots):
     configs, data = roots
     out = runner.invoke(app, ["identify", "--dough", "Z", "--configs", str(configs), "--data", str(data)])
     assert out.exit_code == 2 and "no study 'Z'; studies: A, C, band" in out.stderr
+
+
+def _identify(configs, data, *args, study="A"):
+    sets = [arg for s in TINY for arg in ("--set", s)]
+    return runner.invoke(app, ["identify", "--dough", study, "--configs", str(configs), "--data", str(data),
+                               *sets, *args])  # fmt: skip
+
+
+def test_showing_a_study_never_run_is_one_line_and_makes_no_file(roots):
+    configs, data = roots
+    message = one_line_error(_identify(configs, data, "--show"), 3)
+    assert f"{data.resolve() / 'identify' / 'A.db'}: no study 'A'" in message and "run one first" in message
+    assert not (data / "identify").exists()
+    (data / "identify").mkdir()
+    one_line_error(_identify(configs, data, "--show"), 3)
+    assert list((data / "identify").iterdir()) == []

@@ -41,6 +41,10 @@ class StudySettings:
     configs: Path
     data_root: Path
 
+    @property
+    def database(self) -> Path:
+        return Path(self.storage.removeprefix("sqlite:///"))
+
 
 def _optuna():
     try:
@@ -60,6 +64,10 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
     if create:
         return optuna.create_study(study_name=settings.name, storage=settings.storage, sampler=sampler,
                                    direction="minimize", load_if_exists=True)  # fmt: skip
+    # SQLite makes a file it is asked to open (and fails where its folder is missing): showing a study
+    # that was never run must leave the data folder as it is.
+    if not settings.database.is_file():
+        raise DataError(f"{settings.database}: no study {settings.name!r} (no such file); run one first")
     try:
         return optuna.load_study(study_name=settings.name, storage=settings.storage, sampler=sampler)
     except KeyError:
