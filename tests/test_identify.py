@@ -141,3 +141,16 @@ def test_showing_a_study_never_run_is_one_line_and_makes_no_file(roots):
     (data / "identify").mkdir()
     one_line_error(_identify(configs, data, "--show"), 3)
     assert list((data / "identify").iterdir()) == []
+
+
+def test_a_study_whose_trials_moved_parameters_the_config_does_not_free_is_refused(roots):
+    configs, data = roots
+    assert _identify(configs, data, "--trials", "1").exit_code == 0
+    narrower = "studies.A.free={material.yield_strain: {low: 0.01, high: 0.1, log: true}}"
+    for args in (["--show"], ["--trials", "1"], ["--show", "--write-configs"]):
+        message = one_line_error(_identify(configs, data, "--set", narrower, *args), 2)
+        assert "studies.A.free does not free material.flow_index, material.palpation_factor" in message
+    settings = settings_for("A", configs, data, TINY)
+    assert len(_trials(settings)) == 1  # the refused run added no trial
+    assert yaml.safe_load((configs / "doughs" / "A.yaml").read_text()) == yaml.safe_load(
+        (REPO / "configs" / "doughs" / "A.yaml").read_text())  # fmt: skip

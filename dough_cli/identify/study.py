@@ -74,6 +74,19 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
         raise DataError(f"{settings.storage}: holds no study {settings.name!r}; run one first") from None
 
 
+def _check_space(study, settings: StudySettings) -> None:
+    """Refuse a study whose trials moved parameters its config does not free: its best parameters could
+    not be shown against their bounds, and --write-configs would write what the study does not move."""
+    stored = {name for trial in study.trials for name in trial.params}
+    missing = sorted(stored - set(settings.space.free))
+    if missing:
+        raise ConfigError(
+            f"{settings.configs / 'identify.yaml'}: studies.{settings.name}.free does not free "
+            f"{', '.join(missing)}, which the trials in {settings.database} moved; free them again or "
+            "give the new parameters a study of another name"
+        )
+
+
 def _work(settings: StudySettings, n_trials: int, stream: tuple[int, int], callbacks=()) -> None:
     """One worker: `n_trials` trials of the shared study (in a spawned process for --workers), each
     followed by optuna's `callbacks`."""
@@ -95,7 +108,9 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
               progress: Callable[[int, int], None] | None = None) -> None:  # fmt: skip
     """Add `trials` trials to the study (made if new), on `workers` processes."""
     Path(settings.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-    done = len(_load(settings, create=True).trials)
+    study = _load(settings, create=True)
+    _check_space(study, settings)
+    done = len(study.trials)
     if workers == 1:
         callbacks = [lambda s, t: progress(len(s.trials) - done, trials)] if progress else []
         _work(settings, trials, (done, 0), callbacks)
@@ -129,6 +144,7 @@ class StudySummary:
 def summarise(settings: StudySettings) -> StudySummary:
     """The best trial of a finished (or running) study, read from its storage."""
     study = _load(settings, create=False)
+    _check_space(study, settings)
     done = [t for t in study.trials if t.value is not None]
     if not done:
         raise DataError(f"{settings.storage}: study {settings.name!r} has no finished trial yet")
