@@ -154,3 +154,13 @@ def test_a_study_whose_trials_moved_parameters_the_config_does_not_free_is_refus
     assert len(_trials(settings)) == 1  # the refused run added no trial
     assert yaml.safe_load((configs / "doughs" / "A.yaml").read_text()) == yaml.safe_load(
         (REPO / "configs" / "doughs" / "A.yaml").read_text())  # fmt: skip
+
+
+def test_a_study_dough_without_a_table_i_value_is_refused_before_any_work(roots):
+    configs, data = roots
+    text = (configs / "doughs" / "A.yaml").read_text()
+    (configs / "doughs" / "D.yaml").write_text(text.replace("name: A", "name: D", 1))
+    message = one_line_error(_identify(configs, data, "--set", "studies.A.doughs=[D]", "--check"), 2)
+    assert "studies.A.doughs names D" in message
+    assert "paper.yaml's palpation.doughs has no stiffness" in message
+    assert not (data / "identify").exists()

@@ -23,4 +23,12 @@ def settings_for(study: str, configs: Path | str, data_root: Path | str, overrid
     space = cfg.studies[study]
     storage = f"sqlite:///{data_root / STUDY_DIR / f'{study}.db'}"
     paper = load_paper(configs)
+    # Every dough of a study is palpated against its Table I value: one without would fail in each trial.
+    unlisted = [name for name in space.doughs if name not in paper.palpation.doughs]
+    if unlisted:
+        raise ConfigError(
+            f"{configs / 'identify.yaml'}: studies.{study}.doughs names {', '.join(unlisted)}, for which "
+            f"{configs / 'paper.yaml'}'s palpation.doughs has no stiffness; add it there or leave the dough "
+            "out"
+        )
     return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)
