@@ -164,3 +164,14 @@ def test_a_study_dough_without_a_table_i_value_is_refused_before_any_work(roots)
     assert "studies.A.doughs names D" in message
     assert "paper.yaml's palpation.doughs has no stiffness" in message
     assert not (data / "identify").exists()
+
+
+def test_between_ends_of_the_same_water_are_refused_before_any_config_is_written(roots):
+    configs, data = roots
+    assert _identify(configs, data, "--trials", "1").exit_code == 0
+    before = {path.name: path.read_text() for path in (configs / "doughs").iterdir()}
+    message = one_line_error(
+        _identify(configs, data, "--set", "between.ends=[A,A]", "--show", "--write-configs"), 2
+    )
+    assert "between.ends A and A hold the same water (5 g)" in message
+    assert {path.name: path.read_text() for path in (configs / "doughs").iterdir()} == before

@@ -70,7 +70,7 @@ def command(
     from ..identify import settings_for
     from ..identify.study import run_study, summarise
     from ..identify.targets import evaluate
-    from ..identify.write import plot_search, write_between, write_check, write_parameters
+    from ..identify.write import between_shares, plot_search, write_between, write_check, write_parameters
 
     settings = settings_for(study, configs, data, overrides or ())
     if check:
@@ -98,9 +98,13 @@ def command(
     figure = plot_search(summary, f"dough identify --dough {study}", database.with_suffix(".png"))
     typer.echo(f"figure: {figure}")
     if write_configs:
-        written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)
         between = settings.cfg.between
-        if between is not None and set(between.ends) & set(settings.doughs):
-            written += write_between(between, settings.configs, force)
+        if between is not None and not set(between.ends) & set(settings.doughs):
+            between = None
+        # Checked before the study's own doughs are written, so that a bad `between` writes nothing.
+        shares = between_shares(between, settings.configs) if between is not None else {}
+        written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)
+        if between is not None:
+            written += write_between(between, shares, settings.configs, force)
         for path in written:
             typer.echo(f"wrote {path}")

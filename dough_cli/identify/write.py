@@ -67,11 +67,16 @@ def write_parameters(params: dict[str, float], doughs: list[str], configs: Path,
     return list(targets)
 
 
-def write_between(between: Between, configs: Path, force: bool) -> list[Path]:
-    """Write the material `fields` of the doughs `between` the two identified `ends`, each linear in
-    its water between theirs (as the ends' files now hold them). Returns the files written."""
+def between_shares(between: Between, configs: Path) -> dict[str, float]:
+    """Each of `between.doughs`' share of the way from the first end's water to the second's, checked
+    before --write-configs writes any file (it writes material, never water, so the shares stay)."""
     lo, hi = (load_named(DoughConfig, "doughs", name, configs) for name in between.ends)
-    written = []
+    if lo.water_g == hi.water_g:
+        raise ConfigError(
+            f"{configs / 'identify.yaml'}: between.ends {' and '.join(between.ends)} hold the same water "
+            f"({lo.water_g:g} g), so nothing lies between them; name two doughs of different water"
+        )
+    shares = {}
     for name in between.doughs:
         dough = load_named(DoughConfig, "doughs", name, configs)
         share = (dough.water_g - lo.water_g) / (hi.water_g - lo.water_g)
@@ -79,6 +84,17 @@ def write_between(between: Between, configs: Path, force: bool) -> list[Path]:
             raise ConfigError(
                 f"dough {name}: its water {dough.water_g:g} g is not between {lo.name}'s and {hi.name}'s"
             )
+        shares[name] = share
+    return shares
+
+
+def write_between(between: Between, shares: dict[str, float], configs: Path, force: bool) -> list[Path]:
+    """Write the material `fields` of the doughs `between` the two identified `ends`, each at its share
+    (`between_shares`) of the way between theirs (as the ends' files now hold them). Returns the files
+    written."""
+    lo, hi = (load_named(DoughConfig, "doughs", name, configs) for name in between.ends)
+    written = []
+    for name, share in shares.items():
         params = {f"material.{f}": (1 - share) * getattr(lo.material, f) + share * getattr(hi.material, f)
                   for f in between.fields}  # fmt: skip
         written += write_parameters(params, [name], configs, force)
