@@ -175,3 +175,17 @@ def test_between_ends_of_the_same_water_are_refused_before_any_config_is_written
     )
     assert "between.ends A and A hold the same water (5 g)" in message
     assert {path.name: path.read_text() for path in (configs / "doughs").iterdir()} == before
+
+
+def test_trial_targets_that_could_not_be_measured_or_met_are_refused_before_any_work(roots):
+    configs, data = roots
+    message = one_line_error(_identify(configs, data, "--set", "trials.conditions=[Heuristic]", "--check"), 2)
+    assert "trials.conditions names Heuristic" in message and "its conditions: " in message
+    assert "heuristic" in message.split("its conditions: ")[1]
+    message = one_line_error(_identify(configs, data, "--set", "trials.min_reached=3", "--trials", "1"), 2)
+    assert "min_reached 3 is more than trials 1" in message
+    assert not (data / "identify").exists()
+    assert (
+        _identify(configs, data, "--set", "trials.conditions=[Heuristic]", "--check", study="C").exit_code
+        == 0
+    )

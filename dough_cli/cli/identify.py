@@ -37,7 +37,7 @@ WriteOption = option(bool, "--write-configs", help="Write the best parameters in
 ForceOption = option(bool, "--force", help="With --write-configs: also into committed config files.")
 
 
-SetOption = set_option("--set palpation.repeats=5 or --set trials.trials=2")
+SetOption = set_option("--set palpation.repeats=5 or --set trials.min_reached=4")
 ConfigsOption = configs_option(
     "DIR/identify.yaml, DIR/paper.yaml, DIR/doughs/, DIR/collect/, DIR/experiments/ and DIR/sim.yaml"
 )

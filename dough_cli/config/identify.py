@@ -68,6 +68,15 @@ class TrialsTarget(Frozen):
     min_reached: Count = Field(5, le=100, description="trials per goal that must reach it")
     goals_in: list[float] | None = Field(None, description="a subset of the experiment's goals; null: all")
 
+    @model_validator(mode="after")
+    def _reachable(self) -> TrialsTarget:
+        if self.min_reached > self.trials:
+            raise ValueError(
+                f"min_reached {self.min_reached} is more than trials {self.trials}: no study meets it; "
+                "lower it or raise trials"
+            )
+        return self
+
 
 class Between(Frozen):
     """Doughs no study fits: their material follows from two identified doughs, linear in water."""

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..config.identify import load_identify_config
+from ..config.experiments import CompareExperiment, load_experiment
+from ..config.identify import IdentifyConfig, load_identify_config
 from ..config.paper import load_paper
+from ..config.project import resolve_config
 from ..errors import ConfigError
 from .study import STUDY_DIR, StudySettings
 
@@ -31,4 +33,28 @@ def settings_for(study: str, configs: Path | str, data_root: Path | str, overrid
             f"{configs / 'paper.yaml'}'s palpation.doughs has no stiffness; add it there or leave the dough "
             "out"
         )
+    if cfg.trials.dough in space.doughs:
+        _check_trial_conditions(cfg, configs)
     return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)
+
+
+def _check_trial_conditions(cfg: IdentifyConfig, configs: Path) -> None:
+    """The trial targets keep the experiment's conditions that `trials.conditions` names: a label it
+    lacks would drop its targets without a word (and a study takes a trial that fails for a config's
+    fault as a failed trial, so this is checked before any runs)."""
+    t = cfg.trials
+    path = resolve_config(
+        "experiments", t.experiment, configs, where=f"{configs / 'identify.yaml'}: trials.experiment"
+    )
+    experiment = load_experiment(path, configs_dir=configs)
+    if not isinstance(experiment, CompareExperiment):
+        raise ConfigError(
+            f"{configs / 'identify.yaml'}: trials.experiment {t.experiment}: not a compare experiment"
+        )
+    labels = list(dict.fromkeys(c.label for c in experiment.conditions))
+    unknown = [label for label in t.conditions if label not in labels]
+    if unknown:
+        raise ConfigError(
+            f"{configs / 'identify.yaml'}: trials.conditions names {', '.join(unknown)}, which {path} has no "
+            f"condition of; its conditions: {', '.join(labels)}"
+        )
