@@ -188,6 +188,16 @@ def test_load_sessions_concatenates_in_folder_order(tmp_path):
         load_sessions(tmp_path, "C")
 
 
+def test_load_sessions_refuses_a_session_twice_but_not_two_empty_ones(tmp_path):
+    for name in ("T-s7", "T-s8"):  # every ball of both ended before its first roll
+        write_session(session_path(tmp_path, "sim", "T", name), [])
+    assert load_sessions(tmp_path, "T").empty
+    for name in ("T-s0", "T-paper"):
+        write_session(session_path(tmp_path, "sim", "T", name), [record(0, 0, session=name)])
+    with pytest.raises(DataError, match="T-s0 holds the same transitions as .*T-paper .*counted twice"):
+        load_sessions(tmp_path, "T")
+
+
 def top_down_frame(width=64, height=48) -> DepthFrame:
     rng = np.random.default_rng(0)
     pose = np.array([[1, 0, 0, 0.45], [0, -1, 0, 0.0], [0, 0, -1, 0.5], [0, 0, 0, 1]], dtype=float)

@@ -256,7 +256,9 @@ def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
     """Every session of `dough` under `<root>/<any backend>/<dough>/`, concatenated in sorted
     folder order (so the result is deterministic). Raises DataError when there is none, and when two
     sessions hold the same transitions but for their names (the same collect run twice): fitting
-    both would count every roll twice and let the k-fold error see its own training rows."""
+    both would count every roll twice and let the k-fold error see its own training rows. Sessions
+    without a row are left out of that check: they count nothing twice, and two collects whose every
+    ball ended before its first roll are not the same run."""
     pattern = f"*/{dough}/*/{TRANSITIONS_FILE}"
     paths = sorted(Path(root).glob(pattern))
     if not paths:
@@ -267,6 +269,9 @@ def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
     frames, seen = [], {}
     for path in paths:
         frame = read_transitions(path)
+        frames.append(frame)
+        if frame.empty:
+            continue
         rows = pd.util.hash_pandas_object(frame.drop(columns="session"), index=False).to_numpy()
         digest = hashlib.sha256(rows.tobytes()).hexdigest()
         if digest in seen:
@@ -275,5 +280,4 @@ def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
                 f"twice); move one of them out of {Path(root)} so that no roll is counted twice"
             )
         seen[digest] = path.parent
-        frames.append(frame)
     return pd.concat(frames, ignore_index=True)
