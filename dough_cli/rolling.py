@@ -150,23 +150,24 @@ def _free_session_name(root: Path, base: str) -> str:
 
 
 def _recording_steps(
-    records: RollRecords, policy: PlannerPolicy, on_step: Callable[[StepRecord], None] | None
+    records: RollRecords | None, policy: PlannerPolicy, on_step: Callable[[StepRecord, bool], None] | None
 ) -> Callable[[StepRecord], None]:
-    """`on_step`, after the step's plan (a planner with a model) and a refit due after it have gone
-    to `records`."""
+    """`on_step`, told whether the model was refitted after the step (a refit that was due is
+    skipped while there are too few rows to fit), after the step's plan (a planner with a model) and
+    a refit due after it have gone to `records` (None: they are not recorded)."""
     offline = 0 if policy.initial.offline is None else len(policy.initial.offline)
     refits = [policy.refits]
 
     def recorded(step: StepRecord) -> None:
+        refitted, refits[0] = policy.refits > refits[0], policy.refits
         plan = policy.last_plan  # the plan this step executed the first action of
-        if policy.planner.needs_model and plan is not None:
+        if records is not None and policy.planner.needs_model and plan is not None:
             records.plan(step.step, plan.actions, plan.predicted)
-        if step.refit_after and policy.schedule is not None:
+        if records is not None and step.refit_after and policy.schedule is not None:
             # the refit's on-policy rows are every roll so far: the first step + 1 of transitions.csv
-            refitted, refits[0] = policy.refits > refits[0], policy.refits
             records.refit(step.step, refitted, offline, step.step + 1, policy.schedule.weight)
         if on_step is not None:
-            on_step(step)
+            on_step(step, refitted)
 
     return recorded
 
@@ -175,7 +176,7 @@ def roll(
     job: RollJob,
     initial: InitialModel | None = None,
     *,
-    on_step: Callable[[StepRecord], None] | None = None,
+    on_step: Callable[[StepRecord, bool], None] | None = None,
     note: Callable[[str], None] = lambda _: None,
     on_start: Callable[[str, Path], None] = lambda label, directory: None,
     argv: list[str] | None = None,
@@ -186,7 +187,8 @@ def roll(
     episodes.csv, first and last frames, episode.png; with `records`, also what the viewer shows of
     the plans, refits and true states: recording.roll_records) and return what happened. The
     session's other files are the same bytes with or without `records`. `on_start` hears the
-    initial model's label and the session's folder before the first roll."""
+    initial model's label and the session's folder before the first roll, `on_step` each executed
+    step and whether the model was refitted after it."""
     from .plots import plot_episode  # here, not at the top: `dough compare` workers never draw
 
     if initial is None:
@@ -222,10 +224,8 @@ def roll(
             env, writer, session=session, dough=job.dough.name, backend=backend_kind, frames=job.frames,
             ends=True,
         )  # fmt: skip
-        world, stepped = recorder, on_step
-        if records:
-            world = TruthRecorder(recorder, extra.state, extra.rig)
-            stepped = _recording_steps(extra, policy, on_step)
+        world = TruthRecorder(recorder, extra.state, extra.rig) if records else recorder
+        stepped = _recording_steps(extra if records else None, policy, on_step)
         try:
             episode = run_episode(world, policy, seed=job.seed, on_step=stepped)
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which

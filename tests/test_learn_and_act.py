@@ -210,6 +210,22 @@ def test_roll_cli_records_a_session_and_a_figure(tmp_path, data_root):
     assert len(list((results / "sim" / "A").iterdir())) == 2  # a rerun never overwrites
 
 
+def test_roll_cli_says_whether_a_due_refit_happened(tmp_path, data_root):
+    import shutil
+
+    train("A", data_root, kfold=3, force=True)
+    lonely = tmp_path / "lonely"  # the model without its training rows: a refit has this episode's alone
+    (lonely / "models").mkdir(parents=True)
+    shutil.copy(data_root / "models" / "A.json", lonely / "models" / "A.json")
+    sets = ["--set", "horizon=1", "--set", "refit_every=1", "--set", "max_steps=2", "--set", "epsilon=0.0001"]
+    for data, note in ((lonely, "  [refit skipped: too few rows, model kept]"), (data_root, "  [refit]")):
+        result = runner.invoke(app, ["roll", "--goal", "6in", "--data", str(data), "--results",
+                                     str(tmp_path / data.name), *sets])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        steps = [line for line in result.output.splitlines() if line.startswith("step ")]
+        assert len(steps) == 2 and all(line.endswith(note) for line in steps), result.output
+
+
 def test_roll_cli_refuses_bad_input_with_one_line(tmp_path, data_root):
     bare = runner.invoke(app, ["roll", "--goal", "6", "--results", str(tmp_path)])
     assert bare.exit_code == 2 and "6in, 15cm" in bare.output

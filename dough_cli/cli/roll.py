@@ -54,7 +54,14 @@ SessionOption = common.option(str | None, "--session", metavar="NAME", help="Ses
 ResultsOption = common.option(Path, "--results", metavar="DIR", help="Where roll sessions go.")
 
 
-def _print_step(step: StepRecord) -> None:
+def _refit_note(step: StepRecord, refitted: bool) -> str:
+    if not step.refit_after:
+        return ""
+    # A due refit keeps the model while the offline and on-policy rows are too few to fit one.
+    return "  [refit]" if refitted else "  [refit skipped: too few rows, model kept]"
+
+
+def _print_step(step: StepRecord, refitted: bool) -> None:
     t = step.transition
     s, n, a = t.state, t.next_state, t.action
     typer.echo(
@@ -62,7 +69,7 @@ def _print_step(step: StepRecord) -> None:
         f"w {to_inches(n.w):4.2f} in  h {to_inches(n.h):4.2f} in | ell {a.ell * 1e3:5.1f} mm  "
         f"delta {a.delta * 1e3:5.1f} mm  alpha {t.alpha:+d} | "
         f"to goal {to_inches(step.distance_after):5.2f} in | plan {step.plan_time_s * 1e3:7.1f} ms"
-        + ("  [refit]" if step.refit_after else "")
+        + _refit_note(step, refitted)
     )
 
 
@@ -127,9 +134,9 @@ def command(
             f"{label}, {mode}"
         )
 
-    def on_step(step: StepRecord) -> None:
+    def on_step(step: StepRecord, refitted: bool) -> None:
         steps.append(step)
-        _print_step(step)
+        _print_step(step, refitted)
 
     try:
         with report_to(lambda line: typer.echo(line, err=True)):
