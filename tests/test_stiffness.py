@@ -41,6 +41,26 @@ def test_force_model_fits_and_is_monotone_in_both_inputs():
     assert float(model.predict(0.06, 0.0)) == 0.0  # no press, no force
 
 
+def test_a_force_grid_must_have_a_point_per_term_before_anything_is_pressed(tmp_path):
+    from conftest import cli, one_line_error
+
+    from dough_cli.config.calibration import FORCE_MODEL_TERMS
+    from dough_cli.stiffness.force import FORCE_TERMS
+
+    assert FORCE_MODEL_TERMS == len(FORCE_TERMS)
+    grid = ["--set", "force.ells=[0.05,0.06]", "--set", "force.deltas=[0.005,0.01,0.015]"]
+    for repeats in ("1", "2"):  # pressed twice, the 6 points are still 6 equations
+        args = ["--force-model", *grid, "--set", f"force.repeats={repeats}", "--data", str(tmp_path)]
+        err = one_line_error(cli("calibrate-stiffness", *args), 2)
+        assert "force: ells x deltas give 2 x 3 = 6 grid points, fewer than the force model's 7 terms" in err
+        assert "give more force.ells or force.deltas" in err
+    assert not any(tmp_path.iterdir())  # refused before the first press: no force_data.csv
+    ell, delta = np.meshgrid([0.05, 0.06], [0.005, 0.01, 0.015])
+    twice = np.tile(ell.ravel(), 2), np.tile(delta.ravel(), 2)
+    with pytest.raises(DataError, match="6 distinct .ell, delta. points cannot fit 7 terms"):
+        ForceModel().fit(*twice, _band_like(*twice))
+
+
 def test_force_model_round_trips_and_rejects_bad_files(tmp_path):
     model = _fitted()
     path = model.save(tmp_path / "force_model.json")

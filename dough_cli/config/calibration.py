@@ -12,6 +12,9 @@ from .rig import ActionBounds, WorkspaceConfig, rig_problem
 MAX_GRID_POINTS = 100  # band lengths or depths of the indenter grid
 MAX_REPEATS = 100  # presses per grid point, or balls palpated
 MAX_PRESSES = 10_000  # press steps of one palpation (max_depth / step)
+# The terms of the force model's polynomial (len(stiffness.force.FORCE_TERMS), which a test holds
+# equal): a grid of fewer (ell, delta) points cannot determine them, however often each is pressed.
+FORCE_MODEL_TERMS = 7
 
 
 class ForceGrid(Frozen):
@@ -40,6 +43,16 @@ class ForceGrid(Frozen):
         if v[-1] > MAX_LENGTH_M:
             raise ValueError(f"must be at most {MAX_LENGTH_M:g} m")
         return v
+
+    @model_validator(mode="after")
+    def _determines_the_model(self) -> ForceGrid:
+        n_ells, n_deltas = len(self.ells), len(self.deltas)
+        if n_ells * n_deltas < FORCE_MODEL_TERMS:
+            raise ValueError(
+                f"ells x deltas give {n_ells} x {n_deltas} = {n_ells * n_deltas} grid points, fewer than "
+                f"the force model's {FORCE_MODEL_TERMS} terms; give more force.ells or force.deltas"
+            )
+        return self
 
 
 class PalpationProtocol(Frozen):

@@ -134,9 +134,12 @@ class ForceModel:
     def fit(self, ell, delta, force) -> ForceModel:
         basis = self._basis(ell, delta)
         force = np.asarray(force, float)
-        if basis.shape[0] < len(FORCE_TERMS):
+        # Repeated presses of one point add no equation: the distinct points must outnumber the terms.
+        points = len(np.unique(basis, axis=0))
+        if points < len(FORCE_TERMS):
             raise DataError(
-                f"force data: {basis.shape[0]} points cannot fit {len(FORCE_TERMS)} terms; measure more"
+                f"force data: {points} distinct (ell, delta) points cannot fit {len(FORCE_TERMS)} terms; "
+                "measure more"
             )
         from scipy.optimize import nnls  # slow to import; only fitting the force model needs it
 
