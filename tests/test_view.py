@@ -3,6 +3,7 @@ one-line errors of a missing session, a missing display and a missing viz extra.
 
 from __future__ import annotations
 
+import json
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -151,6 +152,27 @@ def test_a_roll_viewed_live_without_a_display_saves_its_recording(tmp_path, no_d
     assert len(frames) == 3  # the fresh ball and the two rolls: every frame, not the first and last only
     for entity in (*FRAME_ENTITIES, *STATE_ENTITIES, "/state/l/goal"):
         assert sorted(back[entity]) == [0, 1, 2], entity
+
+
+def test_a_viewed_collect_keeps_every_frame_and_a_resume_the_frames_it_was_recorded_with(tmp_path):
+    pytest.importorskip("rerun")
+    shrink = ("protocol.initialisations=1", "protocol.rolls_per_init=2", "frames.every=0")
+    args = ["collect", "--dough", "A", *(a for s in shrink for a in ("--set", s)), "--data", str(tmp_path)]
+    result = cli(*args, "--session", "viewed", "--view", "save")
+    assert result.exit_code == 0, result.output
+    assert result.stderr.splitlines() == ["--view save: keeping every frame (frames.every 1, not 0)"]
+    session = tmp_path / "sim" / "A" / "viewed"
+    assert json.loads((session / "meta.json").read_text())["config"]["frames"]["every"] == 1
+    assert len(sorted(session.glob("frames/*.npz"))) == 3  # the fresh ball and the two rolls
+    back = _read_back(session / "view.rrd")
+    for entity in FRAME_ENTITIES:
+        assert sorted(back[entity]) == [0, 1, 2], entity
+    assert cli(*args, "--session", "unviewed").exit_code == 0
+    resumed = cli("collect", "--resume", "unviewed", "--data", str(tmp_path), "--view", "save")
+    assert resumed.exit_code == 0, resumed.output
+    assert resumed.stderr.splitlines()[0] == (
+        "--view save: the session keeps the frames it was recorded with (frames.every 0)"
+    )
 
 
 def test_without_rerun_a_viewed_roll_is_refused_before_it_rolls(monkeypatch, tmp_path):

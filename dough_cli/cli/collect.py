@@ -16,7 +16,8 @@ HELP = (
     "Roll fresh dough balls with random actions and record every transition (paper Sec. V-D).\n\n"
     "Writes DATA/<backend>/<dough>/<session>/ with meta.json (resolved config, seed, version, git commit), "
     "config.yaml, transitions.csv (one row per roll), episodes.csv (why each initialisation ended) and "
-    "frames/.\n\n"
+    "frames/ (every frame with --view live or save, which sets frames.every to 1; a resumed session keeps "
+    "its recorded frames.every).\n\n"
     "Each row reaches the disk as it is written: a killed run keeps every completed roll, and "
     "`dough collect --resume SESSION` continues it. Ctrl-C, SIGTERM and SIGHUP stop it (exit 130, "
     "143, 129; on the rig the arm is stopped first), discarding only the roll in progress. The same "
@@ -70,6 +71,9 @@ def command(
         if given:
             raise ConfigError(f"--resume continues a session with its recorded config; drop {given}")
         cfg, data_root, name = resume_target(data, resume)
+        if view != "off" and cfg.frames.every != 1:  # a resume continues with the recorded config
+            typer.echo(f"--view {view}: the session keeps the frames it was recorded with "
+                       f"(frames.every {cfg.frames.every})", err=True)  # fmt: skip
     else:
         if config is None and dough is None:
             names = ", ".join(available_names("collect", configs)) or f"none in {configs}/collect"
@@ -82,6 +86,11 @@ def command(
         rig, overrides = resolve_backend(backend, overrides, configs, dry_run, CollectConfig)
         cfg = load_collect_config(path, configs_dir=configs, overrides=extra + overrides)
         cfg = common.on_backend(cfg, rig, dry_run)
+        if view != "off" and cfg.frames.every != 1:
+            # The view shows every roll's frame, so a viewed collect keeps them all.
+            every = cfg.frames.every
+            typer.echo(f"--view {view}: keeping every frame (frames.every 1, not {every})", err=True)
+            cfg = cfg.model_copy(update={"frames": cfg.frames.model_copy(update={"every": 1})})
         data_root = data / DRY_RUN_FOLDER if dry_run else data
         name = default_session_name(cfg) if session is None else session
 

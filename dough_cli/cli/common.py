@@ -75,8 +75,8 @@ SeedOption = option(int | None, "--seed", min=0, help="The run's one seed (repla
 ViewKind = Literal["live", "save", "off"]
 ViewOption = option(ViewKind, "--view", help="Show the session in the Rerun viewer once the run ends: live "
     "(spawns a viewer, or saves where there is no display), save (writes <session>/view.rrd; open it with "
-    "`rerun FILE` or `dough view SESSION`), off. Live and save keep every frame. Needs the viz extra: "
-    "pip install -e '.\\[viz]'.")  # fmt: skip
+    "`rerun FILE` or `dough view SESSION`), off. Live and save keep every frame (a resumed collect keeps "
+    "the frames.every it was recorded with). Needs the viz extra: pip install -e '.\\[viz]'.")  # fmt: skip
 
 
 def show_view(directory: Path, mode: str) -> None:
