@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, tiny_collect_config
+from conftest import CONFIGS, cli, one_line_error, tiny_collect_config
 
 from dough_cli.backends.base import check_action
 from dough_cli.collect import COLLECT_ENDINGS, collect, exploration_policy, load_session_config, resume_target
@@ -190,6 +190,17 @@ def test_a_too_long_log_ends_its_initialisation(tmp_path):
     episodes = SessionReader(result.directory).episodes()
     assert episodes["reason"].tolist() == ["too_long"] * 3
     assert (episodes["l_end"] > 0.06).all()
+
+
+@pytest.mark.parametrize("limit", [0.01, "ball"])
+def test_a_length_limit_no_longer_than_the_ball_is_refused_before_anything_is_written(tmp_path, limit):
+    limit = tiny_collect_config("A").dough.ball_diameter_m if limit == "ball" else limit
+    override = f"protocol.restart.max_length={limit!r}"
+    err = one_line_error(cli("collect", "--dough", "A", "--set", override, "--data", str(tmp_path)), 2)
+    assert f"after --set: protocol.restart.max_length: {limit * 1e3:.4g} mm" in err
+    assert "not longer than a fresh ball of dough A (40.9 mm across)" in err and "null for no limit" in err
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())
+    assert tiny_collect_config("A", "protocol.restart.max_length=null").protocol.restart.max_length is None
 
 
 def test_balls_lost_from_view_end_the_session_with_what_it_has(tmp_path):

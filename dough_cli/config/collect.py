@@ -9,6 +9,7 @@ from pathlib import Path
 from pydantic import Field, model_validator
 
 from ..recording.schema import MAX_FRAME_SIDE_PX
+from ..units import to_inches
 from .backend import BackendConfig, SimBackendConfig
 from .base import Count, Frozen, Metres, Seed, Share
 from .dough import DoughConfig
@@ -108,6 +109,19 @@ class CollectConfig(Frozen):
         problem = rig_problem(self.bounds, self.workspace, self.dough.ball_diameter_m)
         if problem is not None:
             raise ValueError(f"{problem} (dough {self.dough.name})")
+        return self
+
+    @model_validator(mode="after")
+    def _ball_can_roll(self) -> CollectConfig:
+        # A fresh ball is already as long as it is across: a limit no longer ends every ball before
+        # its first roll, and the session holds no transition.
+        limit, ball = self.protocol.restart.max_length, self.dough.ball_diameter_m
+        if limit is not None and limit <= ball:
+            raise ValueError(
+                f"protocol.restart.max_length: {limit * 1e3:.4g} mm ({to_inches(limit):.4g} in) is not "
+                f"longer than a fresh ball of dough {self.dough.name} ({ball * 1e3:.1f} mm across): every "
+                "ball would end too_long before its first roll; give a longer length, or null for no limit"
+            )
         return self
 
 
