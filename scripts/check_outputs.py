@@ -7,7 +7,7 @@ committed file in a folder the regeneration made is looked for in MADE. Prints o
 differs (or is missing on one side) and exits 1 if any does; 0 and one summary line otherwise.
 
 What may differ and is ignored: the wall-clock columns of results CSVs (`*plan_time*`), the whole of
-timings.csv, the provenance keys of every manifest (git commit and dirty flag, creation time, host,
+timings.csv, the fit and prediction times a model's report records (TIMING), the provenance keys of every manifest (git commit and dirty flag, creation time, host,
 platform, Python, command line, the source digest `code_sha256`), the regeneration's own folder in
 the paths a file records, and the lock files. Frames are
 compared by their arrays (a .npz zip stores the time it was written).
@@ -30,14 +30,15 @@ from typing import Any
 import numpy as np
 
 PROVENANCE = {"git_commit", "git_dirty", "created_utc", "host", "platform", "python", "argv", "code_sha256"}
+TIMING = {"fit_time_s", "predict_ms_per_1000_batch", "predict_ms_per_1000_single"}  # dough train's clock
 IGNORED = {"timings.csv", ".lock"}
 
 
 def _without_provenance(value: Any, root: str) -> Any:
-    """`value` without its provenance keys, and with the regeneration's folder (`root/`) taken out of
+    """`value` without its provenance and TIMING keys, and with the regeneration's folder (`root/`) taken out of
     the paths it records (a model's report names the file it was written to)."""
     if isinstance(value, dict):
-        return {k: _without_provenance(v, root) for k, v in value.items() if k not in PROVENANCE}
+        return {k: _without_provenance(v, root) for k, v in value.items() if k not in PROVENANCE | TIMING}
     if isinstance(value, list):
         return [_without_provenance(v, root) for v in value]
     return value.replace(root, "") if isinstance(value, str) and root else value
