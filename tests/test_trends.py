@@ -101,6 +101,25 @@ def test_dough_c_needs_both_modes_and_most_trials_keeping_to_one():
     assert seen.because.endswith("most of its actions have high ell and high delta (100%)")
 
 
+def test_each_dough_s_modes_are_read_from_their_own_columns(configs_dir):
+    """Dough A naming a mode of its own puts it first among the table's modes: dough C's verdict
+    still reads its own two modes' shares."""
+
+    def dough_c():
+        return next(x for x in fig4_section(RESULTS, configs_dir) if x.startswith("- Dough C"))
+
+    alone = dough_c()
+    paper = configs_dir / "paper.yaml"
+    paper.write_text(paper.read_text().replace(
+        "higher: {action: ell, condition: iterative, than: fixed, than_level: low}",
+        "modes: {condition: fixed, of: [{ell: low, delta: low}]}"))  # fmt: skip
+    assert dough_c() == alone
+    steps, trials = _frames(_trial("iterative", "C", 0, 0.035, 0.015))
+    rows = per_trial(steps, trials, BOUNDS, [HIGH_LOW, LOW_MAX])
+    assert "1 mostly low ell & max delta" in judge_modes("C", "iterative", [LOW_MAX], rows,
+                                                          [HIGH_LOW, LOW_MAX]).because  # fmt: skip
+
+
 def test_binning_keeps_every_trial_with_reached_and_not_reached_apart():
     made = (_trial("fixed", "A", 0, [0.04] * 4, 0.01),
             _trial("fixed", "A", 1, [0.06] * 2, 0.01, reached=False),

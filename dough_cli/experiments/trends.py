@@ -214,13 +214,23 @@ def judge_higher(dough: str, rule: HigherAction, trial_rows: pd.DataFrame, seed:
     return Verdict(dough, verdict, because)
 
 
-def judge_modes(dough: str, condition: str, modes: Sequence[ActionMode], trial_rows: pd.DataFrame) -> Verdict:
+def judge_modes(
+    dough: str,
+    condition: str,
+    modes: Sequence[ActionMode],
+    trial_rows: pd.DataFrame,
+    among: Sequence[ActionMode] | None = None,
+) -> Verdict:
     """Whether `condition`'s trials on `dough` each kept to one of `modes` (more than MOSTLY of its
-    actions in it), with every mode kept to by some trial and most trials keeping to one."""
+    actions in it), with every mode kept to by some trial and most trials keeping to one. `among`:
+    the modes `trial_rows` was made with (`per_trial`'s, whose `mode_<i>` columns are numbered in
+    that list, which holds every dough's modes); `modes` where None."""
     of = trial_rows[(trial_rows.dough == dough) & (trial_rows.condition == condition)]
     if of.empty:
         return Verdict(dough, "not seen", f"no trials of {condition} on dough {dough}")
-    kept = [int((of[f"mode_{i}"] > MOSTLY).sum()) for i in range(len(modes))]
+    among = list(modes if among is None else among)
+    columns = [f"mode_{among.index(m)}" for m in modes]
+    kept = [int((of[c] > MOSTLY).sum()) for c in columns]
     if all(kept) and sum(kept) > MOSTLY * len(of):
         verdict = "as the paper"
     elif sum(kept):
@@ -228,8 +238,8 @@ def judge_modes(dough: str, condition: str, modes: Sequence[ActionMode], trial_r
     else:
         verdict = "not seen"
     each = "; ".join(
-        f"{k} mostly {mode_name(m)} ({of[f'mode_{i}'].mean():.0%} of the actions)"
-        for i, (m, k) in enumerate(zip(modes, kept, strict=True))
+        f"{k} mostly {mode_name(m)} ({of[c].mean():.0%} of the actions)"
+        for m, k, c in zip(modes, kept, columns, strict=True)
     )
     quarters = {k: float(of[k].mean()) for k in of.columns if k.startswith("box_")}
     most = max(quarters, key=quarters.get)
@@ -293,7 +303,7 @@ def fig4_lines(
     verdicts = []
     for dough, t in trends.doughs.items():
         v = (judge_higher(dough, t.higher, rows, seed, n_boot) if t.higher
-             else judge_modes(dough, t.modes.condition, t.modes.of, rows))  # fmt: skip
+             else judge_modes(dough, t.modes.condition, t.modes.of, rows, modes))  # fmt: skip
         verdicts.append(f'- Dough {dough}: **{v.verdict}**: {v.because}. Paper: "{t.sentence}"')
     b = binned(steps, picked, bins)
     edges = [f"{100 * i / bins:g}-{100 * (i + 1) / bins:g} %" for i in range(bins)]
