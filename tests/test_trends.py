@@ -174,6 +174,19 @@ def test_the_section_says_when_the_experiment_is_not_run(tmp_path):
     assert fig4_section(tmp_path, CONFIGS)[2].startswith("Not run (")
 
 
+def test_trials_of_one_step_have_no_slope_and_say_so():
+    trends = load_paper(CONFIGS).fig4_trends
+    steps, trials = _frames(
+        *(_trial(c, "A", i, [0.04], 0.01) for c in ("fixed", "iterative") for i in range(3))
+    )
+    lines = fig4_lines(trends, trials, steps, BOUNDS, 4, n_boot=50)
+    assert not any("nan" in line for line in lines)
+    row = next(line for line in lines if line.startswith("| A | iterative | 3 (3) |"))
+    assert row.split(" | ")[4] == row.split(" | ")[6] == "n/a (fewer than 2 steps)"
+    verdict = next(line for line in lines if line.startswith("- Dough A"))
+    assert "how its ell moves over its rollout cannot be judged (no trial took 2 steps)" in verdict
+
+
 def test_the_bounds_come_from_the_experiment_and_name_the_thresholds():
     trends = load_paper(CONFIGS).fig4_trends
     steps, trials = _frames(_trial("fixed", "A", 0, 0.04, 0.01), _trial("iterative", "A", 0, 0.07, 0.01))

@@ -181,7 +181,13 @@ class Verdict:
     because: str
 
 
+NO_SLOPE = "n/a (fewer than 2 steps)"  # a slope over trials none of which took two steps
+
+
 def _ci(mean: float, lo: float, hi: float, scale: float = 1e3, fmt: str = "+.1f") -> str:
+    # NaN only where no trial has the statistic: a slope, of trials that each took a single step
+    if np.isnan(mean):
+        return NO_SLOPE
     return f"{mean * scale:{fmt}} [{lo * scale:{fmt}}, {hi * scale:{fmt}}]"
 
 
@@ -198,6 +204,9 @@ def judge_higher(dough: str, rule: HigherAction, trial_rows: pd.DataFrame, seed:
     )
     level = float(y[f"{a}_{rule.than_level}"].mean())
     held = level > MOSTLY
+    slope = trial_stat(trial_rows, f"{a}_slope", seed, n_boot, dough, rule.condition)
+    moves = (f"over its rollout its {a} moves by {_ci(*slope)} mm" if not np.isnan(slope[0])
+             else f"how its {a} moves over its rollout cannot be judged (no trial took 2 steps)")  # fmt: skip
     if lo > 0:
         verdict = "as the paper" if held else "mixed"
     elif hi < 0:
@@ -207,8 +216,7 @@ def judge_higher(dough: str, rule: HigherAction, trial_rows: pd.DataFrame, seed:
     because = (
         f"{rule.condition}'s {a} is {diff * 1e3:+.1f} mm [{lo * 1e3:+.1f}, {hi * 1e3:+.1f}] from "
         f"{rule.than}'s ({x[f'{a}_mean'].mean() * 1e3:.1f} against {y[f'{a}_mean'].mean() * 1e3:.1f} mm, "
-        f"mean over {len(x)} and {len(y)} trials), and over its rollout its {a} moves by "
-        f"{_ci(*trial_stat(trial_rows, f'{a}_slope', seed, n_boot, dough, rule.condition))} mm; "
+        f"mean over {len(x)} and {len(y)} trials), and {moves}; "
         f"{level:.0%} of {rule.than}'s actions have {rule.than_level} {a}"
     )
     return Verdict(dough, verdict, because)
