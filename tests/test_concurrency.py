@@ -18,17 +18,19 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, cli
+from conftest import one_line_error as cli_error
 
 from dough_cli.collect import collect
 from dough_cli.config.collect import load_collect_config
 from dough_cli.config.experiments import load_experiment
 from dough_cli.errors import ConfigError, DataError
 from dough_cli.experiments import run_experiments
-from dough_cli.experiments.executors import RemoteTraceback, WorkerDied, execute
+from dough_cli.experiments.executors import RemoteTraceback, WorkerDied, _died, execute
 from dough_cli.experiments.store import ResultStore, deterministic_text
 from dough_cli.recording import (
     EPISODES_FILE,
@@ -465,3 +467,13 @@ def test_the_process_pool_passes_errors_back_and_notices_a_dead_worker():
     assert isinstance(raised.value.__cause__, RemoteTraceback)
     with pytest.raises(WorkerDied, match="ended without an answer"):
         list(execute([3], os._exit, executor="process", workers=1))
+
+
+def test_compare_says_in_one_line_that_a_worker_died(tmp_path, experiment, monkeypatch):
+    def dies(*args, **kwargs):
+        raise _died(SimpleNamespace(pid=4321, exitcode=-9, join=lambda timeout: None))
+        yield
+
+    monkeypatch.setattr("dough_cli.experiments.runner.execute", dies)
+    result = cli(*compare_args(experiment[0], tmp_path / "results", tmp_path / "data", "-x", "process"))
+    assert "(pid 4321) ended without an answer (exit code -9)" in cli_error(result, 1)

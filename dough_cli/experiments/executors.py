@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from ..cpu import pinned_environ, pinned_variables
-from ..errors import ConfigError
+from ..errors import ConfigError, DoughError
 
 EXECUTORS = ("serial", "process", "ray")
 RAY_HINT = "pip install -e '.[distributed]'"
@@ -100,8 +100,9 @@ class RemoteTraceback(Exception):
         return f'\n"""\n{self.text}"""'
 
 
-class WorkerDied(RuntimeError):
-    """A worker process ended without answering (killed, out of memory, a crash in C)."""
+class WorkerDied(DoughError):
+    """A worker process ended without answering (killed, out of memory, a crash in C): neither the
+    config's fault nor the data's, so the base class's exit code, as running out of memory has."""
 
 
 def _worker(conn: multiprocessing.connection.Connection, run: Callable[[Any], Any]) -> None:
