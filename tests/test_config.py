@@ -11,6 +11,7 @@ from conftest import CONFIGS
 from dough_cli.config.backend import SimBackendConfig
 from dough_cli.config.collect import CollectConfig, load_collect_config
 from dough_cli.config.dough import DoughConfig
+from dough_cli.config.experiments import load_experiment
 from dough_cli.config.project import available_names, resolve_config
 from dough_cli.config.rig import ActionBounds, WorkspaceConfig
 from dough_cli.errors import ConfigError
@@ -57,6 +58,21 @@ def test_overrides_reach_into_referenced_files(configs_dir):
     )
     assert cfg.protocol.rolls_per_init == 5 and cfg.dough.water_g == 12.5 and cfg.dough.name == "A"
     assert cfg.bounds.ell_max == 0.07 and cfg.seed == 9
+
+
+def test_an_experiment_s_rig_overrides_edit_the_files_it_names(configs_dir):
+    """--set bounds.delta_min=... changes that field of CONFIGS/actions.yaml and keeps the others."""
+    (configs_dir / "actions.yaml").write_text("ell_max: 0.07\ndelta_min: 0.005\ntip_clearance: 0.003\n")
+    workspace = configs_dir / "workspace.yaml"
+    workspace.write_text(workspace.read_text().replace("z_clearance: 0.15", "z_clearance: 0.2"))
+    path = configs_dir / "experiments" / "fig3a_fixed_vs_iterative.yaml"
+    cfg = load_experiment(path, configs_dir=configs_dir, overrides=["bounds.delta_min=0.006",
+                                                                     "workspace.table_z=0.01"])  # fmt: skip
+    assert cfg.bounds == ActionBounds(ell_max=0.07, delta_min=0.006, tip_clearance=0.003)
+    assert cfg.workspace.z_clearance == 0.2 and cfg.workspace.table_z == 0.01
+    assert load_experiment(path, configs_dir=configs_dir).bounds.delta_min == 0.005
+    with pytest.raises(ConfigError, match=r"actions.yaml after --set: delta_min"):
+        load_experiment(path, configs_dir=configs_dir, overrides=["bounds.delta_min=-1"])
 
 
 def test_an_override_can_swap_a_reference_or_inline_it(configs_dir):

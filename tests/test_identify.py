@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import yaml
 from typer.testing import CliRunner
 
 from dough_cli.cli.app import app
+from dough_cli.config.rig import ActionBounds
 from dough_cli.identify import settings_for
 from dough_cli.identify.study import run_study
 from dough_cli.identify.targets import progress_shortfall
@@ -124,3 +126,22 @@ def test_an_unknown_study_is_one_line(roots):
     configs, data = roots
     out = runner.invoke(app, ["identify", "--dough", "Z", "--configs", str(configs), "--data", str(data)])
     assert out.exit_code == 2 and "no study 'Z'; studies: A, C, band" in out.stderr
+
+
+def test_the_trials_run_with_the_rig_files_the_experiment_names(roots, monkeypatch):
+    from dough_cli.identify import targets
+
+    configs, data = roots
+    (configs / "actions.yaml").write_text("ell_max: 0.07\ndelta_min: 0.005\ntip_clearance: 0.003\n")
+    ran = []
+
+    def run_trial(spec):
+        ran.append(spec)
+        return SimpleNamespace(trial={"reached": True})
+
+    monkeypatch.setattr(targets, "run_trial", run_trial)
+    settings = settings_for("A", configs, data, TINY)
+    world = targets.candidate_world({}, ["A"], configs)
+    (result,) = targets.trial_targets(world, settings.cfg, configs, data)
+    assert result.name == "heuristic reaches 4 in" and result.met
+    assert [s.bounds for s in ran] == [ActionBounds(ell_max=0.07, delta_min=0.005, tip_clearance=0.003)]

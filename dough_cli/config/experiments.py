@@ -21,7 +21,7 @@ from ..units import short_repr
 from .backend import BackendConfig, SimBackendConfig
 from .base import Count, Frozen, Seed, apply_overrides, read_yaml, validate
 from .planning import PlannerConfig
-from .project import resolve_config
+from .project import load_composed, split_overrides
 from .rig import ActionBounds, WorkspaceConfig, rig_problem
 
 # Caps on one experiment (a typo such as trials=1000000000 must be refused, not planned). Each trial
@@ -196,28 +196,32 @@ class ActionsExperiment(Frozen):
 ExperimentConfig = CompareExperiment | ActionsExperiment
 
 # Rig files an experiment may name; unnamed, they are the project's own, so a run matches `dough roll`.
-_RIG_FILES = {"bounds": ("actions", ActionBounds), "workspace": ("workspace", WorkspaceConfig)}
+_RIG_FILES = {"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)}
+_RIG_DEFAULTS = {"bounds": "actions", "workspace": "workspace"}
 
 
 def load_experiment(
     path: Path | str, *, configs_dir: Path | str = "configs", overrides: list[str] | tuple[str, ...] = ()
 ) -> ExperimentConfig:
     """Load an experiment file with `--set key.path=value` overrides; `bounds` and `workspace` may name
-    files (default: CONFIGS/actions.yaml and CONFIGS/workspace.yaml) or hold the fields inline.
-    Errors name the file and the field."""
+    files (default: CONFIGS/actions.yaml and CONFIGS/workspace.yaml) or hold the fields inline, and
+    `--set bounds.ell_max=...` edits the file named. Errors name the file and the field."""
     path = Path(path)
-    data = apply_overrides(read_yaml(path), overrides)
+    whole, _, own = split_overrides(overrides, _RIG_FILES)
+    data = apply_overrides(read_yaml(path), whole + own)
     source = f"{path} after --set" if overrides else str(path)
     kind = data.get("kind", "compare")
     if kind == "actions":
-        return validate(ActionsExperiment, data, source)
+        return validate(ActionsExperiment, apply_overrides(read_yaml(path), overrides), source)
     if kind != "compare":
         raise ConfigError(
             f"{source}: kind: unknown experiment kind {short_repr(kind)}; use compare or actions"
         )
-    for field, (default, model) in _RIG_FILES.items():
-        ref = data.get(field, default)
-        if isinstance(ref, str):
-            file = resolve_config("top", ref, configs_dir, where=f"{source}: {field}")
-            data[field] = validate(model, read_yaml(file), str(file))
-    return validate(CompareExperiment, data, source)
+    return load_composed(
+        CompareExperiment,
+        path,
+        configs_dir=configs_dir,
+        references=_RIG_FILES,
+        overrides=overrides,
+        absent=_RIG_DEFAULTS,
+    )

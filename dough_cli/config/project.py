@@ -70,7 +70,7 @@ def load_named(
     return validate(model, data, f"{path} after --set" if overrides else str(path))
 
 
-def _split_overrides(
+def split_overrides(
     overrides: list[str] | tuple[str, ...], references: dict[str, Any]
 ) -> tuple[list[str], dict[str, list[str]], list[str]]:
     """Sort overrides into: those that replace a whole reference (`dough=B`), those that edit inside a
@@ -97,14 +97,16 @@ def load_composed(
     configs_dir: Path | str,
     references: dict[str, tuple[str, type[BaseModel]]],
     overrides: list[str] | tuple[str, ...] = (),
+    absent: dict[str, str] | None = None,
 ) -> M:
     """Load `path` as `model`, where each field in `references` (field -> (kind, sub-model)) may be a
-    name, a path or an inline mapping. Each part is validated with its own file named in errors."""
+    name, a path or an inline mapping. Each part is validated with its own file named in errors.
+    `absent`: field -> the name a field left out of the file stands for (else the model's default)."""
     path = Path(path)
-    whole, inside, own = _split_overrides(overrides, references)
+    whole, inside, own = split_overrides(overrides, references)
     data = apply_overrides(read_yaml(path), whole + own)
     for field, (kind, sub_model) in references.items():
-        value = data.get(field)
+        value = data.get(field, (absent or {}).get(field))
         if value is None and not inside[field]:
             continue  # absent: the model's default (or its "field required" error) applies
         if isinstance(value, str):

@@ -28,11 +28,11 @@ from ..config.backend import SimBackendConfig
 from ..config.base import apply_overrides, read_yaml, validate
 from ..config.collect import load_collect_config
 from ..config.dough import DoughConfig
-from ..config.experiments import CompareExperiment
+from ..config.experiments import CompareExperiment, load_experiment
 from ..config.identify import IdentifyConfig
 from ..config.paper import Paper
 from ..config.project import resolve_config
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..experiments.plan import plan_trials, resolve_conditions
 from ..experiments.runner import run_trial
 from ..perception.features import extract_state
@@ -166,7 +166,11 @@ def trial_targets(world: World, cfg: IdentifyConfig, configs: Path, data_root: P
     if t.dough not in world.doughs:
         return []
     path = resolve_config("experiments", t.experiment, configs)
-    experiment = validate(CompareExperiment, read_yaml(path), str(path))
+    experiment = load_experiment(path, configs_dir=configs)
+    if not isinstance(experiment, CompareExperiment):
+        raise ConfigError(
+            f"trials.experiment: {path} is an actions experiment, which runs no trials; name a compare one"
+        )
     goals = {} if t.goals_in is None else {"goals_in": t.goals_in}
     kept = [c.model_copy(update=goals) for c in experiment.conditions if c.label in t.conditions]
     experiment = experiment.model_copy(update={"seed": t.seed, "conditions": kept})
