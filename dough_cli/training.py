@@ -248,11 +248,13 @@ def train(
 ) -> TrainReport:
     """Fit on every session of `dough` (the first `max_rows` transitions with it), validate, save
     the model JSON and a report beside it. `model`: a zoo name (dough_cli.models); None is the
-    paper's polynomial of `degree`, saved and reported without the zoo's fields. DataError before
+    paper's polynomial of `degree`, saved and reported without the zoo's fields on all the rows, and
+    with them, as poly<degree>, on the first `max_rows` (any degree, not only the zoo's). DataError before
     any fitting when the model or its report would have to replace a folder, and before writing
     anything when the fitted model falls outside the physical range a model file must keep
     (`PolynomialDynamics.save`). An existing model file is replaced only with `force`."""
-    path = default_model_path(data_root, dough, model, max_rows) if model_path is None else Path(model_path)
+    name = model if model is not None or max_rows is None else f"poly{degree}"
+    path = default_model_path(data_root, dough, name, max_rows) if model_path is None else Path(model_path)
     for target in (path, path.with_suffix(".report.json")):
         if target.is_dir():
             raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
@@ -274,20 +276,19 @@ def train(
     t0 = time.perf_counter()
     fitted = fit_model(data, degree, model=model, seed=seed)
     fit_s = time.perf_counter() - t0
-    if model is not None and fit_s < 2.0:  # a fast fit's first time is mostly importing scikit-learn
+    if name is not None and fit_s < 2.0:  # a fast fit's first time is mostly importing scikit-learn
         t0 = time.perf_counter()
         fit_model(data, degree, model=model, seed=seed)
         fit_s = min(fit_s, time.perf_counter() - t0)
-    timing = time_model(fitted, data, fit_s) if model is not None else None
+    timing = time_model(fitted, data, fit_s) if name is not None else None
     record = None
-    if model not in (None, "poly2") or max_rows is not None:  # poly2 on all rows: the paper's file, unmarked
-        record = {"training": {"dough": dough, "model": model or f"poly{degree}", "rows": max_rows}}
+    if name not in (None, "poly2") or max_rows is not None:  # poly2 on all rows: the paper's file, unmarked
+        record = {"training": {"dough": dough, "model": name, "rows": max_rows}}
     fitted.save(path, extra=record)
     report = TrainReport(
         dough=dough, n_samples=len(data), n_trajectories=n_groups, kfold=folds, one_step_rmse=rmse,
-        one_step_r2=r2, multi_step_mae=multi, model_path=str(path),
-        model=model if model is not None else (f"poly{degree}" if max_rows is not None else None),
-        rows=max_rows, timing=timing,
+        one_step_r2=r2, multi_step_mae=multi, model_path=str(path), model=name, rows=max_rows,
+        timing=timing,
     )  # fmt: skip
     write_json_atomic(path.with_suffix(".report.json"), {**report.to_dict(), "manifest": manifest or {}})
     return report

@@ -239,3 +239,21 @@ def test_roll_init_stiffness_blends_the_two_models(tmp_path, data_root):
     assert result.exit_code == 0, result.output
     assert "beta = 0.50" in result.output and "blend(A,C;beta=0.50)" in result.output
     estimates.unlink()
+
+
+@pytest.mark.parametrize("degree", [1, 4])
+def test_train_max_rows_fits_the_polynomial_of_any_degree(data_root, degree):
+    args = ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3", "--degree", str(degree)]
+    result = runner.invoke(app, [*args, "--max-rows", "30", "--force"])
+    assert result.exit_code == 0, result.output
+    path = data_root / "models" / f"A-poly{degree}-n30.json"
+    assert f"poly{degree}" in result.output and str(path) in result.output.replace("\n", "")
+    model = PolynomialDynamics.load(path)
+    rows = load_training_set(data_root, "A").take(np.arange(40) < 30)
+    refitted = PolynomialDynamics(degree).fit(rows.states, rows.actions, rows.next_states)
+    assert model.degree == degree
+    np.testing.assert_allclose(
+        model.predict(rows.states, rows.actions), refitted.predict(rows.states, rows.actions)
+    )
+    saved = json.loads(path.with_suffix(".report.json").read_text())
+    assert saved["model"] == f"poly{degree}" and saved["rows"] == 30

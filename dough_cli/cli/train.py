@@ -71,12 +71,12 @@ def command(
             report = fit(manifest=build_manifest(seed))
         _print_classic(dough, report)
         return
-    kinds = list(MODEL_KINDS) if model == "all" else [model or f"poly{degree}"]
+    kinds = list(MODEL_KINDS) if model == "all" else [model]
     if len(kinds) > 1 and output is not None:
         raise ConfigError("--model all writes one file per model under DATA/models/; leave out --output")
     reports = []
     for kind in kinds:
-        with err_console.status(f"fitting {kind} on dough {dough} ..."):
+        with err_console.status(f"fitting {kind or f'poly{degree}'} on dough {dough} ..."):
             reports.append(fit(manifest=build_manifest(seed), model=kind, max_rows=max_rows))
     _print_table(dough, reports)
 
