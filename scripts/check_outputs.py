@@ -7,10 +7,10 @@ committed file in a folder the regeneration made is looked for in MADE. Prints o
 differs (or is missing on one side) and exits 1 if any does; 0 and one summary line otherwise.
 
 What may differ and is ignored: the wall-clock columns of results CSVs (`*plan_time*`), the whole of
-timings.csv, the fit and prediction times a model's report records (TIMING), the provenance keys of every manifest (git commit and dirty flag, creation time, host,
-platform, Python, command line, the source digest `code_sha256`), the regeneration's own folder in
-the paths a file records, and the lock files. Frames are
-compared by their arrays (a .npz zip stores the time it was written).
+timings.csv, the fit and prediction times a model's report records (TIMING), the provenance keys of
+every manifest (git commit and dirty flag, creation time, host, platform, Python, command line, the
+source digest `code_sha256`), the regeneration's own folder in the paths a file records, and the
+lock files. Frames are compared by their arrays (a .npz zip stores the time it was written).
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ IGNORED = {"timings.csv", ".lock"}
 
 
 def _without_provenance(value: Any, root: str) -> Any:
-    """`value` without its provenance and TIMING keys, and with the regeneration's folder (`root/`) taken out of
-    the paths it records (a model's report names the file it was written to)."""
+    """`value` without its provenance and TIMING keys, and with the regeneration's folder (`root/`)
+    taken out of the paths it records (a model's report names the file it was written to)."""
     if isinstance(value, dict):
         return {k: _without_provenance(v, root) for k, v in value.items() if k not in PROVENANCE | TIMING}
     if isinstance(value, list):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import yaml
@@ -12,6 +13,7 @@ from conftest import one_line_error
 from typer.testing import CliRunner
 
 from dough_cli.cli.app import app
+from dough_cli.config.rig import ActionBounds
 from dough_cli.identify import settings_for
 from dough_cli.identify.study import run_study
 from dough_cli.identify.targets import progress_shortfall
@@ -189,3 +191,22 @@ def test_trial_targets_that_could_not_be_measured_or_met_are_refused_before_any_
         _identify(configs, data, "--set", "trials.conditions=[Heuristic]", "--check", study="C").exit_code
         == 0
     )
+
+
+def test_the_trials_run_with_the_rig_files_the_experiment_names(roots, monkeypatch):
+    from dough_cli.identify import targets
+
+    configs, data = roots
+    (configs / "actions.yaml").write_text("ell_max: 0.07\ndelta_min: 0.005\ntip_clearance: 0.003\n")
+    ran = []
+
+    def run_trial(spec):
+        ran.append(spec)
+        return SimpleNamespace(trial={"reached": True})
+
+    monkeypatch.setattr(targets, "run_trial", run_trial)
+    settings = settings_for("A", configs, data, TINY)
+    world = targets.candidate_world({}, ["A"], configs)
+    (result,) = targets.trial_targets(world, settings.cfg, configs, data)
+    assert result.name == "heuristic reaches 4 in" and result.met
+    assert [s.bounds for s in ran] == [ActionBounds(ell_max=0.07, delta_min=0.005, tip_clearance=0.003)]

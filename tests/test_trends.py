@@ -101,6 +101,25 @@ def test_dough_c_needs_both_modes_and_most_trials_keeping_to_one():
     assert seen.because.endswith("most of its actions have high ell and high delta (100%)")
 
 
+def test_each_dough_s_modes_are_read_from_their_own_columns(configs_dir):
+    """Dough A naming a mode of its own puts it first among the table's modes: dough C's verdict
+    still reads its own two modes' shares."""
+
+    def dough_c():
+        return next(x for x in fig4_section(RESULTS, configs_dir) if x.startswith("- Dough C"))
+
+    alone = dough_c()
+    paper = configs_dir / "paper.yaml"
+    paper.write_text(paper.read_text().replace(
+        "higher: {action: ell, condition: iterative, than: fixed, than_level: low}",
+        "modes: {condition: fixed, of: [{ell: low, delta: low}]}"))  # fmt: skip
+    assert dough_c() == alone
+    steps, trials = _frames(_trial("iterative", "C", 0, 0.035, 0.015))
+    rows = per_trial(steps, trials, BOUNDS, [HIGH_LOW, LOW_MAX])
+    assert "1 mostly low ell & max delta" in judge_modes("C", "iterative", [LOW_MAX], rows,
+                                                          [HIGH_LOW, LOW_MAX]).because  # fmt: skip
+
+
 def test_binning_keeps_every_trial_with_reached_and_not_reached_apart():
     made = (_trial("fixed", "A", 0, [0.04] * 4, 0.01),
             _trial("fixed", "A", 1, [0.06] * 2, 0.01, reached=False),
@@ -153,6 +172,19 @@ def test_the_verdict_follows_the_recorded_actions(tmp_path):
 
 def test_the_section_says_when_the_experiment_is_not_run(tmp_path):
     assert fig4_section(tmp_path, CONFIGS)[2].startswith("Not run (")
+
+
+def test_trials_of_one_step_have_no_slope_and_say_so():
+    trends = load_paper(CONFIGS).fig4_trends
+    steps, trials = _frames(
+        *(_trial(c, "A", i, [0.04], 0.01) for c in ("fixed", "iterative") for i in range(3))
+    )
+    lines = fig4_lines(trends, trials, steps, BOUNDS, 4, n_boot=50)
+    assert not any("nan" in line for line in lines)
+    row = next(line for line in lines if line.startswith("| A | iterative | 3 (3) |"))
+    assert row.split(" | ")[4] == row.split(" | ")[6] == "n/a (fewer than 2 steps)"
+    verdict = next(line for line in lines if line.startswith("- Dough A"))
+    assert "how its ell moves over its rollout cannot be judged (no trial took 2 steps)" in verdict
 
 
 def test_the_bounds_come_from_the_experiment_and_name_the_thresholds():
