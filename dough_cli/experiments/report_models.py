@@ -14,7 +14,7 @@ import pandas as pd  # noqa: E402
 
 from ..plots import save_figure  # noqa: E402
 from .figure_rolls import rolls_figure, rolls_table  # noqa: E402
-from .tables import CI, md_header, md_row  # noqa: E402
+from .tables import CI, SUMMARY_COLUMNS, md_header, md_row, text_dtypes  # noqa: E402
 
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
 STEPS = f"steps to goal [{CI} CI]"
@@ -67,7 +67,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
     ]
     notes: list[str] = []
     if "models" in have:
-        s = pd.read_csv(results / "models" / "summary.csv")
+        s = pd.read_csv(results / "models" / "summary.csv", dtype=text_dtypes(SUMMARY_COLUMNS))
         out += md_header("dough (goal)", "model (data)", "planner", STEPS, "success", "plan s/step", *ERRORS)
         for r in s.itertuples():
             kind, source, planner = str(r.condition).rsplit("-", 2)
@@ -90,7 +90,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
                 f"{best.mean_plan_time_s:.4f} s per plan (poly2: {poly2_time:.4f} s)."
             )
     if "learning_curve" in have:
-        s = pd.read_csv(results / "learning_curve" / "summary.csv")
+        s = pd.read_csv(results / "learning_curve" / "summary.csv", dtype=text_dtypes(SUMMARY_COLUMNS))
         out += md_header("dough (goal)", "random rolls trained on", "planner", STEPS, "success", *ERRORS)
         table = rolls_table(s)  # by dough, goal, planner and rolls
         goals = table.groupby("dough")["goal_in"].nunique()

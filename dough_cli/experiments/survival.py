@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 from ..errors import DataError
-from .store import ENDINGS_FILE
+from .store import ENDING_COLUMNS, ENDINGS_FILE
+from .tables import text_dtypes
 
 CENSORED, REACHED, OTHER = 0, 1, 2
 ENDING_REACHED, ENDING_CAP = "reached", "step_cap"  # endings.csv's reasons for REACHED and CENSORED
@@ -44,7 +45,7 @@ def trial_endings(directory: Path | str, trials: pd.DataFrame) -> pd.Series:
             trials["steps"].to_numpy() >= trials["max_steps"].to_numpy(), ENDING_CAP, "ended early"
         )
         return pd.Series(np.where(reached, ENDING_REACHED, early), index=trials.index, name="reason")
-    endings = pd.read_csv(path, keep_default_na=False)
+    endings = pd.read_csv(path, keep_default_na=False, dtype=text_dtypes(ENDING_COLUMNS))
     joined = trials[list(KEY)].merge(endings[[*KEY, "reason"]], on=list(KEY), how="left")
     if joined["reason"].isna().any() or len(joined) != len(trials):
         raise DataError(f"{path}: does not hold one ending for every trial of trials.csv")

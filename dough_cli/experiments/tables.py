@@ -23,7 +23,11 @@ from ..errors import DataError
 from ..runs import write_atomic
 from . import FAILED_TRIALS_RULE
 from .store import (
+    BOOL_COLUMNS,
+    ENDING_COLUMNS,
+    INT_COLUMNS,
     META_FILE,
+    NUMBER_COLUMNS,
     STEP_COLUMNS,
     STEPS_FILE,
     TRIAL_COLUMNS,
@@ -56,11 +60,29 @@ def t_half_width(values: Sequence[float] | np.ndarray, confidence: float = CONFI
     return float(stats.t.ppf(0.5 + confidence / 2, x.size - 1)) * sem
 
 
+# Labels and names (condition, dough, model_init, ...): a label of digits ("50") or "true" stays the
+# text the config gave it, where pandas would make it an int or a bool that no label matches.
+TEXT_COLUMNS = frozenset(TRIAL_COLUMNS + STEP_COLUMNS + ENDING_COLUMNS) - (
+    INT_COLUMNS | BOOL_COLUMNS | NUMBER_COLUMNS
+)
+
+
+def text_dtypes(columns: Sequence[str]) -> dict[str, type]:
+    """`pd.read_csv`'s dtype for a results table with `columns`: its TEXT_COLUMNS as str, the rest
+    parsed as pandas would."""
+    return {c: str for c in columns if c in TEXT_COLUMNS}
+
+
 def _read_csv(path: Path, columns: Sequence[str], what: str) -> pd.DataFrame:
     if not path.is_file():
         raise DataError(f"{path}: no {what}; run the experiment first: dough compare {path.parent.name}")
     df = pd.read_csv(
-        path, true_values=["true"], false_values=["false"], keep_default_na=False, na_values=[""]
+        path,
+        true_values=["true"],
+        false_values=["false"],
+        keep_default_na=False,
+        na_values=[""],
+        dtype=text_dtypes(columns),
     )
     if tuple(df.columns) != tuple(columns):
         raise DataError(f"{path}: columns are not {','.join(columns)}")
