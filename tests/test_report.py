@@ -190,3 +190,18 @@ def test_dough_report_writes_the_report_and_fails_in_one_line(tmp_path):
     assert failed.exit_code == DataError.exit_code == 3
     assert failed.stderr.count("\n") == 1 and failed.stderr.startswith("error: ")
     assert "calibrate-stiffness --force-model" in failed.stderr and "Traceback" not in failed.output
+
+
+def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
+    """fig3b cut short before dough B's stiffness trials: the report is written without them."""
+    results = _copy_results(tmp_path)
+    for name in ("trials.csv", "steps.csv", "endings.csv"):
+        path = results / "fig3b_stiffness_init" / name
+        lines = path.read_text().splitlines(keepends=True)
+        path.write_text("".join(line for line in lines if ",stiffness,B," not in line))
+    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                  "--configs", str(CONFIGS)])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    report = (results / "REPORT.md").read_text()
+    assert "not judged: dough B (no stiffness trials)" in report
+    assert "| stiffness init vs incorrect init | B |" not in report

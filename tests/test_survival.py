@@ -212,3 +212,15 @@ def test_a_claim_against_the_paper_on_every_dough_is_opposite(tmp_path):
     assert verdict.startswith("mixed: ") and "; B (opposite: " in verdict and " A (" not in verdict
     per_dough = [line for line in lines if line.startswith("| x vs y | ")][1:]
     assert [line.rsplit(" | ", 2)[-1] for line in per_dough] == ["as the paper |", "opposite |"]
+
+
+def test_a_dough_with_one_condition_only_is_left_out_of_the_verdict_and_named(tmp_path):
+    """A run cut short: dough B has trials of y alone. A is judged, B is counted as neither keeping
+    nor opposing the claim, and the verdict says so."""
+    claim = Claim("x vs y", "10 %", "e", "x", "y", 10.0)
+    trials = _made_up(tmp_path, [5, 6, 7, 8], [30, 35, 40, 100])
+    trials["e"] = trials["e"][~((trials["e"].dough == "B") & (trials["e"].condition == "x"))]
+    lines = survival_section(tmp_path, [claim], trials, 0.75)
+    assert _row(lines, "x vs y")[-1] == "as the paper; not judged: dough B (no x trials) |"
+    per_dough = [line for line in lines if line.startswith("| x vs y | ")][1:]
+    assert [line.split(" | ")[1] for line in per_dough] == ["A"]

@@ -107,12 +107,25 @@ class Judged:
         return "mixed"
 
 
+def _unpaired(c: Claim, trials: pd.DataFrame) -> dict[str, str]:
+    """Dough -> the condition of the claim it lacks, for each dough of `trials` that holds only one of
+    the two (a run cut short): there is nothing to compare on it."""
+    pair = trials[trials.condition.isin([c.better, c.baseline])]
+    out = {}
+    for dough, g in pair.groupby("dough", sort=False):
+        lacking = [x for x in (c.better, c.baseline) if x not in set(g.condition)]
+        if lacking:
+            out[dough] = lacking[0]
+    return out
+
+
 def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
-    """OVERALL and then each dough of `trials`, judged."""
+    """OVERALL and then each dough of `trials` that holds both conditions, judged."""
     table, seeds = spread if spread is not None else (None, [])
     pair = trials[trials.condition.isin([c.better, c.baseline])]
     with_model = uses_model(trials, c.better, c.baseline)
-    doughs = list(dict.fromkeys(pair.dough))
+    left_out = _unpaired(c, trials)
+    doughs = [d for d in dict.fromkeys(pair.dough) if d not in left_out]
     out = []
     for dough in [OVERALL, *doughs] if len(doughs) > 1 else [OVERALL]:
         sub = pair if dough == OVERALL else pair[pair.dough == dough]
@@ -142,6 +155,14 @@ def _claim_verdict(c: Claim, judged: list[Judged]) -> str:
     why += [f"{d.dough} ({d.verdict(c)}: {pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
             for d in doughs if d.verdict(c) != "as the paper"]  # fmt: skip
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
+
+
+def _not_judged(c: Claim, trials: pd.DataFrame) -> str:
+    """What the verdict leaves out: the doughs that lack one of the claim's conditions."""
+    left_out = _unpaired(c, trials)
+    if not left_out:
+        return ""
+    return "; not judged: " + ", ".join(f"dough {d} (no {m} trials)" for d, m in left_out.items())
 
 
 def _over_data_sets(c: Claim, j: Judged) -> str:
@@ -223,7 +244,8 @@ def survival_section(
             reached.append(_share(*_incidence(t).at(int(t.max_steps.max()))))
         ours = pct(pooled.cmp) + (f", {pooled.values[0]:g} of {pooled.goals} goals" if c.every_goal else "")
         rows.append(md_row(c.text, c.paper, ours, _over_goals(pooled.cmp), _over_data_sets(c, pooled),
-                           " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)))  # fmt: skip
+                           " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)
+                           + _not_judged(c, trials)))  # fmt: skip
         for j in judged[1:]:
             per_dough.append(md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)))
     if not rows:
