@@ -219,3 +219,28 @@ def test_a_learning_curve_to_two_goals_is_judged_per_goal(tmp_path):
         "- Learning curve, dough A (8 in), CEM: 600 random rolls are enough (mean steps within the 95 % "
         "interval of 600 rolls', success 100%).",
     ]
+
+
+@pytest.mark.parametrize(
+    ("name", "label"),
+    [
+        ("models", "baseline"),
+        ("models", "own-Powell"),
+        ("learning_curve", "fast-Powell"),
+        ("learning_curve", "n50-"),
+    ],
+)
+def test_an_experiment_of_ones_own_named_as_the_models_ones_names_its_labels(tmp_path, name, label):
+    from dough_cli.experiments.report_models import models_section
+
+    shape = {"models": "<kind>-<source>-<planner>", "learning_curve": "n<N>-<planner>"}[name]
+    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
+    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
+    (tmp_path / name).mkdir()
+    path = tmp_path / name / "summary.csv"
+    path.write_text(cols + f"{name},{label},A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03\n")
+    with pytest.raises(DataError) as raised:
+        models_section(tmp_path, tmp_path)
+    message = str(raised.value)
+    assert message.startswith(f"{path}: condition {label!r} is not {shape}")
+    assert f"a name other than {name}" in message and "\n" not in message

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import typer
-from conftest import CONFIGS, REPO_ROOT
+from conftest import CONFIGS, REPO_ROOT, one_line_error
 from typer.testing import CliRunner
 
 from dough_cli.config.backend import SimBackendConfig
@@ -205,3 +205,15 @@ def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
     report = (results / "REPORT.md").read_text()
     assert "not judged: dough B (no stiffness trials)" in report
     assert "| stiffness init vs incorrect init | B |" not in report
+
+
+def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
+    results = _copy_results(tmp_path, ("learning_curve",))
+    summary = results / "learning_curve" / "summary.csv"
+    summary.write_text(summary.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                    "--configs", str(CONFIGS)])  # fmt: skip
+    message = one_line_error(failed, DataError.exit_code)
+    assert f"{summary}: condition 'fast-Powell' is not n<N>-<planner>" in message
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before

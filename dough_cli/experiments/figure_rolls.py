@@ -19,11 +19,12 @@ from matplotlib.lines import Line2D  # noqa: E402
 from .figures import CI_LABEL, STEPS_LABEL, ci_whiskers, figure_legend, figure_size, trial_count  # noqa: E402
 
 DODGE = 1.05  # x factor (log axis) between the planners' points at one N
+ROLLS_LABEL = r"n\d+-.*[^-]"  # a learning curve's condition label, n<N>-<planner>, that rolls_table reads
 
 
 def rolls_table(summary: pd.DataFrame) -> pd.DataFrame:
-    """The learning curve's summary rows with `rolls` (the N of a condition label n<N>-<planner>)
-    and `planner_label` (the label's last part), by dough, planner and rolls."""
+    """The learning curve's summary rows with `rolls` (the N of a condition label n<N>-<planner>,
+    ROLLS_LABEL) and `planner_label` (the label's last part), by dough, planner and rolls."""
     out = summary.assign(
         rolls=summary.condition.str.extract(r"^n(\d+)-")[0].astype(int),
         planner_label=summary.condition.str.rsplit("-", n=1).str[1],

@@ -5,6 +5,7 @@ errors from DATA/models/<name>.report.json."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import matplotlib
@@ -12,11 +13,17 @@ import matplotlib
 matplotlib.use("Agg")
 import pandas as pd  # noqa: E402
 
+from ..errors import DataError  # noqa: E402
 from ..plots import save_figure  # noqa: E402
-from .figure_rolls import rolls_figure, rolls_table  # noqa: E402
+from .figure_rolls import ROLLS_LABEL, rolls_figure, rolls_table  # noqa: E402
 from .tables import CI, SUMMARY_COLUMNS, md_header, md_row, text_dtypes  # noqa: E402
 
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
+# The condition labels each of them is read by: (full-match pattern, the shape a user reads).
+LABELS = {
+    "models": (r".+-[^-]+-[^-]+", "<kind>-<source>-<planner> (e.g. poly2-own-Powell)"),
+    "learning_curve": (ROLLS_LABEL, "n<N>-<planner> (e.g. n50-Powell)"),
+}
 STEPS = f"steps to goal [{CI} CI]"
 ERRORS = ("one-step RMSE l", "10-step MAE l")
 
@@ -46,6 +53,22 @@ def _train_errors(data_root: Path, row) -> tuple[str, str]:
     return one, multi
 
 
+def _read_summary(results: Path, name: str) -> pd.DataFrame:
+    """RESULTS/<name>/summary.csv; a DataError where a condition label is not of the shape the
+    section reads it by (an experiment of the user's own that shares the name)."""
+    path = results / name / "summary.csv"
+    s = pd.read_csv(path, dtype=text_dtypes(SUMMARY_COLUMNS))
+    pattern, shape = LABELS[name]
+    bad = next((str(c) for c in s.condition if not re.fullmatch(pattern, str(c))), None)
+    if bad is not None:
+        raise DataError(
+            f"{path}: condition {bad!r} is not {shape}, as the report's Models section reads "
+            f"RESULTS/{name}; give the experiment a name other than {name}, or its conditions labels "
+            "of that shape"
+        )
+    return s
+
+
 def models_section(results: Path, data_root: Path) -> list[str]:
     """The "Models" section (beyond the paper): only where RESULTS/models or RESULTS/learning_curve
     hold a summary.csv, so the paper's report is unchanged without them."""
@@ -67,7 +90,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
     ]
     notes: list[str] = []
     if "models" in have:
-        s = pd.read_csv(results / "models" / "summary.csv", dtype=text_dtypes(SUMMARY_COLUMNS))
+        s = _read_summary(results, "models")
         out += md_header("dough (goal)", "model (data)", "planner", STEPS, "success", "plan s/step", *ERRORS)
         for r in s.itertuples():
             kind, source, planner = str(r.condition).rsplit("-", 2)
@@ -90,7 +113,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
                 f"{best.mean_plan_time_s:.4f} s per plan (poly2: {poly2_time:.4f} s)."
             )
     if "learning_curve" in have:
-        s = pd.read_csv(results / "learning_curve" / "summary.csv", dtype=text_dtypes(SUMMARY_COLUMNS))
+        s = _read_summary(results, "learning_curve")
         out += md_header("dough (goal)", "random rolls trained on", "planner", STEPS, "success", *ERRORS)
         table = rolls_table(s)  # by dough, goal, planner and rolls
         goals = table.groupby("dough")["goal_in"].nunique()
