@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import typer
-from conftest import CONFIGS, REPO_ROOT
+from conftest import CONFIGS, REPO_ROOT, one_line_error
 from typer.testing import CliRunner
 
 from dough_cli.config.backend import SimBackendConfig
@@ -190,3 +190,30 @@ def test_dough_report_writes_the_report_and_fails_in_one_line(tmp_path):
     assert failed.exit_code == DataError.exit_code == 3
     assert failed.stderr.count("\n") == 1 and failed.stderr.startswith("error: ")
     assert "calibrate-stiffness --force-model" in failed.stderr and "Traceback" not in failed.output
+
+
+def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
+    """fig3b cut short before dough B's stiffness trials: the report is written without them."""
+    results = _copy_results(tmp_path)
+    for name in ("trials.csv", "steps.csv", "endings.csv"):
+        path = results / "fig3b_stiffness_init" / name
+        lines = path.read_text().splitlines(keepends=True)
+        path.write_text("".join(line for line in lines if ",stiffness,B," not in line))
+    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                  "--configs", str(CONFIGS)])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    report = (results / "REPORT.md").read_text()
+    assert "not judged: dough B (no stiffness trials)" in report
+    assert "| stiffness init vs incorrect init | B |" not in report
+
+
+def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
+    results = _copy_results(tmp_path, ("learning_curve",))
+    summary = results / "learning_curve" / "summary.csv"
+    summary.write_text(summary.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                    "--configs", str(CONFIGS)])  # fmt: skip
+    message = one_line_error(failed, DataError.exit_code)
+    assert f"{summary}: condition 'fast-Powell' is not n<N>-<planner>" in message
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
