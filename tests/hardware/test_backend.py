@@ -193,8 +193,13 @@ def test_the_force_model_calibrates_on_the_fakes_past_half_a_second_of_streaming
         model, data_path, model_path = calibrate_force_model(
             backend, [0.05, 0.06, 0.07], [0.004, 0.008, 0.012], repeats=1, out_dir=tmp_path
         )
-    # one stream throughout: started once, stopped when the backend closed
-    assert time.monotonic() - started > 0.5 and r.rdt.commands == [0x0002, 0x0000]
+    assert time.monotonic() - started > 0.5
+    # One stream throughout: started once, stopped when the backend closed. The stop is a datagram
+    # the fake's own thread takes in, so on a loaded machine it may land a moment after close returns.
+    deadline = time.monotonic() + 5.0
+    while r.rdt.commands != [0x0002, 0x0000] and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert r.rdt.commands == [0x0002, 0x0000]
     forces = read_force_data(data_path)["force"].to_numpy()
     np.testing.assert_allclose(forces, INDENTER_STIFFNESS * np.tile([0.004, 0.008, 0.012], 3), rtol=1e-3)
     assert model_path.is_file() and model.predict(np.array([0.06]), np.array([0.008]))[0] > 0
