@@ -169,3 +169,33 @@ def test_a_ball_perception_cannot_find_leaves_nothing_to_step_from(env, monkeypa
         env.reset(seed=1)
     with pytest.raises(OutOfOrderError, match="reset"):
         env.step(np.array([0.5, 0.5]))
+
+
+@pytest.mark.parametrize("every", [0, 1])
+def test_the_frame_an_episode_is_lost_in_is_kept_after_the_last_state_s_own(tmp_path, every):
+    """A roll after which perception finds no dough: that frame is kept as the episode's last, under
+    the index after the last state's, and the frame that state was read from stays as it was."""
+
+    class Blind:
+        def features(self, frame):
+            raise PerceptionError("no dough in the frame")
+
+    with make_roll_env(dough="A", goal="10in", configs=CONFIGS) as env:
+        writer = SessionWriter.create(tmp_path / "s", {"session": "s"})
+        recorded = SessionRecorder(
+            env, writer, session="s", dough="A", backend="sim", frames=FramePolicy(every=every), ends=True
+        )
+        recorded.reset(seed=3, options={"episode": 0, "max_steps": 10})
+        for _ in range(2):
+            recorded.step(np.array([0.5, 0.5]))
+        frames = tmp_path / "s" / "frames"
+        kept = {p.name: p.read_bytes() for p in frames.iterdir()}
+        env.unwrapped._perceiver = Blind()
+        *_, terminated, _, info = recorded.step(np.array([0.5, 0.5]))
+        writer.close()
+    assert terminated and info["end_reason"] == "lost_from_view"
+    assert read_episodes(tmp_path / "s" / "episodes.csv")["rolls"].tolist() == [2]
+    names = sorted(p.name for p in frames.iterdir())
+    assert names == (["e000_s000.npz", "e000_s001.npz", "e000_s002.npz", "e000_s003.npz"] if every
+                     else ["e000_s000.npz", "e000_s003.npz"])  # fmt: skip
+    assert all((frames / name).read_bytes() == data for name, data in kept.items())

@@ -44,7 +44,9 @@ class SessionRecorder(gym.Wrapper):
 
     Episode k of the session is the one reset with options {"episode": k} (else they are counted
     from 0). frames: which frames to keep (`every`, `crop`, `margin_px`); with
-    `ends`, the first and last frame of each episode are kept too (what `dough roll` stores).
+    `ends`, the first and last frame of each episode are kept too (what `dough roll` stores); the
+    last of an episode lost from view is the frame after its last roll, in which perception found no
+    dough, kept under the index that roll's next state would have had.
     `expect(lines)` makes the next episode check its rows against lines already on disk instead of
     writing them (a collect resume re-running an interrupted initialisation)."""
 
@@ -125,8 +127,12 @@ class SessionRecorder(gym.Wrapper):
 
     def _end(self, info) -> None:
         reason = info["end_reason"]
-        if self.ends and self._step > 0:
-            self._save(self._step, lost=reason == "lost_from_view")
+        if self.ends and reason == "lost_from_view":
+            # The frame perception could not read came after roll `_step` and holds no state: it is
+            # kept under the next index, never over the frame that state `_step` was read from.
+            self._save(self._step + 1, lost=True)
+        elif self.ends and self._step > 0:
+            self._save(self._step)
         seed, l_end = info["world_seed"], info["state"].l
         self._append_episode(EpisodeRecord(self._episode, seed, self._step, reason, self._l_start, l_end))
 
