@@ -81,3 +81,15 @@ def test_a_view_of_a_backend_other_than_the_simulator_is_refused_before_any_tria
     replay = cfg.model_copy(update={"backend": ReplayBackendConfig(session=tmp_path)})
     with pytest.raises(ConfigError, match="backend replay: --view rolls trial 0 of each condition again"):
         view_specs(replay, source=str(path), configs_dir=CONFIGS, data_root=data)
+
+
+def test_a_label_too_long_for_its_view_s_session_name_is_refused_before_any_trial(done, tmp_path):
+    path, _, data = done
+    long = "r" * 100  # a label as long as a name may be: "-3in-t0" makes its session's name too long
+    conditions = [{**TINY["conditions"][0], "label": long}]
+    long_path = write_yaml(tmp_path / "long.yaml", {**TINY, "conditions": conditions, "figure": {}})
+    args = [str(long_path), "--data", str(data), "--results", str(tmp_path / "results"), "--configs",
+            str(CONFIGS), "--view", "save"]  # fmt: skip
+    message = one_line_error(CliRunner().invoke(_app(), args), 2)
+    assert f"condition {long}: the view's session '{long}-3in-t0' cannot name a folder" in message
+    assert not (tmp_path / "results" / "tiny").exists()

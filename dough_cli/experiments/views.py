@@ -20,7 +20,7 @@ from pathlib import Path
 from ..config.collect import FramePolicy
 from ..config.experiments import CompareExperiment
 from ..errors import ConfigError, DataError
-from ..recording import META_FILE, read_meta
+from ..recording import META_FILE, check_name, read_meta
 from ..units import METRES_PER
 from .plan import TrialSpec, plan_trials, resolve_conditions
 from .tables import read_trials
@@ -49,7 +49,15 @@ def view_specs(
             "the simulator repeats exactly; drop --view (a rig's roll is viewed with dough roll --view save)"
         )
     conditions = resolve_conditions(cfg, source=source, configs_dir=configs_dir, data_root=data_root)
-    return [s for s in plan_trials(cfg, conditions, data_root, 1) if s.goal_index == 0]
+    specs = [s for s in plan_trials(cfg, conditions, data_root, 1) if s.goal_index == 0]
+    for spec in specs:  # a label near its length limit leaves no room for the session name's suffix
+        check_name(f"{source}: condition {spec.condition}: the view's session", view_session(spec))
+    return specs
+
+
+def view_session(spec: TrialSpec) -> str:
+    """The name of the session a viewed trial is rolled into: <condition>-<goal>in-t<trial>."""
+    return f"{spec.condition}-{spec.goal_in:g}in-t{spec.trial}"
 
 
 def _result(directory: Path) -> dict | None:
@@ -112,7 +120,7 @@ def view_trials(
     trials = read_trials(results_dir)
     views = []
     for spec in view_specs(cfg, source=source, configs_dir=configs_dir, data_root=data_root):
-        session = f"{spec.condition}-{spec.goal_in:g}in-t{spec.trial}"
+        session = view_session(spec)
         job = RollJob(
             dough=spec.dough, roll=spec.roll, backend=spec.backend, bounds=spec.bounds,
             workspace=spec.workspace, goal_length=spec.goal_in * METRES_PER["in"], seed=spec.seed,
