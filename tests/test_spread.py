@@ -17,6 +17,7 @@ from dough_cli.experiments.spread import (
     POWELL_VS_CEM,
     SPREAD_DIR,
     SPREAD_FILE,
+    claim_value,
     claim_values,
     read_spread,
     spread_section,
@@ -82,3 +83,9 @@ def test_a_damaged_spread_table_is_one_line_naming_the_file(results):
     (results / SPREAD_DIR / SPREAD_FILE).write_text("seed,claim\n1,x\n")
     with pytest.raises(DataError, match=r"claims\.csv: missing column.*make spread"):
         read_spread(results)
+
+
+def test_a_dough_named_with_digits_is_found_in_the_spread_table(tmp_path):
+    write_spread(tmp_path / SPREAD_DIR, {1: [("a claim", "7", 12.5, "%")]}, argv=["test"])
+    table, _ = read_spread(tmp_path)
+    assert claim_value(table, 1, "a claim", "7") == 12.5

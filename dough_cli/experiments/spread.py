@@ -91,7 +91,8 @@ def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
         return None
     remedy = "run `make spread` again"
     try:
-        table = pd.read_csv(path, keep_default_na=False)
+        # text as text: a dough named "1" must not be read as the number 1, which no lookup finds
+        table = pd.read_csv(path, keep_default_na=False, dtype={"claim": str, "dough": str, "unit": str})
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: not a spread table ({exc}); {remedy}") from exc
     missing = set(COLUMNS) - set(table.columns)
