@@ -28,6 +28,7 @@ from dough_cli.experiments.figures import (  # noqa: E402
     bar_layout,
     compare_figure,
     failed_share,
+    trial_count,
 )
 from dough_cli.experiments.report_calibration import force_figure, table1_figure  # noqa: E402
 from dough_cli.experiments.tables import read_steps, read_trials  # noqa: E402
@@ -201,3 +202,10 @@ def test_a_progression_panel_is_refused_for_more_conditions_than_one_bar_panel_h
         load_experiment(ROOT / "configs/experiments/models.yaml", configs_dir=ROOT / "configs",
                         overrides=["figure.progression_goal_in=6"])  # fmt: skip
     assert "\n" not in str(caught.value)
+
+
+def test_a_panel_s_count_says_trial_for_one_and_trials_for_more():
+    assert trial_count(np.array([1, 1]), "bar") == "n = 1 trial per bar"
+    assert trial_count(np.array([6, 6]), "bar") == "n = 6 trials per bar"
+    assert trial_count(np.array([1, 6]), "bar") == "n = 1 to 6 trials per bar"
+    assert trial_count(np.array([1]), "dough", "palpations") == "n = 1 palpation per dough"

@@ -56,9 +56,12 @@ def figure_size(width: float, height: float) -> tuple[float, float]:
 
 
 def trial_count(n: pd.Series | np.ndarray, unit: str, what: str = "trials") -> str:
-    """'n = 6 trials per bar', or 'n = 3 to 6 trials per bar' where the counts differ."""
+    """'n = 6 trials per bar', or 'n = 3 to 6 trials per bar' where the counts differ ('n = 1 trial
+    per bar' where each is one)."""
     lo, hi = int(np.min(n)), int(np.max(n))
-    return f"n = {lo} {what} per {unit}" if lo == hi else f"n = {lo} to {hi} {what} per {unit}"
+    if lo == hi:
+        return f"n = {lo} {what.removesuffix('s') if lo == 1 else what} per {unit}"
+    return f"n = {lo} to {hi} {what} per {unit}"
 
 
 def ci_whiskers(summary: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
