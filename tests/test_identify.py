@@ -210,3 +210,21 @@ def test_the_trials_run_with_the_rig_files_the_experiment_names(roots, monkeypat
     (result,) = targets.trial_targets(world, settings.cfg, configs, data)
     assert result.name == "heuristic reaches 4 in" and result.met
     assert [s.bounds for s in ran] == [ActionBounds(ell_max=0.07, delta_min=0.005, tip_clearance=0.003)]
+
+
+def test_writing_the_configs_refuses_a_committed_one_before_any_is_written(roots, monkeypatch):
+    """A.yaml free to write, B.yaml (a dough between the ends) committed: without --force nothing is
+    written, not the study's own dough first and the refusal after."""
+    from dough_cli.config.identify import load_identify_config
+    from dough_cli.errors import ConfigError
+    from dough_cli.identify import write
+
+    configs, _ = roots
+    between = load_identify_config(configs).between
+    monkeypatch.setattr(write, "_git", lambda *args: "" if args[-1].endswith("B.yaml") else None)
+    before = {p.name: p.read_text() for p in (configs / "doughs").glob("*.yaml")}
+    with pytest.raises(ConfigError, match=r"B\.yaml: committed configs; pass --force"):
+        write.write_identified({"material.yield_strain": 0.05}, ["A"], between, configs, force=False)
+    assert {p.name: p.read_text() for p in (configs / "doughs").glob("*.yaml")} == before
+    written = write.write_identified({"material.yield_strain": 0.05}, ["A"], between, configs, force=True)
+    assert {p.name for p in written} == {"A.yaml", *(f"{name}.yaml" for name in between.doughs)}

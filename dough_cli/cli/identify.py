@@ -70,7 +70,7 @@ def command(
     from ..identify import settings_for
     from ..identify.study import run_study, summarise
     from ..identify.targets import evaluate
-    from ..identify.write import between_shares, plot_search, write_between, write_check, write_parameters
+    from ..identify.write import plot_search, write_check, write_identified
 
     settings = settings_for(study, configs, data, overrides or ())
     if check:
@@ -101,10 +101,5 @@ def command(
         between = settings.cfg.between
         if between is not None and not set(between.ends) & set(settings.doughs):
             between = None
-        # Checked before the study's own doughs are written, so that a bad `between` writes nothing.
-        shares = between_shares(between, settings.configs) if between is not None else {}
-        written = write_parameters(summary.best_params, settings.doughs, settings.configs, force)
-        if between is not None:
-            written += write_between(between, shares, settings.configs, force)
-        for path in written:
+        for path in write_identified(summary.best_params, settings.doughs, between, settings.configs, force):
             typer.echo(f"wrote {path}")

@@ -42,23 +42,36 @@ def _set_field(text: str, section: str, field: str, value: float, path: Path) ->
     return text[: block.start(2)] + body + text[block.end(2) :]
 
 
-def write_parameters(params: dict[str, float], doughs: list[str], configs: Path, force: bool) -> list[Path]:
-    """Write `params` into configs/doughs/<dough>.yaml (`material.*`, every dough of the study) and
-    configs/sim.yaml (`band.*`). A file git tracks (a committed config) is written only with
-    `force`. Returns the files written."""
-    targets: dict[Path, list[tuple[str, str, float]]] = {}
+Edits = dict[Path, list[tuple[str, str, float]]]  # config file -> its (section, field, value) edits
+
+
+def _edits(params: dict[str, float], doughs: list[str], configs: Path) -> Edits:
+    """The edits that write `params` into the configs (see `write_parameters`)."""
+    targets: Edits = {}
     for name, value in params.items():
         section, field = name.split(".", 1)
         files = [resolve_config("doughs", d, configs) for d in doughs] if section == "material" else [
             resolve_config("top", "sim", configs)]  # fmt: skip
         for path in files:
             targets.setdefault(path, []).append((section, field, value))
-    committed = [p for p in targets if _git("ls-files", "--error-unmatch", str(p.resolve())) is not None]
+    return targets
+
+
+def _refuse_committed(paths: list[Path], force: bool) -> None:
+    committed = [p for p in paths if _git("ls-files", "--error-unmatch", str(p.resolve())) is not None]
     if committed and not force:
         raise ConfigError(
             f"{', '.join(map(str, committed))}: committed configs; pass --force to write the parameters "
             "into them (git keeps what they were)"
         )
+
+
+def write_parameters(params: dict[str, float], doughs: list[str], configs: Path, force: bool) -> list[Path]:
+    """Write `params` into configs/doughs/<dough>.yaml (`material.*`, every dough of the study) and
+    configs/sim.yaml (`band.*`). A file git tracks (a committed config) is written only with
+    `force`. Returns the files written."""
+    targets = _edits(params, doughs, configs)
+    _refuse_committed(list(targets), force)
     for path, edits in targets.items():
         text = path.read_text(encoding="utf-8")
         for section, field, value in edits:
@@ -98,6 +111,23 @@ def write_between(between: Between, shares: dict[str, float], configs: Path, for
         params = {f"material.{f}": (1 - share) * getattr(lo.material, f) + share * getattr(hi.material, f)
                   for f in between.fields}  # fmt: skip
         written += write_parameters(params, [name], configs, force)
+    return written
+
+
+def write_identified(params: dict[str, float], doughs: list[str], between: Between | None, configs: Path,
+                     force: bool) -> list[Path]:  # fmt: skip
+    """`--write-configs`: `params` into the study's doughs and the band (`write_parameters`), then
+    the doughs `between` its ends, if any. Whatever would refuse a file (a `between` that does not
+    hold, a committed config without `force`) is checked for every file before the first is
+    written. Returns the files written."""
+    shares = between_shares(between, configs) if between is not None else {}
+    planned = list(_edits(params, doughs, configs))
+    if between is not None:
+        planned += [resolve_config("doughs", name, configs) for name in shares]
+    _refuse_committed(planned, force)
+    written = write_parameters(params, doughs, configs, force)
+    if between is not None:
+        written += write_between(between, shares, configs, force)
     return written
 
 
