@@ -55,7 +55,7 @@ def command(
 ) -> None:
     if force_model == bool(dough):
         raise ConfigError("give exactly one of --force-model (fit the force model) or --dough NAME (palpate)")
-    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..backends.hardware.dry_run import output_root, resolve_backend
     from ..config.calibration import CalibrationConfig
     from ..config.dough import DoughConfig
     from ..config.paper import load_paper
@@ -65,7 +65,7 @@ def command(
 
     rig, overrides = resolve_backend(backend, overrides, configs, dry_run, CalibrationConfig)
     cfg = common.on_backend(load_calibration_config(configs, config, overrides), rig, dry_run)
-    out_dir = (data / DRY_RUN_FOLDER if dry_run else data) / "calibration"
+    out_dir = output_root(data, cfg.backend, dry_run) / "calibration"
     if force_model:
         # The indenter needs no dough, but a sim world is built around one.
         dough_cfg = load_named(DoughConfig, "doughs", "A", configs)

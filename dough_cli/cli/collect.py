@@ -52,7 +52,7 @@ def command(
     data: common.DataOption = Path("data"),
     view: common.ViewOption = "off",
 ) -> None:
-    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..backends.hardware.dry_run import output_root, resolve_backend
     from ..collect import CollectProgress, collect, default_session_name, resume_target
     from ..config.collect import CollectConfig, load_collect_config
     from ..config.project import available_names, resolve_config
@@ -91,7 +91,7 @@ def command(
             every = cfg.frames.every
             typer.echo(f"--view {view}: keeping every frame (frames.every 1, not {every})", err=True)
             cfg = cfg.model_copy(update={"frames": cfg.frames.model_copy(update={"every": 1})})
-        data_root = data / DRY_RUN_FOLDER if dry_run else data
+        data_root = output_root(data, cfg.backend, dry_run)
         name = default_session_name(cfg) if session is None else session
 
     with report_to(lambda line: typer.echo(line, err=True)), common.progress_bar() as bar:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -100,7 +101,7 @@ def command(
     results: ResultsOption = Path("results/rolls"),
     view: common.ViewOption = "off",
 ) -> None:
-    from ..backends.hardware.dry_run import DRY_RUN_FOLDER, resolve_backend
+    from ..backends.hardware.dry_run import output_root, resolve_backend
     from ..config.collect import FramePolicy
     from ..config.planning import RollConfig, load_roll_config
     from ..config.project import resolve_config
@@ -118,9 +119,9 @@ def command(
     job = load_roll_job(
         goal_length=goal_length, dough=dough, roll=load_roll_config(roll_path, planner, refit, overrides),
         backend=rig, dry_run=dry_run, configs_dir=configs, seed=seed, data_root=data,
-        results_root=results / DRY_RUN_FOLDER if dry_run else results,
         session=session, init=init, model=model, stiffness=stiffness, **kept,
     )  # fmt: skip
+    job = replace(job, results_root=output_root(results, job.backend, dry_run))
     r_cfg = job.roll
     mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
     mode = mode if needs_model(r_cfg) else "it plans without a model"

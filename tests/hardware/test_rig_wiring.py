@@ -97,3 +97,25 @@ def test_a_dry_run_ends_with_its_summary(tmp_path):
     assert float(rolls.group(2)) == pytest.approx(deepest * 1e3, abs=0.1)
     assert re.search(r"gripper, \d+ commands: SET POS \d+ SPE 64 FOR 50 GTO 1 \(x\d+\)", text)
     assert "setTcp [+0.0000, +0.0000, +0.1900" in text and "lowest" in text and "z- " in text
+
+
+@pytest.mark.parametrize("asked", [["--dry-run"], ["--set", "backend.dry_run=true"]])
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_dry_run_writes_under_dry_run_however_it_is_asked_for(command, asked, monkeypatch, tmp_path):
+    """--dry-run and the rig file's dry_run (here set with --set) are one switch: either way a
+    command's files go under dry-run/, never beside a rig's real sessions and calibration."""
+    roots: list = []
+
+    def stop(root):
+        roots.append(root)
+        raise DataError("stop here")
+
+    monkeypatch.setattr(roll_module, "roll", lambda job, **_: stop(job.results_root))
+    monkeypatch.setattr(collect_module, "collect", lambda cfg, data_root, **_: stop(data_root))
+    monkeypatch.setattr(calibrate_module, "fit_force_model", lambda cfg, dough, out, **_: stop(out))
+    result = runner.invoke(app_module.app, [
+        *COMMANDS[command], "--backend", "rig", *asked, "--configs", str(CONFIGS), "--data",
+        str(tmp_path / "data"), *(["--results", str(tmp_path / "results")] if command == "roll" else []),
+    ])  # fmt: skip
+    assert result.exit_code == 3 and "stop here" in result.stderr, result.output
+    assert "dry-run" in roots[0].parts, roots

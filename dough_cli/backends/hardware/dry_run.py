@@ -28,6 +28,14 @@ DRY_RUN_FOLDER = "dry-run"  # the sessions of a dry run go under <data or result
 SHOWN_COMMANDS = 6  # distinct gripper lines written out in the summary; the rest are counted
 
 
+def output_root(root: Path, backend: BackendConfig, flag: bool) -> Path:
+    """Where a command run on `backend` writes: ROOT/dry-run for a dry run, whether --dry-run
+    (`flag`), the rig file or `--set backend.dry_run=true` asked for it (simulated frames must never
+    land beside a rig's real sessions and calibration), else ROOT."""
+    dry = flag or (isinstance(backend, HardwareBackendConfig) and backend.dry_run)
+    return root / DRY_RUN_FOLDER if dry else root
+
+
 def require_rig(cfg: BackendConfig, refusal: str) -> HardwareBackendConfig:
     """`cfg` if it is a rig file's (kind: hardware); ConfigError `refusal` otherwise."""
     if not isinstance(cfg, HardwareBackendConfig):
