@@ -224,3 +224,11 @@ def test_the_rig_file_describes_the_standoff_below_the_safe_height():
         ConfigError, match=r"rig.yaml after --set: arm: standoff .* must not exceed safe_height"
     ):
         load_backend("rig", CONFIGS, overrides=["arm.standoff=0.05"])
+
+
+def test_a_flow_stress_spread_whose_draws_would_overflow_is_refused():
+    with pytest.raises(ConfigError, match=r"variation\.flow_stress_log_std: .*less than or equal to 2"):
+        load_collect_config(
+            CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS,
+            overrides=["backend.variation.flow_stress_log_std=1000000"],
+        )  # fmt: skip

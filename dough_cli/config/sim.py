@@ -101,8 +101,9 @@ class SimNumerics(Frozen):
 class SimVariation(Frozen):
     """Per-roll randomness, seeded: the real dough is never the same twice."""
 
-    flow_stress_log_std: NonNegative = Field(
-        0.05, description="log-normal spread of the flow stress per roll"
+    # exp of a draw past ~709 overflows a float; 2 is already a factor of 7.4 for one standard deviation
+    flow_stress_log_std: float = Field(
+        0.05, ge=0, le=2.0, description="log-normal spread of the flow stress per roll (at most 2)"
     )
     placement_std: MetresOrZero = Field(0.001, description="hand placement error (m)")
     yaw_std_deg: float = Field(2.0, ge=0, le=180, description="log axis wander per roll (deg)")
