@@ -180,3 +180,29 @@ def test_without_rerun_a_viewed_roll_is_refused_before_it_rolls(monkeypatch, tmp
     result = cli("roll", "--goal", "6in", "--planner", "random", "--view", "save", "--results", str(tmp_path))
     assert "pip install -e '.[viz]'" in one_line_error(result, 2)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_damaged_or_unreadable_frame_shows_no_dough_of_the_frame_before(session, tmp_path):
+    """A frame that does not load, and one in which perception finds no dough: the step shows no
+    dough points, rectangle or highest point (Rerun would keep the last ones logged), and the
+    damaged one no depth image either."""
+    pytest.importorskip("rerun")
+    import shutil
+
+    copy = Path(shutil.copytree(session, tmp_path / "viewed"))
+    (copy / "frames" / "e000_s002.npz").write_text("not a frame")
+    flat = load_frame(copy / "frames" / "e000_s003.npz")
+    valid = flat.depth > 0
+    flat.depth[valid] = np.median(flat.depth[valid]).astype(flat.depth.dtype)
+    with np.load(session / "frames" / "e000_s003.npz") as archive:
+        arrays = {**archive, "depth": flat.depth}
+    np.savez(copy / "frames" / "e000_s003.npz", **arrays)
+    out = tmp_path / "viewed.rrd"
+    result = cli("view", str(copy), "--save", str(out))
+    assert result.exit_code == 0, result.output
+    back = _read_back(out)
+    for step in (2, 3):
+        for entity in FRAME_ENTITIES[1:]:
+            assert "Clear:is_recursive" in back[entity][step], (entity, step)
+    assert "Clear:is_recursive" in back["/world/camera/depth"][2]
+    assert "DepthImage:buffer" in back["/world/camera/depth"][3]

@@ -193,6 +193,7 @@ def log_session(rr: Any, rec: Any, view: SessionView) -> None:
         rec.set_time(TIMELINE, sequence=i)
         if step.step == 0:
             rec.log("log", rr.TextLog(f"initialisation {step.episode} starts"))
+        frame = found = None
         if step.frame is not None:
             try:
                 frame = load_frame(step.frame)
@@ -203,12 +204,15 @@ def log_session(rr: Any, rec: Any, view: SessionView) -> None:
                     found = extract_features(frame)
                 except PerceptionError as exc:
                     rec.log("log", rr.TextLog(f"frame {step.frame.name}: {exc}", level=rr.TextLogLevel.WARN))
-                    found = None
-                _log_frame(rr, rec, frame, found)
-        else:  # no frame kept of this state: the last frame's dough would pass for this one's
+        # No dough seen in this state's frame (none kept, a damaged one, one perception could not
+        # read): the last frame's dough, or the last frame, would pass for this one's.
+        if found is None:
             for name in ("points", "rectangle", "highest_point", "true_highest_point"):
                 rec.log(f"world/dough/{name}", rr.Clear(recursive=False))  # a truth is logged again below
+        if frame is None:
             rec.log("world/camera/depth", rr.Clear(recursive=False))
+        else:
+            _log_frame(rr, rec, frame, found)
         _log_state(rr, rec, view, step)
         _log_records(rr, rec, view, i)
         last = i + 1 == len(view.steps) or view.steps[i + 1].episode != step.episode
