@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import CONFIGS, cli, one_line_error
 
 from dough_cli.errors import DataError
 from dough_cli.models import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
@@ -182,3 +183,12 @@ def test_calibrate_cli_palpates_several_doughs_in_one_command(tmp_path):
     doughs = json.loads(estimates.read_text())["doughs"]
     assert set(doughs) == {"A", "C"} and doughs["A"] == first
     assert both.output.index("dough C:") < both.output.index("dough A:")
+
+
+def test_the_indenter_is_set_on_the_backend_not_in_the_force_grid(tmp_path):
+    """The force grid has no indenter of its own (one there changed nothing): the simulator's is
+    backend.indenter_radius, a rig's is the one on its sensor."""
+    result = cli("calibrate-stiffness", "--force-model", "--set", "force.indenter_radius=0.05",
+                 "--configs", str(CONFIGS), "--data", str(tmp_path))  # fmt: skip
+    assert "force.indenter_radius: unknown field" in one_line_error(result, 2)
+    assert not any(tmp_path.iterdir())

@@ -33,7 +33,6 @@ class ForceGrid(Frozen):
         description="indentation depths past first contact, m",
     )
     repeats: Count = Field(2, le=MAX_REPEATS, description="presses per grid point (the sensor is noisy)")
-    indenter_radius: Metres = Field(0.015, description="indenter radius (paper: 30 mm diameter), m")
 
     @field_validator("ells", "deltas")
     @classmethod
