@@ -174,24 +174,30 @@ def test_the_gp_and_the_mlp_plan_in_compiled_code_as_scikit_learn_predicts(kind,
             np.testing.assert_allclose(predicted, here, rtol=0, atol=1e-11)
 
 
+def _write_summary(results, experiment: str, *rows: str):
+    """RESULTS/<experiment>/summary.csv with `rows` (CSV lines) under the summary's header."""
+    from dough_cli.experiments.tables import SUMMARY_COLUMNS
+
+    (results / experiment).mkdir()
+    path = results / experiment / "summary.csv"
+    path.write_text("".join([",".join(SUMMARY_COLUMNS) + "\n", *(f"{row}\n" for row in rows)]))
+    return path
+
+
 def test_models_section_only_with_its_results(tmp_path):
     from dough_cli.experiments.report_models import models_section
 
     assert models_section(tmp_path, tmp_path) == []
-    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
-    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
-    (tmp_path / "models").mkdir()
-    (tmp_path / "models" / "summary.csv").write_text(
-        cols
-        + "models,poly2-own-Powell,A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03\n"
-        + "models,gp-own-Powell,A,A-gp,powell,6.0,3,3,1.0,100,19.0,2.0,1.0,19.0,0.001,0.5\n"
-    )
-    (tmp_path / "learning_curve").mkdir()
-    (tmp_path / "learning_curve" / "summary.csv").write_text(
-        cols
-        + "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003\n"
-        + "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
-    )
+    _write_summary(
+        tmp_path, "models",
+        "models,poly2-own-Powell,A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03",
+        "models,gp-own-Powell,A,A-gp,powell,6.0,3,3,1.0,100,19.0,2.0,1.0,19.0,0.001,0.5",
+    )  # fmt: skip
+    _write_summary(
+        tmp_path, "learning_curve",
+        "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003",
+        "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+    )  # fmt: skip
     text = "\n".join(models_section(tmp_path, tmp_path))
     assert "## Models" in text and "17.0 [15.0, 19.0]" in text
     assert "poly2 wins" in text and "600 random rolls are enough" in text and "success 100%" in text
@@ -202,16 +208,13 @@ def test_a_learning_curve_to_two_goals_is_judged_per_goal(tmp_path):
     """Each goal's curve ends at its own full data: 50 rolls are enough for 6 in, only 600 for 8 in."""
     from dough_cli.experiments.report_models import models_section
 
-    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
-    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
-    (tmp_path / "learning_curve").mkdir()
-    (tmp_path / "learning_curve" / "summary.csv").write_text(
-        cols
-        + "learning_curve,n50-CEM,A,A-n50,cem,8.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003\n"
-        + "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
-        + "learning_curve,n600-CEM,A,A,cem,8.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
-        + "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003\n"
-    )
+    _write_summary(
+        tmp_path, "learning_curve",
+        "learning_curve,n50-CEM,A,A-n50,cem,8.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003",
+        "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+        "learning_curve,n600-CEM,A,A,cem,8.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+        "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+    )  # fmt: skip
     notes = [line for line in models_section(tmp_path, tmp_path) if line.startswith("- Learning curve")]
     assert notes == [
         "- Learning curve, dough A (6 in), CEM: 50 random rolls are enough (mean steps within the 95 % "
@@ -234,11 +237,8 @@ def test_an_experiment_of_ones_own_named_as_the_models_ones_names_its_labels(tmp
     from dough_cli.experiments.report_models import models_section
 
     shape = {"models": "<kind>-<source>-<planner>", "learning_curve": "n<N>-<planner>"}[name]
-    cols = "experiment,condition,dough,model_init,planner,goal_in,n,reached,success_rate,max_steps,"
-    cols += "mean_steps,ci95_steps,std_steps,mean_steps_reached,mean_final_distance,mean_plan_time_s\n"
-    (tmp_path / name).mkdir()
-    path = tmp_path / name / "summary.csv"
-    path.write_text(cols + f"{name},{label},A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03\n")
+    row = f"{name},{label},A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03"
+    path = _write_summary(tmp_path, name, row)
     with pytest.raises(DataError) as raised:
         models_section(tmp_path, tmp_path)
     message = str(raised.value)
