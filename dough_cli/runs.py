@@ -88,10 +88,11 @@ def resolved_config_dump(model: BaseModel) -> str:
     return yaml.safe_dump(model.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
 
 
-def check_output_path(path: Path, option: str, kind: str) -> None:
+def check_output_path(path: Path, option: str, kind: str, suffix: str | None = None) -> None:
     """ConfigError naming what is in the way of writing the file `path` that `option` gave (`kind`,
     e.g. "a .png file"): the path is a folder, or one of its parents is a file (the OS would say only
-    "File exists" or "Not a directory", and only once the work is done)."""
+    "File exists" or "Not a directory", and only once the work is done), or, given `suffix` (".png"),
+    its name does not end in it (in any case): the file would hold that format under another name."""
     if path.is_dir():
         raise ConfigError(f"{option} {path}: is a folder; give the path of {kind}")
     for parent in path.parents:
@@ -101,7 +102,12 @@ def check_output_path(path: Path, option: str, kind: str) -> None:
                     f"{option} {path}: {parent} is a file, not a folder; move that file away or give "
                     f"another {option}"
                 )
-            return
+            break
+    if suffix is not None and path.suffix.lower() != suffix:
+        found = f"ends in {path.suffix}" if path.suffix else "has no suffix"
+        raise ConfigError(
+            f"{option} {path}: {found}, but it is written as {kind}; give a path ending in {suffix}"
+        )
 
 
 @contextmanager

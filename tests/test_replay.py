@@ -175,3 +175,15 @@ def test_a_recorded_roll_a_hair_outside_the_state_perceived_again_still_replays(
     assert replay_session(session).endings == ()
     strict = replay_session(session, action_slack=0.0)
     assert len(strict.endings) == 1 and "does not fit the state perceived again" in strict.endings[0]
+
+
+@pytest.mark.parametrize("name", ["check.pdf", "check.svg", "check"])
+def test_dough_replay_refuses_a_figure_path_not_ending_in_png_before_replaying(tmp_path, name):
+    # The figure is PNG: a path with another suffix is refused up front, naming the option, before
+    # the session is even looked for (there is none here), and nothing is written.
+    figure = tmp_path / name
+    result = runner.invoke(app, ["replay", str(tmp_path / "no-session"), "--figure", str(figure)])
+    assert result.exit_code == 2, result.output
+    assert result.output.startswith(f"error: --figure {figure}: ") and result.output.count("\n") == 1
+    assert "give a path ending in .png" in result.output
+    assert not figure.exists()

@@ -29,7 +29,7 @@ PositionToleranceOption = option(float | None, "--position-tolerance-mm", min=0.
     "of the highest point x_h, y_h allowed (mm; default: --tolerance-mm). On frames stored without their "
     "table plane, a flat-topped log's highest point may move centimetres along its ridge.")  # fmt: skip
 FigureOption = option(Path | None, "--figure", metavar="PATH", help="Where to draw the frame of the largest "
-    "deviation (default: results/replay/<session>.png).")  # fmt: skip
+    "deviation, as PNG: a path ending in .png (default: results/replay/<session>.png).")  # fmt: skip
 
 
 @handles_errors
@@ -45,7 +45,7 @@ def command(
     from ..types import STATE_FIELDS
 
     if figure is not None:  # before the replay, which takes a while
-        check_output_path(figure, "--figure", "a .png file")
+        check_output_path(figure, "--figure", "a .png file", ".png")
     with err_console.status(f"replaying {session} ..."):
         report = replay_session(session, data, action_slack=tolerance_mm * 1e-3)
     typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
@@ -67,7 +67,7 @@ def command(
 
     worst = report.largest
     path = figure if figure is not None else Path("results") / "replay" / f"{report.directory.name}.png"
-    check_output_path(path, "--figure", "a .png file")
+    check_output_path(path, "--figure", "a .png file", ".png")
     recorded = report.recorded_state(worst)
     plot_frame_check(
         path, report.frame_of(worst), recorded, worst.features,
