@@ -116,7 +116,7 @@ def test_cut_off_last_row_is_reported_then_repaired_by_resume(csv):
     complete = csv.read_bytes()
     with open(csv, "ab") as f:
         f.write(record(1, 1).to_line().encode()[:37])
-    with pytest.raises(DataError, match=r"row 4 is cut off .*--resume T-s0"):
+    with pytest.raises(DataError, match=r"row 4 \(line 5\) is cut off .*--resume \S*/T-s0`"):
         read_transitions(csv)
     assert len(read_transitions(csv, allow_partial=True)) == 3
     with SessionWriter.resume(csv.parent) as writer:

@@ -3,10 +3,12 @@ replay` runs a session through the environment again as a perception check."""
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, one_line_error
 from typer.testing import CliRunner
 
 from dough_cli.backends import make_backend
@@ -187,3 +189,24 @@ def test_dough_replay_refuses_a_figure_path_not_ending_in_png_before_replaying(t
     assert result.output.startswith(f"error: --figure {figure}: ") and result.output.count("\n") == 1
     assert "give a path ending in .png" in result.output
     assert not figure.exists()
+
+
+def test_dough_replay_of_a_cut_off_last_row_says_what_a_user_can_do_about_it(tmp_path):
+    # The committed session's files but its frames (the rows are read before any frame), the last
+    # row cut off as a killed writer leaves it: the error names the file, the row and the repairs a
+    # user can make, no argument of the library's; nothing is changed, and a library caller still
+    # reads the complete rows with allow_partial.
+    session = tmp_path / "sim" / "A" / "A-paper"
+    session.mkdir(parents=True)
+    for name in ("config.yaml", "meta.json", "episodes.csv", "transitions.csv"):
+        shutil.copy(REPO_ROOT / "data" / "sim" / "A" / "A-paper" / name, session / name)
+    csv = session / "transitions.csv"
+    lines = csv.read_bytes().split(b"\n")
+    csv.write_bytes(csv.read_bytes() + lines[1][:40])
+    damaged = csv.read_bytes()
+    message = one_line_error(runner.invoke(app, ["replay", "A-paper", "--data", str(tmp_path)]), 3)
+    assert message.startswith(f"error: {csv}: row {len(lines) - 1} (line {len(lines)}) is cut off")
+    assert "allow_partial" not in message
+    assert "delete that line" in message and f"`dough collect --resume {session}`" in message
+    assert csv.read_bytes() == damaged
+    assert len(read_transitions(csv, allow_partial=True)) == len(lines) - 2

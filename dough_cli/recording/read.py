@@ -164,9 +164,11 @@ def read_transitions(path: Path | str, *, allow_partial: bool = False) -> pd.Dat
     path = Path(path)
     lines, partial = _read_lines(path, COLUMNS)
     if partial is not None and not allow_partial:
+        row = len(lines) + 1
         raise DataError(
-            f"{path}: row {len(lines) + 1} is cut off (the writer stopped mid-row); `dough collect --resume "
-            f"{path.parent.name}` repairs the session, or read it with allow_partial=True"
+            f"{path}: row {row} (line {row + 1}) is cut off (the writer stopped mid-row); delete that line "
+            f"(the text after the last newline) to keep the complete rows above it, or `dough collect "
+            f"--resume {path.parent}` repairs a collect session and goes on collecting it"
         )
     rows: list[dict[str, Any]] = []
     for n, line in enumerate(lines, start=1):
