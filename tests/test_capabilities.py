@@ -59,3 +59,12 @@ def test_calibrate_stiffness_on_a_replay_is_one_line_and_exit_2(session, tmp_pat
     assert "cannot press the band onto the force sensor's indenter" in result.output
     assert "Traceback" not in result.output
     assert not (tmp_path / "calibration" / "force_model.json").exists()
+
+
+def test_a_simulator_built_without_a_dough_presses_the_indenter_and_refuses_a_ball():
+    cfg = tiny_collect_config()
+    with make_backend(SimBackendConfig(), None, cfg.bounds, cfg.workspace) as alone:
+        with make_backend(SimBackendConfig(), cfg.dough, cfg.bounds, cfg.workspace) as around_a:
+            assert alone.press_indenter(0.06, 0.01) == around_a.press_indenter(0.06, 0.01)
+        with pytest.raises(ConfigError, match="sim backend was built without a dough"):
+            alone.reset(0)

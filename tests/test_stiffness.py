@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, cli, one_line_error
+from conftest import CONFIGS, REPO_ROOT, cli, one_line_error
 
 from dough_cli.errors import DataError
 from dough_cli.models import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
@@ -192,3 +193,18 @@ def test_the_indenter_is_set_on_the_backend_not_in_the_force_grid(tmp_path):
                  "--configs", str(CONFIGS), "--data", str(tmp_path))  # fmt: skip
     assert "force.indenter_radius: unknown field" in one_line_error(result, 2)
     assert not any(tmp_path.iterdir())
+
+
+def test_the_force_model_is_fitted_on_the_indenter_without_any_dough_config(configs_dir, tmp_path):
+    """The indenter presses no dough: a configs folder without doughs/ fits the force model, and
+    fits the committed one (data and model to the byte, but for the manifest's provenance)."""
+    shutil.rmtree(configs_dir / "doughs")
+    result = cli(
+        "calibrate-stiffness", "--force-model", "--configs", str(configs_dir), "--data", str(tmp_path)
+    )
+    assert result.exit_code == 0, result.output
+    written, committed = tmp_path / "calibration", REPO_ROOT / "data" / "calibration"
+    assert (written / "force_data.csv").read_bytes() == (committed / "force_data.csv").read_bytes()
+    model, reference = (json.loads((d / "force_model.json").read_text()) for d in (written, committed))
+    assert model.pop("manifest").keys() == reference.pop("manifest").keys()
+    assert model == reference

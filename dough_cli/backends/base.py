@@ -17,7 +17,7 @@ from ..planning.base import action_box, feasible_box
 from ..types import ActionBoundsBox, DepthFrame, DoughState, RollAction, RollMotion
 
 if TYPE_CHECKING:
-    from ..config import ActionBounds, WorkspaceConfig
+    from ..config import ActionBounds, DoughConfig, WorkspaceConfig
 
 T = TypeVar("T")
 
@@ -67,6 +67,7 @@ class Lifecycle:
     one asked about its world before reset(seed), raises OutOfOrderError naming it (`name`)."""
 
     name: str
+    dough: DoughConfig | None = None  # the dough reset(seed) places a ball of; None: the indenter alone
     _closed = False
     _before_reset = "has no dough yet"  # what the error says a backend lacks before reset(seed)
 
@@ -82,6 +83,17 @@ class Lifecycle:
     def _check_open(self) -> None:
         if self._closed:
             raise OutOfOrderError(f"the {self.name} backend is closed; create a new one")
+
+    def _check_dough(self) -> DoughConfig:
+        """The dough reset(seed) places a ball of, once the backend is open; ConfigError for one
+        built without a dough (dough None: a world for the force sensor's indenter alone)."""
+        self._check_open()
+        if self.dough is None:
+            raise ConfigError(
+                f"the {self.name} backend was built without a dough (for the indenter alone); build it "
+                "with a DoughConfig to reset a ball"
+            )
+        return self.dough
 
     def _started(self, world: T | None) -> T:
         """`world` (what reset(seed) set up: None before it), once the backend is open and reset."""

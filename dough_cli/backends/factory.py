@@ -14,11 +14,13 @@ if TYPE_CHECKING:
 
 def make_backend(
     cfg: BackendConfig,
-    dough: DoughConfig,
+    dough: DoughConfig | None,
     bounds: ActionBounds,
     workspace: WorkspaceConfig,
 ) -> Backend:
-    """Build the configured backend (`cfg.kind`: sim, replay or hardware)."""
+    """Build the configured backend (`cfg.kind`: sim, replay or hardware) around balls of `dough`;
+    None builds a world without one, for the force sensor's indenter alone (reset is refused, and a
+    replay is not checked against the dough it recorded)."""
     if cfg.kind == "sim":
         from .sim import SimBackend
 

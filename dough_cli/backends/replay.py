@@ -31,15 +31,16 @@ class ReplayBackend(Lifecycle):
     _before_reset = "has not started"
 
     def __init__(
-        self, cfg: ReplayBackendConfig, dough: DoughConfig, bounds: ActionBounds, workspace: WorkspaceConfig
-    ) -> None:
+        self, cfg: ReplayBackendConfig, dough: DoughConfig | None, bounds: ActionBounds,
+        workspace: WorkspaceConfig,
+    ) -> None:  # fmt: skip
         self.cfg, self.dough, self.bounds, self.workspace = cfg, dough, bounds, workspace
         self.directory = Path(cfg.session)
         rows = read_transitions(self.directory / "transitions.csv")
         if rows.empty:
             raise DataError(f"{self.directory}: the session holds no transitions to replay")
         recorded = set(rows["dough"])
-        if recorded != {dough.name}:
+        if dough is not None and recorded != {dough.name}:  # None: whichever dough was recorded
             raise DataError(
                 f"{self.directory}: recorded dough {', '.join(sorted(recorded))}, asked to replay dough "
                 f"{dough.name}; pick the matching dough or session"

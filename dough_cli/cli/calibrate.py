@@ -67,13 +67,11 @@ def command(
     cfg = common.on_backend(load_calibration_config(configs, config, overrides), rig, dry_run)
     out_dir = output_root(data, cfg.backend, dry_run) / "calibration"
     if force_model:
-        # The indenter needs no dough, but a sim world is built around one.
-        dough_cfg = load_named(DoughConfig, "doughs", "A", configs)
-        grid = cfg.force
+        grid = cfg.force  # the indenter presses no dough: the backend is built without one
         with common.progress_bar() as bar:
             task = bar.add_task("indenter", total=len(grid.ells) * len(grid.deltas) * grid.repeats)
             model, data_path, model_path = fit_force_model(
-                cfg, dough_cfg, out_dir, progress=lambda done, total: bar.update(task, completed=done),
+                cfg, None, out_dir, progress=lambda done, total: bar.update(task, completed=done),
                 manifest=build_manifest(None),
             )  # fmt: skip
         typer.echo(

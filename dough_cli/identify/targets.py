@@ -198,7 +198,7 @@ def evaluate(params: dict[str, float], doughs: list[str], cfg: IdentifyConfig, p
     if any(k.startswith("band.") for k in params):
         calibration = load_calibration_config(configs).model_copy(update={"backend": world.backend})
         with tempfile.TemporaryDirectory() as out:
-            force_model = fit_force_model(calibration, next(iter(world.doughs.values())), out)[0]
+            force_model = fit_force_model(calibration, None, out)[0]  # no dough pressed
     else:
         force_model = ForceModel.load(data_root / "calibration" / "force_model.json")
     results = palpation_targets(world, cfg, paper, configs, palpation_seed, force_model)

@@ -225,11 +225,12 @@ def calibrate_force_model(backend: PressesIndenter, ells: list[float], deltas: l
     return model, data_path, model_path
 
 
-def fit_force_model(cfg: CalibrationConfig, dough: DoughConfig, out_dir: Path | str,
+def fit_force_model(cfg: CalibrationConfig, dough: DoughConfig | None, out_dir: Path | str,
                     progress: Callable[[int, int], None] | None = None,
                     manifest: dict | None = None) -> tuple[ForceModel, Path, Path]:  # fmt: skip
-    """`calibrate_force_model` on the calibration config's backend and grid (the indenter needs no
-    dough, but a world is built around one: `dough`)."""
+    """`calibrate_force_model` on the calibration config's backend and grid. The indenter presses no
+    dough: `dough` only names the balls the backend's world would hold, and None (a world without
+    one) fits the same model."""
     grid = cfg.force
     with make_backend(cfg.backend, dough, cfg.bounds, cfg.workspace) as backend:
         return calibrate_force_model(

@@ -101,7 +101,7 @@ class HardwareBackend(Lifecycle):
     name = "hardware"
 
     def __init__(
-        self, cfg: HardwareBackendConfig, dough: DoughConfig, bounds: ActionBounds,
+        self, cfg: HardwareBackendConfig, dough: DoughConfig | None, bounds: ActionBounds,
         workspace: WorkspaceConfig, *, devices: RigDevices | None = None,
         operator: Callable[[str], None] | None = None, note: Callable[[str], None] | None = None,
     ) -> None:  # fmt: skip
@@ -139,11 +139,11 @@ class HardwareBackend(Lifecycle):
     def reset(self, seed: int) -> DepthFrame:
         """Park the arm out of view, have a fresh ball placed (the operator), look. The seed only
         matters to the dry run's simulator: a real ball is what the operator puts down."""
-        self._check_open()
+        dough = self._check_dough()
         self._frame, self._reading = None, None
         self._go_park()
         self._operator(
-            f"place a fresh ball of dough {self.dough.name} near the workspace centre "
+            f"place a fresh ball of dough {dough.name} near the workspace centre "
             f"({self.workspace.center[0]:.3f}, {self.workspace.center[1]:.3f}) m"
         )
         frame = self._sim.reset(seed) if self._sim is not None else self._devices.camera.capture()

@@ -27,8 +27,9 @@ class SimBackend(Lifecycle):
     name = "sim"
 
     def __init__(
-        self, cfg: SimBackendConfig, dough: DoughConfig, bounds: ActionBounds, workspace: WorkspaceConfig
-    ) -> None:
+        self, cfg: SimBackendConfig, dough: DoughConfig | None, bounds: ActionBounds,
+        workspace: WorkspaceConfig,
+    ) -> None:  # fmt: skip
         self.cfg, self.dough, self.bounds, self.workspace = cfg, dough, bounds, workspace
         self._renderer: DepthRenderer | None = None
         self._log: DoughLog | None = None
@@ -37,13 +38,13 @@ class SimBackend(Lifecycle):
 
     # ------------------------------------------------------------------ Backend protocol
     def reset(self, seed: int) -> DepthFrame:
-        self._check_open()
+        dough = self._check_dough()
         physics_seed, camera_seed = np.random.SeedSequence(seed).spawn(2)
         # Separate streams: looking at the dough more often must not change what it does.
         self._rng = np.random.default_rng(physics_seed)
         self._camera_rng = np.random.default_rng(camera_seed)
         var = self.cfg.variation
-        self._log = DoughLog(self.dough, self.cfg.band, self.cfg.numerics, self._rng, var.initial_shape_std)
+        self._log = DoughLog(dough, self.cfg.band, self.cfg.numerics, self._rng, var.initial_shape_std)
         self._log.settle()  # a ball set down on the table rolls onto its most stable side first
         self._center = np.asarray(self.workspace.center, float) + self._rng.normal(0.0, var.initial_offset, 2)
         self._yaw = AXIS_YAW + self._rng.normal(0.0, math.radians(var.yaw_std_deg))
