@@ -228,3 +228,23 @@ def test_writing_the_configs_refuses_a_committed_one_before_any_is_written(roots
     assert {p.name: p.read_text() for p in (configs / "doughs").glob("*.yaml")} == before
     written = write.write_identified({"material.yield_strain": 0.05}, ["A"], between, configs, force=True)
     assert {p.name for p in written} == {"A.yaml", *(f"{name}.yaml" for name in between.doughs)}
+
+
+def test_a_study_whose_config_frees_parameters_its_trials_did_not_move_is_refused(roots, monkeypatch):
+    """The committed study of A, its config freeing one parameter more: its best trial has no value
+    for it (--show would leave it out, --write-configs keep the committed one without a word), so
+    showing, writing and resuming are refused before any trial runs."""
+    configs, data = roots
+    shutil.copytree(REPO / "data" / "identify", data / "identify")
+    stored = {path.name: path.read_bytes() for path in (data / "identify").iterdir()}
+    identify = yaml.safe_load((configs / "identify.yaml").read_text())
+    identify["studies"]["A"]["free"]["material.contact_factor"] = {"low": 1.0, "high": 3.0}
+    (configs / "identify.yaml").write_text(yaml.safe_dump(identify))
+    monkeypatch.setattr("dough_cli.identify.study.evaluate", lambda *a: pytest.fail("a trial ran"))
+    for args in (["--show"], ["--trials", "1"], ["--show", "--write-configs"]):
+        message = one_line_error(_identify(configs, data, *args), 2)
+        assert "studies.A.free frees material.contact_factor, which the trials in" in message
+        assert "did not move" in message and "another name" in message
+    assert {path.name: path.read_bytes() for path in (data / "identify").iterdir()} == stored
+    committed = REPO / "configs" / "doughs" / "A.yaml"
+    assert (configs / "doughs" / "A.yaml").read_bytes() == committed.read_bytes()

@@ -75,15 +75,28 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
 
 
 def _check_space(study, settings: StudySettings) -> None:
-    """Refuse a study whose trials moved parameters its config does not free: its best parameters could
-    not be shown against their bounds, and --write-configs would write what the study does not move."""
+    """Refuse a study whose trials moved other parameters than its config frees. One it does not free
+    could not be shown against its bounds, and --write-configs would write what the study does not
+    move; one the trials did not move has no value in the best trial (shown and written without it),
+    and trials moving it would be ranked against trials that did not. A study with no parameter yet
+    (no trial, or none got past its start) is anyone's."""
     stored = {name for trial in study.trials for name in trial.params}
-    missing = sorted(stored - set(settings.space.free))
-    if missing:
+    if not stored:
+        return
+    free = set(settings.space.free)
+    missing, added = sorted(stored - free), sorted(free - stored)
+    if missing or added:
+        differs = [f"does not free {', '.join(missing)}"] if missing else []
+        differs += [f"frees {', '.join(added)}"] if added else []
+        which = (
+            f"which the trials in {settings.database} moved" if not added
+            else f"which the trials in {settings.database} did not move" if not missing
+            else f"unlike the trials in {settings.database}, which moved {', '.join(sorted(stored))}"
+        )  # fmt: skip
         raise ConfigError(
-            f"{settings.configs / 'identify.yaml'}: studies.{settings.name}.free does not free "
-            f"{', '.join(missing)}, which the trials in {settings.database} moved; free them again or "
-            "give the new parameters a study of another name"
+            f"{settings.configs / 'identify.yaml'}: studies.{settings.name}.free {' but '.join(differs)}, "
+            f"{which}; free exactly the parameters the trials moved, or give the changed parameters a "
+            "study of another name"
         )
 
 
