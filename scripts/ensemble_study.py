@@ -1,7 +1,7 @@
 """Does one roll's answer depend on the resolution, over many random starts? The convergence
 measurement behind docs/simulator.md, "Discretisation", with its sampling error.
 
-    .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--angles 48]
+    .venv/bin/python scripts/ensemble_study.py [SECTION ...] [--starts 64] [--angles 48] [--slices N]
         [--degs 30,15,...] [--at 7.5,3.75]
 
 SECTION is any of: substep resolution phase guards (default: all). Not a test: prints markdown tables.
@@ -62,6 +62,15 @@ def one_roll_gains(w: World, dough: str, numerics: dict, n: int) -> tuple[np.nda
     return roll_each(w, *random_starts(w, dough, numerics, n))
 
 
+def grid(args, **numerics) -> dict:
+    """The numerics of a variant: the study's angles and slices, and `numerics` on top."""
+    return {"n_angles": args.angles, "n_slices": args.slices, **numerics}
+
+
+def resolution_of(args) -> str:
+    return f"{args.angles} angles, {args.slices} slices"
+
+
 def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000, digits: int = 1) -> str:
     """x's sum against y's (the same starts), with a 90 % bootstrap interval over the starts."""
     rng = np.random.default_rng(0)
@@ -72,9 +81,9 @@ def paired_change(x: np.ndarray, y: np.ndarray, draws: int = 2000, digits: int =
 
 
 def substep(w: World, args) -> None:
-    print(f"## One roll from {args.starts} random starts, by sub-step, {args.angles} angles\n")
+    print(f"## One roll from {args.starts} random starts, by sub-step, {resolution_of(args)}\n")
     print("Mean gain of l (mm); against half the step: the change of the sum, 90 % interval.\n")
-    results = {d: [one_roll_gains(w, d, {"max_rotation_per_substep_deg": g, "n_angles": args.angles},
+    results = {d: [one_roll_gains(w, d, grid(args, max_rotation_per_substep_deg=g),
                                   args.starts) for g in args.degs]
                for d in ("A", "C")}  # fmt: skip
     rows = []
@@ -91,11 +100,11 @@ def substep(w: World, args) -> None:
 
 def resolution(w: World, args) -> None:
     """Angles and slices doubled at each of the steps args.at."""
-    slices = w.sim.numerics.n_slices
+    slices = args.slices
     print(f"## Angles and slices doubled, one roll from {args.starts} random starts\n")
     rows = []
     for deg in args.at:
-        base = {"max_rotation_per_substep_deg": deg, "n_angles": args.angles}
+        base = grid(args, max_rotation_per_substep_deg=deg)
         for d in ("A", "C"):
             ref, ms = one_roll_gains(w, d, base, args.starts)
             row = [f"{deg:g}", d, f"{ref.mean() * 1e3:.3f}", f"{ms:.0f}"]
@@ -114,7 +123,7 @@ def phase(w: World, args) -> None:
     print("## A round 90 mm C log, one roll, by the phase of the polygon\n")
     gains, flips, swings, radius_all, chord_all = [], [], [], [], []
     for eighth in range(8):
-        cfg = w.with_(numerics={"max_rotation_per_substep_deg": 1.875, "n_angles": args.angles})
+        cfg = w.with_(numerics=grid(args, max_rotation_per_substep_deg=1.875))
         log = physics.cylinder_log(w.dough("C"), cfg.band, cfg.numerics, 0.09)
         log.theta = eighth / 8 * 2 * math.pi / args.angles
         _, _, height, s_h, _ = log.local_state()
@@ -161,10 +170,10 @@ GUARD_CASES = (
 def guards(w: World, args) -> None:
     """Each numerical guard switched off or made 10x weaker, at each step of args.at and
     args.angles: the change of the sum against the guards as configured."""
-    print(f"## Numerical guards, one roll from {args.starts} random starts, {args.angles} angles\n")
+    print(f"## Numerical guards, one roll from {args.starts} random starts, {resolution_of(args)}\n")
     rows = []
     for deg in args.at:
-        numerics = {"max_rotation_per_substep_deg": deg, "n_angles": args.angles}
+        numerics = grid(args, max_rotation_per_substep_deg=deg)
         ref = {d: one_roll_gains(w, d, numerics, args.starts)[0] for d in ("A", "C")}
         for label, guard in GUARD_CASES:
             row = [label, f"{deg:g}"]
@@ -180,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sections", nargs="*", metavar="SECTION", help=f"any of {', '.join(SECTIONS)}")
     parser.add_argument("--starts", type=int, default=64, help="random starts per dough (default 64)")
     parser.add_argument("--angles", type=int, default=48, help="polar angles of a section (default 48)")
+    parser.add_argument("--slices", type=int, help="slices along the log (default: the configured number)")
     parser.add_argument(
         "--degs", default=",".join(f"{d:g}" for d in DEGS), help="sub-steps (deg) for `substep`"
     )
@@ -193,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown section(s) {sorted(unknown)}")
     w = world()
+    args.slices = args.slices or w.sim.numerics.n_slices
     warm.warm_up()  # loaded before the clock starts, so the first CPU ms/roll is a roll's
     for name in args.sections or SECTIONS:
         t0 = time.perf_counter()
