@@ -124,6 +124,13 @@ def test_a_folder_as_save_is_refused(session, tmp_path):
     assert "is a folder" in one_line_error(cli("view", str(session), "--save", str(tmp_path)), 2)
 
 
+def test_a_save_path_not_ending_in_rrd_is_refused_before_anything_is_written(session, tmp_path):
+    # `rerun FILE` opens a recording by its suffix: .rrd bytes under another name would not open.
+    pytest.importorskip("rerun")
+    error = one_line_error(cli("view", str(session), "--save", str(tmp_path / "x.png")), 2)
+    assert "give a path ending in .rrd" in error and not list(tmp_path.iterdir())
+
+
 def test_without_rerun_the_error_says_how_to_install_it(session, monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "rerun", None)
     error = one_line_error(cli("view", str(session), "--save", str(tmp_path / "x.rrd")), 2)

@@ -63,7 +63,7 @@ def save_view(view: SessionView, path: Path | str) -> Shown:
     """Write the recording of `view` to `path` (.rrd); it replaces `path` only once complete."""
     rr = import_rerun()
     path = Path(path)
-    check_output_path(path, "--save", "an .rrd file")
+    check_output_path(path, "--save", "an .rrd file", suffix=".rrd")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     rec = _stream(rr, view)
@@ -98,7 +98,7 @@ def view_session(ref: str | Path, data_root: Path | str = "data", save: Path | N
     or to a viewer when `save` is None. Rerun is checked for first, before the session is read."""
     import_rerun()
     if save is not None:
-        check_output_path(save, "--save", "an .rrd file")
+        check_output_path(save, "--save", "an .rrd file", suffix=".rrd")
     elif not has_display():
         raise ConfigError(NO_DISPLAY)
     view = read_session_view(ref, data_root)
