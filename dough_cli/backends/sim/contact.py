@@ -178,17 +178,36 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     slices = (np.empty((m, nc)), tt, np.empty(m), edge, e_y, height_dt, floor, ds)
     e, chord, squeezed, pressure = out = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
 
-    # Bracket the balance: the gap F_band - F_dough rises with the apex height, so the first
-    # candidate with a positive gap ends it.
+    # Bracket the balance: the gap F_band - F_dough rises with the apex height, so the bracket ends
+    # at the first candidate with a positive gap. The balance mostly lies high in the range, so the
+    # walk to it starts at the last candidate but one, down while the gap is positive, else up: the
+    # same candidate and the same floats as a walk from the bottom, in about half the evaluations.
+    n_c = fractions.size
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
-    for c in range(fractions.size):
-        a = lo + (z_top - lo) * fractions[c]
-        force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-        g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
-        if g > 0.0:
-            j, a1, g1 = c, a, g
-            break
+    start = max(n_c - 2, 0)
+    a = lo + (z_top - lo) * fractions[start]
+    force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+    g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+    if g > 0.0:
+        j, a1, g1 = start, a, g
+        while j > 0:
+            a = lo + (z_top - lo) * fractions[j - 1]
+            force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+            g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+            if not g > 0.0:
+                a0, g0 = a, g
+                break
+            j, a1, g1 = j - 1, a, g
+    else:
         a0, g0 = a, g
+        for c in range(start + 1, n_c):
+            a = lo + (z_top - lo) * fractions[c]
+            force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+            g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+            if g > 0.0:
+                j, a1, g1 = c, a, g
+                break
+            a0, g0 = a, g
     if j < 0:
         return _missed(cols)
     apex = lo + (z_top - lo) * fractions[0]
