@@ -217,3 +217,22 @@ def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
     message = one_line_error(failed, DataError.exit_code)
     assert f"{summary}: condition 'fast-Powell' is not n<N>-<planner>" in message
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+
+
+def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_path):
+    results = _copy_results(tmp_path, ("fig2_planners",))
+    shutil.rmtree(results / "fig5_force")
+    trials, meta = results / "fig2_planners" / "trials.csv", results / "fig2_planners" / "experiment.json"
+    trials.write_text(trials.read_text().replace(",heuristic,", ",heur,"))
+    fingerprint = json.loads(meta.read_text())
+    fingerprint["fingerprint"]["conditions"][1]["label"] = "heur"
+    fingerprint["fingerprint"]["caps"]["heur/A"] = fingerprint["fingerprint"]["caps"].pop("heuristic/A")
+    meta.write_text(json.dumps(fingerprint))
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                    "--configs", str(CONFIGS)])  # fmt: skip
+    message = one_line_error(failed, DataError.exit_code)
+    assert f"{trials}: no condition 'heuristic' (it has random, heur, CEM, Powell)" in message
+    assert "a name other than fig2_planners" in message
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+    assert not (results / "fig5_force").exists()

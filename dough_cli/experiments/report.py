@@ -254,12 +254,25 @@ def _departures(settings: Mapping[str, RunSettings], data_root: Path, configs: P
     ]
 
 
+def _check_conditions(results: Path, claims: Iterable[Claim], trials_of: Mapping[str, pd.DataFrame]) -> None:
+    """A DataError naming the trials file where an experiment the claims read lacks one of their
+    conditions (an experiment of the user's own that shares the paper's name)."""
+    for c in claims:
+        have = trials_of[c.experiment].condition if c.experiment in trials_of else None
+        missing = [] if have is None else [x for x in (c.better, c.baseline) if x not in set(have)]
+        if missing:
+            raise DataError(
+                f"{results / c.experiment / TRIALS_FILE}: no condition {missing[0]!r} (it has "
+                f"{', '.join(dict.fromkeys(have))}), which the report's claim {c.text!r} reads; give an "
+                f"experiment of conditions of your own a name other than {c.experiment} (--set name=...)"
+            )
+
+
 def write_report(results: Path | str, data_root: Path | str, configs: Path | str) -> Path:
     """Draw Fig. 5 and Table I and write RESULTS/REPORT.md: each claim of the paper against the
     simulator's number, per dough, and recounted under looser goal tolerances. An experiment not yet
     run is listed as such; missing force data is a DataError."""
     results, data_root, configs = Path(results), Path(data_root), Path(configs)
-    plot_force(data_root, results / "fig5_force", configs)
     paper = load_paper(configs)
     claims = paper_claims(paper)
     experiments = [
@@ -269,6 +282,8 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
     ]
     settings = {name: read_run_settings(results / name) for name in experiments}
     trials_of = {name: read_trials(results / name) for name in experiments}
+    _check_conditions(results, claims, trials_of)
+    plot_force(data_root, results / "fig5_force", configs)
     rows, per_dough, sens = [], [], []
     for claim in claims:
         directory = results / claim.experiment
