@@ -50,6 +50,14 @@ def test_names_resolve_under_the_configs_folder(configs_dir):
         resolve_config("doughs", "nowhere/x.yaml", configs_dir)
 
 
+def test_a_folder_given_as_a_config_file_is_named_a_folder(configs_dir):
+    folder = "is a folder, not a config file; give the path of a .yaml file"
+    with pytest.raises(ConfigError, match=rf"doughs {folder}"):
+        resolve_config("doughs", f"{configs_dir / 'doughs'}/", configs_dir)
+    with pytest.raises(ConfigError, match=rf"collect: {folder}"):
+        load_collect_config(configs_dir / "collect", configs_dir=configs_dir)
+
+
 def test_overrides_reach_into_referenced_files(configs_dir):
     cfg = load_collect_config(
         configs_dir / "collect" / "A.yaml",

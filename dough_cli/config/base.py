@@ -145,6 +145,17 @@ def is_file(path: Path) -> bool:
         return False
 
 
+def is_folder(path: Path) -> bool:
+    """Path.is_dir that says False, not raises, as `is_file` does."""
+    try:
+        return Path(path).is_dir()
+    except (OSError, ValueError):
+        return False
+
+
+FOLDER_NOT_CONFIG = "is a folder, not a config file; give the path of a .yaml file"
+
+
 class DuplicateKeyError(yaml.YAMLError):
     """A key given twice in one mapping of a YAML file."""
 
@@ -184,6 +195,8 @@ def read_yaml(path: Path) -> dict[str, Any]:
     missing, unreadable, larger than MAX_CONFIG_BYTES, not UTF-8, not YAML, too big once its aliases
     are expanded (`tree_problem`), or not a mapping."""
     path = Path(path)
+    if is_folder(path):
+        raise ConfigError(f"{short_text(str(path), 200)}: {FOLDER_NOT_CONFIG}")
     if not is_file(path):
         raise ConfigError(
             f"{short_text(str(path), 200)}: config file not found; check the path "

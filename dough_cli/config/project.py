@@ -15,7 +15,16 @@ from pydantic import BaseModel
 
 from ..errors import ConfigError
 from ..units import short_repr, short_text
-from .base import M, apply_overrides, is_file, parse_override, read_yaml, validate
+from .base import (
+    FOLDER_NOT_CONFIG,
+    M,
+    apply_overrides,
+    is_file,
+    is_folder,
+    parse_override,
+    read_yaml,
+    validate,
+)
 
 DEFAULT_CONFIGS_DIR = Path("configs")
 
@@ -43,6 +52,8 @@ def resolve_config(
     prefix = f"{where}: " if where else ""
     if ref.endswith((".yaml", ".yml")) or "/" in ref or "\\" in ref:  # a path; anything else a name
         path = Path(ref)
+        if is_folder(path):
+            raise ConfigError(f"{prefix}{short_text(str(path), 200)} {FOLDER_NOT_CONFIG}")
         if not is_file(path):
             raise ConfigError(f"{prefix}config file {short_text(str(path), 200)} not found; check the path")
         return path
