@@ -177,6 +177,16 @@ def test_find_session_by_name_or_folder(tmp_path):
         find_session(tmp_path, "T-s9")
 
 
+def test_a_folder_of_sessions_given_for_a_session_names_the_sessions_it_holds(tmp_path):
+    write_session(session_path(tmp_path, "sim", "T", "T-s0"), [record(0, 0)])
+    dough = tmp_path / "sim" / "T"
+    with pytest.raises(DataError) as info:
+        find_session(tmp_path / "elsewhere", str(dough))
+    assert str(info.value).startswith(f"no session '{dough}': {dough / 'meta.json'} does not exist (it holds "
+                                      "sessions: T-s0: give one)")  # fmt: skip
+    assert "*/*" not in str(info.value)
+
+
 def test_load_sessions_concatenates_in_folder_order(tmp_path):
     write_session(session_path(tmp_path, "sim", "T", "b"), [record(0, 0, session="b")])
     write_session(

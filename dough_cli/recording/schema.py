@@ -12,6 +12,7 @@ import pandas as pd
 
 from ..errors import ConfigError, DataError
 from ..types import ACTION_FIELDS, STATE_FIELDS, DoughState, RollAction, Transition
+from ..units import short_text
 
 FORMAT = "dough-session/1"
 FRAME_FORMAT = "dough-frame/1"
@@ -80,9 +81,19 @@ def find_session(data_root: Path | str, ref: str) -> Path:
         else []
     )
     if not matches:
+        inside = sorted(  # a data, backend or dough folder given for one of its sessions
+            str(p.parent.relative_to(as_path)) for depth in ("*", "*/*", "*/*/*")
+            for p in as_path.glob(f"{depth}/{META_FILE}")
+        ) if as_path.is_dir() else []  # fmt: skip
+        where = (
+            f"neither {as_path / META_FILE} nor {Path(data_root)}/*/*/{ref}/{META_FILE} exists"
+            if NAME_PATTERN.match(ref)
+            else f"{as_path / META_FILE} does not exist"
+        )
         raise DataError(
-            f"no session {ref!r}: neither {as_path / META_FILE} nor {Path(data_root)}/*/*/{ref}/{META_FILE} "
-            "exists; give the session's folder or its name (see --data)"
+            f"no session {ref!r}: {where}"
+            + (f" (it holds sessions: {short_text(', '.join(inside), 200)}: give one)" if inside else "")
+            + "; give the session's folder or its name (see --data)"
         )
     if len(matches) > 1:
         raise DataError(
