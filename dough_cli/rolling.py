@@ -107,6 +107,9 @@ def load_roll_job(
 
 def choose_initial_model(job: RollJob, note: Callable[[str], None] = lambda _: None) -> InitialModel:
     """The model the episode starts from (see RollJob.init); `note` hears what was palpated."""
+    if job.stiffness is not None and job.init != "stiffness":
+        raise ConfigError("--stiffness is the known stiffness for --init stiffness; add --init stiffness or "
+                          "drop --stiffness")  # fmt: skip
     if job.init == "stiffness":
         if job.model is not None:
             raise ConfigError("--init stiffness blends models A and C itself; drop --model")

@@ -257,6 +257,16 @@ def test_roll_init_stiffness_blends_the_two_models(tmp_path, data_root):
     estimates.unlink()
 
 
+def test_roll_refuses_a_stiffness_without_init_stiffness_before_it_rolls(tmp_path, data_root):
+    args = ["roll", "--goal", "3in", "--planner", "heuristic", "--stiffness", "0.8", "--data", str(data_root),
+            "--results", str(tmp_path / "rolls"), "--set", "max_steps=1"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == ConfigError.exit_code, result.output
+    assert result.stderr == "error: --stiffness is the known stiffness for --init stiffness; add --init " \
+        "stiffness or drop --stiffness\n"
+    assert not (tmp_path / "rolls").exists()
+
+
 @pytest.mark.parametrize("degree", [1, 4])
 def test_train_max_rows_fits_the_polynomial_of_any_degree(data_root, degree):
     args = ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3", "--degree", str(degree)]
