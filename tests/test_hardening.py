@@ -714,6 +714,14 @@ def test_compare_refuses_more_workers_than_can_help():
         check_executor("process", 100000)
 
 
+def test_compare_refuses_workers_for_the_serial_executor():
+    from dough_cli.experiments.executors import check_executor
+
+    serial = r"^--workers 2: the serial executor runs every trial in this process; add --executor process"
+    with pytest.raises(ConfigError, match=serial + r" \(or ray\), or drop --workers$"):
+        check_executor("serial", 2)
+
+
 # ============================================================================ duplicate YAML keys
 @pytest.mark.parametrize(
     "text, key, lines",

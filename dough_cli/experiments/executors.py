@@ -45,6 +45,11 @@ def check_executor(executor: str, workers: int | None = None, address: str | Non
         raise ConfigError(f"--executor {executor!r}: use one of {', '.join(EXECUTORS)}")
     if address is not None and executor != "ray":
         raise ConfigError(f"--address {address}: only --executor ray connects to a cluster")
+    if workers is not None and executor == "serial":
+        raise ConfigError(
+            f"--workers {workers}: the serial executor runs every trial in this process; add --executor "
+            "process (or ray), or drop --workers"
+        )
     if workers is not None and not 1 <= workers <= MAX_WORKERS:
         raise ConfigError(
             f"--workers {workers}: must be from 1 to {MAX_WORKERS} (more processes than cores only cost "
