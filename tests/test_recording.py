@@ -208,6 +208,15 @@ def test_load_sessions_refuses_a_session_twice_but_not_two_empty_ones(tmp_path):
         load_sessions(tmp_path, "T")
 
 
+def test_load_sessions_refuses_a_session_of_another_dough_in_its_folder(tmp_path):
+    write_session(session_path(tmp_path, "sim", "U", "U-s0"), [])  # no rows: nothing to be wrong about
+    path = write_session(session_path(tmp_path, "sim", "U", "T-s0"), [record(0, 0)])  # rows of dough T
+    with pytest.raises(DataError) as info:
+        load_sessions(tmp_path, "U")
+    assert str(info.value) == (f"{path}: its rows are of dough 'T', not 'U'; move T-s0 to "
+                               f"{tmp_path / 'sim' / 'T'}/ so that it is not fitted as dough U")  # fmt: skip
+
+
 def top_down_frame(width=64, height=48) -> DepthFrame:
     rng = np.random.default_rng(0)
     pose = np.array([[1, 0, 0, 0.45], [0, -1, 0, 0.0], [0, 0, -1, 0.5], [0, 0, 0, 1]], dtype=float)

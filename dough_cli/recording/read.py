@@ -256,7 +256,8 @@ def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
     """Every session of `dough` under `<root>/<any backend>/<dough>/`, concatenated in sorted
     folder order (so the result is deterministic). Raises DataError when there is none, and when two
     sessions hold the same transitions but for their names (the same collect run twice): fitting
-    both would count every roll twice and let the k-fold error see its own training rows. Sessions
+    both would count every roll twice and let the k-fold error see its own training rows; and when a
+    session's rows are of another dough (a session moved into the wrong folder). Sessions
     without a row are left out of that check: they count nothing twice, and two collects whose every
     ball ended before its first roll are not the same run."""
     pattern = f"*/{dough}/*/{TRANSITIONS_FILE}"
@@ -272,6 +273,11 @@ def load_sessions(root: Path | str, dough: str) -> pd.DataFrame:
         frames.append(frame)
         if frame.empty:
             continue
+        if (found := str(frame["dough"].iloc[0])) != dough:  # one dough per file (read_transitions)
+            raise DataError(
+                f"{path}: its rows are of dough {found!r}, not {dough!r}; move {path.parent.name} to "
+                f"{path.parent.parent.parent / found}/ so that it is not fitted as dough {dough}"
+            )
         rows = pd.util.hash_pandas_object(frame.drop(columns="session"), index=False).to_numpy()
         digest = hashlib.sha256(rows.tobytes()).hexdigest()
         if digest in seen:
