@@ -45,7 +45,12 @@ def test_a_changed_model_a_missing_estimate_and_dirty_source_are_each_named(tmp_
     meta.write_text(json.dumps(dirty))
     lines = stale_inputs(results, data)
     folder = results / "fig3b_stiffness_init"
-    assert f"{folder}: 1 of its runs were made from source with uncommitted changes" in lines
+    assert f"{folder}: its run was made from source with uncommitted changes" in lines
+    for runs, dirty_ones, says in ((3, 1, "1 of its 3 runs was"), (3, 2, "2 of its 3 runs were")):
+        more = {**dirty, "runs": [{**dirty["runs"][0], "git_dirty": i < dirty_ones} for i in range(runs)]}
+        meta.write_text(json.dumps(more))
+        assert f"{folder}: {says} made from source with uncommitted changes" in stale_inputs(results, data)
+    meta.write_text(json.dumps(dirty))
     assert any(f"made with {model}" in line and "has changed since" in line for line in lines)
     assert any("stiffness.json" in line and "is missing" in line for line in lines)
     assert all("dough compare fig3b_stiffness_init" in line for line in lines[1:])

@@ -38,9 +38,12 @@ def stale_inputs(results: Path | str, data_root: Path | str) -> list[str]:
     lines: list[str] = []
     for meta_path in sorted(results.glob("*/experiment.json")):
         meta, folder = _json(meta_path), meta_path.parent
-        dirty = sum(run.get("git_dirty") is True for run in meta.get("runs", []))
+        runs = meta.get("runs", [])
+        dirty = sum(run.get("git_dirty") is True for run in runs)
         if dirty:
-            lines.append(f"{folder}: {dirty} of its runs were made from source with uncommitted changes")
+            verb = "were" if dirty > 1 else "was"
+            of = "its run was" if len(runs) == 1 else f"{dirty} of its {len(runs)} runs {verb}"
+            lines.append(f"{folder}: {of} made from source with uncommitted changes")
         seen: set[str] = set()
         for condition in meta.get("fingerprint", {}).get("conditions", []):
             for ref, digest in condition.get("model_files_sha256", {}).items():
