@@ -177,6 +177,16 @@ def test_find_session_by_name_or_folder(tmp_path):
         find_session(tmp_path, "T-s9")
 
 
+def test_a_folder_of_sessions_given_for_a_session_names_the_sessions_it_holds(tmp_path):
+    write_session(session_path(tmp_path, "sim", "T", "T-s0"), [record(0, 0)])
+    dough = tmp_path / "sim" / "T"
+    with pytest.raises(DataError) as info:
+        find_session(tmp_path / "elsewhere", str(dough))
+    assert str(info.value).startswith(f"no session '{dough}': {dough / 'meta.json'} does not exist (it holds "
+                                      "sessions: T-s0: give one)")  # fmt: skip
+    assert "*/*" not in str(info.value)
+
+
 def test_load_sessions_concatenates_in_folder_order(tmp_path):
     write_session(session_path(tmp_path, "sim", "T", "b"), [record(0, 0, session="b")])
     write_session(
@@ -196,6 +206,15 @@ def test_load_sessions_refuses_a_session_twice_but_not_two_empty_ones(tmp_path):
         write_session(session_path(tmp_path, "sim", "T", name), [record(0, 0, session=name)])
     with pytest.raises(DataError, match="T-s0 holds the same transitions as .*T-paper .*counted twice"):
         load_sessions(tmp_path, "T")
+
+
+def test_load_sessions_refuses_a_session_of_another_dough_in_its_folder(tmp_path):
+    write_session(session_path(tmp_path, "sim", "U", "U-s0"), [])  # no rows: nothing to be wrong about
+    path = write_session(session_path(tmp_path, "sim", "U", "T-s0"), [record(0, 0)])  # rows of dough T
+    with pytest.raises(DataError) as info:
+        load_sessions(tmp_path, "U")
+    assert str(info.value) == (f"{path}: its rows are of dough 'T', not 'U'; move T-s0 to "
+                               f"{tmp_path / 'sim' / 'T'}/ so that it is not fitted as dough U")  # fmt: skip
 
 
 def top_down_frame(width=64, height=48) -> DepthFrame:
