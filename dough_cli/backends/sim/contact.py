@@ -218,6 +218,11 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
     steps = 0
+    # The gap and band force at the last two apex heights evaluated (the gap is a pure function of
+    # the apex): once the bracket has closed onto two neighbouring floats with a jump of the gap
+    # between them, which no apex resolves, every further step lands on one of the two, and is
+    # taken without evaluating it again. `at`: the apex the band and out arrays were last made for.
+    seen_a, seen_g, seen_f, prev_a, prev_g, prev_f, at = apex, g, force, np.nan, 0.0, 0.0, apex
     while j > 0 and steps < max_steps and abs(g) > tol * max(force, 1e-3):
         # A secant step against the bracket end of opposite sign (regula falsi). Illinois: when the
         # same end is replaced twice running, the other end's gap is halved, so the bracket closes
@@ -236,10 +241,21 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         if other_g == g:
             break
         apex = min(max(apex - g * (other_a - apex) / (other_g - g), a0), a1)
+        if apex == seen_a:
+            g, force = seen_g, seen_f
+        elif apex == prev_a:
+            g, force = prev_g, prev_f
+        else:
+            force, tension, theta, leave = band_force(
+                apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
+            )
+            g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+            prev_a, prev_g, prev_f, seen_a, seen_g, seen_f, at = seen_a, seen_g, seen_f, apex, g, force, apex
+    if apex != at:  # the last step was taken from memory: the band and out arrays of its apex
         force, tension, theta, leave = band_force(
             apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
         )
-        g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+        resistance(apex, leave, top, zz, slices, dough, out, adjacent)
 
     # What each boundary point may keep: the band's profile (its arc, and beyond the spans'
     # departure points the straight spans) lifted by the springback and half the plastic
