@@ -8,12 +8,12 @@ fingertip at the steepest elevation (band.py). The band's length gives T = k_b (
 angles the force it puts on the dough, F_band(a) = T (sin theta_left + sin theta_right), rising with
 a. The dough pushes back with F_dough(a) (resistance.py), falling with a.
 
-A bracket of apex heights is tried from the fingertips up; the root is interpolated, and refined by
-Illinois secant steps (at most `balance_steps`) until the forces agree to `balance_tol` of the band
-force (SimNumerics). R uses the tension and mean pressure of the previous sub-step (it changes
-slowly) and the solved contact hands on the next value. The arc is centred on the lateral centroid
-of the slices the band reaches (DoughLog.arc_centre): on a top cut flat to microns the highest point
-is ill-conditioned.
+A bracket of apex heights between the fingertips and the top ends at the lowest with a positive
+gap; the root is interpolated, and refined by Illinois secant steps (at most `balance_steps`) until
+the forces agree to `balance_tol` of the band force (SimNumerics). R uses the tension and mean
+pressure of the previous sub-step (it changes slowly) and the solved contact hands on the next
+value. The arc is centred on the lateral centroid of the slices the band reaches
+(DoughLog.arc_centre): on a top cut flat to microns the highest point is ill-conditioned.
 """
 
 from __future__ import annotations
