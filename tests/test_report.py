@@ -209,14 +209,35 @@ def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
 
 def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
     results = _copy_results(tmp_path, ("learning_curve",))
-    summary = results / "learning_curve" / "summary.csv"
-    summary.write_text(summary.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    trials, meta = results / "learning_curve" / "trials.csv", results / "learning_curve" / "experiment.json"
+    trials.write_text(trials.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    fingerprint = json.loads(meta.read_text())
+    caps = fingerprint["fingerprint"]["caps"]
+    for dough in ("A", "C"):
+        caps[f"fast-Powell/{dough}"] = caps.pop(f"n50-Powell/{dough}")
+    meta.write_text(json.dumps(fingerprint))
     before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
     failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
                                     "--configs", str(CONFIGS)])  # fmt: skip
     message = one_line_error(failed, DataError.exit_code)
-    assert f"{summary}: condition 'fast-Powell' is not n<N>-<planner>" in message
+    assert f"{trials}: condition 'fast-Powell' is not n<N>-<planner>" in message
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+
+
+def test_the_models_section_counts_the_trials_whatever_summary_csv_holds(tmp_path):
+    """The Models section reads trials.csv, as every other number of the report: a summary.csv with
+    another header (or left behind by an earlier run) changes nothing."""
+    results, data = _copy_results(tmp_path, ("models", "learning_curve")), _copy_data(tmp_path)
+    args = ["report", "--results", str(results), "--data", str(data), "--configs", str(CONFIGS)]
+    assert runner.invoke(_app(), args).exit_code == 0
+    written = (results / "REPORT.md").read_text()
+    for name in ("models", "learning_curve"):
+        summary = results / name / "summary.csv"
+        summary.write_text(summary.read_text().replace("mean_steps,", "mean_stepz,", 1))
+    done = runner.invoke(_app(), args)
+    assert done.exit_code == 0, done.output
+    assert "## Models (beyond the paper)" in written
+    assert (results / "REPORT.md").read_text() == written
 
 
 def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_path):

@@ -1,6 +1,7 @@
 """The report's "Models" section (beyond the paper): the model zoo and the learning curve in the MPC
-loop, from RESULTS/models and RESULTS/learning_curve (`make models`), with each model's training
-errors from DATA/models/<name>.report.json."""
+loop, from RESULTS/models and RESULTS/learning_curve (`make models`; their trials.csv and
+experiment.json, summarised as `dough compare` summarises them), with each model's training errors
+from DATA/models/<name>.report.json."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ import pandas as pd  # noqa: E402
 from ..errors import DataError  # noqa: E402
 from ..plots import save_figure  # noqa: E402
 from .figure_rolls import ROLLS_LABEL, rolls_figure, rolls_table  # noqa: E402
-from .tables import CI, SUMMARY_COLUMNS, md_header, md_row, text_dtypes  # noqa: E402
+from .store import TRIALS_FILE  # noqa: E402
+from .tables import CI, md_header, md_row, read_trials, summarise  # noqa: E402
 
 MODEL_EXPERIMENTS = ("models", "learning_curve")  # beyond the paper: `make models`
 # The condition labels each of them is read by: (full-match pattern, the shape a user reads).
@@ -54,10 +56,11 @@ def _train_errors(data_root: Path, row) -> tuple[str, str]:
 
 
 def _read_summary(results: Path, name: str) -> pd.DataFrame:
-    """RESULTS/<name>/summary.csv; a DataError where a condition label is not of the shape the
-    section reads it by (an experiment of the user's own that shares the name)."""
-    path = results / name / "summary.csv"
-    s = pd.read_csv(path, dtype=text_dtypes(SUMMARY_COLUMNS))
+    """The summary of RESULTS/<name>/trials.csv (what summary.csv holds once a run has finished); a
+    DataError where a condition label is not of the shape the section reads it by (an experiment of
+    the user's own that shares the name)."""
+    path = results / name / TRIALS_FILE
+    s = summarise(read_trials(results / name))
     pattern, shape = LABELS[name]
     bad = next((str(c) for c in s.condition if not re.fullmatch(pattern, str(c))), None)
     if bad is not None:
@@ -71,8 +74,8 @@ def _read_summary(results: Path, name: str) -> pd.DataFrame:
 
 def models_section(results: Path, data_root: Path) -> list[str]:
     """The "Models" section (beyond the paper): only where RESULTS/models or RESULTS/learning_curve
-    hold a summary.csv, so the paper's report is unchanged without them."""
-    have = [n for n in MODEL_EXPERIMENTS if (results / n / "summary.csv").is_file()]
+    hold a trials.csv, so the paper's report is unchanged without them."""
+    have = [n for n in MODEL_EXPERIMENTS if (results / n / TRIALS_FILE).is_file()]
     if not have:
         return []
     out = [
