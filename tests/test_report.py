@@ -257,3 +257,16 @@ def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_p
     assert "a name other than fig2_planners" in message
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
     assert not (results / "fig5_force").exists()
+
+
+def test_an_experiment_json_of_another_experiment_is_one_error_line_naming_it(tmp_path):
+    results = _copy_results(tmp_path, ("fig2_planners", "fig3a_fixed_vs_iterative"))
+    meta = results / "fig3a_fixed_vs_iterative" / "experiment.json"
+    shutil.copy(results / "fig2_planners" / "experiment.json", meta)
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                    "--configs", str(CONFIGS)])  # fmt: skip
+    message = one_line_error(failed, DataError.exit_code)
+    assert f"{meta}: is of experiment 'fig2_planners', but the trials beside it are of " in message
+    assert "put back the experiment.json that dough compare wrote" in message
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before

@@ -21,6 +21,7 @@ import pandas as pd
 
 from ..errors import DataError
 from ..runs import write_atomic
+from ..units import short_repr
 from . import FAILED_TRIALS_RULE
 from .store import (
     BOOL_COLUMNS,
@@ -128,10 +129,20 @@ def read_trials(directory: Path | str) -> pd.DataFrame:
     (`<condition>/<dough>` -> max_steps) from the experiment.json the runner wrote."""
     directory = Path(directory)
     df = _read_csv(directory / TRIALS_FILE, TRIAL_COLUMNS, "trials")
-    caps = read_fingerprint(directory).get("caps")
+    fingerprint, path = read_fingerprint(directory), directory / META_FILE
+    caps = fingerprint.get("caps")
     if not isinstance(caps, dict):
-        path = directory / META_FILE
         raise DataError(f"{path}: has no fingerprint.caps; is this a dough compare results folder?")
+    restore = f"put back the {META_FILE} that dough compare wrote with {directory / TRIALS_FILE}"
+    other = sorted(set(df["experiment"]) - {fingerprint.get("experiment")})
+    if other:
+        raise DataError(
+            f"{path}: is of experiment {short_repr(fingerprint.get('experiment'))}, but the trials beside "
+            f"it are of {short_repr(other[0])}; {restore}"
+        )
+    missing = sorted(set(df["condition"] + "/" + df["dough"]) - {str(k) for k in caps})
+    if missing:
+        raise DataError(f"{path}: fingerprint.caps has no step cap for {', '.join(missing)}; {restore}")
     return add_counted_steps(df, {str(k): int(v) for k, v in caps.items()})
 
 
