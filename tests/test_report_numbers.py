@@ -8,6 +8,7 @@ from __future__ import annotations
 import ast
 import json
 import re
+import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -158,6 +159,8 @@ def _reports(tmp_path: Path, configs_dir: Path) -> tuple[Path, Path]:
     claims, _ = _claims_and_departures(before)
     wins = next(r for r in claims if r.startswith("| Powell better than CEM on every goal"))
     results, data = _copy_results(tmp_path / "after"), _copy_data(tmp_path / "after")
+    # fig2 loses a goal below: the spread's "of 5 goals" would no longer be these results' count
+    shutil.rmtree(results / "spread")
     for name in CLAIM_EXPERIMENTS:
         if (results / name / "trials.csv").is_file():
             fig2 = name == "fig2_planners"

@@ -88,4 +88,4 @@ def test_a_damaged_spread_table_is_one_line_naming_the_file(results):
 def test_a_dough_named_with_digits_is_found_in_the_spread_table(tmp_path):
     write_spread(tmp_path / SPREAD_DIR, {1: [("a claim", "7", 12.5, "%")]}, argv=["test"])
     table, _ = read_spread(tmp_path)
-    assert claim_value(table, 1, "a claim", "7") == 12.5
+    assert claim_value(table, 1, "a claim", "7", "%") == 12.5

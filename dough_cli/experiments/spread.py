@@ -18,6 +18,7 @@ import pandas as pd
 from ..config.experiments import NO_MODEL
 from ..errors import DataError
 from ..runs import atomic_file, build_manifest, write_json_atomic
+from ..units import short_repr
 from .store import TRIALS_FILE
 from .tables import md_header, md_row, read_trials
 
@@ -76,10 +77,20 @@ def write_spread(
     return path
 
 
-def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
-    """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent)."""
+def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str, unit: str) -> float:
+    """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent);
+    a DataError where it is counted in another unit than `unit`, these results' (goals won of
+    another number of goals: the spread was made with other goals)."""
     hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
-    return float(hit.value.iloc[0]) if len(hit) else float("nan")
+    if not len(hit):
+        return float("nan")
+    if hit.unit.iloc[0] != unit:
+        raise DataError(
+            f"{table.attrs.get('path', SPREAD_FILE)}: seed {seed}, {text!r} ({dough}) is counted "
+            f"{short_repr(hit.unit.iloc[0])}, these results {unit!r} (other goals, or trials not yet "
+            "run): finish the experiments, or run `make spread` again, or move its folder aside"
+        )
+    return float(hit.value.iloc[0])
 
 
 def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
@@ -98,6 +109,7 @@ def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
     missing = set(COLUMNS) - set(table.columns)
     if missing:
         raise DataError(f"{path}: missing column(s) {sorted(missing)}; {remedy}")
+    table.attrs["path"] = str(path)  # for claim_value's errors
     try:
         manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
     except (OSError, ValueError):
@@ -145,7 +157,7 @@ def spread_section(results: Path | str, claims) -> list[str]:
         *md_header("claim", "dough", "seed 0", *(f"seed {s}" for s in seeds), "range", "as the paper on"),
     ]
     for text, dough, value, unit in current:
-        cells = [value] + [claim_value(table, s, text, dough) for s in seeds]
+        cells = [value] + [claim_value(table, s, text, dough, unit) for s in seeds]
         known = [c for c in cells if c == c]
         if unit == PERCENT:
             sign = paper.get(text)

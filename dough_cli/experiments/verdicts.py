@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .spread import OVERALL, POWELL_VS_CEM, claim_value, read_spread, uses_model
+from .spread import OVERALL, PERCENT, POWELL_VS_CEM, claim_value, read_spread, uses_model
 from .survival import (
     OTHER,
     at_risk_to_cap,
@@ -132,7 +132,8 @@ def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]
         cmp = c.compare(sub)
         wins, goals = _wins(sub, c)
         here = float(wins) if c.every_goal else cmp.percent
-        on_seeds = [claim_value(table, s, c.text, dough) for s in seeds] if with_model else []
+        unit = f"of {goals} goals" if c.every_goal else PERCENT
+        on_seeds = [claim_value(table, s, c.text, dough, unit) for s in seeds] if with_model else []
         values = [here, *(v for v in on_seeds if v == v)]  # the seeds of RESULTS/spread that hold it
         out.append(Judged(dough, cmp, values, goals, with_model, share))
     if len(doughs) == 1:  # the one dough is the pool
