@@ -272,15 +272,20 @@ def test_an_experiment_json_of_another_experiment_is_one_error_line_naming_it(tm
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
 
 
-def test_a_spread_counted_on_other_goals_is_one_error_line_not_a_misread_count(tmp_path):
+def test_a_spread_counted_on_other_goals_is_left_out_not_misread(tmp_path):
     """fig2 run to fewer goals than the spread's: "2 of 5 goals" on a data set is not "2 of 2"."""
     results = _copy_results(tmp_path, ("fig2_planners",))
     for name in ("trials.csv", "steps.csv", "endings.csv"):
         path = results / "fig2_planners" / name
         lines = path.read_text().splitlines(keepends=True)
         path.write_text("".join(line for line in lines if not any(f",{g}.0," in line for g in (2, 4, 6))))
-    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                    "--configs", str(CONFIGS)])  # fmt: skip
-    message = one_line_error(failed, DataError.exit_code)
-    assert f"{results / 'spread' / 'claims.csv'}: seed 1, 'Powell better than CEM on every goal'" in message
-    assert "counted 'of 5 goals', these results 'of 2 goals'" in message
+    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                  "--configs", str(CONFIGS)])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    text = (results / "REPORT.md").read_text()
+    spread = text[text.index("## Spread over data sets") :]
+    claim = "| Powell better than CEM on every goal |"
+    row = next(line for line in spread.splitlines() if line.startswith(claim))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # claim, dough, seed 0 (these results), the spread's seeds, range, count: only seed 0 is counted
+    assert cells[2] == "1 of 2 goals" and not any(cells[3:-2]) and cells[-1] == "0 of 1", row

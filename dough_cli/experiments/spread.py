@@ -18,7 +18,6 @@ import pandas as pd
 from ..config.experiments import NO_MODEL
 from ..errors import DataError
 from ..runs import atomic_file, build_manifest, write_json_atomic
-from ..units import short_repr
 from .store import TRIALS_FILE
 from .tables import md_header, md_row, read_trials
 
@@ -78,18 +77,13 @@ def write_spread(
 
 
 def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str, unit: str) -> float:
-    """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent);
-    a DataError where it is counted in another unit than `unit`, these results' (goals won of
-    another number of goals: the spread was made with other goals)."""
+    """The value of claim `text` for `dough` on data set `seed` in a claims table: NaN if absent,
+    and NaN where it is counted in another unit than `unit`, these results' (goals won of another
+    number of goals: the spread was made with other goals, or these results' trials are not all
+    run), which would otherwise be read as k of these results' goals."""
     hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
-    if not len(hit):
+    if not len(hit) or hit.unit.iloc[0] != unit:
         return float("nan")
-    if hit.unit.iloc[0] != unit:
-        raise DataError(
-            f"{table.attrs.get('path', SPREAD_FILE)}: seed {seed}, {text!r} ({dough}) is counted "
-            f"{short_repr(hit.unit.iloc[0])}, these results {unit!r} (other goals, or trials not yet "
-            "run): finish the experiments, or run `make spread` again, or move its folder aside"
-        )
     return float(hit.value.iloc[0])
 
 
@@ -109,7 +103,6 @@ def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
     missing = set(COLUMNS) - set(table.columns)
     if missing:
         raise DataError(f"{path}: missing column(s) {sorted(missing)}; {remedy}")
-    table.attrs["path"] = str(path)  # for claim_value's errors
     try:
         manifest = json.loads((directory / SPREAD_MANIFEST).read_text())
     except (OSError, ValueError):
