@@ -209,14 +209,35 @@ def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
 
 def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
     results = _copy_results(tmp_path, ("learning_curve",))
-    summary = results / "learning_curve" / "summary.csv"
-    summary.write_text(summary.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    trials, meta = results / "learning_curve" / "trials.csv", results / "learning_curve" / "experiment.json"
+    trials.write_text(trials.read_text().replace(",n50-Powell,", ",fast-Powell,"))
+    fingerprint = json.loads(meta.read_text())
+    caps = fingerprint["fingerprint"]["caps"]
+    for dough in ("A", "C"):
+        caps[f"fast-Powell/{dough}"] = caps.pop(f"n50-Powell/{dough}")
+    meta.write_text(json.dumps(fingerprint))
     before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
     failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
                                     "--configs", str(CONFIGS)])  # fmt: skip
     message = one_line_error(failed, DataError.exit_code)
-    assert f"{summary}: condition 'fast-Powell' is not n<N>-<planner>" in message
+    assert f"{trials}: condition 'fast-Powell' is not n<N>-<planner>" in message
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+
+
+def test_the_models_section_counts_the_trials_whatever_summary_csv_holds(tmp_path):
+    """The Models section reads trials.csv, as every other number of the report: a summary.csv with
+    another header (or left behind by an earlier run) changes nothing."""
+    results, data = _copy_results(tmp_path, ("models", "learning_curve")), _copy_data(tmp_path)
+    args = ["report", "--results", str(results), "--data", str(data), "--configs", str(CONFIGS)]
+    assert runner.invoke(_app(), args).exit_code == 0
+    written = (results / "REPORT.md").read_text()
+    for name in ("models", "learning_curve"):
+        summary = results / name / "summary.csv"
+        summary.write_text(summary.read_text().replace("mean_steps,", "mean_stepz,", 1))
+    done = runner.invoke(_app(), args)
+    assert done.exit_code == 0, done.output
+    assert "## Models (beyond the paper)" in written
+    assert (results / "REPORT.md").read_text() == written
 
 
 def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_path):
@@ -236,3 +257,35 @@ def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_p
     assert "a name other than fig2_planners" in message
     assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
     assert not (results / "fig5_force").exists()
+
+
+def test_an_experiment_json_of_another_experiment_is_one_error_line_naming_it(tmp_path):
+    results = _copy_results(tmp_path, ("fig2_planners", "fig3a_fixed_vs_iterative"))
+    meta = results / "fig3a_fixed_vs_iterative" / "experiment.json"
+    shutil.copy(results / "fig2_planners" / "experiment.json", meta)
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                    "--configs", str(CONFIGS)])  # fmt: skip
+    message = one_line_error(failed, DataError.exit_code)
+    assert f"{meta}: is of experiment 'fig2_planners', but the trials beside it are of " in message
+    assert "put back the experiment.json that dough compare wrote" in message
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+
+
+def test_a_spread_counted_on_other_goals_is_left_out_not_misread(tmp_path):
+    """fig2 run to fewer goals than the spread's: "2 of 5 goals" on a data set is not "2 of 2"."""
+    results = _copy_results(tmp_path, ("fig2_planners",))
+    for name in ("trials.csv", "steps.csv", "endings.csv"):
+        path = results / "fig2_planners" / name
+        lines = path.read_text().splitlines(keepends=True)
+        path.write_text("".join(line for line in lines if not any(f",{g}.0," in line for g in (2, 4, 6))))
+    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
+                                  "--configs", str(CONFIGS)])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    text = (results / "REPORT.md").read_text()
+    spread = text[text.index("## Spread over data sets") :]
+    claim = "| Powell better than CEM on every goal |"
+    row = next(line for line in spread.splitlines() if line.startswith(claim))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # claim, dough, seed 0 (these results), the spread's seeds, range, count: only seed 0 is counted
+    assert cells[2] == "1 of 2 goals" and not any(cells[3:-2]) and cells[-1] == "0 of 1", row

@@ -76,10 +76,15 @@ def write_spread(
     return path
 
 
-def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str) -> float:
-    """The value of claim `text` for `dough` on data set `seed` in a claims table (NaN if absent)."""
+def claim_value(table: pd.DataFrame, seed: int, text: str, dough: str, unit: str) -> float:
+    """The value of claim `text` for `dough` on data set `seed` in a claims table: NaN if absent,
+    and NaN where it is counted in another unit than `unit`, these results' (goals won of another
+    number of goals: the spread was made with other goals, or these results' trials are not all
+    run), which would otherwise be read as k of these results' goals."""
     hit = table[(table.seed == seed) & (table.claim == text) & (table.dough == dough)]
-    return float(hit.value.iloc[0]) if len(hit) else float("nan")
+    if not len(hit) or hit.unit.iloc[0] != unit:
+        return float("nan")
+    return float(hit.value.iloc[0])
 
 
 def read_spread(results: Path | str) -> tuple[pd.DataFrame, dict] | None:
@@ -145,7 +150,7 @@ def spread_section(results: Path | str, claims) -> list[str]:
         *md_header("claim", "dough", "seed 0", *(f"seed {s}" for s in seeds), "range", "as the paper on"),
     ]
     for text, dough, value, unit in current:
-        cells = [value] + [claim_value(table, s, text, dough) for s in seeds]
+        cells = [value] + [claim_value(table, s, text, dough, unit) for s in seeds]
         known = [c for c in cells if c == c]
         if unit == PERCENT:
             sign = paper.get(text)
