@@ -5,11 +5,14 @@ trips without pickle, load_model's dispatch, the ensemble's spread, --max-rows, 
 from __future__ import annotations
 
 import json
+import math
 import shutil
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import REPO_ROOT
+from scipy import stats
 from typer.testing import CliRunner
 
 from dough_cli import training
@@ -174,13 +177,27 @@ def test_the_gp_and_the_mlp_plan_in_compiled_code_as_scikit_learn_predicts(kind,
             np.testing.assert_allclose(predicted, here, rtol=0, atol=1e-11)
 
 
-def _write_summary(results, experiment: str, *rows: str):
-    """RESULTS/<experiment>/summary.csv with `rows` (CSV lines) under the summary's header."""
-    from dough_cli.experiments.tables import SUMMARY_COLUMNS
+def _write_trials(results, experiment: str, *cells, cap: int = 100):
+    """RESULTS/<experiment>/trials.csv and the experiment.json of its step caps, as `dough compare`
+    writes them: one trial a step count of each cell (condition, model_init, planner, goal_in,
+    steps, plan seconds), every trial of dough A reaching its goal."""
+    import json
+
+    from dough_cli.experiments.tables import TRIAL_COLUMNS
 
     (results / experiment).mkdir()
-    path = results / experiment / "summary.csv"
-    path.write_text("".join([",".join(SUMMARY_COLUMNS) + "\n", *(f"{row}\n" for row in rows)]))
+    rows = [
+        {"experiment": experiment, "condition": cond, "dough": "A", "model_init": init, "planner": planner,
+         "goal_in": goal, "trial": t, "seed": t, "steps": n, "reached": True, "final_l": 0.1,
+         "final_w": 0.02, "final_h": 0.02, "final_distance": 0.001, "plan_time_mean_s": plan}
+        for cond, init, planner, goal, steps, plan in cells for t, n in enumerate(steps)
+    ]  # fmt: skip
+    path = results / experiment / "trials.csv"
+    pd.DataFrame(rows, columns=list(TRIAL_COLUMNS)).to_csv(path, index=False)
+    caps = {f"{cell[0]}/A": cap for cell in cells}
+    (results / experiment / "experiment.json").write_text(
+        json.dumps({"fingerprint": {"experiment": experiment, "caps": caps}})
+    )
     return path
 
 
@@ -188,18 +205,19 @@ def test_models_section_only_with_its_results(tmp_path):
     from dough_cli.experiments.report_models import models_section
 
     assert models_section(tmp_path, tmp_path) == []
-    _write_summary(
+    _write_trials(
         tmp_path, "models",
-        "models,poly2-own-Powell,A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03",
-        "models,gp-own-Powell,A,A-gp,powell,6.0,3,3,1.0,100,19.0,2.0,1.0,19.0,0.001,0.5",
+        ("poly2-own-Powell", "A", "powell", 6.0, [16, 17, 18], 0.03),
+        ("gp-own-Powell", "A-gp", "powell", 6.0, [18, 19, 20], 0.5),
     )  # fmt: skip
-    _write_summary(
+    _write_trials(
         tmp_path, "learning_curve",
-        "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003",
-        "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+        ("n50-CEM", "A-n50", "cem", 6.0, [35, 40, 45, 40], 0.003),
+        ("n600-CEM", "A", "cem", 6.0, [19, 20, 21, 20], 0.003),
     )  # fmt: skip
     text = "\n".join(models_section(tmp_path, tmp_path))
-    assert "## Models" in text and "17.0 [15.0, 19.0]" in text
+    half = stats.t.ppf(0.975, 2) / math.sqrt(3)  # 16, 17, 18: a standard deviation of 1
+    assert "## Models" in text and f"17.0 [{17 - half:.1f}, {17 + half:.1f}]" in text
     assert "poly2 wins" in text and "600 random rolls are enough" in text and "success 100%" in text
     assert (tmp_path / "learning_curve" / "steps_vs_rolls.png").is_file()
 
@@ -208,12 +226,12 @@ def test_a_learning_curve_to_two_goals_is_judged_per_goal(tmp_path):
     """Each goal's curve ends at its own full data: 50 rolls are enough for 6 in, only 600 for 8 in."""
     from dough_cli.experiments.report_models import models_section
 
-    _write_summary(
+    _write_trials(
         tmp_path, "learning_curve",
-        "learning_curve,n50-CEM,A,A-n50,cem,8.0,4,4,1.0,100,40.0,9.0,5.0,40.0,0.001,0.003",
-        "learning_curve,n50-CEM,A,A-n50,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
-        "learning_curve,n600-CEM,A,A,cem,8.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
-        "learning_curve,n600-CEM,A,A,cem,6.0,4,4,1.0,100,20.0,1.0,0.5,20.0,0.001,0.003",
+        ("n50-CEM", "A-n50", "cem", 8.0, [35, 40, 45, 40], 0.003),
+        ("n50-CEM", "A-n50", "cem", 6.0, [19, 20, 21, 20], 0.003),
+        ("n600-CEM", "A", "cem", 8.0, [19, 20, 21, 20], 0.003),
+        ("n600-CEM", "A", "cem", 6.0, [19, 20, 21, 20], 0.003),
     )  # fmt: skip
     notes = [line for line in models_section(tmp_path, tmp_path) if line.startswith("- Learning curve")]
     assert notes == [
@@ -237,8 +255,7 @@ def test_an_experiment_of_ones_own_named_as_the_models_ones_names_its_labels(tmp
     from dough_cli.experiments.report_models import models_section
 
     shape = {"models": "<kind>-<source>-<planner>", "learning_curve": "n<N>-<planner>"}[name]
-    row = f"{name},{label},A,A,powell,6.0,3,3,1.0,100,17.0,2.0,1.0,17.0,0.001,0.03"
-    path = _write_summary(tmp_path, name, row)
+    path = _write_trials(tmp_path, name, (label, "A", "powell", 6.0, [16, 17, 18], 0.03))
     with pytest.raises(DataError) as raised:
         models_section(tmp_path, tmp_path)
     message = str(raised.value)
