@@ -289,3 +289,24 @@ def test_a_spread_counted_on_other_goals_is_left_out_not_misread(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     # claim, dough, seed 0 (these results), the spread's seeds, range, count: only seed 0 is counted
     assert cells[2] == "1 of 2 goals" and not any(cells[3:-2]) and cells[-1] == "0 of 1", row
+
+
+def test_one_trial_a_side_is_reported_without_an_interval():
+    """Resampling one trial always draws it: a one-trial comparison (a quick `--trials 1` run) has no
+    interval to show, not a zero-width one, and the report's verdicts say so."""
+    from dough_cli.experiments.report_models import _ci
+    from dough_cli.experiments.tables import TRIAL_COLUMNS, add_counted_steps, percent_fewer_steps, summarise
+    from dough_cli.experiments.verdicts import pct
+
+    ids = {"experiment": "e", "dough": "A", "model_init": "A", "planner": "powell", "trial": 0, "seed": 0}
+    cells = [("X", 2.0, 10), ("Y", 2.0, 20), ("X", 4.0, 6), ("Y", 4.0, 8)]
+    rows = [{**ids, "condition": cond, "goal_in": goal, "steps": steps, "reached": True, "final_l": 0.1,
+             "final_w": 0.02, "final_h": 0.02, "final_distance": 0.001, "plan_time_mean_s": 0.5}
+            for cond, goal, steps in cells]  # fmt: skip
+    trials = add_counted_steps(pd.DataFrame(rows, columns=list(TRIAL_COLUMNS)), caps=30)
+    one = percent_fewer_steps(trials, better="X", baseline="Y", by=["goal_in"])
+    assert not one.has_interval and pct(one) == "+37.5 % [no interval: one trial a side]"
+    two = percent_fewer_steps(pd.concat([trials, trials.assign(trial=1)]), "X", "Y", by=["goal_in"])
+    assert two.has_interval and "no interval" not in pct(two)
+    row = next(summarise(trials).itertuples())
+    assert _ci(row) == f"{row.mean_steps:.1f} [no interval: one trial]"

@@ -50,7 +50,7 @@ from .spread import spread_section
 from .store import META_FILE, STEP_COLUMNS, STEPS_FILE, TRIALS_FILE
 from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_trials, text_dtypes
 from .trends import fig4_section
-from .verdicts import pct, survival_section
+from .verdicts import NO_INTERVAL, pct, survival_section
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -296,7 +296,8 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
                 for c in (claim.better, claim.baseline)}  # fmt: skip
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
-        match = ("yes" if clear else "yes, but the CI includes zero") if same_sign else "no"
+        doubt = "the CI includes zero" if cmp.has_interval else NO_INTERVAL
+        match = ("yes" if clear else f"yes, but {doubt}") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
         rows.append(md_row(claim.text, claim.paper, pct(cmp), rates, match))
         for dough in dict.fromkeys(trials.dough):

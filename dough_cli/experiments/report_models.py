@@ -31,8 +31,10 @@ ERRORS = ("one-step RMSE l", "10-step MAE l")
 
 
 def _ci(row) -> str:
-    """mean steps [Student-t interval, cut to 0..max_steps] over trials."""
-    half = 0.0 if pd.isna(row.ci95_steps) else float(row.ci95_steps)
+    """mean steps [Student-t interval, cut to 0..max_steps] over trials (one trial has none)."""
+    if pd.isna(row.ci95_steps):
+        return f"{row.mean_steps:.1f} [no interval: one trial]"
+    half = float(row.ci95_steps)
     lo, hi = max(0.0, row.mean_steps - half), min(float(row.max_steps), row.mean_steps + half)
     return f"{row.mean_steps:.1f} [{lo:.1f}, {hi:.1f}]"
 
@@ -107,7 +109,7 @@ def models_section(results: Path, data_root: Path) -> list[str]:
             [own.dough, own.condition.str.rsplit("-", n=1).str[1]], sort=False
         ):
             if (g.success_rate == 0).all():
-                notes.append(f"- Dough {dough}, {planner}: no model reaches the goal on its own data, fixed.")
+                notes.append(f"- Dough {dough}, {planner}: no model reaches the goal on its own data.")
                 continue
             best = g.sort_values("mean_steps").iloc[0]
             poly2_time = g[g.condition.str.startswith("poly2-")].mean_plan_time_s.mean()

@@ -191,7 +191,8 @@ class PercentComparison:
     """ "`better` took `percent` % fewer steps than `baseline`": the mean over the paired groups of
     (steps_baseline - steps_better) / steps_baseline, in %.
 
-    ci_low, ci_high: 95 % percentile bootstrap interval (trials resampled within each cell);
+    ci_low, ci_high: 95 % percentile bootstrap interval (trials resampled within each cell; nan
+    where every pair has one trial a side, which resampling cannot spread: `has_interval`);
     t_half_width: Student-t half-width over the groups' percentages (nan with one group), the
     spread of the effect across goals or doughs; per_group: one row per pair."""
 
@@ -203,6 +204,10 @@ class PercentComparison:
     t_half_width: float
     n_groups: int
     per_group: pd.DataFrame
+
+    @property
+    def has_interval(self) -> bool:
+        return not math.isnan(self.ci_low)
 
 
 def _percent_fewer(x_mean, y_mean):
@@ -275,8 +280,11 @@ def percent_fewer_steps(
             for k in keys
         ]
     )
-    boot = _bootstrap([(x_cells[k], y_cells[k]) for k in keys], n_boot, np.random.default_rng(seed))
-    lo, hi = np.percentile(boot, [_TAIL, 100 - _TAIL])
+    cells = [(x_cells[k], y_cells[k]) for k in keys]
+    if all(x.size == 1 and y.size == 1 for x, y in cells):
+        lo = hi = math.nan  # one trial a side in every pair: resampling it draws it every time
+    else:
+        lo, hi = np.percentile(_bootstrap(cells, n_boot, np.random.default_rng(seed)), [_TAIL, 100 - _TAIL])
     values = per_group["percent"].to_numpy(float)
     mean, n_groups = float(values.mean()), len(keys)
     return PercentComparison(

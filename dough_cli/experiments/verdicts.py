@@ -50,7 +50,12 @@ def comparisons(claims: Sequence[Claim]) -> list[Claim]:
     return out
 
 
+NO_INTERVAL = "one trial a side gives no interval"
+
+
 def pct(c: PercentComparison) -> str:
+    if not c.has_interval:
+        return f"{c.percent:+.1f} % [no interval: one trial a side]"
     return f"{c.percent:+.1f} % [{c.ci_low:+.1f}, {c.ci_high:+.1f}]"
 
 
@@ -151,8 +156,9 @@ def _claim_verdict(c: Claim, judged: list[Judged]) -> str:
     why = (
         []
         if side > 0
-        else ["the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"]
-    )
+        else [NO_INTERVAL if not pooled.cmp.has_interval
+              else "the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"]
+    )  # fmt: skip
     why += [f"{d.dough} ({d.verdict(c)}: {pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
             for d in doughs if d.verdict(c) != "as the paper"]  # fmt: skip
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
