@@ -145,6 +145,21 @@ def test_showing_a_study_never_run_is_one_line_and_makes_no_file(roots):
     assert list((data / "identify").iterdir()) == []
 
 
+def test_a_study_database_that_is_no_database_or_is_cut_short_is_one_line_and_left_as_it_is(roots):
+    configs, data = roots
+    database = data / "identify" / "A.db"
+    database.parent.mkdir()
+    committed = (REPO / "data" / "identify" / "A.db").read_bytes()
+    for content, reason in ((b"not a database\n", "file is not a database"),
+                            (committed[:50_000], "database disk image is malformed")):  # fmt: skip
+        database.write_bytes(content)
+        for args in (["--show"], ["--trials", "1"]):
+            message = one_line_error(_identify(configs, data, *args), 3)
+            assert f"{database.resolve()}: not a readable study database ({reason})" in message, message
+            assert database.read_bytes() == content
+    assert sorted(p.name for p in database.parent.iterdir()) == ["A.db"]
+
+
 def test_a_study_whose_trials_moved_parameters_the_config_does_not_free_is_refused(roots):
     configs, data = roots
     assert _identify(configs, data, "--trials", "1").exit_code == 0

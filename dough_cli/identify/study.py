@@ -59,19 +59,41 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
     """The study, with a sampler seeded by the study's seed and `stream`: (trials already run, worker).
     A resumed study or a second worker seeded alike would propose the same startup points again."""
     optuna = _optuna()
+    from sqlalchemy.exc import DatabaseError  # optuna's storage is SQLAlchemy's
+
     seed = int(np.random.SeedSequence((settings.seed, *stream)).generate_state(1)[0])
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=8)
-    if create:
-        return optuna.create_study(study_name=settings.name, storage=settings.storage, sampler=sampler,
-                                   direction="minimize", load_if_exists=True)  # fmt: skip
     # SQLite makes a file it is asked to open (and fails where its folder is missing): showing a study
     # that was never run must leave the data folder as it is.
-    if not settings.database.is_file():
+    if not create and not settings.database.is_file():
         raise DataError(f"{settings.database}: no study {settings.name!r} (no such file); run one first")
     try:
+        if create:
+            return optuna.create_study(study_name=settings.name, storage=settings.storage, sampler=sampler,
+                                       direction="minimize", load_if_exists=True)  # fmt: skip
         return optuna.load_study(study_name=settings.name, storage=settings.storage, sampler=sampler)
     except KeyError:
         raise DataError(f"{settings.storage}: holds no study {settings.name!r}; run one first") from None
+    except (optuna.exceptions.StorageInternalError, DatabaseError) as exc:
+        raise _storage_error(settings.database, exc) from None
+
+
+def _storage_error(database: Path, exc: BaseException) -> DataError:
+    """The one line for a study database SQLite cannot use: a file that is no database or was cut
+    short (sqlite3.DatabaseError), or one the file system will not let it write (OperationalError:
+    read-only, full, no permission). Optuna wraps the second in StorageInternalError."""
+    import sqlite3
+
+    cause: BaseException | None = exc
+    while cause is not None and not isinstance(cause, sqlite3.Error):
+        cause = getattr(cause, "orig", None) or cause.__cause__
+    reason = str(cause or exc).splitlines()[0]
+    if isinstance(cause, sqlite3.OperationalError):
+        return DataError(f"{database}: cannot write the study ({reason}); write elsewhere (--data)")
+    return DataError(
+        f"{database}: not a readable study database ({reason}); restore it from a copy, or move it aside "
+        "to start the study again"
+    )
 
 
 def _check_space(study, settings: StudySettings) -> None:
