@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from .base import Count, Frozen, Positive
+from .rig import GRIPPER_STROKE_M
 
 Vec3 = tuple[float, float, float]
 Pose6 = tuple[float, float, float, float, float, float]
@@ -124,7 +125,9 @@ class GripperConfig(Frozen):
         True, description="activate on connect if not active (the fingers close and open once)"
     )
     table: tuple[tuple[float, int], ...] = Field(
-        ..., min_length=2, description="(ell m, position 0-255) pairs, ell strictly increasing"
+        ...,
+        min_length=2,
+        description=f"(ell m, position 0-255) pairs, ell strictly increasing, at most {GRIPPER_STROKE_M} m",
     )
 
     @field_validator("table")
@@ -133,6 +136,11 @@ class GripperConfig(Frozen):
         ells, positions = zip(*table, strict=True)
         if any(e <= 0 for e in ells) or any(b <= a for a, b in zip(ells, ells[1:], strict=False)):
             raise ValueError("band lengths must be positive and strictly increasing")
+        if ells[-1] > GRIPPER_STROKE_M:
+            raise ValueError(
+                f"band length {ells[-1]:g} m is longer than the 2F-85's stroke ({GRIPPER_STROKE_M} m): "
+                "give each ell in metres (0.06 for 60 mm)"
+            )
         if any(not 0 <= p <= 255 for p in positions):
             raise ValueError("gripper positions must lie in 0-255")
         steps = np.diff(positions)

@@ -256,6 +256,14 @@ def test_a_gripper_table_short_of_ell_max_is_a_config_error():
         HardwareBackend(cfg, DOUGH, BOUNDS, WORKSPACE)
 
 
+def test_a_gripper_table_in_millimetres_is_refused_when_the_rig_file_loads():
+    table = [[15, 228], [30, 186], [45, 143], [60, 98], [70, 66], [80, 33]]
+    with pytest.raises(
+        ConfigError, match=r"gripper.table: band length 80 m is longer than the 2F-85's stroke"
+    ):
+        rig_config(**{"gripper.table": table})
+
+
 def collect_on(backend, tmp_path, rolls=5):
     cfg = load_collect_config(
         CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS,
