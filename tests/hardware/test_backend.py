@@ -6,6 +6,7 @@ silent force sensor) as one line, losing no recorded row."""
 from __future__ import annotations
 
 import contextlib
+import re
 import time
 
 import numpy as np
@@ -152,7 +153,7 @@ def test_a_roll_reports_where_the_arm_and_the_gripper_got_to(rig):
     assert reading.requested == rig_plan.gripper_position(motion.action.ell, r.cfg.gripper.table)
     # the fake URCap walks POS to the request; the fake arm reports each target once it is there
     assert reading.position == reading.requested and reading.object == 3
-    np.testing.assert_allclose(reading.actual, [t[:3] for t in r.robot.targets[-len(reading.labels):]])
+    np.testing.assert_allclose(reading.actual, [t[:3] for t in r.robot.targets[-len(reading.labels) :]])
     np.testing.assert_allclose(reading.actual, reading.commanded, atol=1e-12)
 
 
@@ -253,6 +254,21 @@ def test_a_reset_lifts_the_arm_straight_up_before_parking(rig):
 def test_a_gripper_table_short_of_ell_max_is_a_config_error():
     cfg = rig_config(dry_run=True, **{"gripper.table": [[0.02, 200], [0.05, 100]]})
     with pytest.raises(ConfigError, match="reaches ell = 50.0 mm, but bounds.ell_max = 80.0 mm"):
+        HardwareBackend(cfg, DOUGH, BOUNDS, WORKSPACE)
+
+
+@pytest.mark.parametrize(
+    ("changes", "says"),
+    [
+        ({"arm.park": [0.45, -0.28, 0.45]}, "arm.park (0.450, -0.280, 0.450) m is outside the envelope"),
+        ({"arm.park": [450.0, -280.0, 350.0]}, "arm.park (450.000, -280.000, 350.000) m is outside"),
+        ({"envelope.x": [0.44, 0.65], "envelope.y": [-0.32, -0.16]},
+         "leaves out the workspace centre (0.450, 0.000) m at the lowest fingertip height 0.005 m"),
+    ],
+)  # fmt: skip
+def test_an_envelope_without_the_park_position_or_the_workspace_is_a_config_error(changes, says):
+    cfg = rig_config(dry_run=True, **changes)
+    with pytest.raises(ConfigError, match=re.escape(says)):
         HardwareBackend(cfg, DOUGH, BOUNDS, WORKSPACE)
 
 

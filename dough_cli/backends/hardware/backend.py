@@ -94,6 +94,27 @@ def terminal_operator(cfg: OperatorConfig) -> Callable[[str], None]:
     return ask
 
 
+def _check_envelope(cfg: HardwareBackendConfig, workspace: WorkspaceConfig, bounds: ActionBounds) -> None:
+    """ConfigError, before anything connects or moves, for an envelope that leaves out the park
+    position (every step ends there) or the workspace's centre at the lowest fingertip height (where
+    the operator puts each fresh ball: every roll would be refused)."""
+    envelope, park = cfg.envelope, cfg.arm.park
+    if not envelope.contains(park):
+        raise ConfigError(
+            f"arm.park ({park[0]:.3f}, {park[1]:.3f}, {park[2]:.3f}) m is outside the envelope "
+            f"{envelope.describe()}; move arm.park into the envelope or widen it, both in metres "
+            "(docs/hardware.md, step 9)"
+        )
+    x, y = workspace.center
+    z = workspace.table_z + bounds.tip_clearance
+    if not envelope.contains((x, y, z)):
+        raise ConfigError(
+            f"the envelope {envelope.describe()} leaves out the workspace centre ({x:.3f}, {y:.3f}) m at "
+            f"the lowest fingertip height {z:.3f} m, where every roll begins; widen it to hold the "
+            f"workspace {workspace.describe()} and room for the rolls (docs/hardware.md, step 9)"
+        )
+
+
 class HardwareBackend(Lifecycle):
     """The rig (or its dry run). Built by `make_backend` for `kind: hardware`; connecting happens
     here, unless `devices` are given (tests give loopback fakes behind the real clients)."""
@@ -112,6 +133,7 @@ class HardwareBackend(Lifecycle):
                 f"gripper.table reaches ell = {table[-1][0] * 1e3:.1f} mm, but bounds.ell_max = "
                 f"{bounds.ell_max * 1e3:.1f} mm; measure the table up to ell_max or lower ell_max"
             )
+        _check_envelope(cfg, workspace, bounds)
         self.dry_run = cfg.dry_run
         self._note = note or (lambda line: print(line, flush=True))
         self._operator = operator or (
