@@ -147,6 +147,14 @@ def test_an_unreachable_move_and_an_arm_outside_the_envelope_are_refused():
         )
 
 
+def test_an_indenter_press_outside_the_envelope_points_at_the_indenters_place_not_the_dough():
+    top = (0.30, CFG.envelope.y[1] + 0.05, 0.05)  # the indenter's apex past the envelope's y+ face
+    plan = press_plan("press", *top, top[2] + 0.04, 0.05, CFG.arm, CFG.gripper, park=False)
+    with pytest.raises(SafetyError, match="press waypoint above .* check force.indenter_top") as refused:
+        check_path(park_pose(), plan, CFG.envelope, 0.0, BOUNDS.tip_clearance, TCP)
+    assert "re-centre the dough" not in str(refused.value)
+
+
 def test_a_press_goes_straight_down_and_up():
     plan = press_plan("press", 0.3, 0.2, 0.045, 0.09, 0.05, CFG.arm, CFG.gripper, park=False)
     assert [w.label for w in plan.waypoints] == ["above", "down", "up"]

@@ -226,6 +226,15 @@ def press_plan(
     return _plan(kind, ell, gripper, 0.0, rot, steps)
 
 
+# What to do about a waypoint of each kind of step outside the envelope: a roll or a palpation goes
+# where the dough is; the indenter press goes where the rig file says the indenter is.
+ENVELOPE_FIX = {
+    "roll": "re-centre the dough",
+    "palpate": "re-centre the dough",
+    "press": "check force.indenter_top (the indenter's apex, m) and that the envelope holds it",
+}
+
+
 def check_path(
     start, plan: RigPlan, envelope: EnvelopeConfig, table_z: float, tip_clearance: float, tcp_offset
 ) -> None:
@@ -243,7 +252,7 @@ def check_path(
         x, y, z = w.position
         where = f"{plan.kind} waypoint {w.label} ({x:.3f}, {y:.3f}, {z:.3f}) m"
         if not envelope.contains(w.position):
-            raise SafetyError(f"{where} leaves the envelope {envelope.describe()}; re-centre the dough")
+            raise SafetyError(f"{where} leaves the envelope {envelope.describe()}; {ENVELOPE_FIX[plan.kind]}")
         if z < floor - 1e-9:
             raise SafetyError(
                 f"{where}: the fingertips would be {(z - table_z) * 1e3:.1f} mm above the table, "
