@@ -88,9 +88,10 @@ def calibrate_camera(
     from ..backends.hardware.arm import UR5Arm
     from ..backends.hardware.calibration import calibrate_camera as run
     from ..backends.hardware.camera import RealSenseCamera
-    from ..runs import write_atomic
+    from ..runs import check_output_path, write_atomic
 
     cfg = load_rig(backend, overrides, configs)
+    check_output_path(out, "--out", "a .yaml file", ".yaml")  # before the touches, not after them
     spots, tolerance = cfg.camera_calibration.spots, cfg.camera_calibration.tolerance
     # The camera is closed before the arm, and the arm also when the camera cannot be opened.
     with closing(UR5Arm(cfg.arm, control=False)) as arm, closing(RealSenseCamera(cfg.camera)) as camera:

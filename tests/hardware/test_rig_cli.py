@@ -181,6 +181,21 @@ def test_calibrate_camera_is_wired_to_the_arm_and_the_camera(tmp_path):
     assert "the touched spots lie (nearly) on one line" in result.stderr
 
 
+@pytest.mark.parametrize(
+    ("out", "says"), [("", "is a folder; give the path of a .yaml file"), ("cal.txt", "ends in .txt")]
+)
+def test_calibrate_camera_refuses_an_out_path_it_cannot_write_before_it_connects(tmp_path, out, says):
+    rig = write_rig(tmp_path, **{"arm.host": "192.0.2.1"})  # nothing answers there: connecting would fail
+    result = runner.invoke(
+        app,
+        ["calibrate-camera", "--backend", str(rig), "--configs", str(CONFIGS), "--out", str(tmp_path / out)],
+    )
+    assert result.exit_code == 2, result.output
+    assert (
+        result.stderr.startswith("error: --out ") and says in result.stderr and result.stderr.count("\n") == 1
+    )
+
+
 NO_NETWORK = textwrap.dedent(
     """
     import socket, sys
