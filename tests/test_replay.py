@@ -160,6 +160,15 @@ def test_dough_replay_names_a_missing_frame(tmp_path):
     assert result.exit_code == 3 and "frames.every=1" in result.output
 
 
+def test_dough_replay_of_a_roll_kept_without_every_frame_says_how_a_roll_keeps_them(tmp_path):
+    rolled = runner.invoke(app, ["roll", "--goal", "6in", "--planner", "heuristic", "--set", "max_steps=2",
+                                 "--results", str(tmp_path / "rolls")])  # fmt: skip
+    assert rolled.exit_code == 0, rolled.output
+    (session,) = (tmp_path / "rolls" / "sim" / "A").iterdir()
+    result = runner.invoke(app, ["replay", str(session), "--figure", str(tmp_path / "replay.png")])
+    assert result.exit_code == 3 and "a roll keeps them with --view save" in result.stderr, result.output
+
+
 def test_a_recorded_roll_a_hair_outside_the_state_perceived_again_still_replays(tmp_path):
     # A recorded state 0.05 mm higher than its frame reads, with its press at the top of that
     # state's box: the press lies just past the box of the state perceived again. Within the slack it

@@ -97,7 +97,8 @@ class ReplayBackend(Lifecycle):
         path = frame_path(self.directory, episode, step)
         if not path.is_file():
             raise DataError(
-                f"{path}: frame not recorded; replay needs every frame (collect with --set frames.every=1)"
+                f"{path}: frame not recorded; replay needs every frame (collect with --set frames.every=1; "
+                "a roll keeps them with --view save)"
             )
         return load_frame(path)
 
