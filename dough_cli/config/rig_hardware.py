@@ -8,11 +8,14 @@ explains each field and how to measure it; `dough rig check` prints what the dev
 
 from __future__ import annotations
 
+import contextlib
+import ipaddress
+import re
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from .base import Count, Frozen, Positive
 from .rig import GRIPPER_STROKE_M
@@ -28,6 +31,25 @@ MAX_ACCELERATION = 3.0  # m/s^2
 MAX_TIMEOUT = 120.0  # s
 
 Timeout = Annotated[float, Field(gt=0, le=MAX_TIMEOUT)]  # s
+_LABEL = re.compile(r"[A-Za-z0-9_]([A-Za-z0-9_-]*[A-Za-z0-9_])?")  # one dot-separated part of a host name
+
+
+def _host(value: str) -> str:
+    """An IPv4 address or a host name alone: no port, scheme, path or space (the ports have their own
+    fields or are fixed), and four dotted numbers only as a valid IPv4 address."""
+    parts = value.split(".")
+    if all(part.isdigit() for part in parts):
+        with contextlib.suppress(ValueError):
+            return str(ipaddress.IPv4Address(value))
+    elif len(value) <= 253 and all(len(part) <= 63 and _LABEL.fullmatch(part) for part in parts):
+        return value
+    raise ValueError(
+        "not an IPv4 address or a host name; give the address alone, e.g. 192.168.1.10 "
+        "(no port, scheme or space: the ports are fixed or have their own fields)"
+    )
+
+
+Host = Annotated[str, AfterValidator(_host)]
 Acceleration = Annotated[float, Field(gt=0, le=MAX_ACCELERATION)]  # m/s^2
 Port = Annotated[int, Field(ge=1, le=65535)]
 
@@ -40,7 +62,7 @@ class ArmConfig(Frozen):
     down and opening along world +x; a roll turns it about world z to open across the dough's axis.
     """
 
-    host: str = Field(..., min_length=1, description="the controller's address (IPv4 or host name)")
+    host: Host = Field(..., description="the controller's address (IPv4 or host name)")
     connect_timeout: Timeout = Field(3.0, description="deadline for each connection handshake (s)")
     rtde_frequency: float = Field(
         125.0, gt=0, le=500.0, description="RTDE rate (Hz): 125 on a CB3 UR5, up to 500 on e-Series"
@@ -113,7 +135,7 @@ class GripperConfig(Frozen):
     linearly (monotone), never extrapolated.
     """
 
-    host: str = Field(..., min_length=1, description="the robot's address (the URCap runs on it)")
+    host: Host = Field(..., description="the robot's address (the URCap runs on it)")
     port: Port = 63352
     timeout: Timeout = Field(1.0, description="deadline for each exchange (s)")
     activation_timeout: Timeout = Field(10.0, description="activation deadline (s)")
@@ -215,7 +237,7 @@ class ForceSensorConfig(Frozen):
     """The ATI Axia80 through pynetft 2.1.3 (Net F/T RDT over UDP). The indenter (the paper's 30 mm
     hemisphere) is screwed onto it; `indenter_top` is its apex in the base frame."""
 
-    host: str = Field(..., min_length=1, description="the sensor's address")
+    host: Host = Field(..., description="the sensor's address")
     rdt_port: Port = 49152
     http_port: Port = Field(80, description="where netftapi2.xml gives counts per unit")
     timeout: Timeout = Field(0.5, description="deadline for the first and each sample (s)")

@@ -154,6 +154,19 @@ def test_rig_check_refuses_a_backend_file_of_another_kind():
     assert result.exit_code == 2 and "dough rig needs a rig file (kind: hardware)" in result.stderr
 
 
+@pytest.mark.parametrize(
+    ("field", "host"),
+    [("arm.host", "192.168.1.10:30004"), ("arm.host", "192.168.1.300"), ("gripper.host", "http://ur5"),
+     ("force.host", "192.168.1.1 ")],
+)  # fmt: skip
+def test_rig_check_refuses_a_host_that_is_no_address_before_it_connects(tmp_path, field, host):
+    rig = write_rig(tmp_path, **{field: host})
+    result = runner.invoke(app, ["check", "--backend", str(rig), "--configs", str(CONFIGS)])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.startswith(f"error: {rig}: {field}: not an IPv4 address or a host name; give the")
+    assert result.stderr.count("\n") == 1 and result.stdout == ""
+
+
 def test_calibrate_camera_is_wired_to_the_arm_and_the_camera(tmp_path):
     pytest.importorskip("rtde_receive")
     pytest.importorskip("pynetft")
