@@ -20,7 +20,7 @@ from .config.planning import RollConfig
 from .config.project import load_named
 from .env import SessionRecorder, TruthRecorder, make_env
 from .env.setup import check_goal_length, check_rig
-from .errors import ConfigError
+from .errors import ConfigError, DoughError
 from .interrupt import signal_name, signal_of
 from .loop import Episode, StepRecord, raise_on_fault, run_episode
 from .models.initial import ModelSpec, initial_model, stiffness_spec
@@ -234,6 +234,12 @@ def roll(
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which
             writer.update_meta(status="interrupted", interrupted=signal_name(signal_of(exc)))
             raise
+        except DoughError as exc:  # e.g. a replay asked for a roll it did not record: the session says so
+            writer.update_meta(status="failed", error=str(exc))
+            n = len(writer.recorded_lines())
+            steps = f"{n} step{'' if n == 1 else 's'}"
+            kept = f"session {directory} kept ({steps}; meta.json says why it stopped)"
+            raise type(exc)(f"{exc}; {kept}") from exc
         result = episode.result
         writer.update_meta(
             status="complete",

@@ -3,6 +3,7 @@ replay` runs a session through the environment again as a perception check."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -219,3 +220,21 @@ def test_dough_replay_of_a_cut_off_last_row_says_what_a_user_can_do_about_it(tmp
     assert "delete that line" in message and f"`dough collect --resume {session}`" in message
     assert csv.read_bytes() == damaged
     assert len(read_transitions(csv, allow_partial=True)) == len(lines) - 2
+
+
+def test_a_roll_the_replay_refuses_at_its_first_step_keeps_a_session_that_says_why(tmp_path):
+    # A roll on the replay backend whose first planned roll is not the recorded one stops there
+    # (exit 8). Its session folder stays, as a Ctrl-C before the first step leaves it: no step in
+    # transitions.csv, and meta.json says the run failed and with which error; the one error line
+    # names that folder.
+    recorded = _record(tmp_path, every=1)
+    backend = tmp_path / "replay.yaml"
+    backend.write_text(f"kind: replay\nsession: {recorded}\n")
+    result = runner.invoke(app, ["roll", "--goal", "6in", "--planner", "heuristic", "--backend", str(backend),
+                                 "--results", str(tmp_path / "rolls")])  # fmt: skip
+    line = one_line_error(result, ReplayDivergenceError.exit_code)
+    (session,) = (tmp_path / "rolls" / "replay" / "A").iterdir()
+    assert "a replay only repeats the recorded actions" in line and str(session) in line
+    assert read_transitions(session / "transitions.csv").empty
+    meta = json.loads((session / "meta.json").read_text())
+    assert meta["status"] == "failed" and "a replay only repeats the recorded actions" in meta["error"]
