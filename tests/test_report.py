@@ -310,3 +310,26 @@ def test_one_trial_a_side_is_reported_without_an_interval():
     assert two.has_interval and "no interval" not in pct(two)
     row = next(summarise(trials).itertuples())
     assert _ci(row) == f"{row.mean_steps:.1f} [no interval: one trial]"
+
+
+def test_an_experiment_short_of_the_trials_its_run_asked_for_is_noted_in_the_report_and_on_stderr(tmp_path):
+    # A row gone from trials.csv (or a killed dough compare): the claims are counted on the trials
+    # that are there, and the report says so above them, and `dough report` warns; a complete
+    # experiment gets no such line.
+    results = _copy_results(tmp_path, ("fig2_planners",))
+    data = _copy_data(tmp_path)
+    args = ["report", "--results", str(results), "--data", str(data), "--configs", str(CONFIGS)]
+    complete = runner.invoke(_app(), args)
+    assert complete.exit_code == 0 and "trials run" not in complete.stderr, complete.output
+    assert "trials run" not in (results / "REPORT.md").read_text()
+    trials = results / "fig2_planners" / "trials.csv"
+    lines = trials.read_text().splitlines(keepends=True)
+    asked = len(lines) - 1  # the committed experiment is complete
+    trials.write_text("".join(lines[:-1]))
+    done = runner.invoke(_app(), args)
+    assert done.exit_code == 0, done.output
+    note = (f"fig2_planners: {asked - 1} of {asked} trials run (the claims below rest on those); "
+            "`dough compare fig2_planners --trials 6` runs the rest")  # fmt: skip
+    assert [line for line in done.stderr.splitlines() if "trials run" in line] == [f"warning: {note}"]
+    report = (results / "REPORT.md").read_text().splitlines()
+    assert report[4] == f"- {note}" and report[6] == "## The paper's claims"

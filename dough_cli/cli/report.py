@@ -37,9 +37,9 @@ def command(
     data: DataOption = Path("data"),
     configs: ConfigsOption = Path("configs"),
 ) -> None:
-    from ..experiments.provenance import stale_inputs
+    from ..experiments.provenance import missing_trials, stale_inputs
     from ..experiments.report import write_report  # matplotlib: only when a report is drawn
 
     typer.echo(f"report -> {write_report(results, data, configs)}")
-    for line in stale_inputs(results, data):
+    for line in [*missing_trials(results), *stale_inputs(results, data)]:
         typer.echo(f"warning: {line}", err=True)

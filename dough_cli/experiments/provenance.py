@@ -1,7 +1,8 @@
 """Whether the results and data on disk still follow from their inputs, for `dough report` to warn:
 a result made from source with uncommitted changes (its manifest's `git_dirty`), or with a model or
 stiffness file that has changed or gone since (each experiment.json records the sha256 of every
-file its conditions read)."""
+file its conditions read); and whether an experiment holds every trial its runs asked for (a killed
+`dough compare`, a row removed from trials.csv)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from ..errors import DataError
 from ..models.initial import model_path
 
 
@@ -61,4 +63,39 @@ def stale_inputs(results: Path | str, data_root: Path | str) -> list[str]:
     for path, manifest in manifests:
         if isinstance(manifest, dict) and manifest.get("git_dirty") is True:
             lines.append(f"{path}: made from source with uncommitted changes")
+    return lines
+
+
+def missing_trials(results: Path | str) -> list[str]:
+    """One line per experiment under `results` that holds fewer of the trials its runs asked for than
+    were asked: each condition x goal of its experiment.json's fingerprint x the most trials per goal
+    a run of it asked for (its manifests' `trials`). Empty when every experiment is complete; a
+    folder whose files do not read, or whose runs do not say how many trials they asked for, is left
+    to the sections that read it."""
+    from .tables import read_trials  # pandas: only when a report is written
+
+    lines: list[str] = []
+    for meta_path in sorted(Path(results).glob("*/experiment.json")):
+        meta, folder = _json(meta_path), meta_path.parent
+        asked = [run.get("trials") for run in meta.get("runs", []) if isinstance(run, dict)]
+        asked = [n for n in asked if isinstance(n, int) and not isinstance(n, bool) and n > 0]
+        conditions = meta.get("fingerprint", {}).get("conditions", [])
+        if not asked or not isinstance(conditions, list) or not (folder / "trials.csv").is_file():
+            continue
+        try:
+            wanted = {
+                (c["label"], c["dough"]["name"], float(goal), t)
+                for c in conditions for goal in c["goals_in"] for t in range(max(asked))
+            }  # fmt: skip
+            trials = read_trials(folder)
+        except (DataError, KeyError, TypeError, ValueError):
+            continue
+        have = set(zip(trials["condition"], trials["dough"], trials["goal_in"].astype(float),
+                       trials["trial"].astype(int), strict=True))  # fmt: skip
+        run = len(wanted & have)
+        if run < len(wanted):
+            lines.append(
+                f"{folder.name}: {run} of {len(wanted)} trials run (the claims below rest on those); "
+                f"`dough compare {folder.name} --trials {max(asked)}` runs the rest"
+            )
     return lines

@@ -43,6 +43,7 @@ from ..geometry import goal_state
 from ..recording import load_sessions, read_meta
 from ..units import METRES_PER
 from . import FAILED_TRIALS_RULE
+from .provenance import missing_trials
 from .report_calibration import plot_force, table1
 from .report_identify import identification_section
 from .report_models import models_section
@@ -334,6 +335,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
     except DataError as exc:
         rows.append(f"| Table I | | not available: {exc} | | |")
     epsilon_sentence, eps = _epsilon_text(settings, configs)
+    short = missing_trials(results)  # an experiment that holds fewer trials than its runs asked for
     lines = [
         "# Reproducing Matl & Bajcsy on the simulator",
         "",
@@ -341,6 +343,8 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         "`results/` and `data/`. Positive percentages mean the first method needed fewer steps. "
         f"{FAILED_TRIALS_RULE} Brackets: {CI} bootstrap interval over trials. {epsilon_sentence}",
         "",
+        *(f"- {line}" for line in short),
+        *([""] if short else []),
         "## The paper's claims",
         "",
         *md_header(
