@@ -69,8 +69,9 @@ def check(
         typer.echo(report.line())
     failed = [r for r in reports if not r.ok]
     if failed:
+        checks = [r for r in reports if not r.warning]
         typer.echo(
-            f"error: {len(failed)} of {len(reports)} checks failed ({', '.join(r.device for r in failed)})",
+            f"error: {len(failed)} of {len(checks)} checks failed ({', '.join(r.device for r in failed)})",
             err=True,
         )
         raise typer.Exit(code=max(r.exit_code for r in failed))

@@ -149,6 +149,23 @@ def test_rig_check_against_nothing_fails_in_seconds_with_one_line_per_device(tmp
     assert "error: 4 of 5 checks failed (arm, gripper, camera, force)" in result.stderr
 
 
+def test_rig_check_gives_an_indenter_outside_the_envelope_a_warn_line_not_an_ok_one(tmp_path, bag):
+    pytest.importorskip("rtde_receive")  # (bag: the camera and force SDKs are here too)
+    rig = write_rig(
+        tmp_path, **{"arm.host": "127.0.0.2", "gripper.host": "127.0.0.1", "gripper.port": free_port(),
+                     "force.host": "127.0.0.1", "force.rdt_port": free_port(), "force.counts_per_force": 1e6,
+                     "force.counts_per_torque": 1e6, "camera.serial": "000000000000",
+                     "force.indenter_top": [0.30, 0.40, 0.05]}
+    )  # fmt: skip
+    result = runner.invoke(app, ["check", "--backend", str(rig), "--configs", str(CONFIGS)])
+    lines = result.stdout.strip().splitlines()
+    assert [line.split()[:2] for line in lines[-2:]] == [["config", "ok"], ["config", "warn"]], result.output
+    assert "OUTSIDE" not in lines[-2]
+    assert "force.indenter_top" in lines[-1] and "(0.3, 0.4, 0.05) is OUTSIDE the envelope" in lines[-1]
+    # a warning fails nothing and is no check of its own
+    assert "error: 4 of 5 checks failed (arm, gripper, camera, force)" in result.stderr
+
+
 def test_rig_check_refuses_a_backend_file_of_another_kind():
     result = runner.invoke(app, ["check", "--backend", str(CONFIGS / "backends" / "sim.yaml")])
     assert result.exit_code == 2 and "dough rig needs a rig file (kind: hardware)" in result.stderr

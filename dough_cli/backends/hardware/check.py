@@ -6,7 +6,8 @@ stop, another safety mode than normal or reduced, a robot not running, the TCP o
 envelope. The gripper is asked its status (never activated: activation moves the fingers); the
 camera streams one observation; the force sensor streams and is averaged. The devices are checked
 at the same time, each under its own deadline; each gets one line, whether it answered or not.
-The offline checks (the park position inside the envelope and reachable) need no device.
+The offline checks (the park position inside the envelope and reachable) need no device; an
+indenter outside the envelope gets a `warn` line of its own (a roll does not go there).
 """
 
 from __future__ import annotations
@@ -35,15 +36,18 @@ EMERGENCY_MODES = (6, 7)  # SYSTEM_EMERGENCY_STOP, ROBOT_EMERGENCY_STOP
 
 @dataclass(frozen=True)
 class DeviceReport:
-    """One device's line: ok, what it said (or the one-line error), and the error's exit code."""
+    """One device's line: ok, what it said (or the one-line error), and the error's exit code. A
+    warning is ok (it fails nothing) but reports a problem, so its line says `warn`, never `ok`."""
 
     device: str
     ok: bool
     text: str
     exit_code: int = 0
+    warning: bool = False
 
     def line(self) -> str:
-        return f"{self.device:<7} {'ok  ' if self.ok else 'FAIL'}  {self.text}"
+        status = "FAIL" if not self.ok else "warn" if self.warning else "ok  "
+        return f"{self.device:<7} {status}  {self.text}"
 
 
 def _arm(cfg: HardwareBackendConfig, receive_factory) -> str:
@@ -107,10 +111,20 @@ def _offline(cfg: HardwareBackendConfig) -> str:
         raise HardwareError(
             f"the UR5 cannot reach the park position {tuple(cfg.arm.park)} with the configured TCP"
         )
+    return f"park position inside the envelope and reachable; envelope {cfg.envelope.describe()}"
+
+
+def _indenter(cfg: HardwareBackendConfig) -> DeviceReport | None:
+    """A warning when the indenter's apex lies outside the envelope: a roll does not go there, but
+    every indenter press (`dough calibrate-stiffness`) would be refused before it moves."""
     top = cfg.force.indenter_top if cfg.force is not None else None
-    outside = top is not None and not cfg.envelope.contains(top)
-    note = f"; the indenter top {top} is OUTSIDE the envelope" if outside else ""
-    return f"park position inside the envelope and reachable; envelope {cfg.envelope.describe()}{note}"
+    if top is None or cfg.envelope.contains(top):
+        return None
+    return DeviceReport(
+        "config", True, f"the indenter top (force.indenter_top) {tuple(top)} is OUTSIDE the envelope "
+        f"{cfg.envelope.describe()}: an indenter press (calibrate-stiffness --force-model) would be "
+        "refused; measure indenter_top again or widen the envelope to hold it", warning=True,
+    )  # fmt: skip
 
 
 def check_rig(cfg: HardwareBackendConfig, *, receive_factory: Callable | None = None) -> list[DeviceReport]:
@@ -131,7 +145,8 @@ def check_rig(cfg: HardwareBackendConfig, *, receive_factory: Callable | None = 
         jobs.append(_InThread("force", f"force sensor {cfg.force.host}", lambda: _force(cfg)))
     reports = [job.report(t0 + limits[job.device], limits[job.device]) for job in jobs]
     reports.append(_outcome("config", lambda: _offline(cfg)))
-    return reports
+    warning = _indenter(cfg)
+    return [*reports, warning] if warning is not None else reports
 
 
 def deadlines(cfg: HardwareBackendConfig) -> dict[str, float]:
