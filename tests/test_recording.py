@@ -177,6 +177,18 @@ def test_find_session_by_name_or_folder(tmp_path):
         find_session(tmp_path, "T-s9")
 
 
+def test_a_dry_runs_session_named_under_the_data_root_points_at_its_dry_run_folder(tmp_path):
+    write_session(session_path(tmp_path / "dry-run", "hardware", "A", "A-s0"), [record(0, 0)])
+    with pytest.raises(DataError) as info:
+        find_session(tmp_path, "A-s0")
+    dry = tmp_path / "dry-run"
+    assert str(info.value).endswith(f"; {dry} holds a dry run's session of that name: give --data {dry}")
+    assert find_session(dry, "A-s0") == dry / "hardware" / "A" / "A-s0"
+    with pytest.raises(DataError, match="see --data") as info:  # no dry run's session of that name
+        find_session(tmp_path, "A-s1")
+    assert "dry-run" not in str(info.value)
+
+
 def test_a_folder_of_sessions_given_for_a_session_names_the_sessions_it_holds(tmp_path):
     write_session(session_path(tmp_path, "sim", "T", "T-s0"), [record(0, 0)])
     dough = tmp_path / "sim" / "T"

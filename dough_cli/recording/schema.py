@@ -90,16 +90,27 @@ def find_session(data_root: Path | str, ref: str) -> Path:
             if NAME_PATTERN.match(ref)
             else f"{as_path / META_FILE} does not exist"
         )
+        dry = _dry_run_root(Path(data_root), ref)
         raise DataError(
             f"no session {ref!r}: {where}"
             + (f" (it holds sessions: {short_text(', '.join(inside), 200)}: give one)" if inside else "")
-            + "; give the session's folder or its name (see --data)"
-        )
+            + (f"; {dry} holds a dry run's session of that name: give --data {dry}" if dry else
+               "; give the session's folder or its name (see --data)")
+        )  # fmt: skip
     if len(matches) > 1:
         raise DataError(
             f"session name {ref!r} is ambiguous ({', '.join(map(str, matches))}); give the folder"
         )
     return matches[0]
+
+
+def _dry_run_root(data_root: Path, ref: str) -> Path | None:
+    """`<data_root>/dry-run` when it holds a session named `ref` (a dry run writes there), else None."""
+    from ..backends.hardware.dry_run import DRY_RUN_FOLDER  # only on the way to an error
+
+    root = data_root / DRY_RUN_FOLDER
+    found = NAME_PATTERN.match(ref) and any(root.glob(f"*/*/{ref}/{META_FILE}"))
+    return root if found else None
 
 
 # ---------------------------------------------------------------------------------------------- rows
