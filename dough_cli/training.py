@@ -21,7 +21,7 @@ from .errors import DataError
 from .models import OUTPUT_NAMES, PolynomialDynamics, make_model
 from .planning.rollout import project_states
 from .recording import load_sessions
-from .runs import write_json_atomic
+from .runs import check_output_path, write_json_atomic
 
 HORIZONS = (1, 5, 10)
 
@@ -250,7 +250,8 @@ def train(
     the model JSON and a report beside it. `model`: a zoo name (dough_cli.models); None is the
     paper's polynomial of `degree`, saved and reported without the zoo's fields on all the rows, and
     with them, as poly<degree>, on the first `max_rows` (any degree, not only the zoo's). DataError before
-    any fitting when the model or its report would have to replace a folder, and before writing
+    any fitting when the model or its report would have to replace a folder (ConfigError when the
+model's path does not end in .json or sits under a file), and before writing
     anything when the fitted model falls outside the physical range a model file must keep
     (`PolynomialDynamics.save`). An existing model file is replaced only with `force`."""
     name = model if model is not None or max_rows is None else f"poly{degree}"
@@ -258,6 +259,7 @@ def train(
     for target in (path, path.with_suffix(".report.json")):
         if target.is_dir():
             raise DataError(f"{target}: is a folder; give --output the path of a .json file to write")
+    check_output_path(path, "--output", "a .json model file", ".json")  # a .txt would hold JSON
     if path.exists() and not force:
         raise DataError(
             f"{path}: a model is already there (with {path.with_suffix('.report.json').name}); pass --force "

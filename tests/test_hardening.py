@@ -450,6 +450,13 @@ def test_train_output_that_is_a_folder_is_refused_before_fitting(tmp_path):
     assert not leftovers(tmp_path) and list(folder.iterdir()) == []
 
 
+def test_train_output_that_is_no_json_file_is_refused_before_fitting(tmp_path):
+    out = tmp_path / "model.txt"
+    err = one_line_error(cli("train", "--dough", "A", "--data", str(DATA), "--output", str(out)), 2)
+    assert f"--output {out}: ends in .txt" in err and "give a path ending in .json" in err
+    assert list(tmp_path.iterdir()) == []  # neither model.txt nor model.report.json
+
+
 def test_damaged_json_files_are_data_errors(tmp_path):
     session = tmp_path / "s"
     session.mkdir()
