@@ -29,6 +29,9 @@ Range = tuple[float, float]
 MAX_SPEED = 0.5  # m/s
 MAX_ACCELERATION = 3.0  # m/s^2
 MAX_TIMEOUT = 120.0  # s
+# The workspace lies within the UR5's 0.85 m reach of the base and the SR305 sees depth to 1.5 m, so
+# a camera that sees the dough sits within 2.35 m of the base: a translation farther off is in mm.
+MAX_CAMERA_DISTANCE = 2.5  # m
 
 Timeout = Annotated[float, Field(gt=0, le=MAX_TIMEOUT)]  # s
 _LABEL = re.compile(r"[A-Za-z0-9_]([A-Za-z0-9_-]*[A-Za-z0-9_])?")  # one dot-separated part of a host name
@@ -220,6 +223,13 @@ class RealSenseConfig(Frozen):
         rot = pose[:3, :3]
         if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0:
             raise ValueError("the upper-left 3x3 block must be a rotation (orthonormal, determinant +1)")
+        distance = float(np.linalg.norm(pose[:3, 3]))
+        if distance > MAX_CAMERA_DISTANCE:
+            raise ValueError(
+                f"the translation (last column) ({', '.join(f'{t:g}' for t in pose[:3, 3])}) puts the camera "
+                f"{distance:.3g} m from the robot base, more than the {MAX_CAMERA_DISTANCE:g} m from "
+                "which an SR305 sees this workspace; give it in metres (0.45 for 450 mm)"
+            )
         return v
 
     @model_validator(mode="after")

@@ -280,6 +280,18 @@ def test_a_gripper_table_in_millimetres_is_refused_when_the_rig_file_loads():
         rig_config(**{"gripper.table": table})
 
 
+def test_a_camera_translation_in_millimetres_is_refused_when_the_rig_file_loads():
+    pose = [[1.0, 0.0, 0.0, 450.0], [0.0, -0.964764, 0.263117, -150.0],
+            [0.0, -0.263117, -0.964764, 550.0], [0.0, 0.0, 0.0, 1.0]]  # fmt: skip
+    with pytest.raises(ConfigError) as info:
+        rig_config(**{"camera.world_from_camera": pose})
+    message = str(info.value)
+    assert "camera.world_from_camera: the translation (last column) (450, -150, 550)" in message
+    assert "give it in metres (0.45 for 450 mm)" in message and "\n" not in message
+    metres = [row[:3] + [row[3] / 1000] for row in pose[:3]] + [pose[3]]
+    assert rig_config(**{"camera.world_from_camera": metres}).camera.pose()[0, 3] == 0.45
+
+
 def collect_on(backend, tmp_path, rolls=5):
     cfg = load_collect_config(
         CONFIGS / "collect" / "A.yaml", configs_dir=CONFIGS,
