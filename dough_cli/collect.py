@@ -49,6 +49,7 @@ from .recording import EpisodeRecord, SessionReader, SessionWriter, find_session
 from .recording.schema import given_session
 from .runs import build_manifest, first_difference, resolved_config_dump
 from .types import DoughState
+from .units import counted
 
 # Backends whose world is a pure function of (reset seed, motions), so a killed initialisation can be
 # re-run to exactly where it stopped.
@@ -156,7 +157,8 @@ class _Collector:
             if per_episode.get(record.episode, 0) != record.rolls:
                 raise DataError(
                     f"{self.writer.directory}: episodes.csv says initialisation {record.episode} has "
-                    f"{record.rolls} rolls, transitions.csv holds {per_episode.get(record.episode, 0)}; "
+                    f"{counted(record.rolls, 'roll')}, transitions.csv holds "
+                    f"{per_episode.get(record.episode, 0)}; "
                     "the session is inconsistent, start a new one"
                 )
             self._ended(record)

@@ -26,6 +26,7 @@ from .loop import run_episode
 from .perception.features import Features
 from .recording import CONFIG_FILE, find_session, frame_path, load_frame, read_transitions
 from .types import STATE_FIELDS, DoughState, RollAction, Transition
+from .units import counted
 
 
 class _Perceptions(gym.Wrapper):
@@ -156,7 +157,8 @@ def replay_session(
                 seen_states = run.states
                 if run.result.reason != "step_cap":
                     endings.append(
-                        f"initialisation {episode} ended after {run.result.steps} of {len(group)} rolls: "
+                        f"initialisation {episode} ended after {run.result.steps} of "
+                        f"{counted(len(group), 'roll')}: "
                         f"{run.result.reason}{' (' + run.result.detail + ')' if run.result.detail else ''}"
                     )
             for k, (seen, then) in enumerate(zip(seen_states, truth, strict=False)):

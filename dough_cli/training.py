@@ -22,6 +22,7 @@ from .models import OUTPUT_NAMES, PolynomialDynamics, make_model
 from .planning.rollout import project_states
 from .recording import load_sessions
 from .runs import check_output_path, write_json_atomic
+from .units import counted
 
 HORIZONS = (1, 5, 10)
 
@@ -81,7 +82,10 @@ def first_rows(data: TrainingSet, n: int) -> TrainingSet:
     """The first `n` transitions in recorded order (sessions by name, then initialisation and step):
     the data a collect stopped after n rolls would have given. DataError past the data's length."""
     if n > len(data):
-        raise DataError(f"training data: --max-rows {n}, but only {len(data)} transitions were collected")
+        were = "was" if len(data) == 1 else "were"
+        raise DataError(
+            f"training data: --max-rows {n}, but only {counted(len(data), 'transition')} {were} collected"
+        )
     return data.take(np.arange(len(data)) < n)
 
 

@@ -73,3 +73,9 @@ def parse_length(text: str, what: str = "length") -> float:
 
 def to_inches(metres: float) -> float:
     return metres / METRES_PER["in"]
+
+
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """`n` and `noun` agreeing in number: "1 palpation", "2 palpations", "0 palpations" (`plural`
+    where adding an s is wrong: "1 study", "3 studies")."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"

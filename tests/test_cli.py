@@ -132,7 +132,7 @@ def test_collect_resume_and_refuse_to_overwrite_on_the_sim(tmp_path):
              "--set", "protocol.rolls_per_init=3", "--set", "frames.every=0"]  # fmt: skip
     first = invoke(*small)
     assert first.exit_code == 0, first.output
-    assert "3 transitions (3 new) in 1 initialisations" in first.stdout
+    assert "3 transitions (3 new) in 1 initialisation ->" in first.stdout
     assert (tmp_path / "sim" / "A" / "A-s0" / "transitions.csv").is_file()
     again = invoke(*small)
     assert again.exit_code == DataError.exit_code and "--resume A-s0" in again.stderr

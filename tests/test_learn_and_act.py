@@ -65,7 +65,7 @@ def test_train_cli_prints_errors_per_output(data_root):
     args = ["train", "--dough", "A", "--data", str(data_root), "--kfold", "3", "--force"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    for name in ("dl:", "dw:", "dh:", "after  1 steps"):
+    for name in ("dl:", "dw:", "dh:", "after  1 step:"):
         assert name in result.output
 
 

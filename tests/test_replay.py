@@ -119,7 +119,7 @@ def test_cropped_frames_replay_to_the_bit_with_the_table_plane_they_were_read_wi
     figure = tmp_path / "check.png"
     ok = runner.invoke(app, ["replay", str(session), "--figure", str(figure)])
     assert ok.exit_code == 0, ok.output
-    assert "5 frames of 1 episodes re-perceived" in ok.output
+    assert "5 frames of 1 episode re-perceived" in ok.output
     for name in STATE_FIELDS:
         assert f"  {name:4s} largest deviation    0.000 mm" in ok.output
     assert figure.stat().st_size > 0

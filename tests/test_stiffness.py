@@ -208,3 +208,25 @@ def test_the_force_model_is_fitted_on_the_indenter_without_any_dough_config(conf
     model, reference = (json.loads((d / "force_model.json").read_text()) for d in (written, committed))
     assert model.pop("manifest").keys() == reference.pop("manifest").keys()
     assert model == reference
+
+
+@pytest.mark.parametrize(("repeats", "says"), [
+    (1, "N/mm (one palpation: no spread; the paper"),
+    (2, "N/mm (mean +/- std of 2 palpations; the paper"),
+])  # fmt: skip
+def test_the_stiffness_line_agrees_with_the_number_of_palpations(tmp_path, repeats, says):
+    (tmp_path / "calibration").mkdir()
+    shutil.copy(REPO_ROOT / "data" / "calibration" / "force_model.json", tmp_path / "calibration")
+    args = ["--dough", "A", "--set", f"palpation.repeats={repeats}", "--data", str(tmp_path)]
+    result = cli("calibrate-stiffness", *args, "--configs", str(CONFIGS))
+    assert result.exit_code == 0, result.output
+    line = next(line for line in result.stdout.splitlines() if line.startswith("dough A: stiffness"))
+    assert says in line and ("+/-" in line) == (repeats > 1), line
+
+
+def test_a_count_and_its_noun_agree():
+    from dough_cli.units import counted
+
+    assert [counted(n, "roll") for n in (0, 1, 2)] == ["0 rolls", "1 roll", "2 rolls"]
+    assert counted(1, "trajectory", "trajectories") == "1 trajectory"
+    assert counted(3, "trajectory", "trajectories") == "3 trajectories"

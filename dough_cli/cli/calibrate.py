@@ -100,10 +100,12 @@ def _palpate(cfg, dough: str, dough_cfg: DoughConfig, model: ForceModel, out_dir
         estimate, saved = palpate_and_save(
             cfg, dough_cfg, model, out_dir, progress=lambda done, total: bar.update(task, completed=done)
         )
-    typer.echo(
-        f"dough {dough}: stiffness {estimate.mean:.3f} +/- {estimate.std:.3f} N/mm (mean +/- std of "
-        f"{len(estimate.readings)} palpations{paper}) -> {saved}"
-    )
+    n = len(estimate.readings)
+    spread = (
+        f"{estimate.mean:.3f} N/mm (one palpation: no spread{paper})" if n == 1 else
+        f"{estimate.mean:.3f} +/- {estimate.std:.3f} N/mm (mean +/- std of {n} palpations{paper})"
+    )  # fmt: skip
+    typer.echo(f"dough {dough}: stiffness {spread} -> {saved}")
     for r in estimate.readings:
         typer.echo(
             f"  seen {r.deflection * 1e3:.2f} mm deflection at {r.delta * 1e3:.1f} mm press: "

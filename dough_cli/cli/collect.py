@@ -10,6 +10,7 @@ import typer
 
 from ..errors import ConfigError
 from ..interrupt import interruptible
+from ..units import counted
 from . import common
 
 HELP = (
@@ -113,7 +114,8 @@ def command(
     endings = ", ".join(f"{k} {v}" for k, v in Counter(r.reason for r in result.episodes).items())
     repaired = f"; repaired a cut-off last line in {', '.join(result.repaired)}" if result.repaired else ""
     typer.echo(
-        f"{result.transitions} transitions ({result.added} new) in {len(result.episodes)} initialisations "
+        f"{counted(result.transitions, 'transition')} ({result.added} new) in "
+        f"{counted(len(result.episodes), 'initialisation')} "
         f"-> {result.directory} [{result.elapsed_s:.1f} s; endings: {endings or 'none'}]{repaired}"
     )
     common.show_view(result.directory, view)

@@ -13,6 +13,7 @@ import typer
 from ..errors import ConfigError
 from ..experiments import FAILED_TRIALS_RULE
 from ..interrupt import interruptible
+from ..units import counted
 from .common import ViewKind, handles_errors, interrupted, option, progress_bar
 
 if TYPE_CHECKING:
@@ -197,7 +198,7 @@ def _run_trials(runs, configs, data, results, executor, workers, address, trials
             typer.echo(f"warning: {warning}", err=True)
         summary_path, summary, figure = write_outputs(cfg, run.directory)
         typer.echo(
-            f"{cfg.name}: {run.executed} trials run, {run.skipped} already done ({executor}) -> "
+            f"{cfg.name}: {counted(run.executed, 'trial')} run, {run.skipped} already done ({executor}) -> "
             f"{run.directory}"
         )
         _print_summary(summary)

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from ..units import counted
 from .common import DataOption, configs_option, err_console, handles_errors, option, progress_bar, set_option
 
 if TYPE_CHECKING:
@@ -88,7 +89,7 @@ def command(
             run_study(settings, trials, workers, lambda done, total: bar.update(task, completed=done))
     summary = summarise(settings)
     database = Path(settings.storage.removeprefix("sqlite:///"))
-    typer.echo(f"study {study}: {summary.trials} trials in {database}")
+    typer.echo(f"study {study}: {counted(summary.trials, 'trial')} in {database}")
     typer.echo("best parameters:")
     for name, value in summary.best_params.items():
         p = settings.space.free[name]

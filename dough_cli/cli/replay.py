@@ -43,12 +43,14 @@ def command(
     from ..replaying import replay_session
     from ..runs import check_output_path
     from ..types import STATE_FIELDS
+    from ..units import counted
 
     if figure is not None:  # before the replay, which takes a while
         check_output_path(figure, "--figure", "a .png file", ".png")
     with err_console.status(f"replaying {session} ..."):
         report = replay_session(session, data, action_slack=tolerance_mm * 1e-3)
-    typer.echo(f"{report.directory}: {report.frames} frames of {report.episodes} episodes re-perceived")
+    frames, episodes = counted(report.frames, "frame"), counted(report.episodes, "episode")
+    typer.echo(f"{report.directory}: {frames} of {episodes} re-perceived")
     position = tolerance_mm if position_tolerance_mm is None else position_tolerance_mm
     limits = {n: tolerance_mm for n in STATE_FIELDS[:3]} | {"x_h": position, "y_h": position}
     over = []

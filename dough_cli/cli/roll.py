@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Literal
 import typer
 
 from ..interrupt import interruptible
-from ..units import parse_length, to_inches
+from ..units import counted, parse_length, to_inches
 from . import common
 
 if TYPE_CHECKING:
@@ -123,7 +123,8 @@ def command(
     )  # fmt: skip
     job = replace(job, results_root=output_root(results, job.backend, dry_run))
     r_cfg = job.roll
-    mode = f"refit every {r_cfg.refit_every} steps" if r_cfg.refit else "fixed model"
+    every = "step" if r_cfg.refit_every == 1 else f"{r_cfg.refit_every} steps"
+    mode = f"refit every {every}" if r_cfg.refit else "fixed model"
     mode = mode if needs_model(r_cfg) else "it plans without a model"
     steps = []
     made: list[Path] = []  # the folder `roll` records into, once it has one
@@ -152,7 +153,7 @@ def command(
     fs, g = r.final_state, r.goal
     typer.echo(
         f"{'reached' if r.reached else 'NOT reached'} ({r.reason}{': ' + r.detail if r.detail else ''}) "
-        f"after {r.steps} steps; final "
+        f"after {counted(r.steps, 'step')}; final "
         f"l {to_inches(fs.l):.2f} w {to_inches(fs.w):.2f} h {to_inches(fs.h):.2f} in vs goal "
         f"l {to_inches(g.l):.2f} w {to_inches(g.w):.2f} h {to_inches(g.h):.2f} in, distance "
         f"{to_inches(r.final_distance):.2f} in (epsilon {to_inches(r_cfg.epsilon):.2f} in)"

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from ..errors import ConfigError
+from ..units import counted
 from .common import DataOption, err_console, handles_errors, option
 
 if TYPE_CHECKING:
@@ -85,7 +86,8 @@ def _print_table(dough: str, reports: list[TrainReport]) -> None:
     """One row per model: errors in mm, times in s and ms per 1,000 queries."""
     first = reports[0]
     typer.echo(
-        f"dough {dough}: {first.n_samples} transitions from {first.n_trajectories} trajectories; "
+        f"dough {dough}: {counted(first.n_samples, 'transition')} from "
+        f"{counted(first.n_trajectories, 'trajectory', 'trajectories')}; "
         f"one-step RMSE over {first.kfold} folds of initialisations, multi-step MAE after 10 steps on "
         "held-out initialisations (mm); fit s; predict ms per 1,000 queries (batch / one at a time)"
     )
@@ -116,7 +118,8 @@ def _cell(error: float | None, width: int) -> str:
 
 def _print_classic(dough: str, report: TrainReport) -> None:
     typer.echo(
-        f"dough {dough}: {report.n_samples} transitions from {report.n_trajectories} trajectories -> "
+        f"dough {dough}: {counted(report.n_samples, 'transition')} from "
+        f"{counted(report.n_trajectories, 'trajectory', 'trajectories')} -> "
         f"{report.model_path}"
     )
     typer.echo(f"{report.kfold}-fold one-step error by initialisation (change of state):")
@@ -127,7 +130,7 @@ def _print_classic(dough: str, report: TrainReport) -> None:
         typer.echo("held-out multi-step error (mean absolute, chaining predictions along recorded actions):")
         for horizon, errs in report.multi_step_mae.items():
             parts = "  ".join(f"{k[1:]} {_millimetres(v)}" for k, v in errs.items())
-            typer.echo(f"  after {horizon:2d} steps: {parts}")
+            typer.echo(f"  after {horizon:2d} step{'' if horizon == 1 else 's'}: {parts}")
         if any(_ran_away(v) for errs in report.multi_step_mae.values() for v in errs.values()):
             typer.echo(
                 "  (chained predictions ran away from the data: too few transitions, or too little "

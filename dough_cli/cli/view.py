@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from ..units import counted
 from .common import DataOption, err_console, handles_errors, option
 
 HELP = (
@@ -33,7 +34,7 @@ def command(session: SessionArgument, save: SaveOption = None, data: DataOption 
     with err_console.status(f"recording {session} ..."):
         shown = view_session(session, data, save)
     v = shown.view
-    what = f"{len(v.steps)} steps ({v.frames} with a frame) of session {v.name}"
+    what = f"{counted(len(v.steps), 'step')} ({v.frames} with a frame) of session {v.name}"
     if shown.path is None:
         typer.echo(f"sent {what} to the Rerun viewer")
     else:

@@ -25,7 +25,7 @@ from ..loop import raise_on_fault, run_episode
 from ..models.initial import ModelSpec, initial_model, model_path
 from ..policies import InitialModel, make_policy
 from ..runs import build_manifest
-from ..units import METRES_PER
+from ..units import METRES_PER, counted
 from .executors import check_executor, execute
 from .plan import (
     TrialSpec,
@@ -230,8 +230,8 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
         beyond = len(set(p.store.trials) - {s.key for s in p.specs})
         if beyond > 0:
             warnings.append(
-                f"{p.store.directory} also holds {beyond} trials beyond the {p.n_trials} per goal asked "
-                "for; the tables and figures use every trial in it"
+                f"{p.store.directory} also holds {counted(beyond, 'trial')} beyond the {p.n_trials} per goal "
+                "asked for; the tables and figures use every trial in it"
             )
         executed = sum(1 for s in p.todo if p.store.done(s.key))
         runs.append(

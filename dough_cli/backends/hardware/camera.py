@@ -19,6 +19,7 @@ import numpy as np
 from ...config.rig_hardware import RealSenseConfig
 from ...errors import HardwareError
 from ...types import CameraIntrinsics, DepthFrame
+from ...units import counted
 from . import sdk
 
 
@@ -128,7 +129,8 @@ class RealSenseCamera:
             )
         if self._playback.current_status() == self._rs.playback_status.stopped:
             return HardwareError(
-                f"{self.where}: the recording ended after {self._frames} frames; record a longer one, or "
+                f"{self.where}: the recording ended after {counted(self._frames, 'frame')}; record a longer "
+                "one, or "
                 "ask for fewer (camera.warmup_frames, camera.frames_per_observation)"
             )
         return HardwareError(
