@@ -20,7 +20,7 @@ from .config.planning import RollConfig
 from .config.project import load_named
 from .env import SessionRecorder, TruthRecorder, make_env
 from .env.setup import check_goal_length, check_rig
-from .errors import ConfigError, DoughError
+from .errors import ConfigError, DoughError, PerceptionError
 from .interrupt import signal_name, signal_of
 from .loop import Episode, StepRecord, raise_on_fault, run_episode
 from .models.initial import ModelSpec, initial_model, stiffness_spec
@@ -231,6 +231,12 @@ def roll(
         stepped = _recording_steps(extra if records else None, policy, on_step)
         try:
             episode = run_episode(world, policy, seed=job.seed, on_step=stepped)
+            if episode.first_frame is None:  # lost before the first step: no frame to roll or draw
+                raise PerceptionError(
+                    "the camera finds no dough in the first frame of the fresh ball "
+                    f"(dough {job.dough.name} at workspace.center): check that the backend's camera sees "
+                    "the workspace (backend.camera.position, look_at, min_range, max_range)"
+                )
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which
             writer.update_meta(status="interrupted", interrupted=signal_name(signal_of(exc)))
             raise

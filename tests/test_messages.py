@@ -241,3 +241,15 @@ def test_a_full_disk_at_each_write_site_of_a_session_names_the_file(tmp_path, mo
     with pytest.raises(OSError) as caught:
         SessionWriter.create(tmp_path / "T", {})
     assert caught.value.filename == str(tmp_path / "T" / TRANSITIONS_FILE)
+
+
+# ------------------------------------------------- a roll whose camera does not see the fresh ball
+
+
+def test_a_roll_the_camera_cannot_see_is_one_perception_error(tmp_path):
+    camera = "backend.camera.look_at=[0.45,0,1.0]"  # looking up, away from the table
+    result = roll(tmp_path, "--backend", "sim", "--set", camera, "--session", "S")
+    message = one_line_error(result, 4)
+    assert "finds no dough in the first frame" in message and "backend.camera.position" in message
+    meta = (tmp_path / "sim" / "A" / "S" / "meta.json").read_text()
+    assert '"status": "failed"' in meta
