@@ -55,6 +55,16 @@ def test_gym_make_builds_the_simulator_by_default():
     env.close()
 
 
+def test_gym_make_takes_a_backend_as_a_mapping_of_its_fields():
+    backend = {"kind": "sim", "camera": {"position": [0.45, -0.15, 0.6]}}
+    with make_roll_env(dough="A", goal="6in", configs=CONFIGS, backend=backend) as env:
+        assert env.backend.cfg.camera.position == (0.45, -0.15, 0.6)
+    with pytest.raises(ConfigError, match="gym.make backend: bogus: unknown field"):
+        make_roll_env(dough="A", goal="6in", configs=CONFIGS, backend={"kind": "sim", "bogus": 1})
+    with pytest.raises(ConfigError, match="gym.make backend: 3 is no backend"):
+        make_roll_env(dough="A", goal="6in", configs=CONFIGS, backend=3)
+
+
 def test_the_same_seed_gives_the_same_episode_and_another_seed_another(env):
     def run(seed):
         obs, _ = env.reset(seed=seed)

@@ -7,13 +7,15 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
+from pydantic import BaseModel
 
 from ..backends import Backend, make_backend
 from ..config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig, WorkspaceConfig
+from ..config.base import validate
 from ..config.collect import RestartRule
 from ..config.planning import RollConfig
 from ..config.project import load_named
@@ -95,14 +97,22 @@ def make_roll_env(dough: str = "A", goal: str | float = "6in",
                   backend: BackendConfig | str | Path | None = None, configs: str | Path = "configs",
                   roll: str | Path = "default", true_state: bool = True) -> DoughRollEnv:  # fmt: skip
     """`gym.make("dough/Roll-v0", ...)`: dough `dough` (CONFIGS/doughs/NAME.yaml), a goal length
-    with a unit ("6in", "15cm") or in metres, the simulator unless `backend` (a backend config or
-    a YAML file of one), the action bounds and workspace of CONFIGS, the epsilon and step cap of
-    CONFIGS/roll/ROLL.yaml. `info["sim_true_state"]` carries the simulator's ground truth."""
+    with a unit ("6in", "15cm") or in metres, the simulator unless `backend` (a backend config, a
+    mapping of its fields or a YAML file of one), the action bounds and workspace of CONFIGS, the
+    epsilon and step cap of CONFIGS/roll/ROLL.yaml. `info["sim_true_state"]` carries the simulator's
+    ground truth."""
     configs = Path(configs)
     goal_length = parse_length(goal, "goal") if isinstance(goal, str) else goal
     backend_cfg: BackendConfig = SimBackendConfig() if backend is None else backend
     if isinstance(backend, str | Path):
         backend_cfg = load_named(BackendConfig, "backends", backend, configs)
+    elif isinstance(backend, Mapping):  # a backend file's fields, e.g. {"kind": "sim", "camera": {...}}
+        backend_cfg = validate(BackendConfig, dict(backend), "gym.make backend")
+    elif backend is not None and not isinstance(backend, BaseModel):
+        raise ConfigError(
+            f"gym.make backend: {short_repr(backend)} is no backend; give a backend config, a mapping of "
+            'its fields ({"kind": "sim", ...}) or a YAML file of one'
+        )
     return make_env(
         backend_cfg, load_named(DoughConfig, "doughs", dough, configs),
         load_named(ActionBounds, "top", "actions", configs),
