@@ -234,8 +234,9 @@ def roll(
             if episode.first_frame is None:  # lost before the first step: no frame to roll or draw
                 raise PerceptionError(
                     "the camera finds no dough in the first frame of the fresh ball "
-                    f"(dough {job.dough.name} at workspace.center): check that the backend's camera sees "
-                    "the workspace (backend.camera.position, look_at, min_range, max_range)"
+                    f"(dough {job.dough.name} at workspace.center): check that the camera sees the workspace "
+                    "(the simulator's backend.camera position, look_at, min_range and max_range; a rig's "
+                    "camera.world_from_camera)"
                 )
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: the session says which
             writer.update_meta(status="interrupted", interrupted=signal_name(signal_of(exc)))
