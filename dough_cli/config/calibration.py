@@ -70,6 +70,16 @@ class PalpationProtocol(Frozen):
 
     @model_validator(mode="after")
     def _presses_bounded(self) -> PalpationProtocol:
+        if self.step > self.max_depth:
+            raise ValueError(
+                f"step ({self.step} m) is beyond max_depth ({self.max_depth} m): not one press would be "
+                "made; give a step below max_depth"
+            )
+        if self.threshold >= self.max_depth:
+            raise ValueError(
+                f"threshold ({self.threshold} m) is not below max_depth ({self.max_depth} m): the top cannot "
+                "deflect further than the band pressed it; give a threshold below max_depth"
+            )
         if self.max_depth / self.step > MAX_PRESSES:
             raise ValueError(
                 f"max_depth / step = {self.max_depth / self.step:.3g} presses per ball; at most {MAX_PRESSES}"
