@@ -114,16 +114,21 @@ def choose_initial_model(job: RollJob, note: Callable[[str], None] = lambda _: N
         if job.model is not None:
             raise ConfigError("--init stiffness blends models A and C itself; drop --model")
         sigma = job.stiffness
+        if sigma is not None and not sigma > 0:  # --stiffness takes 0; no dough is that soft
+            raise ConfigError(
+                f"--stiffness {sigma:g}: a stiffness must be above 0 N/mm, e.g. --stiffness 0.8"
+            )
         if sigma is None:
             force = ForceModel.load(job.data_root / "calibration" / "force_model.json")
             calibration = load_calibration_config(job.configs_dir)
             est = palpate_dough(calibration, job.dough, force, extract_state)
             sigma = est.mean
-            note(
-                f"palpated dough {job.dough.name}: {est.mean:.3f} +/- {est.std:.3f} N/mm "
-                f"({len(est.readings)} balls)"
-            )
-        spec = stiffness_spec(sigma, job.data_root)
+            n = len(est.readings)
+            spread = "one ball: no spread" if n == 1 else f"+/- {est.std:.3f} N/mm, {n} balls"
+            note(f"palpated dough {job.dough.name}: {est.mean:.3f} N/mm ({spread})")
+        spec, clipped = stiffness_spec(sigma, job.data_root)
+        if clipped:
+            note(f"warning: stiffness {clipped}")
         note(f"stiffness {sigma:.3f} N/mm -> beta = {spec.beta:.2f} (0: model A, 1: model C)")
     elif needs_model(job.roll) or job.model is not None:
         ref = job.model or job.dough.name

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import types
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from dough_cli.errors import DataError
 from dough_cli.models import BlendedDynamics, PolynomialDynamics, beta_from_stiffness
 from dough_cli.stiffness import (
     ForceModel,
+    PalpationReading,
     StiffnessEstimate,
     estimated_stiffness,
     palpate_once,
@@ -230,3 +232,64 @@ def test_a_count_and_its_noun_agree():
     assert [counted(n, "roll") for n in (0, 1, 2)] == ["0 rolls", "1 roll", "2 rolls"]
     assert counted(1, "trajectory", "trajectories") == "1 trajectory"
     assert counted(3, "trajectory", "trajectories") == "3 trajectories"
+
+
+@pytest.mark.parametrize(("setting", "says"), [
+    ("palpation.step=0.03", "step (0.03 m) is beyond max_depth (0.02 m)"),
+    ("palpation.threshold=0.02", "threshold (0.02 m) is not below max_depth (0.02 m)"),
+])  # fmt: skip
+def test_a_palpation_that_cannot_see_a_deflection_is_refused_before_the_first_ball(tmp_path, setting, says):
+    (tmp_path / "calibration").mkdir()
+    shutil.copy(REPO_ROOT / "data" / "calibration" / "force_model.json", tmp_path / "calibration")
+    result = cli("calibrate-stiffness", "--dough", "A", "--set", setting, "--configs", str(CONFIGS),
+                 "--data", str(tmp_path))  # fmt: skip
+    assert says in one_line_error(result, 2)
+    assert sorted(p.name for p in (tmp_path / "calibration").iterdir()) == ["force_model.json"]
+
+
+def _estimates(root, **stiffness):
+    for dough, k in stiffness.items():
+        reading = PalpationReading(0.002, 0.001, k, k)
+        save_estimate(root / "calibration" / "stiffness.json", dough, StiffnessEstimate((reading,)))
+
+
+@pytest.mark.parametrize(("sigma", "beta", "says"), [
+    (0.8, 0.5, ""),
+    (0.2, 0.0, "0.2 N/mm is below dough A's palpated 0.500 N/mm"),
+    (800.0, 1.0, "800 N/mm is above dough C's palpated 1.100 N/mm"),
+])  # fmt: skip
+def test_a_stiffness_outside_the_two_doughs_says_the_blend_is_clipped(tmp_path, sigma, beta, says):
+    from dough_cli.models.initial import stiffness_spec
+
+    _estimates(tmp_path, A=0.5, C=1.1)
+    spec, clipped = stiffness_spec(sigma, tmp_path)
+    assert spec.beta == pytest.approx(beta)
+    assert (says in clipped and "in N/mm" in clipped) if says else clipped == ""
+
+
+def test_a_zero_stiffness_is_refused_by_its_option(tmp_path):
+    _estimates(tmp_path, A=0.5, C=1.1)
+    result = cli("roll", "--dough", "B", "--goal", "3in", "--init", "stiffness", "--stiffness", "0",
+                 "--data", str(tmp_path), "--results", str(tmp_path / "rolls"))  # fmt: skip
+    assert "--stiffness 0: a stiffness must be above 0 N/mm" in one_line_error(result, 2)
+    assert not (tmp_path / "rolls").exists()
+
+
+def test_one_palpated_ball_before_a_roll_shows_no_spread(monkeypatch, tmp_path):
+    from dough_cli import rolling
+    from dough_cli.config.dough import DoughConfig
+    from dough_cli.config.project import load_named
+
+    _estimates(tmp_path, A=0.5, C=1.1)
+    (tmp_path / "calibration" / "force_model.json").write_bytes(
+        (REPO_ROOT / "data" / "calibration" / "force_model.json").read_bytes()
+    )
+    one = StiffnessEstimate((PalpationReading(0.002, 0.001, 0.8, 0.8),))
+    monkeypatch.setattr(rolling, "palpate_dough", lambda *a, **k: one)
+    monkeypatch.setattr(rolling, "initial_model", lambda spec, root: spec)
+    dough = load_named(DoughConfig, "doughs", "B", CONFIGS)
+    fields = dict(stiffness=None, init="stiffness", model=None, data_root=tmp_path, configs_dir=CONFIGS)
+    job = types.SimpleNamespace(dough=dough, **fields)
+    notes = []
+    rolling.choose_initial_model(job, notes.append)
+    assert notes[0] == "palpated dough B: 0.800 N/mm (one ball: no spread)"

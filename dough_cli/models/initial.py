@@ -114,11 +114,21 @@ def blended_initial_model(
     return InitialModel(label=label, model=model, offline=offline, offline_weight=weights)
 
 
-def stiffness_spec(sigma: float, data_root: Path | str, hydrated: str = "A", dry: str = "C") -> ModelSpec:
+def stiffness_spec(
+    sigma: float, data_root: Path | str, hydrated: str = "A", dry: str = "C"
+) -> tuple[ModelSpec, str]:
     """The blend of the hydrated and dry models for a dough of stiffness `sigma` (N/mm), against the
-    palpated stiffnesses of those two doughs (DATA/calibration/stiffness.json)."""
+    palpated stiffnesses of those two doughs (DATA/calibration/stiffness.json), and the sentence
+    saying how `sigma` was clipped to their range ("" inside it)."""
     estimates = Path(data_root) / "calibration" / "stiffness.json"
-    beta = beta_from_stiffness(
-        sigma, estimated_stiffness(estimates, hydrated), estimated_stiffness(estimates, dry)
-    )
-    return ModelSpec("blend", "stiffness", beta=beta, hydrated=hydrated, dry=dry)
+    sigma_hyd, sigma_dry = estimated_stiffness(estimates, hydrated), estimated_stiffness(estimates, dry)
+    beta = beta_from_stiffness(sigma, sigma_hyd, sigma_dry)
+    (lo, lo_name), (hi, hi_name) = sorted(((sigma_hyd, hydrated), (sigma_dry, dry)))
+    clipped = ""
+    if not lo <= sigma <= hi:
+        side, name, edge = ("below", lo_name, lo) if sigma < lo else ("above", hi_name, hi)
+        clipped = (
+            f"{sigma:.3g} N/mm is {side} dough {name}'s palpated {edge:.3f} N/mm ({estimates}): the blend "
+            f"uses model {name} alone (stiffness is in N/mm; 1 N/mm = 1000 N/m)"
+        )
+    return ModelSpec("blend", "stiffness", beta=beta, hydrated=hydrated, dry=dry), clipped
