@@ -250,6 +250,7 @@ def test_a_roll_the_camera_cannot_see_is_one_perception_error(tmp_path):
     camera = "backend.camera.look_at=[0.45,0,1.0]"  # looking up, away from the table
     result = roll(tmp_path, "--backend", "sim", "--set", camera, "--session", "S")
     message = one_line_error(result, 4)
-    assert "finds no dough in the first frame" in message and "look_at" in message and "world_from_camera" in message
+    assert "finds no dough in the first frame" in message
+    assert "look_at" in message and "world_from_camera" in message
     meta = (tmp_path / "sim" / "A" / "S" / "meta.json").read_text()
     assert '"status": "failed"' in meta
