@@ -54,6 +54,17 @@ def _copy_data(tmp_path: Path) -> Path:
     return out
 
 
+def _report(tmp_path: Path, results: Path):
+    """`dough report` through the CLI on `results` and a copy of the committed data."""
+    data = _copy_data(tmp_path)
+    args = ["report", "--results", str(results), "--data", str(data), "--configs", str(CONFIGS)]
+    return runner.invoke(_app(), args)
+
+
+def _files(folder: Path) -> dict[Path, bytes]:
+    return {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
 def _set_epsilon(directory: Path, eps: float) -> None:
     path = directory / "experiment.json"
     meta = json.loads(path.read_text())
@@ -199,8 +210,7 @@ def test_a_dough_that_lacks_a_condition_leaves_the_rest_of_the_report(tmp_path):
         path = results / "fig3b_stiffness_init" / name
         lines = path.read_text().splitlines(keepends=True)
         path.write_text("".join(line for line in lines if ",stiffness,B," not in line))
-    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                  "--configs", str(CONFIGS)])  # fmt: skip
+    done = _report(tmp_path, results)
     assert done.exit_code == 0, done.output
     report = (results / "REPORT.md").read_text()
     assert "not judged: dough B (no stiffness trials)" in report
@@ -216,12 +226,11 @@ def test_a_learning_curve_of_ones_own_labels_is_one_error_line(tmp_path):
     for dough in ("A", "C"):
         caps[f"fast-Powell/{dough}"] = caps.pop(f"n50-Powell/{dough}")
     meta.write_text(json.dumps(fingerprint))
-    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
-    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                    "--configs", str(CONFIGS)])  # fmt: skip
+    before = _files(results)
+    failed = _report(tmp_path, results)
     message = one_line_error(failed, DataError.exit_code)
     assert f"{trials}: condition 'fast-Powell' is not n<N>-<planner>" in message
-    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+    assert _files(results) == before
 
 
 def test_the_models_section_counts_the_trials_whatever_summary_csv_holds(tmp_path):
@@ -249,13 +258,12 @@ def test_a_fig2_of_ones_own_conditions_is_one_error_line_before_any_figure(tmp_p
     fingerprint["fingerprint"]["conditions"][1]["label"] = "heur"
     fingerprint["fingerprint"]["caps"]["heur/A"] = fingerprint["fingerprint"]["caps"].pop("heuristic/A")
     meta.write_text(json.dumps(fingerprint))
-    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
-    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                    "--configs", str(CONFIGS)])  # fmt: skip
+    before = _files(results)
+    failed = _report(tmp_path, results)
     message = one_line_error(failed, DataError.exit_code)
     assert f"{trials}: no condition 'heuristic' (it has random, heur, CEM, Powell)" in message
     assert "a name other than fig2_planners" in message
-    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+    assert _files(results) == before
     assert not (results / "fig5_force").exists()
 
 
@@ -263,13 +271,12 @@ def test_an_experiment_json_of_another_experiment_is_one_error_line_naming_it(tm
     results = _copy_results(tmp_path, ("fig2_planners", "fig3a_fixed_vs_iterative"))
     meta = results / "fig3a_fixed_vs_iterative" / "experiment.json"
     shutil.copy(results / "fig2_planners" / "experiment.json", meta)
-    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
-    failed = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                    "--configs", str(CONFIGS)])  # fmt: skip
+    before = _files(results)
+    failed = _report(tmp_path, results)
     message = one_line_error(failed, DataError.exit_code)
     assert f"{meta}: is of experiment 'fig2_planners', but the trials beside it are of " in message
     assert "put back the experiment.json that dough compare wrote" in message
-    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+    assert _files(results) == before
 
 
 def test_a_spread_counted_on_other_goals_is_left_out_not_misread(tmp_path):
@@ -279,8 +286,7 @@ def test_a_spread_counted_on_other_goals_is_left_out_not_misread(tmp_path):
         path = results / "fig2_planners" / name
         lines = path.read_text().splitlines(keepends=True)
         path.write_text("".join(line for line in lines if not any(f",{g}.0," in line for g in (2, 4, 6))))
-    done = runner.invoke(_app(), ["report", "--results", str(results), "--data", str(_copy_data(tmp_path)),
-                                  "--configs", str(CONFIGS)])  # fmt: skip
+    done = _report(tmp_path, results)
     assert done.exit_code == 0, done.output
     text = (results / "REPORT.md").read_text()
     spread = text[text.index("## Spread over data sets") :]
