@@ -253,10 +253,10 @@ def train(
     """Fit on every session of `dough` (the first `max_rows` transitions with it), validate, save
     the model JSON and a report beside it. `model`: a zoo name (dough_cli.models); None is the
     paper's polynomial of `degree`, saved and reported without the zoo's fields on all the rows, and
-    with them, as poly<degree>, on the first `max_rows` (any degree, not only the zoo's). DataError before
-    any fitting when the model or its report would have to replace a folder (ConfigError when the
-model's path does not end in .json or sits under a file), and before writing
-    anything when the fitted model falls outside the physical range a model file must keep
+    with them, as poly<degree>, on the first `max_rows` (any degree, not only the zoo's). DataError
+    before any fitting when the model or its report would have to replace a folder (ConfigError
+    when the model's path does not end in .json or sits under a file), and before writing anything
+    when the fitted model falls outside the physical range a model file must keep
     (`PolynomialDynamics.save`). An existing model file is replaced only with `force`."""
     name = model if model is not None or max_rows is None else f"poly{degree}"
     path = default_model_path(data_root, dough, name, max_rows) if model_path is None else Path(model_path)
