@@ -32,7 +32,7 @@ from .recording.schema import given_session
 from .recording.write import refuse_existing
 from .runs import build_manifest
 from .stiffness import ForceModel, load_calibration_config, palpate_dough
-from .units import short_repr, to_inches
+from .units import counted, short_repr, to_inches
 
 # The configs a roll's config.yaml holds, in its order.
 _CONFIG_PARTS = ("dough", "bounds", "workspace", "backend", "roll")
@@ -249,8 +249,7 @@ def roll(
         except DoughError as exc:  # e.g. a replay asked for a roll it did not record: the session says so
             writer.update_meta(status="failed", error=str(exc))
             n = len(writer.recorded_lines())
-            steps = f"{n} step{'' if n == 1 else 's'}"
-            kept = f"session {directory} kept ({steps}; meta.json says why it stopped)"
+            kept = f"session {directory} kept ({counted(n, 'step')}; meta.json says why it stopped)"
             raise type(exc)(f"{exc}; {kept}") from exc
         result = episode.result
         writer.update_meta(

@@ -148,7 +148,7 @@ def command(
             raise common.interrupted(exc, " before the first roll; nothing was written") from None
         n, where = len(steps), made[0] / "transitions.csv"
         kept = f"every completed step is in {where} (a roll is one episode and is not resumed: run it again)"
-        raise common.interrupted(exc, f" after {n} step{'' if n == 1 else 's'}; {kept}") from None
+        raise common.interrupted(exc, f" after {counted(n, 'step')}; {kept}") from None
     r = outcome.episode.result
     fs, g = r.final_state, r.goal
     typer.echo(

@@ -20,7 +20,7 @@ from ...config.backend import BackendConfig, HardwareBackendConfig
 from ...config.base import parse_override
 from ...config.project import load_named
 from ...errors import ConfigError
-from ...units import short_repr, short_text
+from ...units import counted, short_repr, short_text
 from . import plan as rig_plan
 from .plan import RigPlan
 
@@ -151,10 +151,6 @@ def resolve_backend(
 # ---------------------------------------------------------------------------------- the summary
 
 
-def _count(n: int, noun: str) -> str:
-    return f"{n} {noun}" + ("" if n == 1 else "s")
-
-
 def _mm(metres: float) -> str:
     return f"{metres * 1e3:.1f} mm"
 
@@ -188,7 +184,7 @@ class DryRunLog:
         start = self._steps[0][0]
         parked = np.allclose(start[:3], self.cfg.arm.park, atol=1e-9)
         lines = [
-            f"summary: {_count(len(self._steps), 'step')} planned from the assumed start pose "
+            f"summary: {counted(len(self._steps), 'step')} planned from the assumed start pose "
             f"{_vector(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
             self._lowest(),
             self._envelope(),
@@ -280,7 +276,7 @@ class DryRunLog:
         shown = [f"{line} (x{n})" for line, n in list(counts.items())[:SHOWN_COMMANDS]]
         more = len(counts) - len(shown)
         return (
-            f"gripper, {_count(sum(counts.values()), 'command')}: "
+            f"gripper, {counted(sum(counts.values()), 'command')}: "
             + "; ".join(shown)
             + (f"; and {more} more distinct" if more else "")
         )
