@@ -46,7 +46,8 @@ Edits = dict[Path, list[tuple[str, str, float]]]  # config file -> its (section,
 
 
 def _edits(params: dict[str, float], doughs: list[str], configs: Path) -> Edits:
-    """The edits that write `params` into the configs (see `write_parameters`)."""
+    """The edits that write `params` into configs/doughs/<dough>.yaml (`material.*`, every dough of
+    the study) and configs/sim.yaml (`band.*`)."""
     targets: Edits = {}
     for name, value in params.items():
         section, field = name.split(".", 1)
@@ -66,12 +67,8 @@ def _refuse_committed(paths: list[Path], force: bool) -> None:
         )
 
 
-def write_parameters(params: dict[str, float], doughs: list[str], configs: Path, force: bool) -> list[Path]:
-    """Write `params` into configs/doughs/<dough>.yaml (`material.*`, every dough of the study) and
-    configs/sim.yaml (`band.*`). A file git tracks (a committed config) is written only with
-    `force`. Returns the files written."""
-    targets = _edits(params, doughs, configs)
-    _refuse_committed(list(targets), force)
+def _apply(targets: Edits) -> list[Path]:
+    """Make the edits, each file replaced whole once its text is complete; returns the files."""
     for path, edits in targets.items():
         text = path.read_text(encoding="utf-8")
         for section, field, value in edits:
@@ -101,33 +98,31 @@ def between_shares(between: Between, configs: Path) -> dict[str, float]:
     return shares
 
 
-def write_between(between: Between, shares: dict[str, float], configs: Path, force: bool) -> list[Path]:
+def _write_between(between: Between, shares: dict[str, float], configs: Path) -> list[Path]:
     """Write the material `fields` of the doughs `between` the two identified `ends`, each at its share
     (`between_shares`) of the way between theirs (as the ends' files now hold them). Returns the files
-    written."""
+    written; write_identified has checked that they may be."""
     lo, hi = (load_named(DoughConfig, "doughs", name, configs) for name in between.ends)
     written = []
     for name, share in shares.items():
         params = {f"material.{f}": (1 - share) * getattr(lo.material, f) + share * getattr(hi.material, f)
                   for f in between.fields}  # fmt: skip
-        written += write_parameters(params, [name], configs, force)
+        written += _apply(_edits(params, [name], configs))
     return written
 
 
 def write_identified(params: dict[str, float], doughs: list[str], between: Between | None, configs: Path,
                      force: bool) -> list[Path]:  # fmt: skip
-    """`--write-configs`: `params` into the study's doughs and the band (`write_parameters`), then
-    the doughs `between` its ends, if any. Whatever would refuse a file (a `between` that does not
-    hold, a committed config without `force`) is checked for every file before the first is
-    written. Returns the files written."""
+    """`--write-configs`: `params` into the study's doughs (`material.*`) and configs/sim.yaml
+    (`band.*`), then the doughs `between` its ends, if any. Whatever would refuse a file (a `between`
+    that does not hold, a committed config without `force`: git tracks it) is checked for every file
+    before the first is written. Returns the files written."""
     shares = between_shares(between, configs) if between is not None else {}
-    planned = list(_edits(params, doughs, configs))
+    targets = _edits(params, doughs, configs)
+    _refuse_committed([*targets, *(resolve_config("doughs", name, configs) for name in shares)], force)
+    written = _apply(targets)
     if between is not None:
-        planned += [resolve_config("doughs", name, configs) for name in shares]
-    _refuse_committed(planned, force)
-    written = write_parameters(params, doughs, configs, force)
-    if between is not None:
-        written += write_between(between, shares, configs, force)
+        written += _write_between(between, shares, configs)
     return written
 
 
