@@ -32,6 +32,7 @@ EPISODE_COLUMNS = ("episode", "seed", "rolls", "reason", "l_start", "l_end")
 TRANSITIONS_FILE = "transitions.csv"
 EPISODES_FILE = "episodes.csv"
 META_FILE = "meta.json"
+DRY_RUN_FOLDER = "dry-run"  # the sessions of a dry run go under <data or results>/dry-run/
 CONFIG_FILE = "config.yaml"
 FRAMES_DIR = "frames"
 
@@ -106,8 +107,6 @@ def find_session(data_root: Path | str, ref: str) -> Path:
 
 def _dry_run_root(data_root: Path, ref: str) -> Path | None:
     """`<data_root>/dry-run` when it holds a session named `ref` (a dry run writes there), else None."""
-    from ..backends.hardware.dry_run import DRY_RUN_FOLDER  # only on the way to an error
-
     root = data_root / DRY_RUN_FOLDER
     found = NAME_PATTERN.match(ref) and any(root.glob(f"*/*/{ref}/{META_FILE}"))
     return root if found else None

@@ -20,11 +20,11 @@ from ...config.backend import BackendConfig, HardwareBackendConfig
 from ...config.base import parse_override
 from ...config.project import load_named
 from ...errors import ConfigError
+from ...recording.schema import DRY_RUN_FOLDER
 from ...units import counted, short_repr, short_text
 from . import plan as rig_plan
 from .plan import RigPlan
 
-DRY_RUN_FOLDER = "dry-run"  # the sessions of a dry run go under <data or results>/dry-run/
 SHOWN_COMMANDS = 6  # distinct gripper lines written out in the summary; the rest are counted
 
 
