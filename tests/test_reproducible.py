@@ -82,11 +82,19 @@ def test_pin_kernels_leaves_a_variable_the_caller_set():
 def test_this_test_process_runs_the_pinned_kernels():
     """tests/conftest.py pins before numpy loads, so in-process references and the `dough`
     subprocesses compared with them run the same kernels (it refuses to start otherwise)."""
-    from numpy._core._multiarray_umath import __cpu_features__
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
     wanted = pinned_variables()["NPY_DISABLE_CPU_FEATURES"]
     assert os.environ["NPY_DISABLE_CPU_FEATURES"].split() == wanted.split()
-    assert __cpu_features__["X86_V4"] is False and __cpu_features__["AVX512F"] is False
+    # numpy picks a kernel by dispatch target, not by single feature: on an AVX-512 CPU the pin leaves
+    # AVX512F reported as present, and turns off every target that uses it.
+    above = [target for target in __cpu_dispatch__ if target in wanted.split()]
+    assert above and not any(__cpu_features__[target] for target in above)
+    if _has_avx2_fma():
+        from threadpoolctl import threadpool_info
+
+        blas = [lib for lib in threadpool_info() if lib["internal_api"] == "openblas"]
+        assert blas and all(lib["architecture"] == OPENBLAS_AVX2 for lib in blas)
 
 
 @pytest.mark.skipif(not _has_avx2_fma(), reason="the golden bytes were made with AVX2 + FMA kernels")
