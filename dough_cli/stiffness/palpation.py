@@ -157,11 +157,6 @@ def _checked(path: Path | str, estimates: dict, dough: str, fields: tuple[str, .
     return values
 
 
-def seeds_for(seed: int, n: int) -> list[int]:
-    """n reset seeds derived from one (SeedSequence children), so repeats are independent balls."""
-    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
-
-
 def palpate_and_save(cfg: CalibrationConfig, dough: DoughConfig, force_model: ForceModel, out_dir: Path | str,
                      progress: Callable[[int, int], None] | None = None,
                      ) -> tuple[StiffnessEstimate, Path]:  # fmt: skip
@@ -178,9 +173,10 @@ def palpate_dough(cfg: CalibrationConfig, dough: DoughConfig, force_model: Force
                   perceive: Callable[[DepthFrame], DoughState],
                   progress: Callable[[int, int], None] | None = None) -> StiffnessEstimate:  # fmt: skip
     """The calibration config's palpation protocol: `palpate_once` on one fresh ball of `dough` per
-    seed of `seeds_for`. ConfigError before the first ball if the backend cannot palpate."""
+    reset seed, the children of the protocol's seed (`SeedSequence.spawn`), so repeats are
+    independent balls. ConfigError before the first ball if the backend cannot palpate."""
     p = cfg.palpation
-    seeds = seeds_for(p.seed, p.repeats)
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(p.seed).spawn(p.repeats)]
     readings = []
     with make_backend(cfg.backend, dough, cfg.bounds, cfg.workspace) as backend:
         require(backend, Palpates, "palpate the dough")
