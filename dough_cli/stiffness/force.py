@@ -55,22 +55,6 @@ def _number(value: Any) -> float:
     return float(value)
 
 
-def measure_force_data(backend: PressesIndenter, ells: list[float], deltas: list[float], repeats: int = 1,
-                       progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:  # fmt: skip
-    """Force (N) at every (ell, delta) of the grid (m), `repeats` times: columns FORCE_COLUMNS.
-    ConfigError before the first press if the backend has no indenter."""
-    require(backend, PressesIndenter, "press the band onto the force sensor's indenter")
-    rows = []
-    grid = [(ell, delta) for ell in ells for delta in deltas]
-    total = len(grid) * repeats
-    for r in range(repeats):
-        for ell, delta in grid:
-            rows.append((ell, delta, float(backend.press_indenter(ell, delta)), r))
-            if progress is not None:
-                progress(len(rows), total)
-    return pd.DataFrame(rows, columns=list(FORCE_COLUMNS))
-
-
 def write_force_data(path: Path | str, df: pd.DataFrame) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -233,9 +217,19 @@ class ForceModel:
 def calibrate_force_model(backend: PressesIndenter, ells: list[float], deltas: list[float], repeats: int,
                           out_dir: Path | str, progress: Callable[[int, int], None] | None = None,
                           manifest: dict | None = None) -> tuple[ForceModel, Path, Path]:  # fmt: skip
-    """Measure the grid, write force_data.csv, fit and write force_model.json (in out_dir)."""
+    """Measure the force (N) at every (ell, delta) of the grid (m), `repeats` times, write
+    force_data.csv, fit and write force_model.json (in out_dir). ConfigError before the first press
+    if the backend has no indenter."""
     out_dir = Path(out_dir)
-    df = measure_force_data(backend, list(ells), list(deltas), repeats, progress)
+    require(backend, PressesIndenter, "press the band onto the force sensor's indenter")
+    rows = []
+    grid = [(ell, delta) for ell in ells for delta in deltas]
+    for r in range(repeats):
+        for ell, delta in grid:
+            rows.append((ell, delta, float(backend.press_indenter(ell, delta)), r))
+            if progress is not None:
+                progress(len(rows), len(grid) * repeats)
+    df = pd.DataFrame(rows, columns=list(FORCE_COLUMNS))
     # Fitted before anything is written: data the fit refuses must not replace the data of the model on disk.
     model = ForceModel().fit(df["ell"], df["delta"], df["force"])
     data_path = write_force_data(out_dir / "force_data.csv", df)
