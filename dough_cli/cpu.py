@@ -34,14 +34,11 @@ OPENBLAS_AVX2 = "Haswell"
 def cpu_has(*flags: str) -> bool:
     """Whether this CPU reports every one of `flags` (names as in /proc/cpuinfo, e.g. "avx2");
     False where /proc/cpuinfo cannot be read."""
-    try:
-        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    have = set(line.split(":", 1)[1].split())
-                    return all(flag in have for flag in flags)
-    except OSError:
-        pass
+    with contextlib.suppress(OSError), open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("flags"):
+                have = set(line.split(":", 1)[1].split())
+                return all(flag in have for flag in flags)
     return False
 
 
