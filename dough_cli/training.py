@@ -183,24 +183,25 @@ def kfold_one_step(
     with np.errstate(divide="ignore", invalid="ignore"):
         r2 = r2_score(truth, pred, multioutput="raw_values", force_finite=False)
     rmse_by_name = {name: float(v) for name, v in zip(OUTPUT_NAMES, rmse, strict=True)}
-    return folds, rmse_by_name, {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, r2, strict=True)}
+    return folds, rmse_by_name, _by_output(r2)
 
 
-def _finite_or_none(value: float) -> float | None:
-    """The value, or None where it is NaN or infinite: the report is JSON, which has neither."""
-    return float(value) if np.isfinite(value) else None
+def _by_output(values: np.ndarray) -> dict[str, float | None]:
+    """`values` by output name (l, w, h), None where NaN or infinite: the report is JSON, which has
+    neither."""
+    return {name: float(v) if np.isfinite(v) else None for name, v in zip(OUTPUT_NAMES, values, strict=True)}
 
 
 def held_out_multi_step(
-    data: TrainingSet, degree: int, horizons=HORIZONS, model: str | None = None, seed: int = 0
+    data: TrainingSet, degree: int, model: str | None = None, seed: int = 0
 ) -> dict[int, dict[str, float | None]]:
-    """Mean absolute error (m) after h chained predictions along recorded actions, leaving each
-    trajectory out of the fit in turn. Windows start at every step of the held-out trajectory.
-    None where the chained predictions ran away past overflow."""
+    """Mean absolute error (m) after h chained predictions (h in HORIZONS) along recorded actions,
+    leaving each trajectory out of the fit in turn. Windows start at every step of the held-out
+    trajectory. None where the chained predictions ran away past overflow."""
     groups = list(dict.fromkeys(data.groups.tolist()))
     if len(groups) < 2:
         return {}
-    errors: dict[int, list[np.ndarray]] = {h: [] for h in horizons}
+    errors: dict[int, list[np.ndarray]] = {h: [] for h in HORIZONS}
     for g in groups:
         held = data.groups == g
         fitted = fit_model(data.take(~held), degree, model=model, seed=seed)
@@ -208,7 +209,7 @@ def held_out_multi_step(
         order = np.argsort(traj.steps, kind="stable")
         states, actions, nxt = traj.states[order], traj.actions[order], traj.next_states[order]
         n = len(states)
-        for h in horizons:
+        for h in HORIZONS:
             if n < h:
                 continue
             starts = np.arange(n - h + 1)
@@ -220,13 +221,9 @@ def held_out_multi_step(
                     # Chain exactly as the planners do, projecting onto physical sizes each step.
                     pred = project_states(fitted.predict(pred, actions[starts + j]))
                 errors[h].append(np.abs(pred - nxt[starts + h - 1]))
-    out = {}
-    for h, errs in errors.items():
-        if errs:
-            with np.errstate(over="ignore", invalid="ignore"):
-                mae = np.concatenate(errs).mean(axis=0)
-            out[h] = {name: _finite_or_none(v) for name, v in zip(OUTPUT_NAMES, mae, strict=True)}
-    return out
+    with np.errstate(over="ignore", invalid="ignore"):
+        maes = {h: np.concatenate(errs).mean(axis=0) for h, errs in errors.items() if errs}
+    return {h: _by_output(mae) for h, mae in maes.items()}
 
 
 def default_model_path(data_root: Path | str, dough: str, model: str | None, rows: int | None) -> Path:
