@@ -47,9 +47,8 @@ from .loop import StepRecord, raise_on_fault, run_episode
 from .perception.features import Perceiver
 from .planning import RandomPlanner
 from .policies import PlannerPolicy
-from .recording import EpisodeRecord, SessionReader, SessionWriter, find_session, session_path
+from .recording import EpisodeRecord, SessionReader, SessionWriter, find_session, read_meta, session_path
 from .recording.lock import acquire
-from .recording.read import read_meta
 from .recording.schema import given_session
 from .recording.write import refuse_existing
 from .runs import build_manifest, first_difference, resolved_config_dump

@@ -14,7 +14,6 @@ import yaml
 from . import __version__
 from .backends.hardware.dry_run import load_backend
 from .config import ActionBounds, BackendConfig, DoughConfig, SimBackendConfig, WorkspaceConfig
-from .config.base import MAX_SEED
 from .config.collect import FramePolicy
 from .config.planning import RollConfig
 from .config.project import available_names, load_named
@@ -32,7 +31,7 @@ from .recording.schema import given_session
 from .recording.write import refuse_existing
 from .runs import build_manifest, on_data
 from .stiffness import ForceModel, load_calibration_config, palpate_dough
-from .units import counted, short_repr, to_inches
+from .units import MAX_SEED, counted, short_repr, to_inches
 
 # The configs a roll's config.yaml holds, in its order.
 _CONFIG_PARTS = ("dough", "bounds", "workspace", "backend", "roll")
