@@ -100,13 +100,13 @@ class Timing:
     single_ms: float
 
 
-def time_model(model, data: TrainingSet, fit_s: float, repeats: int = 3) -> Timing:
-    """Prediction time per 1,000 queries, the best of `repeats`, on rows drawn from `data`."""
+def time_model(model, data: TrainingSet, fit_s: float) -> Timing:
+    """Prediction time per 1,000 queries, the best of 3, on rows drawn from `data`."""
     idx = np.arange(1000) % len(data)
     s, a = data.states[idx], data.actions[idx]
     best_batch = best_single = float("inf")
     rows = [(s[i : i + 1], a[i : i + 1]) for i in range(1000)]
-    for _ in range(repeats):
+    for _ in range(3):
         t0 = time.perf_counter()
         model.predict(s, a)
         best_batch = min(best_batch, time.perf_counter() - t0)
