@@ -154,8 +154,10 @@ class ForceModel:
             raise DataError("force model is not fitted; run dough calibrate-stiffness --force-model")
         return self._basis(ell, delta) @ self.coef_
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
+    def save(self, path: Path | str, extra: dict[str, Any] | None = None) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(path, {
             "format": FORCE_FORMAT,
             "terms": [list(t) for t in FORCE_TERMS],
             "ell_ref": self.ell_ref,
@@ -164,12 +166,8 @@ class ForceModel:
             "rmse_n": self.rmse_,
             "max_abs_error_n": self.max_abs_error_,
             "n_samples": self.n_samples_,
-        }
-
-    def save(self, path: Path | str, extra: dict[str, Any] | None = None) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(path, {**self.to_dict(), **(extra or {})})
+            **(extra or {}),
+        })  # fmt: skip
         return path
 
     @classmethod
