@@ -58,8 +58,7 @@ def pin_kernels(environ: MutableMapping[str, str] | None = None) -> bool:
     child process inherits them) where they are not set yet. Returns whether this process's numpy
     follows them: False if numpy is loaded already, too late to change its kernels here."""
     environ = os.environ if environ is None else environ
-    for name, value in pinned_variables(environ).items():
-        environ.setdefault(name, value)
+    environ.update(pinned_variables(environ))  # a variable already set keeps its value
     return "numpy" not in sys.modules
 
 
