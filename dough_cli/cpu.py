@@ -34,14 +34,11 @@ OPENBLAS_AVX2 = "Haswell"
 def cpu_has(*flags: str) -> bool:
     """Whether this CPU reports every one of `flags` (names as in /proc/cpuinfo, e.g. "avx2");
     False where /proc/cpuinfo cannot be read."""
-    try:
-        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    have = set(line.split(":", 1)[1].split())
-                    return all(flag in have for flag in flags)
-    except OSError:
-        pass
+    with contextlib.suppress(OSError), open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("flags"):
+                have = set(line.split(":", 1)[1].split())
+                return all(flag in have for flag in flags)
     return False
 
 
@@ -61,8 +58,7 @@ def pin_kernels(environ: MutableMapping[str, str] | None = None) -> bool:
     child process inherits them) where they are not set yet. Returns whether this process's numpy
     follows them: False if numpy is loaded already, too late to change its kernels here."""
     environ = os.environ if environ is None else environ
-    for name, value in pinned_variables(environ).items():
-        environ.setdefault(name, value)
+    environ.update(pinned_variables(environ))  # a variable already set keeps its value
     return "numpy" not in sys.modules
 
 
