@@ -16,6 +16,16 @@ from ..units import parse_length, short_repr, short_text
 _WITH_UNIT = re.compile(r"^\s*[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?\s*[A-Za-z][A-Za-z/^%0-9]*\s*$")
 
 
+def _variants(node: Any) -> list[type[BaseModel]]:
+    """The models a union (or an Optional) `node` holds."""
+    return [a for a in getattr(node, "__args__", ()) if getattr(a, "model_fields", None)]
+
+
+def _kinds(node: Any) -> dict[str, type[BaseModel]]:
+    """`kind` -> variant, for each variant of the discriminated union `node` that has a `kind`."""
+    return {str(v.model_fields["kind"].default): v for v in _variants(node) if "kind" in v.model_fields}
+
+
 def _walk(model: type[BaseModel] | None, loc: tuple) -> tuple[Any, list[bool]]:
     """Follow `loc` through `model`: (the model that holds `loc[-1]`, or None where loc leaves the
     models; for each part, whether it is the tag a discriminated union puts in loc)."""
@@ -25,23 +35,17 @@ def _walk(model: type[BaseModel] | None, loc: tuple) -> tuple[Any, list[bool]]:
         fields = getattr(node, "model_fields", None)
         if fields is None or part not in fields:
             # A discriminated union puts the variant's tag in loc: pick that variant.
-            variants = [a for a in getattr(node, "__args__", ()) if getattr(a, "model_fields", None)]
-            match = [
-                v for v in variants if "kind" in v.model_fields and v.model_fields["kind"].default == part
-            ]
-            node = match[0] if match else None
-            tags.append(bool(match))
+            node = _kinds(node).get(part)
+            tags.append(node is not None)
             continue
         tags.append(False)
         node = fields[part].annotation
         # Optional[Model] -> Model; a union of several models is resolved by its tag at the next step.
-        args = [a for a in getattr(node, "__args__", ()) if getattr(a, "model_fields", None)]
+        args = _variants(node)
         if len(args) == 1:
             node = args[0]
     # A check across a variant's fields (a model validator) puts the error at the variant's tag.
-    variants = [a for a in getattr(node, "__args__", ()) if getattr(a, "model_fields", None)]
-    kinds = [getattr(v.model_fields.get("kind"), "default", None) for v in variants]
-    last = bool(loc) and loc[-1] in kinds
+    last = bool(loc) and loc[-1] in _kinds(node)
     return node, [*tags, last][: len(loc)]
 
 
@@ -49,9 +53,7 @@ def _union_kinds(holder: Any, loc: tuple) -> list[str]:
     """The `kind` of each variant of the discriminated union at `loc`, which `holder` holds (or which
     `holder` is, at the top)."""
     fields = getattr(holder, "model_fields", None)
-    node = fields[loc[-1]].annotation if loc and fields and loc[-1] in fields else holder
-    variants = [getattr(a, "model_fields", None) or {} for a in getattr(node, "__args__", ())]
-    return [str(own["kind"].default) for own in variants if "kind" in own]
+    return list(_kinds(fields[loc[-1]].annotation if loc and fields and loc[-1] in fields else holder))
 
 
 def _other_kind(model: Any, loc: tuple, tags: list[bool], allowed: list[str], via_set: bool) -> str | None:
@@ -60,8 +62,7 @@ def _other_kind(model: Any, loc: tuple, tags: list[bool], allowed: list[str], vi
     if len(loc) < 2 or not tags[-2]:
         return None
     union, _ = _walk(model, loc[:-1])
-    owners = [str(v.model_fields["kind"].default) for v in getattr(union, "__args__", ())
-              if loc[-1] in getattr(v, "model_fields", {}) and "kind" in v.model_fields]  # fmt: skip
+    owners = [kind for kind, variant in _kinds(union).items() if loc[-1] in variant.model_fields]
     block = ".".join(str(p) for p, tag in zip(loc[:-2], tags, strict=False) if not tag)
     if not owners or not block:
         return None
