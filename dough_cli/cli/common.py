@@ -64,6 +64,8 @@ ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the nam
     "reads DIR/doughs/A.yaml and DIR/collect/A.yaml.")  # fmt: skip
 DataOption = option(Path, "--data", metavar="DIR", help="Data folder; sessions are written to "
     "DIR/<backend>/<dough>/<session>/.")  # fmt: skip
+SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
+    "under DATA.")]  # fmt: skip
 SessionDataOption = option(Path, "--data", metavar="DIR", help="Data folder a SESSION name is looked up "
     "in (DIR/<backend>/<dough>/<session>/); read only.")  # fmt: skip
 SetOption = set_option("--set protocol.rolls_per_init=50 or --set dough.water_g=10")

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
 from ..errors import ReplayDivergenceError
-from .common import SessionDataOption, err_console, handles_errors, option
+from .common import SessionArgument, SessionDataOption, err_console, handles_errors, option
 
 HELP = (
     "Check perception on a recorded session: run each of its episodes again on the replay backend "
@@ -21,8 +20,6 @@ HELP = (
     "an episode ends before its recorded rolls do. Needs every frame (collect with frames.every=1)."
 )
 
-SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
-    "under DATA.")]  # fmt: skip
 ToleranceOption = option(float, "--tolerance-mm", min=0.0, help="Largest deviation of l, w or h allowed "
     "(mm); the default is the printed precision.")  # fmt: skip
 PositionToleranceOption = option(float | None, "--position-tolerance-mm", min=0.0, help="Largest deviation "

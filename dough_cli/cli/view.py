@@ -4,12 +4,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
 from ..units import counted
-from .common import SessionDataOption, err_console, handles_errors, option
+from .common import SessionArgument, SessionDataOption, err_console, handles_errors, option
 
 HELP = (
     "Show a recorded session (of collect or roll) in the Rerun viewer, step by "
@@ -21,8 +20,6 @@ HELP = (
     "where there is one. Needs the viz extra: pip install -e '.\\[viz]'."
 )
 
-SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
-    "under DATA.")]  # fmt: skip
 SaveOption = option(Path | None, "--save", metavar="FILE", help="Write the recording to FILE (.rrd) instead "
     "of opening a viewer.")  # fmt: skip
 
