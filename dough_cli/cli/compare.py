@@ -123,7 +123,6 @@ def command(
             _show_views(runs, view, configs, data, results)
         if drawings:
             from ..experiments.actions import run_actions  # pandas tables: only where they are drawn
-            from ..units import counted
 
             for _, cfg in drawings:
                 out = run_actions(cfg, results)
