@@ -97,7 +97,7 @@ def command(
                 kept = f"; every finished trial is in {settings.database}: the same command resumes the study"
                 raise interrupted(exc, kept) from None
     summary = summarise(settings)
-    database = Path(settings.storage.removeprefix("sqlite:///"))
+    database = settings.database
     typer.echo(f"study {study}: {counted(summary.trials, 'trial')} in {database}")
     typer.echo("best parameters:")
     for name, value in summary.best_params.items():
