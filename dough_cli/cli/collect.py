@@ -79,12 +79,12 @@ def command(
             typer.echo(f"--view {view}: the session keeps the frames it was recorded with "
                        f"(frames.every {cfg.frames.every})", err=True)  # fmt: skip
     else:
+        protocols = available_names("collect", configs)
         if config is None and dough is None:
-            names = ", ".join(available_names("collect", configs)) or f"none in {configs}/collect"
+            names = ", ".join(protocols) or f"none in {configs}/collect"
             raise ConfigError(
                 f"say which dough: --dough NAME ({names}), or give a collect config with --config PATH"
             )
-        protocols = available_names("collect", configs)
         borrows = dough not in protocols and dough in available_names("doughs", configs) and protocols
         if config is None and borrows:
             raise ConfigError(
