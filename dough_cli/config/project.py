@@ -26,8 +26,6 @@ from .base import (
     validate,
 )
 
-DEFAULT_CONFIGS_DIR = Path("configs")
-
 # kind -> folder under the configs directory that holds the files of that kind ("" = top level).
 REFERENCE_KINDS: dict[str, str] = {
     **{kind: kind for kind in ("doughs", "collect", "roll", "experiments", "backends")},
@@ -35,15 +33,13 @@ REFERENCE_KINDS: dict[str, str] = {
 }
 
 
-def available_names(kind: str, configs_dir: Path | str = DEFAULT_CONFIGS_DIR) -> list[str]:
+def available_names(kind: str, configs_dir: Path | str) -> list[str]:
     """The names `kind` offers: stems of the YAML files in its folder, sorted."""
     folder = Path(configs_dir) / REFERENCE_KINDS[kind]
     return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
 
 
-def resolve_config(
-    kind: str, ref: str, configs_dir: Path | str = DEFAULT_CONFIGS_DIR, where: str = ""
-) -> Path:
+def resolve_config(kind: str, ref: str, configs_dir: Path | str, where: str = "") -> Path:
     """`ref` as a file: a path is taken as given (relative to the working directory); a name is
     `<configs_dir>/<folder of kind>/<name>.yaml`. A missing file is a ConfigError listing the names
     there are. `where` prefixes the message (the file and field that made the reference)."""
@@ -76,7 +72,7 @@ def load_named(
     model: type[M] | Any,
     kind: str,
     ref: str | Path,
-    configs_dir: Path | str = DEFAULT_CONFIGS_DIR,
+    configs_dir: Path | str,
     overrides: list[str] | tuple[str, ...] = (),
 ) -> M:
     """The config `ref` names (a name under `configs_dir`'s folder for `kind`, or a path; see
