@@ -10,7 +10,6 @@ from pydantic import Field, model_validator
 
 from .base import Count, Frozen, Seed, Share, load_config, not_above
 
-IDENTIFY_FILE = "identify.yaml"
 # What a free parameter may name: a field of the dough's material or of the simulator's band.
 PARAMETER_PREFIXES = ("material.", "band.")
 
@@ -93,4 +92,4 @@ class IdentifyConfig(Frozen):
 
 def load_identify_config(configs_dir: Path | str, overrides=()) -> IdentifyConfig:
     """`<configs_dir>/identify.yaml` with `--set` overrides."""
-    return load_config(IdentifyConfig, Path(configs_dir) / IDENTIFY_FILE, tuple(overrides))
+    return load_config(IdentifyConfig, Path(configs_dir) / "identify.yaml", overrides)

@@ -11,8 +11,6 @@ from pydantic import Field, model_validator
 
 from .base import Frozen, load_config
 
-PAPER_FILE = "paper.yaml"
-
 
 class PalpatedDough(Frozen):
     water_g: float = Field(gt=0)
@@ -139,4 +137,4 @@ class Paper(Frozen):
 
 def load_paper(configs_dir: Path | str) -> Paper:
     """`<configs_dir>/paper.yaml`, checked (ConfigError naming the file and field otherwise)."""
-    return load_config(Paper, Path(configs_dir) / PAPER_FILE)
+    return load_config(Paper, Path(configs_dir) / "paper.yaml")
