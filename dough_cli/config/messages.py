@@ -120,11 +120,8 @@ def format_validation_error(source: str, exc: ValidationError, model: type[BaseM
         example = f", e.g. --set '{loc}={{kind: {first['input']}}}'" if named else ""
         msg = f"expected a mapping of fields{example}"
     given = first.get("input")
-    shown = (
-        ""
-        if first["type"] in ("missing", "extra_forbidden") or isinstance(given, dict)
-        else f" (got {short_repr(given)})"
-    )
+    hidden = first["type"] in ("missing", "extra_forbidden") or isinstance(given, dict)
+    shown = "" if hidden else f" (got {short_repr(given)})"
     more = f" [+{len(errors) - 1} more]" if len(errors) > 1 else ""
     where = f"{loc}: " if loc else ""  # a check across fields (a model validator) has no field
     return f"{source}: {where}{msg}{shown}{more}"
