@@ -135,11 +135,6 @@ def os_error_message(exc: OSError) -> str:
     return (f"{where}: " if where else "") + reason + (f"; {advice}" if advice else "")
 
 
-class FileSystemError(DataError):
-    """An OSError (permission, full disk, read-only file system, missing folder) as a DataError:
-    exit code 3, the path and the OS's reason, one line."""
-
-
 def handles_errors(command: F) -> F:
     """Wrap a command so that every error a user or the machine can cause ends it with one line on
     stderr and an exit code from `errors.py`, no traceback: a DoughError with its own code, an
@@ -153,7 +148,7 @@ def handles_errors(command: F) -> F:
         except DoughError as exc:
             error = exc
         except OSError as exc:
-            error = FileSystemError(os_error_message(exc))
+            error = DataError(os_error_message(exc))
         except MemoryError:
             error = DoughError("out of memory; ask for less (fewer trials, rolls or frames)")
         typer.echo(f"error: {error}", err=True)
