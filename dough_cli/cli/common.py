@@ -131,7 +131,7 @@ def os_error_message(exc: OSError) -> str:
     paths = [short_text(os.fsdecode(p), 200) for p in (exc.filename, exc.filename2) if p is not None]
     where = " -> ".join(paths)
     reason = exc.strerror or short_text(str(exc) or type(exc).__name__, 200)
-    advice = _OS_ADVICE.get(exc.errno) if exc.errno is not None else None
+    advice = _OS_ADVICE.get(exc.errno)
     return (f"{where}: " if where else "") + reason + (f"; {advice}" if advice else "")
 
 
