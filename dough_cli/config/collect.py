@@ -14,7 +14,7 @@ from .backend import BackendConfig, SimBackendConfig
 from .base import Count, Frozen, Metres, Seed, Share
 from .dough import DoughConfig
 from .project import load_composed
-from .rig import ActionBounds, WorkspaceConfig, rig_problem
+from .rig import RIG_REFERENCES, ActionBounds, WorkspaceConfig, rig_problem
 
 # Caps on what one session may ask for (a typo such as rolls_per_init=100000000 must not start a
 # collect that fills the disk with frames).
@@ -127,11 +127,7 @@ class CollectConfig(Frozen):
 
 # Fields a collect file may give by name ("A" -> configs/doughs/A.yaml, "actions" -> configs/actions.yaml)
 # or by path ("my/dough.yaml") instead of inline: field -> (kind, model).
-COLLECT_REFERENCES = {
-    "dough": ("doughs", DoughConfig),
-    "bounds": ("top", ActionBounds),
-    "workspace": ("top", WorkspaceConfig),
-}
+COLLECT_REFERENCES = {"dough": ("doughs", DoughConfig), **RIG_REFERENCES}
 
 
 def load_collect_config(

@@ -22,7 +22,7 @@ from .backend import BackendConfig, SimBackendConfig
 from .base import Count, Frozen, Seed, apply_overrides, read_yaml, validate
 from .planning import PlannerConfig
 from .project import load_composed, split_overrides
-from .rig import ActionBounds, WorkspaceConfig, rig_problem
+from .rig import RIG_REFERENCES, ActionBounds, WorkspaceConfig, rig_problem
 
 # Caps on one experiment (a typo such as trials=1000000000 must be refused, not planned). Each trial
 # is an MPC episode of seconds to a minute; the paper ran 6 to 15 per goal.
@@ -205,8 +205,7 @@ class ActionsExperiment(Frozen):
 
 ExperimentConfig = CompareExperiment | ActionsExperiment
 
-# Rig files an experiment may name; unnamed, they are the project's own, so a run matches `dough roll`.
-_RIG_FILES = {"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)}
+# The rig files of an experiment that names none: the project's own, so a run matches `dough roll`.
 _RIG_DEFAULTS = {"bounds": "actions", "workspace": "workspace"}
 
 
@@ -217,7 +216,7 @@ def load_experiment(
     files (default: CONFIGS/actions.yaml and CONFIGS/workspace.yaml) or hold the fields inline, and
     `--set bounds.ell_max=...` edits the file named. Errors name the file and the field."""
     path = Path(path)
-    whole, _, own = split_overrides(overrides, _RIG_FILES)
+    whole, _, own = split_overrides(overrides, RIG_REFERENCES)
     data = apply_overrides(read_yaml(path), whole + own)
     source = f"{path} after --set" if overrides else str(path)
     kind = data.get("kind", "compare")
@@ -231,7 +230,7 @@ def load_experiment(
         CompareExperiment,
         path,
         configs_dir=configs_dir,
-        references=_RIG_FILES,
+        references=RIG_REFERENCES,
         overrides=overrides,
         absent=_RIG_DEFAULTS,
     )

@@ -130,3 +130,8 @@ def rig_problem(
             f"is not below the height of a fresh ball ({ball_diameter * mm:.1f} mm): no press is allowed"
         )
     return None
+
+
+# The fields a config may give by the name of a file ("actions" -> configs/actions.yaml) or a path
+# instead of inline, for `project.load_composed`: field -> (kind, model).
+RIG_REFERENCES = {"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)}
