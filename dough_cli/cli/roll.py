@@ -58,22 +58,17 @@ DataOption = common.option(Path, "--data", metavar="DIR", help="Data folder: the
     "force model, stiffness.json); roll sessions go to --results.")  # fmt: skip
 
 
-def _refit_note(step: StepRecord, refitted: bool) -> str:
-    if not step.refit_after:
-        return ""
-    # A due refit keeps the model while the offline and on-policy rows are too few to fit one.
-    return "  [refit]" if refitted else "  [refit skipped: too few rows, model kept]"
-
-
 def _print_step(step: StepRecord, refitted: bool) -> None:
     t = step.transition
     s, n, a = t.state, t.next_state, t.action
+    # A due refit keeps the model while the offline and on-policy rows are too few to fit one.
+    refit = "  [refit]" if refitted else "  [refit skipped: too few rows, model kept]"
     typer.echo(
         f"step {step.step + 1:3d}  l {to_inches(s.l):5.2f} -> {to_inches(n.l):5.2f} in  "
         f"w {to_inches(n.w):4.2f} in  h {to_inches(n.h):4.2f} in | ell {a.ell * 1e3:5.1f} mm  "
         f"delta {a.delta * 1e3:5.1f} mm  alpha {t.alpha:+d} | "
         f"to goal {to_inches(step.distance_after):5.2f} in | plan {step.plan_time_s * 1e3:7.1f} ms"
-        + _refit_note(step, refitted)
+        + (refit if step.refit_after else "")
     )
 
 
