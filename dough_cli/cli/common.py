@@ -64,6 +64,8 @@ ConfigsOption = option(Path, "--configs", metavar="DIR", help="Folder of the nam
     "reads DIR/doughs/A.yaml and DIR/collect/A.yaml.")  # fmt: skip
 DataOption = option(Path, "--data", metavar="DIR", help="Data folder; sessions are written to "
     "DIR/<backend>/<dough>/<session>/.")  # fmt: skip
+SessionArgument = Annotated[str, typer.Argument(metavar="SESSION", help="A session folder, or its name "
+    "under DATA.")]  # fmt: skip
 SessionDataOption = option(Path, "--data", metavar="DIR", help="Data folder a SESSION name is looked up "
     "in (DIR/<backend>/<dough>/<session>/); read only.")  # fmt: skip
 SetOption = set_option("--set protocol.rolls_per_init=50 or --set dough.water_g=10")
@@ -129,13 +131,8 @@ def os_error_message(exc: OSError) -> str:
     paths = [short_text(os.fsdecode(p), 200) for p in (exc.filename, exc.filename2) if p is not None]
     where = " -> ".join(paths)
     reason = exc.strerror or short_text(str(exc) or type(exc).__name__, 200)
-    advice = _OS_ADVICE.get(exc.errno) if exc.errno is not None else None
+    advice = _OS_ADVICE.get(exc.errno)
     return (f"{where}: " if where else "") + reason + (f"; {advice}" if advice else "")
-
-
-class FileSystemError(DataError):
-    """An OSError (permission, full disk, read-only file system, missing folder) as a DataError:
-    exit code 3, the path and the OS's reason, one line."""
 
 
 def handles_errors(command: F) -> F:
@@ -151,7 +148,7 @@ def handles_errors(command: F) -> F:
         except DoughError as exc:
             error = exc
         except OSError as exc:
-            error = FileSystemError(os_error_message(exc))
+            error = DataError(os_error_message(exc))
         except MemoryError:
             error = DoughError("out of memory; ask for less (fewer trials, rolls or frames)")
         typer.echo(f"error: {error}", err=True)
