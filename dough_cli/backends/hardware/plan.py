@@ -106,12 +106,9 @@ def move_profile(distance: float, speed: float, acceleration: float) -> tuple[fl
 def segments(start, plan: RigPlan) -> list[tuple[Waypoint, float]]:
     """Each waypoint of `plan` with the length (m) of the straight move to it from the one before
     (the first from the TCP pose `start`)."""
-    out = []
-    previous = np.asarray(start, dtype=float)[:3]
-    for w in plan.waypoints:
-        out.append((w, float(np.linalg.norm(w.position - previous))))
-        previous = w.position
-    return out
+    points = [np.asarray(start, dtype=float)[:3], *(w.position for w in plan.waypoints)]
+    pairs = zip(plan.waypoints, points[:-1], points[1:], strict=True)
+    return [(w, float(np.linalg.norm(b - a))) for w, a, b in pairs]
 
 
 # ---------------------------------------------------------------------------------- the gripper
