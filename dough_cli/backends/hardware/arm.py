@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from ...config.rig_hardware import ArmConfig
 from ...errors import DoughError, HardwareError, SafetyError
 from . import rtde_probe, sdk
-from .plan import Waypoint
+from .plan import Waypoint, pose_text
 from .rtde_probe import ROBOT_MODES, SAFE_MODES, SAFETY_MODES
 
 POLL = 0.01  # s between status reads while a move runs
@@ -54,14 +54,13 @@ class ArmState:
     emergency_stop: bool
 
     def describe(self) -> str:
-        pose = ", ".join(f"{v:+.4f}" for v in self.pose)
         mode = SAFETY_MODES.get(self.safety_mode, str(self.safety_mode))
         flags = (("PROTECTIVE_STOP", self.protective_stop), ("EMERGENCY_STOP", self.emergency_stop))
         # a flag the safety mode's own name already says (PROTECTIVE_STOP) is not said twice
         stops = "".join(f" {name.replace('_', ' ')}" for name, on in flags if on and name not in mode)
         return (
             f"robot mode {ROBOT_MODES.get(self.robot_mode, self.robot_mode)}, safety mode "
-            f"{mode}{stops}, TCP [{pose}]"
+            f"{mode}{stops}, TCP {pose_text(self.pose)}"
         )
 
 

@@ -23,7 +23,7 @@ from ...errors import ConfigError
 from ...recording.schema import DRY_RUN_FOLDER
 from ...units import counted, short_repr, short_text
 from . import plan as rig_plan
-from .plan import RigPlan
+from .plan import RigPlan, pose_text
 
 SHOWN_COMMANDS = 6  # distinct gripper lines written out in the summary; the rest are counted
 
@@ -155,10 +155,6 @@ def _mm(metres: float) -> str:
     return f"{metres * 1e3:.1f} mm"
 
 
-def _vector(values, digits: int = 4) -> str:
-    return "[" + ", ".join(f"{float(v):+.{digits}f}" for v in values) + "]"
-
-
 def _span(values: list[float], unit: str, digits: int) -> str:
     """The range of `values` as "0.401-0.412 m", or "0.412 m" where they agree to `digits`."""
     lo, hi = (f"{v:.{digits}f}" for v in (min(values), max(values)))
@@ -185,7 +181,7 @@ class DryRunLog:
         parked = np.allclose(start[:3], self.cfg.arm.park, atol=1e-9)
         lines = [
             f"summary: {counted(len(self._steps), 'step')} planned from the assumed start pose "
-            f"{_vector(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
+            f"{pose_text(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
             self._lowest(),
             self._envelope(),
             self._speeds(),
@@ -194,8 +190,8 @@ class DryRunLog:
         ]
         arm = self.cfg.arm
         lines.append(
-            f"controller: setTcp {_vector(arm.tcp)}, setPayload {arm.payload_kg:.3f} kg at "
-            f"{_vector(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only"
+            f"controller: setTcp {pose_text(arm.tcp)}, setPayload {arm.payload_kg:.3f} kg at "
+            f"{pose_text(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only"
         )
         return [lines[0], *(f"  {line}" for line in lines[1:])]
 

@@ -32,6 +32,11 @@ from ...types import RollMotion
 from . import kinematics
 
 
+def pose_text(values, digits: int = 4) -> str:
+    """`[+0.4000, -0.1000, ...]`: a pose or vector as the rig's lines print it."""
+    return "[" + ", ".join(f"{float(v):+.{digits}f}" for v in values) + "]"
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """One moveL: the TCP pose (x, y, z m, axis-angle rad; base frame), speed (m/s) and
@@ -47,9 +52,8 @@ class Waypoint:
         return np.asarray(self.pose[:3], dtype=float)
 
     def describe(self) -> str:
-        x, y, z, rx, ry, rz = self.pose
         return (
-            f"moveL {self.label:<7} [{x:+.4f}, {y:+.4f}, {z:+.4f}, {rx:+.4f}, {ry:+.4f}, {rz:+.4f}] "
+            f"moveL {self.label:<7} {pose_text(self.pose)} "
             f"v {self.speed:.3f} m/s a {self.acceleration:.2f} m/s^2"
         )
 

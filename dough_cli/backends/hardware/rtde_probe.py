@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from ...errors import HardwareError
+from .plan import pose_text
 
 RTDE_PORT = 30004
 DASHBOARD_PORT = 29999
@@ -70,11 +71,11 @@ class ControllerState:
         return int(self.values["safety_mode"])
 
     def describe(self) -> str:
-        pose = ", ".join(f"{v:+.4f}" for v in self.values["actual_TCP_pose"])
         return (
             f"PolyScope controller {'.'.join(map(str, self.version))}, robot mode "
             f"{ROBOT_MODES.get(self.robot_mode, self.robot_mode)}, safety mode "
-            f"{SAFETY_MODES.get(self.safety_mode, self.safety_mode)}, TCP [{pose}]"
+            f"{SAFETY_MODES.get(self.safety_mode, self.safety_mode)}, "
+            f"TCP {pose_text(self.values['actual_TCP_pose'])}"
         )
 
 
