@@ -230,19 +230,16 @@ class _InChild:
         sender.close()
 
     def report(self, until: float, seconds: float) -> DeviceReport:
-        got = None
         try:
             if self.answer.poll(max(until - time.monotonic(), 0.0)):
-                got = self.answer.recv()
+                return self.answer.recv()
         except (EOFError, OSError):
-            got = None  # the child ended without answering (killed by its watchdog)
+            pass  # the child ended without answering (killed by its watchdog)
         finally:
             if self.process.is_alive():
                 self.process.kill()
             self.process.join(5)
             self.answer.close()
-        if got is not None:
-            return got
         self.output.seek(0)
         said = [line[len("error: ") :] for line in self.output.read().decode("utf-8", "replace").splitlines()
                 if line.startswith("error: ")]  # fmt: skip
