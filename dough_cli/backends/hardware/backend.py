@@ -34,7 +34,6 @@ from ...types import DepthFrame, RigReading, RollMotion
 from ..base import Lifecycle, check_action
 from . import plan as rig_plan
 from .dry_run import DryRunLog
-from .plan import RigPlan
 
 MAX_TABLE_TILT = np.radians(2.0)  # the camera's table must be this level in the base frame
 
@@ -213,7 +212,7 @@ class HardwareBackend(Lifecycle):
         included (None before one, after a reset, or after a roll refused before it moved)."""
         return self._reading
 
-    def _read(self, plan: RigPlan, actual: list) -> RigReading:
+    def _read(self, plan: rig_plan.RigPlan, actual: list) -> RigReading:
         """The reading of `plan` as far as it ran: the TCP reported after each move that ended (NaN
         for the rest, and throughout a dry run) and the gripper's status after its move."""
         reached = np.full((len(plan.waypoints), 3), np.nan)
@@ -303,7 +302,7 @@ class HardwareBackend(Lifecycle):
 
     # ------------------------------------------------------------------ the rig's commands
     def _send(
-        self, plan: RigPlan, at: dict | None = None, guard: Callable[[], None] | None = None,
+        self, plan: rig_plan.RigPlan, at: dict | None = None, guard: Callable[[], None] | None = None,
         moved: Callable | None = None,
     ) -> None:  # fmt: skip
         """Check `plan` from where the arm is, then (rig) gripper and arm, or (dry run) print it;
@@ -339,7 +338,7 @@ class HardwareBackend(Lifecycle):
         if here[2] < park[2] - 1e-6:  # straight up first, the tool turned as it is: clear of the dough
             lift = tuple(float(v) for v in (here[0], here[1], park[2], *here[3:]))
             steps.insert(0, rig_plan.Waypoint("lift", lift, *fast))
-        plan = RigPlan("park", ell=0.0, gripper_position=-1, direction=0.0, waypoints=tuple(steps))
+        plan = rig_plan.RigPlan("park", ell=0.0, gripper_position=-1, direction=0.0, waypoints=tuple(steps))
         self._send(plan)
 
     def _capture_after(self, step: str) -> DepthFrame:
