@@ -107,11 +107,11 @@ class Axia80:
             rows.append(sample.wrench)
         return np.mean(np.asarray(rows, dtype=float), axis=0) - self._zero
 
-    def press_force(self, samples: int | None = None) -> float:
+    def press_force(self) -> float:
         """The averaged force along the press axis (N), positive when pressed. HardwareError when
         it points clearly the other way: the rig file's axis or sign is wrong, and every reading
         would be too."""
-        w = self.wrench(samples)
+        w = self.wrench()
         press, size = float(self.cfg.sign * w[AXES[self.cfg.axis]]), float(np.linalg.norm(w[:3]))
         if size > SIGN_FLOOR and press < -0.5 * size:
             raise HardwareError(
