@@ -130,8 +130,7 @@ class RealSenseCamera:
         if self._playback.current_status() == self._rs.playback_status.stopped:
             return HardwareError(
                 f"{self.where}: the recording ended after {counted(self._frames, 'frame')}; record a longer "
-                "one, or "
-                "ask for fewer (camera.warmup_frames, camera.frames_per_observation)"
+                "one, or ask for fewer (camera.warmup_frames, camera.frames_per_observation)"
             )
         return HardwareError(
             f"{self.where}: no frame from the recording within {self.cfg.frame_timeout:g} s; raise "
