@@ -163,8 +163,7 @@ def roll_direction(corners: np.ndarray | None, l: float, w: float, min_aspect: f
 def tool_rotvec(direction: float, tool_orientation) -> tuple[float, float, float]:
     """Axis-angle (rad) of the TCP turned about world z by `direction` from `tool_orientation`."""
     rot = Rotation.from_euler("z", direction) * Rotation.from_rotvec(np.asarray(tool_orientation, float))
-    rx, ry, rz = rot.as_rotvec()
-    return (float(rx), float(ry), float(rz))
+    return tuple(float(v) for v in rot.as_rotvec())
 
 
 def roll_plan(
