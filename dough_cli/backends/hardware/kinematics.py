@@ -96,15 +96,11 @@ def inverse(flange: np.ndarray) -> list[np.ndarray]:
     return solutions
 
 
-def flange_of(tcp_pose, tcp_offset) -> np.ndarray:
-    """Shape (4, 4): the flange that puts the TCP at `tcp_pose` (6,), with the TCP `tcp_offset`
-    (6,) from the flange (both x, y, z m + axis-angle rad)."""
-    return pose_matrix(tcp_pose) @ np.linalg.inv(pose_matrix(tcp_offset))
-
-
 def reachable(tcp_pose, tcp_offset) -> bool:
-    """Whether the UR5 can put its TCP at `tcp_pose` (6,) away from singularities."""
-    return bool(inverse(flange_of(tcp_pose, tcp_offset)))
+    """Whether the UR5 can put its TCP at `tcp_pose` (6,) away from singularities, with the TCP
+    `tcp_offset` (6,) from the flange (both x, y, z m + axis-angle rad): whether the flange that
+    puts it there has an inverse."""
+    return bool(inverse(pose_matrix(tcp_pose) @ np.linalg.inv(pose_matrix(tcp_offset))))
 
 
 def segment_reachable(start, end, tcp_offset, step: float = 0.01) -> bool:
