@@ -251,7 +251,7 @@ class DryRunLog:
             found.setdefault(plan.kind, []).append((length, seconds, slowest))
         lines = []
         for kind, rows in found.items():
-            lengths, times, slow = ([r[i] for r in rows] for i in range(3))
+            lengths, times, slow = zip(*rows, strict=True)
             line = (
                 f"{kind} x{len(rows)}: path {_span(lengths, 'm', 3)} and {_span(times, 's', 1)} "
                 f"expected each ({sum(times):.1f} s in all)"
