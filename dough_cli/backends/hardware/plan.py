@@ -178,11 +178,9 @@ def roll_plan(
     above, near = centre.copy(), centre.copy()
     above[2], near[2] = top + arm.safe_height, top + arm.standoff
     half = motion.alpha * motion.action.ell / 2 * u
-    fast, press, roll = (
-        (arm.approach_speed, arm.approach_acceleration),
-        (arm.press_speed, arm.press_acceleration),
-        (arm.roll_speed, arm.roll_acceleration),
-    )
+    fast = arm.approach_speed, arm.approach_acceleration
+    press = arm.press_speed, arm.press_acceleration
+    roll = arm.roll_speed, arm.roll_acceleration
     # standoff = safe_height: the whole descent at press speed, and no zero-length moves
     in_air = arm.standoff < arm.safe_height
     steps = [
