@@ -216,8 +216,7 @@ class HardwareBackend(Lifecycle):
         """The reading of `plan` as far as it ran: the TCP reported after each move that ended (NaN
         for the rest, and throughout a dry run) and the gripper's status after its move."""
         reached = np.full((len(plan.waypoints), 3), np.nan)
-        if actual:
-            reached[: len(actual)] = np.asarray(actual, dtype=float)
+        reached[: len(actual)] = np.asarray(actual, dtype=float).reshape(-1, 3)
         gripper = self._gripper_status
         return RigReading(
             labels=tuple(w.label for w in plan.waypoints),
