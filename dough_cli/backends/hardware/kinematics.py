@@ -70,8 +70,7 @@ def inverse(flange: np.ndarray) -> list[np.ndarray]:
     spread = math.acos(D[3] / rho)
     solutions = []
     for q1 in (base + spread, base - spread):
-        t1 = _dh(q1, 0)
-        t16 = np.linalg.inv(t1) @ flange
+        t16 = np.linalg.inv(_dh(q1, 0)) @ flange
         r = t16[:3, :3]
         # R16 = Rz(q2 + q3 + q4) Ry(-q5) Rz(q6): a ZYZ decomposition.
         c5 = float(np.clip(r[2, 2], -1.0, 1.0))
