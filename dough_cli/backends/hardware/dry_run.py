@@ -178,7 +178,8 @@ class DryRunLog:
         if not self._steps:
             return ["summary: no step was planned"]
         start = self._steps[0][0]
-        parked = np.allclose(start[:3], self.cfg.arm.park, atol=1e-9)
+        arm = self.cfg.arm
+        parked = np.allclose(start[:3], arm.park, atol=1e-9)
         lines = [
             f"summary: {counted(len(self._steps), 'step')} planned from the assumed start pose "
             f"{pose_text(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
@@ -187,12 +188,9 @@ class DryRunLog:
             self._speeds(),
             *self._per_kind(),
             self._gripper(),
-        ]
-        arm = self.cfg.arm
-        lines.append(
             f"controller: setTcp {pose_text(arm.tcp)}, setPayload {arm.payload_kg:.3f} kg at "
-            f"{pose_text(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only"
-        )
+            f"{pose_text(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only",
+        ]
         return [lines[0], *(f"  {line}" for line in lines[1:])]
 
     def _points(self) -> list[tuple[str, np.ndarray]]:
