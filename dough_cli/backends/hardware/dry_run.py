@@ -23,7 +23,7 @@ from ...errors import ConfigError
 from ...recording.schema import DRY_RUN_FOLDER
 from ...units import counted, short_repr, short_text
 from . import plan as rig_plan
-from .plan import RigPlan
+from .plan import RigPlan, pose_text
 
 SHOWN_COMMANDS = 6  # distinct gripper lines written out in the summary; the rest are counted
 
@@ -155,10 +155,6 @@ def _mm(metres: float) -> str:
     return f"{metres * 1e3:.1f} mm"
 
 
-def _vector(values, digits: int = 4) -> str:
-    return "[" + ", ".join(f"{float(v):+.{digits}f}" for v in values) + "]"
-
-
 def _span(values: list[float], unit: str, digits: int) -> str:
     """The range of `values` as "0.401-0.412 m", or "0.412 m" where they agree to `digits`."""
     lo, hi = (f"{v:.{digits}f}" for v in (min(values), max(values)))
@@ -182,21 +178,19 @@ class DryRunLog:
         if not self._steps:
             return ["summary: no step was planned"]
         start = self._steps[0][0]
-        parked = np.allclose(start[:3], self.cfg.arm.park, atol=1e-9)
+        arm = self.cfg.arm
+        parked = np.allclose(start[:3], arm.park, atol=1e-9)
         lines = [
             f"summary: {counted(len(self._steps), 'step')} planned from the assumed start pose "
-            f"{_vector(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
+            f"{pose_text(start)}" + (" (arm.park)" if parked else "") + "; on the rig, from where the arm is",
             self._lowest(),
             self._envelope(),
             self._speeds(),
             *self._per_kind(),
             self._gripper(),
+            f"controller: setTcp {pose_text(arm.tcp)}, setPayload {arm.payload_kg:.3f} kg at "
+            f"{pose_text(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only",
         ]
-        arm = self.cfg.arm
-        lines.append(
-            f"controller: setTcp {_vector(arm.tcp)}, setPayload {arm.payload_kg:.3f} kg at "
-            f"{_vector(arm.payload_cog, 3)} m (flange frame); isPoseWithinSafetyLimits: on the rig only"
-        )
         return [lines[0], *(f"  {line}" for line in lines[1:])]
 
     def _points(self) -> list[tuple[str, np.ndarray]]:
@@ -255,7 +249,7 @@ class DryRunLog:
             found.setdefault(plan.kind, []).append((length, seconds, slowest))
         lines = []
         for kind, rows in found.items():
-            lengths, times, slow = ([r[i] for r in rows] for i in range(3))
+            lengths, times, slow = zip(*rows, strict=True)
             line = (
                 f"{kind} x{len(rows)}: path {_span(lengths, 'm', 3)} and {_span(times, 's', 1)} "
                 f"expected each ({sum(times):.1f} s in all)"

@@ -70,8 +70,7 @@ def inverse(flange: np.ndarray) -> list[np.ndarray]:
     spread = math.acos(D[3] / rho)
     solutions = []
     for q1 in (base + spread, base - spread):
-        t1 = _dh(q1, 0)
-        t16 = np.linalg.inv(t1) @ flange
+        t16 = np.linalg.inv(_dh(q1, 0)) @ flange
         r = t16[:3, :3]
         # R16 = Rz(q2 + q3 + q4) Ry(-q5) Rz(q6): a ZYZ decomposition.
         c5 = float(np.clip(r[2, 2], -1.0, 1.0))
@@ -96,15 +95,11 @@ def inverse(flange: np.ndarray) -> list[np.ndarray]:
     return solutions
 
 
-def flange_of(tcp_pose, tcp_offset) -> np.ndarray:
-    """Shape (4, 4): the flange that puts the TCP at `tcp_pose` (6,), with the TCP `tcp_offset`
-    (6,) from the flange (both x, y, z m + axis-angle rad)."""
-    return pose_matrix(tcp_pose) @ np.linalg.inv(pose_matrix(tcp_offset))
-
-
 def reachable(tcp_pose, tcp_offset) -> bool:
-    """Whether the UR5 can put its TCP at `tcp_pose` (6,) away from singularities."""
-    return bool(inverse(flange_of(tcp_pose, tcp_offset)))
+    """Whether the UR5 can put its TCP at `tcp_pose` (6,) away from singularities, with the TCP
+    `tcp_offset` (6,) from the flange (both x, y, z m + axis-angle rad): whether the flange that
+    puts it there has an inverse."""
+    return bool(inverse(pose_matrix(tcp_pose) @ np.linalg.inv(pose_matrix(tcp_offset))))
 
 
 def segment_reachable(start, end, tcp_offset, step: float = 0.01) -> bool:

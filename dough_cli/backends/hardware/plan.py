@@ -32,6 +32,11 @@ from ...types import RollMotion
 from . import kinematics
 
 
+def pose_text(values, digits: int = 4) -> str:
+    """`[+0.4000, -0.1000, ...]`: a pose or vector as the rig's lines print it."""
+    return "[" + ", ".join(f"{float(v):+.{digits}f}" for v in values) + "]"
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """One moveL: the TCP pose (x, y, z m, axis-angle rad; base frame), speed (m/s) and
@@ -47,9 +52,8 @@ class Waypoint:
         return np.asarray(self.pose[:3], dtype=float)
 
     def describe(self) -> str:
-        x, y, z, rx, ry, rz = self.pose
         return (
-            f"moveL {self.label:<7} [{x:+.4f}, {y:+.4f}, {z:+.4f}, {rx:+.4f}, {ry:+.4f}, {rz:+.4f}] "
+            f"moveL {self.label:<7} {pose_text(self.pose)} "
             f"v {self.speed:.3f} m/s a {self.acceleration:.2f} m/s^2"
         )
 
@@ -106,12 +110,9 @@ def move_profile(distance: float, speed: float, acceleration: float) -> tuple[fl
 def segments(start, plan: RigPlan) -> list[tuple[Waypoint, float]]:
     """Each waypoint of `plan` with the length (m) of the straight move to it from the one before
     (the first from the TCP pose `start`)."""
-    out = []
-    previous = np.asarray(start, dtype=float)[:3]
-    for w in plan.waypoints:
-        out.append((w, float(np.linalg.norm(w.position - previous))))
-        previous = w.position
-    return out
+    points = [np.asarray(start, dtype=float)[:3], *(w.position for w in plan.waypoints)]
+    pairs = zip(plan.waypoints, points[:-1], points[1:], strict=True)
+    return [(w, float(np.linalg.norm(b - a))) for w, a, b in pairs]
 
 
 # ---------------------------------------------------------------------------------- the gripper
@@ -162,8 +163,7 @@ def roll_direction(corners: np.ndarray | None, l: float, w: float, min_aspect: f
 def tool_rotvec(direction: float, tool_orientation) -> tuple[float, float, float]:
     """Axis-angle (rad) of the TCP turned about world z by `direction` from `tool_orientation`."""
     rot = Rotation.from_euler("z", direction) * Rotation.from_rotvec(np.asarray(tool_orientation, float))
-    rx, ry, rz = rot.as_rotvec()
-    return (float(rx), float(ry), float(rz))
+    return tuple(float(v) for v in rot.as_rotvec())
 
 
 def roll_plan(
@@ -178,11 +178,9 @@ def roll_plan(
     above, near = centre.copy(), centre.copy()
     above[2], near[2] = top + arm.safe_height, top + arm.standoff
     half = motion.alpha * motion.action.ell / 2 * u
-    fast, press, roll = (
-        (arm.approach_speed, arm.approach_acceleration),
-        (arm.press_speed, arm.press_acceleration),
-        (arm.roll_speed, arm.roll_acceleration),
-    )
+    fast = arm.approach_speed, arm.approach_acceleration
+    press = arm.press_speed, arm.press_acceleration
+    roll = arm.roll_speed, arm.roll_acceleration
     # standoff = safe_height: the whole descent at press speed, and no zero-length moves
     in_air = arm.standoff < arm.safe_height
     steps = [
