@@ -174,16 +174,16 @@ class ResultStore(contextlib.AbstractContextManager):
     """Appends finished trials to one experiment folder; see the module docstring for the rules.
     Holds the folder's lock from `open` to `close` (or until it is garbage-collected)."""
 
-    def __init__(self, directory: Path, sort_key: SortKey):
-        self.directory = Path(directory)
+    def __init__(self, directory: Path, sort_key: SortKey, lock: FolderLock):
+        self.directory = directory
         self.sort_key = sort_key
         self.trials: dict[TrialKey, dict[str, str]] = {}
         self.steps: dict[TrialKey, list[dict[str, str]]] = {}
         self.endings: dict[TrialKey, dict[str, str]] = {}
         self.warnings: list[str] = []
         self._handles: dict[str, TextIO] = {}
-        self.lock: FolderLock | None = None
-        self._unlock: weakref.finalize | None = None
+        self.lock = lock
+        self._unlock = weakref.finalize(self, lock.release)
 
     # ----------------------------------------------------------------------------------- opening
     @classmethod
@@ -201,10 +201,9 @@ class ResultStore(contextlib.AbstractContextManager):
         since, at its default, is no difference). `code` identifies the package source; a change
         is a warning (`warnings`), not a refusal: editing a comment must not throw away hours of
         trials, but the person should know."""
-        store = cls(Path(directory), sort_key)
-        store.directory.mkdir(parents=True, exist_ok=True)
-        store.lock = acquire(store.directory, argv=manifest.get("argv"))
-        store._unlock = weakref.finalize(store, store.lock.release)
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        store = cls(directory, sort_key, acquire(directory, argv=manifest.get("argv")))
         try:
             store._open(fingerprint, manifest, code, read_now)
         except BaseException:
@@ -319,7 +318,7 @@ class ResultStore(contextlib.AbstractContextManager):
         return key in self.trials
 
     def _check_open(self) -> None:
-        if self.lock is not None and not self.lock.held:
+        if not self.lock.held:
             raise OutOfOrderError(f"{self.directory}: the results store is closed; open it again to write")
 
     def _append(self, name: str, columns: Sequence[str], rows: list[dict[str, str]]) -> None:
@@ -364,8 +363,7 @@ class ResultStore(contextlib.AbstractContextManager):
     def close(self) -> None:
         """Close the files and release the folder's lock (idempotent); the store is read-only after."""
         self._close_handles()
-        if self._unlock is not None:
-            self._unlock()
+        self._unlock()
 
     def __exit__(self, *exc) -> None:
         self.close()
