@@ -154,9 +154,7 @@ def _read_rows(path: Path, columns: Sequence[str]) -> list[tuple[int, dict[str, 
         if n == 1:
             raise header from None
         raise DataError(f"{path} line {n}: is not UTF-8 text; {fix}") from None
-    if not lines:
-        return []
-    if lines[0] != ",".join(columns):
+    if lines and lines[0] != ",".join(columns):
         raise header
     rows, first_seen = [], {}
     for n, line in enumerate(lines[1:], start=2):
