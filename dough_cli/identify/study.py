@@ -185,7 +185,7 @@ def run_study(settings: StudySettings, trials: int, workers: int = 1,
         # Every trial reads the committed force model (targets.evaluate): one missing is no failed
         # trial of a parameter set but the same error in each, so it is refused before the study.
         ForceModel.load(settings.data_root / "calibration" / "force_model.json")
-    Path(settings.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    settings.database.parent.mkdir(parents=True, exist_ok=True)
     study = _load(settings, create=True)
     _check_space(study, settings)
     done = len(study.trials)
