@@ -58,15 +58,6 @@ def _edits(params: dict[str, float], doughs: list[str], configs: Path) -> Edits:
     return targets
 
 
-def _refuse_committed(paths: list[Path], force: bool) -> None:
-    committed = [p for p in paths if _git("ls-files", "--error-unmatch", str(p.resolve())) is not None]
-    if committed and not force:
-        raise ConfigError(
-            f"{', '.join(map(str, committed))}: committed configs; pass --force to write the parameters "
-            "into them (git keeps what they were)"
-        )
-
-
 def _apply(targets: Edits) -> list[Path]:
     """Make the edits, each file replaced whole once its text is complete; returns the files."""
     for path, edits in targets.items():
@@ -119,7 +110,13 @@ def write_identified(params: dict[str, float], doughs: list[str], between: Betwe
     before the first is written. Returns the files written."""
     shares = between_shares(between, configs) if between is not None else {}
     targets = _edits(params, doughs, configs)
-    _refuse_committed([*targets, *(resolve_config("doughs", name, configs) for name in shares)], force)
+    paths = [*targets, *(resolve_config("doughs", name, configs) for name in shares)]
+    committed = [p for p in paths if _git("ls-files", "--error-unmatch", str(p.resolve())) is not None]
+    if committed and not force:
+        raise ConfigError(
+            f"{', '.join(map(str, committed))}: committed configs; pass --force to write the parameters "
+            "into them (git keeps what they were)"
+        )
     written = _apply(targets)
     if between is not None:
         written += _write_between(between, shares, configs)
