@@ -141,10 +141,10 @@ def exploration_targets(world: World, cfg: IdentifyConfig, configs: Path) -> lis
         gains = rows["l_next"] - rows["l"]
         rates[name] = float(gains.mean())
         early, late = [], []
-        for _, ball in rows.groupby("episode"):
+        for _, ball in gains.groupby(rows["episode"]):
             k = max(1, int(round(cfg.exploration.tail_share * len(ball))))
-            early.append(float((ball["l_next"] - ball["l"]).iloc[:k].mean()))
-            late.append(float((ball["l_next"] - ball["l"]).iloc[-k:].mean()))
+            early.append(float(ball.iloc[:k].mean()))
+            late.append(float(ball.iloc[-k:].mean()))
         first, last = float(np.mean(early)), float(np.mean(late))
         out.append(TargetResult(
             f"exploration {name} progress", last * 1e3, "0 < last < first (mm a roll)",
