@@ -64,18 +64,15 @@ def _check_trial_conditions(cfg: IdentifyConfig, configs: Path) -> None:
     lacks would drop its targets without a word (and a study takes a trial that fails for a config's
     fault as a failed trial, so this is checked before any runs)."""
     t = cfg.trials
-    path = resolve_config(
-        "experiments", t.experiment, configs, where=f"{configs / 'identify.yaml'}: trials.experiment"
-    )
+    source = configs / "identify.yaml"
+    path = resolve_config("experiments", t.experiment, configs, where=f"{source}: trials.experiment")
     experiment = load_experiment(path, configs_dir=configs)
     if not isinstance(experiment, CompareExperiment):
-        raise ConfigError(
-            f"{configs / 'identify.yaml'}: trials.experiment {t.experiment}: not a compare experiment"
-        )
+        raise ConfigError(f"{source}: trials.experiment {t.experiment}: not a compare experiment")
     labels = list(dict.fromkeys(c.label for c in experiment.conditions))
     unknown = [label for label in t.conditions if label not in labels]
     if unknown:
         raise ConfigError(
-            f"{configs / 'identify.yaml'}: trials.conditions names {', '.join(unknown)}, which {path} has no "
+            f"{source}: trials.conditions names {', '.join(unknown)}, which {path} has no "
             f"condition of; its conditions: {', '.join(labels)}"
         )
