@@ -90,9 +90,8 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     ids_goal = {**ids, "goal_in": float(spec.goal_in), "trial": spec.trial}
     fs = r.final_state
     trial = {
-        **ids, "model_init": spec.model.label, "planner": spec.roll.planner.kind,
-        "goal_in": float(spec.goal_in), "trial": spec.trial, "seed": spec.seed, "steps": r.steps,
-        "reached": bool(r.reached), "final_l": fs.l, "final_w": fs.w, "final_h": fs.h,
+        **ids_goal, "model_init": spec.model.label, "planner": spec.roll.planner.kind, "seed": spec.seed,
+        "steps": r.steps, "reached": bool(r.reached), "final_l": fs.l, "final_w": fs.w, "final_h": fs.h,
         "final_distance": float(r.final_distance),
         "plan_time_mean_s": float(np.mean(r.plan_times_s)) if r.plan_times_s else 0.0,
     }  # fmt: skip
@@ -222,7 +221,7 @@ def _run_pending(pending, executor, workers, address, progress) -> list[Experime
         progress(done, total, None)
     try:
         for result in execute(todo, run_trial, executor=executor, workers=workers, address=address):
-            pending[result.trial["experiment"]].store.append(result.trial, list(result.steps), result.ending)
+            pending[result.trial["experiment"]].store.append(result.trial, result.steps, result.ending)
             done += 1
             if progress is not None:
                 progress(done, total, result)

@@ -328,7 +328,7 @@ class ResultStore(contextlib.AbstractContextManager):
         f.flush()
         os.fsync(f.fileno())
 
-    def append(self, trial: dict[str, Any], steps: list[dict[str, Any]], ending: dict[str, Any]) -> None:
+    def append(self, trial: dict[str, Any], steps: Sequence[dict[str, Any]], ending: dict[str, Any]) -> None:
         """Record one finished trial (values are formatted here); durable when this returns."""
         trial_row = {c: format_value(trial[c]) for c in TRIAL_COLUMNS}
         step_rows = [{c: format_value(s[c]) for c in STEP_COLUMNS} for s in steps]
