@@ -83,9 +83,7 @@ def run_actions(cfg: ActionsExperiment, results_root: Path | str = "results") ->
             reached = picked[1].loc[picked[1].dough == dough, "reached"].astype(bool)
             for outcome in (True, False):
                 counts[(label, dough, outcome)] = int((reached == outcome).sum())
-        trend.insert(0, "series", label)
-        trend.insert(1, "source", s.source)
-        frames.append(trend)
+        frames.append(trend.assign(series=label, source=s.source))
     trends = pd.concat(frames, ignore_index=True)
     trends = trends.astype({"reached": bool, "bin": int, "n_trials": int, "ell_mean": float, "ell_std": float,
                             "delta_mean": float, "delta_std": float})  # fmt: skip
