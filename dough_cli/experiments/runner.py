@@ -51,10 +51,6 @@ class TrialResult:
 
 
 # ------------------------------------------------------------------------------------------ worker
-def _stamp(paths: tuple[Path, ...]) -> tuple[int, ...]:
-    return tuple(p.stat().st_mtime_ns if p.exists() else -1 for p in paths)
-
-
 @functools.lru_cache(maxsize=16)
 def _cached_initial_model(spec: ModelSpec, data_root: str, stamp: tuple[int, ...]) -> InitialModel:
     """Loading a model reads its dough's sessions too; a worker runs many trials of few models.
@@ -64,7 +60,8 @@ def _cached_initial_model(spec: ModelSpec, data_root: str, stamp: tuple[int, ...
 
 
 def trial_model(spec: ModelSpec, data_root: str) -> InitialModel:
-    stamp = _stamp(tuple(model_path(r, data_root) for r in spec.files))
+    paths = [model_path(r, data_root) for r in spec.files]
+    stamp = tuple(p.stat().st_mtime_ns if p.exists() else -1 for p in paths)
     return _cached_initial_model(spec, data_root, stamp)
 
 
