@@ -47,7 +47,6 @@ class TrialSpec:
 
     experiment: str
     condition: str
-    condition_index: int
     goal_index: int
     goal_in: float
     trial: int
@@ -209,10 +208,9 @@ def plan_trials(
     root = str(Path(data_root).resolve())
     return [
         TrialSpec(
-            experiment=cfg.name, condition=c.label, condition_index=c.index, goal_index=g, goal_in=goal,
-            trial=t, seed=trial_seed(cfg.seed, c.index, g, t), dough=c.dough, roll=c.roll,
-            backend=cfg.backend, bounds=cfg.bounds, workspace=cfg.workspace,
-            model=c.models[t % len(c.models)], data_root=root,
+            experiment=cfg.name, condition=c.label, goal_index=g, goal_in=goal, trial=t,
+            seed=trial_seed(cfg.seed, c.index, g, t), dough=c.dough, roll=c.roll, backend=cfg.backend,
+            bounds=cfg.bounds, workspace=cfg.workspace, model=c.models[t % len(c.models)], data_root=root,
         )
         for c in conditions
         for g, goal in enumerate(c.condition.goals_in)
