@@ -84,8 +84,6 @@ def _exit_with_parent() -> None:
     """In a worker: end it when the parent dies. A worker busy with a trial would otherwise run it to
     the end after a `kill -9` of `dough compare`, for nobody."""
     parent = multiprocessing.parent_process()
-    if parent is None:
-        return
 
     def watch() -> None:
         multiprocessing.connection.wait([parent.sentinel])
