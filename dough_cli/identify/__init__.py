@@ -36,7 +36,7 @@ def settings_for(study: str, configs: Path | str, data_root: Path | str, overrid
     _check_free_names(study, space.free, space.doughs, configs)
     if cfg.trials.dough in space.doughs:
         _check_trial_conditions(cfg, configs)
-    return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)
+    return StudySettings(study, storage, list(space.doughs), space, cfg, paper, configs, data_root)
 
 
 def _check_free_names(study: str, free, doughs, configs: Path) -> None:

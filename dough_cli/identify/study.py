@@ -39,7 +39,6 @@ class StudySettings:
 
     name: str
     storage: str
-    seed: int
     doughs: list[str]
     space: StudyConfig
     cfg: IdentifyConfig
@@ -75,7 +74,7 @@ def _load(settings: StudySettings, create: bool, stream: tuple[int, ...] = ()):
     optuna = _optuna()
     from sqlalchemy.exc import DatabaseError  # optuna's storage is SQLAlchemy's
 
-    seed = int(np.random.SeedSequence((settings.seed, *stream)).generate_state(1)[0])
+    seed = int(np.random.SeedSequence((settings.cfg.seed, *stream)).generate_state(1)[0])
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=8)
     # SQLite makes a file it is asked to open (and fails where its folder is missing): showing a study
     # that was never run must leave the data folder as it is.
