@@ -36,7 +36,7 @@ def settings_for(study: str, configs: Path | str, data_root: Path | str, overrid
     _check_free_names(study, space.free, space.doughs, configs)
     if cfg.trials.dough in space.doughs:
         _check_trial_conditions(cfg, configs)
-    return StudySettings(study, storage, cfg.seed, list(space.doughs), space, cfg, paper, configs, data_root)
+    return StudySettings(study, storage, list(space.doughs), space, cfg, paper, configs, data_root)
 
 
 def _check_free_names(study: str, free, doughs, configs: Path) -> None:
@@ -64,18 +64,15 @@ def _check_trial_conditions(cfg: IdentifyConfig, configs: Path) -> None:
     lacks would drop its targets without a word (and a study takes a trial that fails for a config's
     fault as a failed trial, so this is checked before any runs)."""
     t = cfg.trials
-    path = resolve_config(
-        "experiments", t.experiment, configs, where=f"{configs / 'identify.yaml'}: trials.experiment"
-    )
+    source = configs / "identify.yaml"
+    path = resolve_config("experiments", t.experiment, configs, where=f"{source}: trials.experiment")
     experiment = load_experiment(path, configs_dir=configs)
     if not isinstance(experiment, CompareExperiment):
-        raise ConfigError(
-            f"{configs / 'identify.yaml'}: trials.experiment {t.experiment}: not a compare experiment"
-        )
+        raise ConfigError(f"{source}: trials.experiment {t.experiment}: not a compare experiment")
     labels = list(dict.fromkeys(c.label for c in experiment.conditions))
     unknown = [label for label in t.conditions if label not in labels]
     if unknown:
         raise ConfigError(
-            f"{configs / 'identify.yaml'}: trials.conditions names {', '.join(unknown)}, which {path} has no "
+            f"{source}: trials.conditions names {', '.join(unknown)}, which {path} has no "
             f"condition of; its conditions: {', '.join(labels)}"
         )
