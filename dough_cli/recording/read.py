@@ -207,16 +207,8 @@ def read_episodes(path: Path | str) -> pd.DataFrame:
                 f"{path}: row {n}, column episode: {ints[0]}, expected {n - 1} (episodes in order)"
             )
         rows.append((*ints, fields[3], *lengths))
-    return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS)).astype(
-        {
-            "episode": "int64",
-            "seed": "int64",
-            "rolls": "int64",
-            "reason": "str",
-            "l_start": "float64",
-            "l_end": "float64",
-        }
-    )
+    dtypes = dict(zip(EPISODE_COLUMNS, ("int64", "int64", "int64", "str", "float64", "float64"), strict=True))
+    return pd.DataFrame(rows, columns=list(EPISODE_COLUMNS)).astype(dtypes)
 
 
 def read_meta(directory: Path | str) -> dict[str, Any]:
