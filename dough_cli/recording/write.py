@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shlex
 import shutil
 import time
 import weakref
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -41,14 +41,13 @@ def _fsync_dir(directory: Path) -> None:
     except OSError:
         return
     try:
-        os.fsync(fd)
-    except OSError:
-        pass
+        with contextlib.suppress(OSError):
+            os.fsync(fd)
     finally:
         os.close(fd)
 
 
-@contextmanager
+@contextlib.contextmanager
 def _naming(path: Path | str) -> Iterator[None]:
     """An OSError of writing an open file (a full disk, an I/O error) names no file; give it `path`,
     so that the one line the user sees says which file could not be written."""
