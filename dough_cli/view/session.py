@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,53 +105,44 @@ def _rig(directory: Path) -> tuple[ActionBounds | None, WorkspaceConfig | None]:
 
 
 def _frames(reader: SessionReader) -> dict[tuple[int, int], Path]:
-    found = {}
-    for path in reader.frame_paths():
-        if match := _FRAME_NAME.fullmatch(path.name):
-            found[(int(match[1]), int(match[2]))] = path
-    return found
+    named = ((_FRAME_NAME.fullmatch(path.name), path) for path in reader.frame_paths())
+    return {(int(match[1]), int(match[2])): path for match, path in named if match}
 
 
-def _rig_readings(directory: Path) -> dict[tuple[int, int], RigReading]:
-    """(episode, step) -> what the rig reported of the roll from that state, where rig.csv has it."""
-    rows = read_roll_records(directory, RIG_FILE)
+def _per_state(directory: Path, name: str, read: Callable[[pd.DataFrame], Any]) -> dict[tuple[int, int], Any]:
+    """(episode, step) -> `read` of the rows of the roll record `name` (`read_roll_records`) about
+    that state, in the order of the file; {} where the session has no such file."""
+    rows = read_roll_records(directory, name)
     if rows is None:
         return {}
-    readings = {}
-    for key, group in rows.groupby(["episode", "step"], sort=True):
-        g = group.sort_values("k")
-        first = g.iloc[0]
-        readings[(int(key[0]), int(key[1]))] = RigReading(
-            labels=tuple(g["label"]), commanded=g[["x", "y", "z"]].to_numpy(float),
-            actual=g[["x_actual", "y_actual", "z_actual"]].to_numpy(float),
-            requested=int(first["gripper_requested"]),
-            position=None if pd.isna(first["gripper_position"]) else int(first["gripper_position"]),
-            object=None if pd.isna(first["gripper_object"]) else int(first["gripper_object"]),
-        )  # fmt: skip
-    return readings
+    return {(int(e), int(s)): read(group) for (e, s), group in rows.groupby(["episode", "step"], sort=True)}
 
 
-def _records(directory: Path) -> tuple[dict, dict, dict]:
-    """(episode, step) -> plan (H, 5), true state and refit, of the files the session has."""
-    plans, truth, refits = {}, {}, {}
-    rows = read_roll_records(directory, PLANS_FILE)
-    if rows is not None:
-        for key, group in rows.groupby(["episode", "step"], sort=True):
-            ordered = group.sort_values("k")
-            plans[(int(key[0]), int(key[1]))] = ordered[["ell", "delta", "l", "w", "h"]].to_numpy()
-    rows = read_roll_records(directory, TRUTH_FILE)
-    if rows is not None:
-        true = [f"{name}_true" for name in STATE_FIELDS]
-        for r in rows.itertuples(index=False):
-            truth[(int(r.episode), int(r.step))] = DoughState(*(float(getattr(r, c)) for c in true))
-    rows = read_roll_records(directory, REFITS_FILE)
-    if rows is not None:
-        for r in rows.itertuples(index=False):
-            refit = Refit(
-                bool(r.refitted), int(r.offline_rows), int(r.on_policy_rows), float(r.on_policy_weight)
-            )
-            refits[(int(r.episode), int(r.step))] = refit
-    return plans, truth, refits
+def _plan(rows: pd.DataFrame) -> np.ndarray:
+    """The plan made from one state, (H, 5): ell, delta and the predicted l, w, h in the order of k."""
+    return rows.sort_values("k")[["ell", "delta", "l", "w", "h"]].to_numpy()
+
+
+def _true_state(rows: pd.DataFrame) -> DoughState:
+    return DoughState(*(float(rows[f"{name}_true"].iloc[-1]) for name in STATE_FIELDS))
+
+
+def _refit(rows: pd.DataFrame) -> Refit:
+    r = next(rows.iloc[-1:].itertuples(index=False))  # a tuple keeps each column's dtype
+    return Refit(bool(r.refitted), int(r.offline_rows), int(r.on_policy_rows), float(r.on_policy_weight))
+
+
+def _rig_reading(rows: pd.DataFrame) -> RigReading:
+    """What the rig reported of the roll from one state (its rows of rig.csv)."""
+    g = rows.sort_values("k")
+    first = g.iloc[0]
+    return RigReading(
+        labels=tuple(g["label"]), commanded=g[["x", "y", "z"]].to_numpy(float),
+        actual=g[["x_actual", "y_actual", "z_actual"]].to_numpy(float),
+        requested=int(first["gripper_requested"]),
+        position=None if pd.isna(first["gripper_position"]) else int(first["gripper_position"]),
+        object=None if pd.isna(first["gripper_object"]) else int(first["gripper_object"]),
+    )  # fmt: skip
 
 
 def _stopped(meta: dict[str, Any]) -> str | None:
@@ -186,8 +178,10 @@ def read_session_view(ref: str | Path, data_root: Path | str = "data") -> Sessio
     last = keys[-1][0]
     if last not in endings and (why := _stopped(reader.meta)) is not None:
         endings[last] = why
-    plans, truth, refits = _records(directory)
-    rig = _rig_readings(directory)
+    plans = _per_state(directory, PLANS_FILE, _plan)
+    truth = _per_state(directory, TRUTH_FILE, _true_state)
+    refits = _per_state(directory, REFITS_FILE, _refit)
+    rig = _per_state(directory, RIG_FILE, _rig_reading)
     steps = tuple(
         ViewStep(e, s, *(states.get((e, s)) or (None, None, 0)), frame=frames.get((e, s)),
                  plan=plans.get((e, s)), true=truth.get((e, s)), refit=refits.get((e, s)),
