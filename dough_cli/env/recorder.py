@@ -78,13 +78,11 @@ class SessionRecorder(gym.Wrapper):
         try:
             obs, info = self.env.reset(seed=seed, options=options)
         except PerceptionError:
-            self._give_up(given_up)
-            self._start(options)
+            self._start(options, given_up)
             seed = self.env.unwrapped.world_seed
             self._append_episode(EpisodeRecord(self._episode, seed, 0, "lost_from_view", math.nan, math.nan))
             raise
-        self._give_up(given_up)
-        self._start(options)
+        self._start(options, given_up)
         self._l_start = info["state"].l
         if self.ends or self._keeps(0):
             self._save(0)
@@ -135,12 +133,11 @@ class SessionRecorder(gym.Wrapper):
         base = self.env.unwrapped
         return EpisodeRecord(self._episode, base.world_seed, self._step, "reset", self._l_start, base.state.l)
 
-    def _give_up(self, record: EpisodeRecord | None) -> None:
-        if record is not None:
-            self._append_episode(record)
-
-    def _start(self, options) -> None:
-        """Count the episode the env has just reset to: its "episode" option, else the next one."""
+    def _start(self, options, given_up: EpisodeRecord | None) -> None:
+        """Record the episode the reset gave up (`_ongoing`), if any, then count the episode the env
+        has just reset to: its "episode" option, else the next one."""
+        if given_up is not None:
+            self._append_episode(given_up)
         episode = (options or {}).get("episode")
         self._episode = self._next_episode() if episode is None else int(episode)
         self._next = self._episode + 1
