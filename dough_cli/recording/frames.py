@@ -94,12 +94,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> np.nd
         else:
             raise _Damaged(f"array {name!r}: .npy format version {version} is not supported")
         got_shape, fortran, dtype = header
-        if (
-            dtype.hasobject
-            or dtype.kind not in kinds
-            or dtype.fields is not None
-            or dtype.subdtype is not None
-        ):
+        if dtype.kind not in kinds:  # objects are of kind O, records and sub-arrays of kind V: none allowed
             raise _Damaged(f"array {name!r} has dtype {short_text(str(dtype), 40)}, expected plain numbers")
         if shape is not None and tuple(got_shape) != shape:
             raise _Damaged(f"array {name!r} has shape {short_repr(got_shape)}, expected {shape}")
