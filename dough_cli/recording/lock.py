@@ -71,7 +71,7 @@ def _command(info: dict[str, Any]) -> str:
 
 def describe(info: dict[str, Any] | None) -> str:
     """`pid 1234 (dough collect --dough A, since <UTC time, ISO 8601>)` from a lock file's
-    contents; `an unknown process` if the holder has not written them yet."""
+    contents; a process that is just starting if the holder has not written them yet."""
     if not info:
         return "a process that has not said who it is yet (it is just starting)"
     where = info.get("host")
