@@ -90,7 +90,7 @@ def _write_record(path: Path, data: bytes) -> None:
         os.close(fd)
 
 
-class FolderLock:
+class FolderLock(contextlib.AbstractContextManager):
     """One acquire of a folder's lock; `release` it (or use it as a context manager). Releasing twice
     is harmless. `stale` is the holder a stale lock was taken over from (its pid, argv, ...) or None."""
 
@@ -111,9 +111,6 @@ class FolderLock:
                 with contextlib.suppress(OSError):  # a folder moved or removed meanwhile
                     _write_record(self.directory / LOCK_FILE, b"")
             lock.release()
-
-    def __enter__(self) -> FolderLock:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.release()

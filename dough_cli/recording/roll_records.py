@@ -25,6 +25,7 @@ no refits.csv, a roll off the simulator no truth.csv, a roll off the rig no rig.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
@@ -77,7 +78,7 @@ class _Lines:
             self._file.close()
 
 
-class RollRecords:
+class RollRecords(contextlib.AbstractContextManager):
     """Appends the plans, refits and true states of episode `episode` to the files of the session
     folder `directory` (see the module docstring)."""
 
@@ -116,9 +117,6 @@ class RollRecords:
     def close(self) -> None:
         for part in self._files.values():
             part.close()
-
-    def __enter__(self) -> RollRecords:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()

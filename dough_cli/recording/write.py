@@ -117,7 +117,7 @@ def _exists_error(directory: Path, kind: str | None = None) -> DataError:
     )
 
 
-class SessionWriter:
+class SessionWriter(contextlib.AbstractContextManager):
     """Appends rows, episodes and frames to one session folder; every row reaches the disk (flush +
     fsync) before `append` returns. Build it with `create` (new folder) or `resume` (continue one).
 
@@ -224,9 +224,6 @@ class SessionWriter:
         self._rows.close()
         self._episodes.close()
         self._unlock()
-
-    def __enter__(self) -> SessionWriter:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()
