@@ -10,7 +10,8 @@ work starts. `make_backend` lives in `factory.py`, above the backends that impor
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, Self, TypeVar, runtime_checkable
+import contextlib
+from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 from ..errors import ActionError, ConfigError, OutOfOrderError
 from ..planning.base import action_box, feasible_box
@@ -62,7 +63,7 @@ class RevealsTruth(Protocol):
     def ground_truth(self) -> DoughState: ...
 
 
-class Lifecycle:
+class Lifecycle(contextlib.AbstractContextManager):
     """What every backend does alike around its world: `with` closes it, and a closed backend, or
     one asked about its world before reset(seed), raises OutOfOrderError naming it (`name`)."""
 
@@ -73,9 +74,6 @@ class Lifecycle:
 
     def close(self) -> None:
         self._closed = True
-
-    def __enter__(self) -> Self:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()
