@@ -95,14 +95,11 @@ def check_output_path(path: Path, option: str, kind: str, suffix: str | None = N
     its name does not end in it (in any case): the file would hold that format under another name."""
     if path.is_dir():
         raise ConfigError(f"{option} {path}: is a folder; give the path of {kind}")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError(
-                    f"{option} {path}: {parent} is a file, not a folder; move that file away or give "
-                    f"another {option}"
-                )
-            break
+    parent = next((p for p in path.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ConfigError(
+            f"{option} {path}: {parent} is a file, not a folder; move that file away or give another {option}"
+        )
     if suffix is not None and path.suffix.lower() != suffix:
         found = f"ends in {path.suffix}" if path.suffix else "has no suffix"
         raise ConfigError(
