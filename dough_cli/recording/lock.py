@@ -71,7 +71,7 @@ def _command(info: dict[str, Any]) -> str:
 
 def describe(info: dict[str, Any] | None) -> str:
     """`pid 1234 (dough collect --dough A, since <UTC time, ISO 8601>)` from a lock file's
-    contents; `an unknown process` if the holder has not written them yet."""
+    contents; a process that is just starting if the holder has not written them yet."""
     if not info:
         return "a process that has not said who it is yet (it is just starting)"
     where = info.get("host")
@@ -90,7 +90,7 @@ def _write_record(path: Path, data: bytes) -> None:
         os.close(fd)
 
 
-class FolderLock:
+class FolderLock(contextlib.AbstractContextManager):
     """One acquire of a folder's lock; `release` it (or use it as a context manager). Releasing twice
     is harmless. `stale` is the holder a stale lock was taken over from (its pid, argv, ...) or None."""
 
@@ -111,9 +111,6 @@ class FolderLock:
                 with contextlib.suppress(OSError):  # a folder moved or removed meanwhile
                     _write_record(self.directory / LOCK_FILE, b"")
             lock.release()
-
-    def __enter__(self) -> FolderLock:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.release()

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shlex
 import shutil
 import time
 import weakref
 from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -41,14 +41,13 @@ def _fsync_dir(directory: Path) -> None:
     except OSError:
         return
     try:
-        os.fsync(fd)
-    except OSError:
-        pass
+        with contextlib.suppress(OSError):
+            os.fsync(fd)
     finally:
         os.close(fd)
 
 
-@contextmanager
+@contextlib.contextmanager
 def _naming(path: Path | str) -> Iterator[None]:
     """An OSError of writing an open file (a full disk, an I/O error) names no file; give it `path`,
     so that the one line the user sees says which file could not be written."""
@@ -118,7 +117,7 @@ def _exists_error(directory: Path, kind: str | None = None) -> DataError:
     )
 
 
-class SessionWriter:
+class SessionWriter(contextlib.AbstractContextManager):
     """Appends rows, episodes and frames to one session folder; every row reaches the disk (flush +
     fsync) before `append` returns. Build it with `create` (new folder) or `resume` (continue one).
 
@@ -225,9 +224,6 @@ class SessionWriter:
         self._rows.close()
         self._episodes.close()
         self._unlock()
-
-    def __enter__(self) -> SessionWriter:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()
