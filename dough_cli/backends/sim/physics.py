@@ -83,7 +83,7 @@ class DoughLog:
             r *= math.sqrt(self.volume0 / float(np.sum(0.5 * np.sum(r * r, axis=1) * self.dphi * self.ds)))
         self.r = r
         self._area = self.area(r)
-        self._s: np.ndarray | None = None
+        self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
         self._args_at: tuple[float, tuple, tuple] | None = None  # flow scale, (dough, band, numerics), args
         self.theta = 0.0
@@ -105,9 +105,6 @@ class DoughLog:
     def length(self) -> float:
         return float(self.ds.sum())
 
-    def _changed(self) -> None:
-        self._s = None
-
     def set_shape(self, r: np.ndarray, ds: np.ndarray) -> None:
         """Replace the shape: radii r (n, K) and slice thicknesses ds (n,) (m), e.g. for a study."""
         r, ds = np.array(r, dtype=float), np.array(ds, dtype=float)
@@ -115,7 +112,7 @@ class DoughLog:
             raise ValueError(f"set_shape needs positive r {self.r.shape} and ds {self.ds.shape}")
         self.r, self.ds = r, ds
         self._area = self.area(r)
-        self._changed()
+        self._s = None
 
     def s_centers(self) -> np.ndarray:
         """Slice centres along the axis, shape (n,) (m), origin at the volume centroid."""
@@ -203,7 +200,7 @@ class DoughLog:
             return None
         contact = Contact.of_balance(balance, self.band_radius, settled)
         if contact.plastic.size:
-            self._changed()
+            self._s = None
         contact.axial_share, contact.near_height, contact.near_flat = axial, height, flat
         return contact
 
@@ -344,7 +341,7 @@ class DoughLog:
         self.r = np.sqrt(np.maximum(np.diff(at, axis=0), 0.0) / ds[:, None])
         self.ds = ds
         self._area = self.area(self.r)
-        self._changed()
+        self._s = None
 
     # ------------------------------------------------------------------ for rendering
     @keeps_interrupts
