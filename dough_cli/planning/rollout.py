@@ -45,14 +45,6 @@ def _box(w, h, ell_max, delta_min, tip_clearance):
 
 
 @jit
-def _bounds_into(states, ell_max, delta_min, tip_clearance, lo, hi):
-    for k in range(states.shape[0]):
-        lo[k, 0], hi[k, 1] = _box(states[k, 1], states[k, 2], ell_max, delta_min, tip_clearance)
-        hi[k, 0] = ell_max
-        lo[k, 1] = delta_min
-
-
-@jit
 def _inputs_into(states, raw, normalised, ell_max, delta_min, tip_clearance, actions, x):
     """The actions (K, 2) raw (K, 2) stands for in the boxes of states (K, 3), and the model's input
     rows x (K, 5) = (l, w, h, ell, delta)."""
@@ -259,10 +251,11 @@ def predicted_bounds(
     A predicted state can fall outside what the real dough allows (w > ell_max, h < delta_min); there
     the box collapses onto the nearest feasible edge instead of failing, because the prediction is a
     guess and only the observed state decides whether a roll is possible."""
-    states = f64(states)
-    lo, hi = np.empty((states.shape[0], 2)), np.empty((states.shape[0], 2))
-    _bounds_into(states, float(ell_max), float(delta_min), float(tip_clearance), lo, hi)
-    return lo, hi
+    states = np.asarray(states, dtype=float)
+    # `_box` as numpy does it: fmin takes ell_max for a NaN width, maximum keeps a NaN height
+    ell_lo, delta_hi = np.fmin(states[:, 1], ell_max), np.maximum(states[:, 2] - tip_clearance, delta_min)
+    ones = np.ones(len(states))
+    return np.column_stack([ell_lo, delta_min * ones]), np.column_stack([ell_max * ones, delta_hi])
 
 
 def project_states(states: np.ndarray) -> np.ndarray:
