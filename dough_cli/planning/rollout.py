@@ -180,12 +180,7 @@ def _cost_compiled(task, u):
 
 def discount_weights(gamma: float, horizon: int) -> np.ndarray:
     """gamma^n for n = 0..H-1, multiplied up step by step."""
-    weights = np.empty(horizon)
-    w = 1.0
-    for n in range(horizon):
-        weights[n] = w
-        w *= gamma
-    return weights
+    return np.cumprod([1.0] + [float(gamma)] * (horizon - 1))[:horizon]
 
 
 @keeps_interrupts
