@@ -61,7 +61,7 @@ class SimBackend(Lifecycle):
         self._check_envelope(motion)
         var, act = self.cfg.variation, motion.action
         hand = np.array([motion.x, motion.y]) + self._rng.normal(0.0, var.placement_std, 2)
-        s_band = self._along_axis(hand)
+        s_band = float(self._to_local(*hand)[0])  # where the hand meets the log's axis
         z_f = motion.z_tip - self.workspace.table_z
         log.flow_scale = float(math.exp(self._rng.normal(0.0, var.flow_stress_log_std)))
         t0 = self.clock
@@ -93,7 +93,7 @@ class SimBackend(Lifecycle):
             raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
         if z_tip < ws.table_z or not 0.0 < ell <= self.bounds.ell_max:
             raise ActionError("palpation: the fingertips must stay above the table and ell within ell_max")
-        s_band = self._along_axis(np.array([x, y]))
+        s_band = float(self._to_local(x, y)[0])
         z_f = z_tip - ws.table_z
         depth = max(log.local_state()[2] - z_f, 0.0)
         contact = log.press(s_band, z_f, ell, max(depth / self.cfg.press_speed, 1e-3), iterations=3)
@@ -160,10 +160,6 @@ class SimBackend(Lifecycle):
         return HeightField(z=z, x0=float(x0), y0=float(y0), res=res)
 
     # ------------------------------------------------------------------ internals
-    def _along_axis(self, point: np.ndarray) -> float:
-        """Axial coordinate s (m) of a world point (2,) on the log, where the hand meets it."""
-        return float((point - self._center) @ np.array([math.cos(self._yaw), math.sin(self._yaw)]))
-
     def _to_local(self, x, y):
         """World (x, y) (m, scalars or broadcastable arrays) -> the log's (s along, t across)."""
         dx, dy = x - self._center[0], y - self._center[1]
