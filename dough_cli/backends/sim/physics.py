@@ -85,7 +85,6 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
-        self._args_at: tuple[float, tuple, tuple] | None = None  # flow scale, (dough, band, numerics), args
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -206,12 +205,7 @@ class DoughLog:
 
     def _press_args(self) -> tuple:
         """press_log's (cap, solver, share, cut, flat_tol) for this dough, band, numerics and flow
-        stress: made again only when one of them changes (the flow stress scale does every roll)."""
-        key = (self.dough, self.band, self.numerics)
-        if self._args_at is not None:
-            scale, held, args = self._args_at
-            if scale == self.flow_scale and all(a is b for a, b in zip(held, key, strict=True)):
-                return args
+        stress."""
         band, mat, numerics = self.band, self.dough.material, self.numerics
         # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
         # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
@@ -219,13 +213,11 @@ class DoughLog:
                  mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
                  mat.table_friction_factor > 0)  # fmt: skip
         guards = (float(numerics.max_cut_share), float(numerics.min_radius))
-        args = (
+        return (
             numerics.radius_cap * self.dough.ball_radius_m,
             solver_args(band, mat, self.sigma_y * self.flow_scale, numerics), share, (self.dphi, guards),
             float(numerics.flat_tol),
         )  # fmt: skip
-        self._args_at = (self.flow_scale, key, args)
-        return args
 
     def arc_centre(self, idx: slice) -> float:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,
