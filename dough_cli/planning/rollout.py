@@ -109,12 +109,8 @@ def roll_into(
     states (K, H, 3), the states before `first` taken from `states`; x (K, 5) and pred (K, 3) are
     scratch."""
     for n in range(first, raw.shape[1]):
-        if n == 0:
-            _inputs_into(start, raw[:, 0], normalised, ell_max, delta_min, tip_clearance, actions[:, 0], x)
-        else:
-            _inputs_into(
-                states[:, n - 1], raw[:, n], normalised, ell_max, delta_min, tip_clearance, actions[:, n], x
-            )
+        before = start if n == 0 else states[:, n - 1]
+        _inputs_into(before, raw[:, n], normalised, ell_max, delta_min, tip_clearance, actions[:, n], x)
         predict_rows(model, x, pred)
         _project_into(pred, states[:, n])
 
