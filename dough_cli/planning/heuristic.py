@@ -21,11 +21,9 @@ def heuristic_actions(states: np.ndarray, goal_height: float, ell_max: float, de
                       goal_height_fraction: float = PAPER_GOAL_HEIGHT_FRACTION,
                       tip_clearance: float = 0.0) -> np.ndarray:  # fmt: skip
     """Shape (K, 2): the heuristic (ell, delta) in metres for states (K, 3), clipped to each state's box."""
-    lo, hi = predicted_bounds(np.asarray(states, dtype=float), ell_max, delta_min, tip_clearance)
-    raw = np.empty_like(lo)
-    raw[:, 0] = ell_fraction * ell_max
-    raw[:, 1] = states[:, 2] - goal_height_fraction * goal_height
-    return np.clip(raw, lo, hi)
+    lo, hi = predicted_bounds(states, ell_max, delta_min, tip_clearance)
+    ell = np.full(len(lo), ell_fraction * ell_max)
+    return np.clip(np.column_stack([ell, states[:, 2] - goal_height_fraction * goal_height]), lo, hi)
 
 
 class HeuristicPlanner(BasePlanner):
