@@ -34,7 +34,7 @@ class SimBackend(Lifecycle):
         self._renderer: DepthRenderer | None = None
         self._log: DoughLog | None = None
         self.clock = 0.0
-        self._sensor: ForceSensor | None = None
+        self._sensor = ForceSensor(cfg.force_sensor_noise)
 
     # ------------------------------------------------------------------ Backend protocol
     def reset(self, seed: int) -> DepthFrame:
@@ -78,8 +78,6 @@ class SimBackend(Lifecycle):
         self._check_open()
         if not 0.0 < ell <= self.bounds.ell_max:
             raise ActionError(f"indenter press: ell = {ell * 1e3:.1f} mm must lie in (0, ell_max]")
-        if self._sensor is None:
-            self._sensor = ForceSensor(self.cfg.force_sensor_noise)
         radius = self.cfg.indenter_radius
         force = indenter_force(self.cfg.band, radius, ell, delta, self.cfg.numerics.min_span)
         return self._sensor.read(force)
