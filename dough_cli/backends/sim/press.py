@@ -48,8 +48,7 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     fractions, band, dough, balance, plastic_min = solver
     m = rel.size
     t, z = section.lab(r[i0 : i0 + m], cs, sn)
-    done = 0
-    while True:
+    for _ in range(iterations):
         arc_radius = min(radius, cap)
         res = solve_press(
             t, z, rel, ds[i0 : i0 + m], z_f, ell, dt, arc_radius, fractions, band, dough, balance,
@@ -58,9 +57,6 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
         if not res[0]:
             return False, radius, False, res, 0.0, 0.0, 0.0
         radius = next_radius(res[4], band[0], res[5], cap, arc_radius)
-        done += 1
-        if done >= iterations:
-            break
     settled = abs(radius - arc_radius) <= 0.01 * arc_radius
     plastic = res[13]
     axial = 0.0
