@@ -18,7 +18,7 @@ value. The arc is centred on the lateral centroid of the slices the band reaches
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -61,10 +61,10 @@ class Contact:
     pressure: np.ndarray
     indent: np.ndarray
     length: float
-    axial_share: float = field(default=0.0)
-    near_height: float = field(default=0.0)
-    near_flat: float = field(default=0.0)
-    settled: bool = field(default=False)
+    axial_share: float = 0.0
+    near_height: float = 0.0
+    near_flat: float = 0.0
+    settled: bool = False
 
     @classmethod
     def of_balance(cls, balance: tuple, next_radius: float, settled: bool) -> Contact:
