@@ -64,11 +64,10 @@ class SimBackend(Lifecycle):
         s_band = float(self._to_local(*hand)[0])  # where the hand meets the log's axis
         z_f = motion.z_tip - self.workspace.table_z
         log.flow_scale = float(math.exp(self._rng.normal(0.0, var.flow_stress_log_std)))
-        t0 = self.clock
         height = log.local_state()[2]
         log.roll(s_band, z_f, act.ell, motion.alpha, self.cfg.press_speed, self.cfg.roll_speed)
         press = max(height - z_f, 0.0) / self.cfg.press_speed
-        self.clock = t0 + 2.0 * press + 2.0 * act.ell / self.cfg.roll_speed
+        self.clock = self.clock + 2.0 * press + 2.0 * act.ell / self.cfg.roll_speed
         self._yaw += self._rng.normal(0.0, math.radians(var.yaw_std_deg))
         return self.observe()
 
