@@ -184,30 +184,19 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     # same candidate and the same floats as a walk from the bottom, in about half the evaluations.
     n_c = fractions.size
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
-    start = max(n_c - 2, 0)
-    a = lo + (z_top - lo) * fractions[start]
-    force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-    g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
-    if g > 0.0:
-        j, a1, g1 = start, a, g
-        while j > 0:
-            a = lo + (z_top - lo) * fractions[j - 1]
-            force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-            g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
-            if not g > 0.0:
-                a0, g0 = a, g
-                break
-            j, a1, g1 = j - 1, a, g
-    else:
-        a0, g0 = a, g
-        for c in range(start + 1, n_c):
-            a = lo + (z_top - lo) * fractions[c]
-            force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-            g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
-            if g > 0.0:
-                j, a1, g1 = c, a, g
-                break
+    c, step = max(n_c - 2, 0), 0  # step: -1 walking down, +1 walking up, 0 at the first candidate
+    while 0 <= c < n_c:
+        a = lo + (z_top - lo) * fractions[c]
+        force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+        g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+        if g > 0.0:
+            j, a1, g1 = c, a, g
+        else:
             a0, g0 = a, g
+        if step == (1 if g > 0.0 else -1):  # the walk has crossed the balance
+            break
+        step = -1 if g > 0.0 else 1
+        c += step
     if j < 0:
         return _missed(cols)
     apex = lo + (z_top - lo) * fractions[0]
