@@ -31,9 +31,9 @@ def indenter_force(band: BandConfig, radius: float, ell: float, delta: float, mi
 class ForceSensor:
     """An ATI Axia80-like reading: the true force plus Gaussian noise (`noise_std`, N), seeded."""
 
-    def __init__(self, noise_std: float, seed: int = 0) -> None:
+    def __init__(self, noise_std: float) -> None:
         self.noise_std = noise_std
-        self._rng = np.random.default_rng(np.random.SeedSequence(seed))
+        self._rng = np.random.default_rng(np.random.SeedSequence(0))
 
     def read(self, force: float) -> float:
         return float(force + self._rng.normal(0.0, self.noise_std))
