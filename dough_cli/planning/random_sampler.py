@@ -20,6 +20,5 @@ class RandomPlanner(BasePlanner):
 
     def solve(self, state, goal, model, rng: np.random.Generator, previous=None) -> PlanResult:
         lo, hi = self._box(state, goal, needs_goal=model is not None)
-        u = rng.random(2)
-        action = lo + u * (hi - lo)
+        action = lo + rng.random(2) * (hi - lo)
         return self._single_action_result(state, goal, model, action)
