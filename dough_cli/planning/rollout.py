@@ -34,23 +34,15 @@ from . import bounded_powell
 MIN_DIMENSION = 1e-4
 
 
-@register_jitable
-def _box(w, h, ell_max, delta_min, tip_clearance):
-    """(ell_lo, delta_hi) of a state of width w and height h; ell_hi is ell_max, delta_lo delta_min."""
-    ell_lo = w if w < ell_max else ell_max
-    delta_hi = h - tip_clearance
-    if delta_hi < delta_min:
-        delta_hi = delta_min
-    return ell_lo, delta_hi
-
-
 @jit
 def _inputs_into(states, raw, normalised, ell_max, delta_min, tip_clearance, actions, x):
     """The actions (K, 2) raw (K, 2) stands for in the boxes of states (K, 3), and the model's input
     rows x (K, 5) = (l, w, h, ell, delta)."""
     for k in range(states.shape[0]):
         l, w, h = states[k, 0], states[k, 1], states[k, 2]
-        ell_lo, delta_hi = _box(w, h, ell_max, delta_min, tip_clearance)
+        ell_lo = w if w < ell_max else ell_max  # ell_hi is ell_max, delta_lo delta_min
+        delta_hi = h - tip_clearance
+        delta_hi = delta_min if delta_hi < delta_min else delta_hi
         a, b = raw[k, 0], raw[k, 1]
         if normalised:
             a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
@@ -243,7 +235,7 @@ def predicted_bounds(
     the box collapses onto the nearest feasible edge instead of failing, because the prediction is a
     guess and only the observed state decides whether a roll is possible."""
     states = np.asarray(states, dtype=float)
-    # `_box` as numpy does it: fmin takes ell_max for a NaN width, maximum keeps a NaN height
+    # _inputs_into's box in numpy: fmin takes ell_max for a NaN width, maximum keeps a NaN height
     ell_lo, delta_hi = np.fmin(states[:, 1], ell_max), np.maximum(states[:, 2] - tip_clearance, delta_min)
     ones = np.ones(len(states))
     return np.column_stack([ell_lo, delta_min * ones]), np.column_stack([ell_max * ones, delta_hi])
