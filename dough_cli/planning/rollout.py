@@ -34,31 +34,15 @@ from . import bounded_powell
 MIN_DIMENSION = 1e-4
 
 
-@register_jitable
-def _box(w, h, ell_max, delta_min, tip_clearance):
-    """(ell_lo, delta_hi) of a state of width w and height h; ell_hi is ell_max, delta_lo delta_min."""
-    ell_lo = w if w < ell_max else ell_max
-    delta_hi = h - tip_clearance
-    if delta_hi < delta_min:
-        delta_hi = delta_min
-    return ell_lo, delta_hi
-
-
-@jit
-def _bounds_into(states, ell_max, delta_min, tip_clearance, lo, hi):
-    for k in range(states.shape[0]):
-        lo[k, 0], hi[k, 1] = _box(states[k, 1], states[k, 2], ell_max, delta_min, tip_clearance)
-        hi[k, 0] = ell_max
-        lo[k, 1] = delta_min
-
-
 @jit
 def _inputs_into(states, raw, normalised, ell_max, delta_min, tip_clearance, actions, x):
     """The actions (K, 2) raw (K, 2) stands for in the boxes of states (K, 3), and the model's input
     rows x (K, 5) = (l, w, h, ell, delta)."""
     for k in range(states.shape[0]):
         l, w, h = states[k, 0], states[k, 1], states[k, 2]
-        ell_lo, delta_hi = _box(w, h, ell_max, delta_min, tip_clearance)
+        ell_lo = w if w < ell_max else ell_max  # ell_hi is ell_max, delta_lo delta_min
+        delta_hi = h - tip_clearance
+        delta_hi = delta_min if delta_hi < delta_min else delta_hi
         a, b = raw[k, 0], raw[k, 1]
         if normalised:
             a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
@@ -117,12 +101,8 @@ def roll_into(
     states (K, H, 3), the states before `first` taken from `states`; x (K, 5) and pred (K, 3) are
     scratch."""
     for n in range(first, raw.shape[1]):
-        if n == 0:
-            _inputs_into(start, raw[:, 0], normalised, ell_max, delta_min, tip_clearance, actions[:, 0], x)
-        else:
-            _inputs_into(
-                states[:, n - 1], raw[:, n], normalised, ell_max, delta_min, tip_clearance, actions[:, n], x
-            )
+        before = start if n == 0 else states[:, n - 1]
+        _inputs_into(before, raw[:, n], normalised, ell_max, delta_min, tip_clearance, actions[:, n], x)
         predict_rows(model, x, pred)
         _project_into(pred, states[:, n])
 
@@ -188,12 +168,7 @@ def _cost_compiled(task, u):
 
 def discount_weights(gamma: float, horizon: int) -> np.ndarray:
     """gamma^n for n = 0..H-1, multiplied up step by step."""
-    weights = np.empty(horizon)
-    w = 1.0
-    for n in range(horizon):
-        weights[n] = w
-        w *= gamma
-    return weights
+    return np.cumprod([1.0] + [float(gamma)] * (horizon - 1))[:horizon]
 
 
 @keeps_interrupts
@@ -259,10 +234,11 @@ def predicted_bounds(
     A predicted state can fall outside what the real dough allows (w > ell_max, h < delta_min); there
     the box collapses onto the nearest feasible edge instead of failing, because the prediction is a
     guess and only the observed state decides whether a roll is possible."""
-    states = f64(states)
-    lo, hi = np.empty((states.shape[0], 2)), np.empty((states.shape[0], 2))
-    _bounds_into(states, float(ell_max), float(delta_min), float(tip_clearance), lo, hi)
-    return lo, hi
+    states = np.asarray(states, dtype=float)
+    # _inputs_into's box in numpy: fmin takes ell_max for a NaN width, maximum keeps a NaN height
+    ell_lo, delta_hi = np.fmin(states[:, 1], ell_max), np.maximum(states[:, 2] - tip_clearance, delta_min)
+    ones = np.ones(len(states))
+    return np.column_stack([ell_lo, delta_min * ones]), np.column_stack([ell_max * ones, delta_hi])
 
 
 def project_states(states: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ class SimBackend(Lifecycle):
         self._renderer: DepthRenderer | None = None
         self._log: DoughLog | None = None
         self.clock = 0.0
-        self._sensor: ForceSensor | None = None
+        self._sensor = ForceSensor(cfg.force_sensor_noise)
 
     # ------------------------------------------------------------------ Backend protocol
     def reset(self, seed: int) -> DepthFrame:
@@ -61,14 +61,13 @@ class SimBackend(Lifecycle):
         self._check_envelope(motion)
         var, act = self.cfg.variation, motion.action
         hand = np.array([motion.x, motion.y]) + self._rng.normal(0.0, var.placement_std, 2)
-        s_band = self._along_axis(hand)
+        s_band = float(self._to_local(*hand)[0])  # where the hand meets the log's axis
         z_f = motion.z_tip - self.workspace.table_z
         log.flow_scale = float(math.exp(self._rng.normal(0.0, var.flow_stress_log_std)))
-        t0 = self.clock
         height = log.local_state()[2]
         log.roll(s_band, z_f, act.ell, motion.alpha, self.cfg.press_speed, self.cfg.roll_speed)
         press = max(height - z_f, 0.0) / self.cfg.press_speed
-        self.clock = t0 + 2.0 * press + 2.0 * act.ell / self.cfg.roll_speed
+        self.clock = self.clock + 2.0 * press + 2.0 * act.ell / self.cfg.roll_speed
         self._yaw += self._rng.normal(0.0, math.radians(var.yaw_std_deg))
         return self.observe()
 
@@ -78,8 +77,6 @@ class SimBackend(Lifecycle):
         self._check_open()
         if not 0.0 < ell <= self.bounds.ell_max:
             raise ActionError(f"indenter press: ell = {ell * 1e3:.1f} mm must lie in (0, ell_max]")
-        if self._sensor is None:
-            self._sensor = ForceSensor(self.cfg.force_sensor_noise)
         radius = self.cfg.indenter_radius
         force = indenter_force(self.cfg.band, radius, ell, delta, self.cfg.numerics.min_span)
         return self._sensor.read(force)
@@ -93,7 +90,7 @@ class SimBackend(Lifecycle):
             raise SafetyError(f"palpation point ({x:.3f}, {y:.3f}) m is outside the workspace")
         if z_tip < ws.table_z or not 0.0 < ell <= self.bounds.ell_max:
             raise ActionError("palpation: the fingertips must stay above the table and ell within ell_max")
-        s_band = self._along_axis(np.array([x, y]))
+        s_band = float(self._to_local(x, y)[0])
         z_f = z_tip - ws.table_z
         depth = max(log.local_state()[2] - z_f, 0.0)
         contact = log.press(s_band, z_f, ell, max(depth / self.cfg.press_speed, 1e-3), iterations=3)
@@ -160,10 +157,6 @@ class SimBackend(Lifecycle):
         return HeightField(z=z, x0=float(x0), y0=float(y0), res=res)
 
     # ------------------------------------------------------------------ internals
-    def _along_axis(self, point: np.ndarray) -> float:
-        """Axial coordinate s (m) of a world point (2,) on the log, where the hand meets it."""
-        return float((point - self._center) @ np.array([math.cos(self._yaw), math.sin(self._yaw)]))
-
     def _to_local(self, x, y):
         """World (x, y) (m, scalars or broadcastable arrays) -> the log's (s along, t across)."""
         dx, dy = x - self._center[0], y - self._center[1]

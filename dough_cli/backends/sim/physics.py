@@ -83,9 +83,8 @@ class DoughLog:
             r *= math.sqrt(self.volume0 / float(np.sum(0.5 * np.sum(r * r, axis=1) * self.dphi * self.ds)))
         self.r = r
         self._area = self.area(r)
-        self._s: np.ndarray | None = None
+        self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
-        self._args_at: tuple[float, tuple, tuple] | None = None  # flow scale, (dough, band, numerics), args
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -105,9 +104,6 @@ class DoughLog:
     def length(self) -> float:
         return float(self.ds.sum())
 
-    def _changed(self) -> None:
-        self._s = None
-
     def set_shape(self, r: np.ndarray, ds: np.ndarray) -> None:
         """Replace the shape: radii r (n, K) and slice thicknesses ds (n,) (m), e.g. for a study."""
         r, ds = np.array(r, dtype=float), np.array(ds, dtype=float)
@@ -115,7 +111,7 @@ class DoughLog:
             raise ValueError(f"set_shape needs positive r {self.r.shape} and ds {self.ds.shape}")
         self.r, self.ds = r, ds
         self._area = self.area(r)
-        self._changed()
+        self._s = None
 
     def s_centers(self) -> np.ndarray:
         """Slice centres along the axis, shape (n,) (m), origin at the volume centroid."""
@@ -203,18 +199,13 @@ class DoughLog:
             return None
         contact = Contact.of_balance(balance, self.band_radius, settled)
         if contact.plastic.size:
-            self._changed()
+            self._s = None
         contact.axial_share, contact.near_height, contact.near_flat = axial, height, flat
         return contact
 
     def _press_args(self) -> tuple:
         """press_log's (cap, solver, share, cut, flat_tol) for this dough, band, numerics and flow
-        stress: made again only when one of them changes (the flow stress scale does every roll)."""
-        key = (self.dough, self.band, self.numerics)
-        if self._args_at is not None:
-            scale, held, args = self._args_at
-            if scale == self.flow_scale and all(a is b for a, b in zip(held, key, strict=True)):
-                return args
+        stress."""
         band, mat, numerics = self.band, self.dough.material, self.numerics
         # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
         # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
@@ -222,13 +213,11 @@ class DoughLog:
                  mat.table_friction_factor * self.sigma_y * self.flow_scale / math.sqrt(3.0),
                  mat.table_friction_factor > 0)  # fmt: skip
         guards = (float(numerics.max_cut_share), float(numerics.min_radius))
-        args = (
+        return (
             numerics.radius_cap * self.dough.ball_radius_m,
             solver_args(band, mat, self.sigma_y * self.flow_scale, numerics), share, (self.dphi, guards),
             float(numerics.flat_tol),
         )  # fmt: skip
-        self._args_at = (self.flow_scale, key, args)
-        return args
 
     def arc_centre(self, idx: slice) -> float:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,
@@ -344,7 +333,7 @@ class DoughLog:
         self.r = np.sqrt(np.maximum(np.diff(at, axis=0), 0.0) / ds[:, None])
         self.ds = ds
         self._area = self.area(self.r)
-        self._changed()
+        self._s = None
 
     # ------------------------------------------------------------------ for rendering
     @keeps_interrupts
