@@ -271,8 +271,8 @@ def test_each_numerical_setting_of_the_config_reaches_the_press(
 
 
 def test_a_press_follows_the_flow_stress_scale_of_its_roll(worked_log):
-    """A press after another keeps its settings only while the flow stress scale (drawn per roll) is
-    the same: a log pressed once at scale 1, then at 1.3, presses as a log built at 1.3 would."""
+    """A press reads the flow stress scale (drawn per roll) at each press: a log pressed once at scale 1,
+    then at 1.3, presses as a copy set to 1.3 before that press would."""
     base = copy.deepcopy(worked_log)
     _, _, h, s_h, _ = base.local_state()
     base._strip, base.flow_scale = base.flats(), 1.0
@@ -283,7 +283,7 @@ def test_a_press_follows_the_flow_stress_scale_of_its_roll(worked_log):
         log.flow_scale = scale
         outcomes.append(log.press(s_h, 0.3 * h, 0.07, 0.05).force)
     fresh = copy.deepcopy(base)
-    fresh._args_at, fresh.flow_scale = None, 1.3
+    fresh.flow_scale = 1.3
     assert outcomes[1] != outcomes[0] and outcomes[1] == fresh.press(s_h, 0.3 * h, 0.07, 0.05).force
 
 
