@@ -47,7 +47,7 @@ from .provenance import missing_trials
 from .report_calibration import plot_force, table1
 from .report_identify import identification_section
 from .report_models import models_section
-from .spread import spread_section
+from .spread import POWELL_VS_CEM, powell_wins, spread_section
 from .store import META_FILE, TRIALS_FILE
 from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_steps, read_trials
 from .trends import fig4_section
@@ -319,15 +319,13 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
             recounted = recount(trials, steps, goals, {k: f * e for k, e in run.epsilon.items()})
             row.append(f"{claim.compare(recounted).percent:+.1f} %")
         sens.append(md_row(*row))
-    if "fig2_planners" in trials_of:
-        t = trials_of["fig2_planners"]
-        means = t.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
-        if {"Powell", "CEM"} <= set(means.columns):
-            wins = (means["Powell"] < means["CEM"]).sum()
-            rows.append(
-                f"| Powell better than CEM on every goal | every goal | on {wins} of {len(means)} goals | | "
-                f"{'yes' if wins == len(means) else 'no'} |"
-            )
+    won = powell_wins(trials_of["fig2_planners"]) if "fig2_planners" in trials_of else None
+    if won is not None:
+        wins, goals = won
+        rows.append(
+            f"| {POWELL_VS_CEM} | every goal | on {wins} of {goals} goals | | "
+            f"{'yes' if wins == goals else 'no'} |"
+        )
     try:
         tab = table1(data_root, results / "table1_stiffness", paper)
         tolerance = 100 * load_identify_config(configs).palpation.tolerance  # identification's own

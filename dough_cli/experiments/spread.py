@@ -46,13 +46,20 @@ def claim_values(results: Path | str, claims) -> list[tuple[str, str, float, str
             sub = trials[trials.dough == dough]
             if {claim.better, claim.baseline} <= set(sub.condition):
                 rows.append((claim.text, str(dough), claim.compare(sub).percent, PERCENT))
-    if (results / "fig2_planners" / TRIALS_FILE).is_file():
-        trials = read_trials(results / "fig2_planners")
-        means = trials.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
-        if {"Powell", "CEM"} <= set(means.columns):
-            wins = int((means["Powell"] < means["CEM"]).sum())
-            rows.append((POWELL_VS_CEM, OVERALL, float(wins), f"of {len(means)} goals"))
+    fig2 = results / "fig2_planners"
+    won = powell_wins(read_trials(fig2)) if (fig2 / TRIALS_FILE).is_file() else None
+    if won is not None:
+        rows.append((POWELL_VS_CEM, OVERALL, float(won[0]), f"of {won[1]} goals"))
     return rows
+
+
+def powell_wins(trials: pd.DataFrame) -> tuple[int, int] | None:
+    """(on how many goals Powell took fewer counted steps on average than CEM, of how many goals),
+    or None where `trials` lack either planner."""
+    means = trials.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
+    if not {"Powell", "CEM"} <= set(means.columns):
+        return None
+    return int((means["Powell"] < means["CEM"]).sum()), len(means)
 
 
 def write_spread(
