@@ -308,10 +308,7 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         match = ("yes" if clear else f"yes, but {doubt}") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
         rows.append(md_row(claim.text, claim.paper, pct(cmp), rates, match))
-        for dough in dict.fromkeys(trials.dough):
-            sub = trials[trials.dough == dough]
-            if {claim.better, claim.baseline} <= set(sub.condition):
-                per_dough.append(md_row(claim.text, dough, pct(claim.compare(sub))))
+        per_dough += [md_row(claim.text, dough, pct(c)) for dough, c in claim.per_dough(trials).items()]
         steps = read_steps(directory)
         goals = _goals(trials, run.volume_m3)
         row = [claim.text]

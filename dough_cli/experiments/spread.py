@@ -41,11 +41,8 @@ def claim_values(results: Path | str, claims) -> list[tuple[str, str, float, str
             continue
         trials = read_trials(results / claim.experiment)
         rows.append((claim.text, OVERALL, claim.compare(trials).percent, PERCENT))
-        doughs = list(dict.fromkeys(trials.dough))
-        for dough in doughs if len(doughs) > 1 else ():
-            sub = trials[trials.dough == dough]
-            if {claim.better, claim.baseline} <= set(sub.condition):
-                rows.append((claim.text, str(dough), claim.compare(sub).percent, PERCENT))
+        if len(set(trials.dough)) > 1:
+            rows += [(claim.text, str(d), c.percent, PERCENT) for d, c in claim.per_dough(trials).items()]
     fig2 = results / "fig2_planners"
     won = powell_wins(read_trials(fig2)) if (fig2 / TRIALS_FILE).is_file() else None
     if won is not None:

@@ -336,6 +336,14 @@ class Claim:
         """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
         return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
 
+    def per_dough(self, trials: pd.DataFrame) -> dict[str, PercentComparison]:
+        """`compare` on each dough of `trials` that holds both conditions, in order of appearance."""
+        return {
+            dough: self.compare(of)
+            for dough, of in trials.groupby("dough", sort=False)
+            if {self.better, self.baseline} <= set(of.condition)
+        }
+
 
 def readme_text(name: str, description: str) -> str:
     return f"""# {name}
