@@ -300,8 +300,8 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
             continue
         trials, run = trials_of[claim.experiment], settings[claim.experiment]
         cmp = claim.compare(trials)
-        rate = {c: trials[trials.condition == c]["reached"].astype(str).str.lower().eq("true").mean()
-                for c in (claim.better, claim.baseline)}  # fmt: skip
+        # read_trials parses `reached` as bool (a value of any other spelling is a DataError)
+        rate = {c: trials[trials.condition == c]["reached"].mean() for c in (claim.better, claim.baseline)}
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         doubt = "the CI includes zero" if cmp.has_interval else NO_INTERVAL
