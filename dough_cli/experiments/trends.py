@@ -262,12 +262,8 @@ def judge_modes(
 
 # ------------------------------------------------------------------------------------ the section
 def _modes_of(trends: Fig4Trends) -> list[ActionMode]:
-    found: list[ActionMode] = []
-    for t in trends.doughs.values():
-        for m in t.modes.of if t.modes else ():
-            if m not in found:
-                found.append(m)
-    return found
+    """Every mode the trends name, once, in the order they are first named."""
+    return list(dict.fromkeys(m for t in trends.doughs.values() if t.modes for m in t.modes.of))
 
 
 def fig4_lines(
