@@ -361,7 +361,7 @@ def fig4_lines(
     ]
 
 
-def fig4_section(results: Path | str, configs: Path | str, **kwargs) -> list[str]:
+def fig4_section(results: Path | str, configs: Path | str) -> list[str]:
     """`fig4_lines` for RESULTS/<the paper's Fig. 4 experiment>: its trials.csv, steps.csv and the
     action bounds it ran with (experiment.json; CONFIGS/actions.yaml where it holds none), binned
     as CONFIGS/experiments/fig4_actions.yaml bins the figure. Not run: a line saying so."""
@@ -374,7 +374,7 @@ def fig4_section(results: Path | str, configs: Path | str, **kwargs) -> list[str
     figure = load_experiment(configs / "experiments" / f"{FIG4_CONFIG}.yaml", configs_dir=configs)
     if not isinstance(figure, ActionsExperiment):
         raise DataError(f"{configs}/experiments/{FIG4_CONFIG}.yaml is not an actions experiment")
-    return fig4_lines(trends, read_trials(directory), read_steps(directory), bounds, figure.bins, **kwargs)
+    return fig4_lines(trends, read_trials(directory), read_steps(directory), bounds, figure.bins)
 
 
 def _bounds(directory: Path, configs: Path) -> ActionBounds:
