@@ -245,10 +245,8 @@ def survival_section(
         trials = run[c.experiment]
         judged = _judge(c, trials, spread, share)
         pooled = judged[0]
-        reached = []
-        for label in (c.better, c.baseline):
-            t = trials[trials.condition == label]
-            reached.append(_share(*_incidence(t).at(int(t.max_steps.max()))))
+        sides = [trials[trials.condition == label] for label in (c.better, c.baseline)]
+        reached = [_share(*_incidence(t).at(int(t.max_steps.max()))) for t in sides]
         ours = pct(pooled.cmp) + (f", {pooled.values[0]:g} of {pooled.goals} goals" if c.every_goal else "")
         rows.append(md_row(c.text, c.paper, ours, _over_goals(pooled.cmp), _over_data_sets(c, pooled),
                            " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)
