@@ -259,18 +259,18 @@ def _check_conditions(results: Path, claims: Iterable[Claim], trials_of: Mapping
     """claim -> a condition of it that its experiment plans but has no trial of yet (a killed run); a
     DataError naming the trials file where it plans none (one's own experiment of the paper's name)."""
     waiting = {}
-    for c in claims:
-        have = trials_of[c.experiment].condition if c.experiment in trials_of else None
-        missing = [] if have is None else [x for x in (c.better, c.baseline) if x not in set(have)]
-        planned = {label for label, _ in settings[c.experiment].epsilon} if missing else set()
-        if missing and set(missing) <= planned:
-            waiting[c] = missing[0]
-        elif missing:
+    for c in (c for c in claims if c.experiment in trials_of):
+        have = trials_of[c.experiment].condition
+        missing = [x for x in (c.better, c.baseline) if x not in set(have)]
+        if not missing:
+            continue
+        if not set(missing) <= {label for label, _ in settings[c.experiment].epsilon}:
             raise DataError(
                 f"{results / c.experiment / TRIALS_FILE}: no condition {missing[0]!r} (it has "
                 f"{', '.join(dict.fromkeys(have))}), which the report's claim {c.text!r} reads; give an "
                 f"experiment of conditions of your own a name other than {c.experiment} (--set name=...)"
             )
+        waiting[c] = missing[0]
     return waiting
 
 
