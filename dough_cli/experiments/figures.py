@@ -272,8 +272,8 @@ def actions_figure(
     for col, dough in enumerate(cfg.doughs):
         # The legend goes under the column's panels: inside one, two entries per series cover lines.
         handles, names, totals = [], [], []
-        for label in series:
-            of = trends[(trends.series == label) & (trends.dough == dough)]
+        of_series = {label: trends[(trends.series == label) & (trends.dough == dough)] for label in series}
+        for label, of in of_series.items():
             n = {}
             for reached, *_ in OUTCOMES:
                 t = of[of.reached == reached]
@@ -288,8 +288,7 @@ def actions_figure(
             (("ell", "gripper throw ell (mm)"), ("delta", "press depth delta (mm)"))
         ):
             ax = axes[row, col]
-            for label in series:
-                of = trends[(trends.series == label) & (trends.dough == dough)]
+            for label, of in of_series.items():
                 for reached, outcome, style, marker, band in OUTCOMES:
                     t = of[of.reached == reached].sort_values("bin")
                     if t.empty:
