@@ -49,7 +49,7 @@ from .report_identify import identification_section
 from .report_models import models_section
 from .spread import POWELL_VS_CEM, powell_wins, spread_section
 from .store import META_FILE, TRIALS_FILE
-from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_steps, read_trials
+from .tables import CI, TRIAL_ID, Claim, md_header, md_row, read_fingerprint, read_steps, read_trials
 from .trends import fig4_section
 from .verdicts import NO_INTERVAL, pct, survival_section
 
@@ -149,16 +149,15 @@ def recount(
     eps of its goal; otherwise it keeps the cap. Only valid for eps at least the experiment's: a
     tighter one would have let trials run on."""
     out = trials.copy()
-    key = ["condition", "dough", "goal_in", "trial"]
     first = {}  # trial -> the step count at its first hit; a trial with none keeps its cap
-    for k, g in steps.groupby(key):
+    for k, g in steps.groupby(TRIAL_ID):
         goal = goals[(k[1], float(k[2]))]
         tolerance = eps[(k[0], k[1])] if isinstance(eps, Mapping) else eps
         d = np.linalg.norm(g[["l_next", "w_next", "h_next"]].to_numpy(float) - goal, axis=1)
         hit = np.flatnonzero(d < tolerance)
         if hit.size:
             first[k] = int(g["step"].to_numpy()[hit[0]]) + 1
-    rows = zip(*(out[c] for c in key), out["max_steps"], strict=True)
+    rows = zip(*(out[c] for c in TRIAL_ID), out["max_steps"], strict=True)
     out["steps_counted"] = [first.get(tuple(k), cap) for *k, cap in rows]
     return out
 

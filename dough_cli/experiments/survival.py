@@ -25,11 +25,10 @@ import pandas as pd
 
 from ..errors import DataError
 from .store import ENDING_COLUMNS, ENDINGS_FILE
-from .tables import text_dtypes
+from .tables import TRIAL_ID, text_dtypes
 
 CENSORED, REACHED, OTHER = 0, 1, 2
 ENDING_REACHED, ENDING_CAP = "reached", "step_cap"  # endings.csv's reasons for REACHED and CENSORED
-KEY = ("condition", "dough", "goal_in", "trial")
 Z95 = NormalDist().inv_cdf(0.975)
 
 
@@ -46,7 +45,7 @@ def trial_endings(directory: Path | str, trials: pd.DataFrame) -> pd.Series:
         )
         return pd.Series(np.where(reached, ENDING_REACHED, early), index=trials.index, name="reason")
     endings = pd.read_csv(path, keep_default_na=False, dtype=text_dtypes(ENDING_COLUMNS))
-    joined = trials[list(KEY)].merge(endings[[*KEY, "reason"]], on=list(KEY), how="left")
+    joined = trials[TRIAL_ID].merge(endings[[*TRIAL_ID, "reason"]], on=TRIAL_ID, how="left")
     if joined["reason"].isna().any() or len(joined) != len(trials):
         raise DataError(f"{path}: does not hold one ending for every trial of trials.csv")
     reason = pd.Series(joined["reason"].to_numpy(), index=trials.index, name="reason")

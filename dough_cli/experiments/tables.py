@@ -38,6 +38,7 @@ from .store import (
 SUMMARY_FILE = "summary.csv"
 README_FILE = "README.md"
 CELL = ("condition", "dough", "goal_in")  # one bar: a method on a dough at a goal
+TRIAL_ID = [*CELL, "trial"]  # one trial of a cell
 
 CONFIDENCE_PERCENT = 95  # every interval of the tables and the report
 CI = f"{CONFIDENCE_PERCENT} %"

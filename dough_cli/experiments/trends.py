@@ -28,12 +28,11 @@ from ..config.project import load_named
 from ..config.rig import ActionBounds
 from ..errors import DataError
 from .store import STEPS_FILE, TRIALS_FILE
-from .tables import md_header, md_row, read_fingerprint, read_steps, read_trials
+from .tables import TRIAL_ID, md_header, md_row, read_fingerprint, read_steps, read_trials
 
 MIDDLE = 0.5  # low / high: below / at or above the middle of the state's action box
 MOSTLY = 0.5  # a trial keeps to a mode (or a level) when more than this share of its actions do
 ACTIONS = ("ell", "delta")
-TRIAL_ID = ["condition", "dough", "goal_in", "trial"]
 FIG4_CONFIG = "fig4_actions"  # configs/experiments/fig4_actions.yaml: the figure's bins
 CONFIDENCE = 0.95  # of the bootstrap intervals, as the claims' (tables.percent_fewer_steps)
 TAILS = (100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2)  # percentiles of the bootstrap
