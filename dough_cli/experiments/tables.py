@@ -293,7 +293,7 @@ def percent_fewer_steps(
     per_group = pd.DataFrame(
         [
             {
-                **dict(zip(by, k if isinstance(k, tuple) else (k,), strict=True)),
+                **dict(zip(by, k, strict=True)),  # grouped by a list, k is a tuple (pandas >= 2)
                 "steps_better": x_cells[k].mean(),
                 "steps_baseline": y_cells[k].mean(),
                 "percent": _percent_fewer(x_cells[k].mean(), y_cells[k].mean()),
