@@ -201,13 +201,6 @@ def _logrank(c: Claim, trials: pd.DataFrame) -> str:
     return f"{test.p:.2g} ({c.better if test.o_minus_e > 0 else c.baseline} ahead)"
 
 
-def _with_events(directory: Path, trials: pd.DataFrame) -> pd.DataFrame:
-    out = trials.copy()
-    out["reason"] = trial_endings(directory, trials)
-    out["event"] = event_codes(out["reason"])
-    return out
-
-
 def _cells_table(experiments: Mapping[str, pd.DataFrame]) -> list[str]:
     caps = sorted({int(m) for t in experiments.values() for m in t.max_steps})
     cols = [f"by step {f * caps[0]:g}" if len(caps) == 1 else f"by {f:g} x cap" for f in STEP_FRACTIONS]
@@ -237,7 +230,10 @@ def survival_section(
     results = Path(results)
     found = read_spread(results)
     spread = (found[0], sorted(int(s) for s in found[0].seed.unique())) if found is not None else None
-    run = {name: _with_events(results / name, t) for name, t in trials_of.items()}
+    run = {}  # experiment -> its trials with why each ended and that ending's event code
+    for name, t in trials_of.items():
+        reason = trial_endings(results / name, t)
+        run[name] = t.assign(reason=reason, event=event_codes(reason))
     rows, per_dough = [], []
     for c in comparisons(claims):
         if c.experiment not in run:
