@@ -242,9 +242,8 @@ def compare_figure(
             ax.tick_params(axis="x", labelsize=7)
         else:
             ax.set_xlabel("goal length (in)" if one_dough else "dough (goal length, in)")
-    if goal is not None:
-        _progression(ax2, steps, trials, goal, _colours(list(dict.fromkeys(summary["condition"])),
-                                                        cfg.figure.colors))  # fmt: skip
+    if goal is not None:  # at most MAX_SERIES conditions (CompareExperiment), so a series is a condition
+        _progression(ax2, steps, trials, goal, colours)
     handles, labels = _legend_handles(colours, sorted(set(summary["max_steps"])))
     figure_legend(fig, handles, labels)
     title = cfg.figure.title or cfg.description or cfg.name
