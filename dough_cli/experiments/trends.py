@@ -183,11 +183,11 @@ class Verdict:
 NO_SLOPE = "n/a (fewer than 2 steps)"  # a slope over trials none of which took two steps
 
 
-def _ci(mean: float, lo: float, hi: float, scale: float = 1e3, fmt: str = "+.1f") -> str:
+def _ci(mean: float, lo: float, hi: float, fmt: str = "+.1f") -> str:
     # NaN only where no trial has the statistic: a slope, of trials that each took a single step
     if np.isnan(mean):
         return NO_SLOPE
-    return f"{mean * scale:{fmt}} [{lo * scale:{fmt}}, {hi * scale:{fmt}}]"
+    return f"{mean * 1e3:{fmt}} [{lo * 1e3:{fmt}}, {hi * 1e3:{fmt}}]"
 
 
 def judge_higher(dough: str, rule: HigherAction, trial_rows: pd.DataFrame, seed: int, n_boot: int) -> Verdict:
