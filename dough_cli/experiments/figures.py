@@ -165,18 +165,16 @@ def _legend_handles(colours: dict[str, str], caps: list[float]) -> tuple[list, l
     return handles, labels
 
 
-def figure_legend(fig: Figure, handles: list, labels: list[str], fontsize: float = 8):
+def figure_legend(fig: Figure, handles: list, labels: list[str]) -> None:
     """One legend under the figure's panels, in as many columns as fit the canvas: a legend wider
     than the figure is cut off at both edges."""
     renderer = fig.canvas.get_renderer()
     width = fig.bbox.width * 0.98
     for ncol in range(len(labels), 0, -1):
-        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize,
-                            frameon=False)  # fmt: skip
+        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
         if ncol == 1 or legend.get_window_extent(renderer).width <= width:
-            return legend
+            return
         legend.remove()
-    return None
 
 
 def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, colours) -> None:
