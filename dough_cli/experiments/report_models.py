@@ -123,11 +123,8 @@ def models_section(results: Path, data_root: Path) -> list[str]:
         table = rolls_table(s)  # by dough, goal, planner and rolls
         goals = table.groupby("dough")["goal_in"].nunique()
         for (dough, goal, planner), g in table.groupby(["dough", "goal_in", "planner_label"], sort=False):
-            for r in g.itertuples():
-                out.append(
-                    md_row(f"{dough} ({r.goal_in:g} in)", r.rolls, planner, _ci(r), f"{r.success_rate:.0%}",
-                           *_train_errors(data_root, r))
-                )  # fmt: skip
+            out += [md_row(f"{dough} ({r.goal_in:g} in)", r.rolls, planner, _ci(r), f"{r.success_rate:.0%}",
+                           *_train_errors(data_root, r)) for r in g.itertuples()]  # fmt: skip
             full = g.iloc[-1]
             # A dough run to several goals has a curve per goal: its last row is the full data's.
             where = f"dough {dough} ({goal:g} in)" if goals[dough] > 1 else f"dough {dough}"
