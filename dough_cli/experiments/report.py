@@ -310,11 +310,9 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
         per_dough += [md_row(claim.text, dough, pct(c)) for dough, c in claim.per_dough(trials).items()]
         steps = read_steps(directory)
         goals = _goals(trials, run.volume_m3)
-        row = [claim.text]
-        for f in EPSILON_FACTORS:
-            recounted = recount(trials, steps, goals, {k: f * e for k, e in run.epsilon.items()})
-            row.append(f"{claim.compare(recounted).percent:+.1f} %")
-        sens.append(md_row(*row))
+        looser = [{k: f * e for k, e in run.epsilon.items()} for f in EPSILON_FACTORS]
+        percents = [claim.compare(recount(trials, steps, goals, eps)).percent for eps in looser]
+        sens.append(md_row(claim.text, *(f"{p:+.1f} %" for p in percents)))
     won = powell_wins(trials_of["fig2_planners"]) if "fig2_planners" in trials_of else None
     if won is not None:
         wins, goals = won

@@ -64,11 +64,9 @@ def identification_section(data_root: Path) -> list[str]:
     if not records:
         return [*lines, "Not measured: run `dough identify --dough A --check` (and C).", ""]
     lines += md_header("study", "target", "measured", "wanted", "residual", "met", "detail")
-    for record in records:
-        for t in record["targets"]:
-            met = "yes" if t["met"] else "no"
-            lines.append(md_row(record["study"], t["name"], _measured(t["measured"]), t["wanted"],
-                                f"{t['residual']:.3g}", met, t["detail"]))  # fmt: skip
+    lines += [md_row(record["study"], t["name"], _measured(t["measured"]), t["wanted"],
+                     f"{t['residual']:.3g}", "yes" if t["met"] else "no", t["detail"])
+              for record in records for t in record["targets"]]  # fmt: skip
     met = sum(t["met"] for r in records for t in r["targets"])
     total = sum(len(r["targets"]) for r in records)
     return [*lines, "", f"{met} of {total} targets met.", ""]

@@ -247,8 +247,7 @@ def survival_section(
         rows.append(md_row(c.text, c.paper, ours, _over_goals(pooled.cmp), _over_data_sets(c, pooled),
                            " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)
                            + _not_judged(c, trials)))  # fmt: skip
-        for j in judged[1:]:
-            per_dough.append(md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)))
+        per_dough += [md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)) for j in judged[1:]]
     if not rows:
         return []
     return [
