@@ -157,14 +157,14 @@ def read_trials(directory: Path | str) -> pd.DataFrame:
             f"{path}: is of experiment {short_repr(fingerprint.get('experiment'))}, but the trials beside "
             f"it are of {short_repr(other[0])}; {restore}"
         )
-    missing = sorted(set(df["condition"] + "/" + df["dough"]) - {str(k) for k in caps})
+    missing = sorted(set(df["condition"] + "/" + df["dough"]) - set(caps))  # JSON: every key is text
     if missing:
         raise DataError(f"{path}: fingerprint.caps has no step cap for {', '.join(missing)}; {restore}")
     for k, v in caps.items():
         if isinstance(v, bool) or not isinstance(v, int):
             what = f"fingerprint.caps.{k} is {json.dumps(v)}, not a whole number of steps"
             raise DataError(f"{path}: {what}; {restore}")
-    return add_counted_steps(df, {str(k): int(v) for k, v in caps.items()})
+    return add_counted_steps(df, caps)
 
 
 def read_steps(directory: Path | str) -> pd.DataFrame:
