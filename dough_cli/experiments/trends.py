@@ -369,15 +369,12 @@ def fig4_section(results: Path | str, configs: Path | str) -> list[str]:
     directory = results / trends.experiment
     if not (directory / TRIALS_FILE).is_file() or not (directory / STEPS_FILE).is_file():
         return ["## Fig. 4: the actions", "", f"Not run ({directory} has no trials and steps).", ""]
-    bounds = _bounds(directory, configs)
+    recorded = read_fingerprint(directory).get("bounds")
+    if isinstance(recorded, Mapping):
+        bounds = ActionBounds.model_validate(recorded)
+    else:
+        bounds = load_named(ActionBounds, "top", "actions", configs)
     figure = load_experiment(configs / "experiments" / f"{FIG4_CONFIG}.yaml", configs_dir=configs)
     if not isinstance(figure, ActionsExperiment):
         raise DataError(f"{configs}/experiments/{FIG4_CONFIG}.yaml is not an actions experiment")
     return fig4_lines(trends, read_trials(directory), read_steps(directory), bounds, figure.bins)
-
-
-def _bounds(directory: Path, configs: Path) -> ActionBounds:
-    recorded = read_fingerprint(directory).get("bounds")
-    if isinstance(recorded, Mapping):
-        return ActionBounds.model_validate(recorded)
-    return load_named(ActionBounds, "top", "actions", configs)
