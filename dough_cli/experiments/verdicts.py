@@ -153,12 +153,10 @@ def _claim_verdict(c: Claim, judged: list[Judged]) -> str:
     if side > 0 and all(d.kept(c) >= d.share * len(d.values) for d in doughs):
         return "as the paper"
     opposite = side < 0 and all(d.opposed(c) >= d.share * len(d.values) for d in doughs)
-    why = (
-        []
-        if side > 0
-        else [NO_INTERVAL if not pooled.cmp.has_interval
-              else "the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"]
-    )  # fmt: skip
+    why = []
+    if side <= 0:
+        held = "the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"
+        why.append(held if pooled.cmp.has_interval else NO_INTERVAL)
     why += [f"{d.dough} ({d.verdict(c)}: {pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
             for d in doughs if d.verdict(c) != "as the paper"]  # fmt: skip
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
