@@ -96,11 +96,10 @@ def per_trial(
     rows["progress"] = (rows["step"].to_numpy(float) + 0.5) / n
     shares = box_shares(rows, bounds)
     flags = {f"{a}_{lv}": at_level(shares, a, lv) for a in ACTIONS for lv in ("low", "high", "max")}
-    for ell in ("low", "high"):
-        for delta in ("low", "high"):
-            flags[f"box_{ell}_{delta}"] = at_level(shares, "ell", ell) & at_level(shares, "delta", delta)
-    for i, m in enumerate(modes):
-        flags[f"mode_{i}"] = at_level(shares, "ell", m.ell) & at_level(shares, "delta", m.delta)
+    quarters = [(ell, delta) for ell in ("low", "high") for delta in ("low", "high")]
+    flags |= {f"box_{e}_{d}": at_level(shares, "ell", e) & at_level(shares, "delta", d) for e, d in quarters}
+    flags |= {f"mode_{i}": at_level(shares, "ell", m.ell) & at_level(shares, "delta", m.delta)
+              for i, m in enumerate(modes)}  # fmt: skip
     rows = rows.assign(**{k: v.astype(float) for k, v in flags.items()})
     out = []
     for key, g in rows.groupby(TRIAL_ID, sort=True):
