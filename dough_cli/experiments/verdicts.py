@@ -124,9 +124,10 @@ def _unpaired(c: Claim, trials: pd.DataFrame) -> dict[str, str]:
     return out
 
 
-def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
-    """OVERALL and then each dough of `trials` that holds both conditions, judged."""
-    table, seeds = spread if spread is not None else (None, [])
+def _judge(c: Claim, trials: pd.DataFrame, spread: tuple, share: float) -> list[Judged]:
+    """OVERALL and then each dough of `trials` that holds both conditions, judged. `spread`: the
+    table of RESULTS/spread and its seeds, (None, []) where there is none."""
+    table, seeds = spread
     pair = trials[trials.condition.isin([c.better, c.baseline])]
     with_model = uses_model(trials, c.better, c.baseline)
     left_out = _unpaired(c, trials)
@@ -227,7 +228,7 @@ def survival_section(
     it (the experiments run); `share`: see the module docstring."""
     results = Path(results)
     found = read_spread(results)
-    spread = (found[0], sorted(int(s) for s in found[0].seed.unique())) if found is not None else None
+    spread = (found[0], sorted(int(s) for s in found[0].seed.unique())) if found is not None else (None, [])
     run = {}  # experiment -> its trials with why each ended and that ending's event code
     for name, t in trials_of.items():
         reason = trial_endings(results / name, t)
