@@ -165,18 +165,16 @@ def _legend_handles(colours: dict[str, str], caps: list[float]) -> tuple[list, l
     return handles, labels
 
 
-def figure_legend(fig: Figure, handles: list, labels: list[str], fontsize: float = 8):
+def figure_legend(fig: Figure, handles: list, labels: list[str]) -> None:
     """One legend under the figure's panels, in as many columns as fit the canvas: a legend wider
     than the figure is cut off at both edges."""
     renderer = fig.canvas.get_renderer()
     width = fig.bbox.width * 0.98
     for ncol in range(len(labels), 0, -1):
-        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize,
-                            frameon=False)  # fmt: skip
+        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
         if ncol == 1 or legend.get_window_extent(renderer).width <= width:
-            return legend
+            return
         legend.remove()
-    return None
 
 
 def _progression(ax, steps: pd.DataFrame, trials: pd.DataFrame, goal_in: float, colours) -> None:
@@ -242,9 +240,8 @@ def compare_figure(
             ax.tick_params(axis="x", labelsize=7)
         else:
             ax.set_xlabel("goal length (in)" if one_dough else "dough (goal length, in)")
-    if goal is not None:
-        _progression(ax2, steps, trials, goal, _colours(list(dict.fromkeys(summary["condition"])),
-                                                        cfg.figure.colors))  # fmt: skip
+    if goal is not None:  # at most MAX_SERIES conditions (CompareExperiment), so a series is a condition
+        _progression(ax2, steps, trials, goal, colours)
     handles, labels = _legend_handles(colours, sorted(set(summary["max_steps"])))
     figure_legend(fig, handles, labels)
     title = cfg.figure.title or cfg.description or cfg.name
@@ -272,8 +269,8 @@ def actions_figure(
     for col, dough in enumerate(cfg.doughs):
         # The legend goes under the column's panels: inside one, two entries per series cover lines.
         handles, names, totals = [], [], []
-        for label in series:
-            of = trends[(trends.series == label) & (trends.dough == dough)]
+        of_series = {label: trends[(trends.series == label) & (trends.dough == dough)] for label in series}
+        for label, of in of_series.items():
             n = {}
             for reached, *_ in OUTCOMES:
                 t = of[of.reached == reached]
@@ -288,8 +285,7 @@ def actions_figure(
             (("ell", "gripper throw ell (mm)"), ("delta", "press depth delta (mm)"))
         ):
             ax = axes[row, col]
-            for label in series:
-                of = trends[(trends.series == label) & (trends.dough == dough)]
+            for label, of in of_series.items():
                 for reached, outcome, style, marker, band in OUTCOMES:
                     t = of[of.reached == reached].sort_values("bin")
                     if t.empty:

@@ -47,9 +47,9 @@ from .provenance import missing_trials
 from .report_calibration import plot_force, table1
 from .report_identify import identification_section
 from .report_models import models_section
-from .spread import spread_section
+from .spread import POWELL_VS_CEM, powell_wins, spread_section
 from .store import META_FILE, TRIALS_FILE
-from .tables import CI, Claim, md_header, md_row, read_fingerprint, read_steps, read_trials
+from .tables import CI, TRIAL_ID, Claim, md_header, md_row, read_fingerprint, read_steps, read_trials
 from .trends import fig4_section
 from .verdicts import NO_INTERVAL, pct, survival_section
 
@@ -149,16 +149,15 @@ def recount(
     eps of its goal; otherwise it keeps the cap. Only valid for eps at least the experiment's: a
     tighter one would have let trials run on."""
     out = trials.copy()
-    key = ["condition", "dough", "goal_in", "trial"]
     first = {}  # trial -> the step count at its first hit; a trial with none keeps its cap
-    for k, g in steps.groupby(key):
+    for k, g in steps.groupby(TRIAL_ID):
         goal = goals[(k[1], float(k[2]))]
         tolerance = eps[(k[0], k[1])] if isinstance(eps, Mapping) else eps
         d = np.linalg.norm(g[["l_next", "w_next", "h_next"]].to_numpy(float) - goal, axis=1)
         hit = np.flatnonzero(d < tolerance)
         if hit.size:
             first[k] = int(g["step"].to_numpy()[hit[0]]) + 1
-    rows = zip(*(out[c] for c in key), out["max_steps"], strict=True)
+    rows = zip(*(out[c] for c in TRIAL_ID), out["max_steps"], strict=True)
     out["steps_counted"] = [first.get(tuple(k), cap) for *k, cap in rows]
     return out
 
@@ -259,18 +258,18 @@ def _check_conditions(results: Path, claims: Iterable[Claim], trials_of: Mapping
     """claim -> a condition of it that its experiment plans but has no trial of yet (a killed run); a
     DataError naming the trials file where it plans none (one's own experiment of the paper's name)."""
     waiting = {}
-    for c in claims:
-        have = trials_of[c.experiment].condition if c.experiment in trials_of else None
-        missing = [] if have is None else [x for x in (c.better, c.baseline) if x not in set(have)]
-        planned = {label for label, _ in settings[c.experiment].epsilon} if missing else set()
-        if missing and set(missing) <= planned:
-            waiting[c] = missing[0]
-        elif missing:
+    for c in (c for c in claims if c.experiment in trials_of):
+        have = trials_of[c.experiment].condition
+        missing = [x for x in (c.better, c.baseline) if x not in set(have)]
+        if not missing:
+            continue
+        if not set(missing) <= {label for label, _ in settings[c.experiment].epsilon}:
             raise DataError(
                 f"{results / c.experiment / TRIALS_FILE}: no condition {missing[0]!r} (it has "
                 f"{', '.join(dict.fromkeys(have))}), which the report's claim {c.text!r} reads; give an "
                 f"experiment of conditions of your own a name other than {c.experiment} (--set name=...)"
             )
+        waiting[c] = missing[0]
     return waiting
 
 
@@ -300,34 +299,27 @@ def write_report(results: Path | str, data_root: Path | str, configs: Path | str
             continue
         trials, run = trials_of[claim.experiment], settings[claim.experiment]
         cmp = claim.compare(trials)
-        rate = {c: trials[trials.condition == c]["reached"].astype(str).str.lower().eq("true").mean()
-                for c in (claim.better, claim.baseline)}  # fmt: skip
+        # read_trials parses `reached` as bool (a value of any other spelling is a DataError)
+        rate = {c: trials[trials.condition == c]["reached"].mean() for c in (claim.better, claim.baseline)}
         same_sign = (cmp.percent > 0) == (claim.paper_percent > 0)
         clear = cmp.ci_low > 0 if claim.paper_percent > 0 else cmp.ci_high < 0
         doubt = "the CI includes zero" if cmp.has_interval else NO_INTERVAL
         match = ("yes" if clear else f"yes, but {doubt}") if same_sign else "no"
         rates = f"{rate[claim.better]:.0%} / {rate[claim.baseline]:.0%}"
         rows.append(md_row(claim.text, claim.paper, pct(cmp), rates, match))
-        for dough in dict.fromkeys(trials.dough):
-            sub = trials[trials.dough == dough]
-            if {claim.better, claim.baseline} <= set(sub.condition):
-                per_dough.append(md_row(claim.text, dough, pct(claim.compare(sub))))
+        per_dough += [md_row(claim.text, dough, pct(c)) for dough, c in claim.per_dough(trials).items()]
         steps = read_steps(directory)
         goals = _goals(trials, run.volume_m3)
-        row = [claim.text]
-        for f in EPSILON_FACTORS:
-            recounted = recount(trials, steps, goals, {k: f * e for k, e in run.epsilon.items()})
-            row.append(f"{claim.compare(recounted).percent:+.1f} %")
-        sens.append(md_row(*row))
-    if "fig2_planners" in trials_of:
-        t = trials_of["fig2_planners"]
-        means = t.groupby(["condition", "goal_in"])["steps_counted"].mean().unstack(0)
-        if {"Powell", "CEM"} <= set(means.columns):
-            wins = (means["Powell"] < means["CEM"]).sum()
-            rows.append(
-                f"| Powell better than CEM on every goal | every goal | on {wins} of {len(means)} goals | | "
-                f"{'yes' if wins == len(means) else 'no'} |"
-            )
+        looser = [{k: f * e for k, e in run.epsilon.items()} for f in EPSILON_FACTORS]
+        percents = [claim.compare(recount(trials, steps, goals, eps)).percent for eps in looser]
+        sens.append(md_row(claim.text, *(f"{p:+.1f} %" for p in percents)))
+    won = powell_wins(trials_of["fig2_planners"]) if "fig2_planners" in trials_of else None
+    if won is not None:
+        wins, goals = won
+        rows.append(
+            f"| {POWELL_VS_CEM} | every goal | on {wins} of {goals} goals | | "
+            f"{'yes' if wins == goals else 'no'} |"
+        )
     try:
         tab = table1(data_root, results / "table1_stiffness", paper)
         tolerance = 100 * load_identify_config(configs).palpation.tolerance  # identification's own

@@ -38,6 +38,7 @@ from .store import (
 SUMMARY_FILE = "summary.csv"
 README_FILE = "README.md"
 CELL = ("condition", "dough", "goal_in")  # one bar: a method on a dough at a goal
+TRIAL_ID = [*CELL, "trial"]  # one trial of a cell
 
 CONFIDENCE_PERCENT = 95  # every interval of the tables and the report
 CI = f"{CONFIDENCE_PERCENT} %"
@@ -156,14 +157,14 @@ def read_trials(directory: Path | str) -> pd.DataFrame:
             f"{path}: is of experiment {short_repr(fingerprint.get('experiment'))}, but the trials beside "
             f"it are of {short_repr(other[0])}; {restore}"
         )
-    missing = sorted(set(df["condition"] + "/" + df["dough"]) - {str(k) for k in caps})
+    missing = sorted(set(df["condition"] + "/" + df["dough"]) - set(caps))  # JSON: every key is text
     if missing:
         raise DataError(f"{path}: fingerprint.caps has no step cap for {', '.join(missing)}; {restore}")
     for k, v in caps.items():
         if isinstance(v, bool) or not isinstance(v, int):
             what = f"fingerprint.caps.{k} is {json.dumps(v)}, not a whole number of steps"
             raise DataError(f"{path}: {what}; {restore}")
-    return add_counted_steps(df, {str(k): int(v) for k, v in caps.items()})
+    return add_counted_steps(df, caps)
 
 
 def read_steps(directory: Path | str) -> pd.DataFrame:
@@ -292,7 +293,7 @@ def percent_fewer_steps(
     per_group = pd.DataFrame(
         [
             {
-                **dict(zip(by, k if isinstance(k, tuple) else (k,), strict=True)),
+                **dict(zip(by, k, strict=True)),  # grouped by a list, k is a tuple (pandas >= 2)
                 "steps_better": x_cells[k].mean(),
                 "steps_baseline": y_cells[k].mean(),
                 "percent": _percent_fewer(x_cells[k].mean(), y_cells[k].mean()),
@@ -335,6 +336,14 @@ class Claim:
     def compare(self, trials: pd.DataFrame) -> PercentComparison:
         """How many % fewer steps `better` took than `baseline` in `trials` (`percent_fewer_steps`)."""
         return percent_fewer_steps(trials, self.better, self.baseline, by=self.by)
+
+    def per_dough(self, trials: pd.DataFrame) -> dict[str, PercentComparison]:
+        """`compare` on each dough of `trials` that holds both conditions, in order of appearance."""
+        return {
+            dough: self.compare(of)
+            for dough, of in trials.groupby("dough", sort=False)
+            if {self.better, self.baseline} <= set(of.condition)
+        }
 
 
 def readme_text(name: str, description: str) -> str:

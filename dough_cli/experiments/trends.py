@@ -28,12 +28,11 @@ from ..config.project import load_named
 from ..config.rig import ActionBounds
 from ..errors import DataError
 from .store import STEPS_FILE, TRIALS_FILE
-from .tables import md_header, md_row, read_fingerprint, read_steps, read_trials
+from .tables import TRIAL_ID, md_header, md_row, read_fingerprint, read_steps, read_trials
 
 MIDDLE = 0.5  # low / high: below / at or above the middle of the state's action box
 MOSTLY = 0.5  # a trial keeps to a mode (or a level) when more than this share of its actions do
 ACTIONS = ("ell", "delta")
-TRIAL_ID = ["condition", "dough", "goal_in", "trial"]
 FIG4_CONFIG = "fig4_actions"  # configs/experiments/fig4_actions.yaml: the figure's bins
 CONFIDENCE = 0.95  # of the bootstrap intervals, as the claims' (tables.percent_fewer_steps)
 TAILS = (100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2)  # percentiles of the bootstrap
@@ -97,11 +96,10 @@ def per_trial(
     rows["progress"] = (rows["step"].to_numpy(float) + 0.5) / n
     shares = box_shares(rows, bounds)
     flags = {f"{a}_{lv}": at_level(shares, a, lv) for a in ACTIONS for lv in ("low", "high", "max")}
-    for ell in ("low", "high"):
-        for delta in ("low", "high"):
-            flags[f"box_{ell}_{delta}"] = at_level(shares, "ell", ell) & at_level(shares, "delta", delta)
-    for i, m in enumerate(modes):
-        flags[f"mode_{i}"] = at_level(shares, "ell", m.ell) & at_level(shares, "delta", m.delta)
+    quarters = [(ell, delta) for ell in ("low", "high") for delta in ("low", "high")]
+    flags |= {f"box_{e}_{d}": at_level(shares, "ell", e) & at_level(shares, "delta", d) for e, d in quarters}
+    flags |= {f"mode_{i}": at_level(shares, "ell", m.ell) & at_level(shares, "delta", m.delta)
+              for i, m in enumerate(modes)}  # fmt: skip
     rows = rows.assign(**{k: v.astype(float) for k, v in flags.items()})
     out = []
     for key, g in rows.groupby(TRIAL_ID, sort=True):
@@ -184,11 +182,11 @@ class Verdict:
 NO_SLOPE = "n/a (fewer than 2 steps)"  # a slope over trials none of which took two steps
 
 
-def _ci(mean: float, lo: float, hi: float, scale: float = 1e3, fmt: str = "+.1f") -> str:
+def _ci(mean: float, lo: float, hi: float, fmt: str = "+.1f") -> str:
     # NaN only where no trial has the statistic: a slope, of trials that each took a single step
     if np.isnan(mean):
         return NO_SLOPE
-    return f"{mean * scale:{fmt}} [{lo * scale:{fmt}}, {hi * scale:{fmt}}]"
+    return f"{mean * 1e3:{fmt}} [{lo * 1e3:{fmt}}, {hi * 1e3:{fmt}}]"
 
 
 def judge_higher(dough: str, rule: HigherAction, trial_rows: pd.DataFrame, seed: int, n_boot: int) -> Verdict:
@@ -262,12 +260,8 @@ def judge_modes(
 
 # ------------------------------------------------------------------------------------ the section
 def _modes_of(trends: Fig4Trends) -> list[ActionMode]:
-    found: list[ActionMode] = []
-    for t in trends.doughs.values():
-        for m in t.modes.of if t.modes else ():
-            if m not in found:
-                found.append(m)
-    return found
+    """Every mode the trends name, once, in the order they are first named."""
+    return list(dict.fromkeys(m for t in trends.doughs.values() if t.modes for m in t.modes.of))
 
 
 def fig4_lines(
@@ -365,7 +359,7 @@ def fig4_lines(
     ]
 
 
-def fig4_section(results: Path | str, configs: Path | str, **kwargs) -> list[str]:
+def fig4_section(results: Path | str, configs: Path | str) -> list[str]:
     """`fig4_lines` for RESULTS/<the paper's Fig. 4 experiment>: its trials.csv, steps.csv and the
     action bounds it ran with (experiment.json; CONFIGS/actions.yaml where it holds none), binned
     as CONFIGS/experiments/fig4_actions.yaml bins the figure. Not run: a line saying so."""
@@ -374,15 +368,12 @@ def fig4_section(results: Path | str, configs: Path | str, **kwargs) -> list[str
     directory = results / trends.experiment
     if not (directory / TRIALS_FILE).is_file() or not (directory / STEPS_FILE).is_file():
         return ["## Fig. 4: the actions", "", f"Not run ({directory} has no trials and steps).", ""]
-    bounds = _bounds(directory, configs)
+    recorded = read_fingerprint(directory).get("bounds")
+    if isinstance(recorded, Mapping):
+        bounds = ActionBounds.model_validate(recorded)
+    else:
+        bounds = load_named(ActionBounds, "top", "actions", configs)
     figure = load_experiment(configs / "experiments" / f"{FIG4_CONFIG}.yaml", configs_dir=configs)
     if not isinstance(figure, ActionsExperiment):
         raise DataError(f"{configs}/experiments/{FIG4_CONFIG}.yaml is not an actions experiment")
-    return fig4_lines(trends, read_trials(directory), read_steps(directory), bounds, figure.bins, **kwargs)
-
-
-def _bounds(directory: Path, configs: Path) -> ActionBounds:
-    recorded = read_fingerprint(directory).get("bounds")
-    if isinstance(recorded, Mapping):
-        return ActionBounds.model_validate(recorded)
-    return load_named(ActionBounds, "top", "actions", configs)
+    return fig4_lines(trends, read_trials(directory), read_steps(directory), bounds, figure.bins)

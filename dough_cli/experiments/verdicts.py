@@ -124,9 +124,10 @@ def _unpaired(c: Claim, trials: pd.DataFrame) -> dict[str, str]:
     return out
 
 
-def _judge(c: Claim, trials: pd.DataFrame, spread, share: float) -> list[Judged]:
-    """OVERALL and then each dough of `trials` that holds both conditions, judged."""
-    table, seeds = spread if spread is not None else (None, [])
+def _judge(c: Claim, trials: pd.DataFrame, spread: tuple, share: float) -> list[Judged]:
+    """OVERALL and then each dough of `trials` that holds both conditions, judged. `spread`: the
+    table of RESULTS/spread and its seeds, (None, []) where there is none."""
+    table, seeds = spread
     pair = trials[trials.condition.isin([c.better, c.baseline])]
     with_model = uses_model(trials, c.better, c.baseline)
     left_out = _unpaired(c, trials)
@@ -153,12 +154,10 @@ def _claim_verdict(c: Claim, judged: list[Judged]) -> str:
     if side > 0 and all(d.kept(c) >= d.share * len(d.values) for d in doughs):
         return "as the paper"
     opposite = side < 0 and all(d.opposed(c) >= d.share * len(d.values) for d in doughs)
-    why = (
-        []
-        if side > 0
-        else [NO_INTERVAL if not pooled.cmp.has_interval
-              else "the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"]
-    )  # fmt: skip
+    why = []
+    if side <= 0:
+        held = "the pooled interval holds 0" if side == 0 else "the pooled interval is opposite"
+        why.append(held if pooled.cmp.has_interval else NO_INTERVAL)
     why += [f"{d.dough} ({d.verdict(c)}: {pct(d.cmp)}, the paper's way on {d.sign_count(c)})"
             for d in doughs if d.verdict(c) != "as the paper"]  # fmt: skip
     return ("opposite: " if opposite else "mixed: ") + "; ".join(why)
@@ -201,13 +200,6 @@ def _logrank(c: Claim, trials: pd.DataFrame) -> str:
     return f"{test.p:.2g} ({c.better if test.o_minus_e > 0 else c.baseline} ahead)"
 
 
-def _with_events(directory: Path, trials: pd.DataFrame) -> pd.DataFrame:
-    out = trials.copy()
-    out["reason"] = trial_endings(directory, trials)
-    out["event"] = event_codes(out["reason"])
-    return out
-
-
 def _cells_table(experiments: Mapping[str, pd.DataFrame]) -> list[str]:
     caps = sorted({int(m) for t in experiments.values() for m in t.max_steps})
     cols = [f"by step {f * caps[0]:g}" if len(caps) == 1 else f"by {f:g} x cap" for f in STEP_FRACTIONS]
@@ -236,8 +228,11 @@ def survival_section(
     it (the experiments run); `share`: see the module docstring."""
     results = Path(results)
     found = read_spread(results)
-    spread = (found[0], sorted(int(s) for s in found[0].seed.unique())) if found is not None else None
-    run = {name: _with_events(results / name, t) for name, t in trials_of.items()}
+    spread = (found[0], sorted(int(s) for s in found[0].seed.unique())) if found is not None else (None, [])
+    run = {}  # experiment -> its trials with why each ended and that ending's event code
+    for name, t in trials_of.items():
+        reason = trial_endings(results / name, t)
+        run[name] = t.assign(reason=reason, event=event_codes(reason))
     rows, per_dough = [], []
     for c in comparisons(claims):
         if c.experiment not in run:
@@ -245,16 +240,13 @@ def survival_section(
         trials = run[c.experiment]
         judged = _judge(c, trials, spread, share)
         pooled = judged[0]
-        reached = []
-        for label in (c.better, c.baseline):
-            t = trials[trials.condition == label]
-            reached.append(_share(*_incidence(t).at(int(t.max_steps.max()))))
+        sides = [trials[trials.condition == label] for label in (c.better, c.baseline)]
+        reached = [_share(*_incidence(t).at(int(t.max_steps.max()))) for t in sides]
         ours = pct(pooled.cmp) + (f", {pooled.values[0]:g} of {pooled.goals} goals" if c.every_goal else "")
         rows.append(md_row(c.text, c.paper, ours, _over_goals(pooled.cmp), _over_data_sets(c, pooled),
                            " / ".join(reached), _logrank(c, trials), _claim_verdict(c, judged)
                            + _not_judged(c, trials)))  # fmt: skip
-        for j in judged[1:]:
-            per_dough.append(md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)))
+        per_dough += [md_row(c.text, j.dough, pct(j.cmp), j.sign_count(c), j.verdict(c)) for j in judged[1:]]
     if not rows:
         return []
     return [
