@@ -226,11 +226,11 @@ def collect(
             if backend is not None
             else make_backend(cfg.backend, cfg.dough, cfg.bounds, cfg.workspace)
         )
-        env = make_env(
-            world, cfg.dough, cfg.bounds, cfg.workspace, max_steps=cfg.protocol.rolls_per_init,
-            restart=cfg.protocol.restart, perceiver=perceiver,
-        )  # fmt: skip
         try:
+            env = make_env(
+                world, cfg.dough, cfg.bounds, cfg.workspace, max_steps=cfg.protocol.rolls_per_init,
+                restart=cfg.protocol.restart, perceiver=perceiver,
+            )  # fmt: skip
             with _open_session(cfg, directory, name, resume, build_manifest(cfg.seed, argv)) as writer:
                 # A folder renamed since keeps the name its rows were recorded under: one session per file.
                 recorded = writer.recorded["session"]

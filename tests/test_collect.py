@@ -472,3 +472,20 @@ def test_a_seed_given_twice_by_option_and_set_is_refused_not_left_to_the_last(tm
     err = one_line_error(cli(*args), 2)
     assert "--seed 3" in err and "--set seed=5" in err and "give one" in err, err
     assert not tmp_path.exists() or not any(tmp_path.iterdir())
+
+
+def test_a_world_collect_built_is_closed_when_its_environment_is_refused(tmp_path, tiny_config, monkeypatch):
+    """The world comes before the environment (on the rig it connects); an environment that cannot be
+    made over it (its checks refuse the config) still closes the world collect built."""
+    import dough_cli.collect as collect_module
+
+    world = ToyWorld()
+    monkeypatch.setattr(collect_module, "make_backend", lambda *args: world)
+
+    def refused(*args, **kwargs):
+        raise ConfigError("workspace: the refusal under test")
+
+    monkeypatch.setattr(collect_module, "make_env", refused)
+    with pytest.raises(ConfigError, match="refusal under test"):
+        collect(tiny_config, data_root=tmp_path, perceiver=world.perceiver)
+    assert world.closed
