@@ -17,7 +17,7 @@ from .config.planning import RollConfig
 from .config.rig import ActionBounds
 from .errors import ConfigError
 from .models import Predictor
-from .planning import BasePlanner, PlanResult, make_planner, planner_class
+from .planning import BasePlanner, PlanResult, make_planner
 from .training import TrainingSet, fit_model
 from .types import DoughState, RollAction, Transition
 
@@ -107,12 +107,6 @@ class PlannerPolicy:
             if fitted is not None:
                 self.model, self.refits = fitted, self.refits + 1
         return due
-
-
-def needs_model(cfg: RollConfig) -> bool:
-    """Whether the configured planner plans with a dynamics model (CEM, Powell) or not (random,
-    heuristic): its class's `needs_model`."""
-    return planner_class(cfg).needs_model
 
 
 def make_policy(cfg: RollConfig, bounds: ActionBounds, initial: InitialModel = NO_MODEL) -> PlannerPolicy:

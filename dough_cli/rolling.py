@@ -24,7 +24,8 @@ from .interrupt import signal_name, signal_of, until_done
 from .loop import Episode, StepRecord, raise_on_fault, run_episode
 from .models.initial import ModelSpec, initial_model, model_path, palpated_ends, stiffness_spec
 from .perception.features import extract_state
-from .policies import InitialModel, PlannerPolicy, make_policy, needs_model
+from .planning import planner_class
+from .policies import InitialModel, PlannerPolicy, make_policy
 from .recording import SessionWriter, check_name, session_path
 from .recording.roll_records import RollRecords
 from .recording.schema import given_session
@@ -132,7 +133,7 @@ def choose_initial_model(job: RollJob, note: Callable[[str], None] = lambda _: N
         if clipped:
             note(f"warning: stiffness {clipped}")
         note(f"stiffness {sigma:.3f} N/mm -> beta = {spec.beta:.2f} (0: model A, 1: model C)")
-    elif needs_model(job.roll) or job.model is not None:
+    elif planner_class(job.roll).needs_model or job.model is not None:
         ref = job.model or job.dough.name
         own = model_path(ref, job.data_root)
         collectable = ref in available_names("collect", job.configs_dir)

@@ -126,7 +126,7 @@ def command(
     from ..config.collect import FramePolicy
     from ..config.planning import RollConfig, load_roll_config
     from ..config.project import resolve_config
-    from ..policies import needs_model
+    from ..planning import planner_class
     from ..recording.lock import report_to
     from ..rolling import load_roll_job, roll
     from ..view import check_view_mode
@@ -146,7 +146,7 @@ def command(
     r_cfg = job.roll
     every = "step" if r_cfg.refit_every == 1 else f"{r_cfg.refit_every} steps"
     mode = f"refit every {every}" if r_cfg.refit else "fixed model"
-    mode = mode if needs_model(r_cfg) else "it plans without a model"
+    mode = mode if planner_class(r_cfg).needs_model else "it plans without a model"
     steps = []
     made: list[Path] = []  # the folder `roll` records into, once it has one
 

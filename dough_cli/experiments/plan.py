@@ -34,7 +34,7 @@ from ..errors import ConfigError, DataError
 from ..models import beta_from_stiffness
 from ..models.initial import ModelSpec, missing_model_error, model_path
 from ..models.io import read_model_file
-from ..policies import needs_model
+from ..planning import planner_class
 from ..stiffness import estimated_stiffness
 from ..units import METRES_PER, short_repr
 from .store import TrialKey, format_value
@@ -182,7 +182,7 @@ def resolve_conditions(
         roll = validate(RollConfig, data, f"{where}: roll ({roll_file} + roll.overrides + overrides)")
         files: dict[str, str] = {}
         models = _model_specs(cfg, cond, where, data_root, files)
-        if needs_model(roll) and models[0].kind == "none":
+        if planner_class(roll).needs_model and models[0].kind == "none":
             raise ConfigError(
                 f"{where}: planner {roll.planner.kind} plans with a model; set model_init (e.g. A, "
                 "stiffness, or {alternate: [A, C]})"
