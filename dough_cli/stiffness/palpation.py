@@ -195,11 +195,10 @@ def load_calibration_config(
 ) -> CalibrationConfig:
     """CONFIGS/calibration.yaml (or `path`) with its bounds/workspace references resolved."""
     from ..config.project import load_composed, resolve_config
-    from ..config.rig import ActionBounds, WorkspaceConfig
+    from ..config.rig import RIG_REFERENCES
 
     source = Path(path) if path is not None else resolve_config("top", "calibration", configs_dir)
-    references = {"bounds": ("top", ActionBounds), "workspace": ("top", WorkspaceConfig)}
     return load_composed(
-        CalibrationConfig, source, configs_dir=Path(configs_dir), references=references,
+        CalibrationConfig, source, configs_dir=Path(configs_dir), references=RIG_REFERENCES,
         overrides=tuple(overrides or ()),
     )  # fmt: skip
