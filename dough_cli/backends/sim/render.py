@@ -159,26 +159,18 @@ class DepthRenderer:
             return None
         rays = self._rays.reshape(-1, 3)[pix]
         ox, oy, oz = self._origin
-        dx, dy, dz = rays[:, 0], rays[:, 1], rays[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_in = np.maximum((self.table_z + z_top - oz) / dz, 0.0)
-            t_out = (self.table_z - oz) / dz
-            for o, d, lo, hi in ((ox, dx, x_a, x_b), (oy, dy, y_a, y_b)):
-                t1, t2 = (lo - o) / d, (hi - o) / d
-                t_in = np.fmax(t_in, np.fmin(t1, t2))
-                t_out = np.fmin(t_out, np.fmax(t1, t2))
-        keep = (dz < 0) & (t_in < t_out)
-
-        if not keep.any():
-            return None
         # Ray in grid units: column gx, row gy, height above the table gh, as functions of t.
-        gx0, gy0 = (ox - x_a) / res, (oy - y_a) / res
-        sx, sy = dx[keep] / res, dy[keep] / res
-        pix, dz, t_in, t_out = pix[keep], dz[keep], t_in[keep], t_out[keep]
-        t_hit, slope = _march(z, t_in, t_out, gx0, gy0, sx, sy, oz - self.table_z, dz)
-        found = np.isfinite(t_hit)
-        steep = slope[found] / res > self.camera.edge_invalid_slope
-        return pix[found], t_hit[found].astype(np.float32), steep
+        box = (self.table_z + z_top - oz, self.table_z - oz, x_a - ox, x_b - ox, y_a - oy, y_b - oy)
+        grid = ((ox - x_a) / res, (oy - y_a) / res, oz - self.table_z, res)
+        kept, t_in, dt, sx, sy, dz, march = _enter_box(rays, *box, *grid)
+        if kept.size == 0:
+            return None
+        padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
+        padded[:ny, :nx] = z
+        bracket = _bracket(padded, *march)
+        slope = self.camera.edge_invalid_slope
+        found, depth, steep = _refine(z, *bracket, t_in, dt, sx, sy, dz, *grid, slope)
+        return pix[kept[found]], depth, steep
 
     def _candidate_pixels(self, block_max, x_a, y_a, res, nx, ny) -> np.ndarray:
         """Flat indices of the pixels whose rays cross the 3-D box of at least one block holding
@@ -262,56 +254,68 @@ def _block_max(z: np.ndarray) -> np.ndarray:
     return out
 
 
-def _bilinear(zf: np.ndarray, nx: int, ny: int, gx: np.ndarray, gy: np.ndarray, with_slope: bool = False):
-    """Bilinear surface height at grid coordinates (gx, gy); optionally its slope |grad z| in
-    height per cell (divide by res for m/m)."""
-    ix = np.clip(np.floor(gx).astype(np.intp), 0, nx - 2)
-    iy = np.clip(np.floor(gy).astype(np.intp), 0, ny - 2)
-    fx = gx - ix
-    fy = gy - iy
-    i00 = iy * nx + ix
-    z00, z10 = zf[i00], zf[i00 + 1]
-    z01, z11 = zf[i00 + nx], zf[i00 + nx + 1]
-    near = z00 + (z10 - z00) * fx
-    far = z01 + (z11 - z01) * fx
-    height = near + (far - near) * fy
-    if not with_slope:
-        return height
-    gradx = (z10 - z00) * (1 - fy) + (z11 - z01) * fy
-    grady = far - near
-    return height, np.hypot(gradx, grady)
-
-
-def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.ndarray]:
-    """First crossing of each ray with the surface in [t_in, t_out]: t (NaN where the ray reaches
-    the table) and the surface slope there (m per cell).
-
-    Samples at most half a cell apart, in float32, compiled: a ray stops at its first sample below
-    the surface or at t_out. Each bracket is then refined in float64 on the exact bilinear surface."""
-    ny, nx = z.shape
-    padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
-    padded[:ny, :nx] = z
+@jit
+def _enter_box(rays, top, table, x_lo, x_hi, y_lo, y_hi, gx0, gy0, gh0, res):
+    """The rays (R, 3) (world directions from the camera) that cross the crop's box on their way
+    down: from the dough's top (`top`: its height minus the camera's, m) to the table (`table`),
+    between x_lo .. x_hi and y_lo .. y_hi (m from the camera). Returns their indices (K,), where each
+    enters the box (t_in), its samples' spacing dt, its steps in grid units (sx, sy) and dz per unit
+    t, and its samples for `_bracket` (float32 starts and steps, sample counts) on the grid whose
+    cell [0, 0] the camera sees at (gx0, gy0) cells, gh0 above the table. The float operations are
+    the slab test's and the march's as numpy writes them, in their order (np.maximum at the top,
+    NaN-ignoring np.fmin / np.fmax at the sides)."""
+    rays_n = rays.shape[0]
+    kept, t_a, t_b = np.empty(rays_n, np.intp), np.empty(rays_n), np.empty(rays_n)
+    count = 0
+    for i in range(rays_n):
+        dz = rays[i, 2]
+        t_in = top / dz
+        if not (t_in != t_in or t_in >= 0.0):
+            t_in = 0.0
+        t_out = table / dz
+        for lo, hi, d in ((x_lo, x_hi, rays[i, 0]), (y_lo, y_hi, rays[i, 1])):
+            t1, t2 = lo / d, hi / d
+            t_in = _fmax(t_in, _fmin(t1, t2))
+            t_out = _fmin(t_out, _fmax(t1, t2))
+        if dz < 0 and t_in < t_out:
+            kept[count], t_a[count], t_b[count] = i, t_in, t_out
+            count += 1
     f32 = np.float32
-    n = np.maximum(np.ceil((t_out - t_in) * np.hypot(sx, sy) / _MARCH_STEP_CELLS).astype(np.intp) + 1, 2)
-    dt = (t_out - t_in) / (n - 1)
-    # Sample k of a ray sits at grid (gx_a + k gx_d, gy_a + k gy_d), height gh_a + k gh_d.
-    gx_a, gx_d = (gx0 + t_in * sx).astype(f32), (dt * sx).astype(f32)
-    gy_a, gy_d = (gy0 + t_in * sy).astype(f32), (dt * sy).astype(f32)
-    gh_a, gh_d = (gh0 + t_in * dz).astype(f32), (dt * dz).astype(f32)
-    hit, k_hit, f_lo, f_hi = _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
-    t_hit = np.full(t_in.size, np.nan)
-    found = np.flatnonzero(hit)
-    slope = np.zeros(t_in.size)
-    if found.size:
-        k = k_hit[found]
-        t_up = t_in[found] + dt[found] * np.maximum(k - 1, 0)
-        t_down = t_in[found] + dt[found] * k
-        bracket = (t_up, t_down, np.where(k > 0, f_lo[found], 0.0), f_hi[found])
-        th = _regula_falsi(z.ravel(), nx, ny, *bracket, gx0, gy0, gh0, sx[found], sy[found], dz[found])
-        t_hit[found] = th
-        gx, gy = gx0 + th * sx[found], gy0 + th * sy[found]
-        _, slope[found] = _bilinear(z.ravel(), nx, ny, gx, gy, with_slope=True)
-    return t_hit, slope
+    dt, sx, sy, dz = np.empty(count), np.empty(count), np.empty(count), np.empty(count)
+    gx_a, gx_d, gy_a = np.empty(count, f32), np.empty(count, f32), np.empty(count, f32)
+    gy_d, gh_a, gh_d = np.empty(count, f32), np.empty(count, f32), np.empty(count, f32)
+    n = np.empty(count, np.intp)
+    for j in range(count):
+        i = kept[j]
+        t_in, span = t_a[j], t_b[j] - t_a[j]
+        sx[j], sy[j], dz[j] = rays[i, 0] / res, rays[i, 1] / res, rays[i, 2]
+        n[j] = max(np.intp(np.ceil(span * np.hypot(sx[j], sy[j]) / _MARCH_STEP_CELLS)) + 1, 2)
+        dt[j] = span / (n[j] - 1)
+        # Sample k of a ray sits at grid (gx_a + k gx_d, gy_a + k gy_d), height gh_a + k gh_d.
+        gx_a[j], gx_d[j] = f32(gx0 + t_in * sx[j]), f32(dt[j] * sx[j])
+        gy_a[j], gy_d[j] = f32(gy0 + t_in * sy[j]), f32(dt[j] * sy[j])
+        gh_a[j], gh_d[j] = f32(gh0 + t_in * dz[j]), f32(dt[j] * dz[j])
+    return kept[:count], t_a[:count], dt, sx, sy, dz, (gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
+
+
+@jit
+def _fmin(a, b):
+    """np.fmin: the smaller, or the one that is not NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@jit
+def _fmax(a, b):
+    """np.fmax: the larger, or the one that is not NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a >= b else b
 
 
 @jit
@@ -351,18 +355,62 @@ def _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
     return hit, k_hit, f_lo, f_hi
 
 
-def _regula_falsi(zf, nx, ny, t_lo, t_hi, f_lo, f_hi, gx0, gy0, gh0, sx, sy, dz) -> np.ndarray:
-    """Refine crossings bracketed by f(t_lo) >= 0 > f(t_hi) on the exact bilinear surface."""
-    t_lo, t_hi, f_lo, f_hi = (np.asarray(a, dtype=float) for a in (t_lo, t_hi, f_lo, f_hi))
+@jit
+def _refine(z, hit, k_hit, f_lo, f_hi, t_in, dt, sx, sy, dz, gx0, gy0, gh0, res, max_slope):
+    """The crossings `_bracket` found (hit, k_hit, f_lo, f_hi of rays t_in, dt, sx, sy, dz as
+    `_enter_box` gives them), refined by regula falsi in float64 on the exact bilinear surface of
+    `z` ((ny, nx) float32): which of the rays end at a finite t, that t as depth (float32, m), and
+    whether the surface there is steeper than max_slope (m/m). The float operations are those of the
+    refinement written out in numpy, in its order."""
+    nx, ny = z.shape[1], z.shape[0]
+    zf = z.ravel()
+    rays = hit.size
+    found, depth, steep = np.empty(rays, np.intp), np.empty(rays, np.float32), np.empty(rays, np.bool_)
+    count = 0
+    for i in range(rays):
+        if not hit[i]:
+            continue
+        k = k_hit[i]
+        t_lo, t_hi = t_in[i] + dt[i] * max(k - 1, 0), t_in[i] + dt[i] * k
+        fl, fh = np.float64(f_lo[i]) if k > 0 else 0.0, np.float64(f_hi[i])
+        for _ in range(_REFINE_STEPS):
+            t_mid = _secant(t_lo, t_hi, fl, fh)
+            height, _, _ = _bilinear(zf, nx, ny, gx0 + t_mid * sx[i], gy0 + t_mid * sy[i])
+            f_mid = (gh0 + t_mid * dz[i]) - height
+            if f_mid >= 0:
+                t_lo, fl = t_mid, f_mid
+            else:
+                t_hi, fh = t_mid, f_mid
+        t = _secant(t_lo, t_hi, fl, fh)
+        if not np.isfinite(t):
+            continue
+        _, gradx, grady = _bilinear(zf, nx, ny, gx0 + t * sx[i], gy0 + t * sy[i])
+        found[count], depth[count] = i, np.float32(t)
+        steep[count] = np.hypot(gradx, grady) / res > max_slope
+        count += 1
+    return found[:count], depth[:count], steep[:count]
 
-    def secant(t_lo, t_hi, f_lo, f_hi):
-        gap = f_lo - f_hi
-        return t_lo + (t_hi - t_lo) * np.divide(f_lo, gap, out=np.zeros_like(gap), where=gap > 0)
 
-    for _ in range(_REFINE_STEPS):
-        t_mid = secant(t_lo, t_hi, f_lo, f_hi)
-        f_mid = (gh0 + t_mid * dz) - _bilinear(zf, nx, ny, gx0 + t_mid * sx, gy0 + t_mid * sy)
-        above = f_mid >= 0
-        t_lo, f_lo = np.where(above, t_mid, t_lo), np.where(above, f_mid, f_lo)
-        t_hi, f_hi = np.where(above, t_hi, t_mid), np.where(above, f_hi, f_mid)
-    return secant(t_lo, t_hi, f_lo, f_hi)
+@jit
+def _secant(t_lo, t_hi, f_lo, f_hi):
+    """Where the chord of a bracket crosses zero (t_lo where f_lo - f_hi is not positive)."""
+    gap = f_lo - f_hi
+    return t_lo + (t_hi - t_lo) * (f_lo / gap if gap > 0 else 0.0)
+
+
+@jit
+def _bilinear(zf, nx, ny, gx, gy):
+    """Bilinear surface height at grid coordinates (gx, gy) of the flat (ny nx) float32 grid zf, and
+    its gradient (height per cell along columns, rows); float32 differences of the corners, the
+    rest in float64."""
+    ix = min(max(np.intp(np.floor(gx)), 0), nx - 2)
+    iy = min(max(np.intp(np.floor(gy)), 0), ny - 2)
+    fx, fy = gx - ix, gy - iy
+    i00 = iy * nx + ix
+    z00, z10 = zf[i00], zf[i00 + 1]
+    z01, z11 = zf[i00 + nx], zf[i00 + nx + 1]
+    near = z00 + (z10 - z00) * fx
+    far = z01 + (z11 - z01) * fx
+    height = near + (far - near) * fy
+    gradx = (z10 - z00) * (1 - fy) + (z11 - z01) * fy
+    return height, gradx, far - near
