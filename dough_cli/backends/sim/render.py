@@ -125,9 +125,9 @@ class DepthRenderer:
         pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_STEEP)
         raw = _sensor_raw(
             levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
-            self._noise_coef, *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
+            steep, self._noise_coef,
+            *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
         ).reshape(self._table_depth.shape)  # fmt: skip
-        raw.flat[pix[steep]] = 0
         n_drop = rng.binomial(raw.size, cam.invalid_fraction) if cam.invalid_fraction > 0 else 0
         if n_drop:
             raw.flat[rng.integers(0, raw.size, size=n_drop)] = 0
@@ -216,24 +216,30 @@ _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32
 
 
 @jit
-def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, noise_coef, lo, hi, per_unit):
+def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, steep, noise_coef, lo, hi,
+                per_unit):  # fmt: skip
     """The sensor's uint16 frame, flat (H W,): the true depth (the table's, table_depth; at the
     pixels `pix` that see dough, hit_depth) plus N(0, 1) quantile x std (noise_coef depth^2 where
     dough is seen, table_std elsewhere), 0 outside [lo, hi] (m), else rounded to `per_unit` depth
-    units per metre; all in float32, in the order the operations are written. levels: (H W,) uint16
-    indices into `quantiles`."""
-    depth = np.empty(levels.size, np.float32)
+    units per metre; all in float32, in the order the operations are written; 0 where `steep`
+    (per pixel of pix). levels: (H W,) uint16 indices into `quantiles`. Every pixel gets the table's
+    value first and the dough's pixels theirs after, in one pass each: a pixel's value depends on
+    nothing else."""
+    raw = np.empty(levels.size, np.uint16)
     for i in range(levels.size):
-        depth[i] = quantiles[levels[i]] * table_std[i] + table_depth[i]
+        raw[i] = _code(quantiles[levels[i]] * table_std[i] + table_depth[i], lo, hi, per_unit)
     for j in range(pix.size):
         d = hit_depth[j]
-        depth[pix[j]] = quantiles[levels[pix[j]]] * (noise_coef * d * d) + d
-    raw = np.empty(levels.size, np.uint16)
-    half = np.float32(0.5)  # round to the nearest depth unit when truncating below
-    for i in range(levels.size):
-        d = depth[i]
-        raw[i] = 0 if not d >= lo or d > hi else np.uint16(d * per_unit + half)
+        p = pix[j]
+        raw[p] = 0 if steep[j] else _code(quantiles[levels[p]] * (noise_coef * d * d) + d, lo, hi, per_unit)
     return raw
+
+
+@jit
+def _code(d, lo, hi, per_unit):
+    """The uint16 code of depth d (float32, m): 0 outside [lo, hi], else d rounded to the nearest of
+    `per_unit` units per metre (truncating d per_unit + 0.5)."""
+    return np.uint16(0) if not d >= lo or d > hi else np.uint16(d * per_unit + np.float32(0.5))
 
 
 def _block_max(z: np.ndarray) -> np.ndarray:
