@@ -343,10 +343,12 @@ def _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
             k = np.float32(k_int)
             gx, gy = gx_a[i] + gx_d[i] * k, gy_a[i] + gy_d[i] * k
             x_floor, y_floor = np.floor(gx), np.floor(gy)
-            cell = np.intp(y_floor) * nx + np.intp(x_floor)
-            if cell < 0:
-                cell += cells
-            row, col = cell // nx, cell % nx
+            row, col = np.intp(y_floor), np.intp(x_floor)
+            if not (0 <= col < nx and 0 <= row < ny):  # numpy's flat indexing, wrapped; rare
+                cell = row * nx + col
+                if cell < 0:
+                    cell += cells
+                row, col = cell // nx, cell % nx
             z00, z01 = padded[row, col], padded[row, col + 1]
             z10, z11 = padded[row + 1, col], padded[row + 1, col + 1]
             gx, gy = gx - x_floor, gy - y_floor
