@@ -34,9 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from ..compiled import jit
 from ..errors import PerceptionError
 from ..geometry import min_area_rectangle
 from ..types import DepthFrame, DoughState
@@ -219,26 +218,58 @@ def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
     d = depth.astype(float)
     points = transform(pose, deproject_pixels(cols, rows, d, intr))
     high = height > params.link_height * margin
-    # Neighbours by binary search in the sorted flat pixel indices: no image-sized index array.
-    flat = rows * intr.width + cols
     reach_sq = (params.link_px * d / intr.fx) ** 2
-    src, dst = [], []
-    for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1)):
-        target = flat + (dr * intr.width + dc)
-        j = np.minimum(np.searchsorted(flat, target), flat.size - 1)
-        i = np.flatnonzero((flat[j] == target) & (cols + dc >= 0) & (cols + dc < intr.width))
-        j = j[i]
-        gap = points[i] - points[j]
-        close = (high[i] & high[j]) | (np.einsum("ij,ij->i", gap, gap) < reach_sq[i])
-        src.append(i[close])
-        dst.append(j[close])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    graph = coo_matrix((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(rows.size, rows.size))
-    # Weak components of the one-way links are the groups of the undirected graph, found 3x faster
-    # than with directed=False, which first adds the graph to its transpose.
-    _, labels = connected_components(graph, directed=True, connection="weak")
-    keep = np.bincount(labels)[labels] >= params.min_cluster_px
+    keep = _in_large_groups(rows * intr.width + cols, cols, intr.width, points, high, reach_sq,
+                            params.min_cluster_px)  # fmt: skip
     return rows[keep], cols[keep], d[keep], height[keep].astype(float), points[keep]
+
+
+@jit
+def _in_large_groups(flat, cols, width, points, high, reach_sq, min_size):
+    """Whether each dough pixel (flat index (N,), sorted; its column; the image's width) lies in a
+    connected group of at least min_size pixels, a pixel linked to its right and three lower
+    neighbours when both are `high` or their points (N, 3) are closer than sqrt(reach_sq) of the
+    first. Union-find over the links, a pointer per neighbour direction walking the sorted flat
+    indices: a tenth of the cost of scipy's sparse graph for the few thousand pixels of a frame. The
+    squared distance adds x^2 + z^2, then y^2, as numpy's einsum does for three terms with the pinned
+    kernels (AVX2), so each link is decided on the same bits."""
+    n = flat.size
+    parent = np.arange(n)
+    for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        offset = dr * width + dc
+        j = 0
+        for i in range(n):
+            target = flat[i] + offset
+            while j < n - 1 and flat[j] < target:
+                j += 1
+            if flat[j] != target or not 0 <= cols[i] + dc < width:
+                continue
+            if not (high[i] and high[j]):
+                gx, gy = points[i, 0] - points[j, 0], points[i, 1] - points[j, 1]
+                gz = points[i, 2] - points[j, 2]
+                if not (gx * gx + gz * gz) + gy * gy < reach_sq[i]:
+                    continue
+            a, b = i, j
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    size = np.zeros(n, np.intp)
+    root = np.empty(n, np.intp)
+    for i in range(n):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        root[i] = r
+        size[r] += 1
+    keep = np.empty(n, np.bool_)
+    for i in range(n):
+        keep[i] = size[root[i]] >= min_size
+    return keep
 
 
 def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[float, np.ndarray, int]:
