@@ -17,6 +17,7 @@ only marches the rays that can meet the dough, each until it hits.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ _UINT16_MAX = 65535
 # Noise comes from a table of the 2^16 equiprobable quantiles of N(0, 1), indexed by random uint16:
 # five times faster than drawing float normals, exact to 1.5e-5 sigma in the body, tails cut at 4.3 sigma.
 _NOISE_LEVELS = 65536
+_RAW_QUARTERS = sys.byteorder == "little" and _NOISE_LEVELS == 1 << 16  # see _noise_levels
 _MARCH_STEP_CELLS = 0.5  # horizontal spacing of samples along a ray, in height-field cells
 _CULL_BLOCK_CELLS = 4  # blocks of cells whose projected boxes select the rays worth casting
 _REFINE_STEPS = 2  # regula-falsi steps on the bilinear surface after the bracket is found
@@ -121,7 +123,7 @@ class DepthRenderer:
         same frame, byte for byte."""
         cam = self.camera
         hits = self._cast(field) if field is not None else None
-        levels = rng.integers(0, _NOISE_LEVELS, size=self._table_depth.size, dtype=np.uint16)
+        levels = _noise_levels(rng, self._table_depth.size)
         pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_STEEP)
         raw = _sensor_raw(
             levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
@@ -210,6 +212,17 @@ class DepthRenderer:
         covered = np.cumsum(np.cumsum(marks, axis=0), axis=1)[:-1, :-1] > 0.5
         rr, cc = np.nonzero(covered)
         return (rr + cv) * intr.width + (cc + cu)
+
+
+def _noise_levels(rng: np.random.Generator, size: int) -> np.ndarray:
+    """rng.integers(0, 2^16, size, dtype=np.uint16), and the same draws after it, twice as fast where
+    that is exact: a PCG64 with no 32-bit half word kept back gives those integers as the
+    little-endian 16-bit quarters of its next size / 4 raw 64-bit outputs (numpy takes each 32-bit
+    half, low then high, low 16 bits first) and keeps nothing back after an even number of halves."""
+    bits = rng.bit_generator
+    if _RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0 and not bits.state["has_uint32"]:
+        return bits.random_raw(size // 4).view(np.uint16)
+    return rng.integers(0, _NOISE_LEVELS, size=size, dtype=np.uint16)
 
 
 _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32), np.empty(0, bool)
