@@ -176,7 +176,7 @@ class DepthRenderer:
 
     def _candidate_pixels(self, block_max, x_a, y_a, res, nx, ny) -> np.ndarray:
         """Flat indices of the pixels whose rays cross the 3-D box of at least one block holding
-        dough: the union of the boxes' projected bounding rectangles, drawn with a summed-area trick."""
+        dough: the union of the boxes' projected bounding rectangles (`_covered_pixels`)."""
         intr = self.intrinsics
         b = _CULL_BLOCK_CELLS
         by, bx = np.nonzero(block_max > 0)
@@ -192,26 +192,7 @@ class DepthRenderer:
         if (cam[:, 2] <= 1e-6).any():  # dough behind or beside the camera: no shortcut
             return np.arange(intr.width * intr.height)
         u, v, _ = project(cam, intr)
-        u, v = u.reshape(-1, 8), v.reshape(-1, 8)
-        u0 = np.clip(np.floor(u.min(axis=1)).astype(np.intp), 0, intr.width)
-        u1 = np.clip(np.ceil(u.max(axis=1)).astype(np.intp) + 1, 0, intr.width)
-        v0 = np.clip(np.floor(v.min(axis=1)).astype(np.intp), 0, intr.height)
-        v1 = np.clip(np.ceil(v.max(axis=1)).astype(np.intp) + 1, 0, intr.height)
-        inside = (u0 < u1) & (v0 < v1)
-        if not inside.any():
-            return np.empty(0, dtype=np.intp)
-        u0, u1, v0, v1 = u0[inside], u1[inside], v0[inside], v1[inside]
-        cu, cv = u0.min(), v0.min()
-        shape = (v1.max() - cv + 1, u1.max() - cu + 1)
-        # +1 at each rectangle's top-left and bottom-right, -1 at the other two corners; the 2-D
-        # running sum is then the number of rectangles covering each pixel.
-        rectangle_corners = ((v0, u0), (v1, u1), (v0, u1), (v1, u0))
-        corner_idx = np.concatenate([(v - cv) * shape[1] + (u - cu) for v, u in rectangle_corners])
-        sign = np.repeat(np.array([1.0, 1.0, -1.0, -1.0]), u0.size)
-        marks = np.bincount(corner_idx, weights=sign, minlength=shape[0] * shape[1]).reshape(shape)
-        covered = np.cumsum(np.cumsum(marks, axis=0), axis=1)[:-1, :-1] > 0.5
-        rr, cc = np.nonzero(covered)
-        return (rr + cv) * intr.width + (cc + cu)
+        return _covered_pixels(u.reshape(-1, 8), v.reshape(-1, 8), intr.width, intr.height)
 
 
 def _noise_levels(rng: np.random.Generator, size: int) -> np.ndarray:
@@ -223,6 +204,44 @@ def _noise_levels(rng: np.random.Generator, size: int) -> np.ndarray:
     if _RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0 and not bits.state["has_uint32"]:
         return bits.random_raw(size // 4).view(np.uint16)
     return rng.integers(0, _NOISE_LEVELS, size=size, dtype=np.uint16)
+
+
+@jit
+def _covered_pixels(u, v, width, height):
+    """Flat indices, row-major, of the pixels of a width x height image inside at least one of the
+    bounding rectangles of B projected boxes (u, v: (B, 8) pixel coordinates of their corners),
+    each widened to whole pixels and one more: columns floor(min u) .. ceil(max u), rows likewise.
+    Each row of the rectangles' span gets +1 where a rectangle starts and -1 past its end; the
+    running sum along the row is then the number of rectangles covering a pixel."""
+    boxes = u.shape[0]
+    u0, u1 = np.empty(boxes, np.intp), np.empty(boxes, np.intp)
+    v0, v1 = np.empty(boxes, np.intp), np.empty(boxes, np.intp)
+    for b in range(boxes):
+        u0[b] = min(max(np.intp(np.floor(u[b].min())), 0), width)
+        u1[b] = min(max(np.intp(np.ceil(u[b].max())) + 1, 0), width)
+        v0[b] = min(max(np.intp(np.floor(v[b].min())), 0), height)
+        v1[b] = min(max(np.intp(np.ceil(v[b].max())) + 1, 0), height)
+    inside = (u0 < u1) & (v0 < v1)
+    if not inside.any():
+        return np.empty(0, np.intp)
+    u0, u1, v0, v1 = u0[inside], u1[inside], v0[inside], v1[inside]
+    cu, cv = u0.min(), v0.min()
+    rows, cols = v1.max() - cv, u1.max() - cu
+    marks = np.zeros((rows, cols + 1), np.int32)
+    for b in range(u0.size):
+        for r in range(v0[b] - cv, v1[b] - cv):
+            marks[r, u0[b] - cu] += 1
+            marks[r, u1[b] - cu] -= 1
+    out = np.empty(rows * cols, np.intp)
+    n = 0
+    for r in range(rows):
+        covering = 0
+        for c in range(cols):
+            covering += marks[r, c]
+            if covering > 0:
+                out[n] = (r + cv) * width + c + cu
+                n += 1
+    return out[:n].copy()
 
 
 _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32), np.empty(0, bool)
