@@ -197,13 +197,23 @@ class DepthRenderer:
 
 def _noise_levels(rng: np.random.Generator, size: int) -> np.ndarray:
     """rng.integers(0, 2^16, size, dtype=np.uint16), and the same draws after it, twice as fast where
-    that is exact: a PCG64 with no 32-bit half word kept back gives those integers as the
-    little-endian 16-bit quarters of its next size / 4 raw 64-bit outputs (numpy takes each 32-bit
-    half, low then high, low 16 bits first) and keeps nothing back after an even number of halves."""
+    that is exact. numpy draws them from 32-bit halves, two 16-bit integers each, low bits first; a
+    PCG64 gives a 64-bit output's low half, keeps its high half back for the next 32-bit draw, and
+    gives that kept half first. So the integers are the little-endian 16-bit quarters of the next
+    size / 4 raw outputs, after the kept half where there is one (the last output's high half is
+    then kept back in turn)."""
     bits = rng.bit_generator
-    if _RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0 and not bits.state["has_uint32"]:
-        return bits.random_raw(size // 4).view(np.uint16)
-    return rng.integers(0, _NOISE_LEVELS, size=size, dtype=np.uint16)
+    if not (_RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0):
+        return rng.integers(0, _NOISE_LEVELS, size=size, dtype=np.uint16)
+    state = bits.state
+    raw = bits.random_raw(size // 4)
+    if not state["has_uint32"]:
+        return raw.view(np.uint16)
+    kept = np.array([state["uinteger"]], dtype=np.uint32).view(np.uint16)
+    state = bits.state
+    state["uinteger"] = int(raw[-1] >> np.uint64(32))  # has_uint32 stays set
+    bits.state = state
+    return np.concatenate([kept, raw.view(np.uint16)[:-2]])
 
 
 @jit
