@@ -33,7 +33,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from ..compiled import jit
 from ..errors import PerceptionError
@@ -284,8 +283,7 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     count = np.zeros(shape)
     value[rr, cc] = heights
     count[rr, cc] = 1.0
-    total = ndimage.uniform_filter(value, size=win, mode="constant")
-    share = ndimage.uniform_filter(count, size=win, mode="constant")
+    total, share = _window_mean(value, win), _window_mean(count, win)
     # Only windows at least half full of dough: the flank's few pixels would be noisy averages.
     mean = np.where(share[rr, cc] >= 0.5, total[rr, cc] / np.maximum(share[rr, cc], 1e-12), -np.inf)
     best = int(np.argmax(mean))
@@ -297,6 +295,38 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     n_means = max(int(np.isfinite(mean).sum()), 2)
     band = max(params.top_band_floor, (np.sqrt(2 * np.log(n_means)) + params.top_band_k) * sigma_mean)
     return h, np.flatnonzero(mean >= h - band), best
+
+
+@jit
+def _window_mean(image, size):
+    """ndimage.uniform_filter(image, size, mode="constant") of a 2-D float64 image, bit for bit:
+    scipy's running mean along the rows' axis, then along the columns' on its result, each line
+    padded with zeros, its first window summed from the left, every next window's sum the last plus
+    (entering - leaving), each mean its sum / size. Compiled, without scipy's per-call overhead
+    (the image is the dough's few thousand pixels)."""
+    if size <= 1:  # scipy copies the image: no window to average
+        return image.copy()
+    left = size // 2
+    out = np.empty_like(image)
+    line = np.zeros(max(image.shape[0], image.shape[1]) + size - 1)
+    for axis in range(2):
+        source = image if axis == 0 else out
+        length, lines = source.shape[axis], source.shape[1 - axis]
+        for k in range(lines):
+            line[:] = 0.0
+            for i in range(length):
+                line[left + i] = source[i, k] if axis == 0 else source[k, i]
+            total = 0.0
+            for i in range(size):
+                total += line[i]
+            for i in range(length):
+                if i > 0:
+                    total += line[i + size - 1] - line[i - 1]
+                if axis == 0:
+                    out[i, k] = total / size
+                else:
+                    out[k, i] = total / size
+    return out
 
 
 def _plane_axes(normal: np.ndarray) -> np.ndarray:

@@ -1,11 +1,14 @@
-"""The renderer's shortcuts give exactly what the plain numpy they stand for gives: the noise draw."""
+"""The render's and the perception's shortcuts give exactly what the numpy or scipy they stand for
+gives: the render's noise draw, the highest window's running means."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from dough_cli.backends.sim.render import _noise_levels
+from dough_cli.perception.features import _window_mean
 
 
 @pytest.mark.parametrize("size", [640 * 480, 8, 6])
@@ -26,3 +29,14 @@ def test_the_noise_levels_are_rng_integers_and_leave_the_same_draws_after_them(s
 def test_other_generators_draw_through_numpy():
     fast, plain = np.random.Generator(np.random.Philox(3)), np.random.Generator(np.random.Philox(3))
     assert _noise_levels(fast, 64).tobytes() == plain.integers(0, 65536, size=64, dtype=np.uint16).tobytes()
+
+
+def test_the_window_means_are_scipys_uniform_filter_bit_for_bit():
+    """Sparse images as the dough's pixels make them, of many shapes, heights and window sizes."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        shape = tuple(rng.integers(1, 50, 2))
+        image = np.where(rng.random(shape) < rng.random(), rng.random(shape) * 10 ** rng.uniform(-4, 0), 0.0)
+        for size in (1, 2, 3, 5, 7):
+            want = ndimage.uniform_filter(image, size=size, mode="constant")
+            assert _window_mean(image, size).tobytes() == want.tobytes(), (shape, size)
