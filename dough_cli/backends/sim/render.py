@@ -309,9 +309,9 @@ def _enter_box(rays, top, table, x_lo, x_hi, y_lo, y_hi, gx0, gy0, gh0, res):
     between x_lo .. x_hi and y_lo .. y_hi (m from the camera). Returns their indices (K,), where each
     enters the box (t_in), its samples' spacing dt, its steps in grid units (sx, sy) and dz per unit
     t, and its samples for `_bracket` (float32 starts and steps, sample counts) on the grid whose
-    cell [0, 0] the camera sees at (gx0, gy0) cells, gh0 above the table. The float operations are
-    the slab test's and the march's as numpy writes them, in their order (np.maximum at the top,
-    NaN-ignoring np.fmin / np.fmax at the sides)."""
+    cell [0, 0] the camera sees at (gx0, gy0) cells, gh0 above the table. Every float operation is
+    the vectorised slab test's, in its order and with numpy's NaN rules (np.maximum at the top,
+    NaN-ignoring np.fmin / np.fmax at the sides): the committed frames hold these bits."""
     rays_n = rays.shape[0]
     kept, t_a, t_b = np.empty(rays_n, np.intp), np.empty(rays_n), np.empty(rays_n)
     count = 0
@@ -410,8 +410,8 @@ def _refine(z, hit, k_hit, f_lo, f_hi, t_in, dt, sx, sy, dz, gx0, gy0, gh0, res,
     """The crossings `_bracket` found (hit, k_hit, f_lo, f_hi of rays t_in, dt, sx, sy, dz as
     `_enter_box` gives them), refined by regula falsi in float64 on the exact bilinear surface of
     `z` ((ny, nx) float32): which of the rays end at a finite t, that t as depth (float32, m), and
-    whether the surface there is steeper than max_slope (m/m). The float operations are those of the
-    refinement written out in numpy, in its order."""
+    whether the surface there is steeper than max_slope (m/m). Each float operation is the
+    vectorised refinement's, in its order: the committed frames hold these bits."""
     nx, ny = z.shape[1], z.shape[0]
     zf = z.ravel()
     rays = hit.size
