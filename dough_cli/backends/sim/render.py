@@ -145,9 +145,12 @@ class DepthRenderer:
             return None
         rows = np.flatnonzero(occupied.any(axis=1))
         cols = np.flatnonzero(occupied.any(axis=0))
-        # Crop to the dough with one zero cell around it, so every ray enters and leaves at height 0.
-        padded = np.pad(field.z, 1)
-        z = np.ascontiguousarray(padded[rows[0] : rows[-1] + 3, cols[0] : cols[-1] + 3], dtype=np.float32)
+        # Crop to the dough with one cell around it (zero: the grid's own cells, or past its edge), so
+        # every ray enters and leaves at height 0.
+        r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, field.z.shape[0])
+        c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, field.z.shape[1])
+        z = np.zeros((rows[-1] - rows[0] + 3, cols[-1] - cols[0] + 3), dtype=np.float32)
+        z[r0 - rows[0] + 1 : r1 - rows[0] + 1, c0 - cols[0] + 1 : c1 - cols[0] + 1] = field.z[r0:r1, c0:c1]
         res = field.res
         x_a = field.x0 + (cols[0] - 1) * res
         y_a = field.y0 + (rows[0] - 1) * res
