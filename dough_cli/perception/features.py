@@ -151,7 +151,7 @@ def extract_features(
             "centre of the workspace or widen the camera's view"
         )
 
-    axes = _plane_axes(plane.normal)
+    axes = plane.in_plane_axes()
     origin = plane.offset * plane.normal
     length, width, centre, angle, corners_2d = min_area_rectangle((points - origin) @ axes.T)
     # Each point stands for a pixel's footprint on the dough, not a dimensionless sample: the
@@ -327,15 +327,3 @@ def _window_mean(image, size):
                 else:
                     out[k, i] = total / size
     return out
-
-
-def _plane_axes(normal: np.ndarray) -> np.ndarray:
-    """Shape (2, 3): orthonormal in-plane axes, the first as close to world +x as the plane allows
-    (on a level table they are world x and y)."""
-    x = np.array([1.0, 0.0, 0.0])
-    if abs(normal @ x) > 0.9:
-        x = np.array([0.0, 1.0, 0.0])
-    e1 = x - (x @ normal) * normal
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
-    return np.stack([e1, e2])

@@ -47,6 +47,7 @@ class TablePlane:
     noise_ref: float
     inlier_fraction: float
     _limits: dict = field(default_factory=dict, init=False, repr=False)  # depth_limit per camera
+    _axes: list = field(default_factory=list, init=False, repr=False)  # in_plane_axes, once made
 
     def as_record(self) -> np.ndarray:
         """Shape (6,) float64: normal (3,), offset, noise_ref, inlier_fraction (`DepthFrame.table`)."""
@@ -57,6 +58,20 @@ class TablePlane:
         """The plane `as_record` wrote, bit for bit."""
         r = np.asarray(record, dtype=np.float64)
         return cls(r[:3].copy(), float(r[3]), noise_ref=float(r[4]), inlier_fraction=float(r[5]))
+
+    def in_plane_axes(self) -> np.ndarray:
+        """Shape (2, 3): orthonormal in-plane axes, the first as close to world +x as the plane allows
+        (on a level table they are world x and y). Made once per plane: a plane carried over an
+        episode gives every frame the same."""
+        if not self._axes:
+            normal = self.normal
+            x = np.array([1.0, 0.0, 0.0])
+            if abs(normal @ x) > 0.9:
+                x = np.array([0.0, 1.0, 0.0])
+            e1 = x - (x @ normal) * normal
+            e1 /= np.linalg.norm(e1)
+            self._axes.append(np.stack([e1, np.cross(normal, e1)]))
+        return self._axes[0].copy()
 
     def noise_at(self, depth: np.ndarray | float) -> np.ndarray | float:
         """Noise std (m) at `depth` (m), from the measured noise and the depth-squared law."""
