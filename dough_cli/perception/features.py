@@ -33,10 +33,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from ..compiled import jit
 from ..errors import PerceptionError
 from ..geometry import min_area_rectangle
 from ..types import DepthFrame, DoughState
@@ -153,7 +151,7 @@ def extract_features(
             "centre of the workspace or widen the camera's view"
         )
 
-    axes = _plane_axes(plane.normal)
+    axes = plane.in_plane_axes()
     origin = plane.offset * plane.normal
     length, width, centre, angle, corners_2d = min_area_rectangle((points - origin) @ axes.T)
     # Each point stands for a pixel's footprint on the dough, not a dimensionless sample: the
@@ -219,26 +217,58 @@ def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
     d = depth.astype(float)
     points = transform(pose, deproject_pixels(cols, rows, d, intr))
     high = height > params.link_height * margin
-    # Neighbours by binary search in the sorted flat pixel indices: no image-sized index array.
-    flat = rows * intr.width + cols
     reach_sq = (params.link_px * d / intr.fx) ** 2
-    src, dst = [], []
-    for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1)):
-        target = flat + (dr * intr.width + dc)
-        j = np.minimum(np.searchsorted(flat, target), flat.size - 1)
-        i = np.flatnonzero((flat[j] == target) & (cols + dc >= 0) & (cols + dc < intr.width))
-        j = j[i]
-        gap = points[i] - points[j]
-        close = (high[i] & high[j]) | (np.einsum("ij,ij->i", gap, gap) < reach_sq[i])
-        src.append(i[close])
-        dst.append(j[close])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    graph = coo_matrix((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(rows.size, rows.size))
-    # Weak components of the one-way links are the groups of the undirected graph, found 3x faster
-    # than with directed=False, which first adds the graph to its transpose.
-    _, labels = connected_components(graph, directed=True, connection="weak")
-    keep = np.bincount(labels)[labels] >= params.min_cluster_px
+    keep = _in_large_groups(rows * intr.width + cols, cols, intr.width, points, high, reach_sq,
+                            params.min_cluster_px)  # fmt: skip
     return rows[keep], cols[keep], d[keep], height[keep].astype(float), points[keep]
+
+
+@jit
+def _in_large_groups(flat, cols, width, points, high, reach_sq, min_size):
+    """Whether each dough pixel (flat index (N,), sorted; its column; the image's width) lies in a
+    connected group of at least min_size pixels, a pixel linked to its right and three lower
+    neighbours when both are `high` or their points (N, 3) are closer than sqrt(reach_sq) of the
+    first. Union-find over the links, a pointer per neighbour direction walking the sorted flat
+    indices: a tenth of the cost of scipy's sparse graph for the few thousand pixels of a frame. The
+    squared distance adds x^2 + z^2, then y^2, as numpy's einsum does for three terms with the pinned
+    kernels (AVX2), so each link is decided on the same bits."""
+    n = flat.size
+    parent = np.arange(n)
+    for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        offset = dr * width + dc
+        j = 0
+        for i in range(n):
+            target = flat[i] + offset
+            while j < n - 1 and flat[j] < target:
+                j += 1
+            if flat[j] != target or not 0 <= cols[i] + dc < width:
+                continue
+            if not (high[i] and high[j]):
+                gx, gy = points[i, 0] - points[j, 0], points[i, 1] - points[j, 1]
+                gz = points[i, 2] - points[j, 2]
+                if not (gx * gx + gz * gz) + gy * gy < reach_sq[i]:
+                    continue
+            a, b = i, j
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    size = np.zeros(n, np.intp)
+    root = np.empty(n, np.intp)
+    for i in range(n):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        root[i] = r
+        size[r] += 1
+    keep = np.empty(n, np.bool_)
+    for i in range(n):
+        keep[i] = size[root[i]] >= min_size
+    return keep
 
 
 def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[float, np.ndarray, int]:
@@ -253,8 +283,7 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     count = np.zeros(shape)
     value[rr, cc] = heights
     count[rr, cc] = 1.0
-    total = ndimage.uniform_filter(value, size=win, mode="constant")
-    share = ndimage.uniform_filter(count, size=win, mode="constant")
+    total, share = _window_mean(value, win), _window_mean(count, win)
     # Only windows at least half full of dough: the flank's few pixels would be noisy averages.
     mean = np.where(share[rr, cc] >= 0.5, total[rr, cc] / np.maximum(share[rr, cc], 1e-12), -np.inf)
     best = int(np.argmax(mean))
@@ -268,13 +297,33 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     return h, np.flatnonzero(mean >= h - band), best
 
 
-def _plane_axes(normal: np.ndarray) -> np.ndarray:
-    """Shape (2, 3): orthonormal in-plane axes, the first as close to world +x as the plane allows
-    (on a level table they are world x and y)."""
-    x = np.array([1.0, 0.0, 0.0])
-    if abs(normal @ x) > 0.9:
-        x = np.array([0.0, 1.0, 0.0])
-    e1 = x - (x @ normal) * normal
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
-    return np.stack([e1, e2])
+@jit
+def _window_mean(image, size):
+    """ndimage.uniform_filter(image, size, mode="constant") of a 2-D float64 image, bit for bit:
+    scipy's running mean along the rows' axis, then along the columns' on its result, each line
+    padded with zeros, its first window summed from the left, every next window's sum the last plus
+    (entering - leaving), each mean its sum / size. Compiled, without scipy's per-call overhead
+    (the image is the dough's few thousand pixels)."""
+    if size <= 1:  # scipy copies the image: no window to average
+        return image.copy()
+    left = size // 2
+    out = np.empty_like(image)
+    line = np.zeros(max(image.shape[0], image.shape[1]) + size - 1)
+    for axis in range(2):
+        source = image if axis == 0 else out
+        length, lines = source.shape[axis], source.shape[1 - axis]
+        for k in range(lines):
+            line[:] = 0.0
+            for i in range(length):
+                line[left + i] = source[i, k] if axis == 0 else source[k, i]
+            total = 0.0
+            for i in range(size):
+                total += line[i]
+            for i in range(length):
+                if i > 0:
+                    total += line[i + size - 1] - line[i - 1]
+                if axis == 0:
+                    out[i, k] = total / size
+                else:
+                    out[k, i] = total / size
+    return out

@@ -17,6 +17,7 @@ only marches the rays that can meet the dough, each until it hits.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ _UINT16_MAX = 65535
 # Noise comes from a table of the 2^16 equiprobable quantiles of N(0, 1), indexed by random uint16:
 # five times faster than drawing float normals, exact to 1.5e-5 sigma in the body, tails cut at 4.3 sigma.
 _NOISE_LEVELS = 65536
+_RAW_QUARTERS = sys.byteorder == "little" and _NOISE_LEVELS == 1 << 16  # see _noise_levels
 _MARCH_STEP_CELLS = 0.5  # horizontal spacing of samples along a ray, in height-field cells
 _CULL_BLOCK_CELLS = 4  # blocks of cells whose projected boxes select the rays worth casting
 _REFINE_STEPS = 2  # regula-falsi steps on the bilinear surface after the bracket is found
@@ -121,13 +123,13 @@ class DepthRenderer:
         same frame, byte for byte."""
         cam = self.camera
         hits = self._cast(field) if field is not None else None
-        levels = rng.integers(0, _NOISE_LEVELS, size=self._table_depth.size, dtype=np.uint16)
+        levels = _noise_levels(rng, self._table_depth.size)
         pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_STEEP)
         raw = _sensor_raw(
             levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
-            self._noise_coef, *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
+            steep, self._noise_coef,
+            *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
         ).reshape(self._table_depth.shape)  # fmt: skip
-        raw.flat[pix[steep]] = 0
         n_drop = rng.binomial(raw.size, cam.invalid_fraction) if cam.invalid_fraction > 0 else 0
         if n_drop:
             raw.flat[rng.integers(0, raw.size, size=n_drop)] = 0
@@ -143,9 +145,12 @@ class DepthRenderer:
             return None
         rows = np.flatnonzero(occupied.any(axis=1))
         cols = np.flatnonzero(occupied.any(axis=0))
-        # Crop to the dough with one zero cell around it, so every ray enters and leaves at height 0.
-        padded = np.pad(field.z, 1)
-        z = np.ascontiguousarray(padded[rows[0] : rows[-1] + 3, cols[0] : cols[-1] + 3], dtype=np.float32)
+        # Crop to the dough with one cell around it (zero: the grid's own cells, or past its edge), so
+        # every ray enters and leaves at height 0.
+        r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, field.z.shape[0])
+        c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, field.z.shape[1])
+        z = np.zeros((rows[-1] - rows[0] + 3, cols[-1] - cols[0] + 3), dtype=np.float32)
+        z[r0 - rows[0] + 1 : r1 - rows[0] + 1, c0 - cols[0] + 1 : c1 - cols[0] + 1] = field.z[r0:r1, c0:c1]
         res = field.res
         x_a = field.x0 + (cols[0] - 1) * res
         y_a = field.y0 + (rows[0] - 1) * res
@@ -159,30 +164,22 @@ class DepthRenderer:
             return None
         rays = self._rays.reshape(-1, 3)[pix]
         ox, oy, oz = self._origin
-        dx, dy, dz = rays[:, 0], rays[:, 1], rays[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_in = np.maximum((self.table_z + z_top - oz) / dz, 0.0)
-            t_out = (self.table_z - oz) / dz
-            for o, d, lo, hi in ((ox, dx, x_a, x_b), (oy, dy, y_a, y_b)):
-                t1, t2 = (lo - o) / d, (hi - o) / d
-                t_in = np.fmax(t_in, np.fmin(t1, t2))
-                t_out = np.fmin(t_out, np.fmax(t1, t2))
-        keep = (dz < 0) & (t_in < t_out)
-
-        if not keep.any():
-            return None
         # Ray in grid units: column gx, row gy, height above the table gh, as functions of t.
-        gx0, gy0 = (ox - x_a) / res, (oy - y_a) / res
-        sx, sy = dx[keep] / res, dy[keep] / res
-        pix, dz, t_in, t_out = pix[keep], dz[keep], t_in[keep], t_out[keep]
-        t_hit, slope = _march(z, t_in, t_out, gx0, gy0, sx, sy, oz - self.table_z, dz)
-        found = np.isfinite(t_hit)
-        steep = slope[found] / res > self.camera.edge_invalid_slope
-        return pix[found], t_hit[found].astype(np.float32), steep
+        box = (self.table_z + z_top - oz, self.table_z - oz, x_a - ox, x_b - ox, y_a - oy, y_b - oy)
+        grid = ((ox - x_a) / res, (oy - y_a) / res, oz - self.table_z, res)
+        kept, t_in, dt, sx, sy, dz, march = _enter_box(rays, *box, *grid)
+        if kept.size == 0:
+            return None
+        padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
+        padded[:ny, :nx] = z
+        bracket = _bracket(padded, *march)
+        slope = self.camera.edge_invalid_slope
+        found, depth, steep = _refine(z, *bracket, t_in, dt, sx, sy, dz, *grid, slope)
+        return pix[kept[found]], depth, steep
 
     def _candidate_pixels(self, block_max, x_a, y_a, res, nx, ny) -> np.ndarray:
         """Flat indices of the pixels whose rays cross the 3-D box of at least one block holding
-        dough: the union of the boxes' projected bounding rectangles, drawn with a summed-area trick."""
+        dough: the union of the boxes' projected bounding rectangles (`_covered_pixels`)."""
         intr = self.intrinsics
         b = _CULL_BLOCK_CELLS
         by, bx = np.nonzero(block_max > 0)
@@ -198,50 +195,96 @@ class DepthRenderer:
         if (cam[:, 2] <= 1e-6).any():  # dough behind or beside the camera: no shortcut
             return np.arange(intr.width * intr.height)
         u, v, _ = project(cam, intr)
-        u, v = u.reshape(-1, 8), v.reshape(-1, 8)
-        u0 = np.clip(np.floor(u.min(axis=1)).astype(np.intp), 0, intr.width)
-        u1 = np.clip(np.ceil(u.max(axis=1)).astype(np.intp) + 1, 0, intr.width)
-        v0 = np.clip(np.floor(v.min(axis=1)).astype(np.intp), 0, intr.height)
-        v1 = np.clip(np.ceil(v.max(axis=1)).astype(np.intp) + 1, 0, intr.height)
-        inside = (u0 < u1) & (v0 < v1)
-        if not inside.any():
-            return np.empty(0, dtype=np.intp)
-        u0, u1, v0, v1 = u0[inside], u1[inside], v0[inside], v1[inside]
-        cu, cv = u0.min(), v0.min()
-        shape = (v1.max() - cv + 1, u1.max() - cu + 1)
-        # +1 at each rectangle's top-left and bottom-right, -1 at the other two corners; the 2-D
-        # running sum is then the number of rectangles covering each pixel.
-        rectangle_corners = ((v0, u0), (v1, u1), (v0, u1), (v1, u0))
-        corner_idx = np.concatenate([(v - cv) * shape[1] + (u - cu) for v, u in rectangle_corners])
-        sign = np.repeat(np.array([1.0, 1.0, -1.0, -1.0]), u0.size)
-        marks = np.bincount(corner_idx, weights=sign, minlength=shape[0] * shape[1]).reshape(shape)
-        covered = np.cumsum(np.cumsum(marks, axis=0), axis=1)[:-1, :-1] > 0.5
-        rr, cc = np.nonzero(covered)
-        return (rr + cv) * intr.width + (cc + cu)
+        return _covered_pixels(u.reshape(-1, 8), v.reshape(-1, 8), intr.width, intr.height)
+
+
+def _noise_levels(rng: np.random.Generator, size: int) -> np.ndarray:
+    """rng.integers(0, 2^16, size, dtype=np.uint16), and the same draws after it, twice as fast where
+    that is exact. numpy draws them from 32-bit halves, two 16-bit integers each, low bits first; a
+    PCG64 gives a 64-bit output's low half, keeps its high half back for the next 32-bit draw, and
+    gives that kept half first. So the integers are the little-endian 16-bit quarters of the next
+    size / 4 raw outputs, after the kept half where there is one (the last output's high half is
+    then kept back in turn)."""
+    bits = rng.bit_generator
+    if not (_RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0):
+        return rng.integers(0, _NOISE_LEVELS, size=size, dtype=np.uint16)
+    state = bits.state
+    raw = bits.random_raw(size // 4)
+    if not state["has_uint32"]:
+        return raw.view(np.uint16)
+    kept = np.array([state["uinteger"]], dtype=np.uint32).view(np.uint16)
+    state = bits.state
+    state["uinteger"] = int(raw[-1] >> np.uint64(32))  # has_uint32 stays set
+    bits.state = state
+    return np.concatenate([kept, raw.view(np.uint16)[:-2]])
+
+
+@jit
+def _covered_pixels(u, v, width, height):
+    """Flat indices, row-major, of the pixels of a width x height image inside at least one of the
+    bounding rectangles of B projected boxes (u, v: (B, 8) pixel coordinates of their corners),
+    each widened to whole pixels and one more: columns floor(min u) .. ceil(max u), rows likewise.
+    Each row of the rectangles' span gets +1 where a rectangle starts and -1 past its end; the
+    running sum along the row is then the number of rectangles covering a pixel."""
+    boxes = u.shape[0]
+    u0, u1 = np.empty(boxes, np.intp), np.empty(boxes, np.intp)
+    v0, v1 = np.empty(boxes, np.intp), np.empty(boxes, np.intp)
+    for b in range(boxes):
+        u0[b] = min(max(np.intp(np.floor(u[b].min())), 0), width)
+        u1[b] = min(max(np.intp(np.ceil(u[b].max())) + 1, 0), width)
+        v0[b] = min(max(np.intp(np.floor(v[b].min())), 0), height)
+        v1[b] = min(max(np.intp(np.ceil(v[b].max())) + 1, 0), height)
+    inside = (u0 < u1) & (v0 < v1)
+    if not inside.any():
+        return np.empty(0, np.intp)
+    u0, u1, v0, v1 = u0[inside], u1[inside], v0[inside], v1[inside]
+    cu, cv = u0.min(), v0.min()
+    rows, cols = v1.max() - cv, u1.max() - cu
+    marks = np.zeros((rows, cols + 1), np.int32)
+    for b in range(u0.size):
+        for r in range(v0[b] - cv, v1[b] - cv):
+            marks[r, u0[b] - cu] += 1
+            marks[r, u1[b] - cu] -= 1
+    out = np.empty(rows * cols, np.intp)
+    n = 0
+    for r in range(rows):
+        covering = 0
+        for c in range(cols):
+            covering += marks[r, c]
+            if covering > 0:
+                out[n] = (r + cv) * width + c + cu
+                n += 1
+    return out[:n].copy()
 
 
 _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32), np.empty(0, bool)
 
 
 @jit
-def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, noise_coef, lo, hi, per_unit):
+def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, steep, noise_coef, lo, hi,
+                per_unit):  # fmt: skip
     """The sensor's uint16 frame, flat (H W,): the true depth (the table's, table_depth; at the
     pixels `pix` that see dough, hit_depth) plus N(0, 1) quantile x std (noise_coef depth^2 where
     dough is seen, table_std elsewhere), 0 outside [lo, hi] (m), else rounded to `per_unit` depth
-    units per metre; all in float32, in the order the operations are written. levels: (H W,) uint16
-    indices into `quantiles`."""
-    depth = np.empty(levels.size, np.float32)
+    units per metre; all in float32, in the order the operations are written; 0 where `steep`
+    (per pixel of pix). levels: (H W,) uint16 indices into `quantiles`. Every pixel gets the table's
+    value first and the dough's pixels theirs after, in one pass each: a pixel's value depends on
+    nothing else."""
+    raw = np.empty(levels.size, np.uint16)
     for i in range(levels.size):
-        depth[i] = quantiles[levels[i]] * table_std[i] + table_depth[i]
+        raw[i] = _code(quantiles[levels[i]] * table_std[i] + table_depth[i], lo, hi, per_unit)
     for j in range(pix.size):
         d = hit_depth[j]
-        depth[pix[j]] = quantiles[levels[pix[j]]] * (noise_coef * d * d) + d
-    raw = np.empty(levels.size, np.uint16)
-    half = np.float32(0.5)  # round to the nearest depth unit when truncating below
-    for i in range(levels.size):
-        d = depth[i]
-        raw[i] = 0 if not d >= lo or d > hi else np.uint16(d * per_unit + half)
+        p = pix[j]
+        raw[p] = 0 if steep[j] else _code(quantiles[levels[p]] * (noise_coef * d * d) + d, lo, hi, per_unit)
     return raw
+
+
+@jit
+def _code(d, lo, hi, per_unit):
+    """The uint16 code of depth d (float32, m): 0 outside [lo, hi], else d rounded to the nearest of
+    `per_unit` units per metre (truncating d per_unit + 0.5)."""
+    return np.uint16(0) if not d >= lo or d > hi else np.uint16(d * per_unit + np.float32(0.5))
 
 
 def _block_max(z: np.ndarray) -> np.ndarray:
@@ -262,56 +305,68 @@ def _block_max(z: np.ndarray) -> np.ndarray:
     return out
 
 
-def _bilinear(zf: np.ndarray, nx: int, ny: int, gx: np.ndarray, gy: np.ndarray, with_slope: bool = False):
-    """Bilinear surface height at grid coordinates (gx, gy); optionally its slope |grad z| in
-    height per cell (divide by res for m/m)."""
-    ix = np.clip(np.floor(gx).astype(np.intp), 0, nx - 2)
-    iy = np.clip(np.floor(gy).astype(np.intp), 0, ny - 2)
-    fx = gx - ix
-    fy = gy - iy
-    i00 = iy * nx + ix
-    z00, z10 = zf[i00], zf[i00 + 1]
-    z01, z11 = zf[i00 + nx], zf[i00 + nx + 1]
-    near = z00 + (z10 - z00) * fx
-    far = z01 + (z11 - z01) * fx
-    height = near + (far - near) * fy
-    if not with_slope:
-        return height
-    gradx = (z10 - z00) * (1 - fy) + (z11 - z01) * fy
-    grady = far - near
-    return height, np.hypot(gradx, grady)
-
-
-def _march(z, t_in, t_out, gx0, gy0, sx, sy, gh0, dz) -> tuple[np.ndarray, np.ndarray]:
-    """First crossing of each ray with the surface in [t_in, t_out]: t (NaN where the ray reaches
-    the table) and the surface slope there (m per cell).
-
-    Samples at most half a cell apart, in float32, compiled: a ray stops at its first sample below
-    the surface or at t_out. Each bracket is then refined in float64 on the exact bilinear surface."""
-    ny, nx = z.shape
-    padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
-    padded[:ny, :nx] = z
+@jit
+def _enter_box(rays, top, table, x_lo, x_hi, y_lo, y_hi, gx0, gy0, gh0, res):
+    """The rays (R, 3) (world directions from the camera) that cross the crop's box on their way
+    down: from the dough's top (`top`: its height minus the camera's, m) to the table (`table`),
+    between x_lo .. x_hi and y_lo .. y_hi (m from the camera). Returns their indices (K,), where each
+    enters the box (t_in), its samples' spacing dt, its steps in grid units (sx, sy) and dz per unit
+    t, and its samples for `_bracket` (float32 starts and steps, sample counts) on the grid whose
+    cell [0, 0] the camera sees at (gx0, gy0) cells, gh0 above the table. Every float operation is
+    the vectorised slab test's, in its order and with numpy's NaN rules (np.maximum at the top,
+    NaN-ignoring np.fmin / np.fmax at the sides): the committed frames hold these bits."""
+    rays_n = rays.shape[0]
+    kept, t_a, t_b = np.empty(rays_n, np.intp), np.empty(rays_n), np.empty(rays_n)
+    count = 0
+    for i in range(rays_n):
+        dz = rays[i, 2]
+        t_in = top / dz
+        if not (t_in != t_in or t_in >= 0.0):
+            t_in = 0.0
+        t_out = table / dz
+        for lo, hi, d in ((x_lo, x_hi, rays[i, 0]), (y_lo, y_hi, rays[i, 1])):
+            t1, t2 = lo / d, hi / d
+            t_in = _fmax(t_in, _fmin(t1, t2))
+            t_out = _fmin(t_out, _fmax(t1, t2))
+        if dz < 0 and t_in < t_out:
+            kept[count], t_a[count], t_b[count] = i, t_in, t_out
+            count += 1
     f32 = np.float32
-    n = np.maximum(np.ceil((t_out - t_in) * np.hypot(sx, sy) / _MARCH_STEP_CELLS).astype(np.intp) + 1, 2)
-    dt = (t_out - t_in) / (n - 1)
-    # Sample k of a ray sits at grid (gx_a + k gx_d, gy_a + k gy_d), height gh_a + k gh_d.
-    gx_a, gx_d = (gx0 + t_in * sx).astype(f32), (dt * sx).astype(f32)
-    gy_a, gy_d = (gy0 + t_in * sy).astype(f32), (dt * sy).astype(f32)
-    gh_a, gh_d = (gh0 + t_in * dz).astype(f32), (dt * dz).astype(f32)
-    hit, k_hit, f_lo, f_hi = _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
-    t_hit = np.full(t_in.size, np.nan)
-    found = np.flatnonzero(hit)
-    slope = np.zeros(t_in.size)
-    if found.size:
-        k = k_hit[found]
-        t_up = t_in[found] + dt[found] * np.maximum(k - 1, 0)
-        t_down = t_in[found] + dt[found] * k
-        bracket = (t_up, t_down, np.where(k > 0, f_lo[found], 0.0), f_hi[found])
-        th = _regula_falsi(z.ravel(), nx, ny, *bracket, gx0, gy0, gh0, sx[found], sy[found], dz[found])
-        t_hit[found] = th
-        gx, gy = gx0 + th * sx[found], gy0 + th * sy[found]
-        _, slope[found] = _bilinear(z.ravel(), nx, ny, gx, gy, with_slope=True)
-    return t_hit, slope
+    dt, sx, sy, dz = np.empty(count), np.empty(count), np.empty(count), np.empty(count)
+    gx_a, gx_d, gy_a = np.empty(count, f32), np.empty(count, f32), np.empty(count, f32)
+    gy_d, gh_a, gh_d = np.empty(count, f32), np.empty(count, f32), np.empty(count, f32)
+    n = np.empty(count, np.intp)
+    for j in range(count):
+        i = kept[j]
+        t_in, span = t_a[j], t_b[j] - t_a[j]
+        sx[j], sy[j], dz[j] = rays[i, 0] / res, rays[i, 1] / res, rays[i, 2]
+        n[j] = max(np.intp(np.ceil(span * np.hypot(sx[j], sy[j]) / _MARCH_STEP_CELLS)) + 1, 2)
+        dt[j] = span / (n[j] - 1)
+        # Sample k of a ray sits at grid (gx_a + k gx_d, gy_a + k gy_d), height gh_a + k gh_d.
+        gx_a[j], gx_d[j] = f32(gx0 + t_in * sx[j]), f32(dt[j] * sx[j])
+        gy_a[j], gy_d[j] = f32(gy0 + t_in * sy[j]), f32(dt[j] * sy[j])
+        gh_a[j], gh_d[j] = f32(gh0 + t_in * dz[j]), f32(dt[j] * dz[j])
+    return kept[:count], t_a[:count], dt, sx, sy, dz, (gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n)
+
+
+@jit
+def _fmin(a, b):
+    """np.fmin: the smaller, or the one that is not NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@jit
+def _fmax(a, b):
+    """np.fmax: the larger, or the one that is not NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a >= b else b
 
 
 @jit
@@ -333,10 +388,12 @@ def _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
             k = np.float32(k_int)
             gx, gy = gx_a[i] + gx_d[i] * k, gy_a[i] + gy_d[i] * k
             x_floor, y_floor = np.floor(gx), np.floor(gy)
-            cell = np.intp(y_floor) * nx + np.intp(x_floor)
-            if cell < 0:
-                cell += cells
-            row, col = cell // nx, cell % nx
+            row, col = np.intp(y_floor), np.intp(x_floor)
+            if not (0 <= col < nx and 0 <= row < ny):  # numpy's flat indexing, wrapped; rare
+                cell = row * nx + col
+                if cell < 0:
+                    cell += cells
+                row, col = cell // nx, cell % nx
             z00, z01 = padded[row, col], padded[row, col + 1]
             z10, z11 = padded[row + 1, col], padded[row + 1, col + 1]
             gx, gy = gx - x_floor, gy - y_floor
@@ -351,18 +408,62 @@ def _bracket(padded, gx_a, gx_d, gy_a, gy_d, gh_a, gh_d, n):
     return hit, k_hit, f_lo, f_hi
 
 
-def _regula_falsi(zf, nx, ny, t_lo, t_hi, f_lo, f_hi, gx0, gy0, gh0, sx, sy, dz) -> np.ndarray:
-    """Refine crossings bracketed by f(t_lo) >= 0 > f(t_hi) on the exact bilinear surface."""
-    t_lo, t_hi, f_lo, f_hi = (np.asarray(a, dtype=float) for a in (t_lo, t_hi, f_lo, f_hi))
+@jit
+def _refine(z, hit, k_hit, f_lo, f_hi, t_in, dt, sx, sy, dz, gx0, gy0, gh0, res, max_slope):
+    """The crossings `_bracket` found (hit, k_hit, f_lo, f_hi of rays t_in, dt, sx, sy, dz as
+    `_enter_box` gives them), refined by regula falsi in float64 on the exact bilinear surface of
+    `z` ((ny, nx) float32): which of the rays end at a finite t, that t as depth (float32, m), and
+    whether the surface there is steeper than max_slope (m/m). Each float operation is the
+    vectorised refinement's, in its order: the committed frames hold these bits."""
+    nx, ny = z.shape[1], z.shape[0]
+    zf = z.ravel()
+    rays = hit.size
+    found, depth, steep = np.empty(rays, np.intp), np.empty(rays, np.float32), np.empty(rays, np.bool_)
+    count = 0
+    for i in range(rays):
+        if not hit[i]:
+            continue
+        k = k_hit[i]
+        t_lo, t_hi = t_in[i] + dt[i] * max(k - 1, 0), t_in[i] + dt[i] * k
+        fl, fh = np.float64(f_lo[i]) if k > 0 else 0.0, np.float64(f_hi[i])
+        for _ in range(_REFINE_STEPS):
+            t_mid = _secant(t_lo, t_hi, fl, fh)
+            height, _, _ = _bilinear(zf, nx, ny, gx0 + t_mid * sx[i], gy0 + t_mid * sy[i])
+            f_mid = (gh0 + t_mid * dz[i]) - height
+            if f_mid >= 0:
+                t_lo, fl = t_mid, f_mid
+            else:
+                t_hi, fh = t_mid, f_mid
+        t = _secant(t_lo, t_hi, fl, fh)
+        if not np.isfinite(t):
+            continue
+        _, gradx, grady = _bilinear(zf, nx, ny, gx0 + t * sx[i], gy0 + t * sy[i])
+        found[count], depth[count] = i, np.float32(t)
+        steep[count] = np.hypot(gradx, grady) / res > max_slope
+        count += 1
+    return found[:count], depth[:count], steep[:count]
 
-    def secant(t_lo, t_hi, f_lo, f_hi):
-        gap = f_lo - f_hi
-        return t_lo + (t_hi - t_lo) * np.divide(f_lo, gap, out=np.zeros_like(gap), where=gap > 0)
 
-    for _ in range(_REFINE_STEPS):
-        t_mid = secant(t_lo, t_hi, f_lo, f_hi)
-        f_mid = (gh0 + t_mid * dz) - _bilinear(zf, nx, ny, gx0 + t_mid * sx, gy0 + t_mid * sy)
-        above = f_mid >= 0
-        t_lo, f_lo = np.where(above, t_mid, t_lo), np.where(above, f_mid, f_lo)
-        t_hi, f_hi = np.where(above, t_hi, t_mid), np.where(above, f_hi, f_mid)
-    return secant(t_lo, t_hi, f_lo, f_hi)
+@jit
+def _secant(t_lo, t_hi, f_lo, f_hi):
+    """Where the chord of a bracket crosses zero (t_lo where f_lo - f_hi is not positive)."""
+    gap = f_lo - f_hi
+    return t_lo + (t_hi - t_lo) * (f_lo / gap if gap > 0 else 0.0)
+
+
+@jit
+def _bilinear(zf, nx, ny, gx, gy):
+    """Bilinear surface height at grid coordinates (gx, gy) of the flat (ny nx) float32 grid zf, and
+    its gradient (height per cell along columns, rows); float32 differences of the corners, the
+    rest in float64."""
+    ix = min(max(np.intp(np.floor(gx)), 0), nx - 2)
+    iy = min(max(np.intp(np.floor(gy)), 0), ny - 2)
+    fx, fy = gx - ix, gy - iy
+    i00 = iy * nx + ix
+    z00, z10 = zf[i00], zf[i00 + 1]
+    z01, z11 = zf[i00 + nx], zf[i00 + nx + 1]
+    near = z00 + (z10 - z00) * fx
+    far = z01 + (z11 - z01) * fx
+    height = near + (far - near) * fy
+    gradx = (z10 - z00) * (1 - fy) + (z11 - z01) * fy
+    return height, gradx, far - near
