@@ -24,6 +24,7 @@ from dough_cli.backends.sim import (
     band,
     contact,
     flow,
+    march,
     physics,
     press,
     render,
@@ -51,7 +52,7 @@ def dough(name: str) -> DoughConfig:
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
     """Every compiled function of the simulator, by module.name."""
     out = {}
-    for module in (band, contact, flow, press, render, resistance, section, sums):
+    for module in (band, contact, flow, march, press, render, resistance, section, sums):
         for name, value in vars(module).items():
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ == module.__name__:
                 out[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = value
@@ -77,7 +78,8 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
     assert {name: len(k.signatures) for name, k in kernels().items()} == before
     called_from_python = (
         "press.press_log", "section.lab", "section.flat_widths", "section.upper_profiles", "sums.areas",
-        "band._band_over", "render._sensor_raw", "render._bracket",
+        "band._band_over", "render._sensor_raw", "render._covered_pixels", "march.enter_box",
+        "march.bracket", "march.refine",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 
@@ -135,16 +137,17 @@ def test_a_fresh_process_loads_the_compiled_press_from_the_cache():
         "pin_kernels()\n"
         "from dough_cli.backends.sim import press, section, warm\n"
         "warm.warm_up()\n"
-        "from dough_cli.backends.sim import render\n"
+        "from dough_cli.backends.sim import march, render\n"
         "for kernel in (press.press_log, section.lab, section.flat_widths, section.upper_profiles,\n"
-        "               render._bracket, render._sensor_raw):\n"
+        "               march.enter_box, march.bracket, march.refine, render._sensor_raw,\n"
+        "               render._covered_pixels):\n"
         "    stats = kernel.stats\n"
         "    print(sum(stats.cache_misses.values()), sum(stats.cache_hits.values()))\n"
     )
     run = [sys.executable, "-c", probe]
     out = subprocess.run(run, capture_output=True, text=True, timeout=120, env={**os.environ}, check=True)
     counts = [tuple(int(x) for x in line.split()) for line in out.stdout.splitlines()]
-    assert counts == [(0, 1)] * 6  # each kernel loaded once from the cache, none compiled
+    assert counts == [(0, 1)] * 9  # each kernel loaded once from the cache, none compiled
 
 
 def test_ctrl_c_inside_a_kernel_call_stays_a_keyboard_interrupt(monkeypatch):
