@@ -64,11 +64,68 @@ def band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half):
     z_right, slope_left, slope_right): where each span leaves the dough (m) and its slope (rise over
     run, >= 0); a span that rises to no dough lies flat and leaves at its fingertip (at +-half, m).
     Tension is linear in the stretch beyond the rest length; a slack band pulls nothing."""
-    zz, arc, tt, run_r, run_l = spans
+    zz, arc, _, run_r, run_l = spans
     for p in range(zz.size):
         rise = min(zz[p], apex - arc[p]) - z_f  # the dough's top under the band
         grad_r[p], grad_l[p] = rise / run_r[p], rise / run_l[p]
     best_r, jr, best_l, jl = _first_max(grad_r, grad_l)
+    return _band_of(apex, spans, z_f, stiffness, rest_length, half, best_r, jr, best_l, jl)
+
+
+@jit
+def steep_points(spans, z_f, leave, out_r, out_l):
+    """The points (indices into spans, in order) that can be the steepest seen from each fingertip
+    for any apex at or above the one whose band left the dough at `leave` (band_force's); returns
+    their counts, and fills out_r, out_l (n,) with them.
+
+    A point's elevation rise / run grows with the apex and is at most (zz - z_f) / run, its value
+    with the whole point under the band; the steepest elevation at that apex, the span's slope,
+    only grows too. So a point whose bound is below that slope is never the steepest (nor tied
+    with it) at a higher apex: `band_among` skips it and finds the same float at the same index.
+    The bound is tested as a product, with a margin far above its rounding (a point kept too many
+    costs its evaluation, never a float); a side whose span lay flat (or nearly: no underflow in
+    the product) keeps every point."""
+    zz, _, _, run_r, run_l = spans
+    slope_l, slope_r = leave[4], leave[5]
+    keep_r, keep_l = 1.0 - 1e-12, 1.0 - 1e-12
+    n_r, n_l = 0, 0
+    for p in range(zz.size):
+        bound = zz[p] - z_f
+        out_r[n_r], out_l[n_l] = p, p  # stored always, counted where kept: no branch
+        n_r += not slope_r > 1e-200 or bound >= (slope_r * run_r[p]) * keep_r
+        n_l += not slope_l > 1e-200 or bound >= (slope_l * run_l[p]) * keep_l
+    return n_r, n_l
+
+
+@jit
+def _steepest(apex, zz, arc, run, z_f, points, count):
+    """(max, index of its first occurrence) of the elevations rise / run over `points[:count]`."""
+    j = points[0]
+    best = (min(zz[j], apex - arc[j]) - z_f) / run[j]
+    for q in range(1, count):
+        p = points[q]
+        grad = (min(zz[p], apex - arc[p]) - z_f) / run[p]
+        if grad > best:
+            best, j = grad, p
+    return best, j
+
+
+@jit
+def band_among(apex, spans, z_f, stiffness, rest_length, half, steep):
+    """band_force's answer at an apex at or above the one `steep_points` was made for, from its
+    points steep = (out_r, n_r, out_l, n_l) alone (the same floats)."""
+    zz, arc, _, run_r, run_l = spans
+    out_r, n_r, out_l, n_l = steep
+    best_r, jr = _steepest(apex, zz, arc, run_r, z_f, out_r, n_r)
+    best_l, jl = _steepest(apex, zz, arc, run_l, z_f, out_l, n_l)
+    return _band_of(apex, spans, z_f, stiffness, rest_length, half, best_r, jr, best_l, jl)
+
+
+@jit
+def _band_of(apex, spans, z_f, stiffness, rest_length, half, best_r, jr, best_l, jl):
+    """band_force's answer from the steepest elevations seen from each fingertip, best_r at point
+    jr and best_l at jl."""
+    zz, arc, tt, run_r, run_l = spans
     slope_r, slope_l = max(best_r, 0.0), max(best_l, 0.0)
     secant_r, secant_l = math.sqrt(1.0 + slope_r * slope_r), math.sqrt(1.0 + slope_l * slope_l)
     length = run_r[jr] * secant_r + run_l[jl] * secant_l + max(tt[jr] - tt[jl], 0.0)

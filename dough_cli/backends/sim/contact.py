@@ -26,7 +26,7 @@ from ...compiled import from_kernel, jit
 from ...config import BandConfig, MaterialConfig, SimNumerics
 from . import band as band_module
 from . import resistance as resistance_module
-from .band import arc_drop, band_force, span_runs
+from .band import arc_drop, band_among, band_force, span_runs, steep_points
 from .resistance import resistance
 
 N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to the top
@@ -109,6 +109,15 @@ def _row_max(a, i):
     return best
 
 
+@jit(depends=(band_module,))
+def _band(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a):
+    """band.band_force at `apex`, from the points `steep` alone where apex >= floor_a (the apex
+    steep_points was made for)."""
+    if apex >= floor_a:
+        return band_among(apex, spans, z_f, stiffness, rest_length, half, steep)
+    return band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+
+
 @jit(depends=(band_module, resistance_module))
 def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre):
     """The force balance of one press on the m slices whose lab boundary is t, z ((m, K), m), at
@@ -184,6 +193,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     # same candidate and the same floats as a walk from the bottom, in about half the evaluations.
     n_c = fractions.size
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
+    leave0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the band's departure at a0
     c, step = max(n_c - 2, 0), 0  # step: -1 walking down, +1 walking up, 0 at the first candidate
     while 0 <= c < n_c:
         a = lo + (z_top - lo) * fractions[c]
@@ -192,7 +202,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         if g > 0.0:
             j, a1, g1 = c, a, g
         else:
-            a0, g0 = a, g
+            a0, g0, leave0 = a, g, leave
         if step == (1 if g > 0.0 else -1):  # the walk has crossed the balance
             break
         step = -1 if g > 0.0 else 1
@@ -200,9 +210,18 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     if j < 0:
         return _missed(cols)
     apex = lo + (z_top - lo) * fractions[0]
+    # Every apex from here on lies in [a0, a1] (a0 only rises): the band there is found among the
+    # points that can be steepest above a0 (band.steep_points), the same floats in fewer divisions.
+    floor_a, cand_r, cand_l = np.inf, np.empty(n, np.int64), np.empty(n, np.int64)
+    n_r, n_l = 0, 0
     if j > 0:
         apex = a0 - g0 * (a1 - a0) / (g1 - g0)
-    force, tension, theta, leave = band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+        floor_a = a0
+        n_r, n_l = steep_points(spans, z_f, leave0, cand_r, cand_l)
+    steep = (cand_r, n_r, cand_l, n_l)
+    force, tension, theta, leave = _band(
+        apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
+    )
     g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
@@ -235,14 +254,14 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         elif apex == prev_a:
             g, force = prev_g, prev_f
         else:
-            force, tension, theta, leave = band_force(
-                apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
+            force, tension, theta, leave = _band(
+                apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
             )
             g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
             prev_a, prev_g, prev_f, seen_a, seen_g, seen_f, at = seen_a, seen_g, seen_f, apex, g, force, apex
     if apex != at:  # the last step was taken from memory: the band and out arrays of its apex
-        force, tension, theta, leave = band_force(
-            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
+        force, tension, theta, leave = _band(
+            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
         )
         resistance(apex, leave, top, zz, slices, dough, out, adjacent)
 

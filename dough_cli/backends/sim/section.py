@@ -125,7 +125,8 @@ def _surface_reach(ri, zc, plane, allow_row, cs, sn, k):
     step is undefined (a neighbour uncut: L = inf) and as its bound. ri, allow_row: (K,) (m); zc:
     the centre's height (m). Only where sn[k] > 1e-6."""
     n_k = cs.size
-    nxt, prv = (k + 1) % n_k, (k - 1) % n_k
+    # The neighbours round the polygon by comparison: a % is an integer division per point.
+    nxt, prv = (k + 1 if k + 1 < n_k else 0), (k - 1 if k > 0 else n_k - 1)
     excess = (zc + ri[k] * sn[k]) - allow_row[k]
     d_t = ri[nxt] * cs[nxt] - ri[prv] * cs[prv]
     # Without a branch per neighbour (four times faster compiled); the floats keep an uncut
