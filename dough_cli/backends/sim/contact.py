@@ -145,14 +145,18 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         height[i] = _row_max(z, i)
     lo = max(z_f, 0.0)
     # Only boundary points above the fingertips can meet the band (the band never dips below them).
+    # Row by row (contiguous, no branches: LLVM vectorises it) rather than a strided walk down
+    # each column.
+    above = np.zeros(n_k, np.bool_)
+    for i in range(m):
+        for k in range(n_k):
+            above[k] = above[k] | (z[i, k] - edge[i] > lo)
     cols = np.empty(n_k, np.int64)
     nc = 0
     for k in range(n_k):
-        for i in range(m):
-            if z[i, k] - edge[i] > lo:
-                cols[nc] = k
-                nc += 1
-                break
+        if above[k]:
+            cols[nc] = k
+            nc += 1
     if nc == 0:
         return _missed(cols)
     cols = cols[:nc]

@@ -53,7 +53,7 @@ def _flat(t_row, z_row, flat_tol):
             hi, lo = max(hi, t_row[k]), min(lo, t_row[k])
     if hi >= lo:
         for k in range(n_k):
-            nxt = (k + 1) % n_k
+            nxt = k + 1 if k + 1 < n_k else 0  # not %: an integer division per point
             if (z_row[k] < flat_tol) != (z_row[nxt] < flat_tol):
                 share = (flat_tol - z_row[k]) / (z_row[nxt] - z_row[k])
                 crossing = t_row[k] + share * (t_row[nxt] - t_row[k])
@@ -81,7 +81,7 @@ def upper_profiles(t, z, res, upsample, t_max):
     prof = np.zeros((m, nb))
     for i in range(m):
         for k in range(n_k):
-            nxt = (k + 1) % n_k
+            nxt = k + 1 if k + 1 < n_k else 0  # not %: an integer division per point
             d_t, d_z = t[i, nxt] - t[i, k], z[i, nxt] - z[i, k]
             count = max(int(np.ceil(abs(d_t) / (0.5 * res))), upsample)
             for j in range(count):
@@ -125,7 +125,7 @@ def _surface_reach(ri, zc, plane, allow_row, cs, sn, k):
     step is undefined (a neighbour uncut: L = inf) and as its bound. ri, allow_row: (K,) (m); zc:
     the centre's height (m). Only where sn[k] > 1e-6."""
     n_k = cs.size
-    # The neighbours round the polygon by comparison: a % is an integer division per point.
+    # The neighbours round the polygon by comparison, not %: an integer division per point.
     nxt, prv = (k + 1 if k + 1 < n_k else 0), (k - 1 if k > 0 else n_k - 1)
     excess = (zc + ri[k] * sn[k]) - allow_row[k]
     d_t = ri[nxt] * cs[nxt] - ri[prv] * cs[prv]
