@@ -175,6 +175,9 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     e_y, floor, height_dt = yield_strain * height, min_squeeze * height, height * dt
     half = ell / 2.0
     arc, top, run_r, run_l = np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc))
+    # Per row: the highest cut top against the arc, the highest point and the extreme lateral offsets
+    # (resistance.profile_top bounds a row's cut tops with them).
+    reach = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
     for i in range(m):
         zz_max = _row_max(zz, i)
         for c in range(nc):  # contiguous rows, no branches: LLVM vectorises this loop
@@ -185,6 +188,10 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
             arc[i, c] = min(arc_drop(t_ic, radius, wall_slope), zz_max - zz[i, c])
             top[i, c] = zz[i, c] + arc[i, c]
             run_r[i, c], run_l[i, c] = span_runs(t_ic, half, min_span)
+        top_max, t_hi, t_lo = top[i, 0], tt[i, 0], tt[i, 0]
+        for c in range(1, nc):
+            top_max, t_hi, t_lo = max(top_max, top[i, c]), max(t_hi, tt[i, c]), min(t_lo, tt[i, c])
+        reach[0][i], reach[1][i], reach[2][i], reach[3][i] = top_max, zz_max, t_hi, t_lo
     n = m * nc
     spans = (zz.reshape(n), arc.reshape(n), tt.reshape(n), run_r.reshape(n), run_l.reshape(n))
     grad_r, grad_l = np.empty(n), np.empty(n)
@@ -202,7 +209,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     while 0 <= c < n_c:
         a = lo + (z_top - lo) * fractions[c]
         force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-        g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+        g = force - resistance(a, leave, top, zz, reach, slices, dough, out, adjacent)
         if g > 0.0:
             j, a1, g1 = c, a, g
         else:
@@ -226,7 +233,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     force, tension, theta, leave = _band(
         apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
     )
-    g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+    g = force - resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
     steps = 0
@@ -261,13 +268,13 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
             force, tension, theta, leave = _band(
                 apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
             )
-            g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+            g = force - resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
             prev_a, prev_g, prev_f, seen_a, seen_g, seen_f, at = seen_a, seen_g, seen_f, apex, g, force, apex
     if apex != at:  # the last step was taken from memory: the band and out arrays of its apex
         force, tension, theta, leave = _band(
             apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
         )
-        resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+        resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
 
     # What each boundary point may keep: the band's profile (its arc, and beyond the spans'
     # departure points the straight spans) lifted by the springback and half the plastic

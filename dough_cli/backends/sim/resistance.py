@@ -22,12 +22,26 @@ from ...compiled import jit
 
 
 @jit
-def profile_top(top, zz, tt, apex, leave, eff, eff_max):
+def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
     """Fills eff (m, c) with each point's cut top against the band as it lies, the arc between the
     spans' departure points and the straight spans beyond, and eff_max (m,) with each row's highest.
-    top: (m, c) the cut tops against the arc alone; leave: band.band_force's departure points."""
+    top: (m, c) the cut tops against the arc alone; leave: band.band_force's departure points;
+    reach = (top_max, zz_max, t_hi, t_lo), each (m,): per row the highest of top and of zz, and the
+    largest and smallest lateral offset.
+
+    A span's line falls away from its departure point, in floats too (each operation is monotone),
+    so no cut top of a row stands above the one of its highest point at its outermost offset: a row
+    whose bound stays at or below the apex is not under the band, and gets the bound as its highest
+    and no cut tops (dough_force reads a row's only where its highest is above the apex)."""
     t_l, t_r, z_l, z_r, s_l, s_r = leave
+    top_max, zz_max, t_hi, t_lo = reach
     for i in range(top.shape[0]):
+        right = zz_max[i] + (apex - (z_r - s_r * (t_hi[i] - t_r)))
+        left = zz_max[i] + (apex - (z_l - s_l * (t_l - t_lo[i])))
+        bound = max(top_max[i], max(right, left))
+        if bound <= apex:
+            eff_max[i] = bound
+            continue
         best = -np.inf
         for c in range(top.shape[1]):
             t = tt[i, c]
@@ -98,10 +112,10 @@ def dough_force(apex, slices, dough, out, adjacent):
 
 
 @jit
-def resistance(apex, leave, top, zz, slices, dough, out, adjacent):
+def resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent):
     """The dough's push-back (N) at apex height `apex` (m) under the band whose spans leave the
     dough at `leave` (band.band_force's); top: (m, c) the cut tops against the arc alone; zz: (m, c)
-    the points' heights as the band sees them; the rest as for `dough_force`, whose slices' first
-    and third entries this fills in."""
-    profile_top(top, zz, slices[1], apex, leave, slices[0], slices[2])
+    the points' heights as the band sees them; reach: per row bounds as for `profile_top`; the rest
+    as for `dough_force`, whose slices' first and third entries this fills in."""
+    profile_top(top, zz, slices[1], apex, leave, reach, slices[0], slices[2])
     return dough_force(apex, slices, dough, out, adjacent)
