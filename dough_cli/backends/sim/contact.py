@@ -26,7 +26,7 @@ from ...compiled import from_kernel, jit
 from ...config import BandConfig, MaterialConfig, SimNumerics
 from . import band as band_module
 from . import resistance as resistance_module
-from .band import arc_drop, band_force, span_runs
+from .band import arc_drop, band_among, band_force, span_runs, steep_points
 from .resistance import resistance
 
 N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to the top
@@ -109,6 +109,15 @@ def _row_max(a, i):
     return best
 
 
+@jit(depends=(band_module,))
+def _band(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a):
+    """band.band_force at `apex`, from the points `steep` alone where apex >= floor_a (the apex
+    steep_points was made for)."""
+    if apex >= floor_a:
+        return band_among(apex, spans, z_f, stiffness, rest_length, half, steep)
+    return band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
+
+
 @jit(depends=(band_module, resistance_module))
 def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, balance, plastic_min, centre):
     """The force balance of one press on the m slices whose lab boundary is t, z ((m, K), m), at
@@ -136,14 +145,18 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         height[i] = _row_max(z, i)
     lo = max(z_f, 0.0)
     # Only boundary points above the fingertips can meet the band (the band never dips below them).
+    # Row by row (contiguous, no branches: LLVM vectorises it) rather than a strided walk down
+    # each column.
+    above = np.zeros(n_k, np.bool_)
+    for i in range(m):
+        for k in range(n_k):
+            above[k] = above[k] | (z[i, k] - edge[i] > lo)
     cols = np.empty(n_k, np.int64)
     nc = 0
     for k in range(n_k):
-        for i in range(m):
-            if z[i, k] - edge[i] > lo:
-                cols[nc] = k
-                nc += 1
-                break
+        if above[k]:
+            cols[nc] = k
+            nc += 1
     if nc == 0:
         return _missed(cols)
     cols = cols[:nc]
@@ -162,6 +175,9 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     e_y, floor, height_dt = yield_strain * height, min_squeeze * height, height * dt
     half = ell / 2.0
     arc, top, run_r, run_l = np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc)), np.empty((m, nc))
+    # Per row: the highest cut top against the arc, the highest point and the extreme lateral offsets
+    # (resistance.profile_top bounds a row's cut tops with them).
+    reach = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
     for i in range(m):
         zz_max = _row_max(zz, i)
         for c in range(nc):  # contiguous rows, no branches: LLVM vectorises this loop
@@ -172,6 +188,10 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
             arc[i, c] = min(arc_drop(t_ic, radius, wall_slope), zz_max - zz[i, c])
             top[i, c] = zz[i, c] + arc[i, c]
             run_r[i, c], run_l[i, c] = span_runs(t_ic, half, min_span)
+        top_max, t_hi, t_lo = top[i, 0], tt[i, 0], tt[i, 0]
+        for c in range(1, nc):
+            top_max, t_hi, t_lo = max(top_max, top[i, c]), max(t_hi, tt[i, c]), min(t_lo, tt[i, c])
+        reach[0][i], reach[1][i], reach[2][i], reach[3][i] = top_max, zz_max, t_hi, t_lo
     n = m * nc
     spans = (zz.reshape(n), arc.reshape(n), tt.reshape(n), run_r.reshape(n), run_l.reshape(n))
     grad_r, grad_l = np.empty(n), np.empty(n)
@@ -184,15 +204,16 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     # same candidate and the same floats as a walk from the bottom, in about half the evaluations.
     n_c = fractions.size
     j, a0, a1, g0, g1 = -1, 0.0, 0.0, 0.0, 0.0
+    leave0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the band's departure at a0
     c, step = max(n_c - 2, 0), 0  # step: -1 walking down, +1 walking up, 0 at the first candidate
     while 0 <= c < n_c:
         a = lo + (z_top - lo) * fractions[c]
         force, _, _, leave = band_force(a, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-        g = force - resistance(a, leave, top, zz, slices, dough, out, adjacent)
+        g = force - resistance(a, leave, top, zz, reach, slices, dough, out, adjacent)
         if g > 0.0:
             j, a1, g1 = c, a, g
         else:
-            a0, g0 = a, g
+            a0, g0, leave0 = a, g, leave
         if step == (1 if g > 0.0 else -1):  # the walk has crossed the balance
             break
         step = -1 if g > 0.0 else 1
@@ -200,10 +221,19 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     if j < 0:
         return _missed(cols)
     apex = lo + (z_top - lo) * fractions[0]
+    # Every apex from here on lies in [a0, a1] (a0 only rises): the band there is found among the
+    # points that can be steepest above a0 (band.steep_points), the same floats in fewer divisions.
+    floor_a, cand_r, cand_l = np.inf, np.empty(n, np.int64), np.empty(n, np.int64)
+    n_r, n_l = 0, 0
     if j > 0:
         apex = a0 - g0 * (a1 - a0) / (g1 - g0)
-    force, tension, theta, leave = band_force(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half)
-    g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+        floor_a = a0
+        n_r, n_l = steep_points(spans, z_f, leave0, cand_r, cand_l)
+    steep = (cand_r, n_r, cand_l, n_l)
+    force, tension, theta, leave = _band(
+        apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
+    )
+    g = force - resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
     tol, max_steps = balance
     side = 0  # which bracket end the last step replaced: -1 the low one, +1 the high one
     steps = 0
@@ -235,16 +265,16 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
         elif apex == prev_a:
             g, force = prev_g, prev_f
         else:
-            force, tension, theta, leave = band_force(
-                apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
+            force, tension, theta, leave = _band(
+                apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
             )
-            g = force - resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+            g = force - resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
             prev_a, prev_g, prev_f, seen_a, seen_g, seen_f, at = seen_a, seen_g, seen_f, apex, g, force, apex
     if apex != at:  # the last step was taken from memory: the band and out arrays of its apex
-        force, tension, theta, leave = band_force(
-            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half
+        force, tension, theta, leave = _band(
+            apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a
         )
-        resistance(apex, leave, top, zz, slices, dough, out, adjacent)
+        resistance(apex, leave, top, zz, reach, slices, dough, out, adjacent)
 
     # What each boundary point may keep: the band's profile (its arc, and beyond the spans'
     # departure points the straight spans) lifted by the springback and half the plastic
