@@ -35,6 +35,7 @@ from dough_cli.backends.sim import (
 )
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
+from dough_cli.perception import features
 from dough_cli.perception.features import Perceiver
 from dough_cli.types import RollAction
 
@@ -50,9 +51,9 @@ def dough(name: str) -> DoughConfig:
 
 
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
-    """Every compiled function of the simulator, by module.name."""
+    """Every compiled function of the simulator and of perception, by module.name."""
     out = {}
-    for module in (band, contact, flow, march, press, render, resistance, section, sums):
+    for module in (band, contact, features, flow, march, press, render, resistance, section, sums):
         for name, value in vars(module).items():
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ == module.__name__:
                 out[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = value
@@ -79,7 +80,7 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
     called_from_python = (
         "press.press_log", "section.lab", "section.flat_widths", "section.upper_profiles", "sums.areas",
         "band._band_over", "render._sensor_raw", "render._covered_pixels", "march.enter_box",
-        "march.bracket", "march.refine",
+        "march.bracket", "march.refine", "features._in_large_groups", "features._window_mean",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 

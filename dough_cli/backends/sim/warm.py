@@ -1,4 +1,4 @@
-"""Every compiled kernel of the simulator loaded before the first roll needs it.
+"""Every compiled kernel of the simulator and of perception loaded before the first roll needs it.
 
 The kernels are cached on disk (dough_cli.compiled.jit): a new process loads them in about a
 quarter of a second instead of compiling them again (several seconds); editing a kernel's module
@@ -14,6 +14,7 @@ import numpy as np
 
 from ...config import BandConfig, DoughConfig, SimNumerics
 from ...config.camera import CameraConfig
+from ...perception.features import Perceiver
 from .indenter import indenter_force
 from .physics import cylinder_log
 from .render import DepthRenderer, HeightField
@@ -31,8 +32,9 @@ def warm_up() -> float:
     log.top_profiles(1e-3)
     indenter_force(band, 0.015, 0.06, 0.002, numerics.min_span)
     camera = CameraConfig()
-    bump = HeightField(
-        z=np.full((5, 5), 0.01), x0=camera.look_at[0] - 0.002, y0=camera.look_at[1] - 0.002, res=1e-3
-    )
-    DepthRenderer(camera, camera.look_at[2]).render(bump, np.random.default_rng(0))  # the rays, the noise
+    # A 4 cm dome: the rays, the noise, and perception's pixel groups and highest window.
+    r = np.hypot(*np.meshgrid(np.arange(-20, 21), np.arange(-20, 21))) * 1e-3
+    x0, y0 = camera.look_at[0] - 0.02, camera.look_at[1] - 0.02
+    dome = HeightField(z=np.sqrt(np.clip(0.02**2 - r**2, 0.0, None)), x0=x0, y0=y0, res=1e-3)
+    Perceiver()(DepthRenderer(camera, camera.look_at[2]).render(dome, np.random.default_rng(0)))
     return time.perf_counter() - start
