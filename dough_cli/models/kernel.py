@@ -99,19 +99,23 @@ def next_states(form, x, out):
                 (x[r, 3] - mean[c, 3]) / scale[c, 3],
                 (x[r, 4] - mean[c, 4]) / scale[c, 4],
             )
-            for j in range(3):
-                acc = coef[c, j, 0] * z[0]
-                for i in range(1, N_INPUTS):
-                    acc = acc + coef[c, j, i] * z[i]
-                for n in range(n_mono):
-                    f = z[monomials[n, 0]]
-                    for d in range(1, depth):
-                        k = monomials[n, d]
-                        if k < 0:
-                            break
-                        f = f * z[k]
-                    acc = acc + coef[c, j, N_INPUTS + n] * f
-                _accumulate(out, r, j, c, weights[c], x[r, j] + (intercept[c, j] + acc))
+            # The three outputs side by side, so each monomial is multiplied out once for all three;
+            # each output still sums its terms from feature 0 upwards.
+            a0, a1, a2 = coef[c, 0, 0] * z[0], coef[c, 1, 0] * z[0], coef[c, 2, 0] * z[0]
+            for i in range(1, N_INPUTS):
+                a0, a1, a2 = a0 + coef[c, 0, i] * z[i], a1 + coef[c, 1, i] * z[i], a2 + coef[c, 2, i] * z[i]
+            for n in range(n_mono):
+                f = z[monomials[n, 0]]
+                for d in range(1, depth):
+                    k = monomials[n, d]
+                    if k < 0:
+                        break
+                    f = f * z[k]
+                i = N_INPUTS + n
+                a0, a1, a2 = a0 + coef[c, 0, i] * f, a1 + coef[c, 1, i] * f, a2 + coef[c, 2, i] * f
+            _accumulate(out, r, 0, c, weights[c], x[r, 0] + (intercept[c, 0] + a0))
+            _accumulate(out, r, 1, c, weights[c], x[r, 1] + (intercept[c, 1] + a1))
+            _accumulate(out, r, 2, c, weights[c], x[r, 2] + (intercept[c, 2] + a2))
         _finish(out, r, divisor, bound)
 
 
