@@ -86,6 +86,19 @@ def _finish(out, r, divisor, bound):
 
 
 @register_jitable
+def _quadratic_terms(coef, c, z, a0, a1, a2):
+    """The sums a0, a1, a2 on over the degree-2 monomials of z, z_i z_j for i <= j in
+    monomial_table(2)'s order, each product as the general loop forms it (z_i times z_j)."""
+    z0, z1, z2, z3, z4 = z
+    products = (z0 * z0, z0 * z1, z0 * z2, z0 * z3, z0 * z4, z1 * z1, z1 * z2, z1 * z3, z1 * z4,
+                z2 * z2, z2 * z3, z2 * z4, z3 * z3, z3 * z4, z4 * z4)  # fmt: skip
+    for n in range(15):
+        f, i = products[n], N_INPUTS + n
+        a0, a1, a2 = a0 + coef[c, 0, i] * f, a1 + coef[c, 1, i] * f, a2 + coef[c, 2, i] * f
+    return a0, a1, a2
+
+
+@register_jitable
 def next_states(form, x, out):
     """out (N, 3): the next (l, w, h) of each row (l, w, h, ell, delta) of x (N, 5), in metres."""
     weights, divisor, bound, mean, scale, monomials, coef, intercept = form
@@ -104,15 +117,18 @@ def next_states(form, x, out):
             a0, a1, a2 = coef[c, 0, 0] * z[0], coef[c, 1, 0] * z[0], coef[c, 2, 0] * z[0]
             for i in range(1, N_INPUTS):
                 a0, a1, a2 = a0 + coef[c, 0, i] * z[i], a1 + coef[c, 1, i] * z[i], a2 + coef[c, 2, i] * z[i]
-            for n in range(n_mono):
-                f = z[monomials[n, 0]]
-                for d in range(1, depth):
-                    k = monomials[n, d]
-                    if k < 0:
-                        break
-                    f = f * z[k]
-                i = N_INPUTS + n
-                a0, a1, a2 = a0 + coef[c, 0, i] * f, a1 + coef[c, 1, i] * f, a2 + coef[c, 2, i] * f
+            if depth == 2 and n_mono == 15:  # degree 2, the paper's: its 15 products spelt out
+                a0, a1, a2 = _quadratic_terms(coef, c, z, a0, a1, a2)
+            else:
+                for n in range(n_mono):
+                    f = z[monomials[n, 0]]
+                    for d in range(1, depth):
+                        k = monomials[n, d]
+                        if k < 0:
+                            break
+                        f = f * z[k]
+                    i = N_INPUTS + n
+                    a0, a1, a2 = a0 + coef[c, 0, i] * f, a1 + coef[c, 1, i] * f, a2 + coef[c, 2, i] * f
             _accumulate(out, r, 0, c, weights[c], x[r, 0] + (intercept[c, 0] + a0))
             _accumulate(out, r, 1, c, weights[c], x[r, 1] + (intercept[c, 1] + a1))
             _accumulate(out, r, 2, c, weights[c], x[r, 2] + (intercept[c, 2] + a2))
@@ -189,15 +205,17 @@ def evaluate_rows(form, x, out):
         next_states(form, x, out)
 
 
-@overload(evaluate_rows)
+@overload(evaluate_rows, inline="always")
 def _evaluate_rows_compiled(form, x, out):
     kind = getattr(form, "instance_class", None) if isinstance(form, types.BaseNamedTuple) else None
+    # The kernels themselves, inlined, not a lambda calling them: a call passes the form's arrays
+    # one by one, with a reference count taken and dropped on each, a third of a one-row prediction.
     if kind is GPForm:
-        return lambda form, x, out: gp_next_states(form, x, out)
+        return gp_next_states
     if kind is MLPForm:
-        return lambda form, x, out: mlp_next_states(form, x, out)
+        return mlp_next_states
     if isinstance(form, types.BaseTuple):
-        return lambda form, x, out: next_states(form, x, out)
+        return next_states
     return None
 
 

@@ -26,7 +26,7 @@ from numba.extending import overload, register_jitable
 
 from ..compiled import f64, jit, keeps_interrupts
 from ..models import kernel
-from ..models.kernel import evaluate_rows, form_of
+from ..models.kernel import _evaluate_rows_compiled, evaluate_rows, form_of
 from . import bounded_powell
 
 # Predicted sizes are clipped to at least this (m): a model extrapolating past its data can predict a
@@ -34,16 +34,23 @@ from . import bounded_powell
 MIN_DIMENSION = 1e-4
 
 
+# Step n's helpers index the (K, H, ...) buffers themselves: a slice per step (states[:, n]) is
+# a view with a reference count taken and dropped, which in Powell's one-row rollouts cost as much
+# as the model's evaluation.
 @jit
-def _inputs_into(states, raw, normalised, ell_max, delta_min, tip_clearance, actions, x):
-    """The actions (K, 2) raw (K, 2) stands for in the boxes of states (K, 3), and the model's input
-    rows x (K, 5) = (l, w, h, ell, delta)."""
-    for k in range(states.shape[0]):
-        l, w, h = states[k, 0], states[k, 1], states[k, 2]
+def _inputs_into(start, states, n, raw, normalised, ell_max, delta_min, tip_clearance, actions, x):
+    """Step n's actions actions[:, n] (K, 2), those raw[:, n] (K, 2) stands for in the boxes of the
+    states before it (start (K, 3) for n = 0, else states[:, n - 1]), and the model's input rows
+    x (K, 5) = (l, w, h, ell, delta)."""
+    for k in range(raw.shape[0]):
+        if n == 0:
+            l, w, h = start[k, 0], start[k, 1], start[k, 2]
+        else:
+            l, w, h = states[k, n - 1, 0], states[k, n - 1, 1], states[k, n - 1, 2]
         ell_lo = w if w < ell_max else ell_max  # ell_hi is ell_max, delta_lo delta_min
         delta_hi = h - tip_clearance
         delta_hi = delta_min if delta_hi < delta_min else delta_hi
-        a, b = raw[k, 0], raw[k, 1]
+        a, b = raw[k, n, 0], raw[k, n, 1]
         if normalised:
             a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
             b = 0.0 if b < 0.0 else (1.0 if b > 1.0 else b)
@@ -52,14 +59,14 @@ def _inputs_into(states, raw, normalised, ell_max, delta_min, tip_clearance, act
         else:
             ell = ell_lo if a < ell_lo else (ell_max if a > ell_max else a)
             delta = delta_min if b < delta_min else (delta_hi if b > delta_hi else b)
-        actions[k, 0], actions[k, 1] = ell, delta
+        actions[k, n, 0], actions[k, n, 1] = ell, delta
         x[k, 0], x[k, 1], x[k, 2], x[k, 3], x[k, 4] = l, w, h, ell, delta
 
 
 @jit
-def _project_into(predicted, out):
-    """Sizes >= MIN_DIMENSION and l >= w, as perception reports them (l and w are the long and short
-    side of the bounding rectangle)."""
+def _project_into(predicted, states, n):
+    """states[:, n] (K, 3) = predicted (K, 3) with sizes >= MIN_DIMENSION and l >= w, as perception
+    reports them (l and w are the long and short side of the bounding rectangle)."""
     for k in range(predicted.shape[0]):
         l, w, h = predicted[k, 0], predicted[k, 1], predicted[k, 2]
         l = MIN_DIMENSION if l < MIN_DIMENSION else l
@@ -67,29 +74,29 @@ def _project_into(predicted, out):
         h = MIN_DIMENSION if h < MIN_DIMENSION else h
         if w > l:
             l, w = w, l
-        out[k, 0], out[k, 1], out[k, 2] = l, w, h
+        states[k, n, 0], states[k, n, 1], states[k, n, 2] = l, w, h
 
 
-def predict_rows(model, x, out):
-    """out (K, 3) = the model's next states for the input rows x (K, 5): a kernel form's evaluation,
-    or any other Predictor's `predict`. Here, with the JIT off; in compiled code, for a kernel form
-    (the overload below)."""
-    if isinstance(model, tuple):
-        evaluate_rows(model, x, out)
+def predict_rows(form, x, out):
+    """out (K, 3) = the next states for the input rows x (K, 5) of `form`: a kernel form's
+    evaluation, or with the JIT off any other Predictor's `predict`. In compiled code, the overload
+    below: the kernel's own evaluation inlined (its arguments named as the kernels name theirs)."""
+    if isinstance(form, tuple):
+        evaluate_rows(form, x, out)
         return
-    pred = np.asarray(model.predict(x[:, :3], x[:, 3:]))
+    pred = np.asarray(form.predict(x[:, :3], x[:, 3:]))
     if pred.shape != out.shape:  # numpy would broadcast one column (K,) over all three, silently
         raise ValueError(
-            f"{type(model).__name__}.predict gave shape {pred.shape} for {len(x)} rows; a Predictor "
+            f"{type(form).__name__}.predict gave shape {pred.shape} for {len(x)} rows; a Predictor "
             "returns the next states (N, 3), (l, w, h) in metres"
         )
     out[:] = pred
 
 
-@overload(predict_rows)
-def _predict_rows_compiled(model, x, out):
-    if isinstance(model, types.BaseTuple):
-        return lambda model, x, out: evaluate_rows(model, x, out)
+@overload(predict_rows, inline="always")
+def _predict_rows_compiled(form, x, out):
+    if isinstance(form, types.BaseTuple):
+        return _evaluate_rows_compiled(form, x, out)
     return None
 
 
@@ -101,10 +108,9 @@ def roll_into(
     states (K, H, 3), the states before `first` taken from `states`; x (K, 5) and pred (K, 3) are
     scratch."""
     for n in range(first, raw.shape[1]):
-        before = start if n == 0 else states[:, n - 1]
-        _inputs_into(before, raw[:, n], normalised, ell_max, delta_min, tip_clearance, actions[:, n], x)
+        _inputs_into(start, states, n, raw, normalised, ell_max, delta_min, tip_clearance, actions, x)
         predict_rows(model, x, pred)
-        _project_into(pred, states[:, n])
+        _project_into(pred, states, n)
 
 
 @register_jitable
@@ -243,6 +249,6 @@ def predicted_bounds(
 
 def project_states(states: np.ndarray) -> np.ndarray:
     """Keep predicted states physical: sizes >= MIN_DIMENSION and l >= w. Shape (K, 3) -> (K, 3)."""
-    out = np.empty(np.shape(states))
-    _project_into(f64(states), out)
-    return out
+    out = np.empty((len(states), 1, 3))
+    _project_into(f64(states), out, 0)
+    return out[:, 0]
