@@ -60,7 +60,7 @@ def _segment(x, d):
     return min(t_lo, 0.0), max(t_hi, 0.0)
 
 
-@register_jitable
+@register_jitable(inline="always")  # a call per evaluation would pass the problem's arrays each time
 def _along(problem, x, d, t, trial):
     for i in range(x.shape[0]):
         trial[i] = min(max(x[i] + t * d[i], 0.0), 1.0)

@@ -100,7 +100,9 @@ def _predict_rows_compiled(form, x, out):
     return None
 
 
-@register_jitable
+# inline="always" here and on sequence_cost: a compiled call hands over every array of the task and
+# the form with a reference count taken and dropped on each, more than one step's arithmetic.
+@register_jitable(inline="always")
 def roll_into(
     model, start, raw, normalised, ell_max, delta_min, tip_clearance, first, actions, states, x, pred
 ):
@@ -114,12 +116,12 @@ def roll_into(
 
 
 @register_jitable
-def _step_cost(total, state, goal, weight):
-    """The discounted sum after one more predicted state: a step of weight 0 adds nothing, even at
-    an infinite distance (0 * inf would be NaN)."""
+def _step_cost(total, states, k, n, goal, weight):
+    """The discounted sum after one more predicted state, states[k, n]: a step of weight 0 adds
+    nothing, even at an infinite distance (0 * inf would be NaN)."""
     if weight == 0.0:
         return total
-    dl, dw, dh = state[0] - goal[0], state[1] - goal[1], state[2] - goal[2]
+    dl, dw, dh = states[k, n, 0] - goal[0], states[k, n, 1] - goal[1], states[k, n, 2] - goal[2]
     return total - weight * math.sqrt(dl * dl + dw * dw + dh * dh)
 
 
@@ -128,17 +130,19 @@ def _objective_into(states, goal, weights, out):
     for k in range(states.shape[0]):
         total = 0.0
         for n in range(states.shape[1]):
-            total = _step_cost(total, states[k, n], goal, weights[n])
+            total = _step_cost(total, states, k, n, goal, weights[n])
         out[k] = total
 
 
-@register_jitable
-def sequence_cost(task, u):
-    """-J of one normalised sequence u (2H,) = (ell, delta) of each step in turn, for Powell. Rolls
-    on from the first step whose (ell, delta) changed since the previous call (a line search along
-    one step's coordinates leaves the earlier steps as they were), with the same operations as a
-    fresh rollout, so the same floats."""
-    model, start, goal, weights, ell_max, delta_min, tip, seen, raw, actions, states, sums, x, pred = task
+@register_jitable(inline="always")
+def sequence_cost(problem, x):
+    """-J of one normalised sequence x (2H,) = (ell, delta) of each step in turn under the task
+    `problem` (sequence_task), for Powell. Rolls on from the first step whose (ell, delta) changed
+    since the previous call (a line search along one step's coordinates leaves the earlier steps as
+    they were), with the same operations as a fresh rollout, so the same floats. Its arguments are
+    named as bounded_powell.objective's, whose compiled overload it is."""
+    u = x
+    model, start, goal, weights, ell_max, delta_min, tip, seen, raw, actions, states, sums, x, pred = problem
     horizon = weights.shape[0]
     first = 0
     if seen[0] == seen[0]:  # NaN until the first call
@@ -150,15 +154,15 @@ def sequence_cost(task, u):
     roll_into(model, start, raw, True, ell_max, delta_min, tip, first, actions, states, x, pred)
     total = sums[first - 1] if first > 0 else 0.0
     for n in range(first, horizon):
-        total = _step_cost(total, states[0, n], goal, weights[n])
+        total = _step_cost(total, states, 0, n, goal, weights[n])
         sums[n] = total
     return -total
 
 
-@overload(bounded_powell.objective)
+@overload(bounded_powell.objective, inline="always")
 def _sequence_objective(problem, x):
     if isinstance(problem, types.BaseTuple):
-        return lambda problem, x: sequence_cost(problem, x)
+        return sequence_cost
     return None
 
 
