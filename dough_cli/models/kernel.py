@@ -208,12 +208,14 @@ def evaluate_rows(form, x, out):
 @overload(evaluate_rows, inline="always")
 def _evaluate_rows_compiled(form, x, out):
     kind = getattr(form, "instance_class", None) if isinstance(form, types.BaseNamedTuple) else None
-    # The kernels themselves, inlined, not a lambda calling them: a call passes the form's arrays
-    # one by one, with a reference count taken and dropped on each, a third of a one-row prediction.
+    # A polynomial's kernel itself, inlined, not a lambda calling it: a call passes the form's arrays
+    # with a reference count taken and dropped on each, a third of a one-row prediction. The GP and
+    # the MLP keep a call of their own: their loops over training rows and units dwarf it, and
+    # inlined, the GP's distance loop is no longer vectorised.
     if kind is GPForm:
-        return gp_next_states
+        return lambda form, x, out: gp_next_states(form, x, out)
     if kind is MLPForm:
-        return mlp_next_states
+        return lambda form, x, out: mlp_next_states(form, x, out)
     if isinstance(form, types.BaseTuple):
         return next_states
     return None

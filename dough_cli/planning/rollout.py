@@ -100,8 +100,8 @@ def _predict_rows_compiled(form, x, out):
     return None
 
 
-# inline="always" here and on sequence_cost: a compiled call hands over every array of the task and
-# the form with a reference count taken and dropped on each, more than one step's arithmetic.
+# Inlined into its callers: a compiled call hands over every array of the buffers and the form with a
+# reference count taken and dropped on each, more than one step's arithmetic.
 @register_jitable(inline="always")
 def roll_into(
     model, start, raw, normalised, ell_max, delta_min, tip_clearance, first, actions, states, x, pred
@@ -134,7 +134,7 @@ def _objective_into(states, goal, weights, out):
         out[k] = total
 
 
-@register_jitable(inline="always")
+@register_jitable
 def sequence_cost(problem, x):
     """-J of one normalised sequence x (2H,) = (ell, delta) of each step in turn under the task
     `problem` (sequence_task), for Powell. Rolls on from the first step whose (ell, delta) changed
@@ -159,7 +159,7 @@ def sequence_cost(problem, x):
     return -total
 
 
-@overload(bounded_powell.objective, inline="always")
+@overload(bounded_powell.objective)
 def _sequence_objective(problem, x):
     if isinstance(problem, types.BaseTuple):
         return sequence_cost
