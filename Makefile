@@ -87,8 +87,8 @@ bench: install
 	$(BIN)/python scripts/bench_trials.py --against $(BENCH_TREE)
 	$(BIN)/python scripts/bench_make.py --against $(BENCH_TREE)
 
-# The simulator's physics with numba's JIT off (the same source run as Python; tests/test_sim_nojit.py),
-# also part of `make test`.
+# The simulator's physics and a Powell plan with numba's JIT off (the same source run as Python;
+# tests/test_sim_nojit.py), also part of `make test`.
 .PHONY: test-nojit
 test-nojit: install
 	$(BIN)/python -m pytest tests/test_sim_nojit.py

@@ -1,8 +1,8 @@
-"""The physics with numba's JIT off: the same source run as Python (NUMBA_DISABLE_JIT=1), so that
-the kernels can be stepped through in a debugger and measured for coverage, and so that what they
-compute does not hang on the compiler. A subset of the physics tests, chosen to run in seconds
-uncompiled (a roll is about 140 times slower), in a subprocess with numpy's warnings as errors;
-`make test-nojit` runs it alone."""
+"""The physics and a Powell plan with numba's JIT off: the same source run as Python
+(NUMBA_DISABLE_JIT=1), so that the kernels can be stepped through in a debugger and measured for
+coverage, and so that what they compute does not hang on the compiler. A subset of the physics
+tests and one of the planner's, chosen to run in seconds uncompiled (a roll is about 140 times
+slower), in a subprocess with numpy's warnings as errors; `make test-nojit` runs it alone."""
 
 from __future__ import annotations
 
@@ -30,6 +30,7 @@ SUBSET = [
     "tests/test_sim_physics.py::test_band_pulls_harder_when_longer_or_higher_and_not_at_all_when_slack",
     "tests/test_sim_physics.py::test_membrane_radius_is_laplaces_law_and_the_arc_follows_it",
     "tests/test_sim_physics.py::test_axial_share_is_least_resistance_with_a_friction_offset",
+    "tests/test_bounded_powell.py::test_compiled_and_interpreted_plans_are_the_same_bit_for_bit[poly2]",
 ]
 
 

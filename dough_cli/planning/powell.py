@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numba
 import numpy as np
 
 from ..compiled import f64, jit, keeps_interrupts
@@ -39,7 +40,8 @@ def minimise_sequence(task: tuple, x0: np.ndarray, xtol: float, ftol: float, max
     """Powell on the sequence cost of `task` from x0: (x, cost, sweeps, evaluations, converged),
     compiled where the task holds a kernel form."""
     x0 = f64(x0)
-    if isinstance(task[0], tuple):
+    # With numba's JIT off, no overload of bounded_powell.objective is used: the task is not callable.
+    if isinstance(task[0], tuple) and not numba.config.DISABLE_JIT:
         return _minimise_compiled(task, x0, float(xtol), float(ftol), int(maxiter))
     return bounded_powell.minimise(lambda u: rollout.sequence_cost(task, u), x0, xtol, ftol, maxiter)
 
