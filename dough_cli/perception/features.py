@@ -248,23 +248,14 @@ def _in_large_groups(flat, cols, width, points, high, reach_sq, min_size):
                 gz = points[i, 2] - points[j, 2]
                 if not (gx * gx + gz * gz) + gy * gy < reach_sq[i]:
                     continue
-            a, b = i, j
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            while parent[b] != b:
-                parent[b] = parent[parent[b]]
-                b = parent[b]
+            a, b = _root(parent, i), _root(parent, j)
             if a != b:
                 parent[max(a, b)] = min(a, b)
     size = np.zeros(n, np.intp)
     root = np.empty(n, np.intp)
     for i in range(n):
-        r = i
-        while parent[r] != r:
-            r = parent[r]
-        root[i] = r
-        size[r] += 1
+        root[i] = _root(parent, i)
+        size[root[i]] += 1
     keep = np.empty(n, np.bool_)
     for i in range(n):
         keep[i] = size[root[i]] >= min_size
@@ -295,6 +286,15 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     n_means = max(int(np.isfinite(mean).sum()), 2)
     band = max(params.top_band_floor, (np.sqrt(2 * np.log(n_means)) + params.top_band_k) * sigma_mean)
     return h, np.flatnonzero(mean >= h - band), best
+
+
+@jit
+def _root(parent, a):
+    """The root of a's group in the union-find forest `parent`, halving the path on the way."""
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
 
 
 @jit
