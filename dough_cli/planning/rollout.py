@@ -34,6 +34,21 @@ from . import bounded_powell
 MIN_DIMENSION = 1e-4
 
 
+@register_jitable
+def _box(w, h, ell_max, delta_min, tip_clearance):
+    """(ell_lo, delta_hi) of a state of width w and height h; ell_hi is ell_max, delta_lo delta_min."""
+    ell_lo = w if w < ell_max else ell_max
+    delta_hi = h - tip_clearance
+    return ell_lo, (delta_min if delta_hi < delta_min else delta_hi)
+
+
+@jit
+def _bounds_into(states, ell_max, delta_min, tip_clearance, lo, hi):
+    for k in range(states.shape[0]):
+        lo[k, 0], hi[k, 1] = _box(states[k, 1], states[k, 2], ell_max, delta_min, tip_clearance)
+        hi[k, 0], lo[k, 1] = ell_max, delta_min
+
+
 # Step n's helpers index the (K, H, ...) buffers themselves: a slice per step (states[:, n]) is
 # a view with a reference count taken and dropped, which in Powell's one-row rollouts cost as much
 # as the model's evaluation.
@@ -47,9 +62,7 @@ def _inputs_into(start, states, n, raw, normalised, ell_max, delta_min, tip_clea
             l, w, h = start[k, 0], start[k, 1], start[k, 2]
         else:
             l, w, h = states[k, n - 1, 0], states[k, n - 1, 1], states[k, n - 1, 2]
-        ell_lo = w if w < ell_max else ell_max  # ell_hi is ell_max, delta_lo delta_min
-        delta_hi = h - tip_clearance
-        delta_hi = delta_min if delta_hi < delta_min else delta_hi
+        ell_lo, delta_hi = _box(w, h, ell_max, delta_min, tip_clearance)
         a, b = raw[k, n, 0], raw[k, n, 1]
         if normalised:
             a = 0.0 if a < 0.0 else (1.0 if a > 1.0 else a)
@@ -244,11 +257,10 @@ def predicted_bounds(
     A predicted state can fall outside what the real dough allows (w > ell_max, h < delta_min); there
     the box collapses onto the nearest feasible edge instead of failing, because the prediction is a
     guess and only the observed state decides whether a roll is possible."""
-    states = np.asarray(states, dtype=float)
-    # _inputs_into's box in numpy: fmin takes ell_max for a NaN width, maximum keeps a NaN height
-    ell_lo, delta_hi = np.fmin(states[:, 1], ell_max), np.maximum(states[:, 2] - tip_clearance, delta_min)
-    ones = np.ones(len(states))
-    return np.column_stack([ell_lo, delta_min * ones]), np.column_stack([ell_max * ones, delta_hi])
+    states = f64(states)
+    lo, hi = np.empty((states.shape[0], 2)), np.empty((states.shape[0], 2))
+    _bounds_into(states, float(ell_max), float(delta_min), float(tip_clearance), lo, hi)
+    return lo, hi
 
 
 def project_states(states: np.ndarray) -> np.ndarray:
