@@ -85,6 +85,7 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
+        self._args_at: tuple[tuple, tuple] | None = None  # what press_log's settings were made of, them
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -205,7 +206,13 @@ class DoughLog:
 
     def _press_args(self) -> tuple:
         """press_log's (cap, solver, share, cut, flat_tol) for this dough, band, numerics and flow
-        stress."""
+        stress: kept while these stay (the configs are frozen; a roll's sub-steps share them)."""
+        key = (self.band, self.dough, self.numerics, self.sigma_y, self.flow_scale)
+        if self._args_at is None or self._args_at[0] != key:
+            self._args_at = (key, self._make_press_args())
+        return self._args_at[1]
+
+    def _make_press_args(self) -> tuple:
         band, mat, numerics = self.band, self.dough.material, self.numerics
         # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
         # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
