@@ -18,7 +18,7 @@ value. The arc is centred on the lateral centroid of the slices the band reaches
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,13 +39,15 @@ class Contact:
 
     force: vertical band force (N). apex: height of the band's arc apex above the table (m).
     band_theta: mean angle of the straight spans (rad). tension: T (N).
-    next_radius: the membrane radius for the next sub-step (m). plastic: rows that yield, shape (p,).
-    allow_top: (m, K) height each boundary point may keep (rest frame, m). cut_bottom: (m,) the flat
-    cut from the bottom (m). chord, thickness, pressure, indent: (m,) contact chord (m), squeezed layer
-    (m), contact pressure (Pa), total indentation (m). length: axial length of the contact patch (m).
-    settled: the membrane radius changed by under 1 % (the arc has converged). Filled in after the
-    cut: axial_share (mean over the yielding slices), near_height and near_flat (height and widest
-    bottom flat of the slices right under the band, m).
+    next_radius: the membrane radius for the next sub-step (m). length: axial length of the contact
+    patch (m). settled: the membrane radius changed by under 1 % (the arc has converged). Filled in
+    after the cut: axial_share (mean over the yielding slices), near_height and near_flat (height and
+    widest bottom flat of the slices right under the band, m).
+    The arrays, read from solve_press's answer when asked for (a roll's sub-steps read only the
+    count of plastic rows): plastic: rows that yield, shape (p,). allow_top: (m, K) height each
+    boundary point may keep (rest frame, m). cut_bottom: (m,) the flat cut from the bottom (m).
+    chord, thickness, pressure, indent: (m,) contact chord (m), squeezed layer (m), contact pressure
+    (Pa), total indentation (m).
     """
 
     force: float
@@ -53,14 +55,8 @@ class Contact:
     band_theta: float
     tension: float
     next_radius: float
-    plastic: np.ndarray
-    allow_top: np.ndarray
-    cut_bottom: np.ndarray
-    chord: np.ndarray
-    thickness: np.ndarray
-    pressure: np.ndarray
-    indent: np.ndarray
     length: float
+    arrays: tuple = field(repr=False)  # solve_press's indent, chord, squeezed, pressure, cut, allow, plastic
     axial_share: float = 0.0
     near_height: float = 0.0
     near_flat: float = 0.0
@@ -69,13 +65,36 @@ class Contact:
     @classmethod
     def of_balance(cls, balance: tuple, next_radius: float, settled: bool) -> Contact:
         """The contact of `solve_press`'s answer (found), handing on `next_radius` (m)."""
-        _, force, apex, theta, tension, _, length, *arrays = balance
-        indent, chord, squeezed, pressure, cut, allow, plastic = map(from_kernel, arrays)
-        return cls(
-            force=force, apex=apex, band_theta=theta, tension=tension, next_radius=next_radius,
-            plastic=plastic, allow_top=allow, cut_bottom=cut, chord=chord, thickness=squeezed,
-            pressure=pressure, indent=indent, length=length, settled=settled,
-        )  # fmt: skip
+        _, force, apex, theta, tension, _, length = balance[:7]
+        return cls(force, apex, theta, tension, next_radius, length, balance[7:], settled=settled)
+
+    @property
+    def indent(self) -> np.ndarray:
+        return from_kernel(self.arrays[0])
+
+    @property
+    def chord(self) -> np.ndarray:
+        return from_kernel(self.arrays[1])
+
+    @property
+    def thickness(self) -> np.ndarray:
+        return from_kernel(self.arrays[2])
+
+    @property
+    def pressure(self) -> np.ndarray:
+        return from_kernel(self.arrays[3])
+
+    @property
+    def cut_bottom(self) -> np.ndarray:
+        return from_kernel(self.arrays[4])
+
+    @property
+    def allow_top(self) -> np.ndarray:
+        return from_kernel(self.arrays[5])
+
+    @property
+    def plastic(self) -> np.ndarray:
+        return from_kernel(self.arrays[6])
 
 
 def solver_args(band: BandConfig, material: MaterialConfig, sigma_f: float, numerics: SimNumerics) -> tuple:
