@@ -21,7 +21,7 @@ from ...config import BandConfig, DoughConfig, SimNumerics
 from . import section
 from .contact import Contact, solver_args
 from .press import press_log
-from .sums import areas
+from .sums import areas, centres_and_weights
 
 GRAVITY = 9.81
 TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tipping limit
@@ -117,10 +117,9 @@ class DoughLog:
     def s_centers(self) -> np.ndarray:
         """Slice centres along the axis, shape (n,) (m), origin at the volume centroid."""
         if self._s is None:
-            edges = np.cumsum(self.ds)
-            s = edges - 0.5 * self.ds
-            weight = self._area * self.ds
-            self._s = s - np.dot(weight, s) / weight.sum()
+            s, weight, total = centres_and_weights(f64(self.ds), f64(self._area))
+            # numpy's dot (its BLAS) decides these bits: it stays numpy's
+            self._s = from_kernel(s - np.dot(weight, s) / total)
         return self._s
 
     def s_edges(self) -> np.ndarray:

@@ -106,3 +106,18 @@ def pairwise_sum(x, lo, n):
         top += 1
         seg_lo[top], seg_n[top], stage[top] = (a, half, 0) if stage[top - 1] == 1 else (a + half, m - half, 0)
     return vals[0]
+
+
+@jit
+def centres_and_weights(ds, area):
+    """DoughLog.s_centers' terms for slices of thicknesses ds and areas `area` (n,): each slice's
+    centre from the log's end, the running sum of ds (added in turn, as np.cumsum adds) less half
+    its own; its weight A ds; and the weights' sum (as pairwise_sum adds)."""
+    n = ds.size
+    centre, weight = np.empty(n), np.empty(n)
+    edge = 0.0
+    for i in range(n):
+        edge = ds[i] if i == 0 else edge + ds[i]
+        centre[i] = edge - 0.5 * ds[i]
+        weight[i] = area[i] * ds[i]
+    return centre, weight, pairwise_sum(weight, 0, n)
