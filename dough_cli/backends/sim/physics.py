@@ -263,8 +263,10 @@ class DoughLog:
         self, s_band: float, z_f: float, ell: float, alpha: int, press_speed: float, roll_speed: float
     ) -> RollReport:
         """The paper's roll: press to z_f, travel +alpha*ell/2, -alpha*ell, +alpha*ell/2, release."""
-        self._strip = self.flats()  # the strips the log sticks to the table with, for this roll
-        height = float(self.dims()[0].max())
+        # The strips the log sticks to the table with, for this roll, and its height, from one lab frame.
+        t, z = self.lab()
+        self._strip = from_kernel(section.flat_widths(t, z, float(self.numerics.flat_tol)))
+        height = float(z.max())
         first = self.press(s_band, z_f, ell, max(max(height - z_f, 0.0) / press_speed, 1e-3), iterations=3)
         peak = first.force if first else 0.0
         shares = [first.axial_share] if first else []
