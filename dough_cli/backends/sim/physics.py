@@ -20,7 +20,7 @@ from ...compiled import f64, from_kernel, keeps_interrupts
 from ...config import BandConfig, DoughConfig, SimNumerics
 from . import section
 from .contact import Contact, solver_args
-from .press import press_log
+from .press import centroid_terms, cubes, press_log, reached
 from .sums import areas, centres_and_weights
 
 GRAVITY = 9.81
@@ -179,19 +179,15 @@ class DoughLog:
         if iterations < 1:
             raise ValueError(f"press needs iterations >= 1, got {iterations}")
         band = self.band
-        s = self.s_centers()
-        reach = band.width / 2 + 2.5 * band.edge_radius
-        i0, i1 = int(s.searchsorted(s_band - reach)), int(s.searchsorted(s_band + reach))
+        # The kernels cut these in place: they must be the arrays themselves.
+        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
+        i0, i1, rel = reached(self.s_centers(), float(s_band), band.width / 2 + 2.5 * band.edge_radius)
         if i1 <= i0:
             return None
-        idx = slice(i0, i1)
-        rel = s[idx] - s_band
-        centre = self.arc_centre(idx)
+        centre = self.arc_centre(slice(i0, i1))
         cap, solver, share, cut, flat_tol = self._press_args()
-        # The kernel cuts these in place: they must be the arrays themselves.
-        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
         found, self.band_radius, settled, balance, axial, height, flat = press_log(
-            (self.r, self.ds, self._area, f64(self._strip)), i0, f64(rel), self._trig(True),
+            (self.r, self.ds, self._area, f64(self._strip)), i0, rel, self._trig(True),
             (float(z_f), float(ell), float(dt)), (float(self.band_radius), cap, centre), int(iterations),
             solver, share, cut, flat_tol,
         )  # fmt: skip
@@ -229,11 +225,11 @@ class DoughLog:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,
         per slice sum_k r^3 cos(psi) dphi / 3 over its area, weighted by A ds."""
         cs, _ = self._trig()
-        r = self.r[idx]
-        area = self._area[idx]
-        t_c = (r * r * r) @ cs * (self.dphi / 3.0) / area
-        weight = area * self.ds[idx]
-        return float(np.dot(weight, t_c) / weight.sum())
+        i0, i1, _ = idx.indices(len(self.ds))
+        # numpy's matrix-vector product and dot (its BLAS) decide these bits: they stay numpy's.
+        moments = cubes(f64(self.r), i0, i1) @ cs
+        t_c, weight, total = centroid_terms(moments, f64(self._area), f64(self.ds), i0, self.dphi / 3.0)
+        return float(np.dot(weight, t_c) / total)
 
     # ------------------------------------------------------------------ rolling
     def rolling_fraction(

@@ -7,6 +7,8 @@ no Python between its parts. The parts, and their equations, are documented wher
 
 from __future__ import annotations
 
+import numpy as np
+
 from ...compiled import jit
 from . import band as band_module
 from . import contact as contact_module
@@ -72,3 +74,35 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
         section.cut(r, ds, area, rows, allow, cut_bottom, alpha, cs, sn, lateral, dphi, guards)
     height, flat = section.near(r, i0, rel, band[0] / 2.0, cs, sn, flat_tol)
     return True, radius, settled, res, axial, height, flat
+
+
+@jit
+def reached(s, s_band, half_reach):
+    """The slices a band at s_band reaches: [i0, i1), those whose centres s (m, ascending) lie within
+    half_reach (m) of it (the bounds as np.searchsorted finds them), and their offsets s - s_band (m)."""
+    i0 = np.searchsorted(s, s_band - half_reach)
+    i1 = np.searchsorted(s, s_band + half_reach)
+    return i0, i1, s[i0:i1] - s_band
+
+
+@jit
+def cubes(r, i0, i1):
+    """r^3 of rows i0 .. i1 - 1 of r (n, K), multiplied as numpy multiplies r * r * r."""
+    n_k = r.shape[1]
+    out = np.empty((i1 - i0, n_k))
+    for i in range(i1 - i0):
+        for k in range(n_k):
+            out[i, k] = r[i0 + i, k] * r[i0 + i, k] * r[i0 + i, k]
+    return out
+
+
+@jit(depends=(sums,))
+def centroid_terms(moments, area, ds, i0, scale):
+    """DoughLog.arc_centre's terms for rows i0 .. i0 + m - 1 of moments (m,): each slice's lateral
+    centroid moments * scale / area (m), its weight area ds, and the weights' sum (as numpy sums)."""
+    m = moments.size
+    t_c, weight = np.empty(m), np.empty(m)
+    for i in range(m):
+        t_c[i] = moments[i] * scale / area[i0 + i]
+        weight[i] = area[i0 + i] * ds[i0 + i]
+    return t_c, weight, pairwise_sum(weight, 0, m)
