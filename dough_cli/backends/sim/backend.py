@@ -64,7 +64,7 @@ class SimBackend(Lifecycle):
         s_band = float(self._to_local(*hand)[0])  # where the hand meets the log's axis
         z_f = motion.z_tip - self.workspace.table_z
         log.flow_scale = float(math.exp(self._rng.normal(0.0, var.flow_stress_log_std)))
-        height = log.local_state()[2]
+        height = log.height()
         log.roll(s_band, z_f, act.ell, motion.alpha, self.cfg.press_speed, self.cfg.roll_speed)
         press = max(height - z_f, 0.0) / self.cfg.press_speed
         self.clock = self.clock + 2.0 * press + 2.0 * act.ell / self.cfg.roll_speed
@@ -92,7 +92,7 @@ class SimBackend(Lifecycle):
             raise ActionError("palpation: the fingertips must stay above the table and ell within ell_max")
         s_band = float(self._to_local(x, y)[0])
         z_f = z_tip - ws.table_z
-        depth = max(log.local_state()[2] - z_f, 0.0)
+        depth = max(log.height() - z_f, 0.0)
         contact = log.press(s_band, z_f, ell, max(depth / self.cfg.press_speed, 1e-3), iterations=3)
         field = self.heightfield()
         if contact is not None:

@@ -151,6 +151,10 @@ class DoughLog:
         top = np.argmax(z, axis=1)
         return z.max(axis=1), t.min(axis=1), t.max(axis=1), t[np.arange(len(t)), top]
 
+    def height(self) -> float:
+        """The log's height (m): its highest boundary point above the table (local_state's h)."""
+        return float(self.lab()[1].max())
+
     def local_state(self) -> tuple[float, float, float, float, float]:
         """Ground truth (l, w, h, s_h, t_h): bounding extents and the local position of the top."""
         height, t_min, t_max, t_crest = self.dims()
