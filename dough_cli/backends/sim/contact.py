@@ -43,11 +43,10 @@ class Contact:
     patch (m). settled: the membrane radius changed by under 1 % (the arc has converged). Filled in
     after the cut: axial_share (mean over the yielding slices), near_height and near_flat (height and
     widest bottom flat of the slices right under the band, m).
-    The arrays, read from solve_press's answer when asked for (a roll's sub-steps read only the
-    count of plastic rows): plastic: rows that yield, shape (p,). allow_top: (m, K) height each
-    boundary point may keep (rest frame, m). cut_bottom: (m,) the flat cut from the bottom (m).
-    chord, thickness, pressure, indent: (m,) contact chord (m), squeezed layer (m), contact pressure
-    (Pa), total indentation (m).
+    plastic: rows that yield, shape (p,). allow_top: (m, K) height each boundary point may keep
+    (rest frame, m). The rows of `rows`, read when asked for (a roll's sub-steps do not):
+    indent, chord, thickness, pressure: (m,) total indentation (m), contact chord (m), squeezed layer
+    (m), contact pressure (Pa); cut_bottom: (m,) the flat cut from the bottom (m).
     """
 
     force: float
@@ -56,7 +55,9 @@ class Contact:
     tension: float
     next_radius: float
     length: float
-    arrays: tuple = field(repr=False)  # solve_press's indent, chord, squeezed, pressure, cut, allow, plastic
+    rows: np.ndarray = field(repr=False)  # (5, m): indent, chord, thickness, pressure, cut_bottom
+    allow_top: np.ndarray = field(repr=False)
+    plastic: np.ndarray = field(repr=False)
     axial_share: float = 0.0
     near_height: float = 0.0
     near_flat: float = 0.0
@@ -64,37 +65,33 @@ class Contact:
 
     @classmethod
     def of_balance(cls, balance: tuple, next_radius: float, settled: bool) -> Contact:
-        """The contact of `solve_press`'s answer (found), handing on `next_radius` (m)."""
-        _, force, apex, theta, tension, _, length = balance[:7]
-        return cls(force, apex, theta, tension, next_radius, length, balance[7:], settled=settled)
+        """The contact of `solve_press`'s answer (found) as press_log packs it, handing on
+        `next_radius` (m)."""
+        (_, force, apex, theta, tension, _, length), rows, allow, plastic = balance
+        return cls(
+            force, apex, theta, tension, next_radius, length, rows, from_kernel(allow), from_kernel(plastic),
+            settled=settled,
+        )  # fmt: skip
 
     @property
     def indent(self) -> np.ndarray:
-        return from_kernel(self.arrays[0])
+        return from_kernel(self.rows[0])
 
     @property
     def chord(self) -> np.ndarray:
-        return from_kernel(self.arrays[1])
+        return from_kernel(self.rows[1])
 
     @property
     def thickness(self) -> np.ndarray:
-        return from_kernel(self.arrays[2])
+        return from_kernel(self.rows[2])
 
     @property
     def pressure(self) -> np.ndarray:
-        return from_kernel(self.arrays[3])
+        return from_kernel(self.rows[3])
 
     @property
     def cut_bottom(self) -> np.ndarray:
-        return from_kernel(self.arrays[4])
-
-    @property
-    def allow_top(self) -> np.ndarray:
-        return from_kernel(self.arrays[5])
-
-    @property
-    def plastic(self) -> np.ndarray:
-        return from_kernel(self.arrays[6])
+        return from_kernel(self.rows[4])
 
 
 def solver_args(band: BandConfig, material: MaterialConfig, sigma_f: float, numerics: SimNumerics) -> tuple:

@@ -40,8 +40,9 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     handed on).
     radius: the membrane radius for the next sub-step (m); settled: whether it changed by under 1 %
     in the last iteration (the arc has converged); balance: solve_press's answer of the last
-    iteration; axial_share: the mean axial share of the yielding slices (0 where none yields);
-    near_height, near_flat: height and widest bottom flat (m) of the slices right under the band.
+    iteration, packed (_packed); axial_share: the mean axial share of the yielding slices (0 where
+    none yields); near_height, near_flat: height and widest bottom flat (m) of the slices right under
+    the band.
     """
     r, ds, area, strip = log
     cs, sn, lateral = trig
@@ -57,7 +58,7 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
             plastic_min, centre,
         )  # fmt: skip
         if not res[0]:
-            return False, radius, False, res, 0.0, 0.0, 0.0
+            return False, radius, False, _packed(res), 0.0, 0.0, 0.0
         radius = next_radius(res[4], band[0], res[5], cap, arc_radius)
     settled = abs(radius - arc_radius) <= 0.01 * arc_radius
     plastic = res[13]
@@ -73,7 +74,17 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
         allow, cut_bottom = res[12][plastic], res[11][plastic]
         section.cut(r, ds, area, rows, allow, cut_bottom, alpha, cs, sn, lateral, dphi, guards)
     height, flat = section.near(r, i0, rel, band[0] / 2.0, cs, sn, flat_tol)
-    return True, radius, settled, res, axial, height, flat
+    return True, radius, settled, _packed(res), axial, height, flat
+
+
+@jit
+def _packed(res):
+    """solve_press's answer `res` as (its seven scalars, its five (m,) arrays e, chord, squeezed,
+    pressure and cut_bottom as the rows of one (5, m) array, allow_top, plastic rows): Python receives
+    each array a kernel returns at a cost, one array for the five."""
+    rows = np.empty((5, res[7].size))
+    rows[0], rows[1], rows[2], rows[3], rows[4] = res[7], res[8], res[9], res[10], res[11]
+    return res[:7], rows, res[12], res[13]
 
 
 @jit
