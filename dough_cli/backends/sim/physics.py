@@ -85,7 +85,7 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
-        self._args_at: tuple[tuple, tuple] | None = None  # what press_log's settings were made of, them
+        self._args_at: tuple[tuple, tuple] | None = None  # press_log's settings and what they depend on
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -183,7 +183,7 @@ class DoughLog:
         if iterations < 1:
             raise ValueError(f"press needs iterations >= 1, got {iterations}")
         band = self.band
-        # The kernels cut these in place: they must be the arrays themselves.
+        # press_log cuts these in place: they must be the arrays themselves.
         self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
         i0, i1, rel = reached(self.s_centers(), float(s_band), band.width / 2 + 2.5 * band.edge_radius)
         if i1 <= i0:

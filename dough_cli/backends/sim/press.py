@@ -80,8 +80,8 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
 @jit
 def _packed(res):
     """solve_press's answer `res` as (its seven scalars, its five (m,) arrays e, chord, squeezed,
-    pressure and cut_bottom as the rows of one (5, m) array, allow_top, plastic rows): Python receives
-    each array a kernel returns at a cost, one array for the five."""
+    pressure and cut_bottom as the rows of one (5, m) array, allow_top, plastic rows): numba boxes
+    each array a kernel hands back to Python (about 0.5 us apiece), so one array for the five."""
     rows = np.empty((5, res[7].size))
     rows[0], rows[1], rows[2], rows[3], rows[4] = res[7], res[8], res[9], res[10], res[11]
     return res[:7], rows, res[12], res[13]
