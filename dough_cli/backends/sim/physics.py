@@ -20,8 +20,8 @@ from ...compiled import f64, from_kernel, keeps_interrupts
 from ...config import BandConfig, DoughConfig, SimNumerics
 from . import section
 from .contact import Contact, solver_args
-from .press import press_log
-from .sums import areas
+from .press import centroid_terms, cubes, press_log, reached
+from .sums import areas, centres_and_weights
 
 GRAVITY = 9.81
 TIP_RAMP = 0.3  # width of the roll/no-roll transition, as a share of the tipping limit
@@ -85,6 +85,7 @@ class DoughLog:
         self._area = self.area(r)
         self._s: np.ndarray | None = None  # s_centers, kept until the shape changes
         self._trig_at: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # theta, its trig
+        self._args_at: tuple[tuple, tuple] | None = None  # press_log's settings and what they depend on
         self.theta = 0.0
         self.band_radius = radius  # the membrane radius carried from one sub-step to the next (m)
         self._strip = np.zeros(n)  # table contact strip widths for this roll (m)
@@ -116,10 +117,9 @@ class DoughLog:
     def s_centers(self) -> np.ndarray:
         """Slice centres along the axis, shape (n,) (m), origin at the volume centroid."""
         if self._s is None:
-            edges = np.cumsum(self.ds)
-            s = edges - 0.5 * self.ds
-            weight = self._area * self.ds
-            self._s = s - np.dot(weight, s) / weight.sum()
+            s, weight, total = centres_and_weights(f64(self.ds), f64(self._area))
+            # numpy's dot (its BLAS) decides these bits: it stays numpy's
+            self._s = from_kernel(s - np.dot(weight, s) / total)
         return self._s
 
     def s_edges(self) -> np.ndarray:
@@ -151,6 +151,10 @@ class DoughLog:
         top = np.argmax(z, axis=1)
         return z.max(axis=1), t.min(axis=1), t.max(axis=1), t[np.arange(len(t)), top]
 
+    def height(self) -> float:
+        """The log's height (m): its highest boundary point above the table (local_state's h)."""
+        return float(self.lab()[1].max())
+
     def local_state(self) -> tuple[float, float, float, float, float]:
         """Ground truth (l, w, h, s_h, t_h): bounding extents and the local position of the top."""
         height, t_min, t_max, t_crest = self.dims()
@@ -179,19 +183,15 @@ class DoughLog:
         if iterations < 1:
             raise ValueError(f"press needs iterations >= 1, got {iterations}")
         band = self.band
-        s = self.s_centers()
-        reach = band.width / 2 + 2.5 * band.edge_radius
-        i0, i1 = int(s.searchsorted(s_band - reach)), int(s.searchsorted(s_band + reach))
+        # press_log cuts these in place: they must be the arrays themselves.
+        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
+        i0, i1, rel = reached(self.s_centers(), float(s_band), band.width / 2 + 2.5 * band.edge_radius)
         if i1 <= i0:
             return None
-        idx = slice(i0, i1)
-        rel = s[idx] - s_band
-        centre = self.arc_centre(idx)
+        centre = self.arc_centre(slice(i0, i1))
         cap, solver, share, cut, flat_tol = self._press_args()
-        # The kernel cuts these in place: they must be the arrays themselves.
-        self.r, self.ds, self._area = f64(self.r), f64(self.ds), f64(self._area)
         found, self.band_radius, settled, balance, axial, height, flat = press_log(
-            (self.r, self.ds, self._area, f64(self._strip)), i0, f64(rel), self._trig(True),
+            (self.r, self.ds, self._area, f64(self._strip)), i0, rel, self._trig(True),
             (float(z_f), float(ell), float(dt)), (float(self.band_radius), cap, centre), int(iterations),
             solver, share, cut, flat_tol,
         )  # fmt: skip
@@ -205,7 +205,13 @@ class DoughLog:
 
     def _press_args(self) -> tuple:
         """press_log's (cap, solver, share, cut, flat_tol) for this dough, band, numerics and flow
-        stress."""
+        stress: kept while these stay (the configs are frozen; a roll's sub-steps share them)."""
+        key = (self.band, self.dough, self.numerics, self.sigma_y, self.flow_scale)
+        if self._args_at is None or self._args_at[0] != key:
+            self._args_at = (key, self._make_press_args())
+        return self._args_at[1]
+
+    def _make_press_args(self) -> tuple:
         band, mat, numerics = self.band, self.dough.material, self.numerics
         # Sliding the log beyond the patch: Coulomb friction on its weight plus, where the dough
         # sticks (friction factor m), the shear m k of its contact strip, k = sigma_y / sqrt(3).
@@ -223,11 +229,11 @@ class DoughLog:
         """The lateral position (m, lab t) the band's arc is centred on: the centroid of slices `idx`,
         per slice sum_k r^3 cos(psi) dphi / 3 over its area, weighted by A ds."""
         cs, _ = self._trig()
-        r = self.r[idx]
-        area = self._area[idx]
-        t_c = (r * r * r) @ cs * (self.dphi / 3.0) / area
-        weight = area * self.ds[idx]
-        return float(np.dot(weight, t_c) / weight.sum())
+        i0, i1, _ = idx.indices(len(self.ds))
+        # numpy's matrix-vector product and dot (its BLAS) decide these bits: they stay numpy's.
+        moments = cubes(f64(self.r), i0, i1) @ cs
+        t_c, weight, total = centroid_terms(moments, f64(self._area), f64(self.ds), i0, self.dphi / 3.0)
+        return float(np.dot(weight, t_c) / total)
 
     # ------------------------------------------------------------------ rolling
     def rolling_fraction(
@@ -257,8 +263,10 @@ class DoughLog:
         self, s_band: float, z_f: float, ell: float, alpha: int, press_speed: float, roll_speed: float
     ) -> RollReport:
         """The paper's roll: press to z_f, travel +alpha*ell/2, -alpha*ell, +alpha*ell/2, release."""
-        self._strip = self.flats()  # the strips the log sticks to the table with, for this roll
-        height = float(self.dims()[0].max())
+        # The strips the log sticks to the table with, for this roll, and its height, from one lab frame.
+        t, z = self.lab()
+        self._strip = from_kernel(section.flat_widths(t, z, float(self.numerics.flat_tol)))
+        height = float(z.max())
         first = self.press(s_band, z_f, ell, max(max(height - z_f, 0.0) / press_speed, 1e-3), iterations=3)
         peak = first.force if first else 0.0
         shares = [first.axial_share] if first else []

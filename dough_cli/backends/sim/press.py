@@ -7,6 +7,8 @@ no Python between its parts. The parts, and their equations, are documented wher
 
 from __future__ import annotations
 
+import numpy as np
+
 from ...compiled import jit
 from . import band as band_module
 from . import contact as contact_module
@@ -38,8 +40,9 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
     handed on).
     radius: the membrane radius for the next sub-step (m); settled: whether it changed by under 1 %
     in the last iteration (the arc has converged); balance: solve_press's answer of the last
-    iteration; axial_share: the mean axial share of the yielding slices (0 where none yields);
-    near_height, near_flat: height and widest bottom flat (m) of the slices right under the band.
+    iteration, packed (_packed); axial_share: the mean axial share of the yielding slices (0 where
+    none yields); near_height, near_flat: height and widest bottom flat (m) of the slices right under
+    the band.
     """
     r, ds, area, strip = log
     cs, sn, lateral = trig
@@ -55,7 +58,7 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
             plastic_min, centre,
         )  # fmt: skip
         if not res[0]:
-            return False, radius, False, res, 0.0, 0.0, 0.0
+            return False, radius, False, _packed(res), 0.0, 0.0, 0.0
         radius = next_radius(res[4], band[0], res[5], cap, arc_radius)
     settled = abs(radius - arc_radius) <= 0.01 * arc_radius
     plastic = res[13]
@@ -71,4 +74,46 @@ def press_log(log, i0, rel, trig, press, arc, iterations, solver, share, cut_arg
         allow, cut_bottom = res[12][plastic], res[11][plastic]
         section.cut(r, ds, area, rows, allow, cut_bottom, alpha, cs, sn, lateral, dphi, guards)
     height, flat = section.near(r, i0, rel, band[0] / 2.0, cs, sn, flat_tol)
-    return True, radius, settled, res, axial, height, flat
+    return True, radius, settled, _packed(res), axial, height, flat
+
+
+@jit
+def _packed(res):
+    """solve_press's answer `res` as (its seven scalars, its five (m,) arrays e, chord, squeezed,
+    pressure and cut_bottom as the rows of one (5, m) array, allow_top, plastic rows): numba boxes
+    each array a kernel hands back to Python (about 0.5 us apiece), so one array for the five."""
+    rows = np.empty((5, res[7].size))
+    rows[0], rows[1], rows[2], rows[3], rows[4] = res[7], res[8], res[9], res[10], res[11]
+    return res[:7], rows, res[12], res[13]
+
+
+@jit
+def reached(s, s_band, half_reach):
+    """The slices a band at s_band reaches: [i0, i1), those whose centres s (m, ascending) lie within
+    half_reach (m) of it (the bounds as np.searchsorted finds them), and their offsets s - s_band (m)."""
+    i0 = np.searchsorted(s, s_band - half_reach)
+    i1 = np.searchsorted(s, s_band + half_reach)
+    return i0, i1, s[i0:i1] - s_band
+
+
+@jit
+def cubes(r, i0, i1):
+    """r^3 of rows i0 .. i1 - 1 of r (n, K), multiplied as numpy multiplies r * r * r."""
+    n_k = r.shape[1]
+    out = np.empty((i1 - i0, n_k))
+    for i in range(i1 - i0):
+        for k in range(n_k):
+            out[i, k] = r[i0 + i, k] * r[i0 + i, k] * r[i0 + i, k]
+    return out
+
+
+@jit(depends=(sums,))
+def centroid_terms(moments, area, ds, i0, scale):
+    """DoughLog.arc_centre's terms for rows i0 .. i0 + m - 1 of moments (m,): each slice's lateral
+    centroid moments * scale / area (m), its weight area ds, and the weights' sum (as numpy sums)."""
+    m = moments.size
+    t_c, weight = np.empty(m), np.empty(m)
+    for i in range(m):
+        t_c[i] = moments[i] * scale / area[i0 + i]
+        weight[i] = area[i0 + i] * ds[i0 + i]
+    return t_c, weight, pairwise_sum(weight, 0, m)
