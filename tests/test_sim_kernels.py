@@ -81,6 +81,7 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
         "press.press_log", "section.lab", "section.flat_widths", "section.upper_profiles", "sums.areas",
         "band._band_over", "render._sensor_raw", "render._covered_pixels", "march.enter_box",
         "march.bracket", "march.refine", "features._in_large_groups", "features._window_mean",
+        "press.reached", "press.cubes", "press.centroid_terms", "sums.centres_and_weights",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 
