@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from .compiled import jit
 from .types import DoughState
 
 
@@ -49,7 +50,10 @@ def min_area_rectangle(points_xy) -> tuple[float, float, np.ndarray, float, np.n
     origin = pts.mean(axis=0)  # centring keeps the projections well conditioned far from 0
     local = pts - origin
     try:
-        hull = local[ConvexHull(local).vertices]
+        outer = _not_inside_extremes(local)
+        if outer is None:  # two candidate vertices at one point: qhull sees every point
+            outer = np.arange(local.shape[0])
+        hull = local[outer[ConvexHull(local[outer]).vertices]]
         edges = np.roll(hull, -1, axis=0) - hull
         lengths = np.hypot(edges[:, 0], edges[:, 1])
         axes = edges[lengths > 0] / lengths[lengths > 0, None]
@@ -77,3 +81,55 @@ def min_area_rectangle(points_xy) -> tuple[float, float, np.ndarray, float, np.n
     elif angle > math.pi / 2:
         angle -= math.pi
     return length, width, corners.mean(axis=0), angle, corners
+
+
+@jit
+def _not_inside_extremes(local):
+    """Indices, ascending, of the points (N, 2) that may be vertices of their convex hull: all but
+    those inside the octagon of the points furthest along x, x + y, y, y - x, -x ... (each edge's
+    left, by more than 1e-9 of the points' extent). Those lie strictly inside the hull, so qhull
+    neither picks them (a hull vertex is always further from a facet) nor counts them in its
+    tolerances (which come from the coordinates' extremes): it builds the same hull from the rest,
+    vertex for vertex in the same order, at a fraction of the cost. None where two of the rest are
+    the same point: which of the two qhull makes a vertex, and where it starts the hull, then
+    depends on the points it saw."""
+    n = local.shape[0]
+    ext = np.zeros(8, np.intp)  # counter-clockwise round the hull, from the furthest along +x
+    best = np.full(8, -np.inf)
+    for i in range(n):
+        x, y = local[i, 0], local[i, 1]
+        for k, along in enumerate((x, x + y, y, y - x, -x, -x - y, -y, x - y)):
+            if along > best[k]:
+                best[k], ext[k] = along, i
+    corners = 0  # the octagon without repeated corners (a point furthest along two directions)
+    for k in range(8):
+        if ext[k] != ext[corners - 1 if corners else 7]:
+            ext[corners] = ext[k]
+            corners += 1
+    extent = max(best[0] + best[4], best[2] + best[6])
+    edges = np.empty((corners, 5))  # start x, y, direction x, y, the margin times its length
+    for e in range(corners):
+        a, b = ext[e], ext[e + 1 if e + 1 < corners else 0]
+        ex, ey = local[b, 0] - local[a, 0], local[b, 1] - local[a, 1]
+        edges[e] = local[a, 0], local[a, 1], ex, ey, 1e-9 * extent * np.hypot(ex, ey)
+    keep = np.empty(n, np.intp)
+    count = 0
+    for i in range(n):
+        inside = corners >= 3
+        for e in range(corners if inside else 0):
+            ax, ay, ex, ey, margin = edges[e]
+            if not ex * (local[i, 1] - ay) - ey * (local[i, 0] - ax) > margin:
+                inside = False
+                break
+        if not inside:
+            keep[count] = i
+            count += 1
+    keep = keep[:count].copy()
+    order = keep[np.argsort(local[keep, 0])]
+    for j in range(1, count):  # a repeat: the same x as one of the run of equal x before it, and y
+        i = j - 1
+        while i >= 0 and local[order[i], 0] == local[order[j], 0]:
+            if local[order[i], 1] == local[order[j], 1]:
+                return None
+            i -= 1
+    return keep

@@ -1,5 +1,7 @@
-"""The render's noise draw inside the sensor kernel gives the frame, and leaves the camera's
-generator, as numpy's own draw of the levels (rng.integers) does."""
+"""The frame's shortcuts give what they stand for bit for bit: the render's noise draw inside the
+sensor kernel the frame, and the camera's generator, that numpy's own draw of the levels
+(rng.integers) gives; the minimum-area rectangle from the points qhull needs what it gives from
+every point."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import box_field
 
+from dough_cli import geometry
 from dough_cli.backends.sim import render
 from dough_cli.backends.sim.render import DepthRenderer
 from dough_cli.config import CameraConfig
@@ -49,3 +52,36 @@ def test_the_kernels_pcg64_is_numpys_for_many_states():
         want = bits.random_raw(size // 4)
         assert levels.tobytes() == want.tobytes()
         assert render._pcg64_after(state, draw)["state"] == bits.state["state"]
+
+
+def point_sets(rng):
+    """Sets as perception and the sim's truth make them, and degenerate ones: noisy blobs and thin
+    lines, lattices (axis-aligned, diagonal or turned) with cells left out, repeated points."""
+    for _ in range(400):
+        kind, n = rng.integers(5), int(rng.integers(1, 2000))
+        if kind == 0:
+            yield rng.normal(size=(n, 2)) * rng.uniform(1e-3, 0.1, 2) + rng.normal(size=2)
+        elif kind == 1:  # on a line, within 1e-12 .. 1e-2 of it
+            angle, t = rng.uniform(0, np.pi), rng.uniform(-0.1, 0.1, n)
+            spread = rng.normal(size=(n, 2)) * 10 ** rng.uniform(-12, -2)
+            yield np.c_[t * np.cos(angle), t * np.sin(angle)] + spread
+        elif kind == 2:  # repeats
+            yield rng.integers(0, int(rng.integers(2, 40)), size=(n, 2)) * 1e-3
+        else:
+            rows, cols = np.meshgrid(np.arange(rng.integers(1, 40)), np.arange(rng.integers(1, 30)))
+            cells = np.stack([rows, cols], -1).reshape(-1, 2) * 7e-4 + rng.normal(size=2)
+            angle = rng.uniform(0, 2 * np.pi) if kind == 3 else rng.choice([0, np.pi / 2, np.pi / 4])
+            turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+            yield cells[rng.random(len(cells)) < rng.uniform(0.3, 1)] @ turn
+
+
+def test_the_rectangle_from_the_points_that_may_be_vertices_is_the_one_from_all(monkeypatch):
+    rng = np.random.default_rng(5)
+    sets = [points for points in point_sets(rng) if len(points)]
+    fast = [geometry.min_area_rectangle(points) for points in sets]
+    kept = [geometry._not_inside_extremes(points - points.mean(axis=0)) for points in sets]
+    assert sum(k is not None and len(k) < len(p) / 2 for k, p in zip(kept, sets, strict=True)) > 100
+    monkeypatch.setattr(geometry, "_not_inside_extremes", lambda local: None)  # qhull sees every point
+    for points, got in zip(sets, fast, strict=True):
+        want = geometry.min_area_rectangle(points)
+        assert all(np.asarray(a).tobytes() == np.asarray(b).tobytes() for a, b in zip(got, want, strict=True))
