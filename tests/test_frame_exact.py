@@ -13,6 +13,7 @@ from dough_cli import geometry
 from dough_cli.backends.sim import render
 from dough_cli.backends.sim.render import DepthRenderer
 from dough_cli.config import CameraConfig
+from dough_cli.perception import table
 
 
 @pytest.mark.parametrize("half_kept", [False, True])
@@ -85,3 +86,27 @@ def test_the_rectangle_from_the_points_that_may_be_vertices_is_the_one_from_all(
     for points, got in zip(sets, fast, strict=True):
         want = geometry.min_area_rectangle(points)
         assert all(np.asarray(a).tobytes() == np.asarray(b).tobytes() for a, b in zip(got, want, strict=True))
+
+
+def test_the_strided_subsample_and_its_picks_are_numpys():
+    """The plane's subsample: valid pixels of every stride-th row and column, and np.linspace's
+    evenly spread picks of them, for sparse and full images and counts either side of the picks."""
+    rng = np.random.default_rng(2)
+    cases = [
+        (np.ones((1, n), np.uint16), 1, m) for n in (1, 2, 3, 999, 1000, 1001, 4800) for m in (1, 2, 1000)
+    ]
+    for _ in range(300):
+        shape, stride = rng.integers(1, 60, 2), int(rng.integers(1, 9))
+        codes = rng.integers(1, 65535, shape) * (rng.random(shape) < rng.random())
+        cases.append((codes.astype(np.uint16), stride, int(rng.integers(-1, 300))))
+    scale = np.float32(0.000125)
+    for raw, stride, picks in cases:
+        grid = raw[::stride, ::stride]
+        rows, cols = np.divmod(np.flatnonzero(grid > 0), grid.shape[1])
+        want = [rows * stride, cols * stride, (grid[rows, cols].astype(np.float32) * scale).astype(float)]
+        if picks >= 0:
+            pick = np.linspace(0, rows.size - 1, min(picks, rows.size)).astype(np.intp)
+            want = [x[pick] for x in want]
+        count, *got = table._strided_valid(raw, stride, scale, picks)
+        assert count == rows.size
+        assert all(a.dtype == b.dtype and a.tobytes() == b.tobytes() for a, b in zip(got, want, strict=True))

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..compiled import jit
 from ..errors import PerceptionError
 from ..types import CameraIntrinsics
 from .camera import deproject_pixels, transform
@@ -197,11 +198,11 @@ def plane_still_fits(table: TablePlane, raw, depth_scale, intr, pose, params: Pe
     scatter of `plane_score_points` subsample points about it is within `plane_recheck_ratio` times
     its noise_ref, and it explains at least `plane_min_inliers` of them. Arguments as for
     `fit_frame_plane`."""
-    rows, cols, d = _subsample(raw, depth_scale, params)
-    if rows.size < _MIN_FIT_PIXELS:
+    valid, rows, cols, d = _strided_valid(
+        raw, params.plane_stride, np.float32(depth_scale), params.plane_score_points
+    )
+    if valid < _MIN_FIT_PIXELS:
         return False
-    pick = np.linspace(0, rows.size - 1, min(params.plane_score_points, rows.size)).astype(np.intp)
-    rows, cols, d = rows[pick], cols[pick], d[pick]
     points = transform(pose, deproject_pixels(cols, rows, d, intr))
     scaled = np.abs(points @ table.normal - table.offset) / (d / _NOISE_REF_DEPTH) ** 2
     noise = max(_MAD_TO_STD * float(np.median(scaled)), params.min_noise)
@@ -212,13 +213,30 @@ def plane_still_fits(table: TablePlane, raw, depth_scale, intr, pose, params: Pe
 def _subsample(raw: np.ndarray, depth_scale: float, params: PerceptionParams):
     """Rows (n,), columns (n,) and depth (n,) (m, float32 values as float64) of the valid pixels on
     the strided grid the plane is fitted on, in row-major order."""
-    s = params.plane_stride
-    grid = raw[::s, ::s]
-    r, c = _nonzero(grid > 0)
-    depth = (grid[r, c].astype(np.float32) * np.float32(depth_scale)).astype(float)
-    return r * s, c * s, depth
+    return _strided_valid(raw, params.plane_stride, np.float32(depth_scale), -1)[1:]
 
 
-def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """np.nonzero of a 2-D mask, (rows, cols) in row-major order; 10x faster through the flat index."""
-    return np.divmod(np.flatnonzero(mask), mask.shape[1])
+@jit
+def _strided_valid(raw, stride, scale, picks):
+    """The count of the valid pixels (code > 0) of raw (H, W) on the grid of every stride-th row and
+    column, and the rows, columns and depth (code x scale in float32, as float64) of `picks` of them
+    spread evenly in row-major order (np.linspace(0, count - 1, picks) truncated, operation for
+    operation), or of all of them where picks < 0."""
+    cells = -(-raw.shape[0] // stride) * -(-raw.shape[1] // stride)
+    rows, cols, depth = np.empty(cells, np.intp), np.empty(cells, np.intp), np.empty(cells)
+    n = 0
+    for r in range(0, raw.shape[0], stride):
+        for c in range(0, raw.shape[1], stride):
+            if raw[r, c] > 0:
+                rows[n], cols[n], depth[n] = r, c, np.float64(np.float32(raw[r, c]) * scale)
+                n += 1
+    if picks < 0:
+        return n, rows[:n].copy(), cols[:n].copy(), depth[:n].copy()
+    m = min(picks, n)
+    pick = np.zeros(m, np.intp)
+    step = (n - 1.0) / (m - 1) if m > 1 else 0.0
+    for i in range(m):  # numpy's linspace: i * step + start, the last one exactly the stop
+        pick[i] = np.intp(i * step + 0.0) if step != 0.0 else 0
+    if m > 1:
+        pick[m - 1] = n - 1
+    return n, rows[pick], cols[pick], depth[pick]
