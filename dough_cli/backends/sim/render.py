@@ -192,17 +192,8 @@ class DepthRenderer:
         """Flat indices of the pixels whose rays cross the 3-D box of at least one block holding
         dough: the union of the boxes' projected bounding rectangles (`_covered_pixels`)."""
         intr = self.intrinsics
-        b = _CULL_BLOCK_CELLS
-        by, bx = np.nonzero(block_max > 0)
-        x_lo, x_hi = x_a + bx * b * res, x_a + np.minimum((bx + 1) * b, nx - 1) * res
-        y_lo, y_hi = y_a + by * b * res, y_a + np.minimum((by + 1) * b, ny - 1) * res
-        top = self.table_z + block_max[by, bx].astype(float)
-        corners = np.empty((bx.size, 8, 3))
-        for i, (xs, ys, zs) in enumerate(
-            (xs, ys, zs) for xs in (x_lo, x_hi) for ys in (y_lo, y_hi) for zs in (self.table_z, top)
-        ):
-            corners[:, i, 0], corners[:, i, 1], corners[:, i, 2] = xs, ys, zs
-        cam = transform(self._camera_from_world, corners.reshape(-1, 3))
+        corners = _block_corners(block_max, float(x_a), float(y_a), float(res), nx, ny, self.table_z)
+        cam = transform(self._camera_from_world, corners)
         if (cam[:, 2] <= 1e-6).any():  # dough behind or beside the camera: no shortcut
             return np.arange(intr.width * intr.height)
         u, v, _ = project(cam, intr)
@@ -266,6 +257,28 @@ def _covered_pixels(u, v, width, height):
                 out[n] = (r + cv) * width + c + cu
                 n += 1
     return out[:n].copy()
+
+
+@jit
+def _block_corners(block_max, x_a, y_a, res, nx, ny, table_z):
+    """The 8 corners (B 8, 3) (world m) of the 3-D box of each block holding dough (block_max > 0,
+    row-major): x from the block's first cell to its last (the grid's last at its edge), likewise
+    y, z from the table to its highest point; corner k at x_hi if k & 4, y_hi if k & 2, top if k & 1.
+    Each coordinate as numpy gives it: the cell index times the block (integers), times res, plus
+    the grid's origin."""
+    b = _CULL_BLOCK_CELLS
+    blocks = np.flatnonzero(block_max.ravel() > 0)
+    corners = np.empty((blocks.size * 8, 3))
+    for j in range(blocks.size):
+        by, bx = blocks[j] // block_max.shape[1], blocks[j] % block_max.shape[1]
+        xs = (x_a + bx * b * res, x_a + min((bx + 1) * b, nx - 1) * res)
+        ys = (y_a + by * b * res, y_a + min((by + 1) * b, ny - 1) * res)
+        zs = (table_z, table_z + np.float64(block_max[by, bx]))
+        for k in range(8):
+            corners[8 * j + k, 0] = xs[k >> 2]
+            corners[8 * j + k, 1] = ys[(k >> 1) & 1]
+            corners[8 * j + k, 2] = zs[k & 1]
+    return corners
 
 
 _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32), np.empty(0, bool)
