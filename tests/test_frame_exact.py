@@ -110,3 +110,27 @@ def test_the_strided_subsample_and_its_picks_are_numpys():
         count, *got = table._strided_valid(raw, stride, scale, picks)
         assert count == rows.size
         assert all(a.dtype == b.dtype and a.tobytes() == b.tobytes() for a, b in zip(got, want, strict=True))
+
+
+def test_the_crop_of_the_field_is_numpys():
+    """Dough anywhere on the field, at its edges too, over signed zeros: the crop, its padded grid
+    and block maxima as numpy's slicing, padding and strided maxima give them."""
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        field = np.where(rng.random(rng.integers(1, 40, 2)) < rng.random() ** 3, rng.random(), -0.0)
+        z, padded, blocks, top, row0, col0 = render._crop(field)
+        rows, cols = np.flatnonzero((field > 0).any(axis=1)), np.flatnonzero((field > 0).any(axis=0))
+        if rows.size == 0:
+            assert z.size == 0
+            continue
+        want = np.zeros((rows[-1] - rows[0] + 3, cols[-1] - cols[0] + 3), np.float32)
+        r0, c0 = max(rows[0] - 1, 0), max(cols[0] - 1, 0)
+        part = field[r0 : rows[-1] + 2, c0 : cols[-1] + 2]
+        want[r0 - rows[0] + 1 :, c0 - cols[0] + 1 :][: part.shape[0], : part.shape[1]] = part
+        assert (row0, col0) == (rows[0], cols[0]) and z.tobytes() == want.tobytes() and top == want.max()
+        assert (
+            padded[:-1, :-1].tobytes() == want.tobytes() and not padded[-1].any() and not padded[:, -1].any()
+        )
+        b = render._CULL_BLOCK_CELLS
+        for (i, j), value in np.ndenumerate(blocks):
+            assert value == want[b * i : b * i + b + 1, b * j : b * j + b + 1].max()

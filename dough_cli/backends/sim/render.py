@@ -151,24 +151,17 @@ class DepthRenderer:
     def _cast(self, field: HeightField) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Rays that meet the dough: flat pixel indices (K,), depth (K,) float32 in m, and whether
         the surface there is too steep to return depth (K,) bool. None if no ray meets it."""
-        occupied = field.z > 0
-        if not occupied.any():
+        # Cropped to the dough with one cell around it (zero: the grid's own cells, or past its edge),
+        # so that every ray enters and leaves at height 0.
+        z, padded, block_max, z_top, row0, col0 = _crop(field.z)
+        if z.size == 0:
             return None
-        rows = np.flatnonzero(occupied.any(axis=1))
-        cols = np.flatnonzero(occupied.any(axis=0))
-        # Crop to the dough with one cell around it (zero: the grid's own cells, or past its edge), so
-        # every ray enters and leaves at height 0.
-        r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, field.z.shape[0])
-        c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, field.z.shape[1])
-        z = np.zeros((rows[-1] - rows[0] + 3, cols[-1] - cols[0] + 3), dtype=np.float32)
-        z[r0 - rows[0] + 1 : r1 - rows[0] + 1, c0 - cols[0] + 1 : c1 - cols[0] + 1] = field.z[r0:r1, c0:c1]
         res = field.res
-        x_a = field.x0 + (cols[0] - 1) * res
-        y_a = field.y0 + (rows[0] - 1) * res
+        x_a = field.x0 + (col0 - 1) * res
+        y_a = field.y0 + (row0 - 1) * res
         ny, nx = z.shape
         x_b, y_b = x_a + (nx - 1) * res, y_a + (ny - 1) * res
-        z_top = float(z.max())
-        block_max = _block_max(z)
+        z_top = float(z_top)
 
         pix = self._candidate_pixels(block_max, x_a, y_a, res, nx, ny)
         if pix.size == 0:
@@ -181,8 +174,6 @@ class DepthRenderer:
         kept, t_in, dt, sx, sy, dz, samples = enter_box(rays, *box, *grid)
         if kept.size == 0:
             return None
-        padded = np.zeros((ny + 1, nx + 1), dtype=np.float32)  # zero past the grid's edge
-        padded[:ny, :nx] = z
         bracketed = bracket(padded, *samples)
         slope = self.camera.edge_invalid_slope
         found, depth, steep = refine(z, *bracketed, t_in, dt, sx, sy, dz, *grid, slope)
@@ -372,19 +363,38 @@ def _code(d, lo, hi, per_unit):
     return np.uint16(0) if not d >= lo or d > hi else np.uint16(d * per_unit + np.float32(0.5))
 
 
-def _block_max(z: np.ndarray) -> np.ndarray:
-    """Highest bilinear surface point in each block of _CULL_BLOCK_CELLS^2 cell squares: block
-    (I, J) holds the squares between cell centres (i, j) and (i + 1, j + 1) with i // b = I,
-    j // b = J, so it spans the cells b I .. b I + b (strided maxima: a reshape-max is 15x slower)."""
+@jit
+def _crop(field):
+    """The dough's heights (float64 field) in float32 from a cell before its first row and column
+    with a height > 0 to one after its last (the field's own cells, signed zeros kept; 0 past its
+    edge), the same with a zero row and column more (the march's cells past the edge), the highest
+    surface point of each block of _CULL_BLOCK_CELLS^2 cell squares (block (I, J) spans the cells
+    b I .. b I + b each way), the highest height, the first row and column (empty: no dough)."""
+    r_lo, r_hi, c_lo, c_hi = field.shape[0], -1, field.shape[1], -1
+    for r in range(field.shape[0]):
+        for c in range(field.shape[1]):
+            if field[r, c] > 0:
+                r_lo, r_hi, c_lo, c_hi = min(r_lo, r), max(r_hi, r), min(c_lo, c), max(c_hi, c)
+    if r_hi < 0:
+        empty = np.zeros((0, 0), np.float32)
+        return empty, empty, empty, np.float32(0), 0, 0
+    ny, nx = r_hi - r_lo + 3, c_hi - c_lo + 3
+    padded = np.zeros((ny + 1, nx + 1), np.float32)
+    for i in range(ny):
+        r = r_lo - 1 + i
+        if 0 <= r < field.shape[0]:
+            for j in range(nx):
+                c = c_lo - 1 + j
+                if 0 <= c < field.shape[1]:
+                    padded[i, j] = np.float32(field[r, c])
+    z = padded[:ny, :nx].copy()
     b = _CULL_BLOCK_CELLS
-    ny, nx = z.shape[0] - 1, z.shape[1] - 1
-    nby, nbx = -(-ny // b), -(-nx // b)
-    padded = np.zeros((nby * b + 1, nbx * b + 1), dtype=np.float32)
-    padded[: ny + 1, : nx + 1] = z
-    rows = padded[0 : nby * b : b].copy()
-    for i in range(1, b + 1):
-        np.maximum(rows, padded[i::b][:nby], out=rows)
-    out = rows[:, 0 : nbx * b : b].copy()
-    for i in range(1, b + 1):
-        np.maximum(out, rows[:, i::b][:, :nbx], out=out)
-    return out
+    blocks = np.zeros((-(-(ny - 1) // b), -(-(nx - 1) // b)), np.float32)
+    for bi in range(blocks.shape[0]):
+        for bj in range(blocks.shape[1]):
+            top = np.float32(0)
+            for i in range(b * bi, min(b * bi + b, ny - 1) + 1):
+                for j in range(b * bj, min(b * bj + b, nx - 1) + 1):
+                    top = max(top, z[i, j])
+            blocks[bi, bj] = top
+    return z, padded, blocks, z.max(), r_lo, c_lo
