@@ -306,26 +306,43 @@ def _highest(rows, cols, heights, depth, plane: TablePlane, params) -> tuple[flo
     """h (m), the indices of the dough points that make up the top plateau (see module doc), and
     the index of the point at the centre of the highest window."""
     win = params.top_window_px
-    pad = win // 2 + 1
-    r0, c0 = rows.min() - pad, cols.min() - pad
-    shape = (rows.max() - r0 + pad + 1, cols.max() - c0 + pad + 1)
-    rr, cc = rows - r0, cols - c0
-    value = np.zeros(shape)
-    count = np.zeros(shape)
-    value[rr, cc] = heights
-    count[rr, cc] = 1.0
-    total, share = _window_mean(value, win), _window_mean(count, win)
-    # Only windows at least half full of dough: the flank's few pixels would be noisy averages.
-    mean = np.where(share[rr, cc] >= 0.5, total[rr, cc] / np.maximum(share[rr, cc], 1e-12), -np.inf)
+    value, count, r0, c0 = _dough_images(rows, cols, heights, win // 2 + 1)
+    mean, share = _means_at(rows - r0, cols - c0, _window_mean(value, win), _window_mean(count, win))
     best = int(np.argmax(mean))
     h = float(mean[best])
     # The band: how far below the highest window mean a plateau's window means reach by noise alone,
     # i.e. the expected maximum of n Gaussian means (sqrt(2 ln n) sigmas) plus top_band_k sigmas.
-    n_window = share[rr[best], cc[best]] * win * win
+    n_window = share[best] * win * win
     sigma_mean = float(plane.noise_at(depth[best])) / np.sqrt(n_window)
     n_means = max(int(np.isfinite(mean).sum()), 2)
     band = max(params.top_band_floor, (np.sqrt(2 * np.log(n_means)) + params.top_band_k) * sigma_mean)
     return h, np.flatnonzero(mean >= h - band), best
+
+
+@jit
+def _dough_images(rows, cols, heights, pad):
+    """The dough's heights (N,) at its pixels, 0 elsewhere, and 1 at its pixels, on the bounding
+    box of rows and columns widened by `pad` pixels (float64 images), and the box's first row and
+    column."""
+    r0, c0 = rows.min() - pad, cols.min() - pad
+    value = np.zeros((rows.max() - r0 + pad + 1, cols.max() - c0 + pad + 1))
+    count = np.zeros_like(value)
+    for k in range(rows.size):
+        value[rows[k] - r0, cols[k] - c0] = heights[k]
+        count[rows[k] - r0, cols[k] - c0] = 1.0
+    return value, count, r0, c0
+
+
+@jit
+def _means_at(rows, cols, total, share):
+    """At each dough pixel (rows, cols on the images): its window's mean height, total / share,
+    where the dough fills at least half of the window (-inf elsewhere: the flank's few pixels would
+    be noisy averages), and the share it fills."""
+    mean, filled = np.empty(rows.size), np.empty(rows.size)
+    for k in range(rows.size):
+        filled[k] = share[rows[k], cols[k]]
+        mean[k] = total[rows[k], cols[k]] / max(filled[k], 1e-12) if filled[k] >= 0.5 else -np.inf
+    return mean, filled
 
 
 @jit
