@@ -129,7 +129,6 @@ def extract_features(
             f"depth frame is {raw.shape[::-1] if raw.ndim == 2 else raw.shape} pixels but its intrinsics say "
             f"{intr.width}x{intr.height}; the frame and its camera description do not belong together"
         )
-    rng = np.random.default_rng(0) if rng is None else rng
     pose = np.asarray(frame.world_from_camera, dtype=float)
     scale = float(frame.depth_scale)
     if frame.table is not None:
@@ -137,7 +136,10 @@ def extract_features(
     elif table is not None and plane_still_fits(table, raw, scale, intr, pose, params):
         plane = table
     else:
-        plane = fit_frame_plane(raw, scale, intr, pose, params, rng)
+        # The fixed seed's generator made only here: a carried-over plane draws nothing.
+        plane = fit_frame_plane(
+            raw, scale, intr, pose, params, np.random.default_rng(0) if rng is None else rng
+        )
     rows, cols, depth, heights, points = _dough_points(raw, scale, intr, pose, plane, params)
     if rows.size == 0:
         raise PerceptionError(
