@@ -327,7 +327,7 @@ def _pcg64_draw(state: dict) -> np.ndarray:
 
 def _pcg64_after(state: dict, draw: np.ndarray) -> dict:
     """The PCG64 state dict after `_sensor_raw` drew from `draw`, as rng.integers would leave it (a
-    whole frame of levels: the last output's high half is kept back where the draw began with one)."""
+    whole frame of levels: the last output's high half is kept back where a half was kept before)."""
     s_hi, s_lo, _, _, word, quarters = (int(x) for x in draw)
     after = {**state, "state": {**state["state"], "state": (s_hi << 64) | s_lo}}
     if quarters:
