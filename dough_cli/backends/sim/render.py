@@ -21,11 +21,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 from scipy.special import ndtri
 
 from ...compiled import jit, keeps_interrupts
@@ -126,21 +122,13 @@ class DepthRenderer:
         same frame, byte for byte."""
         cam = self.camera
         hits = self._cast(field) if field is not None else None
-        size = self._table_depth.size
-        bits = rng.bit_generator
-        if _RAW_QUARTERS and type(bits) is np.random.PCG64 and size % 4 == 0 and not numba.config.DISABLE_JIT:
-            state = bits.state
-            draw, levels = _pcg64_draw(state), np.empty(size, np.uint16)
-        else:  # the kernel reads the levels drawn here
-            state, draw, levels = None, _NO_DRAW, _noise_levels(rng, size)
+        levels = _noise_levels(rng, self._table_depth.size)
         pix, hit_depth, steep = hits if hits is not None else (_NO_PIXELS, _NO_DEPTHS, _NO_STEEP)
         raw = _sensor_raw(
-            draw, levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix,
-            hit_depth, steep, self._noise_coef,
+            levels, self._quantiles, self._table_std.ravel(), self._table_depth.ravel(), pix, hit_depth,
+            steep, self._noise_coef,
             *(np.float32(x) for x in (cam.min_range, cam.max_range, 1.0 / cam.depth_scale)),
         ).reshape(self._table_depth.shape)  # fmt: skip
-        if state is not None:
-            bits.state = _pcg64_after(state, draw)
         n_drop = rng.binomial(raw.size, cam.invalid_fraction) if cam.invalid_fraction > 0 else 0
         if n_drop:
             raw.flat[rng.integers(0, raw.size, size=n_drop)] = 0
@@ -276,84 +264,23 @@ _NO_PIXELS, _NO_DEPTHS, _NO_STEEP = np.empty(0, np.intp), np.empty(0, np.float32
 
 
 @jit
-def _sensor_raw(draw, levels, quantiles, table_std, table_depth, pix, hit_depth, steep, noise_coef, lo, hi,
+def _sensor_raw(levels, quantiles, table_std, table_depth, pix, hit_depth, steep, noise_coef, lo, hi,
                 per_unit):  # fmt: skip
     """The sensor's uint16 frame, flat (H W,): the true depth (the table's, table_depth; at the
     pixels `pix` that see dough, hit_depth) plus N(0, 1) quantile x std (noise_coef depth^2 where
     dough is seen, table_std elsewhere), 0 outside [lo, hi] (m), else rounded to `per_unit` depth
     units per metre; all in float32, in the order the operations are written; 0 where `steep`
-    (per pixel of pix). levels: (H W,) uint16 indices into `quantiles`, drawn into it here where
-    `draw` holds a PCG64's state (`_pcg64_draw`, left as the draw leaves it), read from it where
-    `draw` is empty. Every pixel gets the table's value first and the dough's pixels theirs after,
-    in one pass each: a pixel's value depends on nothing else."""
+    (per pixel of pix). levels: (H W,) uint16 indices into `quantiles`. Every pixel gets the table's
+    value first and the dough's pixels theirs after, in one pass each: a pixel's value depends on
+    nothing else."""
     raw = np.empty(levels.size, np.uint16)
-    if draw.size:  # each level drawn next to its pixel's use: no pass of its own over the frame
-        s_hi, s_lo, inc_hi, inc_lo, word = draw[0], draw[1], draw[2], draw[3], draw[4]
-        quarters = np.intp(draw[5])  # an integer count: uint64 minus an int is a float in numba
-        for i in range(levels.size):
-            if quarters == 0:
-                s_hi, s_lo = _pcg64_step(s_hi, s_lo, inc_hi, inc_lo)
-                x = s_hi ^ s_lo  # XSL-RR: the halves' xor rotated right by the top 6 bits
-                turn = s_hi >> np.uint64(58)
-                word, quarters = (x >> turn) | (x << ((np.uint64(64) - turn) & np.uint64(63))), 4
-            levels[i] = np.uint16(word & np.uint64(0xFFFF))
-            word, quarters = word >> np.uint64(16), quarters - 1
-            raw[i] = _code(quantiles[levels[i]] * table_std[i] + table_depth[i], lo, hi, per_unit)
-        draw[0], draw[1], draw[4], draw[5] = s_hi, s_lo, word, np.uint64(quarters)
-    else:
-        for i in range(levels.size):
-            raw[i] = _code(quantiles[levels[i]] * table_std[i] + table_depth[i], lo, hi, per_unit)
+    for i in range(levels.size):
+        raw[i] = _code(quantiles[levels[i]] * table_std[i] + table_depth[i], lo, hi, per_unit)
     for j in range(pix.size):
         d = hit_depth[j]
         p = pix[j]
         raw[p] = 0 if steep[j] else _code(quantiles[levels[p]] * (noise_coef * d * d) + d, lo, hi, per_unit)
     return raw
-
-
-_NO_DRAW = np.empty(0, np.uint64)
-_MASK64 = (1 << 64) - 1
-# PCG64's multiplier (numpy's PCG_DEFAULT_MULTIPLIER_128), high and low 64 bits.
-_MULT_HI, _MULT_LO = np.uint64(2549297995355413924), np.uint64(4865540595714422341)
-
-
-def _pcg64_draw(state: dict) -> np.ndarray:
-    """A PCG64 state dict as `_sensor_raw` draws from it: the 128-bit state's and increment's high
-    and low words, then the 16-bit levels still held (a kept-back 32-bit half, `_noise_levels`) and
-    their count."""
-    s, inc = state["state"]["state"], state["state"]["inc"]
-    held = (state["uinteger"], 2) if state["has_uint32"] else (0, 0)
-    return np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64, *held], dtype=np.uint64)
-
-
-def _pcg64_after(state: dict, draw: np.ndarray) -> dict:
-    """The PCG64 state dict after `_sensor_raw` drew from `draw`, as rng.integers would leave it (a
-    whole frame of levels: the last output's high half is kept back where a half was kept before)."""
-    s_hi, s_lo, _, _, word, quarters = (int(x) for x in draw)
-    after = {**state, "state": {**state["state"], "state": (s_hi << 64) | s_lo}}
-    if quarters:
-        after["uinteger"] = word
-    return after
-
-
-@intrinsic
-def _mul_hi(typingctx, a, b):
-    """The high 64 bits of the 128-bit product of two uint64 (one multiply instruction)."""
-
-    def codegen(context, builder, signature, args):
-        wide = ir.IntType(128)
-        product = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
-        return builder.trunc(builder.lshr(product, ir.Constant(wide, 64)), ir.IntType(64))
-
-    return types.uint64(types.uint64, types.uint64), codegen
-
-
-@jit
-def _pcg64_step(s_hi, s_lo, inc_hi, inc_lo):
-    """PCG64's next 128-bit state, state * multiplier + increment mod 2^128, in 64-bit words."""
-    lo = s_lo * _MULT_LO
-    hi = _mul_hi(s_lo, _MULT_LO) + s_lo * _MULT_HI + s_hi * _MULT_LO
-    out_lo = lo + inc_lo
-    return hi + inc_hi + np.uint64(out_lo < lo), out_lo
 
 
 @jit
