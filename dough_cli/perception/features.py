@@ -38,7 +38,7 @@ from ..compiled import jit
 from ..errors import PerceptionError
 from ..geometry import min_area_rectangle
 from ..types import DepthFrame, DoughState
-from .camera import transform
+from .camera import deproject_pixels, transform
 from .params import DEFAULT_PARAMS, PerceptionParams
 from .table import TablePlane, fit_frame_plane, plane_still_fits
 
@@ -230,39 +230,17 @@ def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
     own far flank, seen at grazing incidence, is as far from pixel to pixel but stands high."""
     rows, cols, depth, height = _candidates(raw, scale, intr, pose, plane, params)
     margin = np.maximum(params.margin_k * plane.noise_at(depth), params.margin_floor)
-    ray = tuple(float(x) for x in (intr.cx, intr.fx, intr.cy, intr.fy))
-    link = np.float32(params.link_height), float(params.link_px)
-    rows, cols, d, height, flat, seen, high, reach_sq = _over_margin(
-        rows, cols, depth, height, margin, int(intr.width), *ray, *link
-    )
+    above = height > margin
+    rows, cols, depth, height, margin = rows[above], cols[above], depth[above], height[above], margin[above]
     if rows.size == 0:
-        return rows, cols, d, height, np.empty((0, 3))
-    points = transform(pose, seen)
-    keep = _in_large_groups(flat, cols, intr.width, points, high, reach_sq, params.min_cluster_px)
+        return rows, cols, depth, height, np.empty((0, 3))
+    d = depth.astype(float)
+    points = transform(pose, deproject_pixels(cols, rows, d, intr))
+    high = height > params.link_height * margin
+    reach_sq = (params.link_px * d / intr.fx) ** 2
+    keep = _in_large_groups(rows * intr.width + cols, cols, intr.width, points, high, reach_sq,
+                            params.min_cluster_px)  # fmt: skip
     return rows[keep], cols[keep], d[keep], height[keep].astype(float), points[keep]
-
-
-@jit
-def _over_margin(rows, cols, depth, height, margin, width, cx, fx, cy, fy, link_height, link_px):
-    """The candidates standing over their margin, in one pass: rows, columns, depth (float64),
-    height (float32), flat pixel index, camera-frame point (N, 3) as `deproject_pixels` makes it,
-    whether each stands link_height margins high, and its squared link reach (link_px footprints
-    at its depth); each value as the numpy of `_dough_points` gives it, in float32 where it is."""
-    above = np.flatnonzero(height > margin)
-    n = above.size
-    out_rows, out_cols, d = rows[above], cols[above], depth[above].astype(np.float64)
-    flat, seen = np.empty(n, np.intp), np.empty((n, 3))
-    high, reach_sq = np.empty(n, np.bool_), np.empty(n)
-    for k in range(n):
-        i = above[k]
-        flat[k] = out_rows[k] * width + out_cols[k]
-        seen[k, 0] = (out_cols[k] - cx) / fx * d[k]
-        seen[k, 1] = (out_rows[k] - cy) / fy * d[k]
-        seen[k, 2] = d[k]
-        high[k] = height[i] > link_height * margin[i]
-        reach = link_px * d[k] / fx
-        reach_sq[k] = reach * reach
-    return out_rows, out_cols, d, height[above], flat, seen, high, reach_sq
 
 
 @jit
