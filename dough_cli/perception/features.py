@@ -189,33 +189,15 @@ def _candidates(raw, scale, intr, pose, plane: TablePlane, params):
     than margin_floor above it. The plane's depth limit picks them out of the raw image in one
     comparison; their heights are then computed as a height image would give them, bit for bit."""
     limit = plane.depth_limit(intr, pose, scale, params.margin_floor)
-    m, c = plane.height_coefficients(pose)
-    ray = tuple(float(x) for x in (intr.cx, intr.fx, intr.cy, intr.fy))
-    below = np.flatnonzero(raw < limit)  # numpy's vectorised scan: a compiled one stores as it goes
-    floor = np.float32(params.margin_floor)
-    return _above_floor(raw.reshape(-1), below, np.float32(scale), m, c, int(intr.width), *ray, floor)
-
-
-@jit
-def _above_floor(raw, below, scale, m, c, width, cx, fx, cy, fy, floor):
-    """`_candidates` of the flat pixels `below` their depth limits, in one pass: each with a code
-    (uint16) over 0, its depth code x scale and its height depth (m . ray) + c as
-    `TablePlane.rise_per_depth` writes it (the ray's float64 components rounded to float32, the
-    rest in float32), kept where that height is over `floor`."""
-    rows, cols = np.empty(below.size, np.intp), np.empty(below.size, np.intp)
-    depth, height = np.empty(below.size, np.float32), np.empty(below.size, np.float32)
-    count = 0
-    for i in below:
-        if raw[i] == 0:
-            continue
-        row, col = i // width, i % width
-        d = np.float32(raw[i]) * scale
-        h = d * (m[0] * np.float32((col - cx) / fx) + (m[1] * np.float32((row - cy) / fy) + m[2]))
-        h += c
-        if h > floor:
-            rows[count], cols[count], depth[count], height[count] = row, col, d, h
-            count += 1
-    return rows[:count].copy(), cols[:count].copy(), depth[:count].copy(), height[:count].copy()
+    flat = np.flatnonzero(raw < limit)
+    codes = raw.reshape(-1)[flat]
+    flat, codes = flat[codes > 0], codes[codes > 0]
+    rows, cols = np.divmod(flat, intr.width)
+    depth = codes.astype(np.float32) * np.float32(scale)
+    height = depth * plane.rise_per_depth(pose, intr, rows, cols)
+    height += plane.height_coefficients(pose)[1]
+    above = height > np.float32(params.margin_floor)
+    return rows[above], cols[above], depth[above], height[above]
 
 
 def _dough_points(raw, scale, intr, pose, plane: TablePlane, params):
