@@ -17,7 +17,7 @@ import numba
 import numpy as np
 import pytest
 
-from dough_cli import compiled
+from dough_cli import compiled, geometry
 from dough_cli.backends import make_backend
 from dough_cli.backends.base import roll_motion
 from dough_cli.backends.sim import (
@@ -35,7 +35,7 @@ from dough_cli.backends.sim import (
 )
 from dough_cli.backends.sim.physics import DoughLog, cylinder_log
 from dough_cli.config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig, load_config
-from dough_cli.perception import features
+from dough_cli.perception import features, table
 from dough_cli.perception.features import Perceiver
 from dough_cli.types import RollAction
 
@@ -51,9 +51,11 @@ def dough(name: str) -> DoughConfig:
 
 
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
-    """Every compiled function of the simulator and of perception, by module.name."""
+    """Every compiled function of the simulator, of perception and of its geometry, by module.name."""
     out = {}
-    for module in (band, contact, features, flow, march, press, render, resistance, section, sums):
+    modules = (band, contact, features, flow, geometry, march, press, render, resistance, section, sums,
+               table)
+    for module in modules:
         for name, value in vars(module).items():
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.__module__ == module.__name__:
                 out[f"{module.__name__.rsplit('.', 1)[1]}.{name}"] = value
@@ -81,7 +83,9 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
         "press.press_log", "section.lab", "section.flat_widths", "section.upper_profiles", "sums.areas",
         "band._band_over", "render._sensor_raw", "render._covered_pixels", "march.enter_box",
         "march.bracket", "march.refine", "features._in_large_groups", "features._window_mean",
-        "press.reached", "press.cubes", "press.centroid_terms", "sums.centres_and_weights",
+        "press.reached", "press.cubes", "press.centroid_terms", "sums.centres_and_weights", "render._crop",
+        "render._block_corners", "features._dough_images", "features._means_at",
+        "geometry._not_inside_extremes", "table._strided_valid",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 
