@@ -6,11 +6,13 @@ import math
 
 import numpy as np
 
+from ...compiled import f64, from_kernel, keeps_interrupts
 from ...config import ActionBounds, DoughConfig, SimBackendConfig, WorkspaceConfig
 from ...errors import ActionError, SafetyError
 from ...geometry import min_area_rectangle
 from ...types import DepthFrame, DoughState, RollMotion
 from ..base import Lifecycle, check_action
+from . import section
 from .indenter import ForceSensor, indenter_force
 from .physics import DoughLog
 from .render import DepthRenderer, HeightField
@@ -102,11 +104,12 @@ class SimBackend(Lifecycle):
         log.settle()
         return frame
 
+    @keeps_interrupts
     def _under_band(self, field: HeightField, s_band: float, contact) -> HeightField:
         """The surface the camera sees while the band presses: the dough, but no higher than the band
         (its arc of the contact's radius around its apex, across the band's width)."""
-        gx, gy = field.cell_centres()
-        s_loc, t_loc = self._to_local(gx[None, :], gy[:, None])
+        s_loc, t_loc = section.grid_local((field.x0, field.y0), field.z.shape, field.res, *self._frame())
+        s_loc, t_loc = from_kernel(s_loc), from_kernel(t_loc)
         under = np.abs(s_loc - s_band) <= self.cfg.band.width / 2
         r = max(contact.next_radius, 1e-4)
         # The band is centred on the log's axis (t = 0), where palpation presses the crest.
@@ -136,6 +139,7 @@ class SimBackend(Lifecycle):
         x, y = self._to_world(float(log.s_centers()[top]), float(crest[top]))
         return DoughState(float(length), float(width), float(height.max()), x, y)
 
+    @keeps_interrupts
     def heightfield(self) -> HeightField:
         """The dough's upper surface on a world-aligned grid (heights above the table, m)."""
         log = self._started(self._log)
@@ -147,21 +151,23 @@ class SimBackend(Lifecycle):
         x0, y0 = min(xs) - res, min(ys) - res
         nx = int(math.ceil((max(xs) + res - x0) / res)) + 1
         ny = int(math.ceil((max(ys) + res - y0) / res)) + 1
-        gx = x0 + np.arange(nx) * res
-        gy = y0 + np.arange(ny) * res
-        s_loc, t_loc = self._to_local(gx[None, :], gy[:, None])
-        k = np.searchsorted(edges, s_loc) - 1
-        b = np.floor((t_loc + t_max) / res).astype(int)
-        ok = (k >= 0) & (k < len(edges) - 1) & (b >= 0) & (b < prof.shape[1])
-        z = np.where(ok, prof[np.clip(k, 0, len(edges) - 2), np.clip(b, 0, prof.shape[1] - 1)], 0.0)
+        z = section.surface_grid(
+            prof, f64(edges), t_max, (float(x0), float(y0)), (ny, nx), float(res), *self._frame()
+        )  # fmt: skip
+        z = from_kernel(z)
         return HeightField(z=z, x0=float(x0), y0=float(y0), res=res)
 
     # ------------------------------------------------------------------ internals
-    def _to_local(self, x, y):
-        """World (x, y) (m, scalars or broadcastable arrays) -> the log's (s along, t across)."""
-        dx, dy = x - self._center[0], y - self._center[1]
-        ca, sa = math.cos(self._yaw), math.sin(self._yaw)
-        return dx * ca + dy * sa, -dx * sa + dy * ca
+    @keeps_interrupts
+    def _to_local(self, x: float, y: float) -> tuple[float, float]:
+        """World (x, y) (m) -> the log's (s along, t across)."""
+        (cx, cy), yaw = self._frame()
+        return section.to_local(float(x) - cx, float(y) - cy, *yaw)
+
+    def _frame(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The log's centre (x, y) (m, world) and its yaw's (cos, sin), as the kernels take them."""
+        centre = (float(self._center[0]), float(self._center[1]))
+        return centre, (math.cos(self._yaw), math.sin(self._yaw))
 
     def _to_world(self, s: float, t: float) -> tuple[float, float]:
         ca, sa = math.cos(self._yaw), math.sin(self._yaw)

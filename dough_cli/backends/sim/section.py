@@ -94,6 +94,50 @@ def upper_profiles(t, z, res, upsample, t_max):
 
 
 @jit
+def to_local(dx, dy, ca, sa):
+    """A point's offset (dx, dy) (m, world) from the log's centre -> its (s along, t across) the log
+    of yaw cos ca, sin sa."""
+    return dx * ca + dy * sa, -dx * sa + dy * ca
+
+
+@jit
+def grid_local(origin, shape, res, centre, yaw):
+    """(s, t) (m, local) of the cell centres of the world grid whose cell [0, 0] is at origin = (x0,
+    y0) (m), `shape` = (ny, nx) cells res (m) apart, for the log centred at centre = (x, y) (m) with
+    yaw = (cos, sin); each (ny, nx)."""
+    ny, nx = shape
+    s, t = np.empty((ny, nx)), np.empty((ny, nx))
+    for j in range(ny):
+        dy = (origin[1] + j * res) - centre[1]
+        for i in range(nx):
+            s[j, i], t[j, i] = to_local((origin[0] + i * res) - centre[0], dy, yaw[0], yaw[1])
+    return s, t
+
+
+@jit
+def surface_grid(prof, edges, t_max, origin, shape, res, centre, yaw):
+    """The upper surface sampled onto the world grid of `grid_local` (m above the table, 0 off the
+    log), shape (ny, nx): each cell takes the profile bin (prof (n, nb), bins res wide from -t_max)
+    of the slice between edges (n + 1,) (m, ascending) that holds its s, the first edge at or above s
+    closing it, as np.searchsorted's left side finds it."""
+    ny, nx = shape
+    n, nb = edges.size - 1, prof.shape[1]
+    z = np.empty((ny, nx))
+    above = 0  # the first edge at or above s: a grid row's s moves monotonically, so this walks
+    for j in range(ny):
+        dy = (origin[1] + j * res) - centre[1]
+        for i in range(nx):
+            s, t = to_local((origin[0] + i * res) - centre[0], dy, yaw[0], yaw[1])
+            while above > 0 and edges[above - 1] >= s:
+                above -= 1
+            while above <= n and edges[above] < s:
+                above += 1
+            k, b = above - 1, math.floor((t + t_max) / res)
+            z[j, i] = prof[k, int(b)] if 0 <= k < n and 0.0 <= b < nb else 0.0
+    return z
+
+
+@jit
 def near(r, i0, rel, half_width, cs, sn, flat_tol):
     """The height (m) and widest bottom flat (m) of the slices right under the band, |rel| <=
     half_width (the nearest slice where none is). r: (n, K) radii (m); rel: (m,) axial offsets (m)

@@ -12,9 +12,11 @@ import time
 
 import numpy as np
 
+from ...compiled import f64
 from ...config import BandConfig, DoughConfig, SimNumerics
 from ...config.camera import CameraConfig
 from ...perception.features import Perceiver
+from . import section
 from .indenter import indenter_force
 from .physics import cylinder_log
 from .render import DepthRenderer, HeightField
@@ -29,7 +31,12 @@ def warm_up() -> float:
     log = cylinder_log(DoughConfig(name="warm-up", water_g=0.0), band, numerics, 0.06)
     _, _, height, s_h, _ = log.local_state()
     log.roll(s_h, 0.4 * height, 0.06, 1, 0.01, 0.03)  # deep enough to cut
-    log.top_profiles(1e-3)
+    prof, t_max = log.top_profiles(1e-3)
+    # The backend's sampling of the surface onto the world grid, as heightfield and palpation call it.
+    origin, centre, yaw = (-0.01, -0.04), (0.0, 0.0), (0.0, 1.0)
+    section.surface_grid(prof, f64(log.s_edges()), t_max, origin, (4, 4), 1e-3, centre, yaw)
+    section.grid_local(origin, (4, 4), 1e-3, centre, yaw)
+    section.to_local(0.0, 0.0, *yaw)
     indenter_force(band, 0.015, 0.06, 0.002, numerics.min_span)
     camera = CameraConfig()
     # A 4 cm dome: the rays, the noise, and perception's pixel groups and highest window.
