@@ -79,13 +79,18 @@ def upper_profiles(t, z, res, upsample, t_max):
     m, n_k = t.shape
     nb = int(2 * t_max / res) + 1
     prof = np.zeros((m, nb))
+    # Most edges are shorter than res / 2 and get the fewest samples: their shares j / upsample, the
+    # same divisions, once instead of at every sample.
+    fewest = np.empty(upsample)
+    for j in range(upsample):
+        fewest[j] = j / upsample
     for i in range(m):
         for k in range(n_k):
             nxt = k + 1 if k + 1 < n_k else 0  # not %: an integer division per point
             d_t, d_z = t[i, nxt] - t[i, k], z[i, nxt] - z[i, k]
             count = max(int(np.ceil(abs(d_t) / (0.5 * res))), upsample)
             for j in range(count):
-                frac = j / count
+                frac = fewest[j] if count == upsample else j / count
                 t2, z2 = t[i, k] + d_t * frac, z[i, k] + d_z * frac
                 b = min(max(int((t2 + t_max) / res), 0), nb - 1)
                 if z2 > prof[i, b]:  # a bin keeps its highest point (lab heights are finite, >= +0.0)
