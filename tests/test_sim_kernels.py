@@ -86,7 +86,7 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
         "press.reached", "press.cubes", "press.centroid_terms", "sums.centres_and_weights", "render._crop",
         "render._block_corners", "features._dough_images", "features._means_at",
         "geometry._not_inside_extremes", "table._strided_valid", "section.surface_grid",
-        "section.grid_local", "section.to_local",
+        "section.grid_local", "section.to_local", "section.centre_heights",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 

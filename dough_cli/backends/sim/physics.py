@@ -127,11 +127,11 @@ class DoughLog:
         s = self.s_centers()
         return np.concatenate([[s[0] - self.ds[0] / 2], s + self.ds / 2])
 
-    def _trig(self, lateral: bool = False, theta: float | None = None) -> tuple[np.ndarray, ...]:
+    def _trig(self, lateral: bool = False) -> tuple[np.ndarray, ...]:
         """cos and sin of the lab angles psi = phi + theta, shapes (K,), and with `lateral` the free
         boundary's weights |cos psi|^p (section.cut): kept for the last theta (a sub-step asks
         several times for the same one). Callers must not write to them."""
-        theta = self.theta if theta is None else theta
+        theta = self.theta
         if self._trig_at is None or self._trig_at[0] != theta:
             psi = self.phi + theta
             cs = np.cos(psi)
@@ -301,21 +301,24 @@ class DoughLog:
         self.remesh()
         return RollReport(peak, turned, float(np.mean(shares)) if shares else 0.0, substeps)
 
-    def _potential(self, theta: float) -> float:
-        _, sn = self._trig(theta=theta)
-        centre_height = -(self.r * sn).min(axis=1)
-        return float(np.dot(self._area * self.ds, centre_height))
+    @keeps_interrupts
+    def _potential(self, theta: float, weight: np.ndarray) -> float:
+        """The log's potential energy at roll angle theta over g rho: the slices' centre heights (m)
+        weighted by `weight`, their volumes A ds (m^3)."""
+        # numpy's sin and dot (its BLAS) decide these bits: they stay numpy's.
+        return float(np.dot(weight, section.centre_heights(f64(self.r), np.sin(self.phi + theta))))
 
     def settle(self, turning: float = 1.0) -> None:
         """After release gravity rolls the log to the nearest stable orientation, trying first the way
         it was `turning` (a log let go on a crest rolls on): a roll and its mirror settle alike."""
-        e0 = self._potential(self.theta)
+        weight = self._area * self.ds
+        e0 = self._potential(self.theta, weight)
         step = math.radians(self.numerics.settle_step_deg)
         first = math.copysign(1.0, turning)
         for sign in (first, -first):
             theta, energy = self.theta, e0
             while True:
-                e1 = self._potential(theta + sign * step)
+                e1 = self._potential(theta + sign * step, weight)
                 if e1 >= energy - 1e-15:
                     break
                 theta, energy = theta + sign * step, e1

@@ -42,6 +42,25 @@ def lab(r, cs, sn):
 
 
 @jit
+def _centre_height(ri, sn):
+    """The height (m) of a slice's centre when it rests on the table: minus its lowest r sin psi.
+    ri: (K,) radii (m); sn: (K,) sin of the lab angles psi."""
+    low = np.inf
+    for k in range(ri.size):
+        low = min(low, ri[k] * sn[k])
+    return -low
+
+
+@jit
+def centre_heights(r, sn):
+    """Each slice's `_centre_height`, shape (m,) (m); r: (m, K) radii (m)."""
+    out = np.empty(r.shape[0])
+    for i in range(r.shape[0]):
+        out[i] = _centre_height(r[i], sn)
+    return out
+
+
+@jit
 def _flat(t_row, z_row, flat_tol):
     """One slice's bottom flat (m): out to where its boundary's edges cross the height flat_tol (m),
     so that it does not step by a vertex spacing as the section turns (the flat decides whether a
@@ -207,10 +226,7 @@ def cut(r, ds, area, rows, allow_top, cut_bottom, alpha, cs, sn, lateral, dphi, 
         i = rows[j]
         ri = r[i]
         a0 = area[i]
-        low = np.inf
-        for k in range(n_k):
-            low = min(low, ri[k] * sn[k])
-        zc = -low  # the centre's height: the slice rests on the table
+        zc = _centre_height(ri, sn)
         for k in range(n_k):
             reach = np.inf  # how far the cut lets the radius reach at this angle
             if sn[k] > 1e-6:
