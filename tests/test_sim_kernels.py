@@ -87,6 +87,7 @@ def test_warm_up_compiles_each_kernel_for_the_types_a_roll_passes():
         "render._block_corners", "features._dough_images", "features._means_at",
         "geometry._not_inside_extremes", "table._strided_valid", "section.surface_grid",
         "section.grid_local", "section.to_local", "section.centre_heights",
+        "section.reslice",
     )  # fmt: skip
     assert all(before[name] == 1 for name in called_from_python)
 

@@ -326,6 +326,7 @@ class DoughLog:
                 self.theta = theta
                 return
 
+    @keeps_interrupts
     def remesh(self) -> None:
         """Back to equal slices once some are much longer than the mean, so the band keeps its
         resolution on a lengthening log. r^2 is averaged over the overlap at each angle, which moves
@@ -335,13 +336,9 @@ class DoughLog:
         if self.ds.max() < self.numerics.remesh_ratio * mean:
             return
         edges = np.concatenate([[0.0], np.cumsum(self.ds)])
-        cum = np.vstack([np.zeros(self.r.shape[1]), np.cumsum(self.r * self.r * self.ds[:, None], axis=0)])
         even = np.linspace(0.0, edges[-1], n + 1)
-        j = np.clip(np.searchsorted(edges, even, side="right") - 1, 0, n - 1)
-        frac = ((even - edges[j]) / self.ds[j])[:, None]
-        at = cum[j] + frac * (cum[j + 1] - cum[j])
         ds = np.diff(even)
-        self.r = np.sqrt(np.maximum(np.diff(at, axis=0), 0.0) / ds[:, None])
+        self.r = from_kernel(section.reslice(f64(self.r), f64(self.ds), edges, even, ds))
         self.ds = ds
         self._area = self.area(self.r)
         self._s = None

@@ -1,4 +1,5 @@
-"""A slice's cross-section: its boundary in the lab frame, its flat on the table, and the cut.
+"""A slice's cross-section: its boundary in the lab frame, its flat on the table, and the cut; and
+what is made of the sections together: the log's upper surface on the world grid, equal slices again.
 
 A section is a star-shaped polygon: radii r_k on K polar angles, turned by the log's roll angle
 (lab angle psi), resting on the table. Its area is 1/2 sum_k r_k^2 dphi (sums.areas).
@@ -159,6 +160,39 @@ def surface_grid(prof, edges, t_max, origin, shape, res, centre, yaw):
             k, b = above - 1, math.floor((t + t_max) / res)
             z[j, i] = prof[k, int(b)] if 0 <= k < n and 0.0 <= b < nb else 0.0
     return z
+
+
+@jit
+def reslice(r, ds, edges, even, new_ds):
+    """The radii (n, K) (m) of the slices new_ds (n,) (m) thick between the ascending axial
+    positions `even` (n + 1,) (m, from the log's end) that keep the integral of r^2 along the axis
+    at each angle. That integral over the slices r (n, K), ds (n,) with edges (n + 1,) (m, from 0)
+    runs on in turn, as np.cumsum adds it, and is taken linearly within the slice each position
+    falls in (the last edge at or before it, as np.searchsorted's right side finds it); a slice's
+    r^2 is its difference over its thickness, 0 where rounding leaves that below zero."""
+    n, n_k = r.shape
+    cum = np.empty((n + 1, n_k))
+    cum[0] = 0.0  # 0 + x is x: the first running sum is the first term, as in np.cumsum
+    for i in range(n):
+        for k in range(n_k):
+            cum[i + 1, k] = cum[i, k] + r[i, k] * r[i, k] * ds[i]
+    at = np.empty((n + 1, n_k))
+    after = 0  # the first edge after the position: the positions ascend, so this walks
+    for e in range(n + 1):
+        while after > 0 and edges[after - 1] > even[e]:
+            after -= 1
+        while after <= n and edges[after] <= even[e]:
+            after += 1
+        j = min(max(after - 1, 0), n - 1)
+        frac = (even[e] - edges[j]) / ds[j]
+        for k in range(n_k):
+            at[e, k] = cum[j, k] + frac * (cum[j + 1, k] - cum[j, k])
+    out = np.empty((n, n_k))
+    for e in range(n):
+        for k in range(n_k):
+            step = at[e + 1, k] - at[e, k]
+            out[e, k] = math.sqrt((step if step > 0.0 else 0.0) / new_ds[e])
+    return out
 
 
 @jit

@@ -31,6 +31,8 @@ def warm_up() -> float:
     log = cylinder_log(DoughConfig(name="warm-up", water_g=0.0), band, numerics, 0.06)
     _, _, height, s_h, _ = log.local_state()
     log.roll(s_h, 0.4 * height, 0.06, 1, 0.01, 0.03)  # deep enough to cut
+    edges = np.linspace(0.0, log.length, len(log.ds) + 1)  # remesh's, which this roll may not reach
+    section.reslice(log.r, log.ds, edges, edges, np.diff(edges))
     prof, t_max = log.top_profiles(1e-3)
     # The backend's sampling of the surface onto the world grid, as heightfield and palpation call it.
     origin, centre, yaw = (-0.01, -0.04), (0.0, 0.0), (0.0, 1.0)
