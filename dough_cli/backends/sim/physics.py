@@ -127,11 +127,11 @@ class DoughLog:
         s = self.s_centers()
         return np.concatenate([[s[0] - self.ds[0] / 2], s + self.ds / 2])
 
-    def _trig(self, lateral: bool = False, theta: float | None = None) -> tuple[np.ndarray, ...]:
+    def _trig(self, lateral: bool = False) -> tuple[np.ndarray, ...]:
         """cos and sin of the lab angles psi = phi + theta, shapes (K,), and with `lateral` the free
         boundary's weights |cos psi|^p (section.cut): kept for the last theta (a sub-step asks
         several times for the same one). Callers must not write to them."""
-        theta = self.theta if theta is None else theta
+        theta = self.theta
         if self._trig_at is None or self._trig_at[0] != theta:
             psi = self.phi + theta
             cs = np.cos(psi)
@@ -301,21 +301,24 @@ class DoughLog:
         self.remesh()
         return RollReport(peak, turned, float(np.mean(shares)) if shares else 0.0, substeps)
 
-    def _potential(self, theta: float) -> float:
-        _, sn = self._trig(theta=theta)
-        centre_height = -(self.r * sn).min(axis=1)
-        return float(np.dot(self._area * self.ds, centre_height))
+    @keeps_interrupts
+    def _potential(self, theta: float, weight: np.ndarray) -> float:
+        """The log's potential energy at roll angle theta over g rho: the slices' centre heights (m)
+        weighted by `weight`, their volumes A ds (m^3)."""
+        # numpy's sin and dot (its BLAS) decide these bits: they stay numpy's.
+        return float(np.dot(weight, section.centre_heights(f64(self.r), np.sin(self.phi + theta))))
 
     def settle(self, turning: float = 1.0) -> None:
         """After release gravity rolls the log to the nearest stable orientation, trying first the way
         it was `turning` (a log let go on a crest rolls on): a roll and its mirror settle alike."""
-        e0 = self._potential(self.theta)
+        weight = self._area * self.ds
+        e0 = self._potential(self.theta, weight)
         step = math.radians(self.numerics.settle_step_deg)
         first = math.copysign(1.0, turning)
         for sign in (first, -first):
             theta, energy = self.theta, e0
             while True:
-                e1 = self._potential(theta + sign * step)
+                e1 = self._potential(theta + sign * step, weight)
                 if e1 >= energy - 1e-15:
                     break
                 theta, energy = theta + sign * step, e1
@@ -323,6 +326,7 @@ class DoughLog:
                 self.theta = theta
                 return
 
+    @keeps_interrupts
     def remesh(self) -> None:
         """Back to equal slices once some are much longer than the mean, so the band keeps its
         resolution on a lengthening log. r^2 is averaged over the overlap at each angle, which moves
@@ -332,13 +336,9 @@ class DoughLog:
         if self.ds.max() < self.numerics.remesh_ratio * mean:
             return
         edges = np.concatenate([[0.0], np.cumsum(self.ds)])
-        cum = np.vstack([np.zeros(self.r.shape[1]), np.cumsum(self.r * self.r * self.ds[:, None], axis=0)])
         even = np.linspace(0.0, edges[-1], n + 1)
-        j = np.clip(np.searchsorted(edges, even, side="right") - 1, 0, n - 1)
-        frac = ((even - edges[j]) / self.ds[j])[:, None]
-        at = cum[j] + frac * (cum[j + 1] - cum[j])
         ds = np.diff(even)
-        self.r = np.sqrt(np.maximum(np.diff(at, axis=0), 0.0) / ds[:, None])
+        self.r = from_kernel(section.reslice(f64(self.r), f64(self.ds), edges, even, ds))
         self.ds = ds
         self._area = self.area(self.r)
         self._s = None

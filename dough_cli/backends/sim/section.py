@@ -1,4 +1,5 @@
-"""A slice's cross-section: its boundary in the lab frame, its flat on the table, and the cut.
+"""A slice's cross-section: its boundary in the lab frame, its flat on the table, and the cut; and
+what is made of the sections together: the log's upper surface on the world grid, equal slices again.
 
 A section is a star-shaped polygon: radii r_k on K polar angles, turned by the log's roll angle
 (lab angle psi), resting on the table. Its area is 1/2 sum_k r_k^2 dphi (sums.areas).
@@ -42,6 +43,25 @@ def lab(r, cs, sn):
 
 
 @jit
+def _centre_height(ri, sn):
+    """The height (m) of a slice's centre when it rests on the table: minus its lowest r sin psi.
+    ri: (K,) radii (m); sn: (K,) sin of the lab angles psi."""
+    low = np.inf
+    for k in range(ri.size):
+        low = min(low, ri[k] * sn[k])
+    return -low
+
+
+@jit
+def centre_heights(r, sn):
+    """Each slice's `_centre_height`, shape (m,) (m); r: (m, K) radii (m)."""
+    out = np.empty(r.shape[0])
+    for i in range(r.shape[0]):
+        out[i] = _centre_height(r[i], sn)
+    return out
+
+
+@jit
 def _flat(t_row, z_row, flat_tol):
     """One slice's bottom flat (m): out to where its boundary's edges cross the height flat_tol (m),
     so that it does not step by a vertex spacing as the section turns (the flat decides whether a
@@ -79,18 +99,100 @@ def upper_profiles(t, z, res, upsample, t_max):
     m, n_k = t.shape
     nb = int(2 * t_max / res) + 1
     prof = np.zeros((m, nb))
+    # Most edges are shorter than res / 2 and get the fewest samples: their shares j / upsample, the
+    # same divisions, once instead of at every sample.
+    fewest = np.empty(upsample)
+    for j in range(upsample):
+        fewest[j] = j / upsample
     for i in range(m):
         for k in range(n_k):
             nxt = k + 1 if k + 1 < n_k else 0  # not %: an integer division per point
             d_t, d_z = t[i, nxt] - t[i, k], z[i, nxt] - z[i, k]
             count = max(int(np.ceil(abs(d_t) / (0.5 * res))), upsample)
             for j in range(count):
-                frac = j / count
+                frac = fewest[j] if count == upsample else j / count
                 t2, z2 = t[i, k] + d_t * frac, z[i, k] + d_z * frac
                 b = min(max(int((t2 + t_max) / res), 0), nb - 1)
                 if z2 > prof[i, b]:  # a bin keeps its highest point (lab heights are finite, >= +0.0)
                     prof[i, b] = z2
     return prof
+
+
+@jit
+def to_local(dx, dy, ca, sa):
+    """A point's offset (dx, dy) (m, world) from the log's centre -> its (s along, t across) the log
+    of yaw cos ca, sin sa."""
+    return dx * ca + dy * sa, -dx * sa + dy * ca
+
+
+@jit
+def grid_local(origin, shape, res, centre, yaw):
+    """(s, t) (m, local) of the cell centres of the world grid whose cell [0, 0] is at origin = (x0,
+    y0) (m), `shape` = (ny, nx) cells res (m) apart, for the log centred at centre = (x, y) (m) with
+    yaw = (cos, sin); each (ny, nx)."""
+    ny, nx = shape
+    s, t = np.empty((ny, nx)), np.empty((ny, nx))
+    for j in range(ny):
+        dy = (origin[1] + j * res) - centre[1]
+        for i in range(nx):
+            s[j, i], t[j, i] = to_local((origin[0] + i * res) - centre[0], dy, yaw[0], yaw[1])
+    return s, t
+
+
+@jit
+def surface_grid(prof, edges, t_max, origin, shape, res, centre, yaw):
+    """The upper surface sampled onto the world grid of `grid_local` (m above the table, 0 off the
+    log), shape (ny, nx): each cell takes the profile bin (prof (n, nb), bins res wide from -t_max)
+    of the slice between edges (n + 1,) (m, ascending) that holds its s, the first edge at or above s
+    closing it, as np.searchsorted's left side finds it."""
+    ny, nx = shape
+    n, nb = edges.size - 1, prof.shape[1]
+    z = np.empty((ny, nx))
+    above = 0  # the first edge at or above s: a grid row's s moves monotonically, so this walks
+    for j in range(ny):
+        dy = (origin[1] + j * res) - centre[1]
+        for i in range(nx):
+            s, t = to_local((origin[0] + i * res) - centre[0], dy, yaw[0], yaw[1])
+            while above > 0 and edges[above - 1] >= s:
+                above -= 1
+            while above <= n and edges[above] < s:
+                above += 1
+            k, b = above - 1, math.floor((t + t_max) / res)
+            z[j, i] = prof[k, int(b)] if 0 <= k < n and 0.0 <= b < nb else 0.0
+    return z
+
+
+@jit
+def reslice(r, ds, edges, even, new_ds):
+    """The radii (n, K) (m) of the slices new_ds (n,) (m) thick between the ascending axial
+    positions `even` (n + 1,) (m, from the log's end) that keep the integral of r^2 along the axis
+    at each angle. That integral over the slices r (n, K), ds (n,) with edges (n + 1,) (m, from 0)
+    runs on in turn, as np.cumsum adds it, and is taken linearly within the slice each position
+    falls in (the last edge at or before it, as np.searchsorted's right side finds it); a slice's
+    r^2 is its difference over its thickness, 0 where rounding leaves that below zero."""
+    n, n_k = r.shape
+    cum = np.empty((n + 1, n_k))
+    cum[0] = 0.0  # 0 + x is x: the first running sum is the first term, as in np.cumsum
+    for i in range(n):
+        for k in range(n_k):
+            cum[i + 1, k] = cum[i, k] + r[i, k] * r[i, k] * ds[i]
+    at = np.empty((n + 1, n_k))
+    after = 0  # the first edge after the position: the positions ascend, so this walks
+    for e in range(n + 1):
+        while after > 0 and edges[after - 1] > even[e]:
+            after -= 1
+        while after <= n and edges[after] <= even[e]:
+            after += 1
+        j = min(max(after - 1, 0), n - 1)
+        frac = (even[e] - edges[j]) / ds[j]
+        for k in range(n_k):
+            at[e, k] = cum[j, k] + frac * (cum[j + 1, k] - cum[j, k])
+    out = np.empty((n, n_k))
+    for e in range(n):
+        for k in range(n_k):
+            step = at[e + 1, k] - at[e, k]
+            out[e, k] = math.sqrt((step if step > 0.0 else 0.0) / new_ds[e])
+    return out
 
 
 @jit
@@ -158,10 +260,7 @@ def cut(r, ds, area, rows, allow_top, cut_bottom, alpha, cs, sn, lateral, dphi, 
         i = rows[j]
         ri = r[i]
         a0 = area[i]
-        low = np.inf
-        for k in range(n_k):
-            low = min(low, ri[k] * sn[k])
-        zc = -low  # the centre's height: the slice rests on the table
+        zc = _centre_height(ri, sn)
         for k in range(n_k):
             reach = np.inf  # how far the cut lets the radius reach at this angle
             if sn[k] > 1e-6:
