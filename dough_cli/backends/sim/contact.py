@@ -27,7 +27,7 @@ from ...config import BandConfig, MaterialConfig, SimNumerics
 from . import band as band_module
 from . import resistance as resistance_module
 from .band import arc_drop, band_among, band_force, span_runs, steep_points
-from .resistance import resistance
+from .resistance import resistance, row_max
 
 N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to the top
 _FRACTIONS = np.linspace(0.0, 1.0, N_CANDIDATES)  # the candidates, as shares of [lo, z_top]
@@ -116,15 +116,6 @@ def _missed(cols):
     return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, empty, empty, empty, empty, empty, np.empty((0, 0)), cols[:0]
 
 
-@jit
-def _row_max(a, i):
-    """max(a[i]) of a 2-D array a (a loop: array.max() on a row view costs more)."""
-    best = a[i, 0]
-    for k in range(1, a.shape[1]):
-        best = max(best, a[i, k])
-    return best
-
-
 @jit(depends=(band_module,))
 def _band(apex, spans, z_f, stiffness, rest_length, grad_r, grad_l, half, steep, floor_a):
     """band.band_force at `apex`, from the points `steep` alone where apex >= floor_a (the apex
@@ -158,7 +149,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     for i in range(m):
         d = max(abs(rel[i]) - width / 2, 0.0)
         edge[i] = d * d / (2 * edge_radius)  # the band's edges curl away from the dough along the axis
-        height[i] = _row_max(z, i)
+        height[i] = row_max(z, i, z[i, 0])
     lo = max(z_f, 0.0)
     # Only boundary points above the fingertips can meet the band (the band never dips below them).
     # Row by row (contiguous, no branches: LLVM vectorises it) rather than a strided walk down
@@ -195,7 +186,7 @@ def solve_press(t, z, rel, ds, z_f, ell, dt, radius, fractions, band, dough, bal
     # (resistance.profile_top bounds a row's cut tops with them).
     reach = (np.empty(m), np.empty(m), np.empty(m), np.empty(m))
     for i in range(m):
-        zz_max = _row_max(zz, i)
+        zz_max = row_max(zz, i, zz[i, 0])
         for c in range(nc):  # contiguous rows, no branches: LLVM vectorises this loop
             t_ic = tt[i, c] - centre
             tt[i, c] = t_ic

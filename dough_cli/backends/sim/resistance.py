@@ -22,6 +22,32 @@ from ...compiled import jit
 
 
 @jit
+def row_max(a, i, start):
+    """max(start, a[i, 0], a[i, 1], ...) of a 2-D array a, as a running max(best, x) in that order
+    gives it: NaNs passed over (but a NaN start), the first of equal values.
+
+    A running max is a chain of compare-and-select, each waiting on the one before; four running
+    maxima over interleaved elements, then combined, take a quarter of the waits. The largest value
+    is the same in any order; which of equal values comes out is not where they are +0.0 and -0.0,
+    so a row whose max is zero is taken again in order."""
+    n = a.shape[1]
+    b0, b1, b2, b3 = start, start, start, start
+    k = 0
+    while k + 4 <= n:
+        b0, b1 = max(b0, a[i, k]), max(b1, a[i, k + 1])
+        b2, b3 = max(b2, a[i, k + 2]), max(b3, a[i, k + 3])
+        k += 4
+    for q in range(k, n):
+        b0 = max(b0, a[i, q])
+    best = max(max(b0, b1), max(b2, b3))
+    if best == 0.0:
+        best = start
+        for q in range(n):
+            best = max(best, a[i, q])
+    return best
+
+
+@jit
 def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
     """Fills eff (m, c) with each point's cut top against the band as it lies, the arc between the
     spans' departure points and the straight spans beyond, and eff_max (m,) with each row's highest.
@@ -42,18 +68,12 @@ def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
         if bound <= apex:
             eff_max[i] = bound
             continue
-        best = -np.inf
-        for c in range(top.shape[1]):
+        for c in range(top.shape[1]):  # both spans' values, then a select: no branch to mispredict
             t = tt[i, c]
-            if t > t_r:
-                v = zz[i, c] + (apex - (z_r - s_r * (t - t_r)))
-            elif t < t_l:
-                v = zz[i, c] + (apex - (z_l - s_l * (t_l - t)))
-            else:
-                v = top[i, c]
-            eff[i, c] = v
-            best = max(best, v)
-        eff_max[i] = best
+            right = zz[i, c] + (apex - (z_r - s_r * (t - t_r)))
+            left = zz[i, c] + (apex - (z_l - s_l * (t_l - t)))
+            eff[i, c] = right if t > t_r else (left if t < t_l else top[i, c])
+        eff_max[i] = row_max(eff, i, -np.inf)
 
 
 @jit
