@@ -77,22 +77,29 @@ def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
 
 
 @jit
-def _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo):
-    """(t_hi, t_lo) of slice i widened to where the cut top crosses the apex height along each edge
-    between a point under the band and a neighbour that is not (m)."""
+def _extent(top, tt, i, apex, adjacent):
+    """(t_hi, t_lo) of slice i: the lateral extent (m) of its points under the band (their cut top
+    above the apex), widened to where the cut top crosses the apex height along each edge between
+    a point under the band and a neighbour that is not.
+
+    One pass over the row finds both. The points' extremes and the crossings' are kept apart and
+    joined at the end, the points' first: a running max keeps the first element of the largest
+    value, so this is the float of a running max over the points, then over the crossings (which
+    of +0.0 and -0.0 included)."""
     nc = top.shape[1]
+    t_hi, t_lo, cross_hi, cross_lo = -np.inf, np.inf, -np.inf, np.inf
+    in_next = top[i, 0] > apex
     for c in range(nc):
-        if not adjacent[c]:
-            continue
         c2 = c + 1 if c + 1 < nc else 0
-        in1, in2 = top[i, c] > apex, top[i, c2] > apex
-        if in1 == in2:
-            continue
-        top_in, top_out = (top[i, c], top[i, c2]) if in1 else (top[i, c2], top[i, c])
-        t_in, t_out = (tt[i, c], tt[i, c2]) if in1 else (tt[i, c2], tt[i, c])
-        cross = t_in + (top_in - apex) / (top_in - top_out) * (t_out - t_in)
-        t_hi, t_lo = max(t_hi, cross), min(t_lo, cross)
-    return t_hi, t_lo
+        in_c, in_next = in_next, top[i, c2] > apex
+        if in_c:
+            t_hi, t_lo = max(t_hi, tt[i, c]), min(t_lo, tt[i, c])
+        if adjacent[c] and in_c != in_next:
+            top_in, top_out = (top[i, c], top[i, c2]) if in_c else (top[i, c2], top[i, c])
+            t_in, t_out = (tt[i, c], tt[i, c2]) if in_c else (tt[i, c2], tt[i, c])
+            cross = t_in + (top_in - apex) / (top_in - top_out) * (t_out - t_in)
+            cross_hi, cross_lo = max(cross_hi, cross), min(cross_lo, cross)
+    return max(t_hi, cross_hi), min(t_lo, cross_lo)
 
 
 @jit
@@ -114,11 +121,7 @@ def dough_force(apex, slices, dough, out, adjacent):
         e_i = max(top_max[i] - apex, 0.0)
         c_i = 0.0
         if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
-            t_hi, t_lo = -np.inf, np.inf
-            for k in range(top.shape[1]):
-                if top[i, k] > apex:
-                    t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
-            t_hi, t_lo = _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo)
+            t_hi, t_lo = _extent(top, tt, i, apex, adjacent)
             c_i = t_hi - t_lo
         rate = max(e_i - e_y[i], 0.0) / height_dt[i]
         # At rate 0 the flow stress is s0 (0 ** m = 0), without the costly pow.
