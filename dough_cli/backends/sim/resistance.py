@@ -22,6 +22,32 @@ from ...compiled import jit
 
 
 @jit
+def row_max(a, i, start):
+    """max(start, a[i, 0], a[i, 1], ...) of a 2-D array a, as a running max(best, x) in that order
+    gives it: NaNs passed over (but a NaN start), the first of equal values.
+
+    A running max is a chain of compare-and-select, each waiting on the one before; four running
+    maxima over interleaved elements, then combined, take a quarter of the waits. The largest value
+    is the same in any order; which of equal values comes out is not where they are +0.0 and -0.0,
+    so a row whose max is zero is taken again in order."""
+    n = a.shape[1]
+    b0, b1, b2, b3 = start, start, start, start
+    k = 0
+    while k + 4 <= n:
+        b0, b1 = max(b0, a[i, k]), max(b1, a[i, k + 1])
+        b2, b3 = max(b2, a[i, k + 2]), max(b3, a[i, k + 3])
+        k += 4
+    for q in range(k, n):
+        b0 = max(b0, a[i, q])
+    best = max(max(b0, b1), max(b2, b3))
+    if best == 0.0:
+        best = start
+        for q in range(n):
+            best = max(best, a[i, q])
+    return best
+
+
+@jit
 def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
     """Fills eff (m, c) with each point's cut top against the band as it lies, the arc between the
     spans' departure points and the straight spans beyond, and eff_max (m,) with each row's highest.
@@ -42,37 +68,38 @@ def profile_top(top, zz, tt, apex, leave, reach, eff, eff_max):
         if bound <= apex:
             eff_max[i] = bound
             continue
-        best = -np.inf
-        for c in range(top.shape[1]):
+        for c in range(top.shape[1]):  # both spans' values, then a select: no branch to mispredict
             t = tt[i, c]
-            if t > t_r:
-                v = zz[i, c] + (apex - (z_r - s_r * (t - t_r)))
-            elif t < t_l:
-                v = zz[i, c] + (apex - (z_l - s_l * (t_l - t)))
-            else:
-                v = top[i, c]
-            eff[i, c] = v
-            best = max(best, v)
-        eff_max[i] = best
+            right = zz[i, c] + (apex - (z_r - s_r * (t - t_r)))
+            left = zz[i, c] + (apex - (z_l - s_l * (t_l - t)))
+            eff[i, c] = right if t > t_r else (left if t < t_l else top[i, c])
+        eff_max[i] = row_max(eff, i, -np.inf)
 
 
 @jit
-def _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo):
-    """(t_hi, t_lo) of slice i widened to where the cut top crosses the apex height along each edge
-    between a point under the band and a neighbour that is not (m)."""
+def _extent(top, tt, i, apex, adjacent):
+    """(t_hi, t_lo) of slice i: the lateral extent (m) of its points under the band (their cut top
+    above the apex), widened to where the cut top crosses the apex height along each edge between
+    a point under the band and a neighbour that is not.
+
+    One pass over the row finds both. The points' extremes and the crossings' are kept apart and
+    joined at the end, the points' first: a running max keeps the first element of the largest
+    value, so this is the float of a running max over the points, then over the crossings (which
+    of +0.0 and -0.0 included)."""
     nc = top.shape[1]
+    t_hi, t_lo, cross_hi, cross_lo = -np.inf, np.inf, -np.inf, np.inf
+    in_next = top[i, 0] > apex
     for c in range(nc):
-        if not adjacent[c]:
-            continue
         c2 = c + 1 if c + 1 < nc else 0
-        in1, in2 = top[i, c] > apex, top[i, c2] > apex
-        if in1 == in2:
-            continue
-        top_in, top_out = (top[i, c], top[i, c2]) if in1 else (top[i, c2], top[i, c])
-        t_in, t_out = (tt[i, c], tt[i, c2]) if in1 else (tt[i, c2], tt[i, c])
-        cross = t_in + (top_in - apex) / (top_in - top_out) * (t_out - t_in)
-        t_hi, t_lo = max(t_hi, cross), min(t_lo, cross)
-    return t_hi, t_lo
+        in_c, in_next = in_next, top[i, c2] > apex
+        if in_c:
+            t_hi, t_lo = max(t_hi, tt[i, c]), min(t_lo, tt[i, c])
+        if adjacent[c] and in_c != in_next:
+            top_in, top_out = (top[i, c], top[i, c2]) if in_c else (top[i, c2], top[i, c])
+            t_in, t_out = (tt[i, c], tt[i, c2]) if in_c else (tt[i, c2], tt[i, c])
+            cross = t_in + (top_in - apex) / (top_in - top_out) * (t_out - t_in)
+            cross_hi, cross_lo = max(cross_hi, cross), min(cross_lo, cross)
+    return max(t_hi, cross_hi), min(t_lo, cross_lo)
 
 
 @jit
@@ -94,11 +121,7 @@ def dough_force(apex, slices, dough, out, adjacent):
         e_i = max(top_max[i] - apex, 0.0)
         c_i = 0.0
         if e_i > 0.0:  # else no point of the slice is cut, and its chord is 0
-            t_hi, t_lo = -np.inf, np.inf
-            for k in range(top.shape[1]):
-                if top[i, k] > apex:
-                    t_hi, t_lo = max(t_hi, tt[i, k]), min(t_lo, tt[i, k])
-            t_hi, t_lo = _crossing_extent(top, tt, i, apex, adjacent, t_hi, t_lo)
+            t_hi, t_lo = _extent(top, tt, i, apex, adjacent)
             c_i = t_hi - t_lo
         rate = max(e_i - e_y[i], 0.0) / height_dt[i]
         # At rate 0 the flow stress is s0 (0 ** m = 0), without the costly pow.
