@@ -151,10 +151,8 @@ class SimBackend(Lifecycle):
         x0, y0 = min(xs) - res, min(ys) - res
         nx = int(math.ceil((max(xs) + res - x0) / res)) + 1
         ny = int(math.ceil((max(ys) + res - y0) / res)) + 1
-        z = section.surface_grid(
-            prof, f64(edges), t_max, (float(x0), float(y0)), (ny, nx), float(res), *self._frame()
-        )  # fmt: skip
-        z = from_kernel(z)
+        s_loc, t_loc = section.grid_local((float(x0), float(y0)), (ny, nx), float(res), *self._frame())
+        z = from_kernel(section.surface_grid(prof, f64(edges), t_max, float(res), s_loc, t_loc))
         return HeightField(z=z, x0=float(x0), y0=float(y0), res=res)
 
     # ------------------------------------------------------------------ internals

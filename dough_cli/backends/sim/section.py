@@ -140,24 +140,24 @@ def grid_local(origin, shape, res, centre, yaw):
 
 
 @jit
-def surface_grid(prof, edges, t_max, origin, shape, res, centre, yaw):
-    """The upper surface sampled onto the world grid of `grid_local` (m above the table, 0 off the
-    log), shape (ny, nx): each cell takes the profile bin (prof (n, nb), bins res wide from -t_max)
-    of the slice between edges (n + 1,) (m, ascending) that holds its s, the first edge at or above s
-    closing it, as np.searchsorted's left side finds it."""
-    ny, nx = shape
+def surface_grid(prof, edges, t_max, res, s_loc, t_loc):
+    """The upper surface sampled onto a world grid whose cells lie at s_loc, t_loc ((ny, nx) m,
+    local: `grid_local`'s), in m above the table, 0 off the log: each cell takes the profile bin
+    (prof (n, nb), bins res wide from -t_max) of the slice between edges (n + 1,) (m, ascending)
+    that holds its s, the first edge at or above s closing it, as np.searchsorted's left side finds
+    it."""
+    ny, nx = s_loc.shape
     n, nb = edges.size - 1, prof.shape[1]
     z = np.empty((ny, nx))
     above = 0  # the first edge at or above s: a grid row's s moves monotonically, so this walks
     for j in range(ny):
-        dy = (origin[1] + j * res) - centre[1]
         for i in range(nx):
-            s, t = to_local((origin[0] + i * res) - centre[0], dy, yaw[0], yaw[1])
+            s = s_loc[j, i]
             while above > 0 and edges[above - 1] >= s:
                 above -= 1
             while above <= n and edges[above] < s:
                 above += 1
-            k, b = above - 1, math.floor((t + t_max) / res)
+            k, b = above - 1, math.floor((t_loc[j, i] + t_max) / res)
             z[j, i] = prof[k, int(b)] if 0 <= k < n and 0.0 <= b < nb else 0.0
     return z
 

@@ -36,8 +36,8 @@ def warm_up() -> float:
     prof, t_max = log.top_profiles(1e-3)
     # The backend's sampling of the surface onto the world grid, as heightfield and palpation call it.
     origin, centre, yaw = (-0.01, -0.04), (0.0, 0.0), (0.0, 1.0)
-    section.surface_grid(prof, f64(log.s_edges()), t_max, origin, (4, 4), 1e-3, centre, yaw)
-    section.grid_local(origin, (4, 4), 1e-3, centre, yaw)
+    s_loc, t_loc = section.grid_local(origin, (4, 4), 1e-3, centre, yaw)
+    section.surface_grid(prof, f64(log.s_edges()), t_max, 1e-3, s_loc, t_loc)
     section.to_local(0.0, 0.0, *yaw)
     indenter_force(band, 0.015, 0.06, 0.002, numerics.min_span)
     camera = CameraConfig()
