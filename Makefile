@@ -74,17 +74,20 @@ docs: $(DOCS_STAMP)
 
 # The roll, the plan, the start-up, the trials, make spread and make models timed against BENCH_BASE, a
 # pinned commit checked out beside this tree with git worktree (made once under build/bench/), both in
-# the same run and on the same venv (about 35 minutes on 2 cores).
+# the same run and on the same venv (about 40 minutes on 2 cores). The roll and the trials are timed
+# twice: each tree at its own sub-step, then both at this tree's (the same presses a roll).
 BENCH_BASE ?= ef4e07e
 BENCH_TREE := build/bench/$(BENCH_BASE)
 bench: install
 	@test -d $(BENCH_TREE)/dough_cli || { git worktree prune && git worktree add --detach $(BENCH_TREE) $(BENCH_BASE); }
 	$(BIN)/python scripts/bench_roll.py --against $(BENCH_TREE)
+	$(BIN)/python scripts/bench_roll.py --against $(BENCH_TREE) --this-substep
 	$(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE)
 	for m in gp mlp; do $(BIN)/python scripts/bench_plan.py --against $(BENCH_TREE) --model data/models/A-$$m.json \
 		--states 5 --rounds 1 --repeats 1 || exit 1; done
 	$(BIN)/python scripts/bench_startup.py --against $(BENCH_TREE)
 	$(BIN)/python scripts/bench_trials.py --against $(BENCH_TREE)
+	$(BIN)/python scripts/bench_trials.py --against $(BENCH_TREE) --this-substep
 	$(BIN)/python scripts/bench_make.py --against $(BENCH_TREE)
 
 # The simulator's physics and a Powell plan with numba's JIT off (the same source run as Python;

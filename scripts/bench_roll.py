@@ -1,6 +1,7 @@
 """Time the simulator's roll in this tree against another commit's, the same rolls in the same run.
 
     .venv/bin/python scripts/bench_roll.py --against TREE [--rolls 30] [--rounds 3] [--dough A] [--seed 0]
+        [--this-substep]
 
 TREE is a checkout of the commit to compare with (`make bench` checks out a pinned one with `git
 worktree` under build/bench/). Each tree's rolls run in a subprocess of this venv with PYTHONPATH at
@@ -10,7 +11,10 @@ U[w, ell_max], delta ~ U[delta_min, h - tip clearance], alpha = +-1, a new ball 
 when a roll would leave the workspace), through the backend and a Perceiver as `dough collect` does,
 after one untimed ball that loads the compiled kernels. The render is timed on its own by a second
 `observe()` of the same state, so physics is execute minus render. Prints the median and p90 of each
-part per tree in ms, and the ratios this tree / TREE. Not a test: timings depend on the machine.
+part per tree in ms, and the ratios this tree / TREE. With `--this-substep` both trees roll at this
+tree's sub-step (its `max_rotation_per_substep_deg`), so that a TREE whose default is coarser does
+the same number of presses a roll: the same work at the same resolution. Not a test: timings
+depend on the machine.
 """
 
 from __future__ import annotations
@@ -49,6 +53,8 @@ def worker(args) -> int:
 
     configs = Path(args.tree) / "configs"
     cfg = load_collect_config(configs / "collect" / f"{args.dough}.yaml", configs_dir=configs)
+    if args.substep_deg is not None:
+        cfg = cfg.model_copy(update={"backend": at_substep(cfg.backend, args.substep_deg)})
     bounds, rng = cfg.bounds, np.random.default_rng(args.seed)
     times: dict[str, list[float]] = {part: [] for part in PARTS}
     with make_backend(cfg.backend, cfg.dough, bounds, cfg.workspace) as backend:
@@ -82,10 +88,25 @@ def worker(args) -> int:
     return 0
 
 
+def at_substep(backend, degrees: float):
+    """The sim backend's config `backend` (either tree's) with `degrees` of turn per sub-step."""
+    numerics = backend.numerics.model_copy(update={"max_rotation_per_substep_deg": degrees})
+    return backend.model_copy(update={"numerics": numerics})
+
+
+def this_substep() -> float:
+    """This tree's default turn per sub-step (degrees)."""
+    from dough_cli.config.sim import SimNumerics
+
+    return SimNumerics().max_rotation_per_substep_deg
+
+
 def run_tree(tree: Path, args) -> dict[str, list[float]]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--tree", str(tree),
            "--rolls", str(args.rolls), "--dough", args.dough, "--seed", str(args.seed)]  # fmt: skip
+    if args.substep_deg is not None:
+        cmd += ["--substep-deg", repr(args.substep_deg)]
     try:
         out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=WORKER_TIMEOUT)
     except subprocess.TimeoutExpired:
@@ -106,11 +127,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=3, help="turns each tree takes (default 3)")
     parser.add_argument("--dough", default="A", help="dough name: configs/collect/<dough>.yaml (default A)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the balls and the actions (default 0)")
+    parser.add_argument(
+        "--this-substep", action="store_true", help="both trees at this tree's turn per sub-step"
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tree", type=Path, default=ROOT, help=argparse.SUPPRESS)
+    parser.add_argument("--substep-deg", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
         return worker(args)
+    if args.this_substep:
+        args.substep_deg = this_substep()
     if args.against is None or not (args.against / "dough_cli").is_dir():
         parser.error("--against needs a checkout of dough (a folder with dough_cli/ in it)")
     import numpy as np
@@ -122,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
             for part, values in run_tree(tree, args).items():
                 ms[name][part] += values
     rolls = len(ms["this tree"]["total"])
-    print(f"dough {args.dough}: {rolls} rolls per tree ({args.rounds} rounds, alternating), ms per roll")
+    at = "" if args.substep_deg is None else f", both at {args.substep_deg:g} degrees per sub-step"
+    print(f"dough {args.dough}: {rolls} rolls per tree ({args.rounds} rounds, alternating{at}), ms per roll")
     print(f"{'tree':<32}" + "".join(f"{part:>11}{'p90':>8}" for part in PARTS))
     for name, parts in ms.items():
         cells = "".join(f"{np.median(v):11.2f}{np.percentile(v, 90):8.2f}" for v in parts.values())
