@@ -82,15 +82,34 @@ def test_frames_from_a_bag_are_the_frames_the_simulator_rendered(rs, tmp_path, s
         camera.close()
 
 
+def test_every_frame_of_a_recording_comes_back_on_a_machine_slow_to_start(
+    rs, tmp_path, sim_frames, monkeypatch
+):
+    from dough_cli.backends.hardware.camera import RealSenseCamera
+
+    class SlowToStart(rs.pipeline):
+        """A pipeline whose start returns late, as on a loaded machine: a playback still in real time
+        plays the whole recording meanwhile, and all but its last frame are lost."""
+
+        def start(self, *args):
+            profile = super().start(*args)
+            time.sleep(0.5)
+            return profile
+
+    monkeypatch.setattr(rs, "pipeline", SlowToStart)
+    bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames])
+    camera = RealSenseCamera(camera_cfg(bag))
+    try:
+        for expected in sim_frames:
+            assert np.array_equal(camera.capture().depth, expected.depth)
+    finally:
+        camera.close()
+
+
 def test_the_filter_chain_runs_on_every_frame(rs, tmp_path, sim_frames):
     from dough_cli.backends.hardware.camera import RealSenseCamera
 
-    # The last frame is written four times more: the playback runs in real time from the pipeline's
-    # start until set_real_time(False) takes hold, and a frame or two played in that gap are lost
-    # on a loaded machine (HARDWARE.md: 21 of 60 came back without it). With three frames and three
-    # needed per observation, a lost one left the capture waiting (it failed so twice in CI). Either
-    # way the third frame captured is the last of the ball's frames.
-    bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames] + [sim_frames[2].depth] * 4)
+    bag = write_bag(tmp_path / "sim.bag", [f.depth for f in sim_frames])
     threshold = {"threshold_min": 0.1, "threshold_max": 0.56, "spatial": False, "temporal": False}
     # The whole filter chain on 640 x 480 frames can take longer than the other tests' 0.3 s between
     # two frames on a loaded 2-core machine: this test is not about timeouts.

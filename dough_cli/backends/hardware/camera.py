@@ -45,6 +45,13 @@ class RealSenseCamera:
         if cfg.record is not None:
             config.enable_record_to_file(str(cfg.record))
         try:
+            if cfg.playback is not None:
+                # Not in real time from the first frame: the pipeline starts the device its config
+                # resolved to, so this one is told before it plays. Told after the start, the
+                # playback runs in real time until then, and the frames it plays meanwhile are
+                # lost on a loaded machine.
+                resolved = config.resolve(rs.pipeline_wrapper(self._pipeline))
+                resolved.get_device().as_playback().set_real_time(False)
             profile = self._pipeline.start(config)
         except RuntimeError as exc:
             stream = f"{cfg.width}x{cfg.height} Z16 at {cfg.fps} fps"
@@ -63,7 +70,6 @@ class RealSenseCamera:
             device = profile.get_device()
             if cfg.playback is not None:
                 self._playback = device.as_playback()
-                self._playback.set_real_time(False)
             self.name = device.get_info(rs.camera_info.name)
             serial = rs.camera_info.serial_number
             self.serial = device.get_info(serial) if device.supports(serial) else ""
