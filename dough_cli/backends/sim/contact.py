@@ -33,6 +33,11 @@ N_CANDIDATES = 6  # apex heights of the bracket, evenly from the fingertips to t
 _FRACTIONS = np.linspace(0.0, 1.0, N_CANDIDATES)  # the candidates, as shares of [lo, z_top]
 
 
+def _row(k: int) -> property:
+    """Row k of a Contact's `rows` as an (m,) array of its own, made when read."""
+    return property(lambda self: from_kernel(self.rows[k]))
+
+
 @dataclass
 class Contact:
     """The solved press on the m slices the band reaches (rows of the `idx` slice).
@@ -73,25 +78,11 @@ class Contact:
             settled=settled,
         )  # fmt: skip
 
-    @property
-    def indent(self) -> np.ndarray:
-        return from_kernel(self.rows[0])
-
-    @property
-    def chord(self) -> np.ndarray:
-        return from_kernel(self.rows[1])
-
-    @property
-    def thickness(self) -> np.ndarray:
-        return from_kernel(self.rows[2])
-
-    @property
-    def pressure(self) -> np.ndarray:
-        return from_kernel(self.rows[3])
-
-    @property
-    def cut_bottom(self) -> np.ndarray:
-        return from_kernel(self.rows[4])
+    indent = _row(0)
+    chord = _row(1)
+    thickness = _row(2)
+    pressure = _row(3)
+    cut_bottom = _row(4)
 
 
 def solver_args(band: BandConfig, material: MaterialConfig, sigma_f: float, numerics: SimNumerics) -> tuple:
